@@ -1,0 +1,30 @@
+"""Typed errors raised by the renderer.
+
+Front ends map these to exit codes (CLI) and HTTP statuses (server) in one
+place each; nothing below them formats messages for a particular front end.
+"""
+
+from __future__ import annotations
+
+
+class LentimuxError(Exception):
+    """Base of every error the renderer raises on purpose."""
+
+
+class InputError(LentimuxError):
+    """Something the user gave is wrong: a file, a parameter, a profile field.
+
+    The message names the file or field and the problem in one line.
+    """
+
+
+class ProfileError(InputError):
+    """A display profile is missing or holds invalid values."""
+
+
+class GPUError(LentimuxError):
+    """The GL context could not be created or a GL operation failed."""
+
+
+class ShaderError(GPUError):
+    """A shader failed to compile or link; the message names file and line."""

@@ -1,0 +1,50 @@
+"""The V+D frame: what every synthesis method takes as input."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+
+
+@dataclass(frozen=True)
+class Frame:
+    """A colour image and its nearness map, both with row 0 at the top.
+
+    ``color`` is (H, W, 3) uint8, uint16 or float32 (float in [0, 1], as
+    encoded in the source file: sRGB for PNG/JPEG/TIFF, linear for EXR).
+    ``nearness`` is (H, W) float32 in [0, 1], 1 = nearest; NaN marks a hole
+    (unknown depth).
+    """
+
+    color: np.ndarray
+    nearness: np.ndarray
+
+    def __post_init__(self) -> None:
+        if self.color.ndim != 3 or self.color.shape[2] != 3:
+            raise InputError(f"colour: expected an (H, W, 3) array, got shape {self.color.shape}")
+        if self.color.dtype not in (np.uint8, np.uint16, np.float32):
+            raise InputError(f"colour: dtype {self.color.dtype} is not uint8, uint16 or float32")
+        if self.nearness.shape != self.color.shape[:2]:
+            raise InputError(
+                f"depth: shape {self.nearness.shape} does not match colour {self.color.shape[:2]}"
+            )
+        if self.nearness.dtype != np.float32:
+            raise InputError(f"depth: dtype {self.nearness.dtype} is not float32")
+        if self.color.shape[0] == 0 or self.color.shape[1] == 0:
+            raise InputError("colour: image has zero size")
+
+    @property
+    def width(self) -> int:
+        return int(self.color.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.color.shape[0])
+
+    @property
+    def bit_depth(self) -> int:
+        """Bits per channel of the colour source: 8, 16 or 32 (float)."""
+        return {np.dtype(np.uint8): 8, np.dtype(np.uint16): 16}.get(self.color.dtype, 32)

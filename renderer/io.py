@@ -1,0 +1,469 @@
+"""Reading colour and depth images, packed 2D+Z frames; writing images atomically.
+
+All pixel I/O goes through OpenImageIO (PNG, TIFF, JPEG, EXR). EXR channel
+names (``Z``, ``depth.Z``, ...) come from OIIO's ``spec.channelnames``, which
+lists every channel of the file's first part. Arrays have row 0 at the top.
+
+Every problem with a user's file raises ``InputError`` whose one-line message
+starts with the path; no OIIO or numpy exception escapes for bad input.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import secrets
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+
+from .depth import DepthImage
+from .errors import InputError
+
+# Extensions the project reads and writes. Reading detects the format from
+# the file's content (OIIO), so a misnamed file still reads; a file in any
+# other format OIIO knows (BMP, GIF, ...) is refused.
+READ_EXTENSIONS: tuple[str, ...] = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".exr")
+WRITE_EXTENSIONS: tuple[str, ...] = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".exr")
+
+# OIIO format names accepted on read.
+_READ_FORMATS = ("png", "tiff", "jpeg", "openexr")
+
+_CORRUPT = "cannot read image (not a PNG/TIFF/JPEG/EXR file or truncated)"
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def _first_line(message: str) -> str:
+    return message.strip().splitlines()[0] if message.strip() else ""
+
+
+def _corrupt(path: str | os.PathLike[str], detail: str = "") -> InputError:
+    detail = _first_line(detail)
+    return InputError(f"{path}: {_CORRUPT}" + (f": {detail}" if detail else ""))
+
+
+def _open(path: str | os.PathLike[str]) -> oiio.ImageInput:
+    """Open ``path`` for reading; InputError if missing, empty, unreadable or not an image.
+
+    Only PNG, TIFF, JPEG and EXR are accepted (detected from the content).
+    """
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"{path}: no such file")
+    if p.is_dir():
+        raise InputError(f"{path}: is a directory, not an image file")
+    try:
+        size = p.stat().st_size
+    except OSError as exc:
+        raise InputError(f"{path}: cannot access file ({exc.strerror})") from None
+    if size == 0:
+        raise InputError(f"{path}: file is empty (0 bytes)")
+    if not os.access(p, os.R_OK):
+        raise InputError(f"{path}: permission denied")
+    oiio.geterror()  # clear stale global errors so the message below is ours
+    # Keep PNG/TIFF colour as stored: by default OIIO premultiplies by alpha
+    # on read, which would darken the colour of a (partly) transparent pixel.
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    inp = oiio.ImageInput.open(str(p), config)
+    if inp is None:
+        raise _corrupt(path, oiio.geterror())
+    fmt = inp.format_name()
+    spec = inp.spec()
+    problem = None
+    if fmt not in _READ_FORMATS:
+        problem = f"unsupported image format {fmt!r} (expected PNG, TIFF, JPEG or EXR)"
+    elif spec.deep:
+        problem = "deep EXR images are not supported"
+    elif spec.width <= 0 or spec.height <= 0 or spec.nchannels <= 0:
+        problem = f"image has zero size ({spec.width}x{spec.height}, {spec.nchannels} channels)"
+    if problem:
+        inp.close()
+        raise InputError(f"{path}: {problem}")
+    return inp
+
+
+def _read_channels(
+    inp: oiio.ImageInput, path: str | os.PathLike[str], chbegin: int, chend: int
+) -> np.ndarray:
+    """Decode channels [chbegin, chend) of the first subimage as (H, W, C), native dtype.
+
+    OIIO can return a partially decoded image for a truncated file; it then
+    reports an error, so any error counts as a corrupt file.
+    """
+    spec = inp.spec()
+    try:
+        pixels = inp.read_image(0, 0, chbegin, chend, oiio.UNKNOWN)
+    except Exception as exc:  # OIIO raises assorted types from its bindings
+        raise _corrupt(path, str(exc)) from None
+    error = inp.geterror()
+    if pixels is None or error:
+        raise _corrupt(path, error or oiio.geterror())
+    return np.asarray(pixels).reshape(spec.height, spec.width, chend - chbegin)
+
+
+def _normalise_dtype(pixels: np.ndarray, path: str | os.PathLike[str]) -> np.ndarray:
+    """Keep uint8/uint16; half/double -> float32; other integers -> float32 in [0, 1].
+
+    Other integers are scaled by their type's maximum (OIIO's convention) and
+    negative values of signed types clipped to 0.
+    """
+    if pixels.dtype in (np.uint8, np.uint16, np.float32):
+        return pixels
+    if np.issubdtype(pixels.dtype, np.floating):
+        return pixels.astype(np.float32)
+    if np.issubdtype(pixels.dtype, np.integer):
+        scaled = pixels.astype(np.float64) / np.iinfo(pixels.dtype).max
+        return np.clip(scaled, 0.0, 1.0).astype(np.float32)
+    raise InputError(f"{path}: unsupported sample type {pixels.dtype}")
+
+
+def _rgb_indices(path: str | os.PathLike[str], fmt: str, names: list[str]) -> list[int]:
+    """Channel indices that make an RGB image from a file's channels.
+
+    1 channel -> repeated; 2 (grey + alpha) -> grey repeated; 3 -> as is;
+    4 -> alpha dropped. EXR channels carry meaning by name, so an EXR with R, G
+    and B channels uses those and ignores the rest (e.g. a Z channel).
+    """
+    if fmt == "openexr" and all(c in names for c in "RGB"):
+        return [names.index(c) for c in "RGB"]
+    count = len(names)
+    if count in (1, 2):
+        return [0, 0, 0]
+    if count in (3, 4):
+        return [0, 1, 2]
+    raise InputError(
+        f"{path}: image has {count} channels; expected 1 (grey), 2 (grey + alpha),"
+        " 3 (RGB) or 4 (RGBA)"
+    )
+
+
+def _read_rgb(path: str | os.PathLike[str]) -> tuple[np.ndarray, oiio.ImageSpec]:
+    """The whole image as (H, W, 3) in read_color's dtypes, plus its spec."""
+    inp = _open(path)
+    try:
+        spec = inp.spec()
+        names = list(spec.channelnames)
+        indices = _rgb_indices(path, inp.format_name(), names)
+        end = max(indices) + 1
+        pixels = _read_channels(inp, path, 0, end)
+    finally:
+        inp.close()
+    rgb = np.ascontiguousarray(pixels[:, :, indices])
+    return _normalise_dtype(rgb, path), spec
+
+
+def read_color(path: str | os.PathLike[str]) -> np.ndarray:
+    """Read a colour image as (H, W, 3), row 0 = top.
+
+    dtype: uint8 for 8-bit files, uint16 for 16-bit files, float32 for half and
+    float files (EXR, float TIFF; values as stored, linear for EXR). Other
+    integer sample types (e.g. uint32 TIFF) become float32 in [0, 1].
+    Channels: grey is repeated to RGB, grey + alpha gives the grey repeated,
+    RGBA drops alpha; an EXR's R, G, B channels are picked by name.
+    """
+    rgb, _ = _read_rgb(path)
+    return rgb
+
+
+def _depth_image(path: str | os.PathLike[str], values: np.ndarray) -> DepthImage:
+    """Wrap raw depth samples (H, W) of the file's dtype as a DepthImage."""
+    if values.dtype == np.uint8:
+        integer_max: int | None = 255
+    elif values.dtype == np.uint16:
+        integer_max = 65535
+    elif np.issubdtype(values.dtype, np.floating):
+        integer_max = None
+    else:
+        # Codes of other integer types have no agreed meaning (and lose
+        # precision in float32): refuse rather than guess.
+        raise InputError(
+            f"{path}: depth samples are {values.dtype};"
+            " expected 8/16-bit unsigned integers or floats"
+        )
+    return DepthImage(
+        values=np.ascontiguousarray(values, dtype=np.float32),
+        integer_max=integer_max,
+        source=str(path),
+    )
+
+
+def _default_depth_channel(path: str | os.PathLike[str], names: list[str]) -> int | None:
+    """EXR channel to read as depth when none is named: Z, then *.Z, then Y, then R.
+
+    None means "no obvious choice" (the caller then raises).
+    """
+    if len(names) == 1:
+        return 0
+    if "Z" in names:
+        return names.index("Z")
+    layered = [i for i, name in enumerate(names) if name.endswith(".Z")]
+    if len(layered) > 1:
+        listed = ", ".join(names[i] for i in layered)
+        raise InputError(f"{path}: several depth channels ({listed}); pass a channel")
+    if layered:
+        return layered[0]
+    for name in ("Y", "R"):
+        if name in names:
+            return names.index(name)
+    return None
+
+
+def read_depth(path: str | os.PathLike[str], channel: str | None = None) -> DepthImage:
+    """Read a depth map's raw values (see DepthImage), row 0 = top.
+
+    Accepts 1-channel grey 8/16-bit PNG/TIFF, float EXR/TIFF, and multichannel
+    files:
+    - ``channel`` given: that channel by name (e.g. ``"Z"``, ``"depth.Z"``,
+      ``"R"``; PNG/TIFF channels are named R, G, B, A, or Y for grey).
+    - EXR, no ``channel``: a channel named ``Z``, else one ending in ``.Z``,
+      else ``Y``, else ``R``.
+    - PNG/TIFF/JPEG with 3 or 4 channels: accepted only when R, G and B are
+      identical (grey stored as RGB); 2 channels: grey + alpha, grey is used.
+    Integer samples other than 8/16-bit unsigned raise InputError.
+    """
+    inp = _open(path)
+    try:
+        spec = inp.spec()
+        names = list(spec.channelnames)
+        fmt = inp.format_name()
+        if channel is not None:
+            if channel not in names:
+                raise InputError(
+                    f"{path}: no channel {channel!r}; channels present: {', '.join(names)}"
+                )
+            index = names.index(channel)
+            values = _read_channels(inp, path, index, index + 1)[:, :, 0]
+        elif fmt == "openexr":
+            index_or_none = _default_depth_channel(path, names)
+            if index_or_none is None:
+                raise InputError(
+                    f"{path}: no depth channel (Z, *.Z, Y or R); channels present:"
+                    f" {', '.join(names)}; pass a channel"
+                )
+            values = _read_channels(inp, path, index_or_none, index_or_none + 1)[:, :, 0]
+        elif len(names) in (1, 2):
+            values = _read_channels(inp, path, 0, 1)[:, :, 0]
+        elif len(names) in (3, 4):
+            rgb = _read_channels(inp, path, 0, 3)
+            if not (
+                np.array_equal(rgb[:, :, 0], rgb[:, :, 1])
+                and np.array_equal(rgb[:, :, 0], rgb[:, :, 2])
+            ):
+                raise InputError(
+                    f"{path}: depth has 3 differing channels;"
+                    " expected a grey image or pass a channel"
+                )
+            values = rgb[:, :, 0]
+        else:
+            raise InputError(
+                f"{path}: depth has {len(names)} channels; expected a grey image or pass a channel"
+            )
+    finally:
+        inp.close()
+    return _depth_image(path, values)
+
+
+def read_packed(path: str | os.PathLike[str]) -> tuple[np.ndarray, DepthImage]:
+    """Split a side-by-side 2D+Z frame (Philips WOWvx layout) into colour and depth.
+
+    The left half is the colour (as read_color returns it), the right half the
+    depth (grey, white = near). The depth is the mean of the right half's R, G
+    and B: video coding leaves them slightly unequal, and the mean is the best
+    estimate of the grey that was encoded. The file's width must be even. For
+    integer files the depth keeps code units (``integer_max`` 255 or 65535),
+    though the mean may be fractional.
+    """
+    rgb, spec = _read_rgb(path)
+    width = spec.width
+    if width % 2:
+        raise InputError(
+            f"{path}: packed 2D+Z frame has odd width {width}; expected two halves of equal width"
+        )
+    half = width // 2
+    color = np.ascontiguousarray(rgb[:, :half])
+    right = rgb[:, half:]
+    # Mean in float64 so 16-bit codes average exactly before the float32 cast.
+    grey = right.astype(np.float64).mean(axis=2)
+    integer_max = {np.dtype(np.uint8): 255, np.dtype(np.uint16): 65535}.get(rgb.dtype)
+    depth = DepthImage(values=grey.astype(np.float32), integer_max=integer_max, source=str(path))
+    return color, depth
+
+
+def image_size(path: str | os.PathLike[str]) -> tuple[int, int]:
+    """(width, height) in pixels from the file's header, without decoding pixels."""
+    inp = _open(path)
+    try:
+        spec = inp.spec()
+        return int(spec.width), int(spec.height)
+    finally:
+        inp.close()
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _target(path: Path, ext: str, image: np.ndarray, bit_depth: int | None) -> str:
+    """OIIO sample type to store ``image`` as in a file with extension ``ext``."""
+    if ext in (".png", ".tif", ".tiff"):
+        if bit_depth is None:
+            bit_depth = 8 if image.dtype == np.uint8 else 16
+        allowed = {8: "uint8", 16: "uint16"}
+        if ext != ".png":
+            allowed[32] = "float"  # float TIFF, e.g. for metric depth
+    elif ext in (".jpg", ".jpeg"):
+        bit_depth = 8 if bit_depth is None else bit_depth
+        allowed = {8: "uint8"}
+    else:  # .exr
+        bit_depth = 16 if bit_depth is None else bit_depth
+        allowed = {16: "half", 32: "float"}
+    if bit_depth not in allowed:
+        raise InputError(
+            f"{path}: bit depth {bit_depth} is not supported for {ext} files"
+            f" (expected {' or '.join(str(b) for b in allowed)})"
+        )
+    return allowed[bit_depth]
+
+
+def _convert(image: np.ndarray, sample: str) -> np.ndarray:
+    """``image`` in the dtype that matches OIIO sample type ``sample``.
+
+    Integers are rescaled exactly (8 -> 16 bit: x257; 16 -> 8 bit: rounded /257);
+    float input is clipped to [0, 1] (NaN -> 0) and rounded: round(v * 255) or
+    round(v * 65535). Float output ("half"/"float") takes integers as code / max.
+    """
+    if sample in ("half", "float"):
+        if image.dtype == np.float32:
+            return image
+        return (image.astype(np.float64) / np.iinfo(image.dtype).max).astype(np.float32)
+    target, scale = (np.uint8, 255) if sample == "uint8" else (np.uint16, 65535)
+    if image.dtype == target:
+        return image
+    if image.dtype == np.uint8:  # -> uint16
+        return image.astype(np.uint16) * np.uint16(257)
+    if image.dtype == np.uint16:  # -> uint8
+        return np.rint(image / 257.0).astype(np.uint8)
+    clipped = np.clip(np.nan_to_num(image, nan=0.0), 0.0, 1.0)
+    return np.rint(clipped.astype(np.float64) * scale).astype(target)
+
+
+def _check_image(path: Path, image: np.ndarray) -> np.ndarray:
+    """``image`` as (H, W, C) with C in 1..4 and a supported dtype, else InputError."""
+    if not isinstance(image, np.ndarray):
+        raise InputError(f"{path}: image must be a numpy array, got {type(image).__name__}")
+    if image.ndim == 2:
+        image = image[:, :, None]
+    if image.ndim != 3 or not 1 <= image.shape[2] <= 4:
+        raise InputError(f"{path}: image shape {image.shape} is not (H, W) or (H, W, 1..4)")
+    if image.shape[0] == 0 or image.shape[1] == 0:
+        raise InputError(f"{path}: image has zero size {image.shape}")
+    if image.dtype not in (np.uint8, np.uint16, np.float32):
+        raise InputError(f"{path}: image dtype {image.dtype} is not uint8, uint16 or float32")
+    return image
+
+
+def _oiio_write(tmp: Path, final: Path, pixels: np.ndarray, sample: str) -> None:
+    """Write ``pixels`` to ``tmp`` with OIIO; InputError (naming ``final``) on failure."""
+    oiio.geterror()
+    out = oiio.ImageOutput.create(str(tmp))
+    if out is None:
+        raise InputError(
+            f"{final}: no image writer for this extension ({_first_line(oiio.geterror())})"
+        )
+    height, width, channels = pixels.shape
+    spec = oiio.ImageSpec(width, height, channels, sample)
+    # The data is straight (unassociated) alpha: without this OIIO divides the
+    # colour by alpha when writing PNG.
+    spec.attribute("oiio:UnassociatedAlpha", 1)
+    if tmp.suffix.lower() == ".exr":
+        spec.attribute("compression", "zip")
+    opened = out.open(str(tmp), spec)
+    written = opened and out.write_image(np.ascontiguousarray(pixels))
+    error = out.geterror()
+    closed = out.close()
+    if not (opened and written and closed) or error:
+        detail = _first_line(error or out.geterror() or oiio.geterror()) or "unknown OIIO error"
+        raise InputError(f"{final}: cannot write image ({detail})")
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_dir(directory: Path) -> None:
+    """Make the rename durable; best effort (not every platform can open a directory)."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def write_image(
+    path: str | os.PathLike[str], image: np.ndarray, bit_depth: int | None = None
+) -> Path:
+    """Write ``image`` atomically; the format follows the extension.
+
+    ``image``: (H, W) or (H, W, C), C in 1..4, uint8, uint16 or float32 (float
+    colour in [0, 1]); row 0 = top.
+    ``bit_depth``: PNG/TIFF 8 or 16 (TIFF also 32 = float); default 8 for
+    uint8 input, else 16. Float input is clipped to [0, 1] and rounded,
+    ``round(v * 255)`` / ``round(v * 65535)``. JPEG: 8 only, 1 or 3 channels.
+    EXR: half float unless ``bit_depth=32`` (float); integer input is written
+    as code / max.
+
+    The image is written to a hidden temporary file in the same directory
+    (``.<name>.<random><ext>``, so OIIO sees the extension), fsynced, then
+    renamed over ``path`` with ``os.replace``. On any failure the temporary
+    file is removed, an existing file at ``path`` is left untouched, and
+    InputError names ``path``. Returns ``Path(path)``.
+    """
+    final = Path(path)
+    ext = final.suffix.lower()
+    if ext not in WRITE_EXTENSIONS:
+        raise InputError(
+            f"{path}: unknown image extension {final.suffix or '(none)'!r};"
+            f" expected one of {', '.join(WRITE_EXTENSIONS)}"
+        )
+    pixels = _check_image(final, image)
+    sample = _target(final, ext, pixels, bit_depth)
+    if ext in (".jpg", ".jpeg") and pixels.shape[2] not in (1, 3):
+        raise InputError(f"{path}: JPEG stores 1 or 3 channels, got {pixels.shape[2]}")
+    pixels = _convert(pixels, sample)
+
+    directory = final.parent
+    if not directory.is_dir():
+        raise InputError(f"{path}: directory {directory} does not exist")
+    if final.is_dir():
+        raise InputError(f"{path}: is a directory")
+    tmp = directory / f".{final.stem}.{secrets.token_hex(6)}{final.suffix}"
+    try:
+        _oiio_write(tmp, final, pixels, sample)
+        _fsync(tmp)
+        os.replace(tmp, final)
+    except OSError as exc:
+        _remove_quietly(tmp)
+        raise InputError(f"{path}: cannot write image ({exc.strerror or exc})") from None
+    except BaseException:
+        _remove_quietly(tmp)
+        raise
+    _fsync_dir(directory)
+    return final
+
+
+def _remove_quietly(path: Path) -> None:
+    # Gone already, or nothing more we can do: the original error matters more.
+    with contextlib.suppress(OSError):
+        path.unlink()

@@ -1,0 +1,399 @@
+"""Depth kinds to nearness (lenticular.md section 1) and nearness resampling."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from renderer.depth import (
+    DEPTH_KINDS,
+    DepthImage,
+    DepthSpec,
+    Nearness,
+    hole_mask,
+    resample_nearness,
+    to_nearness,
+)
+from renderer.errors import InputError
+
+try:
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+    from hypothesis.extra import numpy as hnp
+
+    HAVE_HYPOTHESIS = True
+except ImportError:  # optional dev dependency
+    HAVE_HYPOTHESIS = False
+
+
+def image(values, integer_max=None, source="depth.exr") -> DepthImage:
+    return DepthImage(np.asarray(values, dtype=np.float32), integer_max, source)
+
+
+def convert(values, integer_max=None, **spec) -> Nearness:
+    return to_nearness(image(values, integer_max), DepthSpec(**spec))
+
+
+# --------------------------------------------------------------------------- kinds
+
+
+def test_kinds_listed():
+    assert DEPTH_KINDS == ("nearness", "farness", "metric", "disparity")
+
+
+def test_nearness_integer_codes_divide_by_max():
+    out = convert([[0, 51, 255]], integer_max=255)
+    np.testing.assert_allclose(out.nearness, [[0.0, 0.2, 1.0]], rtol=0, atol=1e-7)
+    assert out.nearness.dtype == np.float32
+    assert out.max_disparity is None
+
+    out16 = convert([[0, 65535, 13107]], integer_max=65535)
+    np.testing.assert_allclose(out16.nearness, [[0.0, 1.0, 0.2]], atol=1e-7)
+
+
+def test_nearness_float_clipped():
+    out = convert([[-0.5, 0.25, 1.5]])
+    np.testing.assert_array_equal(out.nearness, np.float32([[0.0, 0.25, 1.0]]))
+
+
+def test_farness_is_one_minus():
+    out = convert([[0, 51, 255]], integer_max=255, kind="farness")
+    np.testing.assert_allclose(out.nearness, [[1.0, 0.8, 0.0]], atol=1e-7)
+    out = convert([[2.0, 0.75]], kind="farness")
+    np.testing.assert_allclose(out.nearness, [[0.0, 0.25]], atol=1e-7)
+
+
+def test_metric_inverse_depth_formula():
+    near, far = 1.0, 10.0
+    z = np.array([[1.0, 2.0, 4.0, 5.0, 10.0, 0.5, 20.0]])
+    out = convert(z, kind="metric", near=near, far=far)
+    expected = (1 / z - 1 / far) / (1 / near - 1 / far)
+    np.testing.assert_allclose(out.nearness, np.clip(expected, 0, 1), atol=1e-6)
+    # spot values: n(2) = (0.5 - 0.1) / 0.9, and outside the planes clipped
+    assert out.nearness[0, 1] == pytest.approx(0.4 / 0.9, abs=1e-6)
+    assert out.nearness[0, 0] == 1.0 and out.nearness[0, 4] == 0.0
+    assert out.nearness[0, 5] == 1.0 and out.nearness[0, 6] == 0.0
+
+
+def test_metric_is_linear_in_inverse_depth():
+    # Equal steps in 1/z must give equal steps in nearness (disparity ~ 1/z).
+    inv = np.linspace(1 / 8, 1 / 2, 7)
+    out = convert([1 / inv], kind="metric", near=2.0, far=8.0)
+    steps = np.diff(out.nearness[0].astype(np.float64))
+    np.testing.assert_allclose(steps, steps[0], atol=1e-6)
+    np.testing.assert_allclose(out.nearness[0, [0, -1]], [0.0, 1.0], atol=1e-6)
+
+
+def test_metric_planes_default_to_data_range():
+    z = [[2.0, 3.0, 6.0]]
+    out = convert(z, kind="metric")
+    expected = (1 / np.array(z) - 1 / 6) / (1 / 2 - 1 / 6)
+    np.testing.assert_allclose(out.nearness, expected, atol=1e-6)
+    # only one plane given: the other comes from the data
+    out = convert(z, kind="metric", far=12.0)
+    expected = (1 / np.array(z) - 1 / 12) / (1 / 2 - 1 / 12)
+    np.testing.assert_allclose(out.nearness, expected, atol=1e-6)
+
+
+def test_metric_integer_codes_are_plain_numbers():
+    out = convert([[1000, 2000, 4000]], integer_max=65535, kind="metric")
+    expected = (1 / np.array([1000, 2000, 4000]) - 1 / 4000) / (1 / 1000 - 1 / 4000)
+    np.testing.assert_allclose(out.nearness[0], expected, atol=1e-6)
+
+
+def test_metric_nonpositive_z_is_hole():
+    out = convert([[0.0, -3.0, 2.0, 4.0]], kind="metric")
+    assert np.isnan(out.nearness[0, :2]).all()
+    np.testing.assert_allclose(out.nearness[0, 2:], [1.0, 0.0], atol=1e-6)
+
+
+def test_disparity_normalised_by_largest_shift():
+    d = np.array([[0.0, 4.0, 8.0, 16.0]])
+    out = convert(d, kind="disparity")
+    assert out.max_disparity == 16.0
+    np.testing.assert_allclose(out.nearness, d / 16.0, atol=1e-7)
+    # the renderer's shear at s=+1 with c=0 reproduces the disparity exactly
+    np.testing.assert_allclose(out.max_disparity * out.nearness, d, atol=1e-5)
+
+
+def test_disparity_scale_and_unknown_like_kitti():
+    # KITTI: uint16 PNG, disparity = code / 256, 0 = no measurement.
+    codes = np.array([[0, 256, 1024, 2560]])
+    out = convert(codes, integer_max=65535, kind="disparity", disparity_scale=1 / 256, unknown=0)
+    assert out.max_disparity == pytest.approx(10.0)
+    assert np.isnan(out.nearness[0, 0])
+    np.testing.assert_allclose(out.nearness[0, 1:], [0.1, 0.4, 1.0], atol=1e-6)
+
+
+def test_disparity_signed_uses_largest_magnitude():
+    out = convert([[-8.0, 2.0, 4.0]], kind="disparity")
+    assert out.max_disparity == 8.0
+    np.testing.assert_allclose(out.nearness, [[-1.0, 0.25, 0.5]], atol=1e-7)
+
+
+def test_disparity_all_zero_is_error():
+    with pytest.raises(InputError, match=r"^depth\.exr: disparity map is all zero$"):
+        convert([[0.0, 0.0], [np.nan, 0.0]], kind="disparity")
+
+
+# --------------------------------------------------------------------------- holes
+
+
+@pytest.mark.parametrize("kind", DEPTH_KINDS)
+def test_nan_inf_and_unknown_are_holes_for_every_kind(kind):
+    values = [[np.nan, np.inf, -np.inf, 7.0, 2.0, 4.0]]
+    out = convert(values, kind=kind, unknown=7.0)
+    assert np.isnan(out.nearness[0, :4]).all()
+    assert np.isfinite(out.nearness[0, 4:]).all()
+
+
+def test_unknown_compared_on_raw_values_before_scaling():
+    # unknown=0 is a raw code; scaling by 1/256 must not change what is a hole
+    out = convert(
+        [[0, 128, 256]], integer_max=65535, kind="disparity", disparity_scale=1 / 256, unknown=128
+    )
+    assert np.isnan(out.nearness[0, 1])
+    assert out.nearness[0, 0] == 0.0 and out.nearness[0, 2] == 1.0
+
+
+def test_unknown_float_matches_float32_storage():
+    out = convert([[0.1, 0.5]], unknown=0.1)  # 0.1 is stored as float32(0.1)
+    assert np.isnan(out.nearness[0, 0]) and out.nearness[0, 1] == 0.5
+
+
+def test_hole_mask_matches_nan_output():
+    depth = image([[0.0, np.nan, 3.0, -1.0, 5.0]])
+    spec = DepthSpec(kind="metric")
+    np.testing.assert_array_equal(
+        hole_mask(depth, spec), np.isnan(to_nearness(depth, spec).nearness)
+    )
+
+
+@pytest.mark.parametrize("kind", DEPTH_KINDS)
+def test_all_holes_is_error(kind):
+    with pytest.raises(
+        InputError, match=r"^depth\.exr: depth map has no valid pixels \(all holes\)$"
+    ):
+        convert([[np.nan, np.inf], [5.0, 5.0]], kind=kind, unknown=5.0)
+
+
+def test_metric_all_nonpositive_is_all_holes():
+    with pytest.raises(InputError, match="all holes"):
+        convert([[0.0, -1.0]], kind="metric")
+
+
+def test_holes_do_not_shift_the_data_range():
+    # NaN/inf/unknown must not count as min/max for metric planes or D.
+    out = convert([[np.inf, 2.0, 4.0, 1e9]], kind="metric", unknown=1e9)
+    np.testing.assert_allclose(out.nearness[0, 1:3], [1.0, 0.0], atol=1e-6)
+    out = convert([[np.inf, 2.0, 4.0, -100.0]], kind="disparity", unknown=-100.0)
+    assert out.max_disparity == 4.0
+
+
+# --------------------------------------------------------------------------- spec validation
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"kind": "metric", "near": 5.0, "far": 5.0}, "depth.near"),
+        ({"kind": "metric", "near": 6.0, "far": 2.0}, "depth.near"),
+        ({"kind": "metric", "near": 0.0}, "depth.near"),
+        ({"kind": "metric", "near": -1.0}, "depth.near"),
+        ({"kind": "metric", "far": float("inf")}, "depth.far"),
+        ({"kind": "metric", "far": float("nan")}, "depth.far"),
+        ({"kind": "metric", "near": "close"}, "depth.near"),
+        ({"kind": "disparity", "disparity_scale": 0.0}, "depth.disparity_scale"),
+        ({"kind": "disparity", "disparity_scale": -1.0}, "depth.disparity_scale"),
+        ({"unknown": float("nan")}, "depth.unknown"),
+        ({"kind": "inverse"}, "depth.kind"),
+    ],
+)
+def test_spec_rejects_bad_fields(kwargs, field):
+    with pytest.raises(InputError, match=rf"^{field}: "):
+        DepthSpec(**kwargs)
+
+
+def test_metric_given_near_beyond_data_far_is_error():
+    with pytest.raises(
+        InputError, match=r"^depth\.exr: metric near plane 10 is not closer than far plane 4"
+    ):
+        convert([[2.0, 4.0]], kind="metric", near=10.0)
+
+
+def test_metric_constant_depth_needs_planes():
+    with pytest.raises(InputError, match=r"^depth\.exr: metric depth is constant \(3\)"):
+        convert([[3.0, 3.0]], kind="metric")
+    out = convert([[3.0, 3.0]], kind="metric", near=1.0, far=9.0)
+    np.testing.assert_allclose(out.nearness, (1 / 3 - 1 / 9) / (1 - 1 / 9), atol=1e-6)
+
+
+def test_non_2d_values_rejected():
+    with pytest.raises(
+        InputError, match=r"^depth\.exr: depth values must be a non-empty 2-D array"
+    ):
+        to_nearness(image(np.zeros((2, 2, 3))), DepthSpec())
+
+
+# --------------------------------------------------------------------------- properties
+
+if HAVE_HYPOTHESIS:
+    raw_arrays = hnp.arrays(
+        np.float32,
+        hnp.array_shapes(min_dims=2, max_dims=2, min_side=1, max_side=6),
+        elements=st.floats(width=32, allow_nan=True, allow_infinity=True),
+    )
+
+    @settings(max_examples=150, deadline=None)
+    @given(values=raw_arrays, kind=st.sampled_from(["nearness", "farness", "metric"]))
+    def test_property_output_in_unit_range_or_nan(values, kind):
+        depth = image(values)
+        spec = DepthSpec(kind=kind)
+        try:
+            out = to_nearness(depth, spec).nearness
+        except InputError:
+            return  # all holes, or a constant metric map: refused, never garbage
+        assert out.shape == values.shape and out.dtype == np.float32
+        finite = ~np.isnan(out)
+        assert ((out[finite] >= 0) & (out[finite] <= 1)).all()
+        np.testing.assert_array_equal(finite, ~hole_mask(depth, spec))
+
+    @settings(max_examples=100, deadline=None)
+    @given(values=raw_arrays)
+    def test_property_disparity_within_unit_magnitude(values):
+        try:
+            out = to_nearness(image(values), DepthSpec(kind="disparity"))
+        except InputError:
+            return
+        finite = out.nearness[~np.isnan(out.nearness)]
+        assert np.abs(finite).max() == pytest.approx(1.0)
+        assert out.max_disparity is not None and out.max_disparity > 0
+
+else:
+
+    @pytest.mark.skip(reason="hypothesis is not installed")
+    def test_property_output_in_unit_range_or_nan():
+        pass
+
+
+# --------------------------------------------------------------------------- resampling
+
+
+def reference_resample(src: np.ndarray, height: int, width: int) -> np.ndarray:
+    """Per-pixel loop of the documented method: the oracle for the vectorised one."""
+    h, w = src.shape
+    out = np.empty((height, width), np.float32)
+    for j in range(height):
+        sy = min(max((j + 0.5) * h / height - 0.5, 0.0), h - 1)
+        y0 = int(np.floor(sy))
+        y1 = min(y0 + 1, h - 1)
+        fy = sy - y0
+        for i in range(width):
+            sx = min(max((i + 0.5) * w / width - 0.5, 0.0), w - 1)
+            x0 = int(np.floor(sx))
+            x1 = min(x0 + 1, w - 1)
+            fx = sx - x0
+            taps = [src[y0, x0], src[y0, x1], src[y1, x0], src[y1, x1]]
+            if any(np.isnan(t) for t in taps):
+                out[j, i] = src[y1 if fy >= 0.5 else y0, x1 if fx >= 0.5 else x0]
+            else:
+                top = taps[0] * (1 - fx) + taps[1] * fx
+                bottom = taps[2] * (1 - fx) + taps[3] * fx
+                out[j, i] = top * (1 - fy) + bottom * fy
+    return out
+
+
+def linear(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    return 0.1 + 0.02 * xs[None, :] + 0.03 * ys[:, None]
+
+
+def centre_coords(src: int, dst: int) -> np.ndarray:
+    return np.clip((np.arange(dst) + 0.5) * src / dst - 0.5, 0, src - 1)
+
+
+@pytest.mark.parametrize(
+    ("h", "w", "height", "width"), [(9, 16, 27, 48), (18, 32, 9, 16), (10, 10, 13, 13)]
+)
+def test_resample_reproduces_linear_ramp(h, w, height, width):
+    src = linear(np.arange(w, dtype=float), np.arange(h, dtype=float)).astype(np.float32)
+    out = resample_nearness(src, height, width, "depth.png")
+    assert out.shape == (height, width) and out.dtype == np.float32
+    # Bilinear reproduces a linear function; at the borders the coordinate is
+    # clamped, so the expected value is the ramp at the clamped coordinate.
+    expected = linear(centre_coords(w, width), centre_coords(h, height))
+    np.testing.assert_allclose(out, expected, atol=1e-5)
+
+
+def test_resample_interior_of_2x_upsample_is_midpoints():
+    src = np.float32([[0, 1, 2, 3]] * 2)
+    out = resample_nearness(src, 4, 8, "depth.png")
+    # source x of the output centres: -0.25 (clamped to 0), 0.25, 0.75, ..., 3.25 (clamped to 3)
+    np.testing.assert_allclose(out[0], [0, 0.25, 0.75, 1.25, 1.75, 2.25, 2.75, 3], atol=1e-6)
+
+
+def test_resample_same_size_is_a_copy():
+    src = np.random.default_rng(1).random((5, 7)).astype(np.float32)
+    src[2, 3] = np.nan
+    out = resample_nearness(src, 5, 7, "depth.png")
+    np.testing.assert_array_equal(out, src)
+    assert out is not src
+
+
+def test_resample_hole_takes_nearest_tap():
+    src = np.float32(
+        [[0.0, 0.2, 0.4, 0.6], [0.1, np.nan, 0.5, 0.7], [0.2, 0.4, 0.6, 0.8], [0.3, 0.5, 0.7, 0.9]]
+    )
+    out = resample_nearness(src, 8, 8, "depth.png")
+    # out (2, 2) maps to source (0.75, 0.75): taps (0,0),(0,1),(1,0),(1,1) include
+    # the hole and the nearest tap is the hole itself -> NaN
+    assert np.isnan(out[2, 2])
+    # out (1, 1) maps to (0.25, 0.25): nearest tap is (0, 0) = 0.0
+    assert out[1, 1] == 0.0
+    # out (1, 4) maps to (x 1.75, y 0.25): taps include the hole at (1,1), nearest is (0, 2)
+    assert out[1, 4] == np.float32(0.4)
+    # far from the hole: plain bilinear, no NaN, matches the oracle everywhere
+    assert not np.isnan(out[5:, 5:]).any()
+    np.testing.assert_array_equal(np.isnan(out), np.isnan(reference_resample(src, 8, 8)))
+    np.testing.assert_allclose(out, reference_resample(src, 8, 8), atol=1e-6)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_resample_matches_reference_with_random_holes(seed):
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(3, 12, size=2)
+    scale = rng.choice([0.5, 1.5, 2.0, 3.0])
+    height, width = max(1, int(round(h * scale))), max(1, int(round(w * scale)))
+    if abs(w / h - width / height) / (width / height) > 0.01:
+        height, width = int(h * 2), int(w * 2)
+    src = rng.random((h, w)).astype(np.float32)
+    src[rng.random((h, w)) < 0.2] = np.nan
+    out = resample_nearness(src, height, width, "depth.png")
+    expected = reference_resample(src, height, width)
+    np.testing.assert_array_equal(np.isnan(out), np.isnan(expected))
+    np.testing.assert_allclose(out, expected, atol=1e-6)
+
+
+def test_resample_aspect_mismatch_is_error():
+    with pytest.raises(
+        InputError,
+        match=r"^depth\.png: depth is 640x480, aspect 1\.333 differs from colour 1920x1080",
+    ):
+        resample_nearness(np.zeros((480, 640), np.float32), 1080, 1920, "depth.png")
+
+
+def test_resample_tolerates_rounding_of_aspect():
+    # 640x361 vs 1920x1080: 0.3% off, typical of estimators that round sizes
+    out = resample_nearness(np.zeros((361, 640), np.float32), 1080, 1920, "depth.png")
+    assert out.shape == (1080, 1920)
+
+
+def test_resample_1080p_is_fast():
+    src = np.random.default_rng(0).random((540, 960)).astype(np.float32)
+    src[100:140, 200:260] = np.nan
+    resample_nearness(src, 1080, 1920, "depth.png")  # warm up
+    start = time.perf_counter()
+    resample_nearness(src, 1080, 1920, "depth.png")
+    # The target is < 100 ms; the bound leaves room for a loaded CI machine.
+    assert time.perf_counter() - start < 0.5
