@@ -1,0 +1,45 @@
+"""lentimux renderer: V+D frames to views, quilt atlases and woven panel images.
+
+The public API, for scripts and notebooks (numpy in, numpy out)::
+
+    from renderer import Renderer, SynthesisSettings, load_frame, load_profile
+
+    profile = load_profile("default")
+    frame = load_frame(color="color.png", depth="depth.png").frame
+    with Renderer() as gpu:
+        result = gpu.render(frame, profile, SynthesisSettings(views=9), atlas=True)
+    result.panel, result.atlas, result.layout, result.timings_ms
+"""
+
+__version__ = "0.1.0"
+
+from .atlas import AtlasLayout, layout_for, quilt_path  # noqa: E402
+from .depth import DepthSpec  # noqa: E402
+from .errors import GPUError, InputError, LentimuxError, ProfileError, ShaderError  # noqa: E402
+from .frame import Frame  # noqa: E402
+from .loading import LoadedFrame, frame_from_arrays, load_frame  # noqa: E402
+from .pipeline import Renderer, RenderResult, panel_layout  # noqa: E402
+from .profiles import Profile, load_profile  # noqa: E402
+from .views import SynthesisSettings  # noqa: E402
+
+__all__ = [
+    "AtlasLayout",
+    "DepthSpec",
+    "Frame",
+    "GPUError",
+    "InputError",
+    "LentimuxError",
+    "LoadedFrame",
+    "Profile",
+    "ProfileError",
+    "RenderResult",
+    "Renderer",
+    "ShaderError",
+    "SynthesisSettings",
+    "frame_from_arrays",
+    "layout_for",
+    "load_frame",
+    "load_profile",
+    "panel_layout",
+    "quilt_path",
+]

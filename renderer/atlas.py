@@ -1,0 +1,137 @@
+"""Quilt (atlas) layout: where each view lives in the atlas image.
+
+Tile ``t`` sits in column ``t mod cols`` and row ``t div cols`` counted from
+the *bottom*: view 0 is the bottom-left tile, the last view the top-right
+(the seed thesis's order, and the Looking Glass quilt order). Images in this
+project have row 0 at the top, so tile row ``r`` (from the bottom) starts at
+image row ``(rows - 1 - r) * tile_height``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+_QUILT_SUFFIX = re.compile(r"_qs(\d+)x(\d+)a(\d+(?:\.\d+)?)$")
+
+
+@dataclass(frozen=True)
+class AtlasLayout:
+    """A quilt of ``columns x rows`` tiles of ``tile_width x tile_height`` pixels holding ``views`` views."""
+
+    columns: int
+    rows: int
+    tile_width: int
+    tile_height: int
+    views: int
+    aspect: float
+    """Aspect (width / height) of the picture each view shows, written into the quilt name."""
+
+    def __post_init__(self) -> None:
+        if self.columns * self.rows < self.views:
+            raise InputError(f"atlas: {self.columns}x{self.rows} tiles cannot hold {self.views} views")
+        if self.tile_width < 1 or self.tile_height < 1:
+            raise InputError(f"atlas: {self.columns}x{self.rows} tiles leave no pixels per view")
+
+    @property
+    def width(self) -> int:
+        return self.columns * self.tile_width
+
+    @property
+    def height(self) -> int:
+        return self.rows * self.tile_height
+
+    def tile_origin(self, view: int) -> tuple[int, int]:
+        """(x, y) of the tile's top-left pixel in the atlas image (row 0 at the top)."""
+        column, row_from_bottom = view % self.columns, view // self.columns
+        return column * self.tile_width, (self.rows - 1 - row_from_bottom) * self.tile_height
+
+    @property
+    def suffix(self) -> str:
+        """``_qs<cols>x<rows>a<aspect>``, the quilt naming convention."""
+        return f"_qs{self.columns}x{self.rows}a{round(self.aspect, 4):g}"
+
+
+def choose_grid(views: int, width: int, height: int, view_aspect: float) -> tuple[int, int]:
+    """Columns and rows that give each view the most area at its own aspect (as the seed does).
+
+    For every column count the rows follow from ``ceil(views / columns)``; the
+    score is the area of the largest ``view_aspect`` rectangle that fits one
+    tile. Ties go to fewer empty tiles, then to more columns.
+    """
+    best: tuple[float, int, int] | None = None
+    chosen = (1, views)
+    for columns in range(1, views + 1):
+        rows = math.ceil(views / columns)
+        tile_w, tile_h = width / columns, height / rows
+        fit_w = min(tile_w, tile_h * view_aspect)
+        score = (fit_w * fit_w / view_aspect, -(columns * rows - views), columns)
+        if best is None or score > best:
+            best, chosen = score, (columns, rows)
+    return chosen
+
+
+def layout_for(
+    views: int,
+    width: int,
+    height: int,
+    view_aspect: float,
+    columns: int | None = None,
+    rows: int | None = None,
+) -> AtlasLayout:
+    """The layout of a ``width x height`` atlas (tiles are whole pixels; the atlas may be a few pixels smaller)."""
+    if columns is None or rows is None:
+        columns, rows = choose_grid(views, width, height, view_aspect)
+    return AtlasLayout(columns, rows, width // columns, height // rows, views, view_aspect)
+
+
+def tile_layout(views: int, tile_width: int, tile_height: int, columns: int | None = None) -> AtlasLayout:
+    """A layout with tiles of a given size (e.g. full-resolution views), as square a quilt as possible."""
+    columns = columns or math.ceil(math.sqrt(views))
+    rows = math.ceil(views / columns)
+    return AtlasLayout(columns, rows, tile_width, tile_height, views, tile_width / tile_height)
+
+
+def compose(views: np.ndarray, layout: AtlasLayout) -> np.ndarray:
+    """Tile ``views`` (N, h, w, C) into an atlas image: the numpy reference of the GPU atlas."""
+    count, tile_h, tile_w = views.shape[:3]
+    if (count, tile_h, tile_w) != (layout.views, layout.tile_height, layout.tile_width):
+        raise ValueError(f"views {views.shape} do not fit layout {layout}")
+    atlas = np.zeros((layout.height, layout.width, *views.shape[3:]), dtype=views.dtype)
+    for view in range(count):
+        x0, y0 = layout.tile_origin(view)
+        atlas[y0 : y0 + tile_h, x0 : x0 + tile_w] = views[view]
+    return atlas
+
+
+def split(atlas: np.ndarray, layout: AtlasLayout) -> np.ndarray:
+    """The views (N, h, w, C) of an atlas image, view 0 first."""
+    if atlas.shape[:2] != (layout.height, layout.width):
+        raise InputError(
+            f"atlas: image is {atlas.shape[1]}x{atlas.shape[0]}, layout needs {layout.width}x{layout.height}"
+        )
+    tiles = []
+    for view in range(layout.views):
+        x0, y0 = layout.tile_origin(view)
+        tiles.append(atlas[y0 : y0 + layout.tile_height, x0 : x0 + layout.tile_width])
+    return np.stack(tiles)
+
+
+def quilt_path(path: Path, layout: AtlasLayout) -> Path:
+    """``path`` with the layout's ``_qs`` suffix before the extension (replacing one already there)."""
+    stem = _QUILT_SUFFIX.sub("", path.stem)
+    return path.with_name(f"{stem}{layout.suffix}{path.suffix}")
+
+
+def parse_quilt_name(path: Path) -> tuple[int, int, float] | None:
+    """(columns, rows, aspect) from a ``..._qs5x9a0.75.png`` name, or None when it has no suffix."""
+    match = _QUILT_SUFFIX.search(path.stem)
+    if not match:
+        return None
+    return int(match.group(1)), int(match.group(2)), float(match.group(3))

@@ -1,0 +1,79 @@
+"""The one place that creates a headless OpenGL context.
+
+moderngl on EGL with an OpenGL 4.3 core profile. The EGL device is chosen by
+index (argument, else ``LENTIMUX_DEVICE``), so a host with several GPUs can
+run one render worker per device. Failures become :class:`GPUError` with the
+fix spelled out instead of a loader traceback.
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import os
+from typing import Any
+
+import moderngl
+
+from .errors import GPUError
+
+REQUIRED_GL = 430
+DEVICE_ENV = "LENTIMUX_DEVICE"
+MESA_PACKAGES = "libegl1 libegl-mesa0 libgl1-mesa-dri"
+_SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "lavapipe")
+
+
+def device_from_env(device: int | None = None) -> int | None:
+    """The EGL device index to use: the argument, else ``$LENTIMUX_DEVICE``, else the default."""
+    if device is not None:
+        return device
+    raw = os.environ.get(DEVICE_ENV, "").strip()
+    if not raw:
+        return None
+    try:
+        value = int(raw)
+    except ValueError:
+        raise GPUError(f"{DEVICE_ENV}={raw!r} is not an EGL device index (0, 1, ...)") from None
+    if value < 0:
+        raise GPUError(f"{DEVICE_ENV}={raw!r} is not an EGL device index (0, 1, ...)")
+    return value
+
+
+def create_context(device: int | None = None) -> moderngl.Context:
+    """Create a standalone EGL context; raise :class:`GPUError` naming the fix when that fails."""
+    if ctypes.util.find_library("EGL") is None:
+        raise GPUError(
+            "no EGL library (libEGL.so.1) found; install the Debian packages "
+            f"{MESA_PACKAGES} (apt-get install {MESA_PACKAGES}), or your GPU vendor's EGL driver"
+        )
+    kwargs: dict[str, Any] = {"backend": "egl", "require": REQUIRED_GL}
+    index = device_from_env(device)
+    if index is not None:
+        kwargs["device_index"] = index
+    try:
+        ctx = moderngl.create_standalone_context(**kwargs)
+    except Exception as exc:  # glcontext raises bare Exception/OSError subclasses
+        where = f"EGL device {index}" if index is not None else "the default EGL device"
+        raise GPUError(
+            f"cannot create an OpenGL {REQUIRED_GL // 100}.{REQUIRED_GL % 100 // 10} core context on "
+            f"{where}: {exc}. On Debian/Ubuntu install {MESA_PACKAGES} for the Mesa software "
+            "renderer, or the NVIDIA driver's EGL libraries on a GPU host"
+        ) from exc
+    return ctx
+
+
+def gl_info(ctx: moderngl.Context) -> dict[str, Any]:
+    """Vendor, renderer, version and the limits the pipeline depends on."""
+    info = ctx.info
+    renderer = str(info["GL_RENDERER"])
+    return {
+        "vendor": str(info["GL_VENDOR"]),
+        "renderer": renderer,
+        "version": str(info["GL_VERSION"]),
+        "version_code": ctx.version_code,
+        "software": any(name in renderer.lower() for name in _SOFTWARE_RENDERERS),
+        "max_texture_size": int(info["GL_MAX_TEXTURE_SIZE"]),
+        "max_array_texture_layers": int(info["GL_MAX_ARRAY_TEXTURE_LAYERS"]),
+        "max_draw_buffers": int(info["GL_MAX_DRAW_BUFFERS"]),
+        "max_viewport_dims": tuple(int(v) for v in info["GL_MAX_VIEWPORT_DIMS"]),
+        "max_samples": int(info["GL_MAX_SAMPLES"]),
+    }

@@ -1,0 +1,51 @@
+"""From files to a :class:`Frame`: read colour and depth, convert depth to nearness."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import io
+from .depth import DepthImage, DepthSpec, resample_nearness, to_nearness
+from .errors import InputError
+from .frame import Frame
+
+
+@dataclass(frozen=True)
+class LoadedFrame:
+    frame: Frame
+    max_disparity: float | None
+    """For ``disparity`` depth: the D implied by the data (render with it and convergence 0)."""
+
+
+def frame_from_arrays(color: np.ndarray, depth: DepthImage, spec: DepthSpec) -> LoadedFrame:
+    """Build a frame from decoded colour and raw depth; depth of another size is resampled."""
+    converted = to_nearness(depth, spec)
+    nearness = converted.nearness
+    height, width = color.shape[:2]
+    if nearness.shape != (height, width):
+        nearness = resample_nearness(nearness, height, width, depth.source)
+    return LoadedFrame(Frame(color, nearness.astype(np.float32)), converted.max_disparity)
+
+
+def load_frame(
+    color: str | Path | None = None,
+    depth: str | Path | None = None,
+    packed: str | Path | None = None,
+    spec: DepthSpec | None = None,
+    depth_channel: str | None = None,
+) -> LoadedFrame:
+    """Read a V+D frame from separate colour and depth files, or from one packed 2D+Z image."""
+    spec = spec or DepthSpec()
+    if packed is not None:
+        if color is not None or depth is not None:
+            raise InputError("input: give --packed alone, or --color with --depth")
+        rgb, raw = io.read_packed(packed)
+    else:
+        if color is None or depth is None:
+            raise InputError("input: give both --color and --depth, or --packed")
+        rgb = io.read_color(color)
+        raw = io.read_depth(depth, depth_channel)
+    return frame_from_arrays(rgb, raw, spec)

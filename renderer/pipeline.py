@@ -1,0 +1,380 @@
+"""The renderer: one GL context and every GL object of the pipeline.
+
+``Renderer`` is the single owner of a headless context. It compiles the
+programs once, keeps textures and framebuffers between frames (re-creating
+one only when its size or format changes) and releases everything, in
+reverse order of creation, in :meth:`Renderer.close`. A GL context belongs
+to the thread that made it: use a ``Renderer`` from one thread only (the
+server and the batch runner give it a worker thread of its own).
+
+Data flow of :meth:`Renderer.render`::
+
+    Frame (colour, nearness) --upload--> textures --synthesis--> quilt atlas
+        --weave (profile)--> panel image --readback--> numpy
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import moderngl
+import numpy as np
+
+from . import shaders
+from .atlas import AtlasLayout, layout_for
+from .context import create_context, gl_info
+from .errors import GPUError, InputError, ShaderError
+from .frame import Frame
+from .holes import fill_holes
+from .profiles import Profile
+from .views import SynthesisSettings, camera_positions, grid_indices, shear_matrix
+from .weave import LensGeometry, weave_uniforms
+
+# Texture formats by bits per channel: 8 -> RGBA8, 16 -> RGBA16 (normalised), 32 -> RGBA32F.
+_GL_DTYPE = {8: "f1", 16: "nu2", 32: "f4"}
+_NUMPY_DTYPE = {8: np.uint8, 16: np.uint16, 32: np.float32}
+_SOURCE_DTYPE = {np.dtype(np.uint8): "f1", np.dtype(np.uint16): "nu2", np.dtype(np.float32): "f4"}
+
+
+@dataclass
+class RenderResult:
+    """What :meth:`Renderer.render` made; ``timings_ms`` holds one entry per stage run."""
+
+    layout: AtlasLayout
+    panel: np.ndarray | None = None
+    atlas: np.ndarray | None = None
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+def panel_layout(profile: Profile, views: int, view_aspect: float) -> AtlasLayout:
+    """The quilt for weaving onto ``profile``'s panel: panel-sized, as the seed sizes its atlas."""
+    columns, rows = profile.atlas.columns, profile.atlas.rows
+    if columns is not None and rows is not None and columns * rows < views:
+        columns = rows = None  # the profile's quilt is for fewer views than asked for
+    return layout_for(views, profile.panel.width, profile.panel.height, view_aspect, columns, rows)
+
+
+class Renderer:
+    """Owns one headless GL context and renders frames through it."""
+
+    def __init__(self, device: int | None = None) -> None:
+        self.ctx = create_context(device)
+        self.info = gl_info(self.ctx)
+        self._objects: list[moderngl.mgl.MGLObject | object] = []
+        self._programs: dict[str, moderngl.Program] = {}
+        self._arrays: dict[str, moderngl.VertexArray] = {}
+        self._textures: dict[str, moderngl.Texture] = {}
+        self._renderbuffers: dict[str, moderngl.Renderbuffer] = {}
+        self._framebuffers: dict[str, moderngl.Framebuffer] = {}
+        self._grids: dict[tuple[int, int], tuple[moderngl.Buffer, moderngl.VertexArray]] = {}
+        self._closed = False
+
+    # -- lifetime ---------------------------------------------------------
+
+    def close(self) -> None:
+        """Release every GL object, then the context. Safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        for framebuffer in self._framebuffers.values():
+            framebuffer.release()
+        for buffer, array in self._grids.values():
+            array.release()
+            buffer.release()
+        for array in self._arrays.values():
+            array.release()
+        for renderbuffer in self._renderbuffers.values():
+            renderbuffer.release()
+        for texture in self._textures.values():
+            texture.release()
+        for program in self._programs.values():
+            program.release()
+        self._framebuffers.clear()
+        self._grids.clear()
+        self._arrays.clear()
+        self._renderbuffers.clear()
+        self._textures.clear()
+        self._programs.clear()
+        self.ctx.release()
+
+    def __enter__(self) -> Renderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def gl_renderer(self) -> str:
+        return str(self.info["renderer"])
+
+    # -- GL objects -------------------------------------------------------
+
+    def _program(self, vertex: str, fragment: str, defines: dict[str, object] | None = None) -> moderngl.Program:
+        key = f"{vertex}|{fragment}|{sorted((defines or {}).items())}"
+        if key not in self._programs:
+            vs = shaders.load(vertex, defines)
+            fs = shaders.load(fragment, defines)
+            try:
+                self._programs[key] = self.ctx.program(vertex_shader=vs.text, fragment_shader=fs.text)
+            except moderngl.Error as exc:
+                message = str(exc)
+                stage, name = (vs, vertex) if "vertex_shader" in message else (fs, fragment)
+                raise ShaderError(f"{name}: compile failed\n{shaders.explain_compile_error(stage, message)}") from None
+        return self._programs[key]
+
+    def _fullscreen(self, program_key: str, program: moderngl.Program) -> moderngl.VertexArray:
+        if program_key not in self._arrays:
+            self._arrays[program_key] = self.ctx.vertex_array(program, [])
+        return self._arrays[program_key]
+
+    def _texture(
+        self, name: str, size: tuple[int, int], components: int, dtype: str, filtered: bool = True
+    ) -> moderngl.Texture:
+        texture = self._textures.get(name)
+        if texture is not None and (texture.size, texture.components, texture.dtype) == (size, components, dtype):
+            return texture
+        self._drop_framebuffers_using(name)
+        if texture is not None:
+            texture.release()
+        limit = self.info["max_texture_size"]
+        if max(size) > limit:
+            raise InputError(f"image of {size[0]}x{size[1]} exceeds the GL texture limit of {limit} pixels")
+        texture = self.ctx.texture(size, components, dtype=dtype, alignment=1)
+        texture.repeat_x = texture.repeat_y = False
+        texture.filter = (moderngl.LINEAR, moderngl.LINEAR) if filtered else (moderngl.NEAREST, moderngl.NEAREST)
+        self._textures[name] = texture
+        return texture
+
+    def _framebuffer(self, name: str, color: str, depth: bool = False) -> moderngl.Framebuffer:
+        texture = self._textures[color]
+        key = f"{name}:{color}:{depth}"
+        framebuffer = self._framebuffers.get(key)
+        if framebuffer is not None:
+            return framebuffer
+        depth_attachment = None
+        if depth:
+            old = self._renderbuffers.get(color)
+            if old is not None and old.size != texture.size:
+                old.release()
+                old = None
+            if old is None:
+                old = self.ctx.depth_renderbuffer(texture.size)
+                self._renderbuffers[color] = old
+            depth_attachment = old
+        framebuffer = self.ctx.framebuffer(color_attachments=[texture], depth_attachment=depth_attachment)
+        self._framebuffers[key] = framebuffer
+        return framebuffer
+
+    def _drop_framebuffers_using(self, texture_name: str) -> None:
+        for key in [k for k in self._framebuffers if k.split(":")[1] == texture_name]:
+            self._framebuffers.pop(key).release()
+
+    def _grid(self, columns: int, rows: int) -> tuple[moderngl.Buffer, moderngl.VertexArray]:
+        if (columns, rows) not in self._grids:
+            program = self._program("mesh.vert", "mesh.frag")
+            indices = self.ctx.buffer(grid_indices(columns, rows).tobytes())
+            array = self.ctx.vertex_array(program, [], index_buffer=indices, index_element_size=4)
+            self._grids[(columns, rows)] = (indices, array)
+        return self._grids[(columns, rows)]
+
+    def _check(self, stage: str) -> None:
+        error = self.ctx.error
+        if error != "GL_NO_ERROR":
+            raise GPUError(f"{stage}: OpenGL reported {error}")
+
+    @contextmanager
+    def _stage(self, timings: dict[str, float], name: str) -> Iterator[None]:
+        start = time.perf_counter()
+        yield
+        self.ctx.finish()
+        self._check(name)
+        timings[name] = timings.get(name, 0.0) + (time.perf_counter() - start) * 1000.0
+
+    # -- stages -----------------------------------------------------------
+
+    def upload(self, frame: Frame, timings: dict[str, float] | None = None) -> None:
+        """Send the frame's colour and (hole-filled) nearness to the GPU."""
+        timings = {} if timings is None else timings
+        with self._stage(timings, "prepare"):
+            nearness = fill_holes(frame.nearness)
+            if np.isnan(nearness).all():
+                raise InputError("depth: no valid pixels (all holes)")
+        with self._stage(timings, "upload"):
+            size = (frame.width, frame.height)
+            color = self._texture("color", size, 3, _SOURCE_DTYPE[frame.color.dtype])
+            color.write(np.ascontiguousarray(frame.color))
+            # 16-bit normalised: 1/65535 of nearness is far below a pixel of
+            # disparity, and llvmpipe samples it markedly faster than R32F.
+            depth = self._texture("nearness", size, 1, "nu2")
+            depth.write(np.round(np.clip(nearness, 0.0, 1.0) * 65535.0).astype(np.uint16))
+
+    def synthesize(
+        self,
+        settings: SynthesisSettings,
+        layout: AtlasLayout,
+        bit_depth: int = 8,
+        timings: dict[str, float] | None = None,
+    ) -> None:
+        """Render every view of the uploaded frame into its tile of the atlas texture."""
+        timings = {} if timings is None else timings
+        if "color" not in self._textures:
+            raise GPUError("synthesize: no frame uploaded")
+        if layout.views != settings.views:
+            raise InputError(f"atlas: layout holds {layout.views} views, settings ask for {settings.views}")
+        source_w, source_h = self._textures["color"].size
+        with self._stage(timings, "synthesis"):
+            self._texture("atlas", (layout.width, layout.height), 4, _GL_DTYPE[bit_depth])
+            if settings.method == "raymarch":
+                self._raymarch(settings, layout, source_w)
+            else:
+                self._mesh(settings, layout, source_w, source_h)
+
+    def _raymarch(self, settings: SynthesisSettings, layout: AtlasLayout, source_w: int) -> None:
+        defines = {"REFINE_STEPS": settings.refine_steps}
+        program = self._program("fullscreen.vert", "raymarch.frag", defines)
+        framebuffer = self._framebuffer("synthesis", "atlas")
+        framebuffer.use()
+        self._textures["color"].use(0)
+        self._textures["nearness"].use(1)
+        # One coarse step per pixel of the view being drawn: finer steps only
+        # find features the view is too small to show.
+        scale = layout.tile_width / source_w * settings.steps_per_pixel
+        _set_uniforms(
+            program,
+            {
+                "u_color": 0,
+                "u_nearness": 1,
+                "u_layout": (layout.columns, layout.rows),
+                "u_tile_size": (float(layout.tile_width), float(layout.tile_height)),
+                "u_views": settings.views,
+                "u_max_disparity": settings.max_disparity,
+                "u_convergence": settings.convergence,
+                "u_source_width": float(source_w),
+                "u_steps_per_pixel": scale,
+            },
+        )
+        self._fullscreen("raymarch", program).render(moderngl.TRIANGLES, vertices=3)
+
+    def _mesh(self, settings: SynthesisSettings, layout: AtlasLayout, source_w: int, source_h: int) -> None:
+        columns, rows = settings.grid or (source_w, source_h)
+        program = self._program("mesh.vert", "mesh.frag")
+        _, array = self._grid(columns, rows)
+        framebuffer = self._framebuffer("mesh", "atlas", depth=True)
+        framebuffer.use()
+        framebuffer.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+        self._textures["color"].use(0)
+        self._textures["nearness"].use(1)
+        _set_uniforms(program, {"u_color": 0, "u_nearness": 1, "u_grid": (columns, rows)})
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        try:
+            for view, s in enumerate(camera_positions(settings.views)):
+                x0, y0 = layout.tile_origin(view)
+                framebuffer.viewport = (x0, y0, layout.tile_width, layout.tile_height)
+                framebuffer.scissor = (x0, y0, layout.tile_width, layout.tile_height)
+                shear = shear_matrix(s, settings.max_disparity, settings.convergence, source_w)
+                program["u_shear"].write(shear.T.astype("f4").tobytes())  # GLSL wants column-major
+                program["u_edge_extend"].value = abs(float(shear[0, 2])) + 4.0 / layout.tile_width
+                array.render(moderngl.TRIANGLES)
+        finally:
+            self.ctx.disable(moderngl.DEPTH_TEST)
+            framebuffer.scissor = None
+            framebuffer.viewport = (0, 0, layout.width, layout.height)
+
+    def load_atlas(self, atlas: np.ndarray, layout: AtlasLayout) -> None:
+        """Upload an existing quilt image (H, W, 3) so it can be woven without synthesis."""
+        if atlas.shape[:2] != (layout.height, layout.width):
+            raise InputError(f"atlas: image is {atlas.shape[1]}x{atlas.shape[0]}, layout needs {layout.width}x{layout.height}")
+        rgba = np.concatenate([atlas, np.full(atlas.shape[:2] + (1,), _opaque(atlas.dtype), atlas.dtype)], axis=2)
+        bits = {np.dtype(np.uint8): 8, np.dtype(np.uint16): 16}.get(atlas.dtype, 32)
+        texture = self._texture("atlas", (layout.width, layout.height), 4, _GL_DTYPE[bits])
+        texture.write(np.ascontiguousarray(rgba.astype(_NUMPY_DTYPE[bits])))
+
+    def weave(
+        self,
+        profile: Profile,
+        layout: AtlasLayout,
+        bit_depth: int = 8,
+        timings: dict[str, float] | None = None,
+    ) -> None:
+        """Map the atlas texture through the profile's lens pattern into the panel texture."""
+        timings = {} if timings is None else timings
+        geometry = LensGeometry.from_profile(profile)
+        if geometry.views != layout.views:
+            raise InputError(f"weave: profile has {geometry.views} views, the atlas holds {layout.views}")
+        with self._stage(timings, "weave"):
+            program = self._program("fullscreen.vert", "weave.frag")
+            self._texture("panel", (geometry.width, geometry.height), 4, _GL_DTYPE[bit_depth])
+            framebuffer = self._framebuffer("weave", "panel")
+            framebuffer.use()
+            self._textures["atlas"].use(0)
+            _set_uniforms(program, {"u_atlas": 0, **weave_uniforms(geometry, layout)})
+            self._fullscreen("weave", program).render(moderngl.TRIANGLES, vertices=3)
+
+    def read(self, name: str, timings: dict[str, float] | None = None) -> np.ndarray:
+        """Read the ``atlas`` or ``panel`` texture back as (H, W, 3), row 0 at the top."""
+        timings = {} if timings is None else timings
+        texture = self._textures[name]
+        numpy_dtype = {"f1": np.uint8, "nu2": np.uint16, "f4": np.float32}[texture.dtype]
+        with self._stage(timings, f"readback_{name}"):
+            data = texture.read(alignment=1)
+            width, height = texture.size
+            image = np.frombuffer(data, dtype=numpy_dtype).reshape(height, width, 4)[:, :, :3]
+        return image
+
+    # -- the whole chain --------------------------------------------------
+
+    def render(
+        self,
+        frame: Frame,
+        profile: Profile,
+        settings: SynthesisSettings,
+        *,
+        panel: bool = True,
+        atlas: bool = False,
+        layout: AtlasLayout | None = None,
+        bit_depth: int | None = None,
+    ) -> RenderResult:
+        """Frame -> views in a quilt -> woven panel image, returning the images asked for.
+
+        ``layout`` defaults to a panel-sized quilt (:func:`panel_layout`);
+        ``bit_depth`` defaults to the colour source's (8, 16, or 32 = float).
+        The profile's view count is replaced by ``settings.views`` when they differ.
+        """
+        bits = bit_depth or frame.bit_depth
+        if bits not in _GL_DTYPE:
+            raise InputError(f"bit depth: {bits} is not 8, 16 or 32")
+        if profile.views.count != settings.views:
+            profile = profile.model_copy(update={"views": profile.views.model_copy(update={"count": settings.views})})
+        layout = layout or panel_layout(profile, settings.views, frame.width / frame.height)
+        result = RenderResult(layout=layout)
+        self.upload(frame, result.timings_ms)
+        self.synthesize(settings, layout, bits, result.timings_ms)
+        if panel:
+            self.weave(profile, layout, bits, result.timings_ms)
+            result.panel = self.read("panel", result.timings_ms)
+        if atlas:
+            result.atlas = self.read("atlas", result.timings_ms)
+        return result
+
+    def render_views(self, frame: Frame, settings: SynthesisSettings) -> np.ndarray:
+        """Every view at the source resolution, (N, H, W, 3): for measuring against ground truth."""
+        from .atlas import split, tile_layout
+
+        layout = tile_layout(settings.views, frame.width, frame.height)
+        self.upload(frame)
+        self.synthesize(settings, layout, 32)
+        return split(self.read("atlas"), layout)
+
+
+def _opaque(dtype: np.dtype) -> float:
+    return {np.dtype(np.uint8): 255, np.dtype(np.uint16): 65535}.get(np.dtype(dtype), 1.0)
+
+
+def _set_uniforms(program: moderngl.Program, values: dict[str, object]) -> None:
+    # Uniforms the compiler optimised away are absent from the program; skipping them is fine.
+    for name, value in values.items():
+        if name in program:
+            program[name].value = value

@@ -1,0 +1,189 @@
+"""Display profiles: validated, frozen descriptions of a slanted-lenticular panel.
+
+A profile is data (``configs/*.toml``). Every field has bounds and a unit;
+loading turns any problem into a :class:`ProfileError` naming the file and
+the field. ``pitch`` and ``tan_slant`` also accept exact fractions written as
+strings (``tan_slant = "1/6"``), since panel specifications quote them so.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from fractions import Fraction
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+
+from .errors import ProfileError
+from .resources import configs_dir
+
+
+def _fraction(value: object) -> object:
+    if isinstance(value, str):
+        try:
+            return float(Fraction(value.strip()))
+        except (ValueError, ZeroDivisionError):
+            raise ValueError(f"{value!r} is not a number or a fraction like '1/6'") from None
+    return value
+
+
+FractionFloat = Annotated[float, BeforeValidator(_fraction)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class Panel(_Model):
+    width: int = Field(1920, ge=1, le=16384)
+    """Panel width in pixels."""
+    height: int = Field(1080, ge=1, le=16384)
+    """Panel height in pixels."""
+    subpixel_order: Literal["RGB", "BGR"] = "RGB"
+    """Physical order of the colour subpixels, left to right."""
+
+
+class Lens(_Model):
+    pitch: FractionFloat = Field(4.5, gt=1.0, le=1000.0)
+    """Lens pitch measured horizontally, in subpixel widths (van Berkel's X)."""
+    tan_slant: FractionFloat = Field(1 / 6, ge=-2.0, le=2.0)
+    """tan(alpha), the lens slant from vertical; positive: the lens moves left going down."""
+    offset: float = Field(0.0, ge=-1000.0, le=1000.0)
+    """Lens offset at row 0, in subpixel widths (k_off)."""
+    invert_views: bool = False
+    """True for a lens that maps left and right the other way (view -> N - view)."""
+
+
+class Views(_Model):
+    count: int = Field(9, ge=1, le=128)
+    """Number of views N."""
+    blend: Literal["nearest", "linear"] = "nearest"
+    """nearest: each subpixel shows one view; linear: blend the two closest views (never across the lens wrap)."""
+
+
+class Atlas(_Model):
+    columns: int | None = Field(None, ge=1, le=128)
+    """Quilt columns; leave out (with rows) to choose them from the panel and view aspect."""
+    rows: int | None = Field(None, ge=1, le=128)
+    """Quilt rows."""
+
+    @model_validator(mode="after")
+    def _both_or_neither(self) -> Atlas:
+        if (self.columns is None) != (self.rows is None):
+            raise ValueError("give both columns and rows, or neither")
+        return self
+
+
+class DepthDefaults(_Model):
+    kind: Literal["nearness", "farness", "metric", "disparity"] = "nearness"
+    """How the depth input is coded (see the README's conventions)."""
+    max_disparity: float = Field(24.0, ge=0.0, le=2048.0)
+    """D: the largest shift, in source pixels, at the edge of the view cone."""
+    convergence: float = Field(0.5, ge=0.0, le=1.0)
+    """c: nearness of the zero-parallax (screen) plane."""
+    near: float | None = Field(None, gt=0.0)
+    """metric: distance that maps to nearness 1 (file units)."""
+    far: float | None = Field(None, gt=0.0)
+    """metric: distance that maps to nearness 0 (file units)."""
+
+
+class Profile(_Model):
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
+    """Profile name: letters, digits, '.', '_', '-'."""
+    description: str = ""
+    panel: Panel = Panel()
+    lens: Lens = Lens()
+    views: Views = Views()
+    atlas: Atlas = Atlas()
+    depth: DepthDefaults = DepthDefaults()
+
+    @model_validator(mode="after")
+    def _atlas_holds_views(self) -> Profile:
+        if self.atlas.columns is not None and self.atlas.rows is not None:
+            if self.atlas.columns * self.atlas.rows < self.views.count:
+                raise ValueError(
+                    f"atlas {self.atlas.columns}x{self.atlas.rows} holds fewer tiles than views.count={self.views.count}"
+                )
+        return self
+
+
+def _format_validation(source: str, error: ValidationError) -> str:
+    problems = []
+    for item in error.errors():
+        field = ".".join(str(part) for part in item["loc"]) or "profile"
+        problems.append(f"{field}: {item['msg']}")
+    return f"{source}: " + "; ".join(problems)
+
+
+def parse_profile(data: dict[str, object], source: str) -> Profile:
+    """Validate a profile from a mapping (TOML, JSON body); ``source`` names it in errors."""
+    try:
+        return Profile.model_validate(data)
+    except ValidationError as exc:
+        raise ProfileError(_format_validation(source, exc)) from None
+
+
+def load_profile_file(path: Path) -> Profile:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ProfileError(f"{path}: cannot read profile: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ProfileError(f"{path}: not valid TOML: {exc}") from None
+    data.setdefault("name", path.stem)
+    return parse_profile(data, str(path))
+
+
+def profile_dirs(user_dir: Path | None = None) -> list[Path]:
+    """Directories searched for profiles, user directory first so it can add panels."""
+    return [d for d in (user_dir, configs_dir()) if d is not None]
+
+
+def available_profiles(user_dir: Path | None = None) -> dict[str, Path]:
+    """Profile name -> file; a shipped profile's name cannot be shadowed by a user file."""
+    found: dict[str, Path] = {}
+    for directory in reversed(profile_dirs(user_dir)):  # shipped first: they win
+        if directory.is_dir():
+            for path in sorted(directory.glob("*.toml")):
+                found.setdefault(path.stem, path)
+    return dict(sorted(found.items()))
+
+
+DEFAULT_PROFILE = "default"
+
+
+def load_profile(name_or_path: str | Path = DEFAULT_PROFILE, user_dir: Path | None = None) -> Profile:
+    """Load a profile by name (shipped or in ``user_dir``) or from a ``.toml`` path."""
+    candidate = Path(name_or_path)
+    if candidate.suffix == ".toml":
+        if not candidate.is_file():
+            raise ProfileError(f"{candidate}: no such profile file")
+        return load_profile_file(candidate)
+    profiles = available_profiles(user_dir)
+    if str(name_or_path) not in profiles:
+        names = ", ".join(profiles) or "none"
+        raise ProfileError(f"unknown profile {str(name_or_path)!r} (available: {names})")
+    return load_profile_file(profiles[str(name_or_path)])
+
+
+def profile_to_toml(profile: Profile) -> str:
+    """Serialise a profile as TOML (the format of ``configs/``)."""
+    lines = [f"name = {_toml_value(profile.name)}", f"description = {_toml_value(profile.description)}"]
+    for section in ("panel", "lens", "views", "atlas", "depth"):
+        lines.append("")
+        lines.append(f"[{section}]")
+        for key, value in getattr(profile, section).model_dump().items():
+            if value is not None:
+                lines.append(f"{key} = {_toml_value(value)}")
+    return "\n".join(lines) + "\n"
+
+
+def _toml_value(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return repr(value)

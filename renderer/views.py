@@ -1,0 +1,88 @@
+"""View synthesis settings and the pure math behind the GPU methods.
+
+Every method implements the disparity model of lenticular.md §1,
+``x_v = x_src - s_v * D * (n - c)``; see ``shaders/raymarch.frag`` and
+``shaders/mesh.vert`` for how each one evaluates it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from .errors import InputError
+
+Method = Literal["raymarch", "mesh"]
+METHODS: tuple[str, ...] = ("raymarch", "mesh")
+MAX_VIEWS = 128
+
+
+@dataclass(frozen=True)
+class SynthesisSettings:
+    """How views are made from a frame.
+
+    ``max_disparity`` (D) is the largest shift, in source pixels, at the edge
+    of the view cone (s = +-1); ``convergence`` (c) is the nearness that stays
+    put (the screen plane).
+    """
+
+    views: int = 9
+    max_disparity: float = 24.0
+    convergence: float = 0.5
+    method: Method = "raymarch"
+    grid: tuple[int, int] | None = None
+    """mesh: grid nodes (columns, rows); None = one node per source pixel."""
+    steps_per_pixel: float = 1.0
+    """raymarch: coarse search steps per view pixel of search span."""
+    refine_steps: int = 4
+    """raymarch: bisection steps after the coarse search (a secant step follows)."""
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.views <= MAX_VIEWS:
+            raise InputError(f"views: {self.views} is out of range 1..{MAX_VIEWS}")
+        if not (0.0 <= self.max_disparity <= 2048.0) or not np.isfinite(self.max_disparity):
+            raise InputError(f"disparity: {self.max_disparity} is out of range 0..2048 pixels")
+        if not 0.0 <= self.convergence <= 1.0:
+            raise InputError(f"convergence: {self.convergence} is out of range 0..1 (nearness)")
+        if self.method not in METHODS:
+            raise InputError(f"method: {self.method!r} is not one of {', '.join(METHODS)}")
+        if self.grid is not None and (min(self.grid) < 2 or max(self.grid) > 16384):
+            raise InputError(f"grid: {self.grid} must have 2..16384 nodes per side")
+        if not 0.05 <= self.steps_per_pixel <= 8.0:
+            raise InputError(f"steps_per_pixel: {self.steps_per_pixel} is out of range 0.05..8")
+        if not 0 <= self.refine_steps <= 16:
+            raise InputError(f"refine_steps: {self.refine_steps} is out of range 0..16")
+
+
+def camera_positions(views: int) -> np.ndarray:
+    """s_v = 2v/(N-1) - 1 for v = 0..N-1 ([0.0] when N = 1)."""
+    if views == 1:
+        return np.zeros(1)
+    return 2.0 * np.arange(views) / (views - 1) - 1.0
+
+
+def shear_matrix(s: float, max_disparity: float, convergence: float, source_width: int) -> np.ndarray:
+    """The orthographic shear of view ``s`` for ``mesh.vert``, acting on (x_ndc, y_ndc, n, 1).
+
+    x moves by ``-s D (n - c)`` source pixels, i.e. ``2 s D / W`` NDC units per
+    unit of nearness; z becomes ``1 - 2n`` so the depth test keeps the nearest.
+    """
+    k = 2.0 * s * max_disparity / source_width
+    return np.array(
+        [
+            [1.0, 0.0, -k, k * convergence],
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, -2.0, 1.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+
+
+def grid_indices(columns: int, rows: int) -> np.ndarray:
+    """Triangle list (uint32) over a row-major grid of nodes, two triangles per cell."""
+    node = np.arange(columns * rows, dtype=np.uint32).reshape(rows, columns)
+    a, b = node[:-1, :-1], node[:-1, 1:]
+    c, d = node[1:, :-1], node[1:, 1:]
+    return np.stack([a, b, c, b, d, c], axis=-1).ravel()

@@ -1,0 +1,157 @@
+"""Slanted-lenticular view assignment (van Berkel, SPIE 3639, 1999), in numpy.
+
+These functions are the oracle for ``shaders/weave.frag``: both evaluate, at
+the centre of subpixel column ``k = 3x + p`` in row ``y``,
+
+    phase = frac((k + 0.5 + k_off - 3 (y + 0.5) tan_slant) / X)
+    view  = phase * N          (N - view when the lens inverts the order)
+
+with the two large terms reduced modulo ``X`` *before* they are subtracted,
+so float32 on the GPU keeps the precision float64 has here: without that
+reduction ``k`` near 5760 leaves only ~1e-3 of a view of precision.
+
+Channel ``c`` (0=R, 1=G, 2=B) sits at ``p = c`` on an RGB panel and at
+``p = 2 - c`` on a BGR one. Between views: ``nearest`` shows view
+``floor(view)``; ``linear`` blends the two views whose centres
+(``v + 0.5``) bracket the position, and holds the end views pure rather than
+blending across the lens wrap (view N-1 beside view 0 is the pseudoscopic edge).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .atlas import AtlasLayout
+from .profiles import Profile
+
+
+@dataclass(frozen=True)
+class LensGeometry:
+    """What the weave needs of a profile, in the units of the formula above."""
+
+    width: int
+    height: int
+    views: int
+    pitch: float
+    tan_slant: float
+    offset: float
+    bgr: bool
+    invert: bool
+    blend: str
+
+    @classmethod
+    def from_profile(cls, profile: Profile) -> LensGeometry:
+        return cls(
+            width=profile.panel.width,
+            height=profile.panel.height,
+            views=profile.views.count,
+            pitch=profile.lens.pitch,
+            tan_slant=profile.lens.tan_slant,
+            offset=profile.lens.offset,
+            bgr=profile.panel.subpixel_order == "BGR",
+            invert=profile.lens.invert_views,
+            blend=profile.views.blend,
+        )
+
+
+def subpixel_columns(geometry: LensGeometry) -> np.ndarray:
+    """(W, 3) physical subpixel column k of each (x, colour channel c)."""
+    x = np.arange(geometry.width)[:, None]
+    position = (2 - np.arange(3)) if geometry.bgr else np.arange(3)
+    return 3 * x + position[None, :]
+
+
+def view_positions(geometry: LensGeometry) -> np.ndarray:
+    """(H, W, 3) fractional view position in [0, N] of every subpixel, indexed by colour channel."""
+    k = subpixel_columns(geometry).astype(np.float64)  # (W, 3)
+    y = np.arange(geometry.height, dtype=np.float64)[:, None, None]
+    along = np.mod(k + 0.5 + geometry.offset, geometry.pitch)[None, :, :]
+    slant = np.mod(3.0 * (y + 0.5) * geometry.tan_slant, geometry.pitch)
+    phase = np.mod((along - slant) / geometry.pitch, 1.0)
+    view = phase * geometry.views
+    return geometry.views - view if geometry.invert else view
+
+
+def nearest_views(positions: np.ndarray, views: int) -> np.ndarray:
+    """Integer view shown by each subpixel in ``nearest`` mode."""
+    return np.clip(np.floor(positions), 0, views - 1).astype(np.int32)
+
+
+def blend_pair(positions: np.ndarray, views: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(v0, v1, weight of v1) for ``linear`` mode; the end views are held, never wrapped."""
+    centred = positions - 0.5
+    v0 = np.floor(centred)
+    weight = centred - v0
+    low, high = v0 < 0, v0 >= views - 1
+    v0 = np.clip(v0, 0, views - 1)
+    weight = np.where(low | high, 0.0, weight)
+    v1 = np.minimum(v0 + 1, views - 1)
+    return v0.astype(np.int32), v1.astype(np.int32), weight
+
+
+def sample_positions(geometry: LensGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised (u, v) at which each subpixel samples its view: the subpixel's own centre."""
+    k = subpixel_columns(geometry).astype(np.float64)
+    u = (k + 0.5) / (3.0 * geometry.width)  # (W, 3)
+    v = (np.arange(geometry.height) + 0.5) / geometry.height  # (H,)
+    return u, v
+
+
+def _bilinear(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Sample a (h, w) image at normalised coordinates with clamp-to-edge, as GL LINEAR does."""
+    h, w = image.shape
+    x = np.clip(u * w - 0.5, 0, w - 1)
+    y = np.clip(v * h - 0.5, 0, h - 1)
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+    fx, fy = x - x0, y - y0
+    top = image[y0, x0] * (1 - fx) + image[y0, x1] * fx
+    bottom = image[y1, x0] * (1 - fx) + image[y1, x1] * fx
+    return top * (1 - fy) + bottom * fy
+
+
+def weave(views: np.ndarray, geometry: LensGeometry) -> np.ndarray:
+    """Weave (N, h, w, 3) float views into an (H, W, 3) panel image: the numpy oracle of the GPU weave.
+
+    Each subpixel samples its view bilinearly at the subpixel's centre, like
+    the shader does; a float64 image is returned.
+    """
+    if views.shape[0] != geometry.views:
+        raise ValueError(f"{views.shape[0]} views given, the geometry has {geometry.views}")
+    u, v = sample_positions(geometry)
+    uu = np.broadcast_to(u[None], (geometry.height, geometry.width, 3))
+    vv = np.broadcast_to(v[:, None, None], (geometry.height, geometry.width, 3))
+    positions = view_positions(geometry)
+    if geometry.blend == "nearest":
+        v0 = v1 = nearest_views(positions, geometry.views)
+        weight = np.zeros(positions.shape)
+    else:
+        v0, v1, weight = blend_pair(positions, geometry.views)
+    panel = np.zeros((geometry.height, geometry.width, 3))
+    for n in range(geometry.views):
+        share = np.where(v0 == n, 1.0 - weight, 0.0) + np.where(v1 == n, weight, 0.0)
+        if not share.any():
+            continue
+        view = views[n].astype(np.float64)
+        sample = np.stack([_bilinear(view[:, :, c], uu[..., c], vv[..., c]) for c in range(3)], -1)
+        panel += share * sample
+    return panel
+
+
+def weave_uniforms(geometry: LensGeometry, layout: AtlasLayout) -> dict[str, object]:
+    """The one place a profile and an atlas layout become ``weave.frag`` uniforms."""
+    return {
+        "u_panel_size": (float(geometry.width), float(geometry.height)),
+        "u_views": geometry.views,
+        "u_pitch": geometry.pitch,
+        "u_tan_slant": geometry.tan_slant,
+        "u_offset": geometry.offset,
+        "u_bgr": int(geometry.bgr),
+        "u_invert": int(geometry.invert),
+        "u_blend": int(geometry.blend == "linear"),
+        "u_layout": (layout.columns, layout.rows),
+        "u_tile_size": (float(layout.tile_width), float(layout.tile_height)),
+        "u_atlas_size": (float(layout.width), float(layout.height)),
+    }

@@ -1,0 +1,286 @@
+"""The ``lentimux`` command line.
+
+Exit codes: 0 done; 2 bad input (a file, a parameter, a profile); 3 GPU or
+driver failure; 1 anything unexpected. Errors print one line to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from renderer import __version__
+from renderer.errors import GPUError, InputError, LentimuxError
+
+EXIT_OK, EXIT_UNEXPECTED, EXIT_INPUT, EXIT_GPU = 0, 1, 2, 3
+LOSSLESS_EXTENSIONS = (".png", ".tif", ".tiff", ".exr")
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(part) for part in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not WIDTHxHEIGHT, e.g. 1920x1080") from None
+    if width < 1 or height < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be positive")
+    return width, height
+
+
+def _add_render_options(parser: argparse.ArgumentParser) -> None:
+    source = parser.add_argument_group("input (V+D frame)")
+    source.add_argument("--color", type=Path, help="colour image (PNG, TIFF, JPEG, EXR; 8/16-bit or float)")
+    source.add_argument("--depth", type=Path, help="depth map (8/16-bit grey PNG/TIFF, float EXR)")
+    source.add_argument("--packed", type=Path, help="2D+Z side-by-side image: colour left, depth right")
+    depth = parser.add_argument_group("depth")
+    depth.add_argument("--depth-kind", choices=("nearness", "farness", "metric", "disparity"),
+                       help="how depth is coded (default: the profile's, usually nearness = white near)")
+    depth.add_argument("--depth-channel", help="EXR/TIFF channel holding depth (default: Z, *.Z, Y, R)")
+    depth.add_argument("--near", type=float, help="metric: distance of the nearest plane (nearness 1)")
+    depth.add_argument("--far", type=float, help="metric: distance of the farthest plane (nearness 0)")
+    depth.add_argument("--depth-unknown", type=float, help="raw depth value that marks a hole")
+    depth.add_argument("--disparity-scale", type=float, default=1.0,
+                       help="disparity: pixels per stored unit (default 1)")
+    views = parser.add_argument_group("views")
+    views.add_argument("--profile", default="default", help="display profile name or .toml file")
+    views.add_argument("--profiles-dir", type=Path, help="extra directory of user profiles")
+    views.add_argument("--views", type=int, help="number of views N, 1..128 (default: the profile's)")
+    views.add_argument("--method", choices=("raymarch", "mesh"), default="raymarch", help="view synthesis method")
+    views.add_argument("--disparity", type=float, help="max disparity D in source pixels (default: the profile's)")
+    views.add_argument("--convergence", type=float, help="nearness of the screen plane c, 0..1")
+    views.add_argument("--grid", type=_size, help="mesh: grid nodes COLSxROWS (default: one per source pixel)")
+    views.add_argument("--quilt", type=_size, metavar="COLSxROWS", help="atlas columns x rows (default: fitted)")
+    views.add_argument("--device", type=int, help="EGL device index (default: $LENTIMUX_DEVICE or the first)")
+
+
+def _depth_spec(args: argparse.Namespace, profile):  # noqa: ANN001, ANN202 - profile: Profile
+    from renderer.depth import DepthSpec
+
+    defaults = profile.depth
+    return DepthSpec(
+        kind=args.depth_kind or defaults.kind,
+        near=args.near if args.near is not None else defaults.near,
+        far=args.far if args.far is not None else defaults.far,
+        unknown=args.depth_unknown,
+        disparity_scale=args.disparity_scale,
+    )
+
+
+def _settings(args: argparse.Namespace, profile, implied_disparity: float | None):  # noqa: ANN001, ANN202
+    from renderer.views import SynthesisSettings
+
+    disparity = args.disparity if args.disparity is not None else profile.depth.max_disparity
+    convergence = args.convergence if args.convergence is not None else profile.depth.convergence
+    if implied_disparity is not None:
+        # A disparity map fixes both: the view at s = +1 reproduces it exactly.
+        disparity = args.disparity if args.disparity is not None else implied_disparity
+        convergence = args.convergence if args.convergence is not None else 0.0
+    return SynthesisSettings(
+        views=args.views if args.views is not None else profile.views.count,
+        max_disparity=disparity,
+        convergence=convergence,
+        method=args.method,
+        grid=args.grid,
+    )
+
+
+def _check_output(path: Path, what: str) -> None:
+    if path.suffix.lower() not in LOSSLESS_EXTENSIONS:
+        raise InputError(
+            f"{path}: {what} must be lossless ({', '.join(LOSSLESS_EXTENSIONS)}); "
+            "lossy coding destroys the subpixel pattern"
+        )
+    if not path.parent.exists():
+        raise InputError(f"{path}: directory {path.parent} does not exist")
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from renderer import io
+    from renderer.atlas import layout_for, quilt_path
+    from renderer.loading import load_frame
+    from renderer.pipeline import Renderer
+    from renderer.profiles import load_profile
+
+    if args.output is None and args.atlas is None:
+        raise InputError("output: give -o PANEL and/or --atlas QUILT")
+    for path, what in ((args.output, "the panel image"), (args.atlas, "the atlas")):
+        if path is not None:
+            _check_output(path, what)
+    profile = load_profile(args.profile, args.profiles_dir)
+    loaded = load_frame(args.color, args.depth, args.packed, _depth_spec(args, profile), args.depth_channel)
+    settings = _settings(args, profile, loaded.max_disparity)
+    frame = loaded.frame
+    layout = None
+    if args.quilt:
+        layout = layout_for(settings.views, profile.panel.width, profile.panel.height,
+                            frame.width / frame.height, *args.quilt)
+    with Renderer(args.device) as renderer:
+        result = renderer.render(frame, profile, settings, panel=args.output is not None,
+                                 atlas=args.atlas is not None, layout=layout)
+        gl = renderer.gl_renderer
+    written = []
+    if result.panel is not None:
+        written.append(("panel", io.write_image(args.output, result.panel)))
+    if result.atlas is not None:
+        written.append(("atlas", io.write_image(quilt_path(args.atlas, result.layout), result.atlas)))
+    for what, path in written:
+        print(f"{what}: {path}")
+    total = sum(result.timings_ms.values())
+    print(f"{settings.views} views ({settings.method}), quilt {result.layout.columns}x{result.layout.rows} "
+          f"of {result.layout.tile_width}x{result.layout.tile_height}, profile {profile.name}, "
+          f"{total:.0f} ms on {gl}")
+    return EXIT_OK
+
+
+def cmd_sample(args: argparse.Namespace) -> int:
+    from renderer import io
+    from renderer.profiles import load_profile
+    from renderer.scenes import camera_positions, make_scene
+
+    profile = load_profile(args.profile, args.profiles_dir)
+    views = args.views if args.views is not None else profile.views.count
+    width, height = args.size
+    disparity = args.disparity if args.disparity is not None else profile.depth.max_disparity
+    convergence = args.convergence if args.convergence is not None else profile.depth.convergence
+    scene = make_scene(args.scene, width, height)
+    args.directory.mkdir(parents=True, exist_ok=True)
+    color, nearness = scene.frame()
+    color_path = io.write_image(args.directory / "color_0001.png", color, 8)
+    depth_path = io.write_image(args.directory / "depth_0001.png", nearness, 16)
+    exact = []
+    for view, s in enumerate(camera_positions(views)):
+        image, _ = scene.view(float(s), disparity, convergence)
+        exact.append(str(io.write_image(args.directory / f"view_0001_{view:02d}.png", image, 8).name))
+    meta = {"scene": args.scene, "width": width, "height": height, "views": views,
+            "max_disparity": disparity, "convergence": convergence, "depth_kind": "nearness",
+            "camera_positions": [float(s) for s in camera_positions(views)], "exact_views": exact}
+    (args.directory / "sample.json").write_text(json.dumps(meta, indent=2) + "\n")
+    print(f"colour: {color_path}\ndepth:  {depth_path}\nexact views: {len(exact)} x view_0001_NN.png")
+    print(f"try: lentimux render --color {color_path} --depth {depth_path} -o panel.png --atlas quilt.png")
+    return EXIT_OK
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    from renderer.context import create_context, device_from_env, gl_info
+    from renderer.resources import configs_dir, shaders_dir
+
+    ctx = create_context(args.device)
+    try:
+        info = gl_info(ctx)
+    finally:
+        ctx.release()
+    info.update(lentimux=__version__, device=device_from_env(args.device), shaders=str(shaders_dir()),
+                profiles=str(configs_dir()))
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return EXIT_OK
+    for key, value in info.items():
+        print(f"{key:>24}: {value}")
+    if info["software"]:
+        print(f"{'note':>24}: software rasteriser (no GPU driver in use)")
+    return EXIT_OK
+
+
+def cmd_profiles(args: argparse.Namespace) -> int:
+    from renderer.profiles import available_profiles, load_profile, profile_to_toml
+
+    if args.name:
+        print(profile_to_toml(load_profile(args.name, args.profiles_dir)), end="")
+        return EXIT_OK
+    for name, path in available_profiles(args.profiles_dir).items():
+        profile = load_profile(path)
+        panel = profile.panel
+        print(f"{name:<20} {panel.width}x{panel.height} {panel.subpixel_order} {profile.views.count:>3} views  "
+              f"pitch {profile.lens.pitch:g} slant {profile.lens.tan_slant:.4g}  {profile.description}")
+    return EXIT_OK
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from server.bench import run_bench
+
+    report = run_bench(views=args.views, frames=args.frames, size=args.size, methods=args.methods,
+                       profile_name=args.profile, device=args.device)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(report["text"])
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="lentimux",
+        description="Lenticular multiplexing: V+D frames to N views, a quilt atlas and a woven panel image.",
+    )
+    parser.add_argument("--version", action="version", version=f"lentimux {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    render = commands.add_parser("render", help="render one V+D frame to a panel image and/or atlas",
+                                 description="Render one V+D frame into a woven panel image and/or a quilt atlas.")
+    _add_render_options(render)
+    render.add_argument("-o", "--output", type=Path, help="woven panel image (PNG/TIFF/EXR)")
+    render.add_argument("--atlas", type=Path, help="quilt atlas; the _qsCxRaA suffix is added to the name")
+    render.set_defaults(run=cmd_render)
+
+    sample = commands.add_parser("sample", help="write a generated V+D frame and its exact views",
+                                 description="Write a generated V+D frame (color_0001.png, depth_0001.png) "
+                                             "and the exact view for every camera position.")
+    sample.add_argument("directory", type=Path)
+    sample.add_argument("--scene", default="layers", help="ground-truth scene (layers, smooth, text)")
+    sample.add_argument("--size", type=_size, default=(1920, 1080), help="WIDTHxHEIGHT (default 1920x1080)")
+    sample.add_argument("--profile", default="default", help="profile giving views, disparity, convergence")
+    sample.add_argument("--profiles-dir", type=Path)
+    sample.add_argument("--views", type=int)
+    sample.add_argument("--disparity", type=float)
+    sample.add_argument("--convergence", type=float)
+    sample.set_defaults(run=cmd_sample)
+
+    info = commands.add_parser("info", help="print the GL vendor, renderer, version and limits")
+    info.add_argument("--device", type=int, help="EGL device index")
+    info.add_argument("--json", action="store_true")
+    info.set_defaults(run=cmd_info)
+
+    profiles = commands.add_parser("profiles", help="list display profiles, or show one as TOML")
+    profiles.add_argument("name", nargs="?", help="profile to show")
+    profiles.add_argument("--profiles-dir", type=Path)
+    profiles.set_defaults(run=cmd_profiles)
+
+    bench = commands.add_parser("bench", help="per-stage timings and frames/s of the pipeline",
+                                description="Time upload, synthesis, weave and readback for each method.")
+    bench.add_argument("--views", type=int, default=25)
+    bench.add_argument("--frames", type=int, default=10, help="timed frames per method (after one warm-up)")
+    bench.add_argument("--size", type=_size, default=(1920, 1080), help="frame, atlas and panel size")
+    bench.add_argument("--methods", nargs="+", default=["raymarch", "mesh"], choices=("raymarch", "mesh"))
+    bench.add_argument("--profile", default="default")
+    bench.add_argument("--device", type=int)
+    bench.add_argument("--json", action="store_true", help="print the figures as JSON")
+    bench.set_defaults(run=cmd_bench)
+    return parser
+
+
+def _guarded(run: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
+    try:
+        return run(args)
+    except GPUError as exc:
+        print(f"lentimux: GPU error: {exc}", file=sys.stderr)
+        return EXIT_GPU
+    except InputError as exc:
+        print(f"lentimux: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except LentimuxError as exc:
+        print(f"lentimux: error: {exc}", file=sys.stderr)
+        return EXIT_UNEXPECTED
+    except KeyboardInterrupt:
+        print("lentimux: interrupted", file=sys.stderr)
+        return 130
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return _guarded(args.run, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,17 @@
+// Conventions shared by every program (README, "Conventions").
+// Images keep row 0 at the top all the way through: textures are uploaded
+// row 0 first and framebuffers read back row 0 first, so gl_FragCoord.y and
+// texture v both count image rows from the top and nothing is ever flipped.
+
+// Camera position s_v = 2v/(N-1) - 1 in [-1, 1]; view 0 is the leftmost camera.
+float camera_position(int view, int views) {
+    return views > 1 ? 2.0 * float(view) / float(views - 1) - 1.0 : 0.0;
+}
+
+// Top-left pixel of a quilt tile. Tiles fill columns left to right and rows
+// from the *bottom* of the image up: view 0 bottom-left, last view top-right.
+vec2 tile_origin(int view, ivec2 quilt, vec2 tile_size) {
+    int column = view % quilt.x;
+    int row_from_bottom = view / quilt.x;
+    return vec2(float(column), float(quilt.y - 1 - row_from_bottom)) * tile_size;
+}
