@@ -16,18 +16,29 @@ from .frame import Frame
 @dataclass(frozen=True)
 class LoadedFrame:
     frame: Frame
-    max_disparity: float | None
-    """For ``disparity`` depth: the D implied by the data (render with it and convergence 0)."""
+    max_disparity: float | None = None
+    """For ``disparity`` depth: the D implied by the data."""
+    convergence: float | None = None
+    """For ``disparity`` depth: the convergence that makes the view at s = +1 reproduce the data."""
 
 
 def frame_from_arrays(color: np.ndarray, depth: DepthImage, spec: DepthSpec) -> LoadedFrame:
     """Build a frame from decoded colour and raw depth; depth of another size is resampled."""
     converted = to_nearness(depth, spec)
     nearness = converted.nearness
+    disparity, convergence = converted.max_disparity, None
+    if disparity is not None:
+        convergence = 0.0
+        if np.nanmin(nearness) < 0.0:
+            # Signed disparities give n = d / D in [-1, 1]. The shear is linear,
+            # so n' = (n + 1) / 2 with D' = 2D and c' = 1/2 moves every point
+            # exactly as before while keeping nearness in [0, 1].
+            nearness = (nearness + 1.0) * 0.5
+            disparity, convergence = 2.0 * disparity, 0.5
     height, width = color.shape[:2]
     if nearness.shape != (height, width):
         nearness = resample_nearness(nearness, height, width, depth.source)
-    return LoadedFrame(Frame(color, nearness.astype(np.float32)), converted.max_disparity)
+    return LoadedFrame(Frame(color, nearness.astype(np.float32)), disparity, convergence)
 
 
 def load_frame(

@@ -169,8 +169,19 @@ class Renderer:
         return framebuffer
 
     def _drop_framebuffers_using(self, texture_name: str) -> None:
-        for key in [k for k in self._framebuffers if k.split(":")[1] == texture_name]:
+        stale = [key for key in self._framebuffers if key.split(":")[1] == texture_name]
+        if stale:
+            # moderngl re-binds the last bound framebuffer after creating a new
+            # one; a released one there is GL_INVALID_OPERATION. Park on a 1x1.
+            self._parking_framebuffer().use()
+        for key in stale:
             self._framebuffers.pop(key).release()
+
+    def _parking_framebuffer(self) -> moderngl.Framebuffer:
+        if "parking" not in self._textures:
+            self._textures["parking"] = self.ctx.texture((1, 1), 4)
+            self._framebuffers["parking:parking:False"] = self.ctx.framebuffer([self._textures["parking"]])
+        return self._framebuffers["parking:parking:False"]
 
     def _grid(self, columns: int, rows: int) -> tuple[moderngl.Buffer, moderngl.VertexArray]:
         if (columns, rows) not in self._grids:

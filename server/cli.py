@@ -68,15 +68,16 @@ def _depth_spec(args: argparse.Namespace, profile):  # noqa: ANN001, ANN202 - pr
     )
 
 
-def _settings(args: argparse.Namespace, profile, implied_disparity: float | None):  # noqa: ANN001, ANN202
+def _settings(args: argparse.Namespace, profile, loaded):  # noqa: ANN001, ANN202
     from renderer.views import SynthesisSettings
 
-    disparity = args.disparity if args.disparity is not None else profile.depth.max_disparity
-    convergence = args.convergence if args.convergence is not None else profile.depth.convergence
-    if implied_disparity is not None:
-        # A disparity map fixes both: the view at s = +1 reproduces it exactly.
-        disparity = args.disparity if args.disparity is not None else implied_disparity
-        convergence = args.convergence if args.convergence is not None else 0.0
+    # A disparity map fixes D and c (the view at s = +1 reproduces it); flags still win.
+    disparity = loaded.max_disparity if loaded.max_disparity is not None else profile.depth.max_disparity
+    convergence = loaded.convergence if loaded.convergence is not None else profile.depth.convergence
+    if args.disparity is not None:
+        disparity = args.disparity
+    if args.convergence is not None:
+        convergence = args.convergence
     return SynthesisSettings(
         views=args.views if args.views is not None else profile.views.count,
         max_disparity=disparity,
@@ -110,7 +111,7 @@ def cmd_render(args: argparse.Namespace) -> int:
             _check_output(path, what)
     profile = load_profile(args.profile, args.profiles_dir)
     loaded = load_frame(args.color, args.depth, args.packed, _depth_spec(args, profile), args.depth_channel)
-    settings = _settings(args, profile, loaded.max_disparity)
+    settings = _settings(args, profile, loaded)
     frame = loaded.frame
     layout = None
     if args.quilt:

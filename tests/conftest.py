@@ -1,0 +1,33 @@
+"""Shared fixtures: one headless GL renderer per test session (llvmpipe in CI).
+
+Every test that takes ``gpu`` fails if the context holds a GL error before or
+after it, as moderngl's own suite does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from renderer.pipeline import Renderer
+
+
+@pytest.fixture(scope="session")
+def _session_renderer() -> Iterator[Renderer]:
+    renderer = Renderer()
+    yield renderer
+    renderer.close()
+
+
+@pytest.fixture
+def gpu(_session_renderer: Renderer) -> Iterator[Renderer]:
+    assert _session_renderer.ctx.error == "GL_NO_ERROR"
+    yield _session_renderer
+    assert _session_renderer.ctx.error == "GL_NO_ERROR"
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(1234)

@@ -1,0 +1,61 @@
+"""Quilt layout: the seed's fitting, view 0 bottom-left, naming."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from renderer.atlas import AtlasLayout, choose_grid, compose, layout_for, parse_quilt_name, quilt_path, split
+from renderer.errors import InputError
+
+
+@pytest.mark.parametrize(
+    ("views", "size", "aspect", "grid"),
+    [
+        (25, (1920, 1080), 16 / 9, (5, 5)),
+        (9, (1920, 1080), 16 / 9, (3, 3)),
+        (8, (1920, 1080), 16 / 9, (3, 3)),
+        (45, (3840, 2160), 0.75, (9, 5)),
+        (1, (1920, 1080), 16 / 9, (1, 1)),
+        (2, (1920, 1080), 16 / 9, (2, 1)),
+    ],
+)
+def test_grid_keeps_the_view_aspect(views: int, size: tuple[int, int], aspect: float, grid: tuple[int, int]) -> None:
+    assert choose_grid(views, *size, aspect) == grid
+
+
+def test_twenty_five_views_fill_a_1080p_atlas_exactly() -> None:
+    layout = layout_for(25, 1920, 1080, 16 / 9)
+    assert (layout.tile_width, layout.tile_height, layout.width, layout.height) == (384, 216, 1920, 1080)
+
+
+def test_view_zero_is_bottom_left_and_the_last_top_right() -> None:
+    layout = AtlasLayout(5, 9, 10, 20, 45, 0.5)
+    assert layout.tile_origin(0) == (0, 8 * 20)
+    assert layout.tile_origin(4) == (40, 8 * 20)
+    assert layout.tile_origin(5) == (0, 7 * 20)
+    assert layout.tile_origin(44) == (40, 0)
+
+
+def test_compose_and_split_round_trip(rng: np.random.Generator) -> None:
+    layout = AtlasLayout(3, 3, 4, 2, 8, 2.0)
+    views = rng.random((8, 2, 4, 3))
+    atlas = compose(views, layout)
+    assert atlas.shape == (6, 12, 3)
+    assert np.all(atlas[0:2, 8:12] == 0), "the unused ninth tile (top-right) stays black"
+    np.testing.assert_array_equal(split(atlas, layout), views)
+
+
+def test_quilt_names() -> None:
+    layout = AtlasLayout(5, 9, 10, 20, 45, 0.75)
+    assert quilt_path(Path("out/quilt.png"), layout) == Path("out/quilt_qs5x9a0.75.png")
+    assert quilt_path(Path("q_qs2x2a1.png"), layout) == Path("q_qs5x9a0.75.png")
+    assert parse_quilt_name(Path("hop_qs8x6a1.7778.png")) == (8, 6, 1.7778)
+    assert parse_quilt_name(Path("plain.png")) is None
+
+
+def test_a_layout_too_small_for_its_views_is_refused() -> None:
+    with pytest.raises(InputError, match="cannot hold 10 views"):
+        AtlasLayout(3, 3, 4, 4, 10, 1.0)

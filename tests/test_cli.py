@@ -1,0 +1,184 @@
+"""The ``lentimux`` command end to end, as a user runs it (real processes)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from renderer import io
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def lentimux(*args: object, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "server.cli", *map(str, args)],
+        cwd=REPO, capture_output=True, text=True, timeout=120, env={**os.environ, **(env or {})},
+    )
+
+
+@pytest.fixture(scope="module")
+def sample(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    directory = tmp_path_factory.mktemp("sample")
+    done = lentimux("sample", directory, "--size", "320x180")
+    assert done.returncode == 0, done.stderr
+    return directory
+
+
+def test_sample_writes_a_frame_and_its_exact_views(sample: Path) -> None:
+    meta = json.loads((sample / "sample.json").read_text())
+    assert meta["views"] == 9 and len(meta["exact_views"]) == 9
+    color = io.read_color(sample / "color_0001.png")
+    depth = io.read_depth(sample / "depth_0001.png")
+    assert color.shape == (180, 320, 3) and color.dtype == np.uint8
+    assert depth.values.shape == (180, 320) and depth.integer_max == 65535
+    centre = io.read_color(sample / meta["exact_views"][4])  # s = 0 is the source view
+    assert np.abs(centre.astype(int) - color.astype(int)).max() <= 1
+
+
+def test_render_writes_panel_and_named_quilt(sample: Path, tmp_path: Path) -> None:
+    done = lentimux("render", "--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png",
+                    "-o", tmp_path / "panel.png", "--atlas", tmp_path / "quilt.png")
+    assert done.returncode == 0, done.stderr
+    assert "llvmpipe" in done.stdout or "renderer" in done.stdout.lower() or " on " in done.stdout
+    panel = io.read_color(tmp_path / "panel.png")
+    assert panel.shape == (1080, 1920, 3)
+    quilts = list(tmp_path.glob("quilt_qs3x3a*.png"))
+    assert len(quilts) == 1, list(tmp_path.iterdir())
+    assert io.read_color(quilts[0]).shape == (1080, 1920, 3)
+
+
+def test_render_packed_frame_with_options(sample: Path, tmp_path: Path) -> None:
+    color = io.read_color(sample / "color_0001.png")
+    depth = io.read_color(sample / "depth_0001.png")  # 16-bit grey as RGB
+    packed = np.concatenate([color.astype(np.uint16) * 257, depth], axis=1)
+    io.write_image(tmp_path / "packed.png", packed, 16)
+    done = lentimux("render", "--packed", tmp_path / "packed.png", "--views", 8, "--profile", "alioscopy-8view",
+                    "--method", "mesh", "--disparity", 12, "--convergence", 0.4, "--quilt", "4x2",
+                    "--atlas", tmp_path / "q.tif")
+    assert done.returncode == 0, done.stderr
+    quilt = io.read_color(next(tmp_path.glob("q_qs4x2a*.tif")))
+    assert quilt.dtype == np.uint16 and quilt.shape == (1080, 1920, 3)  # 16-bit in, 16-bit out
+
+
+def test_info_names_the_renderer() -> None:
+    done = lentimux("info", "--json")
+    assert done.returncode == 0, done.stderr
+    info = json.loads(done.stdout)
+    assert info["version_code"] >= 430 and info["renderer"]
+    assert info["max_draw_buffers"] >= 1
+
+
+def test_profiles_list_and_show() -> None:
+    listed = lentimux("profiles")
+    assert listed.returncode == 0 and "default" in listed.stdout and "alioscopy-8view" in listed.stdout
+    shown = lentimux("profiles", "default")
+    assert shown.returncode == 0 and "[lens]" in shown.stdout and "pitch = 4.5" in shown.stdout
+
+
+def test_help_everywhere() -> None:
+    for command in ([], ["render"], ["sample"], ["info"], ["profiles"], ["bench"]):
+        done = lentimux(*command, "--help")
+        assert done.returncode == 0 and "usage: lentimux" in done.stdout
+
+
+def test_bench_json_names_the_renderer_and_stages() -> None:
+    done = lentimux("bench", "--frames", 1, "--size", "192x108", "--views", 4, "--json")
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report["gl_renderer"]
+    stages = report["methods"]["raymarch"]["stages_ms"]
+    assert {"upload", "synthesis", "weave", "readback_panel", "readback_atlas"} <= set(stages)
+    assert set(report["methods"]) == {"raymarch", "mesh", "mesh-full-grid"}
+
+
+# -- bad input: one line naming the problem, exit 2, nothing written ------------------------------
+
+
+def _bad(tmp_path: Path, *args: object, expect: str, env: dict[str, str] | None = None, code: int = 2) -> None:
+    before = set(tmp_path.rglob("*"))
+    done = lentimux(*args, env=env)
+    assert done.returncode == code, (done.returncode, done.stdout, done.stderr)
+    # Only lentimux's own line counts: libpng writes its own complaint straight to stderr.
+    lines = [line for line in done.stderr.strip().splitlines() if not line.startswith("libpng ")]
+    assert len(lines) == 1, done.stderr
+    assert lines[0].startswith("lentimux: ")
+    assert expect in lines[0], lines[0]
+    assert set(tmp_path.rglob("*")) == before, "a failed run must write nothing"
+
+
+def test_missing_file(tmp_path: Path, sample: Path) -> None:
+    _bad(tmp_path, "render", "--color", tmp_path / "nope.png", "--depth", sample / "depth_0001.png",
+         "-o", tmp_path / "p.png", expect="nope.png: no such file")
+
+
+def test_corrupt_and_truncated_files(tmp_path: Path, sample: Path) -> None:
+    data = (sample / "color_0001.png").read_bytes()
+    (tmp_path / "cut.png").write_bytes(data[: len(data) // 2])
+    (tmp_path / "junk.png").write_bytes(os.urandom(2000))
+    (tmp_path / "empty.png").write_bytes(b"")
+    for name in ("cut.png", "junk.png", "empty.png"):
+        _bad(tmp_path, "render", "--color", tmp_path / name, "--depth", sample / "depth_0001.png",
+             "-o", tmp_path / "p.png", expect=name)
+
+
+def test_mismatched_aspect(tmp_path: Path, sample: Path) -> None:
+    io.write_image(tmp_path / "square.png", np.zeros((100, 100), np.uint8))
+    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", tmp_path / "square.png",
+         "-o", tmp_path / "p.png", expect="aspect")
+
+
+def test_all_hole_depth(tmp_path: Path, sample: Path) -> None:
+    io.write_image(tmp_path / "holes.exr", np.full((180, 320), np.nan, np.float32), 32)
+    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", tmp_path / "holes.exr",
+         "-o", tmp_path / "p.png", expect="no valid pixels")
+
+
+def test_wrong_channel_count(tmp_path: Path, sample: Path) -> None:
+    color = io.read_color(sample / "color_0001.png")
+    io.write_image(tmp_path / "rgb_depth.png", color)  # colour where grey depth is expected
+    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", tmp_path / "rgb_depth.png",
+         "-o", tmp_path / "p.png", expect="channels")
+
+
+@pytest.mark.parametrize("views", [0, 129])
+def test_views_out_of_range(tmp_path: Path, sample: Path, views: int) -> None:
+    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png",
+         "--views", views, "-o", tmp_path / "p.png", expect="views: ")
+
+
+def test_unknown_profile(tmp_path: Path, sample: Path) -> None:
+    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png",
+         "--profile", "nonesuch", "-o", tmp_path / "p.png", expect="unknown profile 'nonesuch'")
+
+
+def test_invalid_profile_values(tmp_path: Path, sample: Path) -> None:
+    profiles = tmp_path / "profiles"
+    profiles.mkdir()
+    (profiles / "bad.toml").write_text("[lens]\npitch = -3\n")
+    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png",
+         "--profile", profiles / "bad.toml", "-o", tmp_path / "p.png", expect="lens.pitch")
+
+
+def test_lossy_panel_output_is_refused(tmp_path: Path, sample: Path) -> None:
+    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png",
+         "-o", tmp_path / "p.jpg", expect="must be lossless")
+
+
+def test_gpu_failure_has_its_own_exit_code(tmp_path: Path, sample: Path) -> None:
+    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png",
+         "-o", tmp_path / "p.png", env={"LENTIMUX_DEVICE": "99"}, code=3, expect="EGL device 99")
+
+
+def test_existing_output_survives_a_failed_run(tmp_path: Path, sample: Path) -> None:
+    keep = tmp_path / "p.png"
+    keep.write_bytes(b"precious")
+    done = lentimux("render", "--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png",
+                    "--views", 0, "-o", keep)
+    assert done.returncode == 2 and keep.read_bytes() == b"precious"

@@ -1,0 +1,90 @@
+"""The GPU weave against the numpy oracle (renderer.weave)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from renderer.atlas import compose, layout_for
+from renderer.pipeline import Renderer
+from renderer.profiles import Profile, load_profile
+from renderer.weave import LensGeometry, nearest_views, view_positions, weave
+
+
+def _profile(name: str, width: int, height: int, **lens: object) -> Profile:
+    profile = load_profile(name)
+    panel = profile.panel.model_copy(update={"width": width, "height": height})
+    bgr = lens.pop("bgr", False)
+    if bgr:
+        panel = panel.model_copy(update={"subpixel_order": "BGR"})
+    blend = lens.pop("blend", "nearest")
+    return profile.model_copy(
+        update={
+            "panel": panel,
+            "lens": profile.lens.model_copy(update=lens),
+            "views": profile.views.model_copy(update={"blend": blend}),
+        }
+    )
+
+
+def _weave_on_gpu(gpu: Renderer, atlas: np.ndarray, profile: Profile, layout) -> np.ndarray:  # noqa: ANN001
+    gpu.load_atlas(atlas, layout)
+    gpu.weave(profile, layout, bit_depth=8 if atlas.dtype == np.uint8 else 32)
+    return gpu.read("panel")
+
+
+def _solid_view_atlas(views: int, width: int, height: int):  # noqa: ANN202
+    """An atlas whose tile v is filled with the code 10 + 20 v in every channel."""
+    layout = layout_for(views, width, height, width / height)
+    tiles = np.stack(
+        [np.full((layout.tile_height, layout.tile_width, 3), 10 + 20 * v, np.uint8) for v in range(views)]
+    )
+    return compose(tiles, layout), layout
+
+
+@pytest.mark.parametrize(
+    ("name", "lens"),
+    [
+        ("default", {}),
+        ("alioscopy-8view", {}),
+        ("default", {"bgr": True}),
+        ("default", {"invert_views": True}),
+        ("alioscopy-8view", {"offset": 3.0, "bgr": True, "invert_views": True}),
+    ],
+)
+def test_nearest_weave_equals_the_oracle_exactly(gpu: Renderer, name: str, lens: dict) -> None:
+    profile = _profile(name, 480, 270, **lens)
+    geometry = LensGeometry.from_profile(profile)
+    atlas, layout = _solid_view_atlas(geometry.views, 480, 270)
+    panel = _weave_on_gpu(gpu, atlas, profile, layout)
+    expected = 10 + 20 * nearest_views(view_positions(geometry), geometry.views)
+    np.testing.assert_array_equal(panel, expected.astype(np.uint8))
+
+
+def test_full_1080p_default_panel_is_exact(gpu: Renderer) -> None:
+    profile = load_profile("default")
+    geometry = LensGeometry.from_profile(profile)
+    atlas, layout = _solid_view_atlas(9, 1920, 1080)
+    panel = _weave_on_gpu(gpu, atlas, profile, layout)
+    k = 3 * np.arange(1920)[None, :, None] + np.arange(3)[None, None, :]
+    y = np.arange(1080)[:, None, None]
+    np.testing.assert_array_equal(panel, (10 + 20 * ((2 * k - y) % 9)).astype(np.uint8))
+    assert geometry.views == 9
+
+
+@pytest.mark.parametrize("blend", ["nearest", "linear"])
+def test_textured_weave_matches_the_oracle(gpu: Renderer, blend: str, rng: np.random.Generator) -> None:
+    # A general (non-integer) lens and real texture: bilinear sampling on the GPU
+    # uses 8-bit weights, so allow a small tolerance, and a few subpixels may sit
+    # exactly on a view boundary where float32 and float64 round differently.
+    profile = _profile("default", 320, 180, pitch=5.3, tan_slant=0.1372, offset=1.25, blend=blend)
+    geometry = LensGeometry.from_profile(profile)
+    layout = layout_for(9, 320, 180, 16 / 9)
+    smooth = rng.random((9, 8, 12, 3))
+    views = np.stack([np.kron(v, np.ones((layout.tile_height // 8 + 1, layout.tile_width // 12 + 1, 1)))
+                      [: layout.tile_height, : layout.tile_width] for v in smooth]).astype(np.float32)
+    panel = _weave_on_gpu(gpu, compose(views, layout), profile, layout)
+    expected = weave(views, geometry)
+    error = np.abs(panel - expected)
+    assert np.mean(error > 0.02) < 0.001, f"{np.mean(error > 0.02):.4%} of subpixels differ"
+    assert np.median(error) < 1e-3

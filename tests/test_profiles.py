@@ -1,0 +1,83 @@
+"""Display profiles: shipped files, validation with field names, round trips."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from renderer.errors import ProfileError
+from renderer.profiles import (
+    available_profiles,
+    load_profile,
+    load_profile_file,
+    parse_profile,
+    profile_to_toml,
+)
+
+
+def test_shipped_profiles_load() -> None:
+    names = available_profiles()
+    assert {"default", "alioscopy-8view"} <= set(names)
+    default = load_profile()
+    assert (default.panel.width, default.panel.height, default.views.count) == (1920, 1080, 9)
+    assert default.lens.pitch == 4.5 and default.lens.tan_slant == pytest.approx(1 / 6, abs=1e-15)
+
+
+def test_fractions_are_exact() -> None:
+    profile = parse_profile({"name": "f", "lens": {"pitch": "9/2", "tan_slant": "-1/3"}}, "inline")
+    assert profile.lens.pitch == 4.5 and profile.lens.tan_slant == -1 / 3
+
+
+@pytest.mark.parametrize(
+    ("data", "field"),
+    [
+        ({"lens": {"pitch": 0.5}}, "lens.pitch"),
+        ({"views": {"count": 0}}, "views.count"),
+        ({"views": {"count": 129}}, "views.count"),
+        ({"panel": {"subpixel_order": "GRB"}}, "panel.subpixel_order"),
+        ({"panel": {"width": 0}}, "panel.width"),
+        ({"lens": {"tan_slant": "one sixth"}}, "lens.tan_slant"),
+        ({"lens": {"pich": 4.5}}, "lens.pich"),
+        ({"atlas": {"columns": 3}}, "atlas"),
+        ({"depth": {"convergence": 1.5}}, "depth.convergence"),
+        ({"name": "../evil"}, "name"),
+    ],
+)
+def test_invalid_values_name_the_field(data: dict, field: str) -> None:
+    with pytest.raises(ProfileError) as error:
+        parse_profile({"name": "p", **data}, "panel.toml")
+    assert str(error.value).startswith("panel.toml: ")
+    assert field in str(error.value)
+
+
+def test_atlas_must_hold_the_views() -> None:
+    with pytest.raises(ProfileError, match="fewer tiles than views.count=9"):
+        parse_profile({"name": "p", "atlas": {"columns": 2, "rows": 2}}, "x")
+
+
+def test_unknown_profile_lists_the_known_ones() -> None:
+    with pytest.raises(ProfileError, match=r"unknown profile 'nope' \(available: .*default"):
+        load_profile("nope")
+
+
+def test_bad_toml_names_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "broken.toml"
+    path.write_text("[lens\npitch = 4\n")
+    with pytest.raises(ProfileError, match="broken.toml: not valid TOML"):
+        load_profile(path)
+
+
+def test_user_directory_adds_profiles_but_cannot_shadow_shipped_ones(tmp_path: Path) -> None:
+    (tmp_path / "mine.toml").write_text('[views]\ncount = 5\n')
+    (tmp_path / "default.toml").write_text('[views]\ncount = 2\n')
+    assert load_profile("mine", tmp_path).views.count == 5
+    assert load_profile("default", tmp_path).views.count == 9
+
+
+def test_toml_round_trip(tmp_path: Path) -> None:
+    for name in available_profiles():
+        profile = load_profile(name)
+        path = tmp_path / f"{name}.toml"
+        path.write_text(profile_to_toml(profile))
+        assert load_profile_file(path) == profile

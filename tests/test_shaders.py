@@ -1,0 +1,76 @@
+"""Shader preprocessing (no GPU) and compile errors that name file and line (GPU)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from renderer import shaders
+from renderer.errors import ShaderError
+from renderer.pipeline import Renderer
+
+
+def _write(directory: Path, files: dict[str, str]) -> None:
+    for name, text in files.items():
+        (directory / name).write_text(text)
+
+
+def test_includes_are_framed_by_line_markers(tmp_path: Path) -> None:
+    _write(tmp_path, {"main.frag": "#version 430 core\nint a;\n#include \"lib.glsl\"\nint b;\n",
+                      "lib.glsl": "int lib1;\nint lib2;\n"})
+    source = shaders.load("main.frag", {"N": 3, "FLAG": True, "SCALE": 0.5}, directory=tmp_path)
+    lines = source.text.splitlines()
+    assert lines[0] == "#version 430 core"
+    assert lines[1:4] == ["#define N 3", "#define FLAG 1", "#define SCALE 0.5"]
+    assert lines[4:] == ["#line 2 0", "int a;", "#line 1 1", "int lib1;", "int lib2;", "#line 4 0", "int b;"]
+    assert source.files == ["main.frag", "lib.glsl"]
+
+
+def test_version_must_come_first(tmp_path: Path) -> None:
+    _write(tmp_path, {"bad.frag": "// comment\n#version 430 core\n"})
+    with pytest.raises(ShaderError, match="bad.frag:1: the first line must be #version"):
+        shaders.load("bad.frag", directory=tmp_path)
+
+
+def test_include_depth_is_limited(tmp_path: Path) -> None:
+    _write(tmp_path, {"loop.frag": "#version 430 core\n#include \"self.glsl\"\n",
+                      "self.glsl": "#include \"self.glsl\"\n"})
+    with pytest.raises(ShaderError, match="nested deeper than"):
+        shaders.load("loop.frag", directory=tmp_path)
+
+
+def test_include_outside_the_shader_directory_is_refused(tmp_path: Path) -> None:
+    _write(tmp_path, {"a.frag": "#version 430 core\n#include \"../etc/passwd\"\n"})
+    with pytest.raises(ShaderError, match="must name a file in shaders/"):
+        shaders.load("a.frag", directory=tmp_path)
+
+
+@pytest.mark.parametrize("log", ["0:2(7): error: 'x' undeclared", "1(2) : error C1008: undefined variable \"x\""])
+def test_driver_logs_are_mapped_to_files(tmp_path: Path, log: str) -> None:
+    _write(tmp_path, {"m.frag": "#version 430 core\n#include \"inc.glsl\"\n", "inc.glsl": "float y;\nfloat z = x;\n"})
+    source = shaders.load("m.frag", directory=tmp_path)
+    message = shaders.explain_compile_error(source, log.replace("0:2", "1:2"), directory=tmp_path)
+    assert message.splitlines()[0].startswith("inc.glsl:2: ")
+    assert ">   2 | float z = x;" in message
+
+
+def test_every_shipped_program_compiles(gpu: Renderer) -> None:
+    for vertex, fragment, defines in [
+        ("fullscreen.vert", "raymarch.frag", {"REFINE_STEPS": 4}),
+        ("fullscreen.vert", "weave.frag", None),
+        ("mesh.vert", "mesh.frag", None),
+    ]:
+        assert gpu._program(vertex, fragment, defines) is not None
+
+
+def test_a_real_compile_error_names_the_included_file_and_line(gpu: Renderer, tmp_path: Path) -> None:
+    _write(tmp_path, {"broken.frag": "#version 430 core\n#include \"part.glsl\"\nout vec4 f;\nvoid main() { f = g(); }\n",
+                      "part.glsl": "// helper\nvec4 g() { return undefined_name; }\n"})
+    source = shaders.load("broken.frag", directory=tmp_path)
+    with pytest.raises(Exception) as raised:
+        gpu.ctx.program(vertex_shader="#version 430 core\nvoid main() { gl_Position = vec4(0); }\n",
+                        fragment_shader=source.text)
+    message = shaders.explain_compile_error(source, str(raised.value), directory=tmp_path)
+    assert "part.glsl:2:" in message
+    assert "undefined_name" in message

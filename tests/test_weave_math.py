@@ -1,0 +1,86 @@
+"""The numpy weave (the oracle) against the closed forms of lenticular.md §2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from renderer.profiles import load_profile
+from renderer.weave import LensGeometry, blend_pair, nearest_views, subpixel_columns, view_positions, weave
+
+
+def _geometry(name: str, **changes: object) -> LensGeometry:
+    geometry = LensGeometry.from_profile(load_profile(name))
+    return LensGeometry(**{**geometry.__dict__, **changes})
+
+
+def test_nine_view_panel_is_2k_minus_y_mod_9() -> None:
+    geometry = _geometry("default")
+    views = nearest_views(view_positions(geometry), geometry.views)
+    k = subpixel_columns(geometry)[None, :, :]
+    y = np.arange(geometry.height)[:, None, None]
+    np.testing.assert_array_equal(views, (2 * k - y) % 9)
+
+
+def test_eight_view_panel_is_k_minus_y_mod_8() -> None:
+    geometry = _geometry("alioscopy-8view")
+    views = nearest_views(view_positions(geometry), geometry.views)
+    k = subpixel_columns(geometry)[None, :, :]
+    y = np.arange(geometry.height)[:, None, None]
+    np.testing.assert_array_equal(views, (k - y) % 8)
+
+
+def test_bgr_panel_swaps_the_red_and_blue_columns() -> None:
+    rgb = view_positions(_geometry("default", width=64, height=8))
+    bgr = view_positions(_geometry("default", width=64, height=8, bgr=True))
+    np.testing.assert_array_equal(bgr[..., 0], rgb[..., 2])
+    np.testing.assert_array_equal(bgr[..., 2], rgb[..., 0])
+    np.testing.assert_array_equal(bgr[..., 1], rgb[..., 1])
+
+
+def test_inverted_lens_mirrors_the_view_order() -> None:
+    normal = nearest_views(view_positions(_geometry("default", width=64, height=8)), 9)
+    inverted = nearest_views(view_positions(_geometry("default", width=64, height=8, invert=True)), 9)
+    np.testing.assert_array_equal(inverted, 8 - normal)
+
+
+def test_offset_of_one_pitch_changes_nothing() -> None:
+    base = view_positions(_geometry("default", width=32, height=6))
+    shifted = view_positions(_geometry("default", width=32, height=6, offset=4.5))
+    np.testing.assert_allclose(base, shifted, atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    pitch=st.floats(1.5, 40.0),
+    tan_slant=st.floats(-0.5, 0.5),
+    offset=st.floats(-20.0, 20.0),
+    views=st.integers(1, 64),
+)
+def test_blend_pairs_stay_inside_the_cone(pitch: float, tan_slant: float, offset: float, views: int) -> None:
+    geometry = LensGeometry(24, 6, views, pitch, tan_slant, offset, False, False, "linear")
+    positions = view_positions(geometry)
+    assert positions.min() >= 0.0 and positions.max() <= views
+    v0, v1, weight = blend_pair(positions, views)
+    assert ((v1 == v0) | (v1 == v0 + 1)).all(), "a blend never jumps across the lens wrap"
+    assert (weight >= 0).all() and (weight < 1).all()
+    assert (v0 >= 0).all() and (v1 <= views - 1).all()
+
+
+def test_blend_is_continuous_between_view_centres() -> None:
+    positions = np.array([0.2, 0.5, 1.0, 1.5, 8.7])
+    v0, v1, weight = blend_pair(positions, 9)
+    shown = v0 * (1 - weight) + v1 * weight  # which "view number" each subpixel shows
+    np.testing.assert_allclose(shown, [0.0, 0.0, 0.5, 1.0, 8.0])
+
+
+@pytest.mark.parametrize("blend", ["nearest", "linear"])
+def test_weave_of_identical_views_is_that_view(blend: str, rng: np.random.Generator) -> None:
+    geometry = _geometry("default", width=48, height=12, blend=blend)
+    image = rng.random((12, 48, 3))
+    panel = weave(np.repeat(image[None], 9, axis=0), geometry)
+    # Subpixels sample at their own centres, so compare with the same sampling of one view.
+    lone = weave(image[None], LensGeometry(**{**geometry.__dict__, "views": 1}))
+    np.testing.assert_allclose(panel, lone, atol=1e-12)
