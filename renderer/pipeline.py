@@ -31,7 +31,7 @@ from .frame import Frame
 from .holes import fill_holes
 from .profiles import Profile
 from .views import SynthesisSettings, camera_positions, grid_indices, shear_matrix
-from .weave import LensGeometry, weave_uniforms
+from .weave import LensGeometry, weave_defines, weave_uniforms
 
 # Texture formats by bits per channel: 8 -> RGBA8, 16 -> RGBA16 (normalised), 32 -> RGBA32F.
 _GL_DTYPE = {8: "f1", 16: "nu2", 32: "f4"}
@@ -65,7 +65,7 @@ class Renderer:
         self.info = gl_info(self.ctx)
         self._objects: list[moderngl.mgl.MGLObject | object] = []
         self._programs: dict[str, moderngl.Program] = {}
-        self._arrays: dict[str, moderngl.VertexArray] = {}
+        self._arrays: dict[int, moderngl.VertexArray] = {}
         self._textures: dict[str, moderngl.Texture] = {}
         self._renderbuffers: dict[str, moderngl.Renderbuffer] = {}
         self._framebuffers: dict[str, moderngl.Framebuffer] = {}
@@ -125,10 +125,11 @@ class Renderer:
                 raise ShaderError(f"{name}: compile failed\n{shaders.explain_compile_error(stage, message)}") from None
         return self._programs[key]
 
-    def _fullscreen(self, program_key: str, program: moderngl.Program) -> moderngl.VertexArray:
-        if program_key not in self._arrays:
-            self._arrays[program_key] = self.ctx.vertex_array(program, [])
-        return self._arrays[program_key]
+    def _fullscreen(self, program: moderngl.Program) -> moderngl.VertexArray:
+        """The attribute-less vertex array that draws ``fullscreen.vert``'s triangle with ``program``."""
+        if program.glo not in self._arrays:
+            self._arrays[program.glo] = self.ctx.vertex_array(program, [])
+        return self._arrays[program.glo]
 
     def _texture(
         self, name: str, size: tuple[int, int], components: int, dtype: str, filtered: bool = True
@@ -267,7 +268,7 @@ class Renderer:
                 "u_steps_per_pixel": scale,
             },
         )
-        self._fullscreen("raymarch", program).render(moderngl.TRIANGLES, vertices=3)
+        self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
 
     def _mesh(self, settings: SynthesisSettings, layout: AtlasLayout, source_w: int, source_h: int) -> None:
         columns, rows = settings.grid or (source_w, source_h)
@@ -316,13 +317,14 @@ class Renderer:
         if geometry.views != layout.views:
             raise InputError(f"weave: profile has {geometry.views} views, the atlas holds {layout.views}")
         with self._stage(timings, "weave"):
-            program = self._program("fullscreen.vert", "weave.frag")
+            defines = weave_defines(geometry)
+            program = self._program("fullscreen.vert", "weave.frag", defines)
             self._texture("panel", (geometry.width, geometry.height), 4, _GL_DTYPE[bit_depth])
             framebuffer = self._framebuffer("weave", "panel")
             framebuffer.use()
             self._textures["atlas"].use(0)
             _set_uniforms(program, {"u_atlas": 0, **weave_uniforms(geometry, layout)})
-            self._fullscreen("weave", program).render(moderngl.TRIANGLES, vertices=3)
+            self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
 
     def read(self, name: str, timings: dict[str, float] | None = None) -> np.ndarray:
         """Read the ``atlas`` or ``panel`` texture back as (H, W, 3), row 0 at the top."""

@@ -140,6 +140,11 @@ def weave(views: np.ndarray, geometry: LensGeometry) -> np.ndarray:
     return panel
 
 
+def weave_defines(geometry: LensGeometry) -> dict[str, object]:
+    """Compile-time switches of ``weave.frag`` (one program per blend mode)."""
+    return {"BLEND_LINEAR": geometry.blend == "linear"}
+
+
 def weave_uniforms(geometry: LensGeometry, layout: AtlasLayout) -> dict[str, object]:
     """The one place a profile and an atlas layout become ``weave.frag`` uniforms."""
     return {
@@ -150,7 +155,6 @@ def weave_uniforms(geometry: LensGeometry, layout: AtlasLayout) -> dict[str, obj
         "u_offset": geometry.offset,
         "u_bgr": int(geometry.bgr),
         "u_invert": int(geometry.invert),
-        "u_blend": int(geometry.blend == "linear"),
         "u_layout": (layout.columns, layout.rows),
         "u_tile_size": (float(layout.tile_width), float(layout.tile_height)),
         "u_atlas_size": (float(layout.width), float(layout.height)),

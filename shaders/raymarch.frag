@@ -53,16 +53,19 @@ void main() {
     int steps = int(clamp(ceil(abs(s) * u_max_disparity * u_steps_per_pixel), 2.0, 256.0));
     float above = 1.0;  // ray still in front of the surface here
     float below = 0.0;  // ray at or behind the surface here (n = 0 always is)
+    float gap_above = -1.0;
+    float gap_below = 0.0;
     for (int i = 0; i <= steps; ++i) {
         float n = 1.0 - float(i) / float(steps);
-        if (gap(uv, shift, n) >= 0.0) {
+        float g = gap(uv, shift, n);
+        if (g >= 0.0) {
             below = n;
+            gap_below = g;
             break;
         }
         above = n;
+        gap_above = g;
     }
-    float gap_above = gap(uv, shift, above);
-    float gap_below = gap(uv, shift, below);
     for (int i = 0; i < REFINE_STEPS; ++i) {
         float n = 0.5 * (above + below);
         float g = gap(uv, shift, n);

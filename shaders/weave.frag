@@ -9,7 +9,10 @@
 //
 // Uniforms: u_atlas (quilt), u_layout, u_tile_size, u_atlas_size (px),
 //   u_panel_size (px), u_views, u_pitch (X, subpixels), u_tan_slant,
-//   u_offset (k_off, subpixels), u_bgr, u_invert, u_blend (0 nearest, 1 linear).
+//   u_offset (k_off, subpixels), u_bgr, u_invert.
+// Defines: BLEND_LINEAR (1: blend adjacent views, 0: nearest view). A define,
+//   not a uniform: llvmpipe runs both sides of a uniform branch, which
+//   doubled the cost of the weave.
 // Output: f_color, one fragment per panel pixel.
 #include "common.glsl"
 
@@ -24,7 +27,6 @@ uniform float u_tan_slant;
 uniform float u_offset;
 uniform int u_bgr;
 uniform int u_invert;
-uniform int u_blend;
 
 out vec4 f_color;
 
@@ -48,20 +50,20 @@ void main() {
     for (int c = 0; c < 3; ++c) {
         float k = 3.0 * pixel.x + float(u_bgr != 0 ? 2 - c : c);
         float position = view_position(k, pixel.y);
-        if (u_blend == 0) {
-            int view = clamp(int(floor(position)), 0, u_views - 1);
-            rgb[c] = sample_view(view, k, pixel.y, c);
-        } else {
-            // Blend the two views whose centres bracket the position; hold the
-            // end views instead of blending across the lens wrap.
-            float centred = position - 0.5;
-            float first = floor(centred);
-            float weight = centred - first;
-            if (first < 0.0 || first >= float(u_views - 1)) weight = 0.0;
-            int v0 = clamp(int(first), 0, u_views - 1);
-            int v1 = min(v0 + 1, u_views - 1);
-            rgb[c] = mix(sample_view(v0, k, pixel.y, c), sample_view(v1, k, pixel.y, c), weight);
-        }
+#if BLEND_LINEAR
+        // Blend the two views whose centres bracket the position; hold the
+        // end views instead of blending across the lens wrap.
+        float centred = position - 0.5;
+        float first = floor(centred);
+        float weight = centred - first;
+        if (first < 0.0 || first >= float(u_views - 1)) weight = 0.0;
+        int v0 = clamp(int(first), 0, u_views - 1);
+        int v1 = min(v0 + 1, u_views - 1);
+        rgb[c] = mix(sample_view(v0, k, pixel.y, c), sample_view(v1, k, pixel.y, c), weight);
+#else
+        int view = clamp(int(floor(position)), 0, u_views - 1);
+        rgb[c] = sample_view(view, k, pixel.y, c);
+#endif
     }
     f_color = vec4(rgb, 1.0);
 }

@@ -31,3 +31,10 @@ def gpu(_session_renderer: Renderer) -> Iterator[Renderer]:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    # Tests that use the GL context carry the `gpu` marker, so a GPU host can run `pytest -m gpu`.
+    for item in items:
+        if "gpu" in getattr(item, "fixturenames", ()) or "cli" in item.nodeid:
+            item.add_marker(pytest.mark.gpu)

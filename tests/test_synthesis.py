@@ -1,0 +1,199 @@
+"""View synthesis on the GPU against the ground-truth scenes (renderer.scenes).
+
+Thresholds sit just under what each method measured here (384x216, 9 views,
+D = 24 px, c = 0.5, llvmpipe): PSNR over the pixels a source can know
+(``Scene.view``'s visibility rule), per view and averaged over the views.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from renderer.atlas import split
+from renderer.depth import DepthImage, DepthSpec
+from renderer.errors import InputError
+from renderer.frame import Frame
+from renderer.loading import frame_from_arrays
+from renderer.metrics import psnr
+from renderer.pipeline import Renderer
+from renderer.profiles import load_profile
+from renderer.scenes import camera_positions, make_scene
+from renderer.views import SynthesisSettings
+
+WIDTH, HEIGHT, VIEWS, DISPARITY, CONVERGENCE = 384, 216, 9, 24.0, 0.5
+
+# (scene, method) -> (lowest side view, mean over the side views), measured minus a margin.
+# "text" is the stress case: 1-px strokes lose contrast in any resampling.
+FLOORS = {
+    ("layers", "raymarch"): (35.5, 37.2),
+    ("layers", "mesh"): (35.5, 37.2),
+    ("smooth", "raymarch"): (64.0, 64.5),
+    ("smooth", "mesh"): (63.0, 63.6),
+    ("text", "raymarch"): (17.3, 22.8),
+    ("text", "mesh"): (17.3, 22.8),
+}
+
+
+def _frame(scene_name: str) -> tuple[Frame, object]:
+    scene = make_scene(scene_name, WIDTH, HEIGHT)
+    color, nearness = scene.frame()
+    return Frame(color, nearness), scene
+
+
+def _views(gpu: Renderer, frame: Frame, method: str, **options: object) -> np.ndarray:
+    settings = SynthesisSettings(views=VIEWS, method=method, max_disparity=DISPARITY,
+                                 convergence=CONVERGENCE, **options)
+    return gpu.render_views(frame, settings)
+
+
+@pytest.mark.parametrize(("scene_name", "method"), sorted(FLOORS))
+def test_views_match_ground_truth(gpu: Renderer, scene_name: str, method: str) -> None:
+    frame, scene = _frame(scene_name)
+    views = _views(gpu, frame, method)
+    scores = []
+    for view, s in enumerate(camera_positions(VIEWS)):
+        exact, visible = scene.view(float(s), DISPARITY, CONVERGENCE)
+        assert visible.mean() > 0.75
+        if s == 0.0:  # the source view itself: exact up to quantisation, inside the border
+            assert psnr(views[view][2:-2, 2:-2], exact[2:-2, 2:-2]) > 60.0
+            continue
+        scores.append(psnr(views[view], exact, visible))
+    lowest, mean = FLOORS[(scene_name, method)]
+    assert min(scores) >= lowest, [round(x, 2) for x in scores]
+    assert np.mean(scores) >= mean, [round(x, 2) for x in scores]
+
+
+def test_raymarch_and_mesh_agree_without_disocclusions(gpu: Renderer) -> None:
+    frame, _ = _frame("smooth")
+    raymarch, mesh = _views(gpu, frame, "raymarch"), _views(gpu, frame, "mesh")
+    interior = np.s_[:, 2:-2]  # the outermost columns are the clamped border in both
+    agreement = [psnr(raymarch[v][interior], mesh[v][interior]) for v in range(VIEWS)]
+    assert min(agreement) >= 53.0, agreement
+
+
+def test_a_coarser_mesh_grid_costs_quality(gpu: Renderer) -> None:
+    frame, scene = _frame("layers")
+    exact, visible = scene.view(1.0, DISPARITY, CONVERGENCE)
+    full = _views(gpu, frame, "mesh")[-1]
+    coarse = _views(gpu, frame, "mesh", grid=(WIDTH // 4, HEIGHT // 4))[-1]
+    assert psnr(full, exact, visible) > psnr(coarse, exact, visible) + 3.0
+
+
+def _square_frame(near: float = 1.0, far: float = 0.0) -> Frame:
+    color = np.zeros((64, 96, 3), np.float32)
+    nearness = np.full((64, 96), far, np.float32)
+    color[24:40, 40:56] = (1.0, 0.0, 0.0)
+    nearness[24:40, 40:56] = near
+    return Frame(color, nearness)
+
+
+def _red_columns(image: np.ndarray) -> np.ndarray:
+    red = (image[..., 0] > 0.5) & (image[..., 1] < 0.5)
+    return np.nonzero(red)[1]
+
+
+def _leading_edge(image: np.ndarray, s: float) -> float:
+    """Where the red square's edge that moves over the background is (pixel boundary).
+
+    The trailing edge is followed by the stretched fill of the disocclusion
+    and says nothing about the shift; the leading edge is exact.
+    """
+    columns = _red_columns(image)
+    return float(columns.max() + 1) if s < 0 else float(columns.min())
+
+
+def _expected_edge(s: float, shift_per_s: float) -> float:
+    return (56.0 if s < 0 else 40.0) - shift_per_s * s
+
+
+@pytest.mark.parametrize("method", ["raymarch", "mesh"])
+def test_left_views_see_near_things_shifted_right(gpu: Renderer, method: str) -> None:
+    settings = SynthesisSettings(views=5, method=method, max_disparity=20.0, convergence=0.5)
+    views = gpu.render_views(_square_frame(), settings)
+    # x_v = x - s D (n - c): n = 1, c = 0.5, D = 20 -> shift of -10 s pixels. The
+    # edge pixel itself may go either way (bilinear depth at a 0-to-1 step).
+    for view, s in zip(views, camera_positions(5), strict=True):
+        assert _leading_edge(view, s) == pytest.approx(_expected_edge(s, 10.0), abs=1.0)
+
+
+def test_quilt_tiles_hold_views_in_seed_order(gpu: Renderer) -> None:
+    profile = load_profile("default").model_copy()
+    settings = SynthesisSettings(views=9, max_disparity=20.0, convergence=0.5)
+    result = gpu.render(_square_frame(), profile, settings, panel=False, atlas=True, bit_depth=8)
+    tiles = split(result.atlas.astype(np.float32) / 255.0, result.layout)
+    right_edges = [_red_columns(tile).max() for tile in tiles]
+    assert right_edges == sorted(right_edges, reverse=True), "view 0 (leftmost camera) is bottom-left"
+    assert right_edges[0] > right_edges[-1] + 20
+    bottom_left = result.atlas[-result.layout.tile_height :, : result.layout.tile_width]
+    assert np.array_equal(bottom_left, (tiles[0] * 255).round().astype(np.uint8))
+
+
+def test_disparity_maps_are_reproduced_at_s_plus_one(gpu: Renderer) -> None:
+    disparity = np.zeros((64, 96), np.float32)
+    disparity[24:40, 40:56] = 6.0  # the square moves 6 px left in the right view
+    color = _square_frame().color
+    loaded = frame_from_arrays(color, DepthImage(disparity, None, "d.exr"), DepthSpec(kind="disparity"))
+    assert loaded.max_disparity == 6.0 and loaded.convergence == 0.0
+    settings = SynthesisSettings(views=3, max_disparity=loaded.max_disparity, convergence=loaded.convergence)
+    views = gpu.render_views(loaded.frame, settings)
+    assert _leading_edge(views[2], 1.0) == pytest.approx(40.0 - 6.0, abs=0.3)
+    assert _leading_edge(views[1], 0.0) == pytest.approx(40.0, abs=0.3)
+
+
+def test_signed_disparity_is_remapped_exactly(gpu: Renderer) -> None:
+    disparity = np.full((64, 96), -2.0, np.float32)
+    disparity[24:40, 40:56] = 6.0
+    loaded = frame_from_arrays(_square_frame().color, DepthImage(disparity, None, "d.exr"),
+                               DepthSpec(kind="disparity"))
+    assert (loaded.max_disparity, loaded.convergence) == (12.0, 0.5)
+    assert 0.0 <= loaded.frame.nearness.min() and loaded.frame.nearness.max() <= 1.0
+    views = gpu.render_views(loaded.frame, SynthesisSettings(views=3, max_disparity=12.0, convergence=0.5))
+    assert _leading_edge(views[2], 1.0) == pytest.approx(40.0 - 6.0, abs=0.3)
+
+
+def test_holes_render_as_background(gpu: Renderer) -> None:
+    frame = _square_frame(near=1.0, far=0.2)
+    nearness = frame.nearness.copy()
+    nearness[24:40, 56:62] = np.nan  # unknown depth right of the near square
+    views = gpu.render_views(Frame(frame.color, nearness), SynthesisSettings(views=3, max_disparity=20.0))
+    assert np.isfinite(views).all()
+    # Filled from the background side, the hole does not drag the square along.
+    assert _leading_edge(views[0], -1.0) == pytest.approx(56.0 + 10.0, abs=1.0)
+
+
+def test_output_bit_depths(gpu: Renderer) -> None:
+    frame, _ = _frame("smooth")
+    profile = load_profile("default")
+    settings = SynthesisSettings(views=9)
+    eight = gpu.render(frame, profile, settings, bit_depth=8, atlas=True)
+    sixteen = gpu.render(frame, profile, settings, bit_depth=16, atlas=True)
+    assert eight.panel.dtype == np.uint8 and sixteen.panel.dtype == np.uint16
+    assert np.abs(sixteen.panel / 65535.0 - eight.panel / 255.0).max() < 2.5 / 255
+    assert eight.panel.shape == (1080, 1920, 3) and eight.atlas.shape == (1080, 1920, 3)
+
+
+def test_textures_are_reused_between_frames(gpu: Renderer) -> None:
+    frame, _ = _frame("smooth")
+    profile, settings = load_profile("default"), SynthesisSettings(views=9)
+    gpu.render(frame, profile, settings)
+    before = {name: texture.glo for name, texture in gpu._textures.items()}
+    gpu.render(frame, profile, settings)
+    assert {name: texture.glo for name, texture in gpu._textures.items()} == before
+
+
+def test_layout_and_settings_must_agree(gpu: Renderer) -> None:
+    frame, _ = _frame("smooth")
+    gpu.upload(frame)
+    result_layout = gpu.render(frame, load_profile(), SynthesisSettings(views=9)).layout
+    with pytest.raises(InputError, match="layout holds 9 views"):
+        gpu.synthesize(SynthesisSettings(views=4), result_layout)
+
+
+def test_close_is_idempotent_and_final() -> None:
+    renderer = Renderer()
+    frame, _ = _frame("smooth")
+    renderer.render(frame, load_profile(), SynthesisSettings(views=4, method="mesh", grid=(32, 18)))
+    renderer.close()
+    renderer.close()
+    assert not renderer._textures and not renderer._programs and not renderer._framebuffers
