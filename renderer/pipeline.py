@@ -70,6 +70,7 @@ class Renderer:
         self._renderbuffers: dict[str, moderngl.Renderbuffer] = {}
         self._framebuffers: dict[str, moderngl.Framebuffer] = {}
         self._grids: dict[tuple[int, int], tuple[moderngl.Buffer, moderngl.VertexArray]] = {}
+        self._nearness_range = (0.0, 1.0)
         self._closed = False
 
     # -- lifetime ---------------------------------------------------------
@@ -145,7 +146,11 @@ class Renderer:
             raise InputError(f"image of {size[0]}x{size[1]} exceeds the GL texture limit of {limit} pixels")
         texture = self.ctx.texture(size, components, dtype=dtype, alignment=1)
         texture.repeat_x = texture.repeat_y = False
-        texture.filter = (moderngl.LINEAR, moderngl.LINEAR) if filtered else (moderngl.NEAREST, moderngl.NEAREST)
+        # moderngl creates textures with LINEAR filtering already. Setting it
+        # again anyway made every raymarch fetch ~40% slower on llvmpipe, so
+        # the filter is only touched when it must change.
+        if not filtered:
+            texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self._textures[name] = texture
         return texture
 
@@ -214,6 +219,11 @@ class Renderer:
             nearness = fill_holes(frame.nearness)
             if np.isnan(nearness).all():
                 raise InputError("depth: no valid pixels (all holes)")
+            nearness = np.clip(nearness, 0.0, 1.0)
+            # The 16-bit codes' range, widened by one code: what the GPU will sample.
+            codes = np.round(nearness * 65535.0).astype(np.uint16)
+            low, high = int(codes.min()), int(codes.max())
+            self._nearness_range = (max(low - 1, 0) / 65535.0, min(high + 1, 65535) / 65535.0)
         with self._stage(timings, "upload"):
             size = (frame.width, frame.height)
             color = self._texture("color", size, 3, _SOURCE_DTYPE[frame.color.dtype])
@@ -221,7 +231,7 @@ class Renderer:
             # 16-bit normalised: 1/65535 of nearness is far below a pixel of
             # disparity, and llvmpipe samples it markedly faster than R32F.
             depth = self._texture("nearness", size, 1, "nu2")
-            depth.write(np.round(np.clip(nearness, 0.0, 1.0) * 65535.0).astype(np.uint16))
+            depth.write(codes)
 
     def synthesize(
         self,
@@ -266,6 +276,7 @@ class Renderer:
                 "u_convergence": settings.convergence,
                 "u_source_width": float(source_w),
                 "u_steps_per_pixel": scale,
+                "u_nearness_range": self._nearness_range,
             },
         )
         self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)

@@ -36,7 +36,7 @@ class SynthesisSettings:
     """mesh: grid nodes (columns, rows); None = one node per source pixel."""
     steps_per_pixel: float = 1.0
     """raymarch: coarse search steps per view pixel of search span."""
-    refine_steps: int = 4
+    refine_steps: int = 3
     """raymarch: bisection steps after the coarse search (a secant step follows)."""
 
     def __post_init__(self) -> None:

@@ -5,13 +5,17 @@
 // A source point at u_src with nearness n lands in view s at
 //     u = u_src - s * D * (n - c) / W            (lenticular.md §1)
 // so the view pixel at u sees the first surface met along
-//     u_src(n) = u + s * D * (n - c) / W,  n from 1 (near) down to 0 (far):
+//     u_src(n) = u + s * D * (n - c) / W,  n from near to far:
 // the first n with nearness(u_src(n)) >= n. Coarse steps find the bracket,
 // bisection refines it; stopping at the first hit gives occlusion for free.
+// The search spans only the frame's own nearness range [lo, hi]: above hi
+// nothing can be hit, and at lo the ray is sure to be at or behind the
+// surface, so a narrower span costs fewer steps for the same precision.
 //
 // Uniforms: u_color (RGB), u_nearness (R16, holes already filled),
 //   u_layout (quilt columns, rows), u_tile_size (px), u_views (N),
 //   u_max_disparity (D, source px), u_convergence (c), u_source_width (W px),
+//   u_nearness_range (lo, hi: the frame's nearest and farthest nearness),
 //   u_steps_per_pixel (coarse steps per source pixel of search span: the
 //   view-to-source scale, so one step per pixel of the view drawn).
 // Defines: REFINE_STEPS (bisection steps before a final secant step).
@@ -27,6 +31,7 @@ uniform float u_max_disparity;
 uniform float u_convergence;
 uniform float u_source_width;
 uniform float u_steps_per_pixel;
+uniform vec2 u_nearness_range;
 
 out vec4 f_color;
 
@@ -50,13 +55,16 @@ void main() {
         f_color = vec4(textureLod(u_color, uv, 0.0).rgb, 1.0);
         return;
     }
-    int steps = int(clamp(ceil(abs(s) * u_max_disparity * u_steps_per_pixel), 2.0, 256.0));
-    float above = 1.0;  // ray still in front of the surface here
-    float below = 0.0;  // ray at or behind the surface here (n = 0 always is)
+    float lo = u_nearness_range.x;
+    float hi = u_nearness_range.y;
+    float span_px = abs(s) * u_max_disparity * (hi - lo);
+    int steps = int(clamp(ceil(span_px * u_steps_per_pixel), 2.0, 256.0));
+    float above = hi;  // ray still in front of the surface here
+    float below = lo;  // ray at or behind the surface here (every nearness is >= lo)
     float gap_above = -1.0;
     float gap_below = 0.0;
     for (int i = 0; i <= steps; ++i) {
-        float n = 1.0 - float(i) / float(steps);
+        float n = mix(hi, lo, float(i) / float(steps));
         float g = gap(uv, shift, n);
         if (g >= 0.0) {
             below = n;
