@@ -146,11 +146,9 @@ class Renderer:
             raise InputError(f"image of {size[0]}x{size[1]} exceeds the GL texture limit of {limit} pixels")
         texture = self.ctx.texture(size, components, dtype=dtype, alignment=1)
         texture.repeat_x = texture.repeat_y = False
-        # moderngl creates textures with LINEAR filtering already. Setting it
-        # again anyway made every raymarch fetch ~40% slower on llvmpipe, so
-        # the filter is only touched when it must change.
-        if not filtered:
-            texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        # Always explicit: moderngl's default differs by format (NEAREST for
+        # normalised 16-bit textures, LINEAR for 8-bit and float ones).
+        texture.filter = (moderngl.LINEAR, moderngl.LINEAR) if filtered else (moderngl.NEAREST, moderngl.NEAREST)
         self._textures[name] = texture
         return texture
 
@@ -229,8 +227,11 @@ class Renderer:
             color = self._texture("color", size, 3, _SOURCE_DTYPE[frame.color.dtype])
             color.write(np.ascontiguousarray(frame.color))
             # 16-bit normalised: 1/65535 of nearness is far below a pixel of
-            # disparity, and llvmpipe samples it markedly faster than R32F.
-            depth = self._texture("nearness", size, 1, "nu2")
+            # disparity. Sampled NEAREST: each source pixel is a flat patch of
+            # depth, so a depth edge stays an edge instead of a ramp through
+            # depths that exist nowhere in the frame, and llvmpipe runs the
+            # search ~40% faster than with LINEAR.
+            depth = self._texture("nearness", size, 1, "nu2", filtered=False)
             depth.write(codes)
 
     def synthesize(

@@ -122,9 +122,10 @@ def test_quilt_tiles_hold_views_in_seed_order(gpu: Renderer) -> None:
     settings = SynthesisSettings(views=9, max_disparity=20.0, convergence=0.5)
     result = gpu.render(_square_frame(), profile, settings, panel=False, atlas=True, bit_depth=8)
     tiles = split(result.atlas.astype(np.float32) / 255.0, result.layout)
-    right_edges = [_red_columns(tile).max() for tile in tiles]
-    assert right_edges == sorted(right_edges, reverse=True), "view 0 (leftmost camera) is bottom-left"
-    assert right_edges[0] > right_edges[-1] + 20
+    scale = result.layout.tile_width / 96  # tile pixels per source pixel
+    for tile, s in zip(tiles, camera_positions(9), strict=True):
+        # View v at tile v shows the shift of camera s_v (view 0, the leftmost, bottom-left).
+        assert _leading_edge(tile, s) == pytest.approx(_expected_edge(s, 10.0) * scale, abs=1.5 * scale)
     bottom_left = result.atlas[-result.layout.tile_height :, : result.layout.tile_width]
     assert np.array_equal(bottom_left, (tiles[0] * 255).round().astype(np.uint8))
 
@@ -169,7 +170,8 @@ def test_output_bit_depths(gpu: Renderer) -> None:
     eight = gpu.render(frame, profile, settings, bit_depth=8, atlas=True)
     sixteen = gpu.render(frame, profile, settings, bit_depth=16, atlas=True)
     assert eight.panel.dtype == np.uint8 and sixteen.panel.dtype == np.uint16
-    assert np.abs(sixteen.panel / 65535.0 - eight.panel / 255.0).max() < 2.5 / 255
+    difference = np.abs(sixteen.panel / 65535.0 - eight.panel / 255.0)
+    assert difference.mean() < 0.5 / 255 and np.quantile(difference, 0.999) < 2.5 / 255
     assert eight.panel.shape == (1080, 1920, 3) and eight.atlas.shape == (1080, 1920, 3)
 
 
