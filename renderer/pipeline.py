@@ -201,38 +201,40 @@ class Renderer:
             raise GPUError(f"{stage}: OpenGL reported {error}")
 
     @contextmanager
-    def _stage(self, timings: dict[str, float], name: str) -> Iterator[None]:
+    def _stage(self, timings: dict[str, float] | None, name: str) -> Iterator[None]:
+        """Run one stage; with a ``timings`` dict, wait for the GPU and record its milliseconds.
+
+        Without one the GPU is left to overlap stages: only the final readback waits.
+        """
         start = time.perf_counter()
         yield
-        self.ctx.finish()
+        if timings is not None:
+            self.ctx.finish()
+            timings[name] = timings.get(name, 0.0) + (time.perf_counter() - start) * 1000.0
         self._check(name)
-        timings[name] = timings.get(name, 0.0) + (time.perf_counter() - start) * 1000.0
 
     # -- stages -----------------------------------------------------------
 
     def upload(self, frame: Frame, timings: dict[str, float] | None = None) -> None:
         """Send the frame's colour and (hole-filled) nearness to the GPU."""
-        timings = {} if timings is None else timings
         with self._stage(timings, "prepare"):
             nearness = fill_holes(frame.nearness)
             if np.isnan(nearness).all():
                 raise InputError("depth: no valid pixels (all holes)")
-            nearness = np.clip(nearness, 0.0, 1.0)
-            # The 16-bit codes' range, widened by one code: what the GPU will sample.
-            codes = np.round(nearness * 65535.0).astype(np.uint16)
-            low, high = int(codes.min()), int(codes.max())
-            self._nearness_range = (max(low - 1, 0) / 65535.0, min(high + 1, 65535) / 65535.0)
+            low, high = float(nearness.min()), float(nearness.max())
+            if low < 0.0 or high > 1.0:
+                nearness = np.clip(nearness, 0.0, 1.0)
+                low, high = max(low, 0.0), min(high, 1.0)
+            self._nearness_range = (low, high)
         with self._stage(timings, "upload"):
             size = (frame.width, frame.height)
             color = self._texture("color", size, 3, _SOURCE_DTYPE[frame.color.dtype])
             color.write(np.ascontiguousarray(frame.color))
-            # 16-bit normalised: 1/65535 of nearness is far below a pixel of
-            # disparity. Sampled NEAREST: each source pixel is a flat patch of
-            # depth, so a depth edge stays an edge instead of a ramp through
-            # depths that exist nowhere in the frame, and llvmpipe runs the
-            # search ~40% faster than with LINEAR.
-            depth = self._texture("nearness", size, 1, "nu2", filtered=False)
-            depth.write(codes)
+            # Sampled NEAREST: each source pixel is a flat patch of depth, so a
+            # depth edge stays an edge instead of a ramp through depths that
+            # exist nowhere in the frame (and llvmpipe searches ~40% faster).
+            depth = self._texture("nearness", size, 1, "f4", filtered=False)
+            depth.write(np.ascontiguousarray(nearness, dtype=np.float32))
 
     def synthesize(
         self,
@@ -242,7 +244,6 @@ class Renderer:
         timings: dict[str, float] | None = None,
     ) -> None:
         """Render every view of the uploaded frame into its tile of the atlas texture."""
-        timings = {} if timings is None else timings
         if "color" not in self._textures:
             raise GPUError("synthesize: no frame uploaded")
         if layout.views != settings.views:
@@ -324,7 +325,6 @@ class Renderer:
         timings: dict[str, float] | None = None,
     ) -> None:
         """Map the atlas texture through the profile's lens pattern into the panel texture."""
-        timings = {} if timings is None else timings
         geometry = LensGeometry.from_profile(profile)
         if geometry.views != layout.views:
             raise InputError(f"weave: profile has {geometry.views} views, the atlas holds {layout.views}")
@@ -340,7 +340,6 @@ class Renderer:
 
     def read(self, name: str, timings: dict[str, float] | None = None) -> np.ndarray:
         """Read the ``atlas`` or ``panel`` texture back as (H, W, 3), row 0 at the top."""
-        timings = {} if timings is None else timings
         texture = self._textures[name]
         numpy_dtype = {"f1": np.uint8, "nu2": np.uint16, "f4": np.float32}[texture.dtype]
         with self._stage(timings, f"readback_{name}"):
@@ -361,12 +360,15 @@ class Renderer:
         atlas: bool = False,
         layout: AtlasLayout | None = None,
         bit_depth: int | None = None,
+        timed: bool = True,
     ) -> RenderResult:
         """Frame -> views in a quilt -> woven panel image, returning the images asked for.
 
         ``layout`` defaults to a panel-sized quilt (:func:`panel_layout`);
         ``bit_depth`` defaults to the colour source's (8, 16, or 32 = float).
         The profile's view count is replaced by ``settings.views`` when they differ.
+        ``timed`` waits for the GPU after each stage to fill ``timings_ms``;
+        ``timed=False`` lets the stages overlap (faster, no per-stage figures).
         """
         bits = bit_depth or frame.bit_depth
         if bits not in _GL_DTYPE:
@@ -375,13 +377,14 @@ class Renderer:
             profile = profile.model_copy(update={"views": profile.views.model_copy(update={"count": settings.views})})
         layout = layout or panel_layout(profile, settings.views, frame.width / frame.height)
         result = RenderResult(layout=layout)
-        self.upload(frame, result.timings_ms)
-        self.synthesize(settings, layout, bits, result.timings_ms)
+        timings = result.timings_ms if timed else None
+        self.upload(frame, timings)
+        self.synthesize(settings, layout, bits, timings)
         if panel:
-            self.weave(profile, layout, bits, result.timings_ms)
-            result.panel = self.read("panel", result.timings_ms)
+            self.weave(profile, layout, bits, timings)
+            result.panel = self.read("panel", timings)
         if atlas:
-            result.atlas = self.read("atlas", result.timings_ms)
+            result.atlas = self.read("atlas", timings)
         return result
 
     def render_views(self, frame: Frame, settings: SynthesisSettings) -> np.ndarray:

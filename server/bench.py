@@ -9,6 +9,7 @@ from llvmpipe and from a GPU are not comparable.
 from __future__ import annotations
 
 import statistics
+import time
 from typing import Any
 
 CHAIN = ("prepare", "upload", "synthesis", "weave", "readback_panel")
@@ -59,12 +60,21 @@ def run_bench(
                         runs.append(result.timings_ms)
                 stages = {stage: statistics.median(run[stage] for run in runs) for stage in runs[0]}
                 chain = sum(stages[stage] for stage in CHAIN)
+                # The same chain without a wait after each stage: what a caller gets.
+                walls = []
+                for _ in range(count):
+                    start = time.perf_counter()
+                    renderer.render(frame, profile, settings, layout=layout, timed=False)
+                    walls.append((time.perf_counter() - start) * 1000.0)
+                overlapped = statistics.median(walls)
                 report["methods"][label] = {
                     "grid": f"{grid[0]}x{grid[1]}" if grid else None,
                     "stages_ms": {k: round(v, 2) for k, v in stages.items()},
                     "atlas_fps": round(1000.0 / stages["synthesis"], 1),
                     "chain_ms": round(chain, 2),
                     "chain_fps": round(1000.0 / chain, 1),
+                    "overlapped_chain_ms": round(overlapped, 2),
+                    "overlapped_chain_fps": round(1000.0 / overlapped, 1),
                     "frames": count,
                 }
     report["text"] = _format(report)
@@ -78,12 +88,15 @@ def _format(report: dict[str, Any]) -> str:
         "",
     ]
     stages = ["prepare", "upload", "synthesis", "weave", "readback_panel", "readback_atlas"]
-    header = f"{'method':<16}" + "".join(f"{s:>15}" for s in stages) + f"{'atlas fps':>11}{'chain fps':>11}"
+    header = (f"{'method':<16}" + "".join(f"{s:>15}" for s in stages)
+              + f"{'atlas fps':>11}{'chain fps':>11}{'overlapped':>12}")
     lines.append(header)
     for label, figures in report["methods"].items():
         row = f"{label:<16}" + "".join(f"{figures['stages_ms'].get(s, 0.0):>13.1f}ms" for s in stages)
-        lines.append(row + f"{figures['atlas_fps']:>11.1f}{figures['chain_fps']:>11.1f}")
+        lines.append(row + f"{figures['atlas_fps']:>11.1f}{figures['chain_fps']:>11.1f}"
+                     f"{figures['overlapped_chain_fps']:>12.1f}")
     lines.append("")
     lines.append("atlas fps: synthesis of all views into the quilt on the GPU; chain fps: frame in memory ->")
-    lines.append("panel image in memory (prepare + upload + synthesis + weave + panel readback).")
+    lines.append("panel image in memory (prepare + upload + synthesis + weave + panel readback), each stage")
+    lines.append("waited for; overlapped: the same chain timed whole, without the waits between stages.")
     return "\n".join(lines)

@@ -7,7 +7,7 @@
 // The outer nodes are pulled to the frame edge and pushed out by
 // u_edge_extend so the sheared grid still covers the whole view (the seed's
 // "projection with one side pulled in" fixed the same gap).
-// Uniforms: u_nearness (R32F), u_grid, u_shear (mat4), u_edge_extend (NDC).
+// Uniforms: u_nearness (R32F, NEAREST), u_grid, u_shear (mat4), u_edge_extend (NDC).
 // Inputs: gl_VertexID = row * u_grid.x + column (from the index buffer).
 // Outputs: v_uv (colour texture coordinate).
 uniform sampler2D u_nearness;

@@ -12,7 +12,7 @@
 // nothing can be hit, and at lo the ray is sure to be at or behind the
 // surface, so a narrower span costs fewer steps for the same precision.
 //
-// Uniforms: u_color (RGB), u_nearness (R16, NEAREST, holes already filled),
+// Uniforms: u_color (RGB), u_nearness (R32F, NEAREST, holes already filled),
 //   u_layout (quilt columns, rows), u_tile_size (px), u_views (N),
 //   u_max_disparity (D, source px), u_convergence (c), u_source_width (W px),
 //   u_nearness_range (lo, hi: the frame's nearest and farthest nearness),
