@@ -75,10 +75,21 @@ class Renderer:
 
     # -- lifetime ---------------------------------------------------------
 
+    def _activate(self) -> None:
+        """Make this renderer's context current on the calling thread.
+
+        Another Renderer created on the same thread takes the thread's
+        current context; every entry point takes it back.
+        """
+        if self._closed:
+            raise GPUError("renderer is closed")
+        self.ctx.__enter__()
+
     def close(self) -> None:
         """Release every GL object, then the context. Safe to call twice."""
         if self._closed:
             return
+        self._activate()
         self._closed = True
         for framebuffer in self._framebuffers.values():
             framebuffer.release()
@@ -217,6 +228,7 @@ class Renderer:
 
     def upload(self, frame: Frame, timings: dict[str, float] | None = None) -> None:
         """Send the frame's colour and (hole-filled) nearness to the GPU."""
+        self._activate()
         with self._stage(timings, "prepare"):
             nearness = fill_holes(frame.nearness)
             if np.isnan(nearness).all():
@@ -244,6 +256,7 @@ class Renderer:
         timings: dict[str, float] | None = None,
     ) -> None:
         """Render every view of the uploaded frame into its tile of the atlas texture."""
+        self._activate()
         if "color" not in self._textures:
             raise GPUError("synthesize: no frame uploaded")
         if layout.views != settings.views:
@@ -310,6 +323,7 @@ class Renderer:
 
     def load_atlas(self, atlas: np.ndarray, layout: AtlasLayout) -> None:
         """Upload an existing quilt image (H, W, 3) so it can be woven without synthesis."""
+        self._activate()
         if atlas.shape[:2] != (layout.height, layout.width):
             raise InputError(f"atlas: image is {atlas.shape[1]}x{atlas.shape[0]}, layout needs {layout.width}x{layout.height}")
         rgba = np.concatenate([atlas, np.full(atlas.shape[:2] + (1,), _opaque(atlas.dtype), atlas.dtype)], axis=2)
@@ -325,6 +339,7 @@ class Renderer:
         timings: dict[str, float] | None = None,
     ) -> None:
         """Map the atlas texture through the profile's lens pattern into the panel texture."""
+        self._activate()
         geometry = LensGeometry.from_profile(profile)
         if geometry.views != layout.views:
             raise InputError(f"weave: profile has {geometry.views} views, the atlas holds {layout.views}")
@@ -340,6 +355,7 @@ class Renderer:
 
     def read(self, name: str, timings: dict[str, float] | None = None) -> np.ndarray:
         """Read the ``atlas`` or ``panel`` texture back as (H, W, 3), row 0 at the top."""
+        self._activate()
         texture = self._textures[name]
         numpy_dtype = {"f1": np.uint8, "nu2": np.uint16, "f4": np.float32}[texture.dtype]
         with self._stage(timings, f"readback_{name}"):

@@ -34,9 +34,9 @@ class SynthesisSettings:
     method: Method = "raymarch"
     grid: tuple[int, int] | None = None
     """mesh: grid nodes (columns, rows); None = one node per source pixel."""
-    steps_per_pixel: float = 1.0
+    steps_per_pixel: float = 0.5
     """raymarch: coarse search steps per view pixel of search span."""
-    refine_steps: int = 3
+    refine_steps: int = 2
     """raymarch: bisection steps after the coarse search (a secant step follows)."""
 
     def __post_init__(self) -> None:

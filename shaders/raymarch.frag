@@ -58,7 +58,7 @@ void main() {
     float lo = u_nearness_range.x;
     float hi = u_nearness_range.y;
     float span_px = abs(s) * u_max_disparity * (hi - lo);
-    int steps = int(clamp(ceil(span_px * u_steps_per_pixel), 2.0, 256.0));
+    int steps = int(clamp(ceil(span_px * u_steps_per_pixel), 1.0, 256.0));
     float above = hi;  // ray still in front of the surface here
     float below = lo;  // ray at or behind the surface here (every nearness is >= lo)
     float gap_above = -1.0;

@@ -12,7 +12,7 @@ import pytest
 
 from renderer.atlas import split
 from renderer.depth import DepthImage, DepthSpec
-from renderer.errors import InputError
+from renderer.errors import GPUError, InputError
 from renderer.frame import Frame
 from renderer.loading import frame_from_arrays
 from renderer.metrics import psnr
@@ -199,3 +199,27 @@ def test_close_is_idempotent_and_final() -> None:
     renderer.close()
     renderer.close()
     assert not renderer._textures and not renderer._programs and not renderer._framebuffers
+
+
+def test_default_search_is_as_good_as_a_fine_one_where_it_matters(gpu: Renderer) -> None:
+    # The default search (a coarse step per two view pixels, two bisections and a
+    # secant step) against a 16x finer one: equal where the source can know the
+    # answer; they differ only inside disocclusions, where both stretch.
+    frame, scene = _frame("layers")
+    default = _views(gpu, frame, "raymarch")
+    fine = _views(gpu, frame, "raymarch", steps_per_pixel=4.0, refine_steps=8)
+    for view, s in enumerate(camera_positions(VIEWS)):
+        _, visible = scene.view(float(s), DISPARITY, CONVERGENCE)
+        assert psnr(default[view], fine[view], visible) >= 60.0
+
+
+def test_two_renderers_on_one_thread_keep_their_own_contexts(gpu: Renderer) -> None:
+    frame, _ = _frame("smooth")
+    settings = SynthesisSettings(views=3)
+    expected = gpu.render_views(frame, settings)
+    with Renderer() as other:  # takes the thread's current context
+        np.testing.assert_array_equal(gpu.render_views(frame, settings), expected)
+        np.testing.assert_array_equal(other.render_views(frame, settings), expected)
+    np.testing.assert_array_equal(gpu.render_views(frame, settings), expected)
+    with pytest.raises(GPUError, match="closed"):
+        other.upload(frame)
