@@ -35,7 +35,9 @@ class AtlasLayout:
 
     def __post_init__(self) -> None:
         if self.columns * self.rows < self.views:
-            raise InputError(f"atlas: {self.columns}x{self.rows} tiles cannot hold {self.views} views")
+            raise InputError(
+                f"atlas: {self.columns}x{self.rows} tiles cannot hold {self.views} views"
+            )
         if self.tile_width < 1 or self.tile_height < 1:
             raise InputError(f"atlas: {self.columns}x{self.rows} tiles leave no pixels per view")
 
@@ -91,7 +93,9 @@ def layout_for(
     return AtlasLayout(columns, rows, width // columns, height // rows, views, view_aspect)
 
 
-def tile_layout(views: int, tile_width: int, tile_height: int, columns: int | None = None) -> AtlasLayout:
+def tile_layout(
+    views: int, tile_width: int, tile_height: int, columns: int | None = None
+) -> AtlasLayout:
     """A layout with tiles of a given size (e.g. full-resolution views), as square a quilt as possible."""
     columns = columns or math.ceil(math.sqrt(views))
     rows = math.ceil(views / columns)

@@ -24,7 +24,9 @@ def fill_holes(nearness: np.ndarray) -> np.ndarray:
     rows = np.arange(height)[:, None]
     far = np.nanmin(nearness) if not holes.all() else 0.0
     left = np.where(known_left >= 0, nearness[rows, np.clip(known_left, 0, width - 1)], np.inf)
-    right = np.where(known_right < width, nearness[rows, np.clip(known_right, 0, width - 1)], np.inf)
+    right = np.where(
+        known_right < width, nearness[rows, np.clip(known_right, 0, width - 1)], np.inf
+    )
     fill = np.minimum(left, right)
     fill = np.where(np.isinf(fill), far, fill)  # rows with no known value at all
     return np.where(holes, fill, nearness).astype(np.float32)

@@ -16,7 +16,7 @@ Data flow of :meth:`Renderer.render`::
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
@@ -63,7 +63,6 @@ class Renderer:
     def __init__(self, device: int | None = None) -> None:
         self.ctx = create_context(device)
         self.info = gl_info(self.ctx)
-        self._objects: list[moderngl.mgl.MGLObject | object] = []
         self._programs: dict[str, moderngl.Program] = {}
         self._arrays: dict[int, moderngl.VertexArray] = {}
         self._textures: dict[str, moderngl.Texture] = {}
@@ -124,17 +123,23 @@ class Renderer:
 
     # -- GL objects -------------------------------------------------------
 
-    def _program(self, vertex: str, fragment: str, defines: dict[str, object] | None = None) -> moderngl.Program:
+    def _program(
+        self, vertex: str, fragment: str, defines: Mapping[str, object] | None = None
+    ) -> moderngl.Program:
         key = f"{vertex}|{fragment}|{sorted((defines or {}).items())}"
         if key not in self._programs:
-            vs = shaders.load(vertex, defines)
-            fs = shaders.load(fragment, defines)
+            vs = shaders.load(vertex, dict(defines or {}))
+            fs = shaders.load(fragment, dict(defines or {}))
             try:
-                self._programs[key] = self.ctx.program(vertex_shader=vs.text, fragment_shader=fs.text)
+                self._programs[key] = self.ctx.program(
+                    vertex_shader=vs.text, fragment_shader=fs.text
+                )
             except moderngl.Error as exc:
                 message = str(exc)
                 stage, name = (vs, vertex) if "vertex_shader" in message else (fs, fragment)
-                raise ShaderError(f"{name}: compile failed\n{shaders.explain_compile_error(stage, message)}") from None
+                raise ShaderError(
+                    f"{name}: compile failed\n{shaders.explain_compile_error(stage, message)}"
+                ) from None
         return self._programs[key]
 
     def _fullscreen(self, program: moderngl.Program) -> moderngl.VertexArray:
@@ -147,19 +152,27 @@ class Renderer:
         self, name: str, size: tuple[int, int], components: int, dtype: str, filtered: bool = True
     ) -> moderngl.Texture:
         texture = self._textures.get(name)
-        if texture is not None and (texture.size, texture.components, texture.dtype) == (size, components, dtype):
+        if texture is not None and (texture.size, texture.components, texture.dtype) == (
+            size,
+            components,
+            dtype,
+        ):
             return texture
         self._drop_framebuffers_using(name)
         if texture is not None:
             texture.release()
         limit = self.info["max_texture_size"]
         if max(size) > limit:
-            raise InputError(f"image of {size[0]}x{size[1]} exceeds the GL texture limit of {limit} pixels")
+            raise InputError(
+                f"image of {size[0]}x{size[1]} exceeds the GL texture limit of {limit} pixels"
+            )
         texture = self.ctx.texture(size, components, dtype=dtype, alignment=1)
         texture.repeat_x = texture.repeat_y = False
         # Always explicit: moderngl's default differs by format (NEAREST for
         # normalised 16-bit textures, LINEAR for 8-bit and float ones).
-        texture.filter = (moderngl.LINEAR, moderngl.LINEAR) if filtered else (moderngl.NEAREST, moderngl.NEAREST)
+        texture.filter = (
+            (moderngl.LINEAR, moderngl.LINEAR) if filtered else (moderngl.NEAREST, moderngl.NEAREST)
+        )
         self._textures[name] = texture
         return texture
 
@@ -179,7 +192,9 @@ class Renderer:
                 old = self.ctx.depth_renderbuffer(texture.size)
                 self._renderbuffers[color] = old
             depth_attachment = old
-        framebuffer = self.ctx.framebuffer(color_attachments=[texture], depth_attachment=depth_attachment)
+        framebuffer = self.ctx.framebuffer(
+            color_attachments=[texture], depth_attachment=depth_attachment
+        )
         self._framebuffers[key] = framebuffer
         return framebuffer
 
@@ -195,7 +210,9 @@ class Renderer:
     def _parking_framebuffer(self) -> moderngl.Framebuffer:
         if "parking" not in self._textures:
             self._textures["parking"] = self.ctx.texture((1, 1), 4)
-            self._framebuffers["parking:parking:False"] = self.ctx.framebuffer([self._textures["parking"]])
+            self._framebuffers["parking:parking:False"] = self.ctx.framebuffer(
+                [self._textures["parking"]]
+            )
         return self._framebuffers["parking:parking:False"]
 
     def _grid(self, columns: int, rows: int) -> tuple[moderngl.Buffer, moderngl.VertexArray]:
@@ -260,7 +277,9 @@ class Renderer:
         if "color" not in self._textures:
             raise GPUError("synthesize: no frame uploaded")
         if layout.views != settings.views:
-            raise InputError(f"atlas: layout holds {layout.views} views, settings ask for {settings.views}")
+            raise InputError(
+                f"atlas: layout holds {layout.views} views, settings ask for {settings.views}"
+            )
         source_w, source_h = self._textures["color"].size
         with self._stage(timings, "synthesis"):
             self._texture("atlas", (layout.width, layout.height), 4, _GL_DTYPE[bit_depth])
@@ -296,7 +315,9 @@ class Renderer:
         )
         self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
 
-    def _mesh(self, settings: SynthesisSettings, layout: AtlasLayout, source_w: int, source_h: int) -> None:
+    def _mesh(
+        self, settings: SynthesisSettings, layout: AtlasLayout, source_w: int, source_h: int
+    ) -> None:
         columns, rows = settings.grid or (source_w, source_h)
         program = self._program("mesh.vert", "mesh.frag")
         _, array = self._grid(columns, rows)
@@ -313,20 +334,26 @@ class Renderer:
                 framebuffer.viewport = (x0, y0, layout.tile_width, layout.tile_height)
                 framebuffer.scissor = (x0, y0, layout.tile_width, layout.tile_height)
                 shear = shear_matrix(s, settings.max_disparity, settings.convergence, source_w)
-                program["u_shear"].write(shear.T.astype("f4").tobytes())  # GLSL wants column-major
-                program["u_edge_extend"].value = abs(float(shear[0, 2])) + 4.0 / layout.tile_width
+                _uniform(program, "u_shear").write(shear.T.astype("f4").tobytes())  # column-major
+                _uniform(program, "u_edge_extend").value = (
+                    abs(float(shear[0, 2])) + 4.0 / layout.tile_width
+                )
                 array.render(moderngl.TRIANGLES)
         finally:
             self.ctx.disable(moderngl.DEPTH_TEST)
-            framebuffer.scissor = None
+            framebuffer.scissor = None  # type: ignore[assignment]  # None disables the scissor
             framebuffer.viewport = (0, 0, layout.width, layout.height)
 
     def load_atlas(self, atlas: np.ndarray, layout: AtlasLayout) -> None:
         """Upload an existing quilt image (H, W, 3) so it can be woven without synthesis."""
         self._activate()
         if atlas.shape[:2] != (layout.height, layout.width):
-            raise InputError(f"atlas: image is {atlas.shape[1]}x{atlas.shape[0]}, layout needs {layout.width}x{layout.height}")
-        rgba = np.concatenate([atlas, np.full(atlas.shape[:2] + (1,), _opaque(atlas.dtype), atlas.dtype)], axis=2)
+            raise InputError(
+                f"atlas: image is {atlas.shape[1]}x{atlas.shape[0]}, layout needs {layout.width}x{layout.height}"
+            )
+        rgba = np.concatenate(
+            [atlas, np.full(atlas.shape[:2] + (1,), _opaque(atlas.dtype), atlas.dtype)], axis=2
+        )
         bits = {np.dtype(np.uint8): 8, np.dtype(np.uint16): 16}.get(atlas.dtype, 32)
         texture = self._texture("atlas", (layout.width, layout.height), 4, _GL_DTYPE[bits])
         texture.write(np.ascontiguousarray(rgba.astype(_NUMPY_DTYPE[bits])))
@@ -342,7 +369,9 @@ class Renderer:
         self._activate()
         geometry = LensGeometry.from_profile(profile)
         if geometry.views != layout.views:
-            raise InputError(f"weave: profile has {geometry.views} views, the atlas holds {layout.views}")
+            raise InputError(
+                f"weave: profile has {geometry.views} views, the atlas holds {layout.views}"
+            )
         with self._stage(timings, "weave"):
             defines = weave_defines(geometry)
             program = self._program("fullscreen.vert", "weave.frag", defines)
@@ -390,7 +419,9 @@ class Renderer:
         if bits not in _GL_DTYPE:
             raise InputError(f"bit depth: {bits} is not 8, 16 or 32")
         if profile.views.count != settings.views:
-            profile = profile.model_copy(update={"views": profile.views.model_copy(update={"count": settings.views})})
+            profile = profile.model_copy(
+                update={"views": profile.views.model_copy(update={"count": settings.views})}
+            )
         layout = layout or panel_layout(profile, settings.views, frame.width / frame.height)
         result = RenderResult(layout=layout)
         timings = result.timings_ms if timed else None
@@ -417,8 +448,15 @@ def _opaque(dtype: np.dtype) -> float:
     return {np.dtype(np.uint8): 255, np.dtype(np.uint16): 65535}.get(np.dtype(dtype), 1.0)
 
 
-def _set_uniforms(program: moderngl.Program, values: dict[str, object]) -> None:
+def _uniform(program: moderngl.Program, name: str) -> moderngl.Uniform:
+    member = program[name]
+    if not isinstance(member, moderngl.Uniform):
+        raise GPUError(f"{name} is not a uniform of the program")
+    return member
+
+
+def _set_uniforms(program: moderngl.Program, values: Mapping[str, object]) -> None:
     # Uniforms the compiler optimised away are absent from the program; skipping them is fine.
     for name, value in values.items():
         if name in program:
-            program[name].value = value
+            _uniform(program, name).value = value

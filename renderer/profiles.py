@@ -100,11 +100,11 @@ class Profile(_Model):
 
     @model_validator(mode="after")
     def _atlas_holds_views(self) -> Profile:
-        if self.atlas.columns is not None and self.atlas.rows is not None:
-            if self.atlas.columns * self.atlas.rows < self.views.count:
-                raise ValueError(
-                    f"atlas {self.atlas.columns}x{self.atlas.rows} holds fewer tiles than views.count={self.views.count}"
-                )
+        columns, rows = self.atlas.columns, self.atlas.rows
+        if columns is not None and rows is not None and columns * rows < self.views.count:
+            raise ValueError(
+                f"atlas {columns}x{rows} holds fewer tiles than views.count={self.views.count}"
+            )
         return self
 
 
@@ -155,7 +155,9 @@ def available_profiles(user_dir: Path | None = None) -> dict[str, Path]:
 DEFAULT_PROFILE = "default"
 
 
-def load_profile(name_or_path: str | Path = DEFAULT_PROFILE, user_dir: Path | None = None) -> Profile:
+def load_profile(
+    name_or_path: str | Path = DEFAULT_PROFILE, user_dir: Path | None = None
+) -> Profile:
     """Load a profile by name (shipped or in ``user_dir``) or from a ``.toml`` path."""
     candidate = Path(name_or_path)
     if candidate.suffix == ".toml":
@@ -171,7 +173,10 @@ def load_profile(name_or_path: str | Path = DEFAULT_PROFILE, user_dir: Path | No
 
 def profile_to_toml(profile: Profile) -> str:
     """Serialise a profile as TOML (the format of ``configs/``)."""
-    lines = [f"name = {_toml_value(profile.name)}", f"description = {_toml_value(profile.description)}"]
+    lines = [
+        f"name = {_toml_value(profile.name)}",
+        f"description = {_toml_value(profile.description)}",
+    ]
     for section in ("panel", "lens", "views", "atlas", "depth"):
         lines.append("")
         lines.append(f"[{section}]")

@@ -19,7 +19,9 @@ def _find(name: str) -> Path:
     for candidate in (_PACKAGE / name, _PACKAGE.parent / name):
         if candidate.is_dir():
             return candidate
-    raise FileNotFoundError(f"lentimux installation is incomplete: no {name}/ directory beside {_PACKAGE}")
+    raise FileNotFoundError(
+        f"lentimux installation is incomplete: no {name}/ directory beside {_PACKAGE}"
+    )
 
 
 def shaders_dir() -> Path:

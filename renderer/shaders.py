@@ -36,7 +36,9 @@ class ShaderSource:
         return f"{name}:{line}"
 
 
-def load(name: str, defines: dict[str, object] | None = None, directory: Path | None = None) -> ShaderSource:
+def load(
+    name: str, defines: dict[str, object] | None = None, directory: Path | None = None
+) -> ShaderSource:
     """Read shader ``name`` with its includes resolved and ``defines`` injected after ``#version``."""
     directory = directory or shaders_dir()
     source = ShaderSource(text="")
@@ -87,14 +89,26 @@ def _expand(
         line_number = first_line + offset
         included = match.group(1)
         if depth + 1 > MAX_INCLUDE_DEPTH:
-            raise ShaderError(f"{name}:{line_number}: includes nested deeper than {MAX_INCLUDE_DEPTH}")
+            raise ShaderError(
+                f"{name}:{line_number}: includes nested deeper than {MAX_INCLUDE_DEPTH}"
+            )
         if "/" in included or "\\" in included or included.startswith("."):
-            raise ShaderError(f"{name}:{line_number}: include {included!r} must name a file in shaders/")
+            raise ShaderError(
+                f"{name}:{line_number}: include {included!r} must name a file in shaders/"
+            )
         index = len(source.files)
         source.files.append(included)
         out.append(f"#line 1 {index}")
         out.extend(
-            _expand(directory, included, _read(directory, included).splitlines(), 1, index, source, depth + 1)
+            _expand(
+                directory,
+                included,
+                _read(directory, included).splitlines(),
+                1,
+                index,
+                source,
+                depth + 1,
+            )
         )
         out.append(f"#line {line_number + 1} {file_index}")
     return out
@@ -112,7 +126,7 @@ def explain_compile_error(stage: ShaderSource, log: str, directory: Path | None 
         file_index = int(match.group(1))
         line = int(match.group(2) or match.group(3))
         where = stage.location(file_index, line)
-        explained.append(f"{where}: {message[match.end():].lstrip(' :')}")
+        explained.append(f"{where}: {message[match.end() :].lstrip(' :')}")
         if 0 <= file_index < len(stage.files):
             file_lines = _read(directory, stage.files[file_index]).splitlines()
             for number in range(max(1, line - 2), min(len(file_lines), line + 2) + 1):

@@ -63,7 +63,9 @@ def camera_positions(views: int) -> np.ndarray:
     return 2.0 * np.arange(views) / (views - 1) - 1.0
 
 
-def shear_matrix(s: float, max_disparity: float, convergence: float, source_width: int) -> np.ndarray:
+def shear_matrix(
+    s: float, max_disparity: float, convergence: float, source_width: int
+) -> np.ndarray:
     """The orthographic shear of view ``s`` for ``mesh.vert``, acting on (x_ndc, y_ndc, n, 1).
 
     x moves by ``-s D (n - c)`` source pixels, i.e. ``2 s D / W`` NDC units per

@@ -31,28 +31,57 @@ def _size(text: str) -> tuple[int, int]:
 
 def _add_render_options(parser: argparse.ArgumentParser) -> None:
     source = parser.add_argument_group("input (V+D frame)")
-    source.add_argument("--color", type=Path, help="colour image (PNG, TIFF, JPEG, EXR; 8/16-bit or float)")
+    source.add_argument(
+        "--color", type=Path, help="colour image (PNG, TIFF, JPEG, EXR; 8/16-bit or float)"
+    )
     source.add_argument("--depth", type=Path, help="depth map (8/16-bit grey PNG/TIFF, float EXR)")
-    source.add_argument("--packed", type=Path, help="2D+Z side-by-side image: colour left, depth right")
+    source.add_argument(
+        "--packed", type=Path, help="2D+Z side-by-side image: colour left, depth right"
+    )
     depth = parser.add_argument_group("depth")
-    depth.add_argument("--depth-kind", choices=("nearness", "farness", "metric", "disparity"),
-                       help="how depth is coded (default: the profile's, usually nearness = white near)")
-    depth.add_argument("--depth-channel", help="EXR/TIFF channel holding depth (default: Z, *.Z, Y, R)")
-    depth.add_argument("--near", type=float, help="metric: distance of the nearest plane (nearness 1)")
-    depth.add_argument("--far", type=float, help="metric: distance of the farthest plane (nearness 0)")
+    depth.add_argument(
+        "--depth-kind",
+        choices=("nearness", "farness", "metric", "disparity"),
+        help="how depth is coded (default: the profile's, usually nearness = white near)",
+    )
+    depth.add_argument(
+        "--depth-channel", help="EXR/TIFF channel holding depth (default: Z, *.Z, Y, R)"
+    )
+    depth.add_argument(
+        "--near", type=float, help="metric: distance of the nearest plane (nearness 1)"
+    )
+    depth.add_argument(
+        "--far", type=float, help="metric: distance of the farthest plane (nearness 0)"
+    )
     depth.add_argument("--depth-unknown", type=float, help="raw depth value that marks a hole")
-    depth.add_argument("--disparity-scale", type=float, default=1.0,
-                       help="disparity: pixels per stored unit (default 1)")
+    depth.add_argument(
+        "--disparity-scale",
+        type=float,
+        default=1.0,
+        help="disparity: pixels per stored unit (default 1)",
+    )
     views = parser.add_argument_group("views")
     views.add_argument("--profile", default="default", help="display profile name or .toml file")
     views.add_argument("--profiles-dir", type=Path, help="extra directory of user profiles")
-    views.add_argument("--views", type=int, help="number of views N, 1..128 (default: the profile's)")
-    views.add_argument("--method", choices=("raymarch", "mesh"), default="raymarch", help="view synthesis method")
-    views.add_argument("--disparity", type=float, help="max disparity D in source pixels (default: the profile's)")
+    views.add_argument(
+        "--views", type=int, help="number of views N, 1..128 (default: the profile's)"
+    )
+    views.add_argument(
+        "--method", choices=("raymarch", "mesh"), default="raymarch", help="view synthesis method"
+    )
+    views.add_argument(
+        "--disparity", type=float, help="max disparity D in source pixels (default: the profile's)"
+    )
     views.add_argument("--convergence", type=float, help="nearness of the screen plane c, 0..1")
-    views.add_argument("--grid", type=_size, help="mesh: grid nodes COLSxROWS (default: one per source pixel)")
-    views.add_argument("--quilt", type=_size, metavar="COLSxROWS", help="atlas columns x rows (default: fitted)")
-    views.add_argument("--device", type=int, help="EGL device index (default: $LENTIMUX_DEVICE or the first)")
+    views.add_argument(
+        "--grid", type=_size, help="mesh: grid nodes COLSxROWS (default: one per source pixel)"
+    )
+    views.add_argument(
+        "--quilt", type=_size, metavar="COLSxROWS", help="atlas columns x rows (default: fitted)"
+    )
+    views.add_argument(
+        "--device", type=int, help="EGL device index (default: $LENTIMUX_DEVICE or the first)"
+    )
 
 
 def _depth_spec(args: argparse.Namespace, profile):  # noqa: ANN001, ANN202 - profile: Profile
@@ -72,8 +101,12 @@ def _settings(args: argparse.Namespace, profile, loaded):  # noqa: ANN001, ANN20
     from renderer.views import SynthesisSettings
 
     # A disparity map fixes D and c (the view at s = +1 reproduces it); flags still win.
-    disparity = loaded.max_disparity if loaded.max_disparity is not None else profile.depth.max_disparity
-    convergence = loaded.convergence if loaded.convergence is not None else profile.depth.convergence
+    disparity = (
+        loaded.max_disparity if loaded.max_disparity is not None else profile.depth.max_disparity
+    )
+    convergence = (
+        loaded.convergence if loaded.convergence is not None else profile.depth.convergence
+    )
     if args.disparity is not None:
         disparity = args.disparity
     if args.convergence is not None:
@@ -110,28 +143,45 @@ def cmd_render(args: argparse.Namespace) -> int:
         if path is not None:
             _check_output(path, what)
     profile = load_profile(args.profile, args.profiles_dir)
-    loaded = load_frame(args.color, args.depth, args.packed, _depth_spec(args, profile), args.depth_channel)
+    loaded = load_frame(
+        args.color, args.depth, args.packed, _depth_spec(args, profile), args.depth_channel
+    )
     settings = _settings(args, profile, loaded)
     frame = loaded.frame
     layout = None
     if args.quilt:
-        layout = layout_for(settings.views, profile.panel.width, profile.panel.height,
-                            frame.width / frame.height, *args.quilt)
+        layout = layout_for(
+            settings.views,
+            profile.panel.width,
+            profile.panel.height,
+            frame.width / frame.height,
+            *args.quilt,
+        )
     with Renderer(args.device) as renderer:
-        result = renderer.render(frame, profile, settings, panel=args.output is not None,
-                                 atlas=args.atlas is not None, layout=layout)
+        result = renderer.render(
+            frame,
+            profile,
+            settings,
+            panel=args.output is not None,
+            atlas=args.atlas is not None,
+            layout=layout,
+        )
         gl = renderer.gl_renderer
     written = []
     if result.panel is not None:
         written.append(("panel", io.write_image(args.output, result.panel)))
     if result.atlas is not None:
-        written.append(("atlas", io.write_image(quilt_path(args.atlas, result.layout), result.atlas)))
+        written.append(
+            ("atlas", io.write_image(quilt_path(args.atlas, result.layout), result.atlas))
+        )
     for what, path in written:
         print(f"{what}: {path}")
     total = sum(result.timings_ms.values())
-    print(f"{settings.views} views ({settings.method}), quilt {result.layout.columns}x{result.layout.rows} "
-          f"of {result.layout.tile_width}x{result.layout.tile_height}, profile {profile.name}, "
-          f"{total:.0f} ms on {gl}")
+    print(
+        f"{settings.views} views ({settings.method}), quilt {result.layout.columns}x{result.layout.rows} "
+        f"of {result.layout.tile_width}x{result.layout.tile_height}, profile {profile.name}, "
+        f"{total:.0f} ms on {gl}"
+    )
     return EXIT_OK
 
 
@@ -153,13 +203,27 @@ def cmd_sample(args: argparse.Namespace) -> int:
     exact = []
     for view, s in enumerate(camera_positions(views)):
         image, _ = scene.view(float(s), disparity, convergence)
-        exact.append(str(io.write_image(args.directory / f"view_0001_{view:02d}.png", image, 8).name))
-    meta = {"scene": args.scene, "width": width, "height": height, "views": views,
-            "max_disparity": disparity, "convergence": convergence, "depth_kind": "nearness",
-            "camera_positions": [float(s) for s in camera_positions(views)], "exact_views": exact}
+        exact.append(
+            str(io.write_image(args.directory / f"view_0001_{view:02d}.png", image, 8).name)
+        )
+    meta = {
+        "scene": args.scene,
+        "width": width,
+        "height": height,
+        "views": views,
+        "max_disparity": disparity,
+        "convergence": convergence,
+        "depth_kind": "nearness",
+        "camera_positions": [float(s) for s in camera_positions(views)],
+        "exact_views": exact,
+    }
     (args.directory / "sample.json").write_text(json.dumps(meta, indent=2) + "\n")
-    print(f"colour: {color_path}\ndepth:  {depth_path}\nexact views: {len(exact)} x view_0001_NN.png")
-    print(f"try: lentimux render --color {color_path} --depth {depth_path} -o panel.png --atlas quilt.png")
+    print(
+        f"colour: {color_path}\ndepth:  {depth_path}\nexact views: {len(exact)} x view_0001_NN.png"
+    )
+    print(
+        f"try: lentimux render --color {color_path} --depth {depth_path} -o panel.png --atlas quilt.png"
+    )
     return EXIT_OK
 
 
@@ -172,8 +236,12 @@ def cmd_info(args: argparse.Namespace) -> int:
         info = gl_info(ctx)
     finally:
         ctx.release()
-    info.update(lentimux=__version__, device=device_from_env(args.device), shaders=str(shaders_dir()),
-                profiles=str(configs_dir()))
+    info.update(
+        lentimux=__version__,
+        device=device_from_env(args.device),
+        shaders=str(shaders_dir()),
+        profiles=str(configs_dir()),
+    )
     if args.json:
         print(json.dumps(info, indent=2))
         return EXIT_OK
@@ -193,16 +261,24 @@ def cmd_profiles(args: argparse.Namespace) -> int:
     for name, path in available_profiles(args.profiles_dir).items():
         profile = load_profile(path)
         panel = profile.panel
-        print(f"{name:<20} {panel.width}x{panel.height} {panel.subpixel_order} {profile.views.count:>3} views  "
-              f"pitch {profile.lens.pitch:g} slant {profile.lens.tan_slant:.4g}  {profile.description}")
+        print(
+            f"{name:<20} {panel.width}x{panel.height} {panel.subpixel_order} {profile.views.count:>3} views  "
+            f"pitch {profile.lens.pitch:g} slant {profile.lens.tan_slant:.4g}  {profile.description}"
+        )
     return EXIT_OK
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
     from server.bench import run_bench
 
-    report = run_bench(views=args.views, frames=args.frames, size=args.size, methods=args.methods,
-                       profile_name=args.profile, device=args.device)
+    report = run_bench(
+        views=args.views,
+        frames=args.frames,
+        size=args.size,
+        methods=args.methods,
+        profile_name=args.profile,
+        device=args.device,
+    )
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -218,20 +294,34 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"lentimux {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    render = commands.add_parser("render", help="render one V+D frame to a panel image and/or atlas",
-                                 description="Render one V+D frame into a woven panel image and/or a quilt atlas.")
+    render = commands.add_parser(
+        "render",
+        help="render one V+D frame to a panel image and/or atlas",
+        description="Render one V+D frame into a woven panel image and/or a quilt atlas.",
+    )
     _add_render_options(render)
     render.add_argument("-o", "--output", type=Path, help="woven panel image (PNG/TIFF/EXR)")
-    render.add_argument("--atlas", type=Path, help="quilt atlas; the _qsCxRaA suffix is added to the name")
+    render.add_argument(
+        "--atlas", type=Path, help="quilt atlas; the _qsCxRaA suffix is added to the name"
+    )
     render.set_defaults(run=cmd_render)
 
-    sample = commands.add_parser("sample", help="write a generated V+D frame and its exact views",
-                                 description="Write a generated V+D frame (color_0001.png, depth_0001.png) "
-                                             "and the exact view for every camera position.")
+    sample = commands.add_parser(
+        "sample",
+        help="write a generated V+D frame and its exact views",
+        description="Write a generated V+D frame (color_0001.png, depth_0001.png) "
+        "and the exact view for every camera position.",
+    )
     sample.add_argument("directory", type=Path)
-    sample.add_argument("--scene", default="layers", help="ground-truth scene (layers, smooth, text)")
-    sample.add_argument("--size", type=_size, default=(1920, 1080), help="WIDTHxHEIGHT (default 1920x1080)")
-    sample.add_argument("--profile", default="default", help="profile giving views, disparity, convergence")
+    sample.add_argument(
+        "--scene", default="layers", help="ground-truth scene (layers, smooth, text)"
+    )
+    sample.add_argument(
+        "--size", type=_size, default=(1920, 1080), help="WIDTHxHEIGHT (default 1920x1080)"
+    )
+    sample.add_argument(
+        "--profile", default="default", help="profile giving views, disparity, convergence"
+    )
     sample.add_argument("--profiles-dir", type=Path)
     sample.add_argument("--views", type=int)
     sample.add_argument("--disparity", type=float)
@@ -248,12 +338,21 @@ def build_parser() -> argparse.ArgumentParser:
     profiles.add_argument("--profiles-dir", type=Path)
     profiles.set_defaults(run=cmd_profiles)
 
-    bench = commands.add_parser("bench", help="per-stage timings and frames/s of the pipeline",
-                                description="Time upload, synthesis, weave and readback for each method.")
+    bench = commands.add_parser(
+        "bench",
+        help="per-stage timings and frames/s of the pipeline",
+        description="Time upload, synthesis, weave and readback for each method.",
+    )
     bench.add_argument("--views", type=int, default=25)
-    bench.add_argument("--frames", type=int, default=10, help="timed frames per method (after one warm-up)")
-    bench.add_argument("--size", type=_size, default=(1920, 1080), help="frame, atlas and panel size")
-    bench.add_argument("--methods", nargs="+", default=["raymarch", "mesh"], choices=("raymarch", "mesh"))
+    bench.add_argument(
+        "--frames", type=int, default=10, help="timed frames per method (after one warm-up)"
+    )
+    bench.add_argument(
+        "--size", type=_size, default=(1920, 1080), help="frame, atlas and panel size"
+    )
+    bench.add_argument(
+        "--methods", nargs="+", default=["raymarch", "mesh"], choices=("raymarch", "mesh")
+    )
     bench.add_argument("--profile", default="default")
     bench.add_argument("--device", type=int)
     bench.add_argument("--json", action="store_true", help="print the figures as JSON")

@@ -17,7 +17,7 @@
 //   u_max_disparity (D, source px), u_convergence (c), u_source_width (W px),
 //   u_nearness_range (lo, hi: the frame's nearest and farthest nearness),
 //   u_steps_per_pixel (coarse steps per source pixel of search span: the
-//   view-to-source scale, so one step per pixel of the view drawn).
+//   view-to-source scale times the coarse steps per view pixel).
 // Defines: REFINE_STEPS (bisection steps before a final secant step).
 // Output: f_color.
 #include "common.glsl"

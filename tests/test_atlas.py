@@ -7,7 +7,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from renderer.atlas import AtlasLayout, choose_grid, compose, layout_for, parse_quilt_name, quilt_path, split
+from renderer.atlas import (
+    AtlasLayout,
+    choose_grid,
+    compose,
+    layout_for,
+    parse_quilt_name,
+    quilt_path,
+    split,
+)
 from renderer.errors import InputError
 
 
@@ -22,13 +30,20 @@ from renderer.errors import InputError
         (2, (1920, 1080), 16 / 9, (2, 1)),
     ],
 )
-def test_grid_keeps_the_view_aspect(views: int, size: tuple[int, int], aspect: float, grid: tuple[int, int]) -> None:
+def test_grid_keeps_the_view_aspect(
+    views: int, size: tuple[int, int], aspect: float, grid: tuple[int, int]
+) -> None:
     assert choose_grid(views, *size, aspect) == grid
 
 
 def test_twenty_five_views_fill_a_1080p_atlas_exactly() -> None:
     layout = layout_for(25, 1920, 1080, 16 / 9)
-    assert (layout.tile_width, layout.tile_height, layout.width, layout.height) == (384, 216, 1920, 1080)
+    assert (layout.tile_width, layout.tile_height, layout.width, layout.height) == (
+        384,
+        216,
+        1920,
+        1080,
+    )
 
 
 def test_view_zero_is_bottom_left_and_the_last_top_right() -> None:

@@ -19,7 +19,11 @@ REPO = Path(__file__).resolve().parents[1]
 def lentimux(*args: object, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "server.cli", *map(str, args)],
-        cwd=REPO, capture_output=True, text=True, timeout=120, env={**os.environ, **(env or {})},
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, **(env or {})},
     )
 
 
@@ -43,8 +47,17 @@ def test_sample_writes_a_frame_and_its_exact_views(sample: Path) -> None:
 
 
 def test_render_writes_panel_and_named_quilt(sample: Path, tmp_path: Path) -> None:
-    done = lentimux("render", "--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png",
-                    "-o", tmp_path / "panel.png", "--atlas", tmp_path / "quilt.png")
+    done = lentimux(
+        "render",
+        "--color",
+        sample / "color_0001.png",
+        "--depth",
+        sample / "depth_0001.png",
+        "-o",
+        tmp_path / "panel.png",
+        "--atlas",
+        tmp_path / "quilt.png",
+    )
     assert done.returncode == 0, done.stderr
     assert "llvmpipe" in done.stdout or "renderer" in done.stdout.lower() or " on " in done.stdout
     panel = io.read_color(tmp_path / "panel.png")
@@ -59,9 +72,25 @@ def test_render_packed_frame_with_options(sample: Path, tmp_path: Path) -> None:
     depth = io.read_color(sample / "depth_0001.png")  # 16-bit grey as RGB
     packed = np.concatenate([color.astype(np.uint16) * 257, depth], axis=1)
     io.write_image(tmp_path / "packed.png", packed, 16)
-    done = lentimux("render", "--packed", tmp_path / "packed.png", "--views", 8, "--profile", "alioscopy-8view",
-                    "--method", "mesh", "--disparity", 12, "--convergence", 0.4, "--quilt", "4x2",
-                    "--atlas", tmp_path / "q.tif")
+    done = lentimux(
+        "render",
+        "--packed",
+        tmp_path / "packed.png",
+        "--views",
+        8,
+        "--profile",
+        "alioscopy-8view",
+        "--method",
+        "mesh",
+        "--disparity",
+        12,
+        "--convergence",
+        0.4,
+        "--quilt",
+        "4x2",
+        "--atlas",
+        tmp_path / "q.tif",
+    )
     assert done.returncode == 0, done.stderr
     quilt = io.read_color(next(tmp_path.glob("q_qs4x2a*.tif")))
     assert quilt.dtype == np.uint16 and quilt.shape == (1080, 1920, 3)  # 16-bit in, 16-bit out
@@ -77,7 +106,9 @@ def test_info_names_the_renderer() -> None:
 
 def test_profiles_list_and_show() -> None:
     listed = lentimux("profiles")
-    assert listed.returncode == 0 and "default" in listed.stdout and "alioscopy-8view" in listed.stdout
+    assert (
+        listed.returncode == 0 and "default" in listed.stdout and "alioscopy-8view" in listed.stdout
+    )
     shown = lentimux("profiles", "default")
     assert shown.returncode == 0 and "[lens]" in shown.stdout and "pitch = 4.5" in shown.stdout
 
@@ -101,7 +132,9 @@ def test_bench_json_names_the_renderer_and_stages() -> None:
 # -- bad input: one line naming the problem, exit 2, nothing written ------------------------------
 
 
-def _bad(tmp_path: Path, *args: object, expect: str, env: dict[str, str] | None = None, code: int = 2) -> None:
+def _bad(
+    tmp_path: Path, *args: object, expect: str, env: dict[str, str] | None = None, code: int = 2
+) -> None:
     before = set(tmp_path.rglob("*"))
     done = lentimux(*args, env=env)
     assert done.returncode == code, (done.returncode, done.stdout, done.stderr)
@@ -114,8 +147,17 @@ def _bad(tmp_path: Path, *args: object, expect: str, env: dict[str, str] | None 
 
 
 def test_missing_file(tmp_path: Path, sample: Path) -> None:
-    _bad(tmp_path, "render", "--color", tmp_path / "nope.png", "--depth", sample / "depth_0001.png",
-         "-o", tmp_path / "p.png", expect="nope.png: no such file")
+    _bad(
+        tmp_path,
+        "render",
+        "--color",
+        tmp_path / "nope.png",
+        "--depth",
+        sample / "depth_0001.png",
+        "-o",
+        tmp_path / "p.png",
+        expect="nope.png: no such file",
+    )
 
 
 def test_corrupt_and_truncated_files(tmp_path: Path, sample: Path) -> None:
@@ -124,61 +166,159 @@ def test_corrupt_and_truncated_files(tmp_path: Path, sample: Path) -> None:
     (tmp_path / "junk.png").write_bytes(os.urandom(2000))
     (tmp_path / "empty.png").write_bytes(b"")
     for name in ("cut.png", "junk.png", "empty.png"):
-        _bad(tmp_path, "render", "--color", tmp_path / name, "--depth", sample / "depth_0001.png",
-             "-o", tmp_path / "p.png", expect=name)
+        _bad(
+            tmp_path,
+            "render",
+            "--color",
+            tmp_path / name,
+            "--depth",
+            sample / "depth_0001.png",
+            "-o",
+            tmp_path / "p.png",
+            expect=name,
+        )
 
 
 def test_mismatched_aspect(tmp_path: Path, sample: Path) -> None:
     io.write_image(tmp_path / "square.png", np.zeros((100, 100), np.uint8))
-    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", tmp_path / "square.png",
-         "-o", tmp_path / "p.png", expect="aspect")
+    _bad(
+        tmp_path,
+        "render",
+        "--color",
+        sample / "color_0001.png",
+        "--depth",
+        tmp_path / "square.png",
+        "-o",
+        tmp_path / "p.png",
+        expect="aspect",
+    )
 
 
 def test_all_hole_depth(tmp_path: Path, sample: Path) -> None:
     io.write_image(tmp_path / "holes.exr", np.full((180, 320), np.nan, np.float32), 32)
-    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", tmp_path / "holes.exr",
-         "-o", tmp_path / "p.png", expect="no valid pixels")
+    _bad(
+        tmp_path,
+        "render",
+        "--color",
+        sample / "color_0001.png",
+        "--depth",
+        tmp_path / "holes.exr",
+        "-o",
+        tmp_path / "p.png",
+        expect="no valid pixels",
+    )
 
 
 def test_wrong_channel_count(tmp_path: Path, sample: Path) -> None:
     color = io.read_color(sample / "color_0001.png")
     io.write_image(tmp_path / "rgb_depth.png", color)  # colour where grey depth is expected
-    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", tmp_path / "rgb_depth.png",
-         "-o", tmp_path / "p.png", expect="channels")
+    _bad(
+        tmp_path,
+        "render",
+        "--color",
+        sample / "color_0001.png",
+        "--depth",
+        tmp_path / "rgb_depth.png",
+        "-o",
+        tmp_path / "p.png",
+        expect="channels",
+    )
 
 
 @pytest.mark.parametrize("views", [0, 129])
 def test_views_out_of_range(tmp_path: Path, sample: Path, views: int) -> None:
-    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png",
-         "--views", views, "-o", tmp_path / "p.png", expect="views: ")
+    _bad(
+        tmp_path,
+        "render",
+        "--color",
+        sample / "color_0001.png",
+        "--depth",
+        sample / "depth_0001.png",
+        "--views",
+        views,
+        "-o",
+        tmp_path / "p.png",
+        expect="views: ",
+    )
 
 
 def test_unknown_profile(tmp_path: Path, sample: Path) -> None:
-    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png",
-         "--profile", "nonesuch", "-o", tmp_path / "p.png", expect="unknown profile 'nonesuch'")
+    _bad(
+        tmp_path,
+        "render",
+        "--color",
+        sample / "color_0001.png",
+        "--depth",
+        sample / "depth_0001.png",
+        "--profile",
+        "nonesuch",
+        "-o",
+        tmp_path / "p.png",
+        expect="unknown profile 'nonesuch'",
+    )
 
 
 def test_invalid_profile_values(tmp_path: Path, sample: Path) -> None:
     profiles = tmp_path / "profiles"
     profiles.mkdir()
     (profiles / "bad.toml").write_text("[lens]\npitch = -3\n")
-    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png",
-         "--profile", profiles / "bad.toml", "-o", tmp_path / "p.png", expect="lens.pitch")
+    _bad(
+        tmp_path,
+        "render",
+        "--color",
+        sample / "color_0001.png",
+        "--depth",
+        sample / "depth_0001.png",
+        "--profile",
+        profiles / "bad.toml",
+        "-o",
+        tmp_path / "p.png",
+        expect="lens.pitch",
+    )
 
 
 def test_lossy_panel_output_is_refused(tmp_path: Path, sample: Path) -> None:
-    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png",
-         "-o", tmp_path / "p.jpg", expect="must be lossless")
+    _bad(
+        tmp_path,
+        "render",
+        "--color",
+        sample / "color_0001.png",
+        "--depth",
+        sample / "depth_0001.png",
+        "-o",
+        tmp_path / "p.jpg",
+        expect="must be lossless",
+    )
 
 
 def test_gpu_failure_has_its_own_exit_code(tmp_path: Path, sample: Path) -> None:
-    _bad(tmp_path, "render", "--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png",
-         "-o", tmp_path / "p.png", env={"LENTIMUX_DEVICE": "99"}, code=3, expect="EGL device 99")
+    _bad(
+        tmp_path,
+        "render",
+        "--color",
+        sample / "color_0001.png",
+        "--depth",
+        sample / "depth_0001.png",
+        "-o",
+        tmp_path / "p.png",
+        env={"LENTIMUX_DEVICE": "99"},
+        code=3,
+        expect="EGL device 99",
+    )
 
 
 def test_existing_output_survives_a_failed_run(tmp_path: Path, sample: Path) -> None:
     keep = tmp_path / "p.png"
     keep.write_bytes(b"precious")
-    done = lentimux("render", "--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png",
-                    "--views", 0, "-o", keep)
+    done = lentimux(
+        "render",
+        "--color",
+        sample / "color_0001.png",
+        "--depth",
+        sample / "depth_0001.png",
+        "--views",
+        0,
+        "-o",
+        keep,
+    )
     assert done.returncode == 2 and keep.read_bytes() == b"precious"

@@ -37,7 +37,10 @@ def _solid_view_atlas(views: int, width: int, height: int):  # noqa: ANN202
     """An atlas whose tile v is filled with the code 10 + 20 v in every channel."""
     layout = layout_for(views, width, height, width / height)
     tiles = np.stack(
-        [np.full((layout.tile_height, layout.tile_width, 3), 10 + 20 * v, np.uint8) for v in range(views)]
+        [
+            np.full((layout.tile_height, layout.tile_width, 3), 10 + 20 * v, np.uint8)
+            for v in range(views)
+        ]
     )
     return compose(tiles, layout), layout
 
@@ -73,7 +76,9 @@ def test_full_1080p_default_panel_is_exact(gpu: Renderer) -> None:
 
 
 @pytest.mark.parametrize("blend", ["nearest", "linear"])
-def test_textured_weave_matches_the_oracle(gpu: Renderer, blend: str, rng: np.random.Generator) -> None:
+def test_textured_weave_matches_the_oracle(
+    gpu: Renderer, blend: str, rng: np.random.Generator
+) -> None:
     # A general (non-integer) lens and real texture: bilinear sampling on the GPU
     # uses 8-bit weights, so allow a small tolerance, and a few subpixels may sit
     # exactly on a view boundary where float32 and float64 round differently.
@@ -81,8 +86,14 @@ def test_textured_weave_matches_the_oracle(gpu: Renderer, blend: str, rng: np.ra
     geometry = LensGeometry.from_profile(profile)
     layout = layout_for(9, 320, 180, 16 / 9)
     smooth = rng.random((9, 8, 12, 3))
-    views = np.stack([np.kron(v, np.ones((layout.tile_height // 8 + 1, layout.tile_width // 12 + 1, 1)))
-                      [: layout.tile_height, : layout.tile_width] for v in smooth]).astype(np.float32)
+    views = np.stack(
+        [
+            np.kron(v, np.ones((layout.tile_height // 8 + 1, layout.tile_width // 12 + 1, 1)))[
+                : layout.tile_height, : layout.tile_width
+            ]
+            for v in smooth
+        ]
+    ).astype(np.float32)
     panel = _weave_on_gpu(gpu, compose(views, layout), profile, layout)
     expected = weave(views, geometry)
     error = np.abs(panel - expected)

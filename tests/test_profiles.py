@@ -69,8 +69,8 @@ def test_bad_toml_names_the_file(tmp_path: Path) -> None:
 
 
 def test_user_directory_adds_profiles_but_cannot_shadow_shipped_ones(tmp_path: Path) -> None:
-    (tmp_path / "mine.toml").write_text('[views]\ncount = 5\n')
-    (tmp_path / "default.toml").write_text('[views]\ncount = 2\n')
+    (tmp_path / "mine.toml").write_text("[views]\ncount = 5\n")
+    (tmp_path / "default.toml").write_text("[views]\ncount = 2\n")
     assert load_profile("mine", tmp_path).views.count == 5
     assert load_profile("default", tmp_path).views.count == 9
 

@@ -17,13 +17,26 @@ def _write(directory: Path, files: dict[str, str]) -> None:
 
 
 def test_includes_are_framed_by_line_markers(tmp_path: Path) -> None:
-    _write(tmp_path, {"main.frag": "#version 430 core\nint a;\n#include \"lib.glsl\"\nint b;\n",
-                      "lib.glsl": "int lib1;\nint lib2;\n"})
+    _write(
+        tmp_path,
+        {
+            "main.frag": '#version 430 core\nint a;\n#include "lib.glsl"\nint b;\n',
+            "lib.glsl": "int lib1;\nint lib2;\n",
+        },
+    )
     source = shaders.load("main.frag", {"N": 3, "FLAG": True, "SCALE": 0.5}, directory=tmp_path)
     lines = source.text.splitlines()
     assert lines[0] == "#version 430 core"
     assert lines[1:4] == ["#define N 3", "#define FLAG 1", "#define SCALE 0.5"]
-    assert lines[4:] == ["#line 2 0", "int a;", "#line 1 1", "int lib1;", "int lib2;", "#line 4 0", "int b;"]
+    assert lines[4:] == [
+        "#line 2 0",
+        "int a;",
+        "#line 1 1",
+        "int lib1;",
+        "int lib2;",
+        "#line 4 0",
+        "int b;",
+    ]
     assert source.files == ["main.frag", "lib.glsl"]
 
 
@@ -34,21 +47,34 @@ def test_version_must_come_first(tmp_path: Path) -> None:
 
 
 def test_include_depth_is_limited(tmp_path: Path) -> None:
-    _write(tmp_path, {"loop.frag": "#version 430 core\n#include \"self.glsl\"\n",
-                      "self.glsl": "#include \"self.glsl\"\n"})
+    _write(
+        tmp_path,
+        {
+            "loop.frag": '#version 430 core\n#include "self.glsl"\n',
+            "self.glsl": '#include "self.glsl"\n',
+        },
+    )
     with pytest.raises(ShaderError, match="nested deeper than"):
         shaders.load("loop.frag", directory=tmp_path)
 
 
 def test_include_outside_the_shader_directory_is_refused(tmp_path: Path) -> None:
-    _write(tmp_path, {"a.frag": "#version 430 core\n#include \"../etc/passwd\"\n"})
+    _write(tmp_path, {"a.frag": '#version 430 core\n#include "../etc/passwd"\n'})
     with pytest.raises(ShaderError, match="must name a file in shaders/"):
         shaders.load("a.frag", directory=tmp_path)
 
 
-@pytest.mark.parametrize("log", ["0:2(7): error: 'x' undeclared", "1(2) : error C1008: undefined variable \"x\""])
+@pytest.mark.parametrize(
+    "log", ["0:2(7): error: 'x' undeclared", '1(2) : error C1008: undefined variable "x"']
+)
 def test_driver_logs_are_mapped_to_files(tmp_path: Path, log: str) -> None:
-    _write(tmp_path, {"m.frag": "#version 430 core\n#include \"inc.glsl\"\n", "inc.glsl": "float y;\nfloat z = x;\n"})
+    _write(
+        tmp_path,
+        {
+            "m.frag": '#version 430 core\n#include "inc.glsl"\n',
+            "inc.glsl": "float y;\nfloat z = x;\n",
+        },
+    )
     source = shaders.load("m.frag", directory=tmp_path)
     message = shaders.explain_compile_error(source, log.replace("0:2", "1:2"), directory=tmp_path)
     assert message.splitlines()[0].startswith("inc.glsl:2: ")
@@ -64,13 +90,22 @@ def test_every_shipped_program_compiles(gpu: Renderer) -> None:
         assert gpu._program(vertex, fragment, defines) is not None
 
 
-def test_a_real_compile_error_names_the_included_file_and_line(gpu: Renderer, tmp_path: Path) -> None:
-    _write(tmp_path, {"broken.frag": "#version 430 core\n#include \"part.glsl\"\nout vec4 f;\nvoid main() { f = g(); }\n",
-                      "part.glsl": "// helper\nvec4 g() { return undefined_name; }\n"})
+def test_a_real_compile_error_names_the_included_file_and_line(
+    gpu: Renderer, tmp_path: Path
+) -> None:
+    _write(
+        tmp_path,
+        {
+            "broken.frag": '#version 430 core\n#include "part.glsl"\nout vec4 f;\nvoid main() { f = g(); }\n',
+            "part.glsl": "// helper\nvec4 g() { return undefined_name; }\n",
+        },
+    )
     source = shaders.load("broken.frag", directory=tmp_path)
     with pytest.raises(Exception) as raised:
-        gpu.ctx.program(vertex_shader="#version 430 core\nvoid main() { gl_Position = vec4(0); }\n",
-                        fragment_shader=source.text)
+        gpu.ctx.program(
+            vertex_shader="#version 430 core\nvoid main() { gl_Position = vec4(0); }\n",
+            fragment_shader=source.text,
+        )
     message = shaders.explain_compile_error(source, str(raised.value), directory=tmp_path)
     assert "part.glsl:2:" in message
     assert "undefined_name" in message

@@ -42,8 +42,9 @@ def _frame(scene_name: str) -> tuple[Frame, object]:
 
 
 def _views(gpu: Renderer, frame: Frame, method: str, **options: object) -> np.ndarray:
-    settings = SynthesisSettings(views=VIEWS, method=method, max_disparity=DISPARITY,
-                                 convergence=CONVERGENCE, **options)
+    settings = SynthesisSettings(
+        views=VIEWS, method=method, max_disparity=DISPARITY, convergence=CONVERGENCE, **options
+    )
     return gpu.render_views(frame, settings)
 
 
@@ -125,7 +126,9 @@ def test_quilt_tiles_hold_views_in_seed_order(gpu: Renderer) -> None:
     scale = result.layout.tile_width / 96  # tile pixels per source pixel
     for tile, s in zip(tiles, camera_positions(9), strict=True):
         # View v at tile v shows the shift of camera s_v (view 0, the leftmost, bottom-left).
-        assert _leading_edge(tile, s) == pytest.approx(_expected_edge(s, 10.0) * scale, abs=1.5 * scale)
+        assert _leading_edge(tile, s) == pytest.approx(
+            _expected_edge(s, 10.0) * scale, abs=1.5 * scale
+        )
     bottom_left = result.atlas[-result.layout.tile_height :, : result.layout.tile_width]
     assert np.array_equal(bottom_left, (tiles[0] * 255).round().astype(np.uint8))
 
@@ -134,9 +137,13 @@ def test_disparity_maps_are_reproduced_at_s_plus_one(gpu: Renderer) -> None:
     disparity = np.zeros((64, 96), np.float32)
     disparity[24:40, 40:56] = 6.0  # the square moves 6 px left in the right view
     color = _square_frame().color
-    loaded = frame_from_arrays(color, DepthImage(disparity, None, "d.exr"), DepthSpec(kind="disparity"))
+    loaded = frame_from_arrays(
+        color, DepthImage(disparity, None, "d.exr"), DepthSpec(kind="disparity")
+    )
     assert loaded.max_disparity == 6.0 and loaded.convergence == 0.0
-    settings = SynthesisSettings(views=3, max_disparity=loaded.max_disparity, convergence=loaded.convergence)
+    settings = SynthesisSettings(
+        views=3, max_disparity=loaded.max_disparity, convergence=loaded.convergence
+    )
     views = gpu.render_views(loaded.frame, settings)
     assert _leading_edge(views[2], 1.0) == pytest.approx(40.0 - 6.0, abs=0.3)
     assert _leading_edge(views[1], 0.0) == pytest.approx(40.0, abs=0.3)
@@ -145,11 +152,14 @@ def test_disparity_maps_are_reproduced_at_s_plus_one(gpu: Renderer) -> None:
 def test_signed_disparity_is_remapped_exactly(gpu: Renderer) -> None:
     disparity = np.full((64, 96), -2.0, np.float32)
     disparity[24:40, 40:56] = 6.0
-    loaded = frame_from_arrays(_square_frame().color, DepthImage(disparity, None, "d.exr"),
-                               DepthSpec(kind="disparity"))
+    loaded = frame_from_arrays(
+        _square_frame().color, DepthImage(disparity, None, "d.exr"), DepthSpec(kind="disparity")
+    )
     assert (loaded.max_disparity, loaded.convergence) == (12.0, 0.5)
-    assert 0.0 <= loaded.frame.nearness.min() and loaded.frame.nearness.max() <= 1.0
-    views = gpu.render_views(loaded.frame, SynthesisSettings(views=3, max_disparity=12.0, convergence=0.5))
+    assert loaded.frame.nearness.min() >= 0.0 and loaded.frame.nearness.max() <= 1.0
+    views = gpu.render_views(
+        loaded.frame, SynthesisSettings(views=3, max_disparity=12.0, convergence=0.5)
+    )
     assert _leading_edge(views[2], 1.0) == pytest.approx(40.0 - 6.0, abs=0.3)
 
 
@@ -157,7 +167,9 @@ def test_holes_render_as_background(gpu: Renderer) -> None:
     frame = _square_frame(near=1.0, far=0.2)
     nearness = frame.nearness.copy()
     nearness[24:40, 56:62] = np.nan  # unknown depth right of the near square
-    views = gpu.render_views(Frame(frame.color, nearness), SynthesisSettings(views=3, max_disparity=20.0))
+    views = gpu.render_views(
+        Frame(frame.color, nearness), SynthesisSettings(views=3, max_disparity=20.0)
+    )
     assert np.isfinite(views).all()
     # Filled from the background side, the hole does not drag the square along.
     assert _leading_edge(views[0], -1.0) == pytest.approx(56.0 + 10.0, abs=1.0)

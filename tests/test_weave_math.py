@@ -8,7 +8,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from renderer.profiles import load_profile
-from renderer.weave import LensGeometry, blend_pair, nearest_views, subpixel_columns, view_positions, weave
+from renderer.weave import (
+    LensGeometry,
+    blend_pair,
+    nearest_views,
+    subpixel_columns,
+    view_positions,
+    weave,
+)
 
 
 def _geometry(name: str, **changes: object) -> LensGeometry:
@@ -42,7 +49,9 @@ def test_bgr_panel_swaps_the_red_and_blue_columns() -> None:
 
 def test_inverted_lens_mirrors_the_view_order() -> None:
     normal = nearest_views(view_positions(_geometry("default", width=64, height=8)), 9)
-    inverted = nearest_views(view_positions(_geometry("default", width=64, height=8, invert=True)), 9)
+    inverted = nearest_views(
+        view_positions(_geometry("default", width=64, height=8, invert=True)), 9
+    )
     np.testing.assert_array_equal(inverted, 8 - normal)
 
 
@@ -59,7 +68,9 @@ def test_offset_of_one_pitch_changes_nothing() -> None:
     offset=st.floats(-20.0, 20.0),
     views=st.integers(1, 64),
 )
-def test_blend_pairs_stay_inside_the_cone(pitch: float, tan_slant: float, offset: float, views: int) -> None:
+def test_blend_pairs_stay_inside_the_cone(
+    pitch: float, tan_slant: float, offset: float, views: int
+) -> None:
     geometry = LensGeometry(24, 6, views, pitch, tan_slant, offset, False, False, "linear")
     positions = view_positions(geometry)
     assert positions.min() >= 0.0 and positions.max() <= views
