@@ -146,18 +146,13 @@ def _bad(
     assert set(tmp_path.rglob("*")) == before, "a failed run must write nothing"
 
 
+def _render(color: Path, depth: Path, output: Path, *options: object) -> list[object]:
+    return ["render", "--color", color, "--depth", depth, "-o", output, *options]
+
+
 def test_missing_file(tmp_path: Path, sample: Path) -> None:
-    _bad(
-        tmp_path,
-        "render",
-        "--color",
-        tmp_path / "nope.png",
-        "--depth",
-        sample / "depth_0001.png",
-        "-o",
-        tmp_path / "p.png",
-        expect="nope.png: no such file",
-    )
+    args = _render(tmp_path / "nope.png", sample / "depth_0001.png", tmp_path / "p.png")
+    _bad(tmp_path, *args, expect="nope.png: no such file")
 
 
 def test_corrupt_and_truncated_files(tmp_path: Path, sample: Path) -> None:
@@ -166,159 +161,62 @@ def test_corrupt_and_truncated_files(tmp_path: Path, sample: Path) -> None:
     (tmp_path / "junk.png").write_bytes(os.urandom(2000))
     (tmp_path / "empty.png").write_bytes(b"")
     for name in ("cut.png", "junk.png", "empty.png"):
-        _bad(
-            tmp_path,
-            "render",
-            "--color",
-            tmp_path / name,
-            "--depth",
-            sample / "depth_0001.png",
-            "-o",
-            tmp_path / "p.png",
-            expect=name,
-        )
+        args = _render(tmp_path / name, sample / "depth_0001.png", tmp_path / "p.png")
+        _bad(tmp_path, *args, expect=name)
 
 
 def test_mismatched_aspect(tmp_path: Path, sample: Path) -> None:
     io.write_image(tmp_path / "square.png", np.zeros((100, 100), np.uint8))
-    _bad(
-        tmp_path,
-        "render",
-        "--color",
-        sample / "color_0001.png",
-        "--depth",
-        tmp_path / "square.png",
-        "-o",
-        tmp_path / "p.png",
-        expect="aspect",
-    )
+    args = _render(sample / "color_0001.png", tmp_path / "square.png", tmp_path / "p.png")
+    _bad(tmp_path, *args, expect="aspect")
 
 
 def test_all_hole_depth(tmp_path: Path, sample: Path) -> None:
     io.write_image(tmp_path / "holes.exr", np.full((180, 320), np.nan, np.float32), 32)
-    _bad(
-        tmp_path,
-        "render",
-        "--color",
-        sample / "color_0001.png",
-        "--depth",
-        tmp_path / "holes.exr",
-        "-o",
-        tmp_path / "p.png",
-        expect="no valid pixels",
-    )
+    args = _render(sample / "color_0001.png", tmp_path / "holes.exr", tmp_path / "p.png")
+    _bad(tmp_path, *args, expect="no valid pixels")
 
 
 def test_wrong_channel_count(tmp_path: Path, sample: Path) -> None:
     color = io.read_color(sample / "color_0001.png")
     io.write_image(tmp_path / "rgb_depth.png", color)  # colour where grey depth is expected
-    _bad(
-        tmp_path,
-        "render",
-        "--color",
-        sample / "color_0001.png",
-        "--depth",
-        tmp_path / "rgb_depth.png",
-        "-o",
-        tmp_path / "p.png",
-        expect="channels",
-    )
+    args = _render(sample / "color_0001.png", tmp_path / "rgb_depth.png", tmp_path / "p.png")
+    _bad(tmp_path, *args, expect="channels")
+
+
+def _sample_render(sample: Path, output: Path, *options: object) -> list[object]:
+    return _render(sample / "color_0001.png", sample / "depth_0001.png", output, *options)
 
 
 @pytest.mark.parametrize("views", [0, 129])
 def test_views_out_of_range(tmp_path: Path, sample: Path, views: int) -> None:
-    _bad(
-        tmp_path,
-        "render",
-        "--color",
-        sample / "color_0001.png",
-        "--depth",
-        sample / "depth_0001.png",
-        "--views",
-        views,
-        "-o",
-        tmp_path / "p.png",
-        expect="views: ",
-    )
+    _bad(tmp_path, *_sample_render(sample, tmp_path / "p.png", "--views", views), expect="views: ")
 
 
 def test_unknown_profile(tmp_path: Path, sample: Path) -> None:
-    _bad(
-        tmp_path,
-        "render",
-        "--color",
-        sample / "color_0001.png",
-        "--depth",
-        sample / "depth_0001.png",
-        "--profile",
-        "nonesuch",
-        "-o",
-        tmp_path / "p.png",
-        expect="unknown profile 'nonesuch'",
-    )
+    args = _sample_render(sample, tmp_path / "p.png", "--profile", "nonesuch")
+    _bad(tmp_path, *args, expect="unknown profile 'nonesuch'")
 
 
 def test_invalid_profile_values(tmp_path: Path, sample: Path) -> None:
     profiles = tmp_path / "profiles"
     profiles.mkdir()
     (profiles / "bad.toml").write_text("[lens]\npitch = -3\n")
-    _bad(
-        tmp_path,
-        "render",
-        "--color",
-        sample / "color_0001.png",
-        "--depth",
-        sample / "depth_0001.png",
-        "--profile",
-        profiles / "bad.toml",
-        "-o",
-        tmp_path / "p.png",
-        expect="lens.pitch",
-    )
+    args = _sample_render(sample, tmp_path / "p.png", "--profile", profiles / "bad.toml")
+    _bad(tmp_path, *args, expect="lens.pitch")
 
 
 def test_lossy_panel_output_is_refused(tmp_path: Path, sample: Path) -> None:
-    _bad(
-        tmp_path,
-        "render",
-        "--color",
-        sample / "color_0001.png",
-        "--depth",
-        sample / "depth_0001.png",
-        "-o",
-        tmp_path / "p.jpg",
-        expect="must be lossless",
-    )
+    _bad(tmp_path, *_sample_render(sample, tmp_path / "p.jpg"), expect="must be lossless")
 
 
 def test_gpu_failure_has_its_own_exit_code(tmp_path: Path, sample: Path) -> None:
-    _bad(
-        tmp_path,
-        "render",
-        "--color",
-        sample / "color_0001.png",
-        "--depth",
-        sample / "depth_0001.png",
-        "-o",
-        tmp_path / "p.png",
-        env={"LENTIMUX_DEVICE": "99"},
-        code=3,
-        expect="EGL device 99",
-    )
+    args = _sample_render(sample, tmp_path / "p.png")
+    _bad(tmp_path, *args, env={"LENTIMUX_DEVICE": "99"}, code=3, expect="EGL device 99")
 
 
 def test_existing_output_survives_a_failed_run(tmp_path: Path, sample: Path) -> None:
     keep = tmp_path / "p.png"
     keep.write_bytes(b"precious")
-    done = lentimux(
-        "render",
-        "--color",
-        sample / "color_0001.png",
-        "--depth",
-        sample / "depth_0001.png",
-        "--views",
-        0,
-        "-o",
-        keep,
-    )
+    done = lentimux(*_sample_render(sample, keep, "--views", 0))
     assert done.returncode == 2 and keep.read_bytes() == b"precious"
