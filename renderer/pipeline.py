@@ -305,6 +305,7 @@ class Renderer:
                 "u_nearness": 1,
                 "u_layout": (layout.columns, layout.rows),
                 "u_tile_size": (float(layout.tile_width), float(layout.tile_height)),
+                "u_inv_tile_size": (1.0 / layout.tile_width, 1.0 / layout.tile_height),
                 "u_views": settings.views,
                 "u_max_disparity": settings.max_disparity,
                 "u_convergence": settings.convergence,

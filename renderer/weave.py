@@ -148,14 +148,19 @@ def weave_defines(geometry: LensGeometry) -> dict[str, object]:
 def weave_uniforms(geometry: LensGeometry, layout: AtlasLayout) -> dict[str, object]:
     """The one place a profile and an atlas layout become ``weave.frag`` uniforms."""
     return {
-        "u_panel_size": (float(geometry.width), float(geometry.height)),
         "u_views": geometry.views,
         "u_pitch": geometry.pitch,
+        "u_inv_pitch": 1.0 / geometry.pitch,
         "u_tan_slant": geometry.tan_slant,
         "u_offset": geometry.offset,
         "u_bgr": int(geometry.bgr),
         "u_invert": int(geometry.invert),
         "u_layout": (layout.columns, layout.rows),
         "u_tile_size": (float(layout.tile_width), float(layout.tile_height)),
-        "u_atlas_size": (float(layout.width), float(layout.height)),
+        "u_inv_atlas_size": (1.0 / layout.width, 1.0 / layout.height),
+        # tile pixels per subpixel column and per panel row
+        "u_tile_scale": (
+            layout.tile_width / (3.0 * geometry.width),
+            layout.tile_height / geometry.height,
+        ),
     }

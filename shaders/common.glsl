@@ -10,8 +10,10 @@ float camera_position(int view, int views) {
 
 // Top-left pixel of a quilt tile. Tiles fill columns left to right and rows
 // from the *bottom* of the image up: view 0 bottom-left, last view top-right.
+// Float arithmetic on purpose: integer division has no vector instruction on
+// CPUs, and llvmpipe spent a third of the weave in `view / columns`.
 vec2 tile_origin(int view, ivec2 quilt, vec2 tile_size) {
-    int column = view % quilt.x;
-    int row_from_bottom = view / quilt.x;
-    return vec2(float(column), float(quilt.y - 1 - row_from_bottom)) * tile_size;
+    float row_from_bottom = floor((float(view) + 0.5) / float(quilt.x));
+    float column = float(view) - row_from_bottom * float(quilt.x);
+    return vec2(column, float(quilt.y - 1) - row_from_bottom) * tile_size;
 }

@@ -13,7 +13,7 @@
 // surface, so a narrower span costs fewer steps for the same precision.
 //
 // Uniforms: u_color (RGB), u_nearness (R32F, NEAREST, holes already filled),
-//   u_layout (quilt columns, rows), u_tile_size (px), u_views (N),
+//   u_layout (quilt columns, rows), u_tile_size (px), u_inv_tile_size, u_views (N),
 //   u_max_disparity (D, source px), u_convergence (c), u_source_width (W px),
 //   u_nearness_range (lo, hi: the frame's nearest and farthest nearness),
 //   u_steps_per_pixel (coarse steps per source pixel of search span: the
@@ -26,6 +26,7 @@ uniform sampler2D u_color;
 uniform sampler2D u_nearness;
 uniform ivec2 u_layout;
 uniform vec2 u_tile_size;
+uniform vec2 u_inv_tile_size;
 uniform int u_views;
 uniform float u_max_disparity;
 uniform float u_convergence;
@@ -41,14 +42,16 @@ float gap(vec2 uv, float shift, float n) {
 }
 
 void main() {
+    // Float arithmetic, multiplications by reciprocals: on llvmpipe divisions
+    // and integer arithmetic here cost as much as a texture fetch.
     vec2 pixel = gl_FragCoord.xy;
-    ivec2 tile = ivec2(pixel / u_tile_size);
-    int view = (u_layout.y - 1 - tile.y) * u_layout.x + tile.x;
+    vec2 tile = floor(pixel * u_inv_tile_size);
+    int view = int((float(u_layout.y - 1) - tile.y) * float(u_layout.x) + tile.x);
     if (view >= u_views) {
         f_color = vec4(0.0, 0.0, 0.0, 1.0);  // unused quilt tile
         return;
     }
-    vec2 uv = (pixel - vec2(tile) * u_tile_size) / u_tile_size;
+    vec2 uv = pixel * u_inv_tile_size - tile;
     float s = camera_position(view, u_views);
     float shift = s * u_max_disparity / u_source_width;
     if (shift == 0.0) {
@@ -63,8 +66,9 @@ void main() {
     float below = lo;  // ray at or behind the surface here (every nearness is >= lo)
     float gap_above = -1.0;
     float gap_below = 0.0;
+    float step = (hi - lo) / float(steps);
     for (int i = 0; i <= steps; ++i) {
-        float n = mix(hi, lo, float(i) / float(steps));
+        float n = hi - float(i) * step;
         float g = gap(uv, shift, n);
         if (g >= 0.0) {
             below = n;

@@ -7,9 +7,11 @@
 // k = 3x + p is the physical subpixel column; channel c sits at p = c (RGB)
 // or p = 2 - c (BGR). Each subpixel samples its view at its own centre.
 //
-// Uniforms: u_atlas (quilt), u_layout, u_tile_size, u_atlas_size (px),
-//   u_panel_size (px), u_views, u_pitch (X, subpixels), u_tan_slant,
-//   u_offset (k_off, subpixels), u_bgr, u_invert.
+// Uniforms: u_atlas (quilt), u_layout, u_tile_size (px), u_inv_atlas_size
+//   (1/px), u_tile_scale (tile px per subpixel column and per panel row),
+//   u_views, u_pitch (X, subpixels), u_inv_pitch, u_tan_slant,
+//   u_offset (k_off, subpixels), u_bgr, u_invert. Reciprocals come from
+//   Python: on llvmpipe every division here showed in the frame time.
 // Defines: BLEND_LINEAR (1: blend adjacent views, 0: nearest view). A define,
 //   not a uniform: llvmpipe runs both sides of a uniform branch, which
 //   doubled the cost of the weave.
@@ -19,10 +21,11 @@
 uniform sampler2D u_atlas;
 uniform ivec2 u_layout;
 uniform vec2 u_tile_size;
-uniform vec2 u_atlas_size;
-uniform vec2 u_panel_size;
+uniform vec2 u_inv_atlas_size;
+uniform vec2 u_tile_scale;
 uniform int u_views;
 uniform float u_pitch;
+uniform float u_inv_pitch;
 uniform float u_tan_slant;
 uniform float u_offset;
 uniform int u_bgr;
@@ -30,40 +33,50 @@ uniform int u_invert;
 
 out vec4 f_color;
 
-float view_position(float k, float y) {
-    float along = mod(k + 0.5 + u_offset, u_pitch);
-    float slant = mod(3.0 * (y + 0.5) * u_tan_slant, u_pitch);
-    float view = fract((along - slant) / u_pitch) * float(u_views);
+// x - X floor(x / X): the reduction modulo the pitch that keeps float32 precise.
+vec3 reduce(vec3 x) { return x - u_pitch * floor(x * u_inv_pitch); }
+float reduce(float x) { return x - u_pitch * floor(x * u_inv_pitch); }
+
+// Fractional view position of the three subpixels (columns k) of one pixel in row y.
+vec3 view_positions(vec3 k, float y) {
+    vec3 along = reduce(k + (0.5 + u_offset));
+    float slant = reduce(3.0 * (y + 0.5) * u_tan_slant);
+    vec3 view = fract((along - slant) * u_inv_pitch) * float(u_views);
     return u_invert != 0 ? float(u_views) - view : view;
 }
 
-float sample_view(int view, float k, float y, int channel) {
-    vec2 at = vec2((k + 0.5) / (3.0 * u_panel_size.x), (y + 0.5) / u_panel_size.y) * u_tile_size;
+// View `view` sampled at the centre of subpixel column k in row y.
+vec4 sample_view(int view, float k, float y) {
+    vec2 at = vec2(k + 0.5, y + 0.5) * u_tile_scale;
     at = clamp(at, vec2(0.5), u_tile_size - 0.5);  // never bleed into the neighbouring tile
     vec2 texel = tile_origin(view, u_layout, u_tile_size) + at;
-    return textureLod(u_atlas, texel / u_atlas_size, 0.0)[channel];
+    return textureLod(u_atlas, texel * u_inv_atlas_size, 0.0);
 }
+
+#if BLEND_LINEAR
+// Blend the two views whose centres bracket the position; hold the end views
+// instead of blending across the lens wrap.
+vec4 shown(float position, float k, float y) {
+    float centred = position - 0.5;
+    float first = floor(centred);
+    float weight = (first < 0.0 || first >= float(u_views - 1)) ? 0.0 : centred - first;
+    int v0 = clamp(int(first), 0, u_views - 1);
+    int v1 = min(v0 + 1, u_views - 1);
+    return mix(sample_view(v0, k, y), sample_view(v1, k, y), weight);
+}
+#else
+vec4 shown(float position, float k, float y) {
+    return sample_view(clamp(int(floor(position)), 0, u_views - 1), k, y);
+}
+#endif
 
 void main() {
     vec2 pixel = floor(gl_FragCoord.xy);
-    vec3 rgb;
-    for (int c = 0; c < 3; ++c) {
-        float k = 3.0 * pixel.x + float(u_bgr != 0 ? 2 - c : c);
-        float position = view_position(k, pixel.y);
-#if BLEND_LINEAR
-        // Blend the two views whose centres bracket the position; hold the
-        // end views instead of blending across the lens wrap.
-        float centred = position - 0.5;
-        float first = floor(centred);
-        float weight = centred - first;
-        if (first < 0.0 || first >= float(u_views - 1)) weight = 0.0;
-        int v0 = clamp(int(first), 0, u_views - 1);
-        int v1 = min(v0 + 1, u_views - 1);
-        rgb[c] = mix(sample_view(v0, k, pixel.y, c), sample_view(v1, k, pixel.y, c), weight);
-#else
-        int view = clamp(int(floor(position)), 0, u_views - 1);
-        rgb[c] = sample_view(view, k, pixel.y, c);
-#endif
-    }
-    f_color = vec4(rgb, 1.0);
+    // Physical subpixel column of the R, G and B channel of this pixel.
+    vec3 k = 3.0 * pixel.x + (u_bgr != 0 ? vec3(2.0, 1.0, 0.0) : vec3(0.0, 1.0, 2.0));
+    vec3 position = view_positions(k, pixel.y);
+    f_color = vec4(shown(position.r, k.r, pixel.y).r,
+                   shown(position.g, k.g, pixel.y).g,
+                   shown(position.b, k.b, pixel.y).b,
+                   1.0);
 }
