@@ -22,6 +22,10 @@ class ProfileError(InputError):
     """A display profile is missing or holds invalid values."""
 
 
+class UnknownProfileError(ProfileError):
+    """No profile of that name exists."""
+
+
 class GPUError(LentimuxError):
     """The GL context could not be created or a GL operation failed."""
 

@@ -15,7 +15,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
-from .errors import ProfileError
+from .errors import ProfileError, UnknownProfileError
 from .resources import configs_dir
 
 
@@ -162,12 +162,12 @@ def load_profile(
     candidate = Path(name_or_path)
     if candidate.suffix == ".toml":
         if not candidate.is_file():
-            raise ProfileError(f"{candidate}: no such profile file")
+            raise UnknownProfileError(f"{candidate}: no such profile file")
         return load_profile_file(candidate)
     profiles = available_profiles(user_dir)
     if str(name_or_path) not in profiles:
         names = ", ".join(profiles) or "none"
-        raise ProfileError(f"unknown profile {str(name_or_path)!r} (available: {names})")
+        raise UnknownProfileError(f"unknown profile {str(name_or_path)!r} (available: {names})")
     return load_profile_file(profiles[str(name_or_path)])
 
 

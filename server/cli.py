@@ -84,39 +84,12 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _depth_spec(args: argparse.Namespace, profile):  # noqa: ANN001, ANN202 - profile: Profile
-    from renderer.depth import DepthSpec
+def _options(args: argparse.Namespace):  # noqa: ANN202 - RenderOptions, imported late
+    from server.options import RenderOptions, parse_options
 
-    defaults = profile.depth
-    return DepthSpec(
-        kind=args.depth_kind or defaults.kind,
-        near=args.near if args.near is not None else defaults.near,
-        far=args.far if args.far is not None else defaults.far,
-        unknown=args.depth_unknown,
-        disparity_scale=args.disparity_scale,
-    )
-
-
-def _settings(args: argparse.Namespace, profile, loaded):  # noqa: ANN001, ANN202
-    from renderer.views import SynthesisSettings
-
-    # A disparity map fixes D and c (the view at s = +1 reproduces it); flags still win.
-    disparity = (
-        loaded.max_disparity if loaded.max_disparity is not None else profile.depth.max_disparity
-    )
-    convergence = (
-        loaded.convergence if loaded.convergence is not None else profile.depth.convergence
-    )
-    if args.disparity is not None:
-        disparity = args.disparity
-    if args.convergence is not None:
-        convergence = args.convergence
-    return SynthesisSettings(
-        views=args.views if args.views is not None else profile.views.count,
-        max_disparity=disparity,
-        convergence=convergence,
-        method=args.method,
-        grid=args.grid,
+    names = RenderOptions.model_fields
+    return parse_options(
+        {name: getattr(args, name) for name in names if getattr(args, name, None) is not None}
     )
 
 
@@ -132,7 +105,7 @@ def _check_output(path: Path, what: str) -> None:
 
 def cmd_render(args: argparse.Namespace) -> int:
     from renderer import io
-    from renderer.atlas import layout_for, quilt_path
+    from renderer.atlas import quilt_path
     from renderer.loading import load_frame
     from renderer.pipeline import Renderer
     from renderer.profiles import load_profile
@@ -142,21 +115,14 @@ def cmd_render(args: argparse.Namespace) -> int:
     for path, what in ((args.output, "the panel image"), (args.atlas, "the atlas")):
         if path is not None:
             _check_output(path, what)
-    profile = load_profile(args.profile, args.profiles_dir)
+    options = _options(args)
+    profile = load_profile(options.profile, args.profiles_dir)
     loaded = load_frame(
-        args.color, args.depth, args.packed, _depth_spec(args, profile), args.depth_channel
+        args.color, args.depth, args.packed, options.depth_spec(profile), options.depth_channel
     )
-    settings = _settings(args, profile, loaded)
+    settings = options.synthesis(profile, loaded)
     frame = loaded.frame
-    layout = None
-    if args.quilt:
-        layout = layout_for(
-            settings.views,
-            profile.panel.width,
-            profile.panel.height,
-            frame.width / frame.height,
-            *args.quilt,
-        )
+    layout = options.layout(profile, settings, frame)
     with Renderer(args.device) as renderer:
         result = renderer.render(
             frame,
@@ -286,6 +252,45 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from server.app import create_app
+    from server.settings import ServerSettings
+
+    overrides = {
+        key: value
+        for key, value in (
+            ("host", args.host),
+            ("port", args.port),
+            ("profiles_dir", args.profiles_dir),
+            ("device", args.device),
+        )
+        if value is not None
+    }
+    if args.allow_open_bind:
+        overrides["allow_open_bind"] = True
+    try:
+        settings = ServerSettings(**overrides)
+    except Exception as exc:  # pydantic's message names the variable or flag
+        raise InputError(
+            f"settings: {exc}".splitlines()[0] + " " + " ".join(str(exc).split())[:300]
+        ) from None
+    if not settings.bind_is_loopback() and settings.token is None and not settings.allow_open_bind:
+        raise InputError(
+            f"refusing to serve on {settings.host} without a token: set LENTIMUX_TOKEN, "
+            "or pass --allow-open-bind to accept anyone on the network"
+        )
+    uvicorn.run(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level="info",
+        timeout_graceful_shutdown=10,
+    )
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="lentimux",
@@ -337,6 +342,25 @@ def build_parser() -> argparse.ArgumentParser:
     profiles.add_argument("name", nargs="?", help="profile to show")
     profiles.add_argument("--profiles-dir", type=Path)
     profiles.set_defaults(run=cmd_profiles)
+
+    serve = commands.add_parser(
+        "serve",
+        help="run the HTTP service (POST /v1/render, /v1/profiles, /metrics)",
+        description="Run the HTTP service. Every setting also reads LENTIMUX_<NAME> from the "
+        "environment (LENTIMUX_TOKEN, LENTIMUX_QUEUE_SIZE, LENTIMUX_MAX_UPLOAD_BYTES, ...).",
+    )
+    serve.add_argument("--host", help="address to bind (default 127.0.0.1)")
+    serve.add_argument("--port", type=int, help="port (default 8000)")
+    serve.add_argument(
+        "--profiles-dir", type=Path, help="folder of user profiles (default ./profiles)"
+    )
+    serve.add_argument("--device", type=int, help="EGL device index of the render worker")
+    serve.add_argument(
+        "--allow-open-bind",
+        action="store_true",
+        help="allow a non-loopback address without LENTIMUX_TOKEN",
+    )
+    serve.set_defaults(run=cmd_serve)
 
     bench = commands.add_parser(
         "bench",

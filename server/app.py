@@ -1,0 +1,436 @@
+"""The HTTP service: ``POST /v1/render``, display profiles, health and metrics.
+
+``create_app`` builds everything from a :class:`ServerSettings`; the lifespan
+owns the render worker (one thread, one GL context). Errors are mapped to
+responses in ``server/errors.py`` only.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import secrets
+import tempfile
+import time
+from collections.abc import AsyncIterator, Awaitable, Callable
+from concurrent.futures import Future
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Body, Depends, FastAPI, Request, Response
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import JSONResponse
+from prometheus_client import (
+    CONTENT_TYPE_LATEST,
+    CollectorRegistry,
+    Counter,
+    Gauge,
+    Histogram,
+    Info,
+    generate_latest,
+)
+from starlette.datastructures import UploadFile
+from starlette.formparsers import MultiPartException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from renderer import __version__
+from renderer.pipeline import Renderer
+from renderer.profiles import (
+    Profile,
+    available_profiles,
+    load_profile,
+    parse_profile,
+    profile_to_toml,
+)
+from renderer.resources import configs_dir
+from server.errors import ServiceError, error_response, install_error_handlers, response_for
+from server.images import MEDIA_TYPES, decode_frame, encode
+from server.options import parse_options
+from server.settings import ServerSettings
+from server.worker import RenderWorker
+
+OUTPUTS = ("panel", "atlas")
+FORMATS = ("png", "tiff", "exr")
+LOSSY_FORMATS = ("jpeg", "jpg", "webp")
+_FILE_FIELDS = ("color", "depth", "packed")
+
+
+class Metrics:
+    """Prometheus collectors of one app (own registry: two apps in one process stay apart)."""
+
+    def __init__(self, worker: RenderWorker) -> None:
+        self.registry = CollectorRegistry()
+        self.requests = Counter(
+            "lentimux_http_requests",
+            "HTTP requests by route and status",
+            ["route", "method", "status"],
+            registry=self.registry,
+        )
+        self.render_seconds = Histogram(
+            "lentimux_render_seconds",
+            "Time in the render worker per job",
+            registry=self.registry,
+            buckets=(0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30),
+        )
+        self.queue_depth = Gauge(
+            "lentimux_queue_depth", "Render jobs waiting", registry=self.registry
+        )
+        self.queue_depth.set_function(lambda: worker.depth)
+        self.gl = Info("lentimux_gl", "GL renderer of the render worker", registry=self.registry)
+
+
+class BodyLimit:
+    """Refuses request bodies over ``limit`` bytes with 413, declared or streamed."""
+
+    def __init__(self, app: ASGIApp, limit: int) -> None:
+        self.app, self.limit = app, limit
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        declared = dict(scope.get("headers") or []).get(b"content-length")
+        too_large = error_response(413, "too_large", f"request body exceeds {self.limit} bytes")
+        if declared is not None and declared.isdigit() and int(declared) > self.limit:
+            await too_large(scope, receive, send)
+            return
+        seen = 0
+
+        async def counted() -> Message:
+            nonlocal seen
+            message = await receive()
+            seen += len(message.get("body", b""))
+            if seen > self.limit:
+                raise ServiceError(413, "too_large", f"request body exceeds {self.limit} bytes")
+            return message
+
+        await self.app(scope, counted, send)
+
+
+def create_app(settings: ServerSettings | None = None) -> FastAPI:
+    settings = settings or ServerSettings()
+    worker = RenderWorker(settings.queue_size, settings.device)
+    metrics = Metrics(worker)
+
+    @asynccontextmanager
+    async def lifespan(_: FastAPI) -> AsyncIterator[None]:
+        await run_in_threadpool(worker.start)
+        metrics.gl.info(
+            {"renderer": worker.gl_renderer, "version": str(worker.gl_info.get("version", ""))}
+        )
+        try:
+            yield
+        finally:
+            await run_in_threadpool(worker.stop)
+
+    app = FastAPI(
+        title="lentimux",
+        version=__version__,
+        lifespan=lifespan,
+        description="V+D frames to quilt atlases and woven lenticular panel images.",
+    )
+    app.state.settings, app.state.worker, app.state.metrics = settings, worker, metrics
+    install_error_handlers(app)
+
+    @app.middleware("http")
+    async def count_requests(
+        request: Request, call_next: Callable[[Request], Awaitable[Response]]
+    ) -> Response:
+        try:
+            response = await call_next(request)
+        except Exception as exc:  # mapped like every other error; never a bare 500 page
+            response = response_for(exc)
+        route = request.scope.get("route")
+        path = getattr(route, "path", "unmatched")
+        metrics.requests.labels(path, request.method, str(response.status_code)).inc()
+        return response
+
+    app.add_middleware(BodyLimit, limit=settings.max_upload_bytes)
+    app.include_router(_render_router(settings, worker, metrics))
+    app.include_router(_profiles_router(settings))
+    app.include_router(_ops_router(worker, metrics))
+    return app
+
+
+def _require_token(settings: ServerSettings, request: Request) -> None:
+    if settings.token is None:
+        return
+    header = request.headers.get("authorization", "")
+    scheme, _, supplied = header.partition(" ")
+    if scheme.lower() != "bearer" or not secrets.compare_digest(
+        supplied.encode(), settings.token.encode()
+    ):
+        raise ServiceError(
+            401, "unauthorized", "a valid bearer token is required", {"WWW-Authenticate": "Bearer"}
+        )
+
+
+async def _await_job(request: Request, future: Future[Any], timeout: float) -> Any:
+    """Wait for a render job; abandon it when the client leaves or the time is up."""
+    waiting = asyncio.wrap_future(future)
+    deadline = time.monotonic() + timeout
+    while True:
+        done, _ = await asyncio.wait({waiting}, timeout=0.2)
+        if done:
+            return waiting.result()
+        if await request.is_disconnected():
+            future.cancel()
+            raise ServiceError(499, "client_gone", "the client disconnected")
+        if time.monotonic() > deadline:
+            future.cancel()
+            raise ServiceError(503, "timeout", f"the render took longer than {timeout:g} s")
+
+
+def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metrics) -> APIRouter:
+    router = APIRouter(tags=["render"])
+
+    @router.post(
+        "/v1/render",
+        summary="Render a V+D frame into a woven panel image or a quilt atlas",
+        response_class=Response,
+        responses={200: {"content": {t: {} for t in MEDIA_TYPES.values()}}},
+    )
+    async def render(request: Request) -> Response:
+        """Multipart fields: files ``color`` + ``depth``, or ``packed`` (2D+Z side by side);
+        text fields ``output`` (panel|atlas), ``format`` (png|tiff|exr), ``bit_depth`` (8|16)
+        and the render options of ``lentimux render`` (``profile``, ``views``, ``method``,
+        ``depth_kind``, ``disparity``, ``convergence``, ``near``, ``far``, ``depth_unknown``,
+        ``disparity_scale``, ``depth_channel``, ``quilt`` as ``CxR``, ``grid`` as ``WxH``)."""
+        if settings.token_for_render:
+            _require_token(settings, request)
+        started = time.perf_counter()
+        files, fields = await _read_form(request)
+        output = fields.pop("output", "panel")
+        image_format = fields.pop("format", "png").lower()
+        bit_depth = _bit_depth(fields.pop("bit_depth", None))
+        if output not in OUTPUTS:
+            raise ServiceError(
+                422, "invalid_option", f"output: {output!r} is not one of panel, atlas"
+            )
+        if image_format in LOSSY_FORMATS:
+            raise ServiceError(
+                400,
+                "lossy_format",
+                f"format: {image_format} is lossy; lossy coding destroys the subpixel "
+                "pattern of a panel image and the detail a weave needs from an atlas; "
+                "use png, tiff or exr",
+            )
+        if image_format not in FORMATS:
+            raise ServiceError(
+                422, "invalid_option", f"format: {image_format!r} is not one of png, tiff, exr"
+            )
+        for name in ("quilt", "grid"):
+            if name in fields:
+                fields[name] = _pair(name, fields[name])  # type: ignore[assignment]
+        options = parse_options(fields)
+        profile = load_profile(options.profile, settings.profiles_dir)
+        loaded = await run_in_threadpool(
+            decode_frame,
+            files,
+            options.depth_spec(profile),
+            options.depth_channel,
+            settings.max_pixels,
+        )
+        synthesis = options.synthesis(profile, loaded)
+        layout = options.layout(profile, synthesis, loaded.frame)
+        decoded = time.perf_counter()
+
+        def job(renderer: Renderer) -> tuple[Any, float]:
+            begin = time.perf_counter()
+            result = renderer.render(
+                loaded.frame,
+                profile,
+                synthesis,
+                panel=output == "panel",
+                atlas=output == "atlas",
+                layout=layout,
+                bit_depth=bit_depth,
+                timed=False,
+            )
+            return result, time.perf_counter() - begin
+
+        result, render_seconds = await _await_job(
+            request, worker.submit(job), settings.request_timeout_s
+        )
+        metrics.render_seconds.observe(render_seconds)
+        rendered = time.perf_counter()
+        image = result.panel if output == "panel" else result.atlas
+        body = await run_in_threadpool(encode, image, image_format, bit_depth)
+        finished = time.perf_counter()
+        quilt = result.layout
+        headers = {
+            "X-Lentimux-Profile": profile.name,
+            "X-Lentimux-Views": str(synthesis.views),
+            "X-Lentimux-Method": synthesis.method,
+            "X-Lentimux-Quilt": f"{quilt.columns}x{quilt.rows}",
+            "X-Lentimux-Tile": f"{quilt.tile_width}x{quilt.tile_height}",
+            "X-Lentimux-Quilt-Suffix": quilt.suffix,
+            "X-Lentimux-GL-Renderer": worker.gl_renderer,
+            "X-Lentimux-Decode-Ms": f"{(decoded - started) * 1000:.1f}",
+            "X-Lentimux-Render-Ms": f"{render_seconds * 1000:.1f}",
+            "X-Lentimux-Queue-Ms": f"{(rendered - decoded - render_seconds) * 1000:.1f}",
+            "X-Lentimux-Encode-Ms": f"{(finished - rendered) * 1000:.1f}",
+        }
+        return Response(body, media_type=MEDIA_TYPES[image_format], headers=headers)
+
+    return router
+
+
+async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]]:
+    content_type = request.headers.get("content-type", "")
+    if not content_type.startswith("multipart/form-data"):
+        raise ServiceError(415, "unsupported_media_type", "send multipart/form-data")
+    try:
+        form = await request.form(max_files=len(_FILE_FIELDS), max_fields=64)
+    except MultiPartException as exc:
+        raise ServiceError(400, "bad_request", f"malformed multipart body: {exc.message}") from None
+    files: dict[str, bytes] = {}
+    fields: dict[str, str] = {}
+    for name, value in form.multi_items():
+        if name in files or name in fields:
+            raise ServiceError(400, "bad_request", f"{name}: given more than once")
+        if isinstance(value, UploadFile):
+            if name not in _FILE_FIELDS:
+                raise ServiceError(422, "invalid_option", f"{name}: unexpected file field")
+            files[name] = await value.read()
+        elif name in _FILE_FIELDS:
+            raise ServiceError(400, "bad_input", f"{name}: expected a file upload")
+        else:
+            fields[name] = value
+    await form.close()
+    return files, fields
+
+
+def _bit_depth(raw: str | None) -> int | None:
+    if raw is None or raw == "":
+        return None
+    if raw not in ("8", "16"):
+        raise ServiceError(422, "invalid_option", f"bit_depth: {raw!r} is not 8 or 16")
+    return int(raw)
+
+
+def _pair(name: str, raw: str) -> tuple[int, int]:
+    try:
+        first, second = (int(part) for part in raw.lower().split("x"))
+    except ValueError:
+        raise ServiceError(422, "invalid_option", f"{name}: {raw!r} is not AxB, e.g. 5x5") from None
+    return first, second
+
+
+def _profiles_router(settings: ServerSettings) -> APIRouter:
+    router = APIRouter(prefix="/v1/profiles", tags=["profiles"])
+    shipped = configs_dir()
+
+    def describe(profile: Profile, path: Path) -> dict[str, Any]:
+        source = "shipped" if path.parent.resolve() == shipped.resolve() else "user"
+        return {"source": source, **profile.model_dump()}
+
+    def checked_name(name: str) -> str:
+        try:
+            Profile.model_validate({"name": name})
+        except Exception:
+            raise ServiceError(
+                400,
+                "bad_name",
+                f"{name!r} is not a profile name "
+                "(letters, digits, '.', '_', '-'; not starting with '.')",
+            ) from None
+        return name
+
+    def require_write(request: Request) -> None:
+        _require_token(settings, request)
+
+    @router.get("", summary="List shipped and user profiles")
+    def list_profiles() -> list[dict[str, Any]]:
+        return [
+            describe(load_profile(path), path)
+            for path in available_profiles(settings.profiles_dir).values()
+        ]
+
+    @router.get("/{name}", summary="One profile")
+    def get_profile(name: str) -> dict[str, Any]:
+        checked_name(name)
+        path = available_profiles(settings.profiles_dir).get(name)
+        return describe(load_profile(name, settings.profiles_dir), path or Path())
+
+    @router.put(
+        "/{name}", summary="Create or replace a user profile", dependencies=[Depends(require_write)]
+    )
+    def put_profile(
+        name: str, response: Response, body: Annotated[dict[str, Any], Body()]
+    ) -> dict[str, Any]:
+        checked_name(name)
+        if (shipped / f"{name}.toml").exists():
+            raise ServiceError(
+                409, "shipped_profile", f"{name}: shipped profiles cannot be overwritten"
+            )
+        if body.get("name", name) != name:
+            raise ServiceError(
+                422, "invalid_profile", f"name: {body['name']!r} differs from the URL's {name!r}"
+            )
+        body.pop("source", None)
+        profile = parse_profile({**body, "name": name}, f"profile {name}")
+        settings.profiles_dir.mkdir(parents=True, exist_ok=True)
+        target = settings.profiles_dir / f"{name}.toml"
+        existed = target.exists()
+        _atomic_write_text(target, profile_to_toml(profile))
+        response.status_code = 200 if existed else 201
+        return describe(profile, target)
+
+    @router.delete(
+        "/{name}",
+        status_code=204,
+        summary="Delete a user profile",
+        dependencies=[Depends(require_write)],
+    )
+    def delete_profile(name: str) -> Response:
+        checked_name(name)
+        if (shipped / f"{name}.toml").exists():
+            raise ServiceError(
+                409, "shipped_profile", f"{name}: shipped profiles cannot be deleted"
+            )
+        target = settings.profiles_dir / f"{name}.toml"
+        if not target.is_file():
+            raise ServiceError(404, "profile_not_found", f"no user profile {name!r}")
+        target.unlink()
+        return Response(status_code=204)
+
+    return router
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    descriptor, temporary = tempfile.mkstemp(
+        prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent
+    )
+    try:
+        with os.fdopen(descriptor, "w", encoding="utf-8") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def _ops_router(worker: RenderWorker, metrics: Metrics) -> APIRouter:
+    router = APIRouter(tags=["ops"])
+
+    @router.get("/healthz", summary="The process is up")
+    def healthz() -> dict[str, str]:
+        return {"status": "ok"}
+
+    @router.get("/readyz", summary="The GL context is up and the queue has room")
+    def readyz() -> Response:
+        if not worker.alive:
+            return error_response(503, "not_ready", "the render worker is not running")
+        if worker.saturated:
+            return error_response(503, "queue_full", "the render queue is full")
+        return JSONResponse({"status": "ready", "gl_renderer": worker.gl_renderer})
+
+    @router.get("/metrics", summary="Prometheus metrics")
+    def prometheus() -> Response:
+        return Response(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)
+
+    return router

@@ -1,0 +1,90 @@
+"""Every error the service answers with, mapped to HTTP in this one place.
+
+Bodies are always JSON ``{"error": code, "detail": message}``.
+"""
+
+from __future__ import annotations
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from renderer.errors import GPUError, InputError, LentimuxError, ProfileError, UnknownProfileError
+from server.options import OptionsError
+from server.worker import QueueFull
+
+
+class ServiceError(Exception):
+    """An error raised by the HTTP layer itself, with its status and code."""
+
+    def __init__(self, status: int, code: str, detail: str, headers: dict[str, str] | None = None):
+        super().__init__(detail)
+        self.status, self.code, self.detail, self.headers = status, code, detail, headers
+
+
+# Most specific first: the first matching row wins.
+ERROR_TABLE: list[tuple[type[BaseException], int, str]] = [
+    (UnknownProfileError, 404, "profile_not_found"),
+    (OptionsError, 422, "invalid_option"),
+    (ProfileError, 422, "invalid_profile"),
+    (InputError, 400, "bad_input"),
+    (QueueFull, 503, "queue_full"),
+    (GPUError, 503, "gpu_unavailable"),
+    (LentimuxError, 500, "render_failed"),
+]
+_RETRY = {"queue_full": "1", "gpu_unavailable": "5", "timeout": "1"}
+_HTTP_CODES = {
+    400: "bad_request",
+    401: "unauthorized",
+    403: "forbidden",
+    404: "not_found",
+    405: "method_not_allowed",
+    413: "too_large",
+    415: "unsupported_media_type",
+}
+
+
+def error_response(
+    status: int, code: str, detail: str, headers: dict[str, str] | None = None
+) -> JSONResponse:
+    headers = dict(headers or {})
+    if code in _RETRY:
+        headers.setdefault("Retry-After", _RETRY[code])
+    return JSONResponse({"error": code, "detail": detail}, status_code=status, headers=headers)
+
+
+def response_for(exc: BaseException) -> JSONResponse:
+    if isinstance(exc, ServiceError):
+        return error_response(exc.status, exc.code, exc.detail, exc.headers)
+    for kind, status, code in ERROR_TABLE:
+        if isinstance(exc, kind):
+            detail = str(exc) or "the render queue is full; retry shortly"
+            return error_response(status, code, detail)
+    return error_response(500, "internal", "internal error")
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    async def handle_known(_: Request, exc: Exception) -> JSONResponse:
+        return response_for(exc)
+
+    async def handle_validation(_: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, RequestValidationError)
+        problems = []
+        for item in exc.errors():
+            field = (
+                ".".join(str(part) for part in item.get("loc", ()) if part != "body") or "request"
+            )
+            problems.append(f"{field}: {item.get('msg', 'invalid')}")
+        return error_response(422, "invalid_request", "; ".join(problems))
+
+    async def handle_http(_: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, StarletteHTTPException)
+        code = _HTTP_CODES.get(exc.status_code, "http_error")
+        return error_response(exc.status_code, code, str(exc.detail), dict(exc.headers or {}))
+
+    app.add_exception_handler(ServiceError, handle_known)
+    app.add_exception_handler(LentimuxError, handle_known)
+    app.add_exception_handler(QueueFull, handle_known)
+    app.add_exception_handler(RequestValidationError, handle_validation)
+    app.add_exception_handler(StarletteHTTPException, handle_http)

@@ -1,0 +1,94 @@
+"""Uploaded images in, encoded images out, for the HTTP service.
+
+Formats are told by the bytes (magic numbers), never by a file name or a
+Content-Type. Sizes are read from the header and checked against the pixel
+limit before anything is decoded (decompression bombs).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from renderer import io
+from renderer.depth import DepthImage, DepthSpec
+from renderer.errors import InputError
+from renderer.loading import LoadedFrame, frame_from_arrays
+from server.errors import ServiceError
+
+_MAGIC = (
+    (b"\x89PNG\r\n\x1a\n", ".png"),
+    (b"II*\x00", ".tif"),
+    (b"MM\x00*", ".tif"),
+    (b"\xff\xd8\xff", ".jpg"),
+    (b"v/1\x01", ".exr"),
+)
+MEDIA_TYPES = {"png": "image/png", "tiff": "image/tiff", "exr": "image/x-exr"}
+EXTENSIONS = {"png": ".png", "tiff": ".tif", "exr": ".exr"}
+
+
+def sniff(data: bytes, field: str) -> str:
+    """The extension for ``data``'s format; 415 when it is none of PNG, TIFF, JPEG, EXR."""
+    for magic, extension in _MAGIC:
+        if data.startswith(magic):
+            return extension
+    raise ServiceError(
+        415, "unsupported_media_type", f"{field}: not a PNG, TIFF, JPEG or EXR image"
+    )
+
+
+def _stage(directory: Path, field: str, data: bytes, max_pixels: int) -> Path:
+    if not data:
+        raise ServiceError(400, "bad_input", f"{field}: empty upload")
+    path = directory / f"{field}{sniff(data, field)}"
+    path.write_bytes(data)
+    try:
+        width, height = io.image_size(path)
+    except Exception as exc:  # an unreadable header is bad input, whatever raised it
+        raise ServiceError(400, "bad_input", f"{field}: cannot read image header ({exc})") from None
+    if width * height > max_pixels:
+        raise ServiceError(
+            413, "too_large", f"{field}: {width}x{height} exceeds the limit of {max_pixels} pixels"
+        )
+    return path
+
+
+def decode_frame(
+    files: dict[str, bytes], spec: DepthSpec, depth_channel: str | None, max_pixels: int
+) -> LoadedFrame:
+    """Decode ``color`` + ``depth`` or ``packed`` uploads into a frame (messages name the field)."""
+    with tempfile.TemporaryDirectory(prefix="lentimux-") as scratch:
+        directory = Path(scratch)
+        try:
+            return _decode(directory, files, spec, depth_channel, max_pixels)
+        except InputError as exc:  # name the form field, not the scratch file
+            raise type(exc)(str(exc).replace(f"{directory}/", "")) from None
+
+
+def _decode(
+    directory: Path,
+    files: dict[str, bytes],
+    spec: DepthSpec,
+    depth_channel: str | None,
+    max_pixels: int,
+) -> LoadedFrame:
+    if "packed" in files:
+        if "color" in files or "depth" in files:
+            raise ServiceError(400, "bad_input", "send either packed, or color with depth")
+        rgb, raw = io.read_packed(_stage(directory, "packed", files["packed"], max_pixels))
+    elif "color" in files and "depth" in files:
+        rgb = io.read_color(_stage(directory, "color", files["color"], max_pixels))
+        raw = io.read_depth(_stage(directory, "depth", files["depth"], max_pixels), depth_channel)
+    else:
+        raise ServiceError(400, "bad_input", "send the fields color and depth, or packed")
+    raw = DepthImage(raw.values, raw.integer_max, raw.source.replace(f"{directory}/", ""))
+    return frame_from_arrays(rgb, raw, spec)
+
+
+def encode(image: np.ndarray, image_format: str, bit_depth: int | None) -> bytes:
+    with tempfile.TemporaryDirectory(prefix="lentimux-") as scratch:
+        path = Path(scratch) / f"out{EXTENSIONS[image_format]}"
+        io.write_image(path, image, bit_depth)
+        return path.read_bytes()

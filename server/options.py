@@ -1,0 +1,94 @@
+"""Render options shared by the command line and the HTTP API.
+
+One model, so ``lentimux render --views 8`` and a ``views=8`` form field mean
+the same thing and are validated the same way; it turns, with a profile and
+the loaded frame, into the renderer's own settings.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from renderer.atlas import AtlasLayout, layout_for
+from renderer.depth import DepthSpec
+from renderer.errors import InputError
+from renderer.frame import Frame
+from renderer.loading import LoadedFrame
+from renderer.profiles import Profile
+from renderer.views import SynthesisSettings
+
+
+class OptionsError(InputError):
+    """A render option is missing, unknown or out of range; the message names it."""
+
+
+class RenderOptions(BaseModel):
+    """Everything about a render that is not the frame itself; unset = the profile's default."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    profile: str = "default"
+    views: int | None = Field(None, ge=1, le=128)
+    method: Literal["raymarch", "mesh"] = "raymarch"
+    depth_kind: Literal["nearness", "farness", "metric", "disparity"] | None = None
+    depth_channel: str | None = Field(None, max_length=64)
+    near: float | None = Field(None, gt=0.0, allow_inf_nan=False)
+    far: float | None = Field(None, gt=0.0, allow_inf_nan=False)
+    depth_unknown: float | None = Field(None, allow_inf_nan=False)
+    disparity_scale: float = Field(1.0, gt=0.0, allow_inf_nan=False)
+    disparity: float | None = Field(None, ge=0.0, le=2048.0, allow_inf_nan=False)
+    convergence: float | None = Field(None, ge=0.0, le=1.0, allow_inf_nan=False)
+    grid: tuple[int, int] | None = None
+    quilt: tuple[int, int] | None = None
+
+    def depth_spec(self, profile: Profile) -> DepthSpec:
+        defaults = profile.depth
+        return DepthSpec(
+            kind=self.depth_kind or defaults.kind,
+            near=self.near if self.near is not None else defaults.near,
+            far=self.far if self.far is not None else defaults.far,
+            unknown=self.depth_unknown,
+            disparity_scale=self.disparity_scale,
+        )
+
+    def synthesis(self, profile: Profile, loaded: LoadedFrame) -> SynthesisSettings:
+        # A disparity map fixes D and c (the view at s = +1 reproduces it); options still win.
+        disparity = (
+            loaded.max_disparity
+            if loaded.max_disparity is not None
+            else profile.depth.max_disparity
+        )
+        convergence = (
+            loaded.convergence if loaded.convergence is not None else profile.depth.convergence
+        )
+        return SynthesisSettings(
+            views=self.views if self.views is not None else profile.views.count,
+            max_disparity=self.disparity if self.disparity is not None else disparity,
+            convergence=self.convergence if self.convergence is not None else convergence,
+            method=self.method,
+            grid=self.grid,
+        )
+
+    def layout(
+        self, profile: Profile, settings: SynthesisSettings, frame: Frame
+    ) -> AtlasLayout | None:
+        """An explicit quilt layout when one was asked for (None: the panel's default)."""
+        if self.quilt is None:
+            return None
+        width, height = profile.panel.width, profile.panel.height
+        return layout_for(settings.views, width, height, frame.width / frame.height, *self.quilt)
+
+
+def parse_options(values: Mapping[str, object]) -> RenderOptions:
+    """Validate options from flags or form fields; errors name every bad field."""
+    try:
+        return RenderOptions.model_validate(dict(values))
+    except ValidationError as exc:
+        problems = []
+        for item in exc.errors():
+            field = ".".join(str(part) for part in item["loc"]) or "options"
+            problems.append(f"{field}: {item['msg']}")
+        raise OptionsError("; ".join(problems)) from None

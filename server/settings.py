@@ -1,0 +1,43 @@
+"""Service settings: flags of ``lentimux serve`` or ``LENTIMUX_*`` environment variables."""
+
+from __future__ import annotations
+
+import ipaddress
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class ServerSettings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="LENTIMUX_", frozen=True)
+
+    host: str = "127.0.0.1"
+    """Address to bind; loopback unless the operator says otherwise."""
+    port: int = Field(8000, ge=0, le=65535)
+    profiles_dir: Path = Path("profiles")
+    """Where user profiles live (created on the first PUT); shipped ones are read-only."""
+    device: int | None = Field(None, ge=0)
+    """EGL device index of the render worker."""
+    token: str | None = None
+    """Bearer token; when set, every profile write needs it."""
+    token_for_render: bool = False
+    """Also require the token for /v1/render."""
+    allow_open_bind: bool = False
+    """Allow a non-loopback address without a token."""
+    queue_size: int = Field(8, ge=1, le=1024)
+    """Render jobs waiting at most; beyond that requests get 503 with Retry-After."""
+    request_timeout_s: float = Field(60.0, gt=0.0, le=3600.0)
+    """A render still unfinished after this long is abandoned with 503."""
+    max_upload_bytes: int = Field(256 * 1024 * 1024, ge=1024)
+    """Largest request body."""
+    max_pixels: int = Field(64 * 1024 * 1024, ge=1)
+    """Largest image (width x height) accepted, read from the header before decoding."""
+
+    def bind_is_loopback(self) -> bool:
+        if self.host == "localhost":
+            return True
+        try:
+            return ipaddress.ip_address(self.host).is_loopback
+        except ValueError:
+            return False

@@ -1,0 +1,91 @@
+"""The render worker: one thread, one GL context, a bounded queue of jobs.
+
+Requests submit a job (a function of the :class:`Renderer`) and await its
+future. A full queue refuses at once (:class:`QueueFull`) instead of piling
+up; a job whose future was cancelled (timeout, client gone) is skipped; a job
+that raises hands the exception to its caller and the worker goes on.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from collections.abc import Callable
+from concurrent.futures import Future
+from typing import Any
+
+from renderer.errors import GPUError
+from renderer.pipeline import Renderer
+
+Job = Callable[[Renderer], Any]
+
+
+class QueueFull(Exception):
+    """The render queue holds ``queue_size`` jobs already."""
+
+
+class RenderWorker:
+    def __init__(self, queue_size: int, device: int | None = None) -> None:
+        self._jobs: queue.Queue[tuple[Job, Future[Any]] | None] = queue.Queue(maxsize=queue_size)
+        self._device = device
+        self._started = threading.Event()
+        self._startup_error: BaseException | None = None
+        self.gl_renderer = ""
+        self.gl_info: dict[str, Any] = {}
+        self._thread = threading.Thread(target=self._run, name="lentimux-render", daemon=True)
+
+    def start(self) -> None:
+        """Start the thread and wait until its GL context exists (or failed)."""
+        self._thread.start()
+        self._started.wait()
+        if self._startup_error is not None:
+            raise self._startup_error
+
+    def _run(self) -> None:
+        try:
+            renderer = Renderer(self._device)
+        except BaseException as exc:  # reported to start(), which re-raises it
+            self._startup_error = exc
+            self._started.set()
+            return
+        self.gl_renderer = renderer.gl_renderer
+        self.gl_info = dict(renderer.info)
+        self._started.set()
+        try:
+            while (item := self._jobs.get()) is not None:
+                job, future = item
+                if not future.set_running_or_notify_cancel():
+                    continue  # abandoned while waiting
+                try:
+                    future.set_result(job(renderer))
+                except BaseException as exc:  # the caller maps it; the worker goes on
+                    future.set_exception(exc)
+        finally:
+            renderer.close()
+
+    def submit(self, job: Job) -> Future[Any]:
+        if not self.alive:
+            raise GPUError("the render worker is not running")
+        future: Future[Any] = Future()
+        try:
+            self._jobs.put_nowait((job, future))
+        except queue.Full:
+            raise QueueFull() from None
+        return future
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+    @property
+    def depth(self) -> int:
+        return self._jobs.qsize()
+
+    @property
+    def saturated(self) -> bool:
+        return self._jobs.full()
+
+    def stop(self) -> None:
+        if self._thread.is_alive():
+            self._jobs.put(None)
+            self._thread.join(timeout=30)

@@ -1,0 +1,303 @@
+"""The HTTP service through the real app and the real renderer (TestClient runs the lifespan)."""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from renderer import io
+from renderer.scenes import make_scene
+from server.app import create_app
+from server.settings import ServerSettings
+
+SMALL = {"panel": {"width": 320, "height": 180}, "views": {"count": 4}}
+
+
+@pytest.fixture(scope="module")
+def frame_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]:
+    directory = tmp_path_factory.mktemp("frame")
+    color, nearness = make_scene("layers", 160, 90).frame()
+    packed = np.concatenate(
+        [
+            np.round(color * 255).astype(np.uint8),
+            np.repeat(np.round(nearness * 255).astype(np.uint8)[..., None], 3, 2),
+        ],
+        axis=1,
+    )
+    return {
+        "color": io.write_image(directory / "c.png", color, 8).read_bytes(),
+        "depth": io.write_image(directory / "d.png", nearness, 16).read_bytes(),
+        "depth_exr": io.write_image(directory / "d.exr", nearness, 32).read_bytes(),
+        "packed": io.write_image(directory / "p.png", packed).read_bytes(),
+    }
+
+
+@pytest.fixture
+def client(tmp_path: Path) -> Iterator[TestClient]:
+    with TestClient(create_app(ServerSettings(profiles_dir=tmp_path / "profiles"))) as test_client:
+        assert test_client.put("/v1/profiles/small", json=SMALL).status_code == 201
+        yield test_client
+
+
+def _decode(body: bytes, suffix: str, tmp_path: Path) -> np.ndarray:
+    path = tmp_path / f"response{suffix}"
+    path.write_bytes(body)
+    return io.read_color(path)
+
+
+def _render(client: TestClient, files: dict[str, bytes], **fields: object):  # noqa: ANN202
+    upload = {name: (f"{name}.bin", data) for name, data in files.items()}
+    data = {"profile": "small", **{key: str(value) for key, value in fields.items()}}
+    return client.post("/v1/render", files=upload, data=data)
+
+
+def _error(response, status: int, code: str) -> str:  # noqa: ANN001
+    assert response.status_code == status, response.text
+    body = response.json()
+    assert body["error"] == code and body["detail"]
+    return body["detail"]
+
+
+def test_render_panel_png(
+    client: TestClient, frame_files: dict[str, bytes], tmp_path: Path
+) -> None:
+    response = _render(client, {"color": frame_files["color"], "depth": frame_files["depth"]})
+    assert response.status_code == 200, response.text
+    assert response.headers["content-type"] == "image/png"
+    assert response.headers["x-lentimux-profile"] == "small"
+    assert response.headers["x-lentimux-views"] == "4"
+    assert response.headers["x-lentimux-quilt"] == "2x2"
+    assert "x-lentimux-gl-renderer" in response.headers
+    for stage in ("decode", "render", "encode"):
+        assert float(response.headers[f"x-lentimux-{stage}-ms"]) >= 0.0
+    panel = _decode(response.content, ".png", tmp_path)
+    assert panel.shape == (180, 320, 3) and panel.dtype == np.uint8
+
+
+def test_the_service_renders_what_the_library_renders(
+    client: TestClient, frame_files: dict[str, bytes], tmp_path: Path
+) -> None:
+    from renderer.loading import load_frame
+    from renderer.pipeline import Renderer
+    from renderer.profiles import parse_profile
+    from renderer.views import SynthesisSettings
+
+    (tmp_path / "c.png").write_bytes(frame_files["color"])
+    (tmp_path / "d.png").write_bytes(frame_files["depth"])
+    loaded = load_frame(tmp_path / "c.png", tmp_path / "d.png")
+    with Renderer() as gpu:
+        expected = gpu.render(
+            loaded.frame, parse_profile({"name": "small", **SMALL}, "x"), SynthesisSettings(views=4)
+        )
+    response = _render(client, {"color": frame_files["color"], "depth": frame_files["depth"]})
+    np.testing.assert_array_equal(_decode(response.content, ".png", tmp_path), expected.panel)
+
+
+@pytest.mark.parametrize(
+    ("image_format", "suffix", "media"),
+    [("tiff", ".tif", "image/tiff"), ("exr", ".exr", "image/x-exr")],
+)
+def test_atlas_in_other_formats(
+    client: TestClient,
+    frame_files: dict[str, bytes],
+    tmp_path: Path,
+    image_format: str,
+    suffix: str,
+    media: str,
+) -> None:
+    response = _render(
+        client, {"packed": frame_files["packed"]}, output="atlas", format=image_format, bit_depth=16
+    )
+    assert response.status_code == 200, response.text
+    assert response.headers["content-type"] == media
+    atlas = _decode(response.content, suffix, tmp_path)
+    assert atlas.shape == (180, 320, 3)
+
+
+def test_options_are_honoured(client: TestClient, frame_files: dict[str, bytes]) -> None:
+    files = {"color": frame_files["color"], "depth": frame_files["depth_exr"]}
+    response = _render(
+        client, files, views=9, method="mesh", quilt="3x3", disparity=10, convergence=0.3
+    )
+    assert response.status_code == 200, response.text
+    assert (response.headers["x-lentimux-views"], response.headers["x-lentimux-quilt"]) == (
+        "9",
+        "3x3",
+    )
+    assert response.headers["x-lentimux-method"] == "mesh"
+
+
+def test_lossy_output_is_refused_with_the_reason(
+    client: TestClient, frame_files: dict[str, bytes]
+) -> None:
+    detail = _error(
+        _render(client, {"packed": frame_files["packed"]}, format="jpeg"), 400, "lossy_format"
+    )
+    assert "subpixel" in detail
+
+
+@pytest.mark.parametrize(
+    ("fields", "status", "code"),
+    [
+        ({"views": 0}, 422, "invalid_option"),
+        ({"views": "many"}, 422, "invalid_option"),
+        ({"convergence": 2}, 422, "invalid_option"),
+        ({"method": "magic"}, 422, "invalid_option"),
+        ({"output": "both"}, 422, "invalid_option"),
+        ({"bit_depth": 12}, 422, "invalid_option"),
+        ({"quilt": "2x"}, 422, "invalid_option"),
+        ({"colour": "typo"}, 422, "invalid_option"),
+        ({"profile": "nonesuch"}, 404, "profile_not_found"),
+    ],
+)
+def test_bad_options(
+    client: TestClient, frame_files: dict[str, bytes], fields: dict, status: int, code: str
+) -> None:
+    _error(_render(client, {"packed": frame_files["packed"]}, **fields), status, code)
+
+
+def test_bad_uploads(client: TestClient, frame_files: dict[str, bytes]) -> None:
+    half = frame_files["color"][: len(frame_files["color"]) // 2]
+    _error(
+        _render(client, {"color": b"GIF89a....", "depth": frame_files["depth"]}),
+        415,
+        "unsupported_media_type",
+    )
+    _error(_render(client, {"color": half, "depth": frame_files["depth"]}), 400, "bad_input")
+    _error(_render(client, {"color": frame_files["color"]}), 400, "bad_input")
+    _error(_render(client, {"color": b"", "depth": frame_files["depth"]}), 400, "bad_input")
+    _error(client.post("/v1/render", data={"profile": "small"}), 415, "unsupported_media_type")
+    # Formats come from the bytes: a PNG called .exr is still a PNG.
+    mislabelled = {
+        "color": ("frame.exr", frame_files["color"], "image/x-exr"),
+        "depth": ("d.jpg", frame_files["depth"], "image/jpeg"),
+    }
+    assert (
+        client.post("/v1/render", files=mislabelled, data={"profile": "small"}).status_code == 200
+    )
+
+
+def test_limits(tmp_path: Path, frame_files: dict[str, bytes]) -> None:
+    settings = ServerSettings(
+        profiles_dir=tmp_path, max_pixels=100 * 100, max_upload_bytes=64 * 1024
+    )
+    with TestClient(create_app(settings)) as small:
+        small.put("/v1/profiles/small", json=SMALL)
+        detail = _error(
+            _render(small, {"color": frame_files["color"], "depth": frame_files["depth"]}),
+            413,
+            "too_large",
+        )
+        assert "160x90" not in detail or "pixels" in detail
+        big = {"color": frame_files["color"] + b"\0" * (80 * 1024), "depth": frame_files["depth"]}
+        _error(_render(small, big), 413, "too_large")
+
+
+def test_profiles_resource(client: TestClient, tmp_path: Path) -> None:
+    names = {item["name"]: item["source"] for item in client.get("/v1/profiles").json()}
+    assert names == {"default": "shipped", "alioscopy-8view": "shipped", "small": "user"}
+    assert client.get("/v1/profiles/default").json()["lens"]["pitch"] == 4.5
+    stored = tmp_path / "profiles" / "small.toml"
+    assert stored.is_file() and "count = 4" in stored.read_text()
+    replaced = client.put("/v1/profiles/small", json={**SMALL, "views": {"count": 6}})
+    assert replaced.status_code == 200 and replaced.json()["views"]["count"] == 6
+    assert not [p for p in stored.parent.iterdir() if p.name.startswith(".")], "no temp files left"
+    _error(client.put("/v1/profiles/small", json={"lens": {"pitch": 0}}), 422, "invalid_profile")
+    assert client.get("/v1/profiles/small").json()["views"]["count"] == 6, "a bad PUT loses nothing"
+    _error(client.put("/v1/profiles/default", json={}), 409, "shipped_profile")
+    _error(client.delete("/v1/profiles/default"), 409, "shipped_profile")
+    assert client.delete("/v1/profiles/small").status_code == 204
+    _error(client.get("/v1/profiles/small"), 404, "profile_not_found")
+    _error(client.delete("/v1/profiles/small"), 404, "profile_not_found")
+
+
+@pytest.mark.parametrize("name", [".hidden", "..", "a b", "x" * 80, "%2e%2e%2fetc"])
+def test_profile_names_are_checked(client: TestClient, name: str) -> None:
+    response = client.put(f"/v1/profiles/{name}", json={})
+    assert response.status_code in (400, 404), response.text
+    assert response.json()["error"] in ("bad_name", "not_found")
+
+
+def test_tokens_guard_writes(tmp_path: Path, frame_files: dict[str, bytes]) -> None:
+    settings = ServerSettings(profiles_dir=tmp_path, token="s3cret", token_for_render=True)
+    with TestClient(create_app(settings)) as guarded:
+        _error(guarded.put("/v1/profiles/small", json=SMALL), 401, "unauthorized")
+        _error(
+            guarded.put("/v1/profiles/small", json=SMALL, headers={"Authorization": "Bearer nope"}),
+            401,
+            "unauthorized",
+        )
+        ok = guarded.put(
+            "/v1/profiles/small", json=SMALL, headers={"Authorization": "Bearer s3cret"}
+        )
+        assert ok.status_code == 201
+        _error(_render(guarded, {"packed": frame_files["packed"]}), 401, "unauthorized")
+        assert guarded.get("/v1/profiles").status_code == 200, "reads stay open"
+
+
+def test_ops_endpoints(client: TestClient, frame_files: dict[str, bytes]) -> None:
+    assert client.get("/healthz").json() == {"status": "ok"}
+    ready = client.get("/readyz")
+    assert ready.status_code == 200 and ready.json()["gl_renderer"]
+    _render(client, {"packed": frame_files["packed"]})
+    metrics = client.get("/metrics").text
+    assert (
+        'lentimux_http_requests_total{method="POST",route="/v1/render",status="200"} 1.0' in metrics
+    )
+    assert "lentimux_render_seconds_count 1.0" in metrics
+    assert "lentimux_queue_depth" in metrics and "lentimux_gl_info{" in metrics
+    assert client.get("/docs").status_code == 200
+    assert "/v1/render" in client.get("/openapi.json").json()["paths"]
+    _error(client.get("/nowhere"), 404, "not_found")
+
+
+def test_a_full_queue_answers_503_and_the_worker_survives(
+    tmp_path: Path, frame_files: dict[str, bytes]
+) -> None:
+    # HTTP-layer test: the worker is held busy by a job of the test's own.
+    with TestClient(create_app(ServerSettings(profiles_dir=tmp_path, queue_size=1))) as busy:
+        busy.put("/v1/profiles/small", json=SMALL)
+        worker = busy.app.state.worker
+        release = threading.Event()
+        running = threading.Event()
+
+        def hold(_renderer: object) -> None:
+            running.set()
+            release.wait(30)
+
+        def fail(_renderer: object) -> None:
+            raise RuntimeError("a job that breaks")
+
+        held = worker.submit(hold)
+        running.wait(10)
+        queued = worker.submit(fail)  # fills the one queue slot
+        response = _render(busy, {"packed": frame_files["packed"]})
+        _error(response, 503, "queue_full")
+        assert response.headers["retry-after"]
+        _error(busy.get("/readyz"), 503, "queue_full")
+        release.set()
+        held.result(10)
+        with pytest.raises(RuntimeError):
+            queued.result(10)
+        assert _render(busy, {"packed": frame_files["packed"]}).status_code == 200
+
+
+def test_serve_refuses_an_open_bind_without_a_token() -> None:
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-m", "server.cli", "serve", "--host", "0.0.0.0", "--port", "0"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=Path(__file__).resolve().parents[1],
+        env={k: v for k, v in __import__("os").environ.items() if k != "LENTIMUX_TOKEN"},
+    )
+    assert done.returncode == 2
+    assert "without a token" in done.stderr
