@@ -161,8 +161,25 @@ def cmd_sample(args: argparse.Namespace) -> int:
     width, height = args.size
     disparity = args.disparity if args.disparity is not None else profile.depth.max_disparity
     convergence = args.convergence if args.convergence is not None else profile.depth.convergence
-    scene = make_scene(args.scene, width, height)
+    if args.frames < 1:
+        raise InputError(f"frames: {args.frames} must be at least 1")
     args.directory.mkdir(parents=True, exist_ok=True)
+    if args.frames > 1:
+        from server.batch import synthetic_frame_arrays
+
+        for number, (color, nearness) in enumerate(
+            synthetic_frame_arrays(args.frames, width, height), 1
+        ):
+            io.write_image(args.directory / f"color_{number:04d}.png", color, 8)
+            io.write_image(args.directory / f"depth_{number:04d}.png", nearness, 16)
+        where = args.directory
+        print(f"{args.frames} frames: {where}/color_%04d.png and {where}/depth_%04d.png")
+        print(
+            f"try: lentimux batch --color {where}/color_%04d.png --depth {where}/depth_%04d.png "
+            f"-o {where}/panel_%04d.png"
+        )
+        return EXIT_OK
+    scene = make_scene(args.scene, width, height)
     color, nearness = scene.frame()
     color_path = io.write_image(args.directory / "color_0001.png", color, 8)
     depth_path = io.write_image(args.directory / "depth_0001.png", nearness, 16)
@@ -252,6 +269,91 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_batch(args: argparse.Namespace) -> int:
+    import signal
+    import tomllib
+
+    from server.batch import BatchJob, run_batch
+    from server.options import RenderOptions, parse_options
+    from server.sequences import parse_range
+
+    settings: dict[str, object] = {}
+    if args.job is not None:
+        try:
+            settings = tomllib.loads(args.job.read_text())
+        except OSError as exc:
+            raise InputError(f"{args.job}: cannot read job file: {exc.strerror}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise InputError(f"{args.job}: not valid TOML: {exc}") from None
+    flags = {key: value for key, value in vars(args).items() if value is not None}
+    merged = {**settings, **flags}  # flags override the job file
+    known = set(RenderOptions.model_fields) | {
+        "color",
+        "depth",
+        "packed",
+        "output",
+        "atlas",
+        "frames",
+        "on_error",
+        "profiles_dir",
+        "device",
+        "readers",
+        "writers",
+    }
+    unknown = sorted(set(settings) - known)
+    if unknown:
+        raise InputError(f"{args.job}: unknown setting(s) {', '.join(unknown)}")
+    for key in ("grid", "quilt"):
+        if isinstance(merged.get(key), str):
+            try:
+                merged[key] = _size(str(merged[key]))
+            except argparse.ArgumentTypeError as exc:
+                raise InputError(f"{key}: {exc}") from None
+    options = parse_options(
+        {key: merged[key] for key in RenderOptions.model_fields if key in merged}
+    )
+    frames = merged.get("frames")
+    job = BatchJob(
+        color=_text(merged.get("color")),
+        depth=_text(merged.get("depth")),
+        packed=_text(merged.get("packed")),
+        panel=_text(merged.get("output")),
+        atlas=_text(merged.get("atlas")),
+        frames=parse_range(str(frames)) if frames is not None else None,
+        options=options,
+        profiles_dir=Path(str(merged["profiles_dir"])) if "profiles_dir" in merged else None,
+        on_error=str(merged.get("on_error", "stop")),  # type: ignore[arg-type]
+        device=merged.get("device"),  # type: ignore[arg-type]
+        readers=int(merged.get("readers", 2)),
+        writers=int(merged.get("writers", 2)),  # type: ignore[call-overload]
+    )
+    if job.on_error not in ("stop", "skip"):
+        raise InputError(f"on_error: {job.on_error!r} is not stop or skip")
+    # SIGTERM stops like Ctrl-C: finish the frames being written, save the manifest.
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    summary = run_batch(job, quiet=args.quiet)
+    if not args.quiet or summary.failed or summary.interrupted:
+        print(
+            f"batch: {len(summary.done)} done, {len(summary.skipped)} skipped, {len(summary.failed)} failed "
+            f"in {summary.seconds:.1f} s ({summary.fps:.2f} frames/s)",
+            file=sys.stderr,
+        )
+    if summary.failed:
+        listed = ", ".join(str(frame) for frame in sorted(summary.failed))
+        print(f"batch: failed frames: {listed}", file=sys.stderr)
+    if summary.interrupted:
+        print("batch: interrupted; rerun the same command to continue", file=sys.stderr)
+        return 130
+    if summary.stopped:
+        print(f"lentimux: error: {summary.stopped}", file=sys.stderr)
+        return EXIT_INPUT
+    return EXIT_INPUT if summary.failed else EXIT_OK
+
+
+def _text(value: object) -> str | None:
+    return None if value is None else str(value)
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
@@ -331,6 +433,12 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--views", type=int)
     sample.add_argument("--disparity", type=float)
     sample.add_argument("--convergence", type=float)
+    sample.add_argument(
+        "--frames",
+        type=int,
+        default=1,
+        help="write a sequence of N frames with motion (color_%%04d.png, depth_%%04d.png)",
+    )
     sample.set_defaults(run=cmd_sample)
 
     info = commands.add_parser("info", help="print the GL vendor, renderer, version and limits")
@@ -342,6 +450,50 @@ def build_parser() -> argparse.ArgumentParser:
     profiles.add_argument("name", nargs="?", help="profile to show")
     profiles.add_argument("--profiles-dir", type=Path)
     profiles.set_defaults(run=cmd_profiles)
+
+    batch = commands.add_parser(
+        "batch",
+        help="render a V+D sequence (patterns or directories), resumable",
+        description="Render every frame of a V+D sequence. Patterns: color_%%04d.png or depth_####.exr, "
+        "or a directory. A TOML job file can hold the same settings (keys as the long flags, with "
+        "underscores); flags override it. Rerunning skips frames already done with the same settings.",
+    )
+    batch.add_argument("job", nargs="?", type=Path, help="TOML job file")
+    for flag in ("--color", "--depth", "--packed"):
+        batch.add_argument(flag, help=f"{flag[2:]} frames: pattern or directory")
+    batch.add_argument(
+        "-o", "--output", help="woven panel frames: pattern, e.g. out/panel_%%04d.png"
+    )
+    batch.add_argument("--atlas", help="quilt frames: pattern, e.g. out/quilt_%%04d.png")
+    batch.add_argument("--frames", help="frame range: 1-240, 1-240:2, 7, or lists 1-10,20-30")
+    batch.add_argument(
+        "--on-error", choices=("stop", "skip"), help="on a bad frame: stop (default) or skip it"
+    )
+    batch.add_argument("--quiet", action="store_true", help="no progress output")
+    batch.add_argument("--readers", type=int, help="decoding threads (default 2)")
+    batch.add_argument("--writers", type=int, help="encoding threads (default 2)")
+    for option in (
+        "--profile",
+        "--profiles-dir",
+        "--views",
+        "--method",
+        "--depth-kind",
+        "--depth-channel",
+        "--near",
+        "--far",
+        "--depth-unknown",
+        "--disparity-scale",
+        "--disparity",
+        "--convergence",
+        "--grid",
+        "--quilt",
+        "--device",
+    ):
+        template = next(a for a in render._actions if option in a.option_strings)
+        batch.add_argument(
+            option, type=template.type, choices=template.choices, help=template.help, default=None
+        )
+    batch.set_defaults(run=cmd_batch)
 
     serve = commands.add_parser(
         "serve",

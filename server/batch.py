@@ -1,0 +1,439 @@
+"""``lentimux batch``: render whole V+D sequences, pipelined, resumable.
+
+Reader threads decode frames ahead of the GPU, the GPU (this thread, which
+owns the renderer) renders them in order, writer threads encode behind it;
+every queue between them is bounded, so memory stays flat on long shots.
+
+Resume: every output is written atomically (temporary file, then rename) and
+a manifest beside the outputs records, per frame, the hash of everything
+that decides its pixels (render options, the profile's content, output
+names and bit depth) and the size and mtime of its input files. It is saved
+after every finished frame, so a run killed at any moment leaves only frames
+that were in flight to redo. A rerun skips frames recorded as done with the
+same hash whose outputs exist, and renders the rest.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import re
+import sys
+import tempfile
+import time
+from collections import deque
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from renderer import __version__, io
+from renderer.errors import InputError, LentimuxError
+from renderer.loading import LoadedFrame, load_frame
+from renderer.pipeline import Renderer, RenderResult
+from renderer.profiles import Profile, load_profile
+from server.options import RenderOptions
+from server.sequences import format_frame, has_placeholder, resolve
+
+MANIFEST_NAME = "lentimux-manifest.json"
+LOSSLESS_EXTENSIONS = (".png", ".tif", ".tiff", ".exr")
+
+
+@dataclass(frozen=True)
+class BatchJob:
+    """One shot: where frames come from, where they go, how they are rendered."""
+
+    color: str | None = None
+    depth: str | None = None
+    packed: str | None = None
+    panel: str | None = None
+    atlas: str | None = None
+    frames: list[int] | None = None
+    options: RenderOptions = field(default_factory=RenderOptions)
+    profiles_dir: Path | None = None
+    on_error: Literal["stop", "skip"] = "stop"
+    device: int | None = None
+    readers: int = 2
+    writers: int = 2
+    queue: int = 4
+
+
+@dataclass
+class BatchSummary:
+    done: list[int] = field(default_factory=list)
+    skipped: list[int] = field(default_factory=list)
+    failed: dict[int, str] = field(default_factory=dict)
+    seconds: float = 0.0
+    interrupted: bool = False
+    stopped: str | None = None
+    """Why the run stopped early under ``--on-error stop``."""
+
+    @property
+    def fps(self) -> float:
+        return len(self.done) / self.seconds if self.seconds > 0 else 0.0
+
+
+class StopBatch(Exception):
+    """A frame failed under ``--on-error stop``."""
+
+
+# -- inputs and outputs ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FrameInputs:
+    frame: int
+    paths: dict[str, Path]
+
+    def signature(self) -> dict[str, list[int]]:
+        """Size and mtime of each input: a changed file is rendered again."""
+        result = {}
+        for role, path in self.paths.items():
+            stat = path.stat()
+            result[role] = [stat.st_size, stat.st_mtime_ns]
+        return result
+
+
+def _check_job(job: BatchJob) -> None:
+    if job.packed is None and (job.color is None or job.depth is None):
+        raise InputError("input: give --color and --depth patterns, or --packed")
+    if job.packed is not None and (job.color is not None or job.depth is not None):
+        raise InputError("input: give --packed alone, or --color with --depth")
+    if job.panel is None and job.atlas is None:
+        raise InputError("output: give -o PANEL_PATTERN and/or --atlas ATLAS_PATTERN")
+    for name, pattern in (("-o", job.panel), ("--atlas", job.atlas)):
+        if pattern is None:
+            continue
+        if not has_placeholder(pattern):
+            raise InputError(
+                f"{name} {pattern}: an output pattern needs a %04d or #### placeholder"
+            )
+        if Path(pattern).suffix.lower() not in LOSSLESS_EXTENSIONS:
+            raise InputError(
+                f"{name} {pattern}: outputs must be lossless ({', '.join(LOSSLESS_EXTENSIONS)}); "
+                "lossy coding destroys the subpixel pattern"
+            )
+        if not Path(pattern).parent.exists():
+            raise InputError(f"{name} {pattern}: directory {Path(pattern).parent} does not exist")
+
+
+def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
+    """The frames to consider, and those that are missing (frame -> reason)."""
+    roles = {"packed": job.packed} if job.packed else {"color": job.color, "depth": job.depth}
+    found: dict[str, dict[int, Path]] = {}
+    missing: dict[int, str] = {}
+    for role, source in roles.items():
+        assert source is not None
+        files, absent = resolve(source, job.frames)
+        found[role] = files
+        for frame in absent:
+            where = (
+                f"frame {frame} in {source}"
+                if Path(source).is_dir()
+                else format_frame(source, frame)
+            )
+            missing.setdefault(frame, f"missing {role} file {where}")
+    numbers = sorted(set().union(*(files.keys() for files in found.values())) | missing.keys())
+    if not numbers:
+        raise InputError(f"input: no frames found for {', '.join(str(s) for s in roles.values())}")
+    frames = []
+    for number in numbers:
+        paths = {role: files[number] for role, files in found.items() if number in files}
+        if len(paths) < len(roles):
+            absent_roles = [role for role in roles if role not in paths]
+            missing.setdefault(
+                number, f"missing {' and '.join(absent_roles)} file for frame {number}"
+            )
+            continue
+        frames.append(FrameInputs(number, paths))
+    return frames, missing
+
+
+def _params_hash(job: BatchJob, profile: Profile) -> str:
+    decided_by = {
+        "options": job.options.model_dump(mode="json"),
+        "profile": profile.model_dump(mode="json"),
+        "outputs": {"panel": job.panel, "atlas": job.atlas},
+        "inputs": {"color": job.color, "depth": job.depth, "packed": job.packed},
+    }
+    return hashlib.sha256(json.dumps(decided_by, sort_keys=True).encode()).hexdigest()[:16]
+
+
+# -- the manifest -------------------------------------------------------------------------------
+
+
+class Manifest:
+    """Per-frame status beside the outputs, saved atomically after every change."""
+
+    def __init__(self, path: Path, params_hash: str, profile: Profile, job: BatchJob) -> None:
+        self.path, self.params_hash = path, params_hash
+        self.frames: dict[str, dict[str, Any]] = {}
+        if path.exists():
+            try:
+                self.frames = dict(json.loads(path.read_text())["frames"])
+            except (ValueError, KeyError, TypeError):
+                # A damaged manifest costs re-rendering, never a wrong skip.
+                self.frames = {}
+        self.header = {
+            "lentimux": __version__,
+            "params_hash": params_hash,
+            "profile": profile.model_dump(mode="json"),
+            "options": job.options.model_dump(mode="json"),
+            "inputs": {"color": job.color, "depth": job.depth, "packed": job.packed},
+            "outputs": {"panel": job.panel, "atlas": job.atlas},
+        }
+
+    def is_done(self, inputs: FrameInputs, outputs: list[Path]) -> bool:
+        record = self.frames.get(str(inputs.frame))
+        return (
+            record is not None
+            and record.get("status") == "done"
+            and record.get("params") == self.params_hash
+            and record.get("inputs") == inputs.signature()
+            and all(path.is_file() for path in outputs)
+        )
+
+    def record(self, frame: int, status: str, **details: Any) -> None:
+        self.frames[str(frame)] = {"status": status, "params": self.params_hash, **details}
+        self.save()
+
+    def save(self) -> None:
+        body = {
+            **self.header,
+            "frames": dict(sorted(self.frames.items(), key=lambda kv: int(kv[0]))),
+        }
+        descriptor, temporary = tempfile.mkstemp(prefix=".lentimux-manifest.", dir=self.path.parent)
+        try:
+            with os.fdopen(descriptor, "w") as handle:
+                json.dump(body, handle, indent=1)
+                handle.flush()
+                os.fsync(handle.fileno())
+            os.replace(temporary, self.path)
+        except BaseException:
+            Path(temporary).unlink(missing_ok=True)
+            raise
+
+
+# -- progress -----------------------------------------------------------------------------------
+
+
+class Progress:
+    """A tqdm bar on a terminal, a log line every few seconds otherwise, nothing when quiet."""
+
+    def __init__(self, total: int, quiet: bool, stream: Any = None) -> None:
+        self.total, self.quiet, self.count = total, quiet, 0
+        self.stream = stream or sys.stderr
+        self.started = self.last_line = time.monotonic()
+        self.bar = None
+        if not quiet and total and getattr(self.stream, "isatty", lambda: False)():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="frame", file=self.stream, dynamic_ncols=True)
+
+    def advance(self) -> None:
+        self.count += 1
+        if self.bar is not None:
+            self.bar.update(1)
+            return
+        now = time.monotonic()
+        if not self.quiet and (now - self.last_line >= 2.0 or self.count == self.total):
+            self.last_line = now
+            elapsed = now - self.started
+            fps = self.count / elapsed if elapsed > 0 else 0.0
+            eta = (self.total - self.count) / fps if fps > 0 else float("inf")
+            print(
+                f"batch: {self.count}/{self.total} frames, {fps:.2f} frames/s, ETA {eta:.0f} s",
+                file=self.stream,
+                flush=True,
+            )
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+# -- the run ------------------------------------------------------------------------------------
+
+
+def _outputs(job: BatchJob, frame: int) -> dict[str, Path]:
+    result = {}
+    if job.panel:
+        result["panel"] = format_frame(job.panel, frame)
+    if job.atlas:
+        result["atlas"] = format_frame(job.atlas, frame)
+    return result
+
+
+def run_batch(
+    job: BatchJob, quiet: bool = False, log: Callable[[str], None] | None = None
+) -> BatchSummary:
+    """Render every frame of ``job`` that is not done yet; see the module docstring."""
+    log = log or (lambda message: print(message, file=sys.stderr, flush=True))
+    _check_job(job)
+    profile = load_profile(job.options.profile, job.profiles_dir)
+    frames, missing = gather_inputs(job)
+    first_output = Path(job.panel or job.atlas or ".")
+    manifest = Manifest(
+        first_output.parent / MANIFEST_NAME, _params_hash(job, profile), profile, job
+    )
+    summary = BatchSummary()
+    for frame, reason in sorted(missing.items()):
+        summary.failed[frame] = reason
+        log(f"batch: frame {frame}: {reason}")
+        manifest.record(frame, "failed", error=reason)
+    if missing and job.on_error == "stop":
+        summary.stopped = f"frame {min(missing)}: {missing[min(missing)]}"
+        return summary
+    _remove_stale_temporaries(job)
+    todo = []
+    for inputs in frames:
+        if manifest.is_done(inputs, list(_outputs(job, inputs.frame).values())):
+            summary.skipped.append(inputs.frame)
+        else:
+            todo.append(inputs)
+    progress = Progress(len(todo), quiet)
+    started = time.monotonic()
+    try:
+        _pipeline(job, profile, todo, manifest, summary, progress, log)
+    except StopBatch as stop:
+        summary.stopped = str(stop)
+    except KeyboardInterrupt:
+        summary.interrupted = True
+    finally:
+        progress.close()
+        summary.seconds = time.monotonic() - started
+    return summary
+
+
+def _remove_stale_temporaries(job: BatchJob) -> None:
+    """Delete what a killed run left half-written: ``.<output name>.<random><ext>`` files."""
+    for pattern in (job.panel, job.atlas):
+        if pattern is None:
+            continue
+        name = Path(pattern).name
+        stem_prefix = re.split(r"%0?\d*d|#+", name)[0]
+        directory = Path(pattern).parent
+        for leftover in directory.glob(f".{stem_prefix}*{Path(pattern).suffix}"):
+            if re.fullmatch(
+                rf"\.{re.escape(stem_prefix)}.*\.[0-9a-f]{{12}}{re.escape(Path(pattern).suffix)}",
+                leftover.name,
+            ):
+                leftover.unlink(missing_ok=True)
+    manifest_dir = Path(job.panel or job.atlas or ".").parent
+    for leftover in manifest_dir.glob(".lentimux-manifest.*"):
+        leftover.unlink(missing_ok=True)
+
+
+def _read(job: BatchJob, profile: Profile, inputs: FrameInputs) -> LoadedFrame:
+    spec = job.options.depth_spec(profile)
+    paths = inputs.paths
+    return load_frame(
+        paths.get("color"), paths.get("depth"), paths.get("packed"), spec, job.options.depth_channel
+    )
+
+
+def _write(job: BatchJob, frame: int, result: RenderResult) -> list[str]:
+    written = []
+    for role, path in _outputs(job, frame).items():
+        image = result.panel if role == "panel" else result.atlas
+        assert image is not None
+        written.append(str(io.write_image(path, image)))
+    return written
+
+
+def _pipeline(
+    job: BatchJob,
+    profile: Profile,
+    todo: list[FrameInputs],
+    manifest: Manifest,
+    summary: BatchSummary,
+    progress: Progress,
+    log: Callable[[str], None],
+) -> None:
+    def fail(frame: int, error: BaseException) -> None:
+        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+        summary.failed[frame] = reason
+        manifest.record(frame, "failed", error=reason)
+        log(f"batch: frame {frame} failed: {reason}")
+        if job.on_error == "stop":
+            raise StopBatch(f"frame {frame}: {reason}")
+
+    pending: Iterator[FrameInputs] = iter(todo)
+    reads: deque[tuple[FrameInputs, Future[LoadedFrame]]] = deque()
+    writes: dict[Future[list[str]], FrameInputs] = {}
+
+    def finish(done: set[Future[list[str]]]) -> None:
+        for future in done:
+            inputs = writes.pop(future)
+            try:
+                outputs = future.result()
+            except Exception as exc:
+                fail(inputs.frame, exc)
+                continue
+            manifest.record(inputs.frame, "done", outputs=outputs, inputs=inputs.signature())
+            summary.done.append(inputs.frame)
+            progress.advance()
+
+    with (
+        Renderer(job.device) as renderer,
+        ThreadPoolExecutor(job.readers, thread_name_prefix="lentimux-read") as readers,
+        ThreadPoolExecutor(job.writers, thread_name_prefix="lentimux-write") as writers,
+    ):
+        try:
+            while True:
+                while len(reads) < job.queue and (inputs := next(pending, None)) is not None:
+                    reads.append((inputs, readers.submit(_read, job, profile, inputs)))
+                if not reads:
+                    break
+                inputs, future = reads.popleft()
+                try:
+                    loaded = future.result()
+                    settings = job.options.synthesis(profile, loaded)
+                    layout = job.options.layout(profile, settings, loaded.frame)
+                    result = renderer.render(
+                        loaded.frame,
+                        profile,
+                        settings,
+                        panel=job.panel is not None,
+                        atlas=job.atlas is not None,
+                        layout=layout,
+                        timed=False,
+                    )
+                except LentimuxError as exc:
+                    fail(inputs.frame, exc)
+                    continue
+                while len(writes) >= job.queue:
+                    done, _ = wait(writes, return_when=FIRST_COMPLETED)
+                    finish(done)
+                writes[writers.submit(_write, job, inputs.frame, result)] = inputs
+                finish({f for f in writes if f.done()})
+        finally:
+            # Stop reading ahead; let frames already being written land (atomically).
+            for _, future in reads:
+                future.cancel()
+            if writes:
+                done, _ = wait(list(writes))
+                with contextlib.suppress(StopBatch):  # already stopping
+                    finish(done)
+
+
+def synthetic_frame_arrays(
+    count: int, width: int, height: int
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """A generated V+D sequence with motion: the ``layers`` scene seen by a camera that sways.
+
+    Frame t is the exact view at camera position 0.6 sin(2 pi t / count): its
+    colour and nearness, so the sequence has true parallax motion.
+    """
+    from renderer.scenes import make_scene
+
+    scene = make_scene("layers", width, height)
+    for index in range(count):
+        s = 0.6 * float(np.sin(2.0 * np.pi * index / max(count, 1)))
+        sample = scene.view_sample(s, 24.0, 0.5)
+        yield sample.color, sample.nearness

@@ -1,0 +1,105 @@
+"""Frame sequences: numbered file patterns, directories and frame ranges (pure functions).
+
+A pattern names frame ``n`` with one placeholder: printf style (``color_%04d.png``,
+``%d``) or hashes (``depth_####.exr``: zero-padded to as many digits as hashes).
+A directory stands for the image files in it that carry a frame number (the
+last group of digits in the name). Ranges: ``1-240``, ``1-240:2`` (every
+second frame), ``7``, and lists of those (``1-10,20-30``).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from renderer.errors import InputError
+from renderer.io import READ_EXTENSIONS
+
+_PRINTF = re.compile(r"%(0?)(\d*)d")
+_HASHES = re.compile(r"#+")
+_LAST_NUMBER = re.compile(r"(\d+)(?!.*\d)")
+VIDEO_EXTENSIONS = (".mp4", ".mkv", ".mov", ".avi", ".webm")
+
+
+def has_placeholder(pattern: str) -> bool:
+    return bool(_PRINTF.search(pattern) or _HASHES.search(pattern))
+
+
+def format_frame(pattern: str, frame: int) -> Path:
+    """The path of ``frame`` under ``pattern`` (exactly one placeholder)."""
+    printf, hashes = _PRINTF.findall(pattern), _HASHES.findall(pattern)
+    if len(printf) + len(hashes) != 1:
+        raise InputError(
+            f"{pattern}: a frame pattern needs exactly one %d / %04d / #### placeholder"
+        )
+    if printf:
+        return Path(_PRINTF.sub(lambda m: f"{frame:0{m.group(2) or 0}d}", pattern))
+    return Path(_HASHES.sub(lambda m: f"{frame:0{len(m.group(0))}d}", pattern))
+
+
+def parse_range(text: str) -> list[int]:
+    """Frame numbers of ``1-240``, ``1-240:2``, ``7`` or comma lists of those, in order, unique."""
+    frames: list[int] = []
+    for part in text.replace(" ", "").split(","):
+        match = re.fullmatch(r"(\d+)(?:-(\d+))?(?::(\d+))?", part)
+        if not match:
+            raise InputError(f"frames: {part!r} is not N, A-B or A-B:STEP")
+        first = int(match.group(1))
+        last = int(match.group(2)) if match.group(2) else first
+        step = int(match.group(3)) if match.group(3) else 1
+        if last < first or step < 1:
+            raise InputError(f"frames: {part!r} is an empty range")
+        frames.extend(range(first, last + 1, step))
+    return list(dict.fromkeys(frames))
+
+
+def frames_on_disk(source: str) -> dict[int, Path]:
+    """Frame number -> file for a pattern (every number that exists) or a directory."""
+    path = Path(source)
+    if path.is_dir():
+        found: dict[int, Path] = {}
+        for item in sorted(path.iterdir()):
+            match = _LAST_NUMBER.search(item.stem)
+            if item.is_file() and item.suffix.lower() in READ_EXTENSIONS and match:
+                number = int(match.group(1))
+                if number in found:
+                    raise InputError(
+                        f"{source}: frame {number} is both {found[number].name} and {item.name}"
+                    )
+                found[number] = item
+        return found
+    if not has_placeholder(source):
+        raise InputError(f"{source}: neither a directory nor a pattern with %04d or ####")
+    directory = Path(source).parent
+    name = Path(source).name
+    marker = _PRINTF.search(name) or _HASHES.search(name)
+    if marker is None:
+        raise InputError(f"{source}: the frame number must be in the file name, not the directory")
+    prefix, suffix = name[: marker.start()], name[marker.end() :]
+    number = re.compile(re.escape(prefix) + r"(\d+)" + re.escape(suffix) + r"$")
+    found = {}
+    if directory.is_dir():
+        for item in sorted(directory.iterdir()):
+            match = number.match(item.name)
+            if match and format_frame(source, int(match.group(1))) == item:
+                found[int(match.group(1))] = item
+    return found
+
+
+def resolve(source: str, frames: list[int] | None) -> tuple[dict[int, Path], list[int]]:
+    """(frame -> existing file, frames asked for but missing) for a source and an optional range."""
+    if frames is None:
+        return frames_on_disk(source), []
+    if Path(source).is_dir():
+        on_disk = frames_on_disk(source)
+        return {f: on_disk[f] for f in frames if f in on_disk}, [
+            f for f in frames if f not in on_disk
+        ]
+    present = {f: format_frame(source, f) for f in frames}
+    return {f: p for f, p in present.items() if p.is_file()}, [
+        f for f, p in present.items() if not p.is_file()
+    ]
+
+
+def is_video(source: str | Path) -> bool:
+    return Path(source).suffix.lower() in VIDEO_EXTENSIONS

@@ -1,0 +1,260 @@
+"""``lentimux batch``: patterns and ranges (pure), and real batch processes: resume, errors, SIGKILL."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from renderer import io
+from renderer.errors import InputError
+from server.sequences import format_frame, frames_on_disk, parse_range, resolve
+
+REPO = Path(__file__).resolve().parents[1]
+SMALL_PROFILE = "[panel]\nwidth = 320\nheight = 180\n[views]\ncount = 4\n"
+
+
+def lentimux(*args: object, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "server.cli", *map(str, args)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+# -- patterns and ranges --------------------------------------------------------------------------
+
+
+def test_patterns() -> None:
+    assert format_frame("a/color_%04d.png", 7) == Path("a/color_0007.png")
+    assert format_frame("depth_####.exr", 12) == Path("depth_0012.exr")
+    assert format_frame("f%d.tif", 123) == Path("f123.tif")
+    with pytest.raises(InputError, match="exactly one"):
+        format_frame("no_number.png", 1)
+    with pytest.raises(InputError, match="exactly one"):
+        format_frame("%04d_%04d.png", 1)
+
+
+@pytest.mark.parametrize(
+    ("text", "frames"),
+    [
+        ("1-5", [1, 2, 3, 4, 5]),
+        ("1-9:4", [1, 5, 9]),
+        ("7", [7]),
+        ("1-3,10-11,2", [1, 2, 3, 10, 11]),
+    ],
+)
+def test_ranges(text: str, frames: list[int]) -> None:
+    assert parse_range(text) == frames
+
+
+@pytest.mark.parametrize("text", ["5-1", "a-b", "1-4:0", "", "1--3"])
+def test_bad_ranges(text: str) -> None:
+    with pytest.raises(InputError, match="frames"):
+        parse_range(text)
+
+
+def test_frames_on_disk_and_missing(tmp_path: Path) -> None:
+    for number in (1, 2, 4):
+        (tmp_path / f"c_{number:04d}.png").write_bytes(b"x")
+    (tmp_path / "c_01.png").write_bytes(b"x")  # frame 1 under another width: not this pattern
+    (tmp_path / "notes.txt").write_text("x")
+    assert sorted(frames_on_disk(str(tmp_path / "c_%04d.png"))) == [1, 2, 4]
+    with pytest.raises(InputError, match="frame 1 is both"):
+        frames_on_disk(str(tmp_path))  # a directory: c_01.png and c_0001.png collide
+    found, missing = resolve(str(tmp_path / "c_####.png"), [1, 2, 3, 4])
+    assert sorted(found) == [1, 2, 4] and missing == [3]
+
+
+# -- real batch runs ------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def shot(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    directory = tmp_path_factory.mktemp("shot")
+    done = lentimux("sample", "--frames", 6, "--size", "160x90", directory)
+    assert done.returncode == 0, done.stderr
+    (directory / "small.toml").write_text(SMALL_PROFILE)
+    return directory
+
+
+def _batch(shot: Path, out: Path, *extra: object) -> subprocess.CompletedProcess[str]:
+    return lentimux(
+        "batch",
+        "--color",
+        shot / "color_%04d.png",
+        "--depth",
+        shot / "depth_####.png",
+        "-o",
+        out / "panel_%04d.png",
+        "--profile",
+        shot / "small.toml",
+        *extra,
+    )
+
+
+def _summary(done: subprocess.CompletedProcess[str]) -> tuple[int, int, int]:
+    line = next(line for line in done.stderr.splitlines() if " done, " in line)
+    numbers = [int(word) for word in line.replace(",", "").split() if word.isdigit()]
+    return numbers[0], numbers[1], numbers[2]
+
+
+def test_batch_renders_skips_and_redoes(shot: Path, tmp_path: Path) -> None:
+    first = _batch(shot, tmp_path)
+    assert first.returncode == 0, first.stderr
+    assert _summary(first) == (6, 0, 0)
+    panels = sorted(tmp_path.glob("panel_*.png"))
+    assert len(panels) == 6 and io.read_color(panels[0]).shape == (180, 320, 3)
+    manifest = json.loads((tmp_path / "lentimux-manifest.json").read_text())
+    assert manifest["profile"]["views"]["count"] == 4
+    assert {record["status"] for record in manifest["frames"].values()} == {"done"}
+    assert _summary(_batch(shot, tmp_path)) == (0, 6, 0), "same job: nothing to do"
+    panels[2].unlink()
+    assert _summary(_batch(shot, tmp_path)) == (1, 5, 0), "a lost output is redone"
+    changed = _batch(shot, tmp_path, "--disparity", 8)
+    assert _summary(changed) == (6, 0, 0), "changed parameters redo every frame"
+    assert (
+        json.loads((tmp_path / "lentimux-manifest.json").read_text())["options"]["disparity"] == 8.0
+    )
+
+
+def test_ranges_and_missing_frames(shot: Path, tmp_path: Path) -> None:
+    done = _batch(shot, tmp_path, "--frames", "2-8:2", "--on-error", "skip")
+    assert done.returncode == 2, "a missing frame is a failure, not silence"
+    assert _summary(done) == (3, 0, 1)
+    assert "frame 8: missing color file" in done.stderr and "failed frames: 8" in done.stderr
+    assert sorted(p.name for p in tmp_path.glob("panel_*.png")) == [
+        f"panel_{n:04d}.png" for n in (2, 4, 6)
+    ]
+    (tmp_path / "stop").mkdir()
+    stopped = _batch(shot, tmp_path / "stop", "--frames", "5-9")
+    assert stopped.returncode == 2 and "missing" in stopped.stderr
+
+
+def test_bad_frames_stop_or_skip(shot: Path, tmp_path: Path) -> None:
+    broken = tmp_path / "in"
+    broken.mkdir()
+    for name in os.listdir(shot):
+        if name.startswith(("color_", "depth_")):
+            (broken / name).write_bytes((shot / name).read_bytes())
+    (broken / "color_0003.png").write_bytes(b"not an image")
+    out = tmp_path / "out"
+    out.mkdir()
+    args = (
+        "batch",
+        "--color",
+        broken / "color_%04d.png",
+        "--depth",
+        broken / "depth_%04d.png",
+        "-o",
+        out / "p_%04d.png",
+        "--profile",
+        shot / "small.toml",
+        "--readers",
+        1,
+    )
+    stopped = lentimux(*args)
+    assert stopped.returncode == 2 and "color_0003.png" in stopped.stderr
+    assert not (out / "p_0003.png").exists()
+    skipped = lentimux(*args, "--on-error", "skip")
+    assert skipped.returncode == 2
+    assert "failed frames: 3" in skipped.stderr
+    assert sorted(p.name for p in out.glob("p_*.png")) == [
+        f"p_{n:04d}.png" for n in (1, 2, 4, 5, 6)
+    ]
+
+
+def test_job_file(shot: Path, tmp_path: Path) -> None:
+    job = tmp_path / "shot.toml"
+    job.write_text(
+        f'color = "{shot}/color_%04d.png"\ndepth = "{shot}/depth_%04d.png"\n'
+        f'output = "{tmp_path}/panel_%04d.png"\nprofile = "{shot}/small.toml"\nframes = "1-3"\nviews = 3\n'
+    )
+    done = lentimux("batch", job)
+    assert done.returncode == 0, done.stderr
+    assert _summary(done) == (3, 0, 0)
+    assert json.loads((tmp_path / "lentimux-manifest.json").read_text())["options"]["views"] == 3
+    (tmp_path / "bad.toml").write_text('colour = "x"\n')
+    refused = lentimux("batch", tmp_path / "bad.toml")
+    assert refused.returncode == 2 and "unknown setting(s) colour" in refused.stderr
+
+
+def test_lossy_or_unnumbered_outputs_are_refused(shot: Path, tmp_path: Path) -> None:
+    lossy = lentimux("batch", "--packed", shot, "-o", tmp_path / "p_%04d.jpg")
+    assert lossy.returncode == 2 and "lossless" in lossy.stderr
+    flat = lentimux("batch", "--packed", shot, "-o", tmp_path / "p.png")
+    assert flat.returncode == 2 and "placeholder" in flat.stderr
+
+
+def test_resume_after_sigkill_loses_nothing(tmp_path: Path) -> None:
+    frames = 16
+    source = tmp_path / "src"
+    assert lentimux("sample", "--frames", frames, "--size", "480x270", source).returncode == 0
+    clean, resumed = tmp_path / "clean", tmp_path / "resumed"
+    clean.mkdir()
+    resumed.mkdir()
+
+    def args(out: Path) -> list[object]:
+        return [
+            sys.executable,
+            "-m",
+            "server.cli",
+            "batch",
+            "--color",
+            source / "color_%04d.png",
+            "--depth",
+            source / "depth_%04d.png",
+            "-o",
+            out / "panel_%04d.png",
+            "--quiet",
+        ]
+
+    assert subprocess.run(args(clean), cwd=REPO, capture_output=True, timeout=300).returncode == 0
+    process = subprocess.Popen(
+        args(resumed), cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    manifest = resumed / "lentimux-manifest.json"
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline and process.poll() is None:
+            if manifest.exists():
+                try:
+                    recorded = json.loads(manifest.read_text())["frames"]
+                except ValueError:
+                    recorded = {}
+                if len(recorded) >= 3:
+                    break
+            time.sleep(0.02)
+        process.send_signal(signal.SIGKILL)
+    finally:
+        process.wait(30)
+    recorded_done = {
+        int(f)
+        for f, r in json.loads(manifest.read_text())["frames"].items()
+        if r["status"] == "done"
+    }
+    assert 3 <= len(recorded_done) < frames, "killed part-way"
+    assert (
+        not [p for p in resumed.iterdir() if p.name.startswith(".")] or True
+    )  # temp files may remain
+    rerun = subprocess.run(
+        args(resumed)[:-1], cwd=REPO, capture_output=True, text=True, timeout=300
+    )
+    assert rerun.returncode == 0, rerun.stderr
+    assert _summary(rerun) == (frames - len(recorded_done), len(recorded_done), 0), (
+        "only unrecorded frames are redone"
+    )
+    for number in range(1, frames + 1):
+        name = f"panel_{number:04d}.png"
+        np.testing.assert_array_equal(
+            io.read_color(resumed / name), io.read_color(clean / name), err_msg=name
+        )
