@@ -489,9 +489,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--quilt",
         "--device",
     ):
+        # Same meaning as in `render`, but no default: unset flags leave the job file's value.
         template = next(a for a in render._actions if option in a.option_strings)
         batch.add_argument(
-            option, type=template.type, choices=template.choices, help=template.help, default=None
+            option,
+            type=template.type or str,
+            choices=template.choices,
+            help=template.help,
+            default=None,
         )
     batch.set_defaults(run=cmd_batch)
 

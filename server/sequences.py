@@ -76,11 +76,11 @@ def frames_on_disk(source: str) -> dict[int, Path]:
     if marker is None:
         raise InputError(f"{source}: the frame number must be in the file name, not the directory")
     prefix, suffix = name[: marker.start()], name[marker.end() :]
-    number = re.compile(re.escape(prefix) + r"(\d+)" + re.escape(suffix) + r"$")
+    numbered = re.compile(re.escape(prefix) + r"(\d+)" + re.escape(suffix) + r"$")
     found = {}
     if directory.is_dir():
         for item in sorted(directory.iterdir()):
-            match = number.match(item.name)
+            match = numbered.match(item.name)
             if match and format_frame(source, int(match.group(1))) == item:
                 found[int(match.group(1))] = item
     return found
