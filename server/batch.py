@@ -34,11 +34,12 @@ import numpy as np
 
 from renderer import __version__, io
 from renderer.errors import InputError, LentimuxError
-from renderer.loading import LoadedFrame, load_frame
+from renderer.loading import LoadedFrame, frame_from_arrays, load_frame
 from renderer.pipeline import Renderer, RenderResult
 from renderer.profiles import Profile, load_profile
 from server.options import RenderOptions
-from server.sequences import format_frame, has_placeholder, resolve
+from server.sequences import format_frame, has_placeholder, is_video, resolve
+from server.video import LosslessVideoWriter, PackedVideoReader
 
 MANIFEST_NAME = "lentimux-manifest.json"
 LOSSLESS_EXTENSIONS = (".png", ".tif", ".tiff", ".exr")
@@ -109,6 +110,14 @@ def _check_job(job: BatchJob) -> None:
     for name, pattern in (("-o", job.panel), ("--atlas", job.atlas)):
         if pattern is None:
             continue
+        if is_video(pattern):
+            if Path(pattern).suffix.lower() != ".mkv":
+                raise InputError(f"{name} {pattern}: video output is lossless FFV1 in .mkv only")
+            if not Path(pattern).parent.exists():
+                raise InputError(
+                    f"{name} {pattern}: directory {Path(pattern).parent} does not exist"
+                )
+            continue
         if not has_placeholder(pattern):
             raise InputError(
                 f"{name} {pattern}: an output pattern needs a %04d or #### placeholder"
@@ -124,6 +133,20 @@ def _check_job(job: BatchJob) -> None:
 
 def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
     """The frames to consider, and those that are missing (frame -> reason)."""
+    if job.packed is not None and is_video(job.packed):
+        video = Path(job.packed)
+        if not video.is_file():
+            raise InputError(f"{video}: no such file")
+        reader = PackedVideoReader(video)
+        try:
+            count = reader.count()
+        finally:
+            reader.close()
+        wanted = job.frames if job.frames is not None else list(range(1, count + 1))
+        present = [FrameInputs(n, {"packed": video}) for n in wanted if 1 <= n <= count]
+        return present, {
+            n: f"{video} has no frame {n} (it has {count})" for n in wanted if not 1 <= n <= count
+        }
     roles = {"packed": job.packed} if job.packed else {"color": job.color, "depth": job.depth}
     found: dict[str, dict[int, Path]] = {}
     missing: dict[int, str] = {}
@@ -261,12 +284,21 @@ class Progress:
 
 
 def _outputs(job: BatchJob, frame: int) -> dict[str, Path]:
+    """Per-frame output files (video outputs are one file for the whole run, not listed)."""
     result = {}
-    if job.panel:
+    if job.panel and not is_video(job.panel):
         result["panel"] = format_frame(job.panel, frame)
-    if job.atlas:
+    if job.atlas and not is_video(job.atlas):
         result["atlas"] = format_frame(job.atlas, frame)
     return result
+
+
+def _video_outputs(job: BatchJob) -> dict[str, Path]:
+    return {
+        role: Path(p)
+        for role, p in (("panel", job.panel), ("atlas", job.atlas))
+        if p and is_video(p)
+    }
 
 
 def run_batch(
@@ -291,8 +323,9 @@ def run_batch(
         return summary
     _remove_stale_temporaries(job)
     todo = []
+    whole_video = bool(_video_outputs(job))  # a video is rewritten whole: nothing to skip
     for inputs in frames:
-        if manifest.is_done(inputs, list(_outputs(job, inputs.frame).values())):
+        if not whole_video and manifest.is_done(inputs, list(_outputs(job, inputs.frame).values())):
             summary.skipped.append(inputs.frame)
         else:
             todo.append(inputs)
@@ -329,21 +362,61 @@ def _remove_stale_temporaries(job: BatchJob) -> None:
         leftover.unlink(missing_ok=True)
 
 
-def _read(job: BatchJob, profile: Profile, inputs: FrameInputs) -> LoadedFrame:
-    spec = job.options.depth_spec(profile)
-    paths = inputs.paths
-    return load_frame(
-        paths.get("color"), paths.get("depth"), paths.get("packed"), spec, job.options.depth_channel
-    )
+class _Reader:
+    """Decodes one frame: from image files, or in order from a 2D+Z video."""
+
+    def __init__(self, job: BatchJob, profile: Profile) -> None:
+        self.job, self.spec = job, job.options.depth_spec(profile)
+        video = job.packed is not None and is_video(job.packed)
+        self.video = PackedVideoReader(Path(str(job.packed))) if video else None
+
+    def __call__(self, inputs: FrameInputs) -> LoadedFrame:
+        if self.video is not None:
+            color, depth = self.video.read(inputs.frame)
+            return frame_from_arrays(color, depth, self.spec)
+        paths = inputs.paths
+        return load_frame(
+            paths.get("color"),
+            paths.get("depth"),
+            paths.get("packed"),
+            self.spec,
+            self.job.options.depth_channel,
+        )
+
+    def close(self) -> None:
+        if self.video is not None:
+            self.video.close()
 
 
-def _write(job: BatchJob, frame: int, result: RenderResult) -> list[str]:
-    written = []
-    for role, path in _outputs(job, frame).items():
-        image = result.panel if role == "panel" else result.atlas
-        assert image is not None
-        written.append(str(io.write_image(path, image)))
-    return written
+class _Writer:
+    """Writes one frame's outputs: numbered files (atomically), or appended to videos."""
+
+    def __init__(self, job: BatchJob, rate: Any) -> None:
+        self.job = job
+        self.videos = {
+            role: LosslessVideoWriter(path, rate) if rate else LosslessVideoWriter(path)
+            for role, path in _video_outputs(job).items()
+        }
+
+    def __call__(self, frame: int, result: RenderResult) -> list[str]:
+        written = []
+        for role, path in _outputs(self.job, frame).items():
+            image = result.panel if role == "panel" else result.atlas
+            assert image is not None
+            written.append(str(io.write_image(path, image)))
+        for role, video in self.videos.items():
+            image = result.panel if role == "panel" else result.atlas
+            assert image is not None
+            video.write(image)
+            written.append(f"{video.path}#{frame}")
+        return written
+
+    def close(self, complete: bool) -> None:
+        for video in self.videos.values():
+            if complete:
+                video.finish()
+            else:
+                video.abandon()
 
 
 def _pipeline(
@@ -363,6 +436,32 @@ def _pipeline(
         if job.on_error == "stop":
             raise StopBatch(f"frame {frame}: {reason}")
 
+    read = _Reader(job, profile)
+    write = _Writer(job, read.video.rate if read.video is not None else None)
+    sequential = read.video is not None or bool(write.videos)
+    try:
+        _run(job, profile, todo, manifest, summary, progress, fail, read, write, sequential)
+    except BaseException:
+        write.close(complete=False)
+        raise
+    else:
+        write.close(complete=not summary.failed or job.on_error == "skip")
+    finally:
+        read.close()
+
+
+def _run(
+    job: BatchJob,
+    profile: Profile,
+    todo: list[FrameInputs],
+    manifest: Manifest,
+    summary: BatchSummary,
+    progress: Progress,
+    fail: Callable[[int, BaseException], None],
+    read: _Reader,
+    write: _Writer,
+    sequential: bool,
+) -> None:
     pending: Iterator[FrameInputs] = iter(todo)
     reads: deque[tuple[FrameInputs, Future[LoadedFrame]]] = deque()
     writes: dict[Future[list[str]], FrameInputs] = {}
@@ -379,15 +478,17 @@ def _pipeline(
             summary.done.append(inputs.frame)
             progress.advance()
 
+    # A video is decoded and encoded in order: one thread each.
+    reader_threads, writer_threads = (1, 1) if sequential else (job.readers, job.writers)
     with (
         Renderer(job.device) as renderer,
-        ThreadPoolExecutor(job.readers, thread_name_prefix="lentimux-read") as readers,
-        ThreadPoolExecutor(job.writers, thread_name_prefix="lentimux-write") as writers,
+        ThreadPoolExecutor(reader_threads, thread_name_prefix="lentimux-read") as readers,
+        ThreadPoolExecutor(writer_threads, thread_name_prefix="lentimux-write") as writers,
     ):
         try:
             while True:
                 while len(reads) < job.queue and (inputs := next(pending, None)) is not None:
-                    reads.append((inputs, readers.submit(_read, job, profile, inputs)))
+                    reads.append((inputs, readers.submit(read, inputs)))
                 if not reads:
                     break
                 inputs, future = reads.popleft()
@@ -410,7 +511,7 @@ def _pipeline(
                 while len(writes) >= job.queue:
                     done, _ = wait(writes, return_when=FIRST_COMPLETED)
                     finish(done)
-                writes[writers.submit(_write, job, inputs.frame, result)] = inputs
+                writes[writers.submit(write, inputs.frame, result)] = inputs
                 finish({f for f in writes if f.done()})
         finally:
             # Stop reading ahead; let frames already being written land (atomically).

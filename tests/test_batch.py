@@ -258,3 +258,69 @@ def test_resume_after_sigkill_loses_nothing(tmp_path: Path) -> None:
         np.testing.assert_array_equal(
             io.read_color(resumed / name), io.read_color(clean / name), err_msg=name
         )
+
+
+def test_video_round_trip(shot: Path, tmp_path: Path) -> None:
+    """2D+Z video in (FFV1, so exact), FFV1 video out: the same pixels as a numbered sequence."""
+    from server.video import LosslessVideoWriter, read_video_frames
+
+    packed_dir = tmp_path / "packed"
+    packed_dir.mkdir()
+    writer = LosslessVideoWriter(tmp_path / "shot.mkv")
+    for number in range(1, 7):
+        color = io.read_color(shot / f"color_{number:04d}.png")
+        depth = io.read_color(shot / f"depth_{number:04d}.png")
+        depth8 = np.round(depth.astype(np.float64) / 257.0).astype(np.uint8)
+        packed = np.concatenate([color, depth8], axis=1)
+        writer.write(packed)
+        io.write_image(packed_dir / f"sbs_{number:04d}.png", packed)
+    writer.finish()
+    small = shot / "small.toml"
+    from_video = lentimux(
+        "batch",
+        "--packed",
+        tmp_path / "shot.mkv",
+        "-o",
+        tmp_path / "panel.mkv",
+        "--profile",
+        small,
+        "--frames",
+        "2-5",
+    )
+    assert from_video.returncode == 0, from_video.stderr
+    from_images = lentimux(
+        "batch",
+        "--packed",
+        packed_dir / "sbs_%04d.png",
+        "-o",
+        tmp_path / "p_%04d.png",
+        "--profile",
+        small,
+        "--frames",
+        "2-5",
+    )
+    assert from_images.returncode == 0, from_images.stderr
+    frames = read_video_frames(tmp_path / "panel.mkv")
+    assert len(frames) == 4
+    for index, number in enumerate(range(2, 6)):
+        np.testing.assert_array_equal(
+            frames[index], io.read_color(tmp_path / f"p_{number:04d}.png")
+        )
+    lossy = lentimux(
+        "batch", "--packed", tmp_path / "shot.mkv", "-o", tmp_path / "panel.mp4", "--profile", small
+    )
+    assert lossy.returncode == 2 and "lossless FFV1" in lossy.stderr
+    beyond = lentimux(
+        "batch",
+        "--packed",
+        tmp_path / "shot.mkv",
+        "-o",
+        tmp_path / "again.mkv",
+        "--profile",
+        small,
+        "--frames",
+        "5-9",
+        "--on-error",
+        "skip",
+    )
+    assert beyond.returncode == 2 and "has no frame 7" in beyond.stderr

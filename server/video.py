@@ -1,0 +1,124 @@
+"""2D+Z video in and lossless video out for ``lentimux batch`` (PyAV / FFmpeg).
+
+Input: one stream whose frames hold the image on the left and the depth
+(grey, white = near) on the right, as ``--packed`` image frames do. Frames
+are numbered from 1 in decoding order and read sequentially.
+
+Output: FFV1 in Matroska, lossless, 8-bit RGB. A video is written whole to a
+temporary file and renamed when complete: a killed run leaves no partial
+video behind, and a rerun renders it again from the start (a container
+cannot be appended to frame by frame the way a numbered sequence can).
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+
+from renderer.depth import DepthImage
+from renderer.errors import InputError
+
+DEFAULT_RATE = Fraction(24, 1)
+
+
+class PackedVideoReader:
+    """Sequential access to the frames of a 2D+Z video: ask for increasing frame numbers."""
+
+    def __init__(self, path: Path) -> None:
+        import av
+
+        self.path = path
+        try:
+            self._container = av.open(str(path))
+            self._stream = self._container.streams.video[0]
+        except (av.FFmpegError, IndexError, OSError) as exc:
+            raise InputError(f"{path}: cannot read video ({exc})") from None
+        self.rate = self._stream.average_rate or DEFAULT_RATE
+        self._frames = self._container.decode(self._stream)
+        self._position = 0
+
+    def count(self) -> int:
+        """Number of frames (from the container, or by counting packets when it does not say)."""
+        import av
+
+        if self._stream.frames:
+            return int(self._stream.frames)
+        with av.open(str(self.path)) as probe:
+            return sum(1 for packet in probe.demux(probe.streams.video[0]) if packet.size)
+
+    def read(self, frame: int) -> tuple[np.ndarray, DepthImage]:
+        """(colour, raw depth) of frame ``frame`` (1-based); frames must be asked in order."""
+        if frame <= self._position:
+            raise InputError(f"{self.path}: frame {frame} asked after frame {self._position}")
+        picture = None
+        while self._position < frame:
+            try:
+                picture = next(self._frames)
+            except StopIteration:
+                raise InputError(f"{self.path}: has no frame {frame}") from None
+            self._position += 1
+        assert picture is not None
+        image = picture.to_ndarray(format="rgb24")
+        if image.shape[1] % 2:
+            raise InputError(
+                f"{self.path}: frame width {image.shape[1]} is odd; 2D+Z needs two halves"
+            )
+        half = image.shape[1] // 2
+        depth = (
+            image[:, half:].astype(np.float32).mean(axis=2)
+        )  # coding makes R, G, B differ slightly
+        return np.ascontiguousarray(image[:, :half]), DepthImage(depth, 255, f"{self.path}#{frame}")
+
+    def close(self) -> None:
+        self._container.close()
+
+
+class LosslessVideoWriter:
+    """Appends RGB frames to an FFV1/Matroska file, renamed into place by :meth:`finish`."""
+
+    def __init__(self, path: Path, rate: Fraction = DEFAULT_RATE) -> None:
+        import av
+
+        self.path = path
+        self._temporary = path.with_name(f".{path.stem}.{secrets.token_hex(6)}{path.suffix}")
+        self._container = av.open(str(self._temporary), "w", format="matroska")
+        self._stream = self._container.add_stream("ffv1", rate=rate)
+        self._stream.pix_fmt = "bgr0"
+        self._opened = False
+
+    def write(self, image: np.ndarray) -> None:
+        import av
+
+        if image.dtype != np.uint8:
+            image = np.round(
+                np.clip(image.astype(np.float64) / np.iinfo(image.dtype).max, 0, 1) * 255
+            ).astype(np.uint8)
+        if not self._opened:
+            self._stream.width, self._stream.height = image.shape[1], image.shape[0]
+            self._opened = True
+        picture = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
+        for packet in self._stream.encode(picture):
+            self._container.mux(packet)
+
+    def finish(self) -> Path:
+        for packet in self._stream.encode():
+            self._container.mux(packet)
+        self._container.close()
+        os.replace(self._temporary, self.path)
+        return self.path
+
+    def abandon(self) -> None:
+        self._container.close()
+        self._temporary.unlink(missing_ok=True)
+
+
+def read_video_frames(path: Path) -> list[np.ndarray]:
+    """Every frame of a video as RGB arrays (for tests and checks)."""
+    import av
+
+    with av.open(str(path)) as container:
+        return [frame.to_ndarray(format="rgb24") for frame in container.decode(video=0)]
