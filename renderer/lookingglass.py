@@ -1,0 +1,431 @@
+"""Looking Glass panels: ``visual.json`` calibrations, their lens formula, quilts.
+
+A Looking Glass calibration (``visual.json``) describes a slanted-lenticular
+panel in its own terms (lenticules per inch, a slope, a phase ``center``).
+This module
+
+- parses it (:func:`parse_visual_json`, :class:`Calibration`),
+- evaluates the Looking Glass view assignment directly
+  (:func:`looking_glass_views`, lenticular.md §3): the oracle,
+- converts it to the project's van Berkel profile
+  (:func:`profile_from_calibration`), which reproduces that oracle subpixel for
+  subpixel through :mod:`renderer.weave` and the GPU weave,
+- reads quilt images whose layout is in their name (:func:`read_quilt`).
+
+The formula (texture coordinates ``u = (x + 0.5) / W`` to the right and ``v``
+pointing *up*, ``v = 1 - (y + 0.5) / H`` for panel row ``y`` from the top; the
+subpixel step ``i`` = 0, 1, 2 is the position within the pixel; W, H =
+screenW, screenH)::
+
+    s     = -1 if flipImageX else 1
+    tilt  = s * screenH / (screenW * slope)
+    P     = pitch * screenW / DPI * cos(atan(1 / slope))    # lenses across the width
+    subp  = s / (3 * screenW)
+    z_i   = fract((u + i * subp + v * tilt) * P - center)
+    z_i   = 1 - z_i                  if invView
+    view  = floor(z_i * N)           (clamped to N - 1: z = 0 with invView gives N)
+    subpixel i shows channel i, or channel 2 - i when flipSubp (BGR panel)
+
+Conversion (derived here, checked by the tests to the last subpixel). With
+``X = 3 * DPI / (pitch * cos(atan(1 / slope)))`` = ``3W / P`` subpixels per
+lens along a row, ``u + i*subp = (3x + 1.5 + s*i) / (3W)`` and
+``v * tilt * P = s * (3H - 3 (y + 0.5)) / (X * slope)``, so::
+
+    z * X = k + 0.5 + offset - 3 (y + 0.5) * tan_slant        (mod X)
+    tan_slant = s / slope
+    offset    = s * (1 + 3 H / slope) - center * X            (reduced into [0, X))
+    k         = 3x + q,   q = i without flipImageX, 2 - i with it
+
+which is van Berkel's phase (lenticular.md §2) exactly. ``q`` is the column
+the project's weave calls the physical position of a channel; it equals the
+channel (an RGB profile) when flipImageX and flipSubp agree, and is mirrored
+(a BGR profile) when exactly one of them is set. ``invView`` is the profile's
+``invert_views`` (``floor((1 - z) N) = floor(N - zN)``).
+
+What a profile cannot express: flipImageX / flipImageY as *mirroring of the
+picture* (Looking Glass software shows the quilt mirrored on such panels).
+The lens phase above is reproduced exactly; the picture itself must be
+mirrored before the weave, which :func:`mirror_quilt_tiles` does. The OLED
+``subpixelCells`` pattern (``CellPatternMode`` != 0) has per-subpixel
+offsets a single van Berkel lens cannot express; such calibrations are refused.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .atlas import AtlasLayout, parse_quilt_name
+from .errors import InputError, ProfileError
+from .io import read_color
+from .profiles import Profile, parse_profile
+
+# Looking Glass quilt presets by view count (columns, rows).
+QUILT_PRESETS: dict[int, tuple[int, int]] = {45: (5, 9), 48: (8, 6)}
+
+# Fields without which the lens cannot be evaluated.
+_REQUIRED = ("pitch", "slope", "center", "invView", "DPI", "screenW", "screenH")
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A Looking Glass panel calibration (the fields of ``visual.json``).
+
+    Names are the JSON names in snake case (``screenW`` -> ``screen_w``).
+    """
+
+    pitch: float
+    """Lenticules per inch, measured perpendicular to the lenses (``pitch``)."""
+    slope: float
+    """Lens slope: rows per lens shift of one column, signed (``slope``)."""
+    center: float
+    """Lens phase at the origin, in lens periods (``center``)."""
+    inv_view: bool
+    """The lens maps views in reverse (``invView``)."""
+    dpi: float
+    """Panel pixels per inch (``DPI``)."""
+    screen_w: int
+    """Panel width in pixels (``screenW``)."""
+    screen_h: int
+    """Panel height in pixels (``screenH``)."""
+    view_cone: float = 40.0
+    """Horizontal viewing cone in degrees (``viewCone``); not needed by the weave."""
+    flip_image_x: bool = False
+    """Mirror horizontally (``flipImageX``): reverses tilt and subpixel step."""
+    flip_image_y: bool = False
+    """Mirror vertically (``flipImageY``): the picture only, not the lens phase."""
+    flip_subp: bool = False
+    """BGR panel: the red and blue subpixels swap places (``flipSubp``)."""
+    fringe: float = 0.0
+    """Unused by every known shader (``fringe``)."""
+    vertical_angle: float = 0.0
+    """Unused (``verticalAngle``)."""
+    cell_pattern_mode: int = 0
+    """Newer (OLED) panels: non-zero when ``subpixelCells`` gives per-subpixel offsets."""
+    serial: str = ""
+    """Device serial (``serial``)."""
+    config_version: str = ""
+    """``configVersion``."""
+    source: str = "visual.json"
+    """Where the calibration came from, for messages."""
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+def _unwrap(data: dict[str, object], field: str, source: str) -> object:
+    """The value of ``field``: ``{"value": x}`` as visual.json writes it (a bare x is accepted)."""
+    raw = data[field]
+    if isinstance(raw, dict):
+        if "value" not in raw:
+            raise ProfileError(f'{source}: {field}: expected {{"value": ...}}, got {raw!r}')
+        return raw["value"]
+    return raw
+
+
+def _number(data: dict[str, object], field: str, source: str) -> float:
+    value = _unwrap(data, field, source)
+    # bool is an int in Python, but true/false is no measurement.
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ProfileError(f"{source}: {field}: expected a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ProfileError(f"{source}: {field}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _flag(data: dict[str, object], field: str, source: str) -> bool:
+    """A 0/1 switch (visual.json stores them as floats, 0.0 or 1.0)."""
+    if field not in data:
+        return False
+    value = _unwrap(data, field, source)
+    if isinstance(value, bool):
+        return value
+    number = _number(data, field, source)
+    if number not in (0.0, 1.0):
+        raise ProfileError(f"{source}: {field}: expected 0 or 1, got {value!r}")
+    return number == 1.0
+
+
+def _pixels(data: dict[str, object], field: str, source: str) -> int:
+    number = _number(data, field, source)
+    if number != int(number) or not 1 <= number <= 16384:
+        raise ProfileError(
+            f"{source}: {field}: expected a whole pixel count 1..16384, got {number!r}"
+        )
+    return int(number)
+
+
+def _positive(data: dict[str, object], field: str, source: str) -> float:
+    number = _number(data, field, source)
+    if number <= 0:
+        raise ProfileError(f"{source}: {field}: must be greater than 0, got {number!r}")
+    return number
+
+
+def _optional_number(data: dict[str, object], field: str, source: str, default: float) -> float:
+    return _number(data, field, source) if field in data else default
+
+
+def _text(data: dict[str, object], field: str) -> str:
+    value = data.get(field, "")
+    if isinstance(value, dict):
+        value = value.get("value", "")
+    return str(value)
+
+
+def parse_visual_json(text: str, source: str) -> Calibration:
+    """Parse a ``visual.json`` calibration; ``source`` names it in errors.
+
+    Required: pitch, slope, center, invView, DPI, screenW, screenH (a missing
+    one raises ProfileError naming the field and the file: guessing a lens
+    direction would give a pseudoscopic picture). The flips default to 0,
+    viewCone to 40 degrees.
+    """
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ProfileError(f"{source}: not valid JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise ProfileError(f"{source}: expected a JSON object, got {type(data).__name__}")
+    for field in _REQUIRED:
+        if field not in data:
+            raise ProfileError(f"{source}: {field}: required field missing")
+    slope = _number(data, "slope", source)
+    if slope == 0.0:
+        raise ProfileError(f"{source}: slope: must not be 0")
+    mode = _optional_number(data, "CellPatternMode", source, 0.0)
+    return Calibration(
+        pitch=_positive(data, "pitch", source),
+        slope=slope,
+        center=_number(data, "center", source),
+        inv_view=_flag(data, "invView", source),
+        dpi=_positive(data, "DPI", source),
+        screen_w=_pixels(data, "screenW", source),
+        screen_h=_pixels(data, "screenH", source),
+        view_cone=_optional_number(data, "viewCone", source, 40.0),
+        flip_image_x=_flag(data, "flipImageX", source),
+        flip_image_y=_flag(data, "flipImageY", source),
+        flip_subp=_flag(data, "flipSubp", source),
+        fringe=_optional_number(data, "fringe", source, 0.0),
+        vertical_angle=_optional_number(data, "verticalAngle", source, 0.0),
+        cell_pattern_mode=int(mode),
+        serial=_text(data, "serial"),
+        config_version=_text(data, "configVersion"),
+        source=source,
+    )
+
+
+def load_visual_json(path: str | os.PathLike[str]) -> Calibration:
+    """Read and parse a ``visual.json`` file."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ProfileError(f"{path}: cannot read calibration: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ProfileError(f"{path}: not a UTF-8 text file") from None
+    return parse_visual_json(text, str(path))
+
+
+# --------------------------------------------------------------------------- the lens
+
+
+def _check_supported(cal: Calibration) -> None:
+    if cal.cell_pattern_mode != 0:
+        raise ProfileError(
+            f"{cal.source}: CellPatternMode: {cal.cell_pattern_mode} (per-subpixel cells)"
+            " is not supported; only the classic lens formula is"
+        )
+
+
+def _check_views(views: int) -> None:
+    if not 1 <= views <= 128:
+        raise InputError(f"views: expected 1..128, got {views}")
+
+
+def lens_terms(cal: Calibration) -> tuple[float, float, float]:
+    """(tilt, P, subp) of the Looking Glass formula, flipImageX applied.
+
+    tilt: lens phase per unit of ``v`` relative to ``u`` (dimensionless);
+    P: lenses across the panel width along a row; subp: one subpixel in ``u``.
+    """
+    sign = -1.0 if cal.flip_image_x else 1.0
+    tilt = sign * cal.screen_h / (cal.screen_w * cal.slope)
+    lenses = cal.pitch * cal.screen_w / cal.dpi * math.cos(math.atan(1.0 / cal.slope))
+    subp = sign / (3.0 * cal.screen_w)
+    return tilt, lenses, subp
+
+
+def looking_glass_phase(cal: Calibration) -> np.ndarray:
+    """(H, W, 3) float64 lens phase ``z`` in [0, 1) per subpixel, indexed by colour channel.
+
+    This is ``z_i`` of the module docstring before ``invView``; float64 all
+    the way (the argument is at most a few hundred lens periods, so about
+    1e-13 of a period is lost).
+    """
+    _check_supported(cal)
+    tilt, lenses, subp = lens_terms(cal)
+    width, height = cal.screen_w, cal.screen_h
+    u = (np.arange(width, dtype=np.float64) + 0.5) / width  # (W,)
+    v = 1.0 - (np.arange(height, dtype=np.float64) + 0.5) / height  # (H,), pointing up
+    phase = np.empty((height, width, 3))
+    for step in range(3):
+        channel = 2 - step if cal.flip_subp else step
+        argument = (u[None, :] + step * subp + v[:, None] * tilt) * lenses - cal.center
+        phase[:, :, channel] = np.mod(argument, 1.0)
+    return phase
+
+
+def looking_glass_views(cal: Calibration, views: int = 45) -> np.ndarray:
+    """(H, W, 3) int32 view index per subpixel by the Looking Glass formula: the oracle.
+
+    Indexed by colour channel (``[..., 0]`` is red wherever it sits). ``z = 0``
+    with invView would give view N; it is clamped to N - 1, as a texture
+    lookup clamps.
+    """
+    _check_views(views)
+    z = looking_glass_phase(cal)
+    if cal.inv_view:
+        z = 1.0 - z
+    return np.clip(np.floor(z * views), 0, views - 1).astype(np.int32)
+
+
+def van_berkel_terms(cal: Calibration) -> tuple[float, float, float, str]:
+    """(pitch X in subpixels, tan_slant, offset in subpixels, subpixel order) of the calibration.
+
+    See the module docstring for the derivation; the offset is reduced into
+    [0, X) because only its value modulo one lens matters.
+    """
+    sign = -1.0 if cal.flip_image_x else 1.0
+    cosine = math.cos(math.atan(1.0 / cal.slope))
+    pitch = 3.0 * cal.dpi / (cal.pitch * cosine)
+    tan_slant = sign / cal.slope
+    offset = sign * (1.0 + 3.0 * cal.screen_h / cal.slope) - cal.center * pitch
+    offset = offset % pitch
+    # flipImageX reverses the subpixel step, flipSubp the channel order: two
+    # reversals cancel.
+    order = "BGR" if cal.flip_image_x != cal.flip_subp else "RGB"
+    return pitch, tan_slant, offset, order
+
+
+def profile_from_calibration(
+    cal: Calibration,
+    name: str,
+    views: int = 45,
+    columns: int | None = None,
+    rows: int | None = None,
+) -> Profile:
+    """The van Berkel profile equivalent to a Looking Glass calibration.
+
+    Nearest blend; the quilt is 5x9 for 45 views and 8x6 for 48 (the Looking
+    Glass presets) unless ``columns`` and ``rows`` say otherwise. Save it with
+    :func:`renderer.profiles.profile_to_toml`. The picture mirroring that
+    flipImageX / flipImageY ask for is not part of a profile (see
+    :func:`mirror_quilt_tiles`); the description says when it is needed.
+    Raises ProfileError when the lens falls outside the profile's bounds
+    (e.g. ``|slope| < 0.5`` gives ``|tan_slant| > 2``).
+    """
+    _check_supported(cal)
+    _check_views(views)
+    pitch, tan_slant, offset, order = van_berkel_terms(cal)
+    if columns is None and rows is None:
+        columns, rows = QUILT_PRESETS.get(views, (None, None))
+    mirrored = [axis for axis, flip in (("x", cal.flip_image_x), ("y", cal.flip_image_y)) if flip]
+    description = (
+        f"Looking Glass {cal.serial or 'panel'} {cal.screen_w}x{cal.screen_h}"
+        f" (from {Path(cal.source).name}: pitch {cal.pitch:g}/in, slope {cal.slope:g},"
+        f" center {cal.center:g}, DPI {cal.dpi:g})"
+    )
+    if mirrored:
+        description += f"; mirror the quilt tiles in {' and '.join(mirrored)} before weaving"
+    data: dict[str, object] = {
+        "name": name,
+        "description": description,
+        "panel": {"width": cal.screen_w, "height": cal.screen_h, "subpixel_order": order},
+        "lens": {
+            "pitch": pitch,
+            "tan_slant": tan_slant,
+            "offset": offset,
+            "invert_views": cal.inv_view,
+        },
+        "views": {"count": views, "blend": "nearest"},
+        "atlas": {"columns": columns, "rows": rows},
+    }
+    return parse_profile(data, cal.source)
+
+
+# --------------------------------------------------------------------------- quilts
+
+
+def mirror_quilt_tiles(
+    atlas: np.ndarray, layout: AtlasLayout, flip_x: bool, flip_y: bool
+) -> np.ndarray:
+    """A copy of the quilt with every tile mirrored in place (tile order unchanged).
+
+    For panels whose calibration sets flipImageX / flipImageY: the profile
+    reproduces the lens, this mirrors the picture each view shows.
+    """
+    if atlas.shape[:2] != (layout.height, layout.width):
+        raise InputError(
+            f"atlas: image is {atlas.shape[1]}x{atlas.shape[0]}, layout needs {layout.width}x{layout.height}"
+        )
+    out = atlas.copy()
+    for view in range(layout.views):
+        x0, y0 = layout.tile_origin(view)
+        tile = out[y0 : y0 + layout.tile_height, x0 : x0 + layout.tile_width]
+        if flip_x:
+            tile = tile[:, ::-1]
+        if flip_y:
+            tile = tile[::-1]
+        out[y0 : y0 + layout.tile_height, x0 : x0 + layout.tile_width] = tile.copy()
+    return out
+
+
+def read_quilt(
+    path: str | os.PathLike[str],
+    columns: int | None = None,
+    rows: int | None = None,
+    views: int | None = None,
+) -> tuple[np.ndarray, AtlasLayout]:
+    """Read a quilt image and its layout.
+
+    The layout comes from the ``_qs<cols>x<rows>a<aspect>`` name or from
+    ``columns`` and ``rows`` (both or neither). ``views`` defaults to every
+    tile. A name whose grid disagrees with the explicit one, or an image whose
+    size is not a whole number of tiles, raises InputError ("... lies about
+    its layout"); so does a file with neither a name nor explicit layout.
+    The aspect is the name's (the views' picture aspect), else the tile's.
+    """
+    if (columns is None) != (rows is None):
+        raise InputError(f"{path}: give both quilt columns and rows, or neither")
+    image = read_color(path)
+    named = parse_quilt_name(Path(path))
+    if named is not None and columns is not None and (named[0], named[1]) != (columns, rows):
+        raise InputError(
+            f"{path}: lies about its layout: the name says {named[0]}x{named[1]},"
+            f" {columns}x{rows} was given"
+        )
+    if columns is None or rows is None:
+        if named is None:
+            raise InputError(
+                f"{path}: no _qs<cols>x<rows>a<aspect> in the name; give the quilt columns and rows"
+            )
+        columns, rows = named[0], named[1]
+    if columns < 1 or rows < 1:
+        raise InputError(f"{path}: quilt {columns}x{rows} has no tiles")
+    height, width = image.shape[:2]
+    if width % columns or height % rows:
+        raise InputError(
+            f"{path}: lies about its layout: {width}x{height} pixels is no whole number of"
+            f" {columns}x{rows} tiles"
+        )
+    tile_w, tile_h = width // columns, height // rows
+    count = columns * rows if views is None else views
+    if not 1 <= count <= columns * rows:
+        raise InputError(f"{path}: {count} views do not fit a {columns}x{rows} quilt")
+    aspect = named[2] if named is not None and named[2] > 0 else tile_w / tile_h
+    return image, AtlasLayout(columns, rows, tile_w, tile_h, count, aspect)

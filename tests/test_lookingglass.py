@@ -1,0 +1,345 @@
+"""Looking Glass calibrations: parsing, the lens formula, the van Berkel profile, quilts."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from renderer.atlas import AtlasLayout, compose, layout_for
+from renderer.errors import InputError, ProfileError
+from renderer.io import write_image
+from renderer.lookingglass import (
+    Calibration,
+    looking_glass_phase,
+    looking_glass_views,
+    mirror_quilt_tiles,
+    parse_visual_json,
+    profile_from_calibration,
+    read_quilt,
+    van_berkel_terms,
+)
+from renderer.pipeline import Renderer
+from renderer.profiles import parse_profile, profile_to_toml
+from renderer.weave import LensGeometry, nearest_views, view_positions
+
+# The 15.6-inch example of lenticular.md §3 (published in sgumhold/cgv), verbatim.
+VISUAL_15_6 = (
+    '{"configVersion":"1.0","serial":"LKG-APW92011","pitch":{"value":50.0693473815918},'
+    '"slope":{"value":-7.521984100341797},"center":{"value":0.07635253667831421},'
+    '"fringe":{"value":0.0},"viewCone":{"value":40.0},"invView":{"value":1.0},'
+    '"verticalAngle":{"value":0.0},"DPI":{"value":283.0},"screenW":{"value":3840.0},'
+    '"screenH":{"value":2160.0},"flipImageX":{"value":0.0},"flipImageY":{"value":0.0},'
+    '"flipSubp":{"value":0.0}}'
+)
+
+
+def _visual(**fields: float | str) -> str:
+    """A visual.json text: the 15.6-inch example with some values replaced."""
+    data = json.loads(VISUAL_15_6)
+    for key, value in fields.items():
+        data[key] = value if isinstance(value, str) else {"value": value}
+    return json.dumps(data)
+
+
+# The 8.9-inch numbers of lenticular.md §6, and variants for every switch.
+VISUAL_8_9 = _visual(
+    pitch=47.564, slope=-5.48, center=0.374, DPI=338.0, screenW=2560.0, screenH=1600.0
+)
+CALIBRATIONS = {
+    "15.6in": VISUAL_15_6,
+    "8.9in": VISUAL_8_9,
+    "8.9in-flipX-invView0": _visual(
+        pitch=47.564,
+        slope=-5.48,
+        center=0.374,
+        DPI=338.0,
+        screenW=2560.0,
+        screenH=1600.0,
+        flipImageX=1.0,
+        invView=0.0,
+    ),
+    "15.6in-flipSubp": _visual(flipSubp=1.0),
+    "15.6in-flipX-flipSubp-positive-slope": _visual(
+        flipImageX=1.0, flipSubp=1.0, slope=5.044347763061523, center=0.8167931437492371
+    ),
+}
+# Reduced panels keep the lens (DPI, pitch, slope) and shrink the screen.
+REDUCED = (480, 270)
+
+
+def _calibration(name: str, size: tuple[int, int] | None = REDUCED) -> Calibration:
+    cal = parse_visual_json(CALIBRATIONS[name], f"{name}.json")
+    if size is None:
+        return cal
+    return dataclasses.replace(cal, screen_w=size[0], screen_h=size[1])
+
+
+def _assert_equal_away_from_boundaries(
+    actual: np.ndarray, cal: Calibration, views: int, tolerance: float
+) -> int:
+    """actual == the Looking Glass views except within ``tolerance`` views of a boundary.
+
+    Returns how many subpixels differed.
+    """
+    expected = looking_glass_views(cal, views)
+    position = looking_glass_phase(cal) * views
+    near_boundary = np.abs(position - np.round(position)) < tolerance
+    differ = actual != expected
+    assert not np.any(differ & ~near_boundary), (
+        f"{np.sum(differ & ~near_boundary)} subpixels differ away from a view boundary"
+    )
+    return int(differ.sum())
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+def test_the_15_6_inch_example_parses() -> None:
+    cal = parse_visual_json(VISUAL_15_6, "visual.json")
+    assert cal.serial == "LKG-APW92011"
+    assert cal.pitch == pytest.approx(50.0693473815918)
+    assert cal.slope == pytest.approx(-7.521984100341797)
+    assert cal.center == pytest.approx(0.07635253667831421)
+    assert (cal.screen_w, cal.screen_h, cal.dpi) == (3840, 2160, 283.0)
+    assert cal.inv_view and not (cal.flip_image_x or cal.flip_image_y or cal.flip_subp)
+    assert cal.view_cone == 40.0
+
+
+@pytest.mark.parametrize(
+    ("name", "pitch", "tan_slant"),
+    [("15.6in", 17.11, -0.133), ("8.9in", 21.67, -0.182)],
+)
+def test_van_berkel_terms_match_the_table(name: str, pitch: float, tan_slant: float) -> None:
+    x, slant, offset, order = van_berkel_terms(_calibration(name, None))
+    assert x == pytest.approx(pitch, abs=0.01)
+    assert slant == pytest.approx(tan_slant, abs=0.001)
+    assert 0.0 <= offset < x
+    assert order == "RGB"
+
+
+def test_the_oracle_is_the_formula_of_lenticular_md() -> None:
+    # An independent scalar evaluation at a few subpixels, straight from §3.
+    cal = _calibration("8.9in-flipX-invView0", (64, 40))
+    views = looking_glass_views(cal, 45)
+    sign = -1.0
+    tilt = sign * 40 / (64 * cal.slope)
+    lenses = cal.pitch * 64 / cal.dpi * math.cos(math.atan(1 / cal.slope))
+    subp = sign / (3 * 64)
+    for x, y, i in [(0, 0, 0), (63, 39, 2), (17, 5, 1), (40, 22, 0), (8, 31, 2)]:
+        u, v = (x + 0.5) / 64, 1 - (y + 0.5) / 40
+        z = ((u + i * subp + v * tilt) * lenses - cal.center) % 1.0  # invView 0: no 1 - z
+        assert views[y, x, i] == math.floor(z * 45)
+
+
+def test_flip_subp_swaps_red_and_blue() -> None:
+    plain = looking_glass_views(_calibration("15.6in", (96, 54)))
+    flipped = looking_glass_views(_calibration("15.6in-flipSubp", (96, 54)))
+    np.testing.assert_array_equal(flipped[..., 0], plain[..., 2])
+    np.testing.assert_array_equal(flipped[..., 2], plain[..., 0])
+    np.testing.assert_array_equal(flipped[..., 1], plain[..., 1])
+
+
+# --------------------------------------------------------------------------- the profile
+
+
+@pytest.mark.parametrize("name", sorted(CALIBRATIONS))
+@pytest.mark.parametrize("size", [REDUCED, (333, 211)])
+def test_profile_reproduces_the_looking_glass_views(name: str, size: tuple[int, int]) -> None:
+    cal = _calibration(name, size)
+    profile = profile_from_calibration(cal, "lkg")
+    positions = view_positions(LensGeometry.from_profile(profile))
+    _assert_equal_away_from_boundaries(nearest_views(positions, 45), cal, 45, 1e-6)
+
+
+def test_profile_reproduces_the_full_15_6_inch_panel() -> None:
+    cal = _calibration("15.6in", None)
+    profile = profile_from_calibration(cal, "lkg-15")
+    positions = view_positions(LensGeometry.from_profile(profile))
+    assert positions.shape == (2160, 3840, 3)
+    _assert_equal_away_from_boundaries(nearest_views(positions, 45), cal, 45, 1e-6)
+
+
+@pytest.mark.parametrize("views", [48, 9])
+def test_other_view_counts_also_match(views: int) -> None:
+    cal = _calibration("8.9in")
+    profile = profile_from_calibration(cal, "lkg", views=views)
+    assert profile.views.count == views
+    positions = view_positions(LensGeometry.from_profile(profile))
+    _assert_equal_away_from_boundaries(nearest_views(positions, views), cal, views, 1e-6)
+
+
+def test_profile_fields() -> None:
+    profile = profile_from_calibration(_calibration("15.6in", None), "lkg-15")
+    assert (profile.panel.width, profile.panel.height) == (3840, 2160)
+    assert profile.panel.subpixel_order == "RGB"
+    assert profile.lens.invert_views is True
+    assert (profile.atlas.columns, profile.atlas.rows) == (5, 9)
+    assert profile.views.count == 45 and profile.views.blend == "nearest"
+    assert "mirror" not in profile.description
+
+
+@pytest.mark.parametrize(
+    ("name", "order", "inverted", "mirror"),
+    [
+        ("15.6in-flipSubp", "BGR", True, False),
+        ("8.9in-flipX-invView0", "BGR", False, True),
+        ("15.6in-flipX-flipSubp-positive-slope", "RGB", True, True),
+    ],
+)
+def test_switches_map_to_the_profile(name: str, order: str, inverted: bool, mirror: bool) -> None:
+    profile = profile_from_calibration(_calibration(name), "lkg")
+    assert profile.panel.subpixel_order == order
+    assert profile.lens.invert_views is inverted
+    assert ("mirror the quilt tiles in x" in profile.description) is mirror
+
+
+def test_profile_survives_toml() -> None:
+    profile = profile_from_calibration(_calibration("8.9in", None), "lkg-8")
+    again = parse_profile(tomllib.loads(profile_to_toml(profile)), "lkg-8.toml")
+    assert again == profile
+
+
+def test_a_lens_outside_the_profile_bounds_is_refused() -> None:
+    cal = _calibration("15.6in")
+    with pytest.raises(ProfileError, match="tan_slant"):
+        profile_from_calibration(dataclasses.replace(cal, slope=0.25), "steep")
+
+
+@pytest.mark.parametrize("name", ["15.6in", "8.9in-flipX-invView0", "15.6in-flipSubp"])
+def test_gpu_weave_of_the_converted_profile_equals_the_oracle(gpu: Renderer, name: str) -> None:
+    # The shader holds the pitch as a float32 uniform: over the ~100 lenses of a
+    # 480-pixel row that moves the phase by up to ~2e-4 of a view, so subpixels
+    # that close to a view boundary may land on the neighbouring view. Every
+    # other subpixel must be exact.
+    cal = _calibration(name, (480, 300))
+    profile = profile_from_calibration(cal, "lkg")
+    layout = layout_for(45, 480, 300, 480 / 300, columns=5, rows=9)
+    tiles = np.stack(
+        [
+            np.full((layout.tile_height, layout.tile_width, 3), 10 + 5 * v, np.uint8)
+            for v in range(45)
+        ]
+    )
+    gpu.load_atlas(compose(tiles, layout), layout)
+    gpu.weave(profile, layout, bit_depth=8)
+    panel = gpu.read("panel")
+    assert panel.shape == (300, 480, 3)
+    shown = (panel.astype(np.int32) - 10) // 5
+    differ = _assert_equal_away_from_boundaries(shown, cal, 45, 1e-3)
+    assert differ < 0.001 * shown.size
+
+
+# --------------------------------------------------------------------------- malformed input
+
+
+@pytest.mark.parametrize(
+    "field", ["pitch", "slope", "center", "invView", "DPI", "screenW", "screenH"]
+)
+def test_a_missing_required_field_is_named(field: str) -> None:
+    data = json.loads(VISUAL_15_6)
+    del data[field]
+    with pytest.raises(ProfileError, match=rf"^broken\.json: {field}: required field missing$"):
+        parse_visual_json(json.dumps(data), "broken.json")
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (_visual(pitch="fifty"), r"broken\.json: pitch: expected a number, got 'fifty'"),
+        (
+            VISUAL_15_6.replace('{"value":50.0693473815918}', '{"v":50}'),
+            r"pitch: expected \{\"value\"",
+        ),
+        (_visual(screenW=3840.5), r"screenW: expected a whole pixel count"),
+        (_visual(DPI=0.0), r"DPI: must be greater than 0"),
+        (_visual(slope=0.0), r"slope: must not be 0"),
+        (_visual(flipSubp=2.0), r"flipSubp: expected 0 or 1"),
+        (VISUAL_15_6[:-5], r"broken\.json: not valid JSON"),
+        ("[1, 2]", r"broken\.json: expected a JSON object"),
+    ],
+)
+def test_malformed_calibrations_are_refused(text: str, message: str) -> None:
+    with pytest.raises(ProfileError, match=message) as info:
+        parse_visual_json(text, "broken.json")
+    assert "\n" not in str(info.value)
+
+
+def test_a_boolean_is_not_a_number() -> None:
+    data = json.loads(VISUAL_15_6)
+    data["center"] = {"value": True}
+    with pytest.raises(ProfileError, match="center: expected a number"):
+        parse_visual_json(json.dumps(data), "broken.json")
+
+
+def test_subpixel_cell_panels_are_refused() -> None:
+    cal = parse_visual_json(_visual(CellPatternMode=1.0), "oled.json")
+    with pytest.raises(ProfileError, match="oled.json: CellPatternMode"):
+        profile_from_calibration(cal, "oled")
+
+
+# --------------------------------------------------------------------------- quilts
+
+
+def _quilt_file(directory: Path, name: str, columns: int, rows: int) -> tuple[Path, np.ndarray]:
+    """A quilt whose tile t is filled with code 3 t + 1."""
+    layout = AtlasLayout(columns, rows, 10, 8, columns * rows, 0.75)
+    tiles = np.stack([np.full((8, 10, 3), 3 * t + 1, np.uint8) for t in range(columns * rows)])
+    atlas = compose(tiles, layout)
+    return write_image(directory / name, atlas), atlas
+
+
+def test_read_quilt_takes_the_layout_from_the_name(tmp_path: Path) -> None:
+    path, atlas = _quilt_file(tmp_path, "scene_qs5x9a0.75.png", 5, 9)
+    image, layout = read_quilt(path)
+    np.testing.assert_array_equal(image, atlas)
+    assert (layout.columns, layout.rows, layout.views) == (5, 9, 45)
+    assert (layout.tile_width, layout.tile_height, layout.aspect) == (10, 8, 0.75)
+    # view 0 is the bottom-left tile
+    assert image[layout.height - 1, 0, 0] == 1
+
+
+def test_read_quilt_with_an_explicit_layout(tmp_path: Path) -> None:
+    path, _ = _quilt_file(tmp_path, "plain.png", 8, 6)
+    _, layout = read_quilt(path, columns=8, rows=6)
+    assert (layout.columns, layout.rows, layout.tile_width, layout.tile_height) == (8, 6, 10, 8)
+    assert layout.aspect == pytest.approx(10 / 8)
+    _, agreeing = read_quilt(_quilt_file(tmp_path, "q_qs8x6a1.25.png", 8, 6)[0], 8, 6)
+    assert agreeing.views == 48
+
+
+def test_a_quilt_whose_name_disagrees_lies(tmp_path: Path) -> None:
+    path, _ = _quilt_file(tmp_path, "scene_qs5x9a0.75.png", 5, 9)
+    with pytest.raises(InputError, match="lies about its layout: the name says 5x9, 9x5 was given"):
+        read_quilt(path, columns=9, rows=5)
+
+
+def test_a_quilt_whose_size_does_not_divide_lies(tmp_path: Path) -> None:
+    # 5x9 tiles of 10x8 pixels named as 4x9: 50 pixels are no whole number of 4 columns
+    path, _ = _quilt_file(tmp_path, "scene_qs4x9a0.75.png", 5, 9)
+    with pytest.raises(InputError, match=r"scene_qs4x9a0\.75\.png: lies about its layout: 50x72"):
+        read_quilt(path)
+
+
+def test_a_quilt_without_any_layout_is_refused(tmp_path: Path) -> None:
+    path, _ = _quilt_file(tmp_path, "plain.png", 5, 9)
+    with pytest.raises(InputError, match="no _qs"):
+        read_quilt(path)
+    with pytest.raises(InputError, match="both quilt columns and rows"):
+        read_quilt(path, columns=5)
+
+
+def test_mirror_quilt_tiles_mirrors_inside_each_tile() -> None:
+    layout = AtlasLayout(2, 1, 3, 2, 2, 1.5)
+    tiles = np.arange(2 * 2 * 3 * 1, dtype=np.float32).reshape(2, 2, 3, 1)
+    atlas = compose(tiles, layout)
+    mirrored = mirror_quilt_tiles(atlas, layout, flip_x=True, flip_y=False)
+    np.testing.assert_array_equal(mirrored[:, 0:3], tiles[0][:, ::-1])
+    np.testing.assert_array_equal(mirrored[:, 3:6], tiles[1][:, ::-1])
+    both = mirror_quilt_tiles(atlas, layout, flip_x=True, flip_y=True)
+    np.testing.assert_array_equal(both[:, 3:6], tiles[1][::-1, ::-1])
