@@ -145,13 +145,25 @@ def weave_defines(geometry: LensGeometry) -> dict[str, object]:
     return {"BLEND_LINEAR": geometry.blend == "linear"}
 
 
+def _high_bits(value: float, bits: int = 9) -> float:
+    """``value`` rounded to ``bits`` significant bits, so that n * it is exact in float32 for n < 2**14."""
+    if value == 0.0:
+        return 0.0
+    scale = 2.0 ** (bits - 1 - np.floor(np.log2(abs(value))))
+    return float(np.round(value * scale) / scale)
+
+
 def weave_uniforms(geometry: LensGeometry, layout: AtlasLayout) -> dict[str, object]:
     """The one place a profile and an atlas layout become ``weave.frag`` uniforms."""
+    pitch_hi = _high_bits(geometry.pitch)
+    tan_hi = _high_bits(geometry.tan_slant)
     return {
         "u_views": geometry.views,
-        "u_pitch": geometry.pitch,
+        "u_pitch_hi": pitch_hi,
+        "u_pitch_lo": geometry.pitch - pitch_hi,
         "u_inv_pitch": 1.0 / geometry.pitch,
-        "u_tan_slant": geometry.tan_slant,
+        "u_tan_hi": tan_hi,
+        "u_tan_lo": geometry.tan_slant - tan_hi,
         "u_offset": geometry.offset,
         "u_bgr": int(geometry.bgr),
         "u_invert": int(geometry.invert),

@@ -9,7 +9,8 @@
 //
 // Uniforms: u_atlas (quilt), u_layout, u_tile_size (px), u_inv_atlas_size
 //   (1/px), u_tile_scale (tile px per subpixel column and per panel row),
-//   u_views, u_pitch (X, subpixels), u_inv_pitch, u_tan_slant,
+//   u_views, u_pitch_hi + u_pitch_lo (the pitch X in subpixels, split for
+//   exact reduction), u_inv_pitch, u_tan_hi + u_tan_lo (tan(slant), split alike),
 //   u_offset (k_off, subpixels), u_bgr, u_invert. Reciprocals come from
 //   Python: on llvmpipe every division here showed in the frame time.
 // Defines: BLEND_LINEAR (1: blend adjacent views, 0: nearest view). A define,
@@ -24,9 +25,11 @@ uniform vec2 u_tile_size;
 uniform vec2 u_inv_atlas_size;
 uniform vec2 u_tile_scale;
 uniform int u_views;
-uniform float u_pitch;
+uniform float u_pitch_hi;
+uniform float u_pitch_lo;
 uniform float u_inv_pitch;
-uniform float u_tan_slant;
+uniform float u_tan_hi;
+uniform float u_tan_lo;
 uniform float u_offset;
 uniform int u_bgr;
 uniform int u_invert;
@@ -34,13 +37,28 @@ uniform int u_invert;
 out vec4 f_color;
 
 // x - X floor(x / X): the reduction modulo the pitch that keeps float32 precise.
-vec3 reduce(vec3 x) { return x - u_pitch * floor(x * u_inv_pitch); }
-float reduce(float x) { return x - u_pitch * floor(x * u_inv_pitch); }
+// X is split as X_hi + X_lo with X_hi holding few enough bits that n X_hi is
+// exact for any lens count n on a panel (Cody and Waite): a plain float32 X
+// times n ~ 700 lenses drifts by 1e-3 of a view across a 4K panel.
+vec3 reduce(vec3 x) {
+    vec3 n = floor(x * u_inv_pitch);
+    precise vec3 r = (x - n * u_pitch_hi) - n * u_pitch_lo;
+    return r;
+}
+float reduce(float x) {
+    float n = floor(x * u_inv_pitch);
+    precise float r = (x - n * u_pitch_hi) - n * u_pitch_lo;
+    return r;
+}
 
 // Fractional view position of the three subpixels (columns k) of one pixel in row y.
+// Each large term is reduced before anything small is added to it: k + 0.5
+// at k ~ 11520 (a 4K row) would already round to 1e-3 of a subpixel, and the
+// slant term is split the same way as the pitch (u_tan_hi holds few bits).
 vec3 view_positions(vec3 k, float y) {
-    vec3 along = reduce(k + (0.5 + u_offset));
-    float slant = reduce(3.0 * (y + 0.5) * u_tan_slant);
+    vec3 along = reduce(reduce(k) + (0.5 + u_offset));
+    float rows = 3.0 * (y + 0.5);
+    float slant = reduce(reduce(rows * u_tan_hi) + rows * u_tan_lo);
     vec3 view = fract((along - slant) * u_inv_pitch) * float(u_views);
     return u_invert != 0 ? float(u_views) - view : view;
 }

@@ -213,10 +213,10 @@ def test_a_lens_outside_the_profile_bounds_is_refused() -> None:
 
 @pytest.mark.parametrize("name", ["15.6in", "8.9in-flipX-invView0", "15.6in-flipSubp"])
 def test_gpu_weave_of_the_converted_profile_equals_the_oracle(gpu: Renderer, name: str) -> None:
-    # The shader holds the pitch as a float32 uniform: over the ~100 lenses of a
-    # 480-pixel row that moves the phase by up to ~2e-4 of a view, so subpixels
-    # that close to a view boundary may land on the neighbouring view. Every
-    # other subpixel must be exact.
+    # float32 on the GPU, float64 here: a subpixel within 1e-5 of a view
+    # boundary may land on the neighbouring view (measured: 0 or 1 of 432,000
+    # here, 64 of 24.9 million on the full 3840x2160 panel). Every other
+    # subpixel must be exact.
     cal = _calibration(name, (480, 300))
     profile = profile_from_calibration(cal, "lkg")
     layout = layout_for(45, 480, 300, 480 / 300, columns=5, rows=9)
@@ -231,8 +231,8 @@ def test_gpu_weave_of_the_converted_profile_equals_the_oracle(gpu: Renderer, nam
     panel = gpu.read("panel")
     assert panel.shape == (300, 480, 3)
     shown = (panel.astype(np.int32) - 10) // 5
-    differ = _assert_equal_away_from_boundaries(shown, cal, 45, 1e-3)
-    assert differ < 0.001 * shown.size
+    differ = _assert_equal_away_from_boundaries(shown, cal, 45, 1e-5)
+    assert differ <= 4
 
 
 # --------------------------------------------------------------------------- malformed input
