@@ -278,11 +278,16 @@ def read_packed(path: str | os.PathLike[str]) -> tuple[np.ndarray, DepthImage]:
     integer files the depth keeps code units (``integer_max`` 255 or 65535),
     though the mean may be fractional.
     """
-    rgb, spec = _read_rgb(path)
-    width = spec.width
+    rgb, _ = _read_rgb(path)
+    return split_packed(rgb, str(path))
+
+
+def split_packed(rgb: np.ndarray, source: str) -> tuple[np.ndarray, DepthImage]:
+    """The colour (left half) and depth (right half) of a decoded 2D+Z frame; see read_packed."""
+    width = rgb.shape[1]
     if width % 2:
         raise InputError(
-            f"{path}: packed 2D+Z frame has odd width {width}; expected two halves of equal width"
+            f"{source}: packed 2D+Z frame has odd width {width}; expected two halves of equal width"
         )
     half = width // 2
     color = np.ascontiguousarray(rgb[:, :half])
@@ -290,7 +295,7 @@ def read_packed(path: str | os.PathLike[str]) -> tuple[np.ndarray, DepthImage]:
     # Mean in float64 so 16-bit codes average exactly before the float32 cast.
     grey = right.astype(np.float64).mean(axis=2)
     integer_max = {np.dtype(np.uint8): 255, np.dtype(np.uint16): 65535}.get(rgb.dtype)
-    depth = DepthImage(values=grey.astype(np.float32), integer_max=integer_max, source=str(path))
+    depth = DepthImage(values=grey.astype(np.float32), integer_max=integer_max, source=source)
     return color, depth
 
 
@@ -472,3 +477,19 @@ def _remove_quietly(path: Path) -> None:
     # Gone already, or nothing more we can do: the original error matters more.
     with contextlib.suppress(OSError):
         path.unlink()
+
+
+def write_text(path: str | os.PathLike[str], text: str) -> Path:
+    """Write a small text file (a profile, a manifest) atomically: temporary file, fsync, rename."""
+    final = Path(path)
+    temporary = final.with_name(f".{final.name}.{secrets.token_hex(6)}.tmp")
+    try:
+        with open(temporary, "w", encoding="utf-8") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temporary, final)
+    except OSError as exc:
+        temporary.unlink(missing_ok=True)
+        raise InputError(f"{final}: cannot write: {exc.strerror}") from None
+    return final

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +11,7 @@ from . import io
 from .depth import DepthImage, DepthSpec, resample_nearness, to_nearness
 from .errors import InputError
 from .frame import Frame
+from .wowvx import HeaderRead, read_header
 
 
 @dataclass(frozen=True)
@@ -20,6 +21,8 @@ class LoadedFrame:
     """For ``disparity`` depth: the D implied by the data."""
     convergence: float | None = None
     """For ``disparity`` depth: the convergence that makes the view at s = +1 reproduce the data."""
+    header: HeaderRead | None = None
+    """The WOWvx header of a packed 2D+Z frame, when it carries one."""
 
 
 def frame_from_arrays(color: np.ndarray, depth: DepthImage, spec: DepthSpec) -> LoadedFrame:
@@ -53,7 +56,14 @@ def load_frame(
     if packed is not None:
         if color is not None or depth is not None:
             raise InputError("input: give --packed alone, or --color with --depth")
-        rgb, raw = io.read_packed(packed)
+        image = io.read_color(packed)
+        rgb, raw = io.split_packed(image, str(packed))
+        header = read_header(image)
+        if header is not None and rgb.shape[0] > 1:
+            # The header's bits sit in the blue of the top row: not picture.
+            rgb = rgb.copy()
+            rgb[0] = rgb[1]
+        return replace(frame_from_arrays(rgb, raw, spec), header=header)
     else:
         if color is None or depth is None:
             raise InputError("input: give both --color and --depth, or --packed")

@@ -8,9 +8,8 @@ responses in ``server/errors.py`` only.
 from __future__ import annotations
 
 import asyncio
-import os
+import json
 import secrets
-import tempfile
 import time
 from collections.abc import AsyncIterator, Awaitable, Callable
 from concurrent.futures import Future
@@ -34,8 +33,11 @@ from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from renderer import __version__
-from renderer.pipeline import Renderer
+from renderer import __version__, io
+from renderer.atlas import compose
+from renderer.lookingglass import parse_visual_json, profile_from_calibration
+from renderer.patterns import PATTERNS, pattern_views
+from renderer.pipeline import Renderer, panel_layout
 from renderer.profiles import (
     Profile,
     available_profiles,
@@ -149,6 +151,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.add_middleware(BodyLimit, limit=settings.max_upload_bytes)
     app.include_router(_render_router(settings, worker, metrics))
     app.include_router(_profiles_router(settings))
+    app.include_router(_patterns_router(settings, worker))
     app.include_router(_ops_router(worker, metrics))
     return app
 
@@ -374,8 +377,29 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         settings.profiles_dir.mkdir(parents=True, exist_ok=True)
         target = settings.profiles_dir / f"{name}.toml"
         existed = target.exists()
-        _atomic_write_text(target, profile_to_toml(profile))
+        io.write_text(target, profile_to_toml(profile))
         response.status_code = 200 if existed else 201
+        return describe(profile, target)
+
+    @router.post(
+        "/{name}/from-visual-json",
+        status_code=201,
+        summary="Create a user profile from a Looking Glass visual.json calibration",
+        dependencies=[Depends(require_write)],
+    )
+    def import_visual_json(
+        name: str, body: Annotated[dict[str, Any], Body()], views: int = 45
+    ) -> dict[str, Any]:
+        checked_name(name)
+        if (shipped / f"{name}.toml").exists():
+            raise ServiceError(
+                409, "shipped_profile", f"{name}: shipped profiles cannot be overwritten"
+            )
+        calibration = parse_visual_json(json.dumps(body), "visual.json")
+        profile = profile_from_calibration(calibration, name, views)
+        settings.profiles_dir.mkdir(parents=True, exist_ok=True)
+        target = settings.profiles_dir / f"{name}.toml"
+        io.write_text(target, profile_to_toml(profile))
         return describe(profile, target)
 
     @router.delete(
@@ -399,19 +423,36 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
     return router
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    descriptor, temporary = tempfile.mkstemp(
-        prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent
+def _patterns_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
+    router = APIRouter(tags=["patterns"])
+
+    @router.get(
+        "/v1/patterns/{kind}",
+        summary="A woven calibration pattern (views, single, sweep, ramp) for a profile, as PNG",
+        response_class=Response,
+        responses={200: {"content": {"image/png": {}}}},
     )
-    try:
-        with os.fdopen(descriptor, "w", encoding="utf-8") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    async def pattern(
+        request: Request, kind: str, profile: str = "default", view: int | None = None
+    ) -> Response:
+        if kind not in PATTERNS:
+            raise ServiceError(
+                404, "not_found", f"no pattern {kind!r} (one of {', '.join(PATTERNS)})"
+            )
+        chosen = load_profile(profile, settings.profiles_dir)
+        layout = panel_layout(chosen, chosen.views.count, chosen.panel.width / chosen.panel.height)
+        tiles = pattern_views(kind, chosen.views.count, layout.tile_width, layout.tile_height, view)
+
+        def job(renderer: Renderer) -> Any:
+            renderer.load_atlas(compose(tiles, layout), layout)
+            renderer.weave(chosen, layout, 8)
+            return renderer.read("panel")
+
+        panel = await _await_job(request, worker.submit(job), settings.request_timeout_s)
+        body = await run_in_threadpool(encode, panel, "png", 8)
+        return Response(body, media_type="image/png", headers={"X-Lentimux-Profile": chosen.name})
+
+    return router
 
 
 def _ops_router(worker: RenderWorker, metrics: Metrics) -> APIRouter:

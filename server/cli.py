@@ -110,11 +110,17 @@ def cmd_render(args: argparse.Namespace) -> int:
     from renderer.pipeline import Renderer
     from renderer.profiles import load_profile
 
-    if args.output is None and args.atlas is None:
-        raise InputError("output: give -o PANEL and/or --atlas QUILT")
-    for path, what in ((args.output, "the panel image"), (args.atlas, "the atlas")):
+    if args.output is None and args.atlas is None and args.two_dz is None:
+        raise InputError("output: give -o PANEL, --atlas QUILT and/or --2dz FRAME")
+    for path, what in (
+        (args.output, "the panel image"),
+        (args.atlas, "the atlas"),
+        (args.two_dz, "2D+Z"),
+    ):
         if path is not None:
             _check_output(path, what)
+    if args.from_quilt is not None:
+        return _weave_quilt(args)
     options = _options(args)
     profile = load_profile(options.profile, args.profiles_dir)
     loaded = load_frame(
@@ -134,6 +140,13 @@ def cmd_render(args: argparse.Namespace) -> int:
         )
         gl = renderer.gl_renderer
     written = []
+    if args.two_dz is not None:
+        written.append(("2D+Z", io.write_image(args.two_dz, _two_dz(frame, profile))))
+    if loaded.header is not None and not loaded.header.crc_ok:
+        print(
+            f"lentimux: warning: {args.packed}: WOWvx header CRC does not match; header ignored",
+            file=sys.stderr,
+        )
     if result.panel is not None:
         written.append(("panel", io.write_image(args.output, result.panel)))
     if result.atlas is not None:
@@ -147,6 +160,90 @@ def cmd_render(args: argparse.Namespace) -> int:
         f"{settings.views} views ({settings.method}), quilt {result.layout.columns}x{result.layout.rows} "
         f"of {result.layout.tile_width}x{result.layout.tile_height}, profile {profile.name}, "
         f"{total:.0f} ms on {gl}"
+    )
+    return EXIT_OK
+
+
+def _two_dz(frame, profile):  # noqa: ANN001, ANN202 - Frame, Profile -> image
+    """The frame as a WOWvx 2D+Z image at the panel's resolution, with a valid header."""
+    import numpy as np
+
+    from renderer.depth import resample_nearness
+    from renderer.holes import fill_holes
+    from renderer.metrics import to_float
+    from renderer.wowvx import pack_2dz
+
+    width, height = profile.panel.width, profile.panel.height
+    color = to_float(frame.color)
+    nearness = fill_holes(frame.nearness)
+    if (frame.height, frame.width) != (height, width):
+        color = np.stack(
+            [resample_nearness(color[..., c], height, width, "colour") for c in range(3)], -1
+        )
+        nearness = resample_nearness(nearness, height, width, "depth")
+    return pack_2dz(color, nearness)
+
+
+def _weave_quilt(args: argparse.Namespace) -> int:
+    """``render --from-quilt``: weave an existing quilt for a profile, no V+D needed."""
+    from renderer import io
+    from renderer.lookingglass import read_quilt
+    from renderer.pipeline import Renderer
+    from renderer.profiles import load_profile
+
+    if args.output is None or args.atlas is not None or args.two_dz is not None:
+        raise InputError("--from-quilt: give -o PANEL only (the quilt is the atlas)")
+    columns, rows = args.quilt if args.quilt else (None, None)
+    atlas, layout = read_quilt(args.from_quilt, columns, rows, args.views)
+    profile = load_profile(args.profile, args.profiles_dir)
+    profile = profile.model_copy(
+        update={"views": profile.views.model_copy(update={"count": layout.views})}
+    )
+    bits = {1: 8, 2: 16}.get(atlas.dtype.itemsize, 8)
+    with Renderer(args.device) as renderer:
+        renderer.load_atlas(atlas, layout)
+        renderer.weave(profile, layout, bits)
+        panel = renderer.read("panel")
+    print(f"panel: {io.write_image(args.output, panel)}")
+    print(f"{layout.views} views from quilt {layout.columns}x{layout.rows}, profile {profile.name}")
+    return EXIT_OK
+
+
+def cmd_pattern(args: argparse.Namespace) -> int:
+    from renderer import io
+    from renderer.atlas import compose
+    from renderer.patterns import pattern_views
+    from renderer.pipeline import Renderer, panel_layout
+    from renderer.profiles import load_profile
+
+    _check_output(args.output, "the pattern")
+    profile = load_profile(args.profile, args.profiles_dir)
+    views = profile.views.count
+    layout = panel_layout(profile, views, profile.panel.width / profile.panel.height)
+    tiles = pattern_views(args.kind, views, layout.tile_width, layout.tile_height, args.view)
+    with Renderer(args.device) as renderer:
+        renderer.load_atlas(compose(tiles, layout), layout)
+        renderer.weave(profile, layout, 8)
+        panel = renderer.read("panel")
+    print(f"{args.kind} pattern for {profile.name}: {io.write_image(args.output, panel)}")
+    return EXIT_OK
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from renderer import io
+    from renderer.profiles import load_profile
+    from renderer.simulate import simulate_view
+    from renderer.weave import LensGeometry
+
+    _check_output(args.output, "the simulated view")
+    profile = load_profile(args.profile, args.profiles_dir)
+    geometry = LensGeometry.from_profile(profile)
+    if not 0.0 <= args.view <= geometry.views:
+        raise InputError(f"view: {args.view} is outside 0..{geometry.views}")
+    panel = io.read_color(args.panel)
+    seen = simulate_view(panel, geometry, args.view, args.kernel, args.width)
+    print(
+        f"view {args.view:g} of {args.panel}: {io.write_image(args.output, seen.astype('float32'), 8)}"
     )
     return EXIT_OK
 
@@ -238,6 +335,12 @@ def cmd_info(args: argparse.Namespace) -> int:
 def cmd_profiles(args: argparse.Namespace) -> int:
     from renderer.profiles import available_profiles, load_profile, profile_to_toml
 
+    if args.name == "import":
+        return _import_visual_json(args)
+    if args.file is not None:
+        raise InputError(
+            f"profiles: unexpected argument {args.file} (did you mean `profiles import FILE`?)"
+        )
     if args.name:
         print(profile_to_toml(load_profile(args.name, args.profiles_dir)), end="")
         return EXIT_OK
@@ -248,6 +351,33 @@ def cmd_profiles(args: argparse.Namespace) -> int:
             f"{name:<20} {panel.width}x{panel.height} {panel.subpixel_order} {profile.views.count:>3} views  "
             f"pitch {profile.lens.pitch:g} slant {profile.lens.tan_slant:.4g}  {profile.description}"
         )
+    return EXIT_OK
+
+
+def _import_visual_json(args: argparse.Namespace) -> int:
+    from renderer.lookingglass import load_visual_json, profile_from_calibration
+    from renderer.profiles import Profile, available_profiles, profile_to_toml
+
+    if args.file is None:
+        raise InputError("profiles import: give the visual.json file")
+    calibration = load_visual_json(args.file)
+    serial = (calibration.serial or args.file.stem).lower()
+    name = args.name_as or (serial if serial.startswith("lkg") else f"lkg-{serial}")
+    profile: Profile = profile_from_calibration(calibration, name, args.views or 45)
+    directory = args.profiles_dir or Path("profiles")
+    target = directory / f"{profile.name}.toml"
+    shipped = available_profiles(None)
+    if profile.name in shipped:
+        raise InputError(f"profiles import: {profile.name!r} is a shipped profile; choose --name")
+    directory.mkdir(parents=True, exist_ok=True)
+    from renderer import io
+
+    io.write_text(target, profile_to_toml(profile))
+    lens = profile.lens
+    print(
+        f"profile {profile.name}: {target} ({profile.panel.width}x{profile.panel.height}, "
+        f"{profile.views.count} views, pitch {lens.pitch:.4f}, slant {lens.tan_slant:.4f}, offset {lens.offset:.4f})"
+    )
     return EXIT_OK
 
 
@@ -411,6 +541,17 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument(
         "--atlas", type=Path, help="quilt atlas; the _qsCxRaA suffix is added to the name"
     )
+    render.add_argument(
+        "--2dz",
+        dest="two_dz",
+        type=Path,
+        help="also write the frame as WOWvx 2D+Z (image | depth at panel size, with header)",
+    )
+    render.add_argument(
+        "--from-quilt",
+        type=Path,
+        help="weave this quilt image (layout from its _qs name or --quilt) instead of a V+D frame",
+    )
     render.set_defaults(run=cmd_render)
 
     sample = commands.add_parser(
@@ -441,13 +582,54 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sample.set_defaults(run=cmd_sample)
 
+    pattern = commands.add_parser(
+        "pattern",
+        help="write a woven calibration pattern for a profile",
+        description="Woven test patterns for dialling in a panel: views (a colour and number per "
+        "view), single (one view white), sweep (a line moving across the views), ramp (grey ramp).",
+    )
+    pattern.add_argument("kind", choices=("views", "single", "sweep", "ramp"))
+    pattern.add_argument("--view", type=int, help="single: the view shown white")
+    pattern.add_argument("--profile", default="default")
+    pattern.add_argument("--profiles-dir", type=Path)
+    pattern.add_argument("--device", type=int)
+    pattern.add_argument("-o", "--output", type=Path, required=True)
+    pattern.set_defaults(run=cmd_pattern)
+
+    simulate = commands.add_parser(
+        "simulate",
+        help="what one eye at a view position sees on a woven panel image",
+        description="Reconstruct the picture an eye at fractional view position V (0..N) sees on a panel.",
+    )
+    simulate.add_argument("panel", type=Path)
+    simulate.add_argument(
+        "--view", type=float, required=True, help="view position, 0..N (v + 0.5 = centre of view v)"
+    )
+    simulate.add_argument("--kernel", choices=("nearest", "gaussian"), default="nearest")
+    simulate.add_argument(
+        "--width", type=float, default=0.5, help="gaussian: crosstalk width in views"
+    )
+    simulate.add_argument("--profile", default="default")
+    simulate.add_argument("--profiles-dir", type=Path)
+    simulate.add_argument("-o", "--output", type=Path, required=True)
+    simulate.set_defaults(run=cmd_simulate)
+
     info = commands.add_parser("info", help="print the GL vendor, renderer, version and limits")
     info.add_argument("--device", type=int, help="EGL device index")
     info.add_argument("--json", action="store_true")
     info.set_defaults(run=cmd_info)
 
     profiles = commands.add_parser("profiles", help="list display profiles, or show one as TOML")
-    profiles.add_argument("name", nargs="?", help="profile to show")
+    profiles.add_argument(
+        "name", nargs="?", help="profile to show, or `import` to import a Looking Glass visual.json"
+    )
+    profiles.add_argument(
+        "file", nargs="?", type=Path, help="import: the visual.json calibration file"
+    )
+    profiles.add_argument(
+        "--name", dest="name_as", help="import: name of the new profile (default lkg-<serial>)"
+    )
+    profiles.add_argument("--views", type=int, help="import: number of views (default 45)")
     profiles.add_argument("--profiles-dir", type=Path)
     profiles.set_defaults(run=cmd_profiles)
 
@@ -556,6 +738,9 @@ def _guarded(run: Callable[[argparse.Namespace], int], args: argparse.Namespace)
     except KeyboardInterrupt:
         print("lentimux: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug: still one line, and its own exit code
+        print(f"lentimux: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_UNEXPECTED
 
 
 def main(argv: Sequence[str] | None = None) -> int:

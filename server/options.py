@@ -55,15 +55,21 @@ class RenderOptions(BaseModel):
         )
 
     def synthesis(self, profile: Profile, loaded: LoadedFrame) -> SynthesisSettings:
-        # A disparity map fixes D and c (the view at s = +1 reproduces it); options still win.
-        disparity = (
-            loaded.max_disparity
-            if loaded.max_disparity is not None
-            else profile.depth.max_disparity
-        )
-        convergence = (
-            loaded.convergence if loaded.convergence is not None else profile.depth.convergence
-        )
+        # Defaults, weakest first: the profile; a WOWvx header whose select bits
+        # claim them (depth gain, 64 = 100 %, and the code at the screen plane);
+        # a disparity map's own D and c. Options given explicitly win over all.
+        disparity = profile.depth.max_disparity
+        convergence = profile.depth.convergence
+        header = loaded.header
+        if header is not None and header.crc_ok:
+            if header.header.factor_select:
+                disparity = profile.depth.max_disparity * header.header.factor / 64.0
+            if header.header.offset_select:
+                convergence = header.header.offset_cc / 255.0
+        if loaded.max_disparity is not None:
+            disparity = loaded.max_disparity
+        if loaded.convergence is not None:
+            convergence = loaded.convergence
         return SynthesisSettings(
             views=self.views if self.views is not None else profile.views.count,
             max_disparity=self.disparity if self.disparity is not None else disparity,

@@ -1,0 +1,186 @@
+"""Display formats from the command line and over HTTP: Looking Glass import, quilts in,
+WOWvx 2D+Z out and in, calibration patterns, the simulated viewer."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from renderer import io
+from renderer.depth import DepthImage
+from renderer.loading import LoadedFrame, frame_from_arrays
+from renderer.patterns import view_colours
+from renderer.profiles import load_profile
+from renderer.wowvx import Header, pack_2dz, read_header, write_header
+from server.app import create_app
+from server.options import RenderOptions
+from server.settings import ServerSettings
+
+REPO = Path(__file__).resolve().parents[1]
+VISUAL_JSON = {
+    "configVersion": "1.0",
+    "serial": "LKG-TEST1",
+    "pitch": {"value": 50.0693473815918},
+    "slope": {"value": -7.521984100341797},
+    "center": {"value": 0.07635253667831421},
+    "fringe": {"value": 0.0},
+    "viewCone": {"value": 40.0},
+    "invView": {"value": 1.0},
+    "verticalAngle": {"value": 0.0},
+    "DPI": {"value": 283.0},
+    "screenW": {"value": 480.0},
+    "screenH": {"value": 270.0},
+    "flipImageX": {"value": 0.0},
+    "flipImageY": {"value": 0.0},
+    "flipSubp": {"value": 0.0},
+}
+
+
+def lentimux(*args: object) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "server.cli", *map(str, args)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def test_import_a_looking_glass_calibration(tmp_path: Path) -> None:
+    (tmp_path / "visual.json").write_text(json.dumps(VISUAL_JSON))
+    done = lentimux(
+        "profiles", "import", tmp_path / "visual.json", "--profiles-dir", tmp_path / "p"
+    )
+    assert done.returncode == 0, done.stderr
+    profile = load_profile("lkg-test1", tmp_path / "p")
+    assert (profile.panel.width, profile.views.count, profile.atlas.columns) == (480, 45, 5)
+    assert profile.lens.invert_views
+    broken = dict(VISUAL_JSON)
+    del broken["DPI"]
+    (tmp_path / "broken.json").write_text(json.dumps(broken))
+    refused = lentimux(
+        "profiles", "import", tmp_path / "broken.json", "--profiles-dir", tmp_path / "p"
+    )
+    assert refused.returncode == 2 and "DPI" in refused.stderr
+
+
+def test_patterns_simulate_back_to_their_view(tmp_path: Path) -> None:
+    done = lentimux(
+        "pattern", "views", "--profile", "alioscopy-8view", "-o", tmp_path / "views.png"
+    )
+    assert done.returncode == 0, done.stderr
+    colours = view_colours(8)
+    for view in (0, 5):
+        seen = lentimux(
+            "simulate",
+            tmp_path / "views.png",
+            "--profile",
+            "alioscopy-8view",
+            "--view",
+            view + 0.5,
+            "-o",
+            tmp_path / f"seen{view}.png",
+        )
+        assert seen.returncode == 0, seen.stderr
+        image = io.read_color(tmp_path / f"seen{view}.png").astype(np.float64) / 255.0
+        corner = image[20:80, 20:200].reshape(-1, 3)  # away from the view number
+        np.testing.assert_allclose(np.median(corner, axis=0), colours[view], atol=2 / 255)
+    single = lentimux("pattern", "single", "--view", 3, "-o", tmp_path / "single.png")
+    assert single.returncode == 0
+    bad = lentimux("pattern", "single", "--view", 99, "-o", tmp_path / "x.png")
+    assert bad.returncode == 2
+
+
+def test_quilt_in_and_2dz_out(tmp_path: Path) -> None:
+    assert lentimux("sample", tmp_path, "--size", "320x180").returncode == 0
+    done = lentimux(
+        "render",
+        "--color",
+        tmp_path / "color_0001.png",
+        "--depth",
+        tmp_path / "depth_0001.png",
+        "--atlas",
+        tmp_path / "q.png",
+        "--2dz",
+        tmp_path / "f2dz.png",
+    )
+    assert done.returncode == 0, done.stderr
+    quilt = next(tmp_path.glob("q_qs3x3a*.png"))
+    woven = lentimux("render", "--from-quilt", quilt, "-o", tmp_path / "panel.png")
+    assert woven.returncode == 0, woven.stderr
+    assert io.read_color(tmp_path / "panel.png").shape == (1080, 1920, 3)
+    liar = tmp_path / "q_qs7x7a1.png"  # 1920 is no multiple of 7
+    liar.write_bytes(quilt.read_bytes())
+    lied = lentimux("render", "--from-quilt", liar, "-o", tmp_path / "p2.png")
+    assert lied.returncode == 2 and "lies about its layout" in lied.stderr
+    frame = io.read_color(tmp_path / "f2dz.png")
+    assert frame.shape == (1080, 1920, 3)
+    found = read_header(frame)
+    assert found is not None and found.crc_ok
+    again = lentimux("render", "--packed", tmp_path / "f2dz.png", "-o", tmp_path / "from2dz.png")
+    assert again.returncode == 0, again.stderr
+
+
+def _loaded_with_header(header: Header, corrupt: bool = False) -> LoadedFrame:
+    color = np.zeros((8, 320, 3), np.uint8)
+    image = write_header(color.copy(), header)
+    if corrupt:
+        image[0, 16 * 2 + 2, 2] ^= 255  # flip one bit of the factor byte
+    loaded = frame_from_arrays(
+        color,
+        DepthImage(np.zeros((8, 320), np.float32), 255, "d"),
+        RenderOptions().depth_spec(load_profile()),
+    )
+    return LoadedFrame(loaded.frame, None, None, read_header(image))
+
+
+def test_wowvx_header_sets_gain_and_screen_plane_unless_overridden() -> None:
+    profile = load_profile()
+    claimed = Header(
+        content_type=2, factor=128, offset_cc=51, factor_select=True, offset_select=True
+    )
+    settings = RenderOptions().synthesis(profile, _loaded_with_header(claimed))
+    assert settings.max_disparity == pytest.approx(2 * profile.depth.max_disparity)
+    assert settings.convergence == pytest.approx(51 / 255)
+    overridden = RenderOptions(disparity=5.0, convergence=0.7).synthesis(
+        profile, _loaded_with_header(claimed)
+    )
+    assert (overridden.max_disparity, overridden.convergence) == (5.0, 0.7)
+    not_claimed = RenderOptions().synthesis(profile, _loaded_with_header(Header(factor=128)))
+    assert not_claimed.max_disparity == profile.depth.max_disparity
+    bad_crc = RenderOptions().synthesis(profile, _loaded_with_header(claimed, corrupt=True))
+    assert bad_crc.max_disparity == profile.depth.max_disparity, (
+        "a header whose CRC fails is ignored"
+    )
+
+
+def test_bad_crc_is_reported_and_ignored(tmp_path: Path) -> None:
+    color = np.full((180, 320, 3), 90, np.uint8)
+    frame = pack_2dz(color, np.full((180, 320), 0.5), Header(factor=128, factor_select=True))
+    frame[0, 16 * 6 + 2, 2] ^= 255  # a CRC bit
+    io.write_image(tmp_path / "bad.png", frame)
+    done = lentimux("render", "--packed", tmp_path / "bad.png", "-o", tmp_path / "p.png")
+    assert done.returncode == 0, done.stderr
+    assert "CRC does not match; header ignored" in done.stderr
+
+
+def test_http_import_and_patterns(tmp_path: Path) -> None:
+    with TestClient(create_app(ServerSettings(profiles_dir=tmp_path))) as client:
+        created = client.post("/v1/profiles/lkg/from-visual-json", json=VISUAL_JSON)
+        assert created.status_code == 201, created.text
+        assert created.json()["views"]["count"] == 45
+        broken = {k: v for k, v in VISUAL_JSON.items() if k != "pitch"}
+        refused = client.post("/v1/profiles/lkg2/from-visual-json", json=broken)
+        assert refused.status_code == 422 and "pitch" in refused.json()["detail"]
+        pattern = client.get("/v1/patterns/single", params={"profile": "lkg", "view": 7})
+        assert pattern.status_code == 200 and pattern.headers["content-type"] == "image/png"
+        (tmp_path / "pattern.png").write_bytes(pattern.content)
+        assert io.read_color(tmp_path / "pattern.png").shape == (270, 480, 3)
+        assert client.get("/v1/patterns/nope").status_code == 404
+        assert client.get("/v1/patterns/single", params={"view": 99}).status_code == 400
