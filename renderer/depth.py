@@ -83,6 +83,10 @@ class DepthSpec:
             )
         if self.unknown is not None:
             _finite_number("depth.unknown", self.unknown)
+            if abs(self.unknown) > float(np.finfo(np.float32).max):
+                raise InputError(
+                    f"depth.unknown: {self.unknown} is beyond the range of the depth values"
+                )
         if _finite_number("depth.disparity_scale", self.disparity_scale) <= 0:
             raise InputError(f"depth.disparity_scale: must be > 0, got {self.disparity_scale!r}")
 

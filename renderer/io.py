@@ -37,6 +37,18 @@ _CORRUPT = "cannot read image (not a PNG/TIFF/JPEG/EXR file or truncated)"
 # --------------------------------------------------------------------------- reading
 
 
+def _error_text(source: object) -> str:
+    """``source.geterror()`` (OIIO module, ImageInput or ImageOutput), never raising.
+
+    A damaged file can leave bytes in OIIO's message that are not UTF-8, and
+    the binding then raises UnicodeDecodeError instead of returning it.
+    """
+    try:
+        return str(source.geterror())  # type: ignore[attr-defined]
+    except UnicodeDecodeError:
+        return "unreadable data (OIIO's message is not text)"
+
+
 def _first_line(message: str) -> str:
     return message.strip().splitlines()[0] if message.strip() else ""
 
@@ -64,14 +76,14 @@ def _open(path: str | os.PathLike[str]) -> oiio.ImageInput:
         raise InputError(f"{path}: file is empty (0 bytes)")
     if not os.access(p, os.R_OK):
         raise InputError(f"{path}: permission denied")
-    oiio.geterror()  # clear stale global errors so the message below is ours
+    _error_text(oiio)  # clear stale global errors so the message below is ours
     # Keep PNG/TIFF colour as stored: by default OIIO premultiplies by alpha
     # on read, which would darken the colour of a (partly) transparent pixel.
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
     inp = oiio.ImageInput.open(str(p), config)
     if inp is None:
-        raise _corrupt(path, oiio.geterror())
+        raise _corrupt(path, _error_text(oiio))
     fmt = inp.format_name()
     spec = inp.spec()
     problem = None
@@ -100,9 +112,9 @@ def _read_channels(
         pixels = inp.read_image(0, 0, chbegin, chend, oiio.UNKNOWN)
     except Exception as exc:  # OIIO raises assorted types from its bindings
         raise _corrupt(path, str(exc)) from None
-    error = inp.geterror()
+    error = _error_text(inp)
     if pixels is None or error:
-        raise _corrupt(path, error or oiio.geterror())
+        raise _corrupt(path, error or _error_text(oiio))
     return np.asarray(pixels).reshape(spec.height, spec.width, chend - chbegin)
 
 
@@ -373,11 +385,11 @@ def _check_image(path: Path, image: np.ndarray) -> np.ndarray:
 
 def _oiio_write(tmp: Path, final: Path, pixels: np.ndarray, sample: str) -> None:
     """Write ``pixels`` to ``tmp`` with OIIO; InputError (naming ``final``) on failure."""
-    oiio.geterror()
+    _error_text(oiio)
     out = oiio.ImageOutput.create(str(tmp))
     if out is None:
         raise InputError(
-            f"{final}: no image writer for this extension ({_first_line(oiio.geterror())})"
+            f"{final}: no image writer for this extension ({_first_line(_error_text(oiio))})"
         )
     height, width, channels = pixels.shape
     spec = oiio.ImageSpec(width, height, channels, sample)
@@ -392,10 +404,10 @@ def _oiio_write(tmp: Path, final: Path, pixels: np.ndarray, sample: str) -> None
         spec.attribute("png:compressionLevel", PNG_COMPRESSION_LEVEL)
     opened = out.open(str(tmp), spec)
     written = opened and out.write_image(np.ascontiguousarray(pixels))
-    error = out.geterror()
+    error = _error_text(out)
     closed = out.close()
     if not (opened and written and closed) or error:
-        detail = _first_line(error or out.geterror() or oiio.geterror()) or "unknown OIIO error"
+        detail = _first_line(error or _error_text(out) or _error_text(oiio)) or "unknown OIIO error"
         raise InputError(f"{final}: cannot write image ({detail})")
 
 

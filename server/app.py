@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 import secrets
 import time
 from collections.abc import AsyncIterator, Awaitable, Callable
@@ -53,6 +54,7 @@ from server.settings import ServerSettings
 from server.worker import RenderWorker
 
 OUTPUTS = ("panel", "atlas")
+PROFILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 FORMATS = ("png", "tiff", "exr")
 LOSSY_FORMATS = ("jpeg", "jpg", "webp")
 _FILE_FIELDS = ("color", "depth", "packed")
@@ -83,7 +85,12 @@ class Metrics:
 
 
 class BodyLimit:
-    """Refuses request bodies over ``limit`` bytes with 413, declared or streamed."""
+    """Refuses request bodies over ``limit`` bytes with 413, declared or streamed.
+
+    A streamed body that crosses the limit ends the request's input; whatever
+    the app then raises (it may arrive wrapped by other middleware), the
+    answer is this 413, unless a response had already begun.
+    """
 
     def __init__(self, app: ASGIApp, limit: int) -> None:
         self.app, self.limit = app, limit
@@ -92,22 +99,33 @@ class BodyLimit:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        declared = dict(scope.get("headers") or []).get(b"content-length")
         too_large = error_response(413, "too_large", f"request body exceeds {self.limit} bytes")
+        declared = dict(scope.get("headers") or []).get(b"content-length")
         if declared is not None and declared.isdigit() and int(declared) > self.limit:
             await too_large(scope, receive, send)
             return
-        seen = 0
+        seen, exceeded, started = 0, False, False
 
         async def counted() -> Message:
-            nonlocal seen
+            nonlocal seen, exceeded
             message = await receive()
             seen += len(message.get("body", b""))
             if seen > self.limit:
+                exceeded = True
                 raise ServiceError(413, "too_large", f"request body exceeds {self.limit} bytes")
             return message
 
-        await self.app(scope, counted, send)
+        async def tracked(message: Message) -> None:
+            nonlocal started
+            started = started or message["type"] == "http.response.start"
+            await send(message)
+
+        try:
+            await self.app(scope, counted, tracked)
+        except BaseException:
+            if not exceeded or started:
+                raise
+            await too_large(scope, receive, send)
 
 
 def create_app(settings: ServerSettings | None = None) -> FastAPI:
@@ -227,7 +245,8 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
             if name in fields:
                 fields[name] = _pair(name, fields[name])  # type: ignore[assignment]
         options = parse_options(fields)
-        profile = load_profile(options.profile, settings.profiles_dir)
+        # Over HTTP a profile is a name, never a path on the server.
+        profile = load_profile(_profile_name(options.profile), settings.profiles_dir)
         loaded = await run_in_threadpool(
             decode_frame,
             files,
@@ -280,6 +299,12 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
     return router
 
 
+def _profile_name(name: str) -> str:
+    if not PROFILE_NAME.fullmatch(name):
+        raise ServiceError(400, "bad_name", f"profile: {name!r} is not a profile name")
+    return name
+
+
 async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]]:
     content_type = request.headers.get("content-type", "")
     if not content_type.startswith("multipart/form-data"):
@@ -290,18 +315,20 @@ async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]
         raise ServiceError(400, "bad_request", f"malformed multipart body: {exc.message}") from None
     files: dict[str, bytes] = {}
     fields: dict[str, str] = {}
-    for name, value in form.multi_items():
-        if name in files or name in fields:
-            raise ServiceError(400, "bad_request", f"{name}: given more than once")
-        if isinstance(value, UploadFile):
-            if name not in _FILE_FIELDS:
-                raise ServiceError(422, "invalid_option", f"{name}: unexpected file field")
-            files[name] = await value.read()
-        elif name in _FILE_FIELDS:
-            raise ServiceError(400, "bad_input", f"{name}: expected a file upload")
-        else:
-            fields[name] = value
-    await form.close()
+    try:
+        for name, value in form.multi_items():
+            if name in files or name in fields:
+                raise ServiceError(400, "bad_request", f"{name}: given more than once")
+            if isinstance(value, UploadFile):
+                if name not in _FILE_FIELDS:
+                    raise ServiceError(422, "invalid_option", f"{name}: unexpected file field")
+                files[name] = await value.read()
+            elif name in _FILE_FIELDS:
+                raise ServiceError(400, "bad_input", f"{name}: expected a file upload")
+            else:
+                fields[name] = value
+    finally:
+        await form.close()  # the spooled upload files, refused or not
     return files, fields
 
 

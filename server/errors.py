@@ -55,6 +55,9 @@ def error_response(
 
 
 def response_for(exc: BaseException) -> JSONResponse:
+    # Middleware built on task groups hands errors over wrapped: answer for the first inside.
+    while isinstance(exc, BaseExceptionGroup) and exc.exceptions:
+        exc = exc.exceptions[0]
     if isinstance(exc, ServiceError):
         return error_response(exc.status, exc.code, exc.detail, exc.headers)
     for kind, status, code in ERROR_TABLE:

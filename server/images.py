@@ -39,15 +39,33 @@ def sniff(data: bytes, field: str) -> str:
     )
 
 
+def _png_size(data: bytes) -> tuple[int, int] | None:
+    """Width and height from a PNG's IHDR, read before any decoder sees the file."""
+    if len(data) >= 24 and data[12:16] == b"IHDR":
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    return None
+
+
 def _stage(directory: Path, field: str, data: bytes, max_pixels: int) -> Path:
     if not data:
         raise ServiceError(400, "bad_input", f"{field}: empty upload")
-    path = directory / f"{field}{sniff(data, field)}"
+    extension = sniff(data, field)
+    declared = _png_size(data) if extension == ".png" else None
+    if declared is not None and declared[0] * declared[1] > max_pixels:
+        raise ServiceError(
+            413,
+            "too_large",
+            f"{field}: {declared[0]}x{declared[1]} exceeds the limit of {max_pixels} pixels",
+        )
+    path = directory / f"{field}{extension}"
     path.write_bytes(data)
     try:
         width, height = io.image_size(path)
     except Exception as exc:  # an unreadable header is bad input, whatever raised it
-        raise ServiceError(400, "bad_input", f"{field}: cannot read image header ({exc})") from None
+        detail = str(exc).replace(f"{directory}/", "")
+        raise ServiceError(
+            400, "bad_input", f"{field}: cannot read image header ({detail})"
+        ) from None
     if width * height > max_pixels:
         raise ServiceError(
             413, "too_large", f"{field}: {width}x{height} exceeds the limit of {max_pixels} pixels"
@@ -89,6 +107,9 @@ def _decode(
 
 def encode(image: np.ndarray, image_format: str, bit_depth: int | None) -> bytes:
     with tempfile.TemporaryDirectory(prefix="lentimux-") as scratch:
-        path = Path(scratch) / f"out{EXTENSIONS[image_format]}"
-        io.write_image(path, image, bit_depth)
+        path = Path(scratch) / f"output{EXTENSIONS[image_format]}"
+        try:
+            io.write_image(path, image, bit_depth)
+        except InputError as exc:  # name the output, not the scratch file
+            raise type(exc)(str(exc).replace(f"{scratch}/", "")) from None
         return path.read_bytes()

@@ -8,7 +8,7 @@ the loaded frame, into the renderer's own settings.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -37,12 +37,16 @@ class RenderOptions(BaseModel):
     depth_channel: str | None = Field(None, max_length=64)
     near: float | None = Field(None, gt=0.0, allow_inf_nan=False)
     far: float | None = Field(None, gt=0.0, allow_inf_nan=False)
-    depth_unknown: float | None = Field(None, allow_inf_nan=False)
+    depth_unknown: float | None = Field(None, ge=-3.4e38, le=3.4e38, allow_inf_nan=False)
     disparity_scale: float = Field(1.0, gt=0.0, allow_inf_nan=False)
     disparity: float | None = Field(None, ge=0.0, le=2048.0, allow_inf_nan=False)
     convergence: float | None = Field(None, ge=0.0, le=1.0, allow_inf_nan=False)
-    grid: tuple[int, int] | None = None
-    quilt: tuple[int, int] | None = None
+    grid: (
+        tuple[Annotated[int, Field(ge=2, le=16384)], Annotated[int, Field(ge=2, le=16384)]] | None
+    ) = None
+    quilt: (
+        tuple[Annotated[int, Field(ge=1, le=128)], Annotated[int, Field(ge=1, le=128)]] | None
+    ) = None
 
     def depth_spec(self, profile: Profile) -> DepthSpec:
         defaults = profile.depth
