@@ -320,6 +320,12 @@ class Renderer:
         self, settings: SynthesisSettings, layout: AtlasLayout, source_w: int, source_h: int
     ) -> None:
         columns, rows = settings.grid or (source_w, source_h)
+        if columns > 2 * source_w or rows > 2 * source_h:
+            # Finer than the depth map adds nothing but time (and memory).
+            raise InputError(
+                f"grid: {columns}x{rows} nodes for a {source_w}x{source_h} frame; "
+                f"at most {2 * source_w}x{2 * source_h}"
+            )
         program = self._program("mesh.vert", "mesh.frag")
         _, array = self._grid(columns, rows)
         framebuffer = self._framebuffer("mesh", "atlas", depth=True)

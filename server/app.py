@@ -241,6 +241,10 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
             raise ServiceError(
                 422, "invalid_option", f"format: {image_format!r} is not one of png, tiff, exr"
             )
+        if image_format == "exr" and bit_depth == 8:
+            raise ServiceError(
+                422, "invalid_option", "bit_depth: EXR is written as 16-bit half or float, not 8"
+            )
         for name in ("quilt", "grid"):
             if name in fields:
                 fields[name] = _pair(name, fields[name])  # type: ignore[assignment]

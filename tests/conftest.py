@@ -23,8 +23,13 @@ def _session_renderer() -> Iterator[Renderer]:
 
 @pytest.fixture
 def gpu(_session_renderer: Renderer) -> Iterator[Renderer]:
+    # Tests may reach the context directly (ctx.program, ctx.error): make it the
+    # thread's current one first, as the renderer's own entry points do; an
+    # earlier test may have created and closed another renderer on this thread.
+    _session_renderer._activate()
     assert _session_renderer.ctx.error == "GL_NO_ERROR"
     yield _session_renderer
+    _session_renderer._activate()
     assert _session_renderer.ctx.error == "GL_NO_ERROR"
 
 

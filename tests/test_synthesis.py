@@ -235,3 +235,9 @@ def test_two_renderers_on_one_thread_keep_their_own_contexts(gpu: Renderer) -> N
     np.testing.assert_array_equal(gpu.render_views(frame, settings), expected)
     with pytest.raises(GPUError, match="closed"):
         other.upload(frame)
+
+
+def test_a_mesh_grid_far_finer_than_the_frame_is_refused(gpu: Renderer) -> None:
+    frame, _ = _frame("smooth")
+    with pytest.raises(InputError, match="grid: 16384x16384 nodes for a 384x216 frame"):
+        gpu.render_views(frame, SynthesisSettings(views=3, method="mesh", grid=(16384, 16384)))

@@ -1,0 +1,239 @@
+"""A real ``lentimux serve`` process under concurrent load.
+
+8 clients x 25 requests, twice, against a server with a render queue of 4.
+Every request sends its own frame: a solid colour that encodes the request's
+id, with constant nearness at the convergence plane, so every view (and so
+the woven panel image) is that colour. The test checks that each answer is
+200 or 503 (with Retry-After), that some are 200, that every 200 carries the
+colour of its own request (no answers mixed up between concurrent requests),
+that the server logged no traceback, and that its resident memory does not
+keep growing from the first round to the second.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import Counter
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx2 as httpx  # the HTTP client of the dev extra (as TestClient uses)
+import numpy as np
+import psutil
+import pytest
+
+from renderer import io as rio
+
+pytestmark = pytest.mark.gpu
+
+REPO = Path(__file__).resolve().parents[1]
+CLIENTS, PER_CLIENT = 8, 25
+QUEUE_SIZE = 4
+W, H = 96, 54
+SMALL_PROFILE = {"panel": {"width": 320, "height": 180}, "views": {"count": 4}}
+CONVERGENCE = 0.5  # the small profile's default; also sent explicitly
+READY_TIMEOUT_S = 60.0
+REQUEST_TIMEOUT = httpx.Timeout(30.0, connect=5.0)
+ROUND_BUDGET_S = 40.0  # a round of 200 requests takes a few seconds on 2 cores
+RSS_SLACK_BYTES = 30 * 1024 * 1024
+RSS_SLACK_RATIO = 0.20
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+@dataclass
+class Server:
+    process: subprocess.Popen[bytes]
+    url: str
+    log: Path
+
+    def log_text(self) -> str:
+        return self.log.read_text(errors="replace")
+
+
+def stop(process: subprocess.Popen[bytes]) -> None:
+    """SIGTERM (uvicorn shuts down gracefully, the lifespan stops the worker), then kill."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+        try:
+            process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(timeout=10)
+
+
+@pytest.fixture
+def server(tmp_path: Path) -> Iterator[Server]:
+    port = free_port()
+    log = tmp_path / "server.log"
+    env = {
+        **os.environ,
+        "LENTIMUX_QUEUE_SIZE": str(QUEUE_SIZE),
+        "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
+    }
+    command = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1"]
+    command += ["--port", str(port), "--profiles-dir", str(tmp_path / "profiles")]
+    with log.open("wb") as sink:
+        process = subprocess.Popen(
+            command, cwd=REPO, env=env, stdout=sink, stderr=subprocess.STDOUT
+        )
+    try:
+        url = f"http://127.0.0.1:{port}"
+        wait_ready(process, url, log)
+        yield Server(process, url, log)
+    finally:
+        stop(process)
+
+
+def wait_ready(process: subprocess.Popen[bytes], url: str, log: Path) -> None:
+    deadline = time.monotonic() + READY_TIMEOUT_S
+    with httpx.Client(base_url=url, timeout=2.0) as client:
+        while time.monotonic() < deadline:
+            if process.poll() is not None:
+                pytest.fail(f"server exited with {process.returncode}:\n{log.read_text()}")
+            try:
+                if client.get("/readyz").status_code == 200:
+                    return
+            except httpx.TransportError:
+                pass
+            time.sleep(0.2)
+    pytest.fail(f"server not ready after {READY_TIMEOUT_S:.0f} s:\n{log.read_text()}")
+
+
+# --------------------------------------------------------------------------- frames
+
+
+def colour_of(request_id: int) -> tuple[int, int, int]:
+    """A distinct 8-bit colour per request id (0..511): 8 levels 36 apart per channel."""
+    assert 0 <= request_id < 512
+    return 36 * (request_id % 8), 36 * (request_id // 8 % 8), 36 * (request_id // 64)
+
+
+def encode_png(directory: Path, name: str, array: np.ndarray, bits: int) -> bytes:
+    return rio.write_image(directory / name, array, bits).read_bytes()
+
+
+def make_frames(ids: range) -> tuple[dict[int, bytes], bytes]:
+    """Colour PNG per id, and the one depth PNG they share (nearness = convergence)."""
+    with tempfile.TemporaryDirectory(prefix="lentimux-load-") as scratch:
+        directory = Path(scratch)
+        colours = {
+            i: encode_png(directory, f"c{i}.png", np.full((H, W, 3), colour_of(i), np.uint8), 8)
+            for i in ids
+        }
+        depth = encode_png(directory, "d.png", np.full((H, W), CONVERGENCE, np.float32), 16)
+    return colours, depth
+
+
+def decode_png(data: bytes) -> np.ndarray:
+    with tempfile.TemporaryDirectory(prefix="lentimux-load-") as scratch:
+        path = Path(scratch) / "answer.png"
+        path.write_bytes(data)
+        return rio.read_color(path)
+
+
+# --------------------------------------------------------------------------- load
+
+
+@dataclass
+class Outcome:
+    request_id: int
+    status: int
+    problem: str | None = None  # set when the answer breaks a rule
+
+
+def check(request_id: int, response: httpx.Response) -> Outcome:
+    status = response.status_code
+    if status == 503:
+        retry = response.headers.get("retry-after", "")
+        body = response.json()
+        if not retry.isdigit() or not body.get("error") or not body.get("detail"):
+            return Outcome(request_id, status, f"503 without Retry-After/JSON: {response.text}")
+        return Outcome(request_id, status)
+    if status != 200:
+        return Outcome(request_id, status, f"unexpected {status}: {response.text[:300]}")
+    if response.headers.get("x-lentimux-profile") != "small":
+        return Outcome(request_id, status, f"wrong profile header {response.headers}")
+    image = decode_png(response.content)
+    if image.shape != (180, 320, 3):
+        return Outcome(request_id, status, f"image of shape {image.shape}")
+    expected = colour_of(request_id)
+    worst = int(np.abs(image.astype(np.int16) - np.array(expected, np.int16)).max())
+    if worst > 1:  # colours of different ids are 36 apart
+        got = tuple(int(v) for v in image[90, 160])
+        return Outcome(request_id, status, f"colour {got} != {expected} (mixed up?)")
+    return Outcome(request_id, status)
+
+
+def run_round(server: Server, ids: range, colours: dict[int, bytes], depth: bytes):
+    """CLIENTS threads, each with its own connection, sending PER_CLIENT requests in turn."""
+    chunks = [ids[k::CLIENTS] for k in range(CLIENTS)]
+    start = threading.Barrier(CLIENTS)
+
+    def client_loop(my_ids: range) -> list[Outcome]:
+        outcomes = []
+        with httpx.Client(base_url=server.url, timeout=REQUEST_TIMEOUT) as client:
+            start.wait(timeout=30)
+            for request_id in my_ids:
+                files = {
+                    "color": (f"c{request_id}.png", colours[request_id], "image/png"),
+                    "depth": ("d.png", depth, "image/png"),
+                }
+                fields = {"profile": "small", "convergence": str(CONVERGENCE)}
+                response = client.post("/v1/render", files=files, data=fields)
+                outcomes.append(check(request_id, response))
+        return outcomes
+
+    began = time.monotonic()
+    with ThreadPoolExecutor(CLIENTS) as pool:
+        futures = [pool.submit(client_loop, chunk) for chunk in chunks]
+        outcomes = [o for f in futures for o in f.result(timeout=ROUND_BUDGET_S * 2)]
+    return outcomes, time.monotonic() - began
+
+
+def test_concurrent_clients_get_their_own_frames_and_memory_stays_flat(server: Server) -> None:
+    with httpx.Client(base_url=server.url, timeout=REQUEST_TIMEOUT) as client:
+        created = client.put("/v1/profiles/small", json=SMALL_PROFILE)
+        assert created.status_code in (200, 201), created.text
+    total = CLIENTS * PER_CLIENT
+    colours, depth = make_frames(range(2 * total))
+    process = psutil.Process(server.process.pid)
+
+    rss: list[int] = []
+    statuses: list[Counter[int]] = []
+    for round_index in range(2):
+        ids = range(round_index * total, (round_index + 1) * total)
+        outcomes, seconds = run_round(server, ids, colours, depth)
+        assert len(outcomes) == total
+        assert seconds < ROUND_BUDGET_S, f"round {round_index} took {seconds:.1f} s"
+        problems = [f"#{o.request_id}: {o.problem}" for o in outcomes if o.problem]
+        assert not problems, "\n".join(problems[:20])
+        statuses.append(Counter(o.status for o in outcomes))
+        assert statuses[-1][200] > 0, statuses
+        rss.append(process.memory_info().rss)
+
+    assert server.process.poll() is None, server.log_text()
+    with httpx.Client(base_url=server.url, timeout=REQUEST_TIMEOUT) as client:
+        assert client.get("/readyz").status_code == 200
+    grown = rss[1] - rss[0]
+    # Shown with -s or on failure: the load the test really made.
+    print(f"statuses per round {statuses}; RSS {[f'{r / 2**20:.0f} MiB' for r in rss]}")
+    allowed = max(RSS_SLACK_BYTES, int(RSS_SLACK_RATIO * rss[0]))
+    assert grown <= allowed, (
+        f"RSS grew by {grown / 2**20:.1f} MiB from round 1 ({rss[0] / 2**20:.0f} MiB) "
+        f"to round 2 ({rss[1] / 2**20:.0f} MiB); allowed {allowed / 2**20:.0f} MiB; {statuses}"
+    )
+    assert "Traceback" not in server.log_text(), server.log_text()[-3000:]
