@@ -57,7 +57,8 @@ gpu-bundle: venv
 	$(BIN)/pip wheel --quiet --no-deps -w gpu-bundle/wheels .
 	$(BIN)/pip download --quiet -d gpu-bundle/wheels --only-binary=:all: --python-version 3.12 \
 		--platform manylinux2014_x86_64 --platform manylinux_2_28_x86_64 --platform manylinux_2_17_x86_64 \
-		moderngl numpy OpenImageIO OpenEXR pydantic rich pytest hypothesis
+		moderngl numpy OpenImageIO OpenEXR pydantic pydantic-settings fastapi uvicorn python-multipart \
+		prometheus-client tqdm av pytest hypothesis httpx2 psutil
 	cd gpu-bundle/debs && apt-get download libegl1 libglvnd0 2>/dev/null || echo "(no apt: EGL loader debs not bundled)"
 
 gpu-check:
