@@ -12,7 +12,7 @@ import json
 import re
 import secrets
 import time
-from collections.abc import AsyncIterator, Awaitable, Callable
+from collections.abc import AsyncIterator
 from concurrent.futures import Future
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -84,6 +84,42 @@ class Metrics:
         self.gl = Info("lentimux_gl", "GL renderer of the render worker", registry=self.registry)
 
 
+class CountRequests:
+    """Counts requests by route and status; turns anything unhandled into the JSON error shape.
+
+    Plain ASGI (not BaseHTTPMiddleware), so that the endpoint still sees the
+    client's disconnect while it waits for its render job.
+    """
+
+    def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
+        self.app, self.metrics = app, metrics
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        status = 500
+        started = False
+
+        async def observed(message: Message) -> None:
+            nonlocal status, started
+            if message["type"] == "http.response.start":
+                status, started = int(message["status"]), True
+            await send(message)
+
+        try:
+            await self.app(scope, receive, observed)
+        except Exception as exc:  # mapped like every other error; never a bare 500 page
+            if started:
+                raise
+            response = response_for(exc)
+            status = response.status_code
+            await response(scope, receive, send)
+        finally:
+            path = getattr(scope.get("route"), "path", "unmatched")
+            self.metrics.requests.labels(path, scope.get("method", ""), str(status)).inc()
+
+
 class BodyLimit:
     """Refuses request bodies over ``limit`` bytes with 413, declared or streamed.
 
@@ -153,19 +189,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.state.settings, app.state.worker, app.state.metrics = settings, worker, metrics
     install_error_handlers(app)
 
-    @app.middleware("http")
-    async def count_requests(
-        request: Request, call_next: Callable[[Request], Awaitable[Response]]
-    ) -> Response:
-        try:
-            response = await call_next(request)
-        except Exception as exc:  # mapped like every other error; never a bare 500 page
-            response = response_for(exc)
-        route = request.scope.get("route")
-        path = getattr(route, "path", "unmatched")
-        metrics.requests.labels(path, request.method, str(response.status_code)).inc()
-        return response
-
+    app.add_middleware(CountRequests, metrics=metrics)
     app.add_middleware(BodyLimit, limit=settings.max_upload_bytes)
     app.include_router(_render_router(settings, worker, metrics))
     app.include_router(_profiles_router(settings))

@@ -237,3 +237,49 @@ def test_concurrent_clients_get_their_own_frames_and_memory_stays_flat(server: S
         f"to round 2 ({rss[1] / 2**20:.0f} MiB); allowed {allowed / 2**20:.0f} MiB; {statuses}"
     )
     assert "Traceback" not in server.log_text(), server.log_text()[-3000:]
+
+
+def test_a_client_that_gives_up_leaves_no_work_behind(server: Server, tmp_path: Path) -> None:
+    """A request whose client leaves while it waits in the queue is dropped, not rendered."""
+    with tempfile.TemporaryDirectory(prefix="lentimux-gone-") as scratch:
+        directory = Path(scratch)
+        big = encode_png(directory, "big.png", np.full((540, 960, 3), 120, np.uint8), 8)
+        small = encode_png(directory, "small.png", np.full((H, W, 3), 60, np.uint8), 8)
+        depth_big = encode_png(directory, "db.png", np.full((540, 960), 0.5, np.float32), 16)
+        depth_small = encode_png(directory, "ds.png", np.full((H, W), 0.5, np.float32), 16)
+    # The blocker keeps the one render worker busy for seconds: 64 views, a mesh per view.
+    blocker_fields = {"method": "mesh", "views": "64"}
+    outcome: dict[str, int] = {}
+    finished: dict[str, float] = {}
+
+    def block() -> None:
+        with httpx.Client(base_url=server.url, timeout=httpx.Timeout(120.0)) as client:
+            files = {"color": ("b.png", big), "depth": ("d.png", depth_big)}
+            outcome["blocker"] = client.post(
+                "/v1/render", files=files, data=blocker_fields
+            ).status_code
+            finished["blocker"] = time.monotonic()
+
+    thread = threading.Thread(target=block)
+    thread.start()
+    time.sleep(1.0)  # the blocker is decoded and rendering by now
+    with httpx.Client(base_url=server.url, timeout=httpx.Timeout(1.0, connect=5.0)) as client:
+        files = {"color": ("s.png", small), "depth": ("d.png", depth_small)}
+        with pytest.raises(httpx.TimeoutException):
+            client.post("/v1/render", files=files)  # gives up while queued
+        gave_up = time.monotonic()
+    thread.join(120)
+    assert outcome.get("blocker") == 200
+    if finished["blocker"] < gave_up + 0.5:
+        # On llvmpipe (CI) the blocker takes seconds; a fast GPU can finish it
+        # before the other client has even given up, and then there is nothing to check.
+        pytest.skip("the renderer finished the blocking job before the client gave up")
+    time.sleep(0.5)  # let the worker pass over the abandoned job
+    with httpx.Client(base_url=server.url, timeout=10.0) as client:
+        metrics = client.get("/metrics").text
+        assert client.get("/readyz").status_code == 200
+    rendered = next(
+        line for line in metrics.splitlines() if line.startswith("lentimux_render_seconds_count")
+    )
+    assert float(rendered.split()[-1]) == 1.0, "only the blocker was rendered"
+    assert 'status="499"' in metrics, "the abandoned request was answered as client-gone"
