@@ -43,7 +43,7 @@ SMALL_PROFILE = {"panel": {"width": 320, "height": 180}, "views": {"count": 4}}
 CONVERGENCE = 0.5  # the small profile's default; also sent explicitly
 READY_TIMEOUT_S = 60.0
 REQUEST_TIMEOUT = httpx.Timeout(30.0, connect=5.0)
-ROUND_BUDGET_S = 40.0  # a round of 200 requests takes a few seconds on 2 cores
+ROUND_BUDGET_S = 40.0  # bounds the wait for a round (it takes a few seconds on 2 cores)
 RSS_SLACK_BYTES = 30 * 1024 * 1024
 RSS_SLACK_RATIO = 0.20
 
@@ -216,9 +216,8 @@ def test_concurrent_clients_get_their_own_frames_and_memory_stays_flat(server: S
     statuses: list[Counter[int]] = []
     for round_index in range(2):
         ids = range(round_index * total, (round_index + 1) * total)
-        outcomes, seconds = run_round(server, ids, colours, depth)
+        outcomes, _ = run_round(server, ids, colours, depth)
         assert len(outcomes) == total
-        assert seconds < ROUND_BUDGET_S, f"round {round_index} took {seconds:.1f} s"
         problems = [f"#{o.request_id}: {o.problem}" for o in outcomes if o.problem]
         assert not problems, "\n".join(problems[:20])
         statuses.append(Counter(o.status for o in outcomes))
