@@ -9,6 +9,11 @@ import numpy as np
 from .errors import InputError
 
 
+def bit_depth_of(image: np.ndarray) -> int:
+    """Bits per channel an image's dtype carries: 8, 16, or 32 for float."""
+    return {np.dtype(np.uint8): 8, np.dtype(np.uint16): 16}.get(image.dtype, 32)
+
+
 @dataclass(frozen=True)
 class Frame:
     """A colour image and its nearness map, both with row 0 at the top.
@@ -47,4 +52,4 @@ class Frame:
     @property
     def bit_depth(self) -> int:
         """Bits per channel of the colour source: 8, 16 or 32 (float)."""
-        return {np.dtype(np.uint8): 8, np.dtype(np.uint16): 16}.get(self.color.dtype, 32)
+        return bit_depth_of(self.color)

@@ -26,6 +26,8 @@ from .errors import InputError
 # other format OIIO knows (BMP, GIF, ...) is refused.
 READ_EXTENSIONS: tuple[str, ...] = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".exr")
 PNG_COMPRESSION_LEVEL = 1
+LOSSLESS_EXTENSIONS: tuple[str, ...] = (".png", ".tif", ".tiff", ".exr")
+"""What woven images may be written as: lossy coding destroys the subpixel pattern."""
 WRITE_EXTENSIONS: tuple[str, ...] = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".exr")
 
 # OIIO format names accepted on read.

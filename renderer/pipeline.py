@@ -27,7 +27,7 @@ from . import shaders
 from .atlas import AtlasLayout, layout_for
 from .context import create_context, gl_info
 from .errors import GPUError, InputError, ShaderError
-from .frame import Frame
+from .frame import Frame, bit_depth_of
 from .holes import fill_holes
 from .profiles import Profile
 from .views import SynthesisSettings, camera_positions, grid_indices, shear_matrix
@@ -361,7 +361,7 @@ class Renderer:
         rgba = np.concatenate(
             [atlas, np.full(atlas.shape[:2] + (1,), _opaque(atlas.dtype), atlas.dtype)], axis=2
         )
-        bits = {np.dtype(np.uint8): 8, np.dtype(np.uint16): 16}.get(atlas.dtype, 32)
+        bits = bit_depth_of(atlas)
         texture = self._texture("atlas", (layout.width, layout.height), 4, _GL_DTYPE[bits])
         texture.write(np.ascontiguousarray(rgba.astype(_NUMPY_DTYPE[bits])))
 

@@ -30,6 +30,9 @@ def _fraction(value: object) -> object:
 
 FractionFloat = Annotated[float, BeforeValidator(_fraction)]
 
+PROFILE_NAME = r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}"
+"""Letters, digits, '.', '_', '-', not starting with '.': a safe file name, no paths."""
+
 
 class _Model(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -89,7 +92,7 @@ class DepthDefaults(_Model):
 
 
 class Profile(_Model):
-    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
+    name: str = Field(pattern=rf"^{PROFILE_NAME}$")
     """Profile name: letters, digits, '.', '_', '-'."""
     description: str = ""
     panel: Panel = Panel()
@@ -153,6 +156,11 @@ def available_profiles(user_dir: Path | None = None) -> dict[str, Path]:
 
 
 DEFAULT_PROFILE = "default"
+
+
+def is_shipped(name: str) -> bool:
+    """A profile shipped in ``configs/``: user files can neither replace nor delete it."""
+    return (configs_dir() / f"{name}.toml").is_file()
 
 
 def load_profile(

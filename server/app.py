@@ -40,8 +40,10 @@ from renderer.lookingglass import parse_visual_json, profile_from_calibration
 from renderer.patterns import PATTERNS, pattern_views
 from renderer.pipeline import Renderer, panel_layout
 from renderer.profiles import (
+    PROFILE_NAME,
     Profile,
     available_profiles,
+    is_shipped,
     load_profile,
     parse_profile,
     profile_to_toml,
@@ -54,7 +56,7 @@ from server.settings import ServerSettings
 from server.worker import RenderWorker
 
 OUTPUTS = ("panel", "atlas")
-PROFILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+PROFILE_NAME_RE = re.compile(PROFILE_NAME)
 FORMATS = ("png", "tiff", "exr")
 LOSSY_FORMATS = ("jpeg", "jpg", "webp")
 _FILE_FIELDS = ("color", "depth", "packed")
@@ -328,7 +330,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
 
 
 def _profile_name(name: str) -> str:
-    if not PROFILE_NAME.fullmatch(name):
+    if not PROFILE_NAME_RE.fullmatch(name):
         raise ServiceError(400, "bad_name", f"profile: {name!r} is not a profile name")
     return name
 
@@ -419,7 +421,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         name: str, response: Response, body: Annotated[dict[str, Any], Body()]
     ) -> dict[str, Any]:
         checked_name(name)
-        if (shipped / f"{name}.toml").exists():
+        if is_shipped(name):
             raise ServiceError(
                 409, "shipped_profile", f"{name}: shipped profiles cannot be overwritten"
             )
@@ -446,7 +448,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         name: str, body: Annotated[dict[str, Any], Body()], views: int = 45
     ) -> dict[str, Any]:
         checked_name(name)
-        if (shipped / f"{name}.toml").exists():
+        if is_shipped(name):
             raise ServiceError(
                 409, "shipped_profile", f"{name}: shipped profiles cannot be overwritten"
             )
@@ -465,7 +467,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
     )
     def delete_profile(name: str) -> Response:
         checked_name(name)
-        if (shipped / f"{name}.toml").exists():
+        if is_shipped(name):
             raise ServiceError(
                 409, "shipped_profile", f"{name}: shipped profiles cannot be deleted"
             )

@@ -18,10 +18,8 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
-import os
 import re
 import sys
-import tempfile
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -34,6 +32,7 @@ import numpy as np
 
 from renderer import __version__, io
 from renderer.errors import InputError, LentimuxError
+from renderer.io import LOSSLESS_EXTENSIONS
 from renderer.loading import LoadedFrame, frame_from_arrays, load_frame
 from renderer.pipeline import Renderer, RenderResult
 from renderer.profiles import Profile, load_profile
@@ -42,7 +41,6 @@ from server.sequences import format_frame, has_placeholder, is_video, resolve
 from server.video import LosslessVideoWriter, PackedVideoReader
 
 MANIFEST_NAME = "lentimux-manifest.json"
-LOSSLESS_EXTENSIONS = (".png", ".tif", ".tiff", ".exr")
 
 
 @dataclass(frozen=True)
@@ -230,16 +228,7 @@ class Manifest:
             **self.header,
             "frames": dict(sorted(self.frames.items(), key=lambda kv: int(kv[0]))),
         }
-        descriptor, temporary = tempfile.mkstemp(prefix=".lentimux-manifest.", dir=self.path.parent)
-        try:
-            with os.fdopen(descriptor, "w") as handle:
-                json.dump(body, handle, indent=1)
-                handle.flush()
-                os.fsync(handle.fileno())
-            os.replace(temporary, self.path)
-        except BaseException:
-            Path(temporary).unlink(missing_ok=True)
-            raise
+        io.write_text(self.path, json.dumps(body, indent=1))
 
 
 # -- progress -----------------------------------------------------------------------------------

@@ -16,7 +16,6 @@ from renderer import __version__
 from renderer.errors import GPUError, InputError, LentimuxError
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_INPUT, EXIT_GPU = 0, 1, 2, 3
-LOSSLESS_EXTENSIONS = (".png", ".tif", ".tiff", ".exr")
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -94,6 +93,8 @@ def _options(args: argparse.Namespace):  # noqa: ANN202 - RenderOptions, importe
 
 
 def _check_output(path: Path, what: str) -> None:
+    from renderer.io import LOSSLESS_EXTENSIONS
+
     if path.suffix.lower() not in LOSSLESS_EXTENSIONS:
         raise InputError(
             f"{path}: {what} must be lossless ({', '.join(LOSSLESS_EXTENSIONS)}); "
@@ -199,7 +200,9 @@ def _weave_quilt(args: argparse.Namespace) -> int:
     profile = profile.model_copy(
         update={"views": profile.views.model_copy(update={"count": layout.views})}
     )
-    bits = {1: 8, 2: 16}.get(atlas.dtype.itemsize, 8)
+    from renderer.frame import bit_depth_of
+
+    bits = bit_depth_of(atlas)  # a float (EXR) quilt is woven in float, not squeezed to 8 bits
     with Renderer(args.device) as renderer:
         renderer.load_atlas(atlas, layout)
         renderer.weave(profile, layout, bits)
@@ -356,7 +359,7 @@ def cmd_profiles(args: argparse.Namespace) -> int:
 
 def _import_visual_json(args: argparse.Namespace) -> int:
     from renderer.lookingglass import load_visual_json, profile_from_calibration
-    from renderer.profiles import Profile, available_profiles, profile_to_toml
+    from renderer.profiles import Profile, is_shipped, profile_to_toml
 
     if args.file is None:
         raise InputError("profiles import: give the visual.json file")
@@ -366,8 +369,7 @@ def _import_visual_json(args: argparse.Namespace) -> int:
     profile: Profile = profile_from_calibration(calibration, name, args.views or 45)
     directory = args.profiles_dir or Path("profiles")
     target = directory / f"{profile.name}.toml"
-    shipped = available_profiles(None)
-    if profile.name in shipped:
+    if is_shipped(profile.name):
         raise InputError(f"profiles import: {profile.name!r} is a shipped profile; choose --name")
     directory.mkdir(parents=True, exist_ok=True)
     from renderer import io
