@@ -22,10 +22,17 @@ class Frame:
     encoded in the source file: sRGB for PNG/JPEG/TIFF, linear for EXR).
     ``nearness`` is (H, W) float32 in [0, 1], 1 = nearest; NaN marks a hole
     (unknown depth).
+
+    ``background_color`` and ``background_nearness``, when given, are a
+    second layer of the same size and types: what lies behind the foreground
+    (Declipse's background quadrants). Views that look behind a depth edge
+    show it instead of an extrapolated background.
     """
 
     color: np.ndarray
     nearness: np.ndarray
+    background_color: np.ndarray | None = None
+    background_nearness: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.color.ndim != 3 or self.color.shape[2] != 3:
@@ -40,6 +47,32 @@ class Frame:
             raise InputError(f"depth: dtype {self.nearness.dtype} is not float32")
         if self.color.shape[0] == 0 or self.color.shape[1] == 0:
             raise InputError("colour: image has zero size")
+        if (self.background_color is None) != (self.background_nearness is None):
+            raise InputError("background layer: needs both a colour and a depth image")
+        if self.background_color is not None and self.background_nearness is not None:
+            if self.background_color.shape != self.color.shape:
+                raise InputError(
+                    f"background colour: shape {self.background_color.shape} does not match "
+                    f"colour {self.color.shape}"
+                )
+            if self.background_color.dtype != self.color.dtype:
+                raise InputError(
+                    f"background colour: dtype {self.background_color.dtype} does not match "
+                    f"colour {self.color.dtype}"
+                )
+            if self.background_nearness.shape != self.nearness.shape:
+                raise InputError(
+                    f"background depth: shape {self.background_nearness.shape} does not match "
+                    f"depth {self.nearness.shape}"
+                )
+            if self.background_nearness.dtype != np.float32:
+                raise InputError(
+                    f"background depth: dtype {self.background_nearness.dtype} is not float32"
+                )
+
+    @property
+    def has_background(self) -> bool:
+        return self.background_color is not None
 
     @property
     def width(self) -> int:

@@ -25,6 +25,32 @@ class LoadedFrame:
     """The WOWvx header of a packed 2D+Z frame, when it carries one."""
 
 
+def declipse_from_image(image: np.ndarray, spec: DepthSpec, source: str) -> LoadedFrame:
+    """A Declipse frame: four quadrants, image | depth over background image | background depth.
+
+    The two layers are converted as one depth image, so a disparity map's D
+    and any remapping are shared and both layers shift alike.
+    """
+    height = image.shape[0]
+    if height % 2:
+        raise InputError(
+            f"{source}: Declipse frame has odd height {height}; expected two rows of quadrants"
+        )
+    half = height // 2
+    color, depth = io.split_packed(image[:half], source)
+    background_color, background_depth = io.split_packed(image[half:], source)
+    stacked = replace(depth, values=np.concatenate([depth.values, background_depth.values], axis=0))
+    loaded = frame_from_arrays(np.concatenate([color, background_color], axis=0), stacked, spec)
+    both = loaded.frame
+    frame = Frame(
+        np.ascontiguousarray(both.color[:half]),
+        np.ascontiguousarray(both.nearness[:half]),
+        np.ascontiguousarray(both.color[half:]),
+        np.ascontiguousarray(both.nearness[half:]),
+    )
+    return replace(loaded, frame=frame)
+
+
 def frame_from_arrays(color: np.ndarray, depth: DepthImage, spec: DepthSpec) -> LoadedFrame:
     """Build a frame from decoded colour and raw depth; depth of another size is resampled."""
     converted = to_nearness(depth, spec)
@@ -50,19 +76,24 @@ def load_frame(
     packed: str | Path | None = None,
     spec: DepthSpec | None = None,
     depth_channel: str | None = None,
+    declipse: str | Path | None = None,
 ) -> LoadedFrame:
-    """Read a V+D frame from separate colour and depth files, or from one packed 2D+Z image."""
+    """Read a V+D frame from separate colour and depth files, one packed 2D+Z image,
+    or one Declipse image (2D+Z with a background layer)."""
     spec = spec or DepthSpec()
-    if packed is not None:
-        if color is not None or depth is not None:
-            raise InputError("input: give --packed alone, or --color with --depth")
-        image = io.read_color(packed)
-        rgb, raw = io.split_packed(image, str(packed))
+    if packed is not None or declipse is not None:
+        if color is not None or depth is not None or (packed is not None and declipse is not None):
+            raise InputError("input: give --packed or --declipse alone, or --color with --depth")
+        path = packed if packed is not None else declipse
+        image = io.read_color(path)  # type: ignore[arg-type]  # one of the two is set
         header = read_header(image)
-        if header is not None and rgb.shape[0] > 1:
+        if header is not None and image.shape[0] > 1:
             # The header's bits sit in the blue of the top row: not picture.
-            rgb = rgb.copy()
-            rgb[0] = rgb[1]
+            image = image.copy()
+            image[0] = image[1]
+        if declipse is not None:
+            return replace(declipse_from_image(image, spec, str(declipse)), header=header)
+        rgb, raw = io.split_packed(image, str(packed))
         return replace(frame_from_arrays(rgb, raw, spec), header=header)
     else:
         if color is None or depth is None:

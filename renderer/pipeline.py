@@ -68,8 +68,11 @@ class Renderer:
         self._textures: dict[str, moderngl.Texture] = {}
         self._renderbuffers: dict[str, moderngl.Renderbuffer] = {}
         self._framebuffers: dict[str, moderngl.Framebuffer] = {}
-        self._grids: dict[tuple[int, int], tuple[moderngl.Buffer, moderngl.VertexArray]] = {}
+        self._grid_indices: dict[tuple[int, int], moderngl.Buffer] = {}
+        self._grids: dict[tuple[int, int, int], tuple[moderngl.Buffer, moderngl.VertexArray]] = {}
         self._nearness_range = (0.0, 1.0)
+        self._background_range = (0.0, 1.0)
+        self._has_background = False
         self._closed = False
 
     # -- lifetime ---------------------------------------------------------
@@ -92,8 +95,9 @@ class Renderer:
         self._closed = True
         for framebuffer in self._framebuffers.values():
             framebuffer.release()
-        for buffer, array in self._grids.values():
+        for _, array in self._grids.values():
             array.release()
+        for buffer in self._grid_indices.values():
             buffer.release()
         for array in self._arrays.values():
             array.release()
@@ -105,6 +109,7 @@ class Renderer:
             program.release()
         self._framebuffers.clear()
         self._grids.clear()
+        self._grid_indices.clear()
         self._arrays.clear()
         self._renderbuffers.clear()
         self._textures.clear()
@@ -215,13 +220,19 @@ class Renderer:
             )
         return self._framebuffers["parking:parking:False"]
 
-    def _grid(self, columns: int, rows: int) -> tuple[moderngl.Buffer, moderngl.VertexArray]:
-        if (columns, rows) not in self._grids:
-            program = self._program("mesh.vert", "mesh.frag")
-            indices = self.ctx.buffer(grid_indices(columns, rows).tobytes())
+    def _grid(
+        self, columns: int, rows: int, program: moderngl.Program
+    ) -> tuple[moderngl.Buffer, moderngl.VertexArray]:
+        """The index buffer of a grid and its vertex array for ``program`` (both kept)."""
+        key = (columns, rows, program.glo)
+        if key not in self._grids:
+            indices = self._grid_indices.get((columns, rows))
+            if indices is None:
+                indices = self.ctx.buffer(grid_indices(columns, rows).tobytes())
+                self._grid_indices[(columns, rows)] = indices
             array = self.ctx.vertex_array(program, [], index_buffer=indices, index_element_size=4)
-            self._grids[(columns, rows)] = (indices, array)
-        return self._grids[(columns, rows)]
+            self._grids[key] = (indices, array)
+        return self._grids[key]
 
     def _check(self, stage: str) -> None:
         error = self.ctx.error
@@ -244,26 +255,30 @@ class Renderer:
     # -- stages -----------------------------------------------------------
 
     def upload(self, frame: Frame, timings: dict[str, float] | None = None) -> None:
-        """Send the frame's colour and (hole-filled) nearness to the GPU."""
+        """Send the frame's colour and (hole-filled) nearness, and its background layer, to the GPU."""
         self._activate()
         with self._stage(timings, "prepare"):
-            nearness = fill_holes(frame.nearness)
-            if np.isnan(nearness).all():
-                raise InputError("depth: no valid pixels (all holes)")
-            low, high = float(nearness.min()), float(nearness.max())
-            if low < 0.0 or high > 1.0:
-                nearness = np.clip(nearness, 0.0, 1.0)
-                low, high = max(low, 0.0), min(high, 1.0)
-            self._nearness_range = (low, high)
+            nearness, self._nearness_range = _prepared_nearness(frame.nearness, "depth")
+            background = None
+            if frame.background_nearness is not None:
+                background, self._background_range = _prepared_nearness(
+                    frame.background_nearness, "background depth"
+                )
         with self._stage(timings, "upload"):
-            size = (frame.width, frame.height)
-            color = self._texture("color", size, 3, _SOURCE_DTYPE[frame.color.dtype])
-            color.write(np.ascontiguousarray(frame.color))
-            # Sampled NEAREST: each source pixel is a flat patch of depth, so a
-            # depth edge stays an edge instead of a ramp through depths that
-            # exist nowhere in the frame (and llvmpipe searches ~40% faster).
-            depth = self._texture("nearness", size, 1, "f4", filtered=False)
-            depth.write(np.ascontiguousarray(nearness, dtype=np.float32))
+            self._upload_layer("", frame.color, nearness)
+            self._has_background = frame.background_color is not None and background is not None
+            if frame.background_color is not None and background is not None:
+                self._upload_layer("background_", frame.background_color, background)
+
+    def _upload_layer(self, prefix: str, color: np.ndarray, nearness: np.ndarray) -> None:
+        size = (color.shape[1], color.shape[0])
+        texture = self._texture(f"{prefix}color", size, 3, _SOURCE_DTYPE[color.dtype])
+        texture.write(np.ascontiguousarray(color))
+        # Sampled NEAREST: each source pixel is a flat patch of depth, so a
+        # depth edge stays an edge instead of a ramp through depths that
+        # exist nowhere in the frame (and llvmpipe searches ~40% faster).
+        depth = self._texture(f"{prefix}nearness", size, 1, "f4", filtered=False)
+        depth.write(np.ascontiguousarray(nearness, dtype=np.float32))
 
     def synthesize(
         self,
@@ -289,32 +304,53 @@ class Renderer:
                 self._mesh(settings, layout, source_w, source_h)
 
     def _raymarch(self, settings: SynthesisSettings, layout: AtlasLayout, source_w: int) -> None:
-        defines = {"REFINE_STEPS": settings.refine_steps}
-        program = self._program("fullscreen.vert", "raymarch.frag", defines)
+        background = self._has_background and settings.holes == "background"
+        program = self._program(
+            "fullscreen.vert", "raymarch.frag", _synthesis_defines(settings, background)
+        )
         framebuffer = self._framebuffer("synthesis", "atlas")
         framebuffer.use()
-        self._textures["color"].use(0)
-        self._textures["nearness"].use(1)
         # One coarse step per pixel of the view being drawn: finer steps only
         # find features the view is too small to show.
         scale = layout.tile_width / source_w * settings.steps_per_pixel
         _set_uniforms(
             program,
             {
-                "u_color": 0,
-                "u_nearness": 1,
+                **self._bind_synthesis_inputs(settings, source_w, scale, background),
                 "u_layout": (layout.columns, layout.rows),
-                "u_tile_size": (float(layout.tile_width), float(layout.tile_height)),
                 "u_inv_tile_size": (1.0 / layout.tile_width, 1.0 / layout.tile_height),
                 "u_views": settings.views,
-                "u_max_disparity": settings.max_disparity,
-                "u_convergence": settings.convergence,
-                "u_source_width": float(source_w),
-                "u_steps_per_pixel": scale,
-                "u_nearness_range": self._nearness_range,
             },
         )
         self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
+
+    def _bind_synthesis_inputs(
+        self, settings: SynthesisSettings, source_w: int, steps_per_pixel: float, background: bool
+    ) -> dict[str, object]:
+        """Bind the source textures to units 0-3; the uniforms of ``synthesis.glsl``."""
+        self._textures["color"].use(0)
+        self._textures["nearness"].use(1)
+        uniforms: dict[str, object] = {
+            "u_color": 0,
+            "u_nearness": 1,
+            "u_max_disparity": settings.max_disparity,
+            "u_convergence": settings.convergence,
+            "u_source_width": float(source_w),
+            "u_steps_per_pixel": steps_per_pixel,
+            "u_nearness_range": self._nearness_range,
+            "u_hole_threshold": settings.hole_threshold,
+        }
+        if background:
+            self._textures["background_color"].use(2)
+            self._textures["background_nearness"].use(3)
+            uniforms.update(
+                {
+                    "u_background_color": 2,
+                    "u_background_nearness": 3,
+                    "u_background_range": self._background_range,
+                }
+            )
+        return uniforms
 
     def _mesh(
         self, settings: SynthesisSettings, layout: AtlasLayout, source_w: int, source_h: int
@@ -326,15 +362,39 @@ class Renderer:
                 f"grid: {columns}x{rows} nodes for a {source_w}x{source_h} frame; "
                 f"at most {2 * source_w}x{2 * source_h}"
             )
-        program = self._program("mesh.vert", "mesh.frag")
-        _, array = self._grid(columns, rows)
-        framebuffer = self._framebuffer("mesh", "atlas", depth=True)
-        framebuffer.use()
-        framebuffer.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
-        self._textures["color"].use(0)
-        self._textures["nearness"].use(1)
-        _set_uniforms(program, {"u_color": 0, "u_nearness": 1, "u_grid": (columns, rows)})
+        tear = settings.holes == "background"
+        defines = {"HOLES": "HOLES_BACKGROUND" if tear else "HOLES_STRETCH"}
+        program = self._program("mesh.vert", "mesh.frag", defines)
+        _, array = self._grid(columns, rows, program)
+        if tear:
+            # Colour and nearness of every view, holes marked by alpha < 0,
+            # then filled into the atlas by mesh_fill.frag.
+            self._texture("mesh_views", (layout.width, layout.height), 4, "f4", filtered=False)
+            framebuffer = self._framebuffer("mesh", "mesh_views", depth=True)
+            framebuffer.use()
+            framebuffer.clear(0.0, 0.0, 0.0, -1.0, depth=1.0)
+        else:
+            framebuffer = self._framebuffer("mesh", "atlas", depth=True)
+            framebuffer.use()
+            framebuffer.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+        # A background layer is one more torn mesh behind the frame's: the
+        # depth test shows it through the holes of the first, and the fill
+        # pass only sees what neither covers.
+        layers = [("color", "nearness")]
+        if tear and self._has_background:
+            layers.insert(0, ("background_color", "background_nearness"))
+        _set_uniforms(
+            program,
+            {
+                "u_color": 0,
+                "u_nearness": 1,
+                "u_grid": (columns, rows),
+                "u_hole_threshold": settings.hole_threshold,
+            },
+        )
         self.ctx.enable(moderngl.DEPTH_TEST)
+        # Nearness 0 lands on the far plane, z = 1, the cleared depth: it must pass.
+        self.ctx.depth_func = "<="
         try:
             for view, s in enumerate(camera_positions(settings.views)):
                 x0, y0 = layout.tile_origin(view)
@@ -345,11 +405,39 @@ class Renderer:
                 _uniform(program, "u_edge_extend").value = (
                     abs(float(shear[0, 2])) + 4.0 / layout.tile_width
                 )
-                array.render(moderngl.TRIANGLES)
+                if "u_stretch_scale" in program:
+                    # Stretch in source pixels: the shear moves nodes by source
+                    # pixels, so a cell widens by -s D dn whatever the grid size.
+                    _uniform(program, "u_stretch_scale").value = s * settings.max_disparity
+                for color, nearness in layers:
+                    self._textures[color].use(0)
+                    self._textures[nearness].use(1)
+                    array.render(moderngl.TRIANGLES)
         finally:
             self.ctx.disable(moderngl.DEPTH_TEST)
             framebuffer.scissor = None  # type: ignore[assignment]  # None disables the scissor
             framebuffer.viewport = (0, 0, layout.width, layout.height)
+        if tear:
+            self._fill_mesh_holes(settings, layout, source_w)
+
+    def _fill_mesh_holes(
+        self, settings: SynthesisSettings, layout: AtlasLayout, source_w: int
+    ) -> None:
+        program = self._program("fullscreen.vert", "mesh_fill.frag")
+        self._framebuffer("synthesis", "atlas").use()
+        self._textures["mesh_views"].use(0)
+        # No hole is wider than the largest stretch, D source pixels at s = +-1.
+        widest = int(np.ceil(settings.max_disparity * layout.tile_width / source_w)) + 2
+        _set_uniforms(
+            program,
+            {
+                "u_views": 0,
+                "u_tile_width": float(layout.tile_width),
+                "u_inv_tile_width": 1.0 / layout.tile_width,
+                "u_max_search": widest,
+            },
+        )
+        self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
 
     def load_atlas(self, atlas: np.ndarray, layout: AtlasLayout) -> None:
         """Upload an existing quilt image (H, W, 3) so it can be woven without synthesis."""
@@ -449,6 +537,27 @@ class Renderer:
         self.upload(frame)
         self.synthesize(settings, layout, 32)
         return split(self.read("atlas"), layout)
+
+
+def _prepared_nearness(nearness: np.ndarray, what: str) -> tuple[np.ndarray, tuple[float, float]]:
+    """Holes filled, clipped to [0, 1]; with its (nearest, farthest) range for the search."""
+    nearness = fill_holes(nearness)
+    if np.isnan(nearness).all():
+        raise InputError(f"{what}: no valid pixels (all holes)")
+    low, high = float(nearness.min()), float(nearness.max())
+    if low < 0.0 or high > 1.0:
+        nearness = np.clip(nearness, 0.0, 1.0)
+        low, high = max(low, 0.0), min(high, 1.0)
+    return nearness, (low, high)
+
+
+def _synthesis_defines(settings: SynthesisSettings, background: bool) -> dict[str, object]:
+    """The defines of ``synthesis.glsl`` for these settings."""
+    return {
+        "REFINE_STEPS": settings.refine_steps,
+        "HOLES": "HOLES_BACKGROUND" if settings.holes == "background" else "HOLES_STRETCH",
+        "BACKGROUND_LAYER": int(background),
+    }
 
 
 def _opaque(dtype: np.dtype) -> float:

@@ -731,6 +731,15 @@ class Scene:
             in_frame=(source_x >= 0.0) & (source_x < self.width),
         )
 
+    def behind_top_layer(self) -> Scene:
+        """This scene without its top layer: an exact background layer (Declipse)
+        wherever only the top layer hides something."""
+        if len(self.layers) < 2:
+            raise ValueError(f"scene {self.name}: a single layer has nothing behind it")
+        return Scene(
+            f"{self.name}-behind", self.width, self.height, self.layers[:-1], self.supersample
+        )
+
     # -- internals -------------------------------------------------------
 
     def _render(

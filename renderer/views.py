@@ -16,6 +16,8 @@ from .errors import InputError
 
 Method = Literal["raymarch", "mesh"]
 METHODS: tuple[str, ...] = ("raymarch", "mesh")
+HoleMode = Literal["background", "stretch"]
+HOLE_MODES: tuple[str, ...] = ("background", "stretch")
 MAX_VIEWS = 128
 
 
@@ -38,6 +40,11 @@ class SynthesisSettings:
     """raymarch: coarse search steps per view pixel of search span."""
     refine_steps: int = 2
     """raymarch: bisection steps after the coarse search (a secant step follows)."""
+    holes: HoleMode = "background"
+    """What a view shows behind a foreground edge: the background continued
+    (from the frame's background layer where it has one) or the edge stretched."""
+    hole_threshold: float = 1.0
+    """Source pixels of stretch across a depth step that make it a hole."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.views <= MAX_VIEWS:
@@ -54,6 +61,12 @@ class SynthesisSettings:
             raise InputError(f"steps_per_pixel: {self.steps_per_pixel} is out of range 0.05..8")
         if not 0 <= self.refine_steps <= 16:
             raise InputError(f"refine_steps: {self.refine_steps} is out of range 0..16")
+        if self.holes not in HOLE_MODES:
+            raise InputError(f"holes: {self.holes!r} is not one of {', '.join(HOLE_MODES)}")
+        if not 0.0 < self.hole_threshold <= 1024.0:
+            raise InputError(
+                f"hole_threshold: {self.hole_threshold} is out of range (0, 1024] pixels"
+            )
 
 
 def camera_positions(views: int) -> np.ndarray:

@@ -59,7 +59,7 @@ OUTPUTS = ("panel", "atlas")
 PROFILE_NAME_RE = re.compile(PROFILE_NAME)
 FORMATS = ("png", "tiff", "exr")
 LOSSY_FORMATS = ("jpeg", "jpg", "webp")
-_FILE_FIELDS = ("color", "depth", "packed")
+_FILE_FIELDS = ("color", "depth", "packed", "declipse")
 
 
 class Metrics:
@@ -239,7 +239,8 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         responses={200: {"content": {t: {} for t in MEDIA_TYPES.values()}}},
     )
     async def render(request: Request) -> Response:
-        """Multipart fields: files ``color`` + ``depth``, or ``packed`` (2D+Z side by side);
+        """Multipart fields: files ``color`` + ``depth``, ``packed`` (2D+Z side by side) or
+        ``declipse`` (2D+Z over background 2D+Z);
         text fields ``output`` (panel|atlas), ``format`` (png|tiff|exr), ``bit_depth`` (8|16)
         and the render options of ``lentimux render`` (``profile``, ``views``, ``method``,
         ``depth_kind``, ``disparity``, ``convergence``, ``near``, ``far``, ``depth_unknown``,

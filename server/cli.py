@@ -37,6 +37,11 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
     source.add_argument(
         "--packed", type=Path, help="2D+Z side-by-side image: colour left, depth right"
     )
+    source.add_argument(
+        "--declipse",
+        type=Path,
+        help="Declipse image: colour | depth over background colour | background depth",
+    )
     depth = parser.add_argument_group("depth")
     depth.add_argument(
         "--depth-kind",
@@ -67,6 +72,12 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
     )
     views.add_argument(
         "--method", choices=("raymarch", "mesh"), default="raymarch", help="view synthesis method"
+    )
+    views.add_argument(
+        "--holes",
+        choices=("background", "stretch"),
+        help="what views show behind foreground edges: the background continued "
+        "(default; the frame's background layer where it has one) or the edge stretched",
     )
     views.add_argument(
         "--disparity", type=float, help="max disparity D in source pixels (default: the profile's)"
@@ -125,7 +136,12 @@ def cmd_render(args: argparse.Namespace) -> int:
     options = _options(args)
     profile = load_profile(options.profile, args.profiles_dir)
     loaded = load_frame(
-        args.color, args.depth, args.packed, options.depth_spec(profile), options.depth_channel
+        args.color,
+        args.depth,
+        args.packed,
+        options.depth_spec(profile),
+        options.depth_channel,
+        declipse=args.declipse,
     )
     settings = options.synthesis(profile, loaded)
     frame = loaded.frame
@@ -145,7 +161,8 @@ def cmd_render(args: argparse.Namespace) -> int:
         written.append(("2D+Z", io.write_image(args.two_dz, _two_dz(frame, profile))))
     if loaded.header is not None and not loaded.header.crc_ok:
         print(
-            f"lentimux: warning: {args.packed}: WOWvx header CRC does not match; header ignored",
+            f"lentimux: warning: {args.packed or args.declipse}: WOWvx header CRC does not match; "
+            "header ignored",
             file=sys.stderr,
         )
     if result.panel is not None:
@@ -661,6 +678,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--profiles-dir",
         "--views",
         "--method",
+        "--holes",
         "--depth-kind",
         "--depth-channel",
         "--near",

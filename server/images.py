@@ -15,7 +15,7 @@ import numpy as np
 from renderer import io
 from renderer.depth import DepthImage, DepthSpec
 from renderer.errors import InputError
-from renderer.loading import LoadedFrame, frame_from_arrays
+from renderer.loading import LoadedFrame, frame_from_arrays, load_frame
 from server.errors import ServiceError
 
 _MAGIC = (
@@ -92,15 +92,24 @@ def _decode(
     depth_channel: str | None,
     max_pixels: int,
 ) -> LoadedFrame:
-    if "packed" in files:
-        if "color" in files or "depth" in files:
-            raise ServiceError(400, "bad_input", "send either packed, or color with depth")
-        rgb, raw = io.read_packed(_stage(directory, "packed", files["packed"], max_pixels))
-    elif "color" in files and "depth" in files:
+    single = [name for name in ("packed", "declipse") if name in files]
+    if single:
+        if len(single) > 1 or "color" in files or "depth" in files:
+            raise ServiceError(
+                400, "bad_input", "send one of packed, declipse, or color with depth"
+            )
+        path = _stage(directory, single[0], files[single[0]], max_pixels)
+        # As from the command line, including a WOWvx header on the top line.
+        if single[0] == "packed":
+            return load_frame(packed=path, spec=spec)
+        return load_frame(declipse=path, spec=spec)
+    if "color" in files and "depth" in files:
         rgb = io.read_color(_stage(directory, "color", files["color"], max_pixels))
         raw = io.read_depth(_stage(directory, "depth", files["depth"], max_pixels), depth_channel)
     else:
-        raise ServiceError(400, "bad_input", "send the fields color and depth, or packed")
+        raise ServiceError(
+            400, "bad_input", "send the fields color and depth, or packed, or declipse"
+        )
     raw = DepthImage(raw.values, raw.integer_max, raw.source.replace(f"{directory}/", ""))
     return frame_from_arrays(rgb, raw, spec)
 

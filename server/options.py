@@ -33,6 +33,7 @@ class RenderOptions(BaseModel):
     profile: str = "default"
     views: int | None = Field(None, ge=1, le=128)
     method: Literal["raymarch", "mesh"] = "raymarch"
+    holes: Literal["background", "stretch"] = "background"
     depth_kind: Literal["nearness", "farness", "metric", "disparity"] | None = None
     depth_channel: str | None = Field(None, max_length=64)
     near: float | None = Field(None, gt=0.0, allow_inf_nan=False)
@@ -80,6 +81,7 @@ class RenderOptions(BaseModel):
             convergence=self.convergence if self.convergence is not None else convergence,
             method=self.method,
             grid=self.grid,
+            holes=self.holes,
         )
 
     def layout(

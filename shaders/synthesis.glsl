@@ -1,0 +1,162 @@
+// View synthesis by backward search: the colour that the camera at position
+// s sees at source coordinate uv. Shared by every method that synthesizes
+// per pixel (raymarch.frag: one view per quilt tile).
+//
+// A source point at u_src with nearness n lands in view s at
+//     u = u_src - s * D * (n - c) / W            (lenticular.md §1)
+// so the view pixel at u sees the first surface met along
+//     u_src(n) = u + s * D * (n - c) / W,  n from near to far:
+// the first n with nearness(u_src(n)) >= n. Coarse steps find the bracket,
+// bisection refines it, a secant step ends it; stopping at the first hit
+// gives occlusion for free. The search spans only the layer's own nearness
+// range [lo, hi]: above hi nothing can be hit, and at lo the ray is sure to
+// be at or behind the surface, so a narrower span costs fewer steps.
+//
+// Disocclusions. Where the view looks behind a foreground edge, the ray does
+// not meet a surface but the side of the depth step: between the two ends of
+// its bracket the surface jumps towards the viewer. The jump, in pixels of
+// shift, |s| D (n_below - n_above), is how far a mesh triangle across that
+// step would stretch; above u_hole_threshold the pixel is a hole and HOLES
+// decides what it shows:
+//   HOLES_STRETCH     the side of the step (the edge colour smeared across
+//                     the hole: what a rubber-sheet mesh shows);
+//   HOLES_BACKGROUND  the background continued behind the edge. With a
+//                     background layer (BACKGROUND_LAYER) the ray is searched
+//                     again through it. Without one (or where the background
+//                     layer has a step of its own), the background surface
+//                     is taken to go on at the depth it has at the edge, and
+//                     to carry the colour of the source pixel one beyond the
+//                     last background pixel before the edge (the edge pixel
+//                     itself mixes both surfaces). That pixel depends only
+//                     on the edge, not on s, so every view fills the same
+//                     hole with the same colour and nothing shimmers as the
+//                     eye moves through the cone.
+//
+// Uniforms: u_color (RGB), u_nearness (R32F, NEAREST, NaN holes already
+//   filled), u_max_disparity (D, source px), u_convergence (c),
+//   u_source_width (W px), u_nearness_range (lo, hi of u_nearness),
+//   u_steps_per_pixel (coarse steps per source pixel of search span),
+//   u_hole_threshold (px of stretch that make a hole);
+//   with BACKGROUND_LAYER also u_background_color, u_background_nearness,
+//   u_background_range.
+// Defines: REFINE_STEPS, HOLES (HOLES_STRETCH or HOLES_BACKGROUND),
+//   BACKGROUND_LAYER (0 or 1).
+#define HOLES_STRETCH 0
+#define HOLES_BACKGROUND 1
+
+uniform sampler2D u_color;
+uniform sampler2D u_nearness;
+uniform float u_max_disparity;
+uniform float u_convergence;
+uniform float u_source_width;
+uniform float u_steps_per_pixel;
+uniform vec2 u_nearness_range;
+uniform float u_hole_threshold;
+#if BACKGROUND_LAYER
+uniform sampler2D u_background_color;
+uniform sampler2D u_background_nearness;
+uniform vec2 u_background_range;
+#endif
+
+struct Hit {
+    float n;          // nearness of the hit along the ray
+    float jump;       // surface jump across the final bracket (nearness)
+    float above_x;    // source x (uv units) of the bracket's front end
+};
+
+// The first surface of `depth` along the ray of uv, for a shift of `shift`
+// uv units per unit of nearness.
+Hit search(sampler2D depth, vec2 uv, float shift, vec2 range) {
+    float lo = range.x;
+    float hi = range.y;
+    float span_px = abs(shift) * u_source_width * (hi - lo);
+    int steps = int(clamp(ceil(span_px * u_steps_per_pixel), 1.0, 256.0));
+    float above = hi;  // ray still in front of the surface here
+    float below = lo;  // ray at or behind the surface here (every nearness is >= lo)
+    float gap_above = -1.0;
+    float gap_below = 0.0;
+    bool first = true;
+    float step = (hi - lo) / float(steps);
+    for (int i = 0; i <= steps; ++i) {
+        float n = hi - float(i) * step;
+        // Signed gap between the surface and the ray at nearness n: >= 0 is a hit.
+        float g = textureLod(depth, vec2(uv.x + shift * (n - u_convergence), uv.y), 0.0).r - n;
+        if (g >= 0.0) {
+            below = n;
+            gap_below = g;
+            break;
+        }
+        above = n;
+        gap_above = g;
+        first = false;
+    }
+    for (int i = 0; i < REFINE_STEPS; ++i) {
+        float n = 0.5 * (above + below);
+        float g = textureLod(depth, vec2(uv.x + shift * (n - u_convergence), uv.y), 0.0).r - n;
+        if (g >= 0.0) {
+            below = n;
+            gap_below = g;
+        } else {
+            above = n;
+            gap_above = g;
+        }
+    }
+    // Last step: where the gap, linear between the two ends, crosses zero.
+    float t = gap_below / max(gap_below - gap_above, 1e-6);
+    Hit hit;
+    hit.n = clamp(below + t * (above - below), below, above);
+    // A hit on the very first sample has no front end: nothing jumped.
+    hit.jump = first ? 0.0 : (gap_below + below) - (gap_above + above);
+    hit.above_x = uv.x + shift * (above - u_convergence);
+    return hit;
+}
+
+// Colour of the layer (`color`, `depth`, nearness `range`) along the ray of
+// uv; `hole` tells that the ray met the side of a depth step there, and the
+// colour returned is then the background continued (see above), or with
+// HOLES_STRETCH, the step's side.
+vec3 layer_color(sampler2D color, sampler2D depth, vec2 range, vec2 uv, float s, float shift,
+                 out bool hole) {
+    Hit hit = search(depth, uv, shift, range);
+    float hit_x = uv.x + shift * (hit.n - u_convergence);
+    hole = false;
+#if HOLES == HOLES_BACKGROUND
+    // Seen from the foreground, the background lies towards sign(shift).
+    float away = sign(shift);
+    float stretch = abs(s) * u_max_disparity;
+    // The last background pixel before the step: on a wall, the one under
+    // the bracket's front end; else the hit pixel itself if the next pixel
+    // towards the foreground is a step up. Such an edge pixel's colour is
+    // part foreground (anti-aliasing in the source), a halo in the view.
+    hole = hit.jump * stretch > u_hole_threshold;
+    float edge = floor(hit.above_x * u_source_width);
+    if (!hole) {
+        float next = textureLod(depth, vec2(hit_x - away / u_source_width, uv.y), 0.0).r;
+        hole = (next - hit.n) * stretch > u_hole_threshold;
+        edge = floor(hit_x * u_source_width);
+    }
+    if (hole) {
+        return textureLod(color, vec2((edge + away + 0.5) / u_source_width, uv.y), 0.0).rgb;
+    }
+#endif
+    return textureLod(color, vec2(hit_x, uv.y), 0.0).rgb;
+}
+
+vec3 synthesize(vec2 uv, float s) {
+    float shift = s * u_max_disparity / u_source_width;
+    if (shift == 0.0) {
+        return textureLod(u_color, uv, 0.0).rgb;
+    }
+    bool hole;
+    vec3 seen = layer_color(u_color, u_nearness, u_nearness_range, uv, s, shift, hole);
+#if BACKGROUND_LAYER
+    // Behind the foreground: what the background layer shows along the same
+    // ray (continued in its turn where it has a step of its own).
+    if (hole) {
+        bool behind_hole;
+        seen = layer_color(u_background_color, u_background_nearness, u_background_range,
+                           uv, s, shift, behind_hole);
+    }
+#endif
+    return seen;
+}

@@ -1,0 +1,107 @@
+"""Declipse input: four quadrants (image, depth / background image, background depth),
+read from files, the command line and HTTP, and used to fill disocclusions."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from renderer import io
+from renderer.errors import InputError
+from renderer.loading import load_frame
+from server.app import create_app
+from server.settings import ServerSettings
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _declipse(path: Path, height: int = 24, width: int = 32) -> dict[str, np.ndarray]:
+    """Write a Declipse PNG with distinct quadrants; return what each quadrant holds."""
+    rng = np.random.default_rng(7)
+    layers = {
+        "color": rng.integers(0, 256, (height, width, 3), dtype=np.uint8),
+        "depth": rng.integers(0, 256, (height, width), dtype=np.uint8),
+        "background_color": rng.integers(0, 256, (height, width, 3), dtype=np.uint8),
+        "background_depth": rng.integers(0, 256, (height, width), dtype=np.uint8),
+    }
+    grey = {
+        name: np.repeat(layers[name][..., None], 3, axis=2)
+        for name in ("depth", "background_depth")
+    }
+    top = np.concatenate([layers["color"], grey["depth"]], axis=1)
+    bottom = np.concatenate([layers["background_color"], grey["background_depth"]], axis=1)
+    io.write_image(path, np.concatenate([top, bottom], axis=0))
+    return layers
+
+
+def test_quadrants_are_read_in_the_specified_order(tmp_path: Path) -> None:
+    expected = _declipse(tmp_path / "frame.png")
+    frame = load_frame(declipse=tmp_path / "frame.png").frame
+    assert frame.has_background
+    np.testing.assert_array_equal(frame.color, expected["color"])
+    np.testing.assert_array_equal(frame.background_color, expected["background_color"])
+    # Nearness (the default kind): the 8-bit code over 255, white = near.
+    np.testing.assert_allclose(frame.nearness, expected["depth"] / 255.0, atol=1e-6)
+    np.testing.assert_allclose(
+        frame.background_nearness, expected["background_depth"] / 255.0, atol=1e-6
+    )
+
+
+def test_a_declipse_frame_with_odd_height_is_refused(tmp_path: Path) -> None:
+    io.write_image(tmp_path / "odd.png", np.zeros((25, 64, 3), np.uint8))
+    with pytest.raises(InputError, match="odd.png: Declipse frame has odd height 25"):
+        load_frame(declipse=tmp_path / "odd.png")
+
+
+def test_declipse_goes_alone(tmp_path: Path) -> None:
+    _declipse(tmp_path / "frame.png")
+    with pytest.raises(InputError, match="--declipse alone"):
+        load_frame(packed=tmp_path / "frame.png", declipse=tmp_path / "frame.png")
+
+
+def test_render_a_declipse_frame_from_the_command_line(tmp_path: Path) -> None:
+    _declipse(tmp_path / "frame.png")
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "server.cli",
+            "render",
+            "--declipse",
+            tmp_path / "frame.png",
+            "--views",
+            "4",
+            "--atlas",
+            tmp_path / "quilt.png",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    written = list(tmp_path.glob("quilt_qs*.png"))
+    assert len(written) == 1
+    assert io.read_color(written[0]).std() > 0
+
+
+def test_http_takes_a_declipse_field(tmp_path: Path) -> None:
+    _declipse(tmp_path / "frame.png")
+    data = (tmp_path / "frame.png").read_bytes()
+    with TestClient(create_app(ServerSettings(profiles_dir=tmp_path / "profiles"))) as client:
+        answer = client.post(
+            "/v1/render",
+            files={"declipse": ("f.png", data)},
+            data={"output": "atlas", "views": "4"},
+        )
+        assert answer.status_code == 200, answer.text
+        both = client.post(
+            "/v1/render", files={"declipse": ("f.png", data), "packed": ("f.png", data)}
+        )
+        assert both.status_code == 400
+        assert "one of packed, declipse" in both.json()["detail"]

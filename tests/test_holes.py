@@ -1,0 +1,145 @@
+"""Disocclusions: filled from the background, the same way in every view.
+
+Gains sit just under what was measured here (384x216, 9 views, D = 24 px,
+c = 0.5, llvmpipe): mean PSNR over the side views and over every pixel
+whose source point lies in the frame, background fill against stretch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from renderer.errors import InputError
+from renderer.frame import Frame
+from renderer.metrics import psnr
+from renderer.pipeline import Renderer
+from renderer.scenes import Everywhere, Gradient, Layer, Rect, Scene, Solid, flat, make_scene
+from renderer.views import SynthesisSettings, camera_positions
+
+WIDTH, HEIGHT, VIEWS, DISPARITY, CONVERGENCE = 384, 216, 9, 24.0, 0.5
+
+# (scene, method) -> dB that background fill gains over stretch (measured minus a margin).
+GAINS = {
+    ("layers", "raymarch"): 2.0,
+    ("layers", "mesh"): 1.3,
+    ("text", "raymarch"): 2.8,
+    ("text", "mesh"): 1.4,
+}
+
+
+def _scores(gpu: Renderer, scene: Scene, frame: Frame, **options: object) -> tuple[float, float]:
+    """Mean PSNR of the side views over in-frame pixels and over visible pixels."""
+    settings = SynthesisSettings(
+        views=VIEWS, max_disparity=DISPARITY, convergence=CONVERGENCE, **options
+    )
+    views = gpu.render_views(frame, settings)
+    every, visible = [], []
+    for view, s in enumerate(camera_positions(VIEWS)):
+        if s == 0.0:
+            continue
+        sample = scene.view_sample(float(s), DISPARITY, CONVERGENCE)
+        every.append(psnr(views[view], sample.color, sample.in_frame))
+        visible.append(psnr(views[view], sample.color, sample.visible & sample.in_frame))
+    return float(np.mean(every)), float(np.mean(visible))
+
+
+@pytest.mark.parametrize(("scene_name", "method"), sorted(GAINS))
+def test_background_fill_beats_stretch(gpu: Renderer, scene_name: str, method: str) -> None:
+    scene = make_scene(scene_name, WIDTH, HEIGHT)
+    frame = Frame(*scene.frame())
+    stretch_all, stretch_visible = _scores(gpu, scene, frame, method=method, holes="stretch")
+    fill_all, fill_visible = _scores(gpu, scene, frame, method=method, holes="background")
+    assert fill_all - stretch_all >= GAINS[(scene_name, method)], (fill_all, stretch_all)
+    # What a view can know is untouched by the fill.
+    assert fill_visible >= stretch_visible - 0.05, (fill_visible, stretch_visible)
+
+
+def _square_scene() -> Scene:
+    """A red card (n = 1) over a far plane (n = 0) with a red-free gradient."""
+    width, height = 96, 48
+    background = Layer(
+        flat(0.0),
+        Everywhere(),
+        Gradient((0.0, 0.2, 0.9), (0.0, 0.9, 0.2), 0.0, 0.0, float(width), 0.0),
+        "far plane",
+    )
+    card = Layer(flat(1.0), Rect(36.0, 12.0, 60.0, 36.0), Solid((1.0, 0.0, 0.0)), "card")
+    return Scene("square", width, height, (background, card))
+
+
+def _holes(scene: Scene, views: np.ndarray, settings: SynthesisSettings) -> list[np.ndarray]:
+    """Each side view's disoccluded pixels, (K, 3) colours, away from the top and bottom edges."""
+    found = []
+    for view, s in enumerate(camera_positions(settings.views)):
+        if s == 0.0:
+            continue
+        sample = scene.view_sample(float(s), settings.max_disparity, settings.convergence)
+        mask = sample.disoccluded & sample.in_frame
+        mask[:14] = mask[34:] = False
+        assert mask.sum() > 0
+        found.append(views[view][mask])
+    return found
+
+
+@pytest.mark.parametrize("method", ["raymarch", "mesh"])
+def test_fill_is_background_and_the_same_in_every_view(gpu: Renderer, method: str) -> None:
+    scene = _square_scene()
+    frame = Frame(*scene.frame())
+    # Shifts of whole pixels (s D (n - c) = 5 or 10 px) so that no view resamples.
+    filled = SynthesisSettings(views=5, max_disparity=20.0, convergence=0.5, method=method)
+    stretched = SynthesisSettings(
+        views=5, max_disparity=20.0, convergence=0.5, method=method, holes="stretch"
+    )
+    holes = _holes(scene, gpu.render_views(frame, filled), filled)
+    for colors in holes:
+        assert colors[:, 0].max() < 0.02  # no red: never the foreground
+    # One colour per side of the card, whichever view: a fill that does not shimmer.
+    left = np.concatenate(holes[:2])  # s < 0: the card moves right, the hole opens on its left
+    right = np.concatenate(holes[2:])
+    for side in (left, right):
+        assert np.ptp(side, axis=0).max() < 2.0 / 255.0
+    assert np.abs(left.mean(axis=0) - right.mean(axis=0)).max() > 0.1  # two different edges
+    # The same pixels stretched carry the card's edge: the test can tell the difference.
+    smeared = _holes(scene, gpu.render_views(frame, stretched), stretched)
+    assert max(colors[:, 0].max() for colors in smeared) > 0.2
+
+
+@pytest.mark.parametrize("method", ["raymarch", "mesh"])
+def test_a_background_layer_fills_holes_with_what_was_hidden(gpu: Renderer, method: str) -> None:
+    scene = make_scene("layers", WIDTH, HEIGHT)
+    color, nearness = scene.frame()
+    behind_color, behind_nearness = scene.behind_top_layer().frame()
+    guessed, _ = _scores(gpu, scene, Frame(color, nearness), method=method)
+    known, _ = _scores(
+        gpu, scene, Frame(color, nearness, behind_color, behind_nearness), method=method
+    )
+    assert known - guessed >= 2.0, (known, guessed)  # measured: raymarch 2.9 dB, mesh 2.3 dB
+
+
+def test_stretch_ignores_a_background_layer(gpu: Renderer) -> None:
+    scene = make_scene("layers", WIDTH, HEIGHT)
+    color, nearness = scene.frame()
+    behind = scene.behind_top_layer().frame()
+    settings = SynthesisSettings(views=5, holes="stretch")
+    alone = gpu.render_views(Frame(color, nearness), settings)
+    layered = gpu.render_views(Frame(color, nearness, *behind), settings)
+    np.testing.assert_array_equal(alone, layered)
+
+
+def test_hole_settings_are_checked() -> None:
+    with pytest.raises(InputError, match="holes"):
+        SynthesisSettings(holes="smear")  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="hole_threshold"):
+        SynthesisSettings(hole_threshold=0.0)
+
+
+def test_a_background_layer_must_match_the_frame() -> None:
+    color = np.zeros((4, 6, 3), np.float32)
+    nearness = np.zeros((4, 6), np.float32)
+    with pytest.raises(InputError, match="background layer: needs both"):
+        Frame(color, nearness, background_color=color)
+    with pytest.raises(InputError, match="background colour: shape"):
+        Frame(color, nearness, np.zeros((4, 5, 3), np.float32), nearness)
+    with pytest.raises(InputError, match="background depth: shape"):
+        Frame(color, nearness, color, np.zeros((3, 6), np.float32))
