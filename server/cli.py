@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -308,6 +309,274 @@ def cmd_sample(args: argparse.Namespace) -> int:
         f"try: lentimux render --color {color_path} --depth {depth_path} -o panel.png --atlas quilt.png"
     )
     return EXIT_OK
+
+
+# -- eval: synthesised views scored against real ones -------------------------
+
+
+def _eval_mode(args: argparse.Namespace) -> str:
+    """Which of the three inputs ``eval`` was given; InputError naming the flags when it is unclear."""
+    pair = {"--left": args.left, "--right": args.right, "--disparity-map": args.disparity_map}
+    frame = {"--color": args.color, "--depth": args.depth, "--packed": args.packed}
+    given_pair = [flag for flag, value in pair.items() if value is not None]
+    given_frame = [flag for flag, value in frame.items() if value is not None]
+    if args.scene is not None:
+        extra = given_pair + given_frame + (["--view"] if args.view else [])
+        if extra:
+            raise InputError(
+                f"eval: --scene makes its own frame and views; drop {', '.join(extra)}"
+            )
+        return "scene"
+    if given_pair:
+        missing = [flag for flag, value in pair.items() if value is None]
+        if missing:
+            raise InputError(
+                f"eval: a stereo pair needs --left, --right and --disparity-map; missing {', '.join(missing)}"
+            )
+        extra = given_frame + (["--view"] if args.view else [])
+        if extra:
+            raise InputError(
+                f"eval: --left is the colour and --right the view of a stereo pair; drop {', '.join(extra)}"
+            )
+        if args.depth_kind not in (None, "disparity"):
+            raise InputError(
+                f"--depth-kind {args.depth_kind}: --disparity-map holds disparities in pixels"
+            )
+        for flag, value in (("--disparity", args.disparity), ("--convergence", args.convergence)):
+            if value is not None:
+                raise InputError(
+                    f"{flag}: the disparity map fixes D and c of a stereo pair; drop {flag}"
+                )
+        return "stereo"
+    if not args.view:
+        raise InputError(
+            "eval: give --view IMAGE@S with --color and --depth (or --packed), "
+            "--left/--right/--disparity-map for a stereo pair, or --scene NAME"
+        )
+    return "views"
+
+
+def _error_image_paths(path: Path | None, count: int) -> list[Path | None]:
+    """Where each view's error image goes: a .png file (PATH_NN.png for several views) or a directory."""
+    if path is None:
+        return [None] * count
+    if path.suffix.lower() == ".png":
+        if not path.parent.exists():
+            raise InputError(f"--error-image {path}: directory {path.parent} does not exist")
+        if count == 1:
+            return [path]
+        return [path.with_name(f"{path.stem}_{index:02d}.png") for index in range(count)]
+    if path.suffix and not path.is_dir():
+        raise InputError(f"--error-image {path}: give a .png file or a directory")
+    if path.exists() and not path.is_dir():
+        raise InputError(f"--error-image {path}: exists and is not a directory")
+    if not path.parent.exists():
+        raise InputError(f"--error-image {path}: directory {path.parent} does not exist")
+    path.mkdir(exist_ok=True)
+    return [path / f"error_{index:02d}.png" for index in range(count)]
+
+
+def _json_number(value: float) -> float | None:
+    # JSON has no inf or NaN: null means identical images (PSNR) or no visible pixel.
+    return value if math.isfinite(value) else None
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+
+    import numpy as np
+
+    from renderer import io
+    from renderer.evaluate import (
+        STEREO_RIGHT_POSITION,
+        ViewScore,
+        ViewSpec,
+        error_image,
+        parse_view_spec,
+        score_view,
+        synthesize_at,
+        visible_mask,
+    )
+    from renderer.frame import Frame
+    from renderer.loading import LoadedFrame, load_frame
+    from renderer.pipeline import Renderer
+    from renderer.profiles import load_profile
+    from renderer.scenes import camera_positions, make_scene
+
+    mode = _eval_mode(args)
+    if not (math.isfinite(args.error_gain) and args.error_gain > 0.0):
+        raise InputError(f"--error-gain: {args.error_gain} must be a positive number")
+    if mode == "stereo":
+        args.depth_kind = "disparity"
+    # The same options, profile defaults and loading as `render`: whatever
+    # decides the pixels there decides them here.
+    options = _options(args)
+    profile = load_profile(options.profile, args.profiles_dir)
+    spec, channel = options.depth_spec(profile), options.depth_channel
+    scene = None
+    views: list[ViewSpec] = []
+    if mode == "scene":
+        width, height = args.size
+        scene = make_scene(args.scene, width, height)
+        color, nearness = scene.frame()
+        loaded = LoadedFrame(Frame(color, nearness))
+        source: dict[str, object] = {"scene": args.scene, "size": [width, height]}
+    elif mode == "stereo":
+        views = [ViewSpec(args.right, STEREO_RIGHT_POSITION)]
+        loaded = load_frame(args.left, args.disparity_map, None, spec, channel)
+        source = {"left": str(args.left), "disparity_map": str(args.disparity_map)}
+    else:
+        views = [parse_view_spec(text) for text in args.view]
+        loaded = load_frame(args.color, args.depth, args.packed, spec, channel)
+        inputs = (("color", args.color), ("depth", args.depth), ("packed", args.packed))
+        source = {key: str(value) for key, value in inputs if value is not None}
+    settings = options.synthesis(profile, loaded)
+    frame = loaded.frame
+
+    # Every real image is read and checked before the GPU starts.
+    targets: list[tuple[str, float, np.ndarray, np.ndarray | None]] = []
+    if scene is not None:
+        for index, s in enumerate(camera_positions(settings.views)):
+            exact, visible = scene.view(float(s), settings.max_disparity, settings.convergence)
+            targets.append((f"view {index}", float(s), exact, visible))
+    for view in views:
+        real = io.read_color(view.path)
+        if real.shape[:2] != (frame.height, frame.width):
+            raise InputError(
+                f"{view.path}: image is {real.shape[1]}x{real.shape[0]}, the colour image "
+                f"{args.left or args.color or args.packed} is {frame.width}x{frame.height}"
+            )
+        targets.append((str(view.path), view.s, real, None))
+    error_paths = _error_image_paths(args.error_image, len(targets))
+
+    with Renderer(args.device) as renderer:
+        if scene is not None:
+            synthesised = list(renderer.render_views(frame, settings))
+        else:
+            synthesised = [synthesize_at(renderer, frame, settings, s) for _, s, _, _ in targets]
+        gl = renderer.gl_renderer
+
+    scores: list[tuple[str, ViewScore, Path | None]] = []
+    for (name, s, real, known), synth, error_path in zip(
+        targets, synthesised, error_paths, strict=True
+    ):
+        visible = (
+            known
+            if known is not None
+            else visible_mask(frame.nearness, s, settings.max_disparity, settings.convergence)
+        )
+        written = None
+        if error_path is not None:
+            written = io.write_image(error_path, error_image(synth, real, visible, args.error_gain))
+        scores.append((name, score_view(synth, real, visible, s), written))
+    metrics = ("psnr_all", "psnr_visible", "ssim_all", "ssim_visible", "visible_fraction")
+    mean = {key: float(np.mean([getattr(score, key) for _, score, _ in scores])) for key in metrics}
+
+    if args.json:
+        rows = []
+        for name, score, written in scores:
+            row: dict[str, object] = {"name": name, "s": score.s}
+            row.update({key: _json_number(getattr(score, key)) for key in metrics})
+            if written is not None:
+                row["error_image"] = str(written)
+            rows.append(row)
+        report = {
+            "mode": mode,
+            "source": source,
+            "gl_renderer": gl,
+            "settings": asdict(settings),
+            "options": options.model_dump(mode="json"),
+            "views": rows,
+            "mean": {key: _json_number(value) for key, value in mean.items()},
+        }
+        print(json.dumps(report, indent=2))
+        return EXIT_OK
+    print(
+        f"eval ({mode}): {len(scores)} view(s) synthesised by {settings.method}, "
+        f"D = {settings.max_disparity:g} px, c = {settings.convergence:g}, on {gl}"
+    )
+    width = max(len("mean"), *(len(name) for name, _, _ in scores))
+    print(
+        f"{'view':<{width}}  {'s':>6}  {'PSNR all':>9}  {'PSNR vis':>9}  "
+        f"{'SSIM all':>8}  {'SSIM vis':>8}  {'visible':>7}"
+    )
+    lines = [
+        (name, f"{score.s:+.3f}", *(getattr(score, key) for key in metrics))
+        for name, score, _ in scores
+    ]
+    lines.append(("mean", "", *(mean[key] for key in metrics)))
+    for name, s_text, psnr_all, psnr_vis, ssim_all, ssim_vis, fraction in lines:
+        print(
+            f"{name:<{width}}  {s_text:>6}  {_db(psnr_all)}  {_db(psnr_vis)}  "
+            f"{ssim_all:>8.4f}  {ssim_vis:>8.4f}  {100.0 * fraction:>6.1f}%"
+        )
+    for name, _, written in scores:
+        if written is not None:
+            print(f"error image, {name}: {written}")
+    return EXIT_OK
+
+
+def _db(value: float) -> str:
+    """A PSNR as 9 characters: ' 31.20 dB', '   inf dB' (identical images), or '-' (no pixels)."""
+    if math.isnan(value):
+        return f"{'-':>9}"
+    return f"{value:6.2f} dB" if math.isfinite(value) else f"{'inf':>6} dB"
+
+
+def _add_eval_command(commands: argparse._SubParsersAction) -> None:
+    evaluate = commands.add_parser(
+        "eval",
+        help="score synthesised views against real ones (PSNR, SSIM): judge a depth map or a setting",
+        description="Synthesise the views of real images from colour + depth with the renderer and "
+        "score them (PSNR, SSIM; over all pixels and over the pixels the source shows). Inputs: "
+        "--color/--depth (or --packed) with one or more --view IMAGE@S; a rectified stereo pair "
+        "--left/--right/--disparity-map; or a ground-truth --scene. Camera position S in [-1, 1]: "
+        "-1 the leftmost camera of the view cone, +1 the rightmost, 0 the colour image itself; "
+        "a point of nearness n moves by -S*D*(n - c) pixels. Render options mean what they mean "
+        "in `render` (--quilt is not used).",
+    )
+    _add_render_options(evaluate)
+    real = evaluate.add_argument_group("real views")
+    real.add_argument(
+        "--view",
+        action="append",
+        default=[],
+        metavar="IMAGE@S",
+        help="a real image and its camera position S in [-1, 1], e.g. right.png@1.0 (repeatable)",
+    )
+    pair = evaluate.add_argument_group(
+        "stereo pair (rectified; the right image is the view at S = +1)"
+    )
+    pair.add_argument("--left", type=Path, help="left image: the colour source")
+    pair.add_argument("--right", type=Path, help="right image: scored against the synthesised view")
+    pair.add_argument(
+        "--disparity-map",
+        type=Path,
+        help="disparity d of the left image in pixels (x_right = x_left - d, larger = nearer); "
+        "--disparity-scale and --depth-unknown apply (e.g. 1/256 and 0 for KITTI)",
+    )
+    ground = evaluate.add_argument_group("ground-truth scene")
+    ground.add_argument(
+        "--scene", help="built-in scene (layers, smooth, text): every view is scored"
+    )
+    ground.add_argument(
+        "--size", type=_size, default=(384, 216), help="scene WIDTHxHEIGHT (default 384x216)"
+    )
+    out = evaluate.add_argument_group("output")
+    out.add_argument(
+        "--error-image",
+        type=Path,
+        help="|synth - real| x gain as PNG (blue tint: not visible in the source): a .png file "
+        "(NAME_NN.png with several views) or a directory (error_NN.png)",
+    )
+    out.add_argument(
+        "--error-gain",
+        type=float,
+        default=8.0,
+        help="error image amplification (default 8: 8 codes of 255 show as 25%% grey)",
+    )
+    out.add_argument("--json", action="store_true", help="print the scores as JSON")
+    evaluate.set_defaults(run=cmd_eval)
 
 
 def cmd_info(args: argparse.Namespace) -> int:
@@ -722,6 +991,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--device", type=int)
     bench.add_argument("--json", action="store_true", help="print the figures as JSON")
     bench.set_defaults(run=cmd_bench)
+
+    _add_eval_command(commands)
     return parser
 
 
