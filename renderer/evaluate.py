@@ -123,7 +123,7 @@ def visible_mask(
     ``p_i = i + 0.5 - s D (n_i - c)``. Two neighbours in a row are one
     surface when their shifts differ by at most ``tolerance_px``
     (``|s D (n_{i+1} - n_i)| <= tolerance_px``); the segment between their
-    landing points then covers the view pixel centres in ``[p_i, p_{i+1}]``
+    landing points then covers the view pixel centres in ``[p_i, p_{i+1})``
     (either order: a surface that turns away still covers them), with its
     nearness interpolated linearly. The nearest covering segment wins.
 
@@ -206,7 +206,7 @@ def _zbuffer(
     for k in range(int(math.ceil(tolerance_px + 1.0)) + 1):
         target = first + k
         centre = target + 0.5
-        ok = joined & (centre <= hi) & (target >= 0) & (target < width)
+        ok = joined & (centre < hi) & (target >= 0) & (target < width)
         if not ok.any():
             continue
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -470,7 +470,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
             written = io.write_image(error_path, error_image(synth, real, visible, args.error_gain))
         scores.append((name, score_view(synth, real, visible, s), written))
     metrics = ("psnr_all", "psnr_visible", "ssim_all", "ssim_visible", "visible_fraction")
-    mean = {key: float(np.mean([getattr(score, key) for _, score, _ in scores])) for key in metrics}
+    # The view at s = 0 is the colour image itself and scores near-perfectly
+    # whatever the depth: the mean is over the other views when there are any.
+    side = [score for _, score, _ in scores if score.s != 0.0] or [score for _, score, _ in scores]
+    mean = {key: float(np.mean([getattr(score, key) for score in side])) for key in metrics}
 
     if args.json:
         rows = []
@@ -495,7 +498,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         f"eval ({mode}): {len(scores)} view(s) synthesised by {settings.method}, "
         f"D = {settings.max_disparity:g} px, c = {settings.convergence:g}, on {gl}"
     )
-    width = max(len("mean"), *(len(name) for name, _, _ in scores))
+    mean_label = "mean" if len(side) == len(scores) else "mean, s != 0"
+    width = max(len(mean_label), *(len(name) for name, _, _ in scores))
     print(
         f"{'view':<{width}}  {'s':>6}  {'PSNR all':>9}  {'PSNR vis':>9}  "
         f"{'SSIM all':>8}  {'SSIM vis':>8}  {'visible':>7}"
@@ -504,7 +508,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         (name, f"{score.s:+.3f}", *(getattr(score, key) for key in metrics))
         for name, score, _ in scores
     ]
-    lines.append(("mean", "", *(mean[key] for key in metrics)))
+    lines.append((mean_label, "", *(mean[key] for key in metrics)))
     for name, s_text, psnr_all, psnr_vis, ssim_all, ssim_vis, fraction in lines:
         print(
             f"{name:<{width}}  {s_text:>6}  {_db(psnr_all)}  {_db(psnr_vis)}  "
