@@ -147,9 +147,10 @@ def visible_mask(
     At ``s D = 0`` every pixel is one surface with itself: all pixels but
     the outermost columns are visible.
     """
-    n = fill_holes(np.asarray(nearness, dtype=np.float32)).astype(np.float64)
-    if n.ndim != 2 or n.size == 0:
-        raise InputError(f"nearness: expected a non-empty (H, W) array, got shape {n.shape}")
+    raw = np.asarray(nearness, dtype=np.float32)
+    if raw.ndim != 2 or raw.size == 0:
+        raise InputError(f"nearness: expected a non-empty (H, W) array, got shape {raw.shape}")
+    n = fill_holes(raw).astype(np.float64)
     height, width = n.shape
     shear = float(s) * float(max_disparity)
     if width < 4:
