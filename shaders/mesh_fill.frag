@@ -51,7 +51,9 @@ void main() {
     }
     float left_n = left < 0 ? 2.0 : texelFetch(u_views, ivec2(left, pixel.y), 0).a;
     float right_n = right < 0 ? 2.0 : texelFetch(u_views, ivec2(right, pixel.y), 0).a;
-    bool from_left = left_n <= right_n;
+    // Within a surface (a crack, not a step) either side will do; take the
+    // left one so that interpolation noise in the last bits cannot decide.
+    bool from_left = left_n <= right_n + 1e-3;
     int near_side = from_left ? left : right;
     int beyond = clamp(near_side + (from_left ? -1 : 1), first, last);
     vec4 fill = texelFetch(u_views, ivec2(beyond, pixel.y), 0);
