@@ -26,6 +26,7 @@ import numpy as np
 from . import shaders
 from .atlas import AtlasLayout, layout_for
 from .context import create_context, gl_info
+from .edges import align_depth_edges
 from .errors import GPUError, InputError, ShaderError
 from .frame import Frame, bit_depth_of
 from .holes import fill_holes
@@ -254,11 +255,24 @@ class Renderer:
 
     # -- stages -----------------------------------------------------------
 
-    def upload(self, frame: Frame, timings: dict[str, float] | None = None) -> None:
-        """Send the frame's colour and (hole-filled) nearness, and its background layer, to the GPU."""
+    def upload(
+        self,
+        frame: Frame,
+        timings: dict[str, float] | None = None,
+        *,
+        align_edges: bool = False,
+    ) -> None:
+        """Send the frame's colour and (hole-filled) nearness, and its background layer, to the GPU.
+
+        ``align_edges`` snaps soft depth edges to the colour edges first
+        (:func:`renderer.edges.align_depth_edges`).
+        """
         self._activate()
         with self._stage(timings, "prepare"):
-            nearness, self._nearness_range = _prepared_nearness(frame.nearness, "depth")
+            nearness = frame.nearness
+            if align_edges:
+                nearness = align_depth_edges(nearness, frame.color)
+            nearness, self._nearness_range = _prepared_nearness(nearness, "depth")
             background = None
             if frame.background_nearness is not None:
                 background, self._background_range = _prepared_nearness(
@@ -520,7 +534,7 @@ class Renderer:
         layout = layout or panel_layout(profile, settings.views, frame.width / frame.height)
         result = RenderResult(layout=layout)
         timings = result.timings_ms if timed else None
-        self.upload(frame, timings)
+        self.upload(frame, timings, align_edges=settings.depth_edges == "align")
         self.synthesize(settings, layout, bits, timings)
         if panel:
             self.weave(profile, layout, bits, timings)
@@ -534,7 +548,7 @@ class Renderer:
         from .atlas import split, tile_layout
 
         layout = tile_layout(settings.views, frame.width, frame.height)
-        self.upload(frame)
+        self.upload(frame, align_edges=settings.depth_edges == "align")
         self.synthesize(settings, layout, 32)
         return split(self.read("atlas"), layout)
 

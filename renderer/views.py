@@ -18,6 +18,8 @@ Method = Literal["raymarch", "mesh"]
 METHODS: tuple[str, ...] = ("raymarch", "mesh")
 HoleMode = Literal["background", "stretch"]
 HOLE_MODES: tuple[str, ...] = ("background", "stretch")
+DepthEdges = Literal["keep", "align"]
+DEPTH_EDGES: tuple[str, ...] = ("keep", "align")
 MAX_VIEWS = 128
 
 
@@ -45,6 +47,8 @@ class SynthesisSettings:
     (from the frame's background layer where it has one) or the edge stretched."""
     hole_threshold: float = 1.0
     """Source pixels of stretch across a depth step that make it a hole."""
+    depth_edges: DepthEdges = "keep"
+    """``align``: snap soft depth edges to the colour edges first (renderer.edges)."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.views <= MAX_VIEWS:
@@ -63,6 +67,10 @@ class SynthesisSettings:
             raise InputError(f"refine_steps: {self.refine_steps} is out of range 0..16")
         if self.holes not in HOLE_MODES:
             raise InputError(f"holes: {self.holes!r} is not one of {', '.join(HOLE_MODES)}")
+        if self.depth_edges not in DEPTH_EDGES:
+            raise InputError(
+                f"depth_edges: {self.depth_edges!r} is not one of {', '.join(DEPTH_EDGES)}"
+            )
         if not 0.0 < self.hole_threshold <= 1024.0:
             raise InputError(
                 f"hole_threshold: {self.hole_threshold} is out of range (0, 1024] pixels"

@@ -60,6 +60,12 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
     )
     depth.add_argument("--depth-unknown", type=float, help="raw depth value that marks a hole")
     depth.add_argument(
+        "--depth-edges",
+        choices=("keep", "align"),
+        help="align: snap soft depth edges (estimated or encoded depth) to the colour edges "
+        "before synthesis; keep (default): use the depth as it is",
+    )
+    depth.add_argument(
         "--disparity-scale",
         type=float,
         default=1.0,
@@ -957,6 +963,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--near",
         "--far",
         "--depth-unknown",
+        "--depth-edges",
         "--disparity-scale",
         "--disparity",
         "--convergence",

@@ -34,6 +34,7 @@ class RenderOptions(BaseModel):
     views: int | None = Field(None, ge=1, le=128)
     method: Literal["raymarch", "mesh"] = "raymarch"
     holes: Literal["background", "stretch"] = "background"
+    depth_edges: Literal["keep", "align"] = "keep"
     depth_kind: Literal["nearness", "farness", "metric", "disparity"] | None = None
     depth_channel: str | None = Field(None, max_length=64)
     near: float | None = Field(None, gt=0.0, allow_inf_nan=False)
@@ -82,6 +83,7 @@ class RenderOptions(BaseModel):
             method=self.method,
             grid=self.grid,
             holes=self.holes,
+            depth_edges=self.depth_edges,
         )
 
     def layout(
