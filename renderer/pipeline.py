@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import moderngl
 import numpy as np
 
-from . import shaders
+from . import mrt, shaders
 from .atlas import AtlasLayout, layout_for
 from .context import create_context, gl_info
 from .errors import GPUError, InputError, ShaderError
@@ -64,8 +64,9 @@ class Renderer:
         self.ctx = create_context(device)
         self.info = gl_info(self.ctx)
         self._programs: dict[str, moderngl.Program] = {}
-        self._arrays: dict[int, moderngl.VertexArray] = {}
+        self._arrays: dict[object, moderngl.VertexArray] = {}
         self._textures: dict[str, moderngl.Texture] = {}
+        self._texture_arrays: dict[str, moderngl.TextureArray] = {}  # mrt: views per side
         self._renderbuffers: dict[str, moderngl.Renderbuffer] = {}
         self._framebuffers: dict[str, moderngl.Framebuffer] = {}
         self._grids: dict[tuple[int, int], tuple[moderngl.Buffer, moderngl.VertexArray]] = {}
@@ -101,6 +102,8 @@ class Renderer:
             renderbuffer.release()
         for texture in self._textures.values():
             texture.release()
+        for texture_array in self._texture_arrays.values():
+            texture_array.release()
         for program in self._programs.values():
             program.release()
         self._framebuffers.clear()
@@ -108,6 +111,7 @@ class Renderer:
         self._arrays.clear()
         self._renderbuffers.clear()
         self._textures.clear()
+        self._texture_arrays.clear()
         self._programs.clear()
         self.ctx.release()
 
@@ -285,6 +289,8 @@ class Renderer:
             self._texture("atlas", (layout.width, layout.height), 4, _GL_DTYPE[bit_depth])
             if settings.method == "raymarch":
                 self._raymarch(settings, layout, source_w)
+            elif settings.method == "mrt":
+                self._mrt(settings, layout, source_w, source_h, _GL_DTYPE[bit_depth])
             else:
                 self._mesh(settings, layout, source_w, source_h)
 
@@ -350,6 +356,140 @@ class Renderer:
             self.ctx.disable(moderngl.DEPTH_TEST)
             framebuffer.scissor = None  # type: ignore[assignment]  # None disables the scissor
             framebuffer.viewport = (0, 0, layout.width, layout.height)
+
+    # -- method "mrt": the seed's multiple-render-target algorithm ----------
+    # Pass plan, pull and layer attachments in renderer/mrt.py; shaders
+    # mesh.vert (the sheared grid), mrt.frag (the views of a pass) and
+    # combine.frag (the views into the quilt).
+
+    def _texture_array(
+        self, name: str, size: tuple[int, int], layers: int, dtype: str
+    ) -> moderngl.TextureArray:
+        texture = self._texture_arrays.get(name)
+        if texture is not None and (texture.size, texture.dtype) == ((*size, layers), dtype):
+            return texture
+        self._drop_framebuffers_using(name)
+        if texture is not None:
+            texture.release()
+        if max(size) > self.info["max_texture_size"]:
+            raise InputError(
+                f"view_size: {size[0]}x{size[1]} exceeds the GL texture limit of "
+                f"{self.info['max_texture_size']} pixels"
+            )
+        if layers > self.info["max_array_texture_layers"]:
+            raise InputError(
+                f"views: {layers} per side exceed the GL limit of "
+                f"{self.info['max_array_texture_layers']} array layers"
+            )
+        array = self.ctx.texture_array((*size, layers), 4, dtype=dtype)
+        array.repeat_x = array.repeat_y = False
+        array.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        self._texture_arrays[name] = array
+        return array
+
+    def _mrt_depth(self, size: tuple[int, int]) -> moderngl.Renderbuffer:
+        # One depth buffer serves every pass: the passes run one after another
+        # (the seed kept one per pass and noted that one would do).
+        depth = self._renderbuffers.get("mrt")
+        if depth is not None and depth.size == size:
+            return depth
+        for name in ("mrt_left", "mrt_right"):
+            self._drop_framebuffers_using(name)
+        if depth is not None:
+            depth.release()
+        depth = self.ctx.depth_renderbuffer(size)
+        self._renderbuffers["mrt"] = depth
+        return depth
+
+    def _mrt(
+        self,
+        settings: SynthesisSettings,
+        layout: AtlasLayout,
+        source_w: int,
+        source_h: int,
+        dtype: str,
+    ) -> None:
+        columns, rows = settings.grid or (source_w, source_h)
+        if columns > 2 * source_w or rows > 2 * source_h:
+            raise InputError(
+                f"grid: {columns}x{rows} nodes for a {source_w}x{source_h} frame; "
+                f"at most {2 * source_w}x{2 * source_h}"
+            )
+        view_w, view_h = settings.view_size or (layout.tile_width, layout.tile_height)
+        per_pass = mrt.effective_views_per_pass(
+            settings.views_per_pass, self.info["max_draw_buffers"]
+        )
+        plan = mrt.pass_plan(settings.views, per_pass)
+        layers = max(1, settings.views // 2)  # an array needs a layer even when N = 1
+        arrays = {
+            side: self._texture_array(f"mrt_{side}", (view_w, view_h), layers, dtype)
+            for side in ("left", "right")
+        }
+        depth = self._mrt_depth((view_w, view_h))
+        indices, _ = self._grid(columns, rows)
+        positions = camera_positions(settings.views)
+        pull = mrt.pull_per_view(settings.views, settings.max_disparity, source_w)
+        self._textures["color"].use(0)
+        self._textures["nearness"].use(1)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        try:
+            for step in plan:
+                array = arrays[step.side]
+                key = f"mrt-{step.side}-{step.first_layer}-{len(step.views)}:mrt_{step.side}:True"
+                framebuffer = self._framebuffers.get(key)
+                if framebuffer is None:
+                    framebuffer = self.ctx.framebuffer([array] * len(step.views))
+                    self._framebuffers[key] = framebuffer
+                    mrt.attach_layers(framebuffer, array.glo, step.layers, depth.glo)
+                program = self._program("mesh.vert", "mrt.frag", {"MRT_VIEWS": len(step.views)})
+                vertex_key = ("mrt", program.glo, columns, rows)
+                if vertex_key not in self._arrays:
+                    self._arrays[vertex_key] = self.ctx.vertex_array(
+                        program, [], index_buffer=indices, index_element_size=4
+                    )
+                shear = shear_matrix(
+                    float(positions[step.base_view]),
+                    settings.max_disparity,
+                    settings.convergence,
+                    source_w,
+                )
+                _set_uniforms(
+                    program,
+                    {
+                        "u_color": 0,
+                        "u_nearness": 1,
+                        "u_grid": (columns, rows),
+                        "u_edge_extend": abs(float(shear[0, 2])) + 4.0 / view_w,
+                        "u_pull": mrt.side_sign(step.side) * pull,
+                        "u_convergence": settings.convergence,
+                    },
+                )
+                _uniform(program, "u_shear").write(shear.T.astype("f4").tobytes())  # column-major
+                framebuffer.use()
+                framebuffer.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+                self._arrays[vertex_key].render(moderngl.TRIANGLES)
+        finally:
+            self.ctx.disable(moderngl.DEPTH_TEST)
+        program = self._program("fullscreen.vert", "combine.frag")
+        framebuffer = self._framebuffer("mrt-combine", "atlas")
+        framebuffer.use()
+        self._textures["color"].use(0)
+        arrays["left"].use(2)
+        arrays["right"].use(3)
+        _set_uniforms(
+            program,
+            {
+                "u_color": 0,
+                "u_left": 2,
+                "u_right": 3,
+                "u_layout": (layout.columns, layout.rows),
+                "u_inv_tile_size": (1.0 / layout.tile_width, 1.0 / layout.tile_height),
+                "u_views": settings.views,
+            },
+        )
+        self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
+
+    # -- end of method "mrt" ------------------------------------------------
 
     def load_atlas(self, atlas: np.ndarray, layout: AtlasLayout) -> None:
         """Upload an existing quilt image (H, W, 3) so it can be woven without synthesis."""

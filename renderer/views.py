@@ -2,7 +2,7 @@
 
 Every method implements the disparity model of lenticular.md §1,
 ``x_v = x_src - s_v * D * (n - c)``; see ``shaders/raymarch.frag`` and
-``shaders/mesh.vert`` for how each one evaluates it.
+``shaders/mesh.vert`` for how each one evaluates it (``mrt``: ``renderer/mrt.py``).
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import numpy as np
 
 from .errors import InputError
 
-Method = Literal["raymarch", "mesh"]
-METHODS: tuple[str, ...] = ("raymarch", "mesh")
+Method = Literal["raymarch", "mesh", "mrt"]
+METHODS: tuple[str, ...] = ("raymarch", "mesh", "mrt")
 MAX_VIEWS = 128
 
 
@@ -33,11 +33,15 @@ class SynthesisSettings:
     convergence: float = 0.5
     method: Method = "raymarch"
     grid: tuple[int, int] | None = None
-    """mesh: grid nodes (columns, rows); None = one node per source pixel."""
+    """mesh, mrt: grid nodes (columns, rows); None = one node per source pixel."""
     steps_per_pixel: float = 0.5
     """raymarch: coarse search steps per view pixel of search span."""
     refine_steps: int = 2
     """raymarch: bisection steps after the coarse search (a secant step follows)."""
+    views_per_pass: int = 4
+    """mrt: views drawn per pass through multiple render targets, 1..8 (capped by the GL)."""
+    view_size: tuple[int, int] | None = None
+    """mrt: render-target size (width, height) of each view; None = the atlas tile."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.views <= MAX_VIEWS:
@@ -54,6 +58,10 @@ class SynthesisSettings:
             raise InputError(f"steps_per_pixel: {self.steps_per_pixel} is out of range 0.05..8")
         if not 0 <= self.refine_steps <= 16:
             raise InputError(f"refine_steps: {self.refine_steps} is out of range 0..16")
+        if not 1 <= self.views_per_pass <= 8:
+            raise InputError(f"views_per_pass: {self.views_per_pass} is out of range 1..8")
+        if self.view_size is not None and (min(self.view_size) < 1 or max(self.view_size) > 16384):
+            raise InputError(f"view_size: {self.view_size} must be 1..16384 pixels per side")
 
 
 def camera_positions(views: int) -> np.ndarray:
