@@ -1,0 +1,240 @@
+"""Method ``mrt`` (the seed's multiple-render-target algorithm): pass plan and quality.
+
+The pass plan is pure Python (renderer.mrt) and checked without a GPU. The
+quality floors sit a little under what was measured here against the
+ground-truth scenes (384x216, 9 views, D = 24 px, c = 0.5, llvmpipe), at 1,
+2 and 4 views per pass: PSNR over the pixels a source can know (worst side
+view, mean of the side views) and over all pixels (mean). The seed's
+observation (thesis §3.1) that artifacts grow with the views per pass is
+asserted as a strict fall of the mean from one setting to the next.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+import pytest
+
+from renderer import mrt
+from renderer.errors import InputError
+from renderer.frame import Frame
+from renderer.metrics import psnr
+from renderer.pipeline import Renderer
+from renderer.scenes import Scene, camera_positions, make_scene
+from renderer.views import SynthesisSettings
+
+WIDTH, HEIGHT, VIEWS, DISPARITY, CONVERGENCE = 384, 216, 9, 24.0, 0.5
+
+# (scene, views per pass) -> (worst side view visible, mean visible, mean all pixels),
+# measured minus a margin. At 1 view per pass mrt is the brute force (= mesh).
+FLOORS = {
+    ("layers", 1): (35.5, 37.2, 26.3),
+    ("layers", 2): (33.4, 35.5, 25.1),
+    ("layers", 4): (26.0, 31.5, 23.9),
+    ("smooth", 1): (63.0, 63.6, 50.3),
+    ("smooth", 2): (60.8, 62.8, 50.8),
+    ("smooth", 4): (54.2, 60.0, 50.7),
+    ("text", 1): (17.3, 22.8, 18.8),
+    ("text", 2): (17.2, 22.4, 18.2),
+    ("text", 4): (16.4, 21.8, 17.7),
+}
+
+
+@functools.cache
+def _scene(name: str) -> tuple[Frame, Scene, tuple[tuple[np.ndarray, np.ndarray], ...]]:
+    scene = make_scene(name, WIDTH, HEIGHT)
+    color, nearness = scene.frame()
+    exact = tuple(scene.view(float(s), DISPARITY, CONVERGENCE) for s in camera_positions(VIEWS))
+    return Frame(color, nearness), scene, exact
+
+
+def _settings(**options: object) -> SynthesisSettings:
+    base: dict[str, object] = {
+        "views": VIEWS,
+        "method": "mrt",
+        "max_disparity": DISPARITY,
+        "convergence": CONVERGENCE,
+    }
+    return SynthesisSettings(**{**base, **options})  # type: ignore[arg-type]
+
+
+def _scores(views: np.ndarray, exact: tuple) -> tuple[list[float], list[float]]:
+    centre = VIEWS // 2
+    visible = [psnr(views[v], *exact[v]) for v in range(VIEWS) if v != centre]
+    whole = [psnr(views[v], exact[v][0]) for v in range(VIEWS) if v != centre]
+    return visible, whole
+
+
+# -- the pass plan (no GPU) -----------------------------------------------
+
+
+@pytest.mark.parametrize("views", [1, 2, 3, 8, 9, 24, 25, 45, 128])
+@pytest.mark.parametrize("per_pass", range(1, 9))
+def test_the_plan_renders_every_side_view_once_in_the_seeds_pass_count(
+    views: int, per_pass: int
+) -> None:
+    plan = mrt.pass_plan(views, per_pass)
+    half = views // 2
+    assert len(plan) == 2 * math.ceil(half / per_pass)  # ceil((N / 2) / max_draw_buffers) a side
+    rendered = sorted(v for p in plan for v in p.views)
+    centre = mrt.centre_view(views)
+    assert rendered == [v for v in range(views) if v != centre]
+    for side, ordered in zip(("left", "right"), mrt.side_views(views), strict=True):
+        passes = [p for p in plan if p.side == side]
+        sizes = [len(p.views) for p in passes]
+        assert all(size <= per_pass for size in sizes)
+        assert not sizes or max(sizes) - min(sizes) <= 1  # as even as the pass count allows
+        # Layers count from the centre outward, consecutively; each pass starts where the last ended.
+        assert [v for p in passes for v in p.views] == list(ordered)
+        assert [layer for p in passes for layer in p.layers] == list(range(len(ordered)))
+        for p in passes:
+            assert p.base_view == p.views[0]  # the innermost view is the exact one
+
+
+def test_the_plan_for_the_seeds_25_views() -> None:
+    plan = mrt.pass_plan(25, 4)
+    assert [(p.side, p.views) for p in plan] == [
+        ("left", (11, 10, 9, 8)),
+        ("left", (7, 6, 5, 4)),
+        ("left", (3, 2, 1, 0)),
+        ("right", (13, 14, 15, 16)),
+        ("right", (17, 18, 19, 20)),
+        ("right", (21, 22, 23, 24)),
+    ]
+    assert [len(p.views) for p in mrt.pass_plan(25, 8)] == [6, 6, 6, 6]  # not 8 + 4
+    assert [len(p.views) for p in mrt.pass_plan(25, 5)] == [4, 4, 4, 4, 4, 4]
+    assert mrt.pass_plan(1, 4) == []  # the single view is the source
+
+
+@pytest.mark.parametrize("views", range(1, 41))
+def test_layer_table_is_the_combiners_closed_form(views: int) -> None:
+    # shaders/combine.frag finds layers by formula; the plan must put every view there.
+    table = mrt.layer_table(views, mrt.pass_plan(views, 3))
+    half = views // 2
+    for view in range(views):
+        if view < half:
+            assert tuple(table[view]) == (0, half - 1 - view)
+        elif view >= views - half:
+            assert tuple(table[view]) == (1, view - (views - half))
+        else:
+            assert tuple(table[view]) == (-1, 0) and view == mrt.centre_view(views)
+
+
+@pytest.mark.parametrize("views", [2, 5, 9, 25])
+def test_the_pull_is_the_camera_step_of_the_disparity_model(views: int) -> None:
+    # View k steps out from a base view sees x_src + (s_k - s_b) D (n - c): in texture u,
+    # k * pull * (n - c) with the side's sign.
+    pull = mrt.pull_per_view(views, DISPARITY, WIDTH)
+    s = camera_positions(views)
+    for p in mrt.pass_plan(views, 4):
+        for k, view in enumerate(p.views):
+            expected = (s[view] - s[p.base_view]) * DISPARITY / WIDTH
+            assert k * mrt.side_sign(p.side) * pull == pytest.approx(expected, abs=1e-12)
+    assert mrt.pull_per_view(1, DISPARITY, WIDTH) == 0.0
+
+
+def test_views_per_pass_is_capped_by_the_gl_limit() -> None:
+    assert mrt.effective_views_per_pass(8, 4) == 4
+    assert mrt.effective_views_per_pass(2, 8) == 2
+    with pytest.raises(InputError, match="views_per_pass"):
+        mrt.effective_views_per_pass(0, 8)
+
+
+@pytest.mark.parametrize(
+    ("options", "field"),
+    [
+        ({"views_per_pass": 0}, "views_per_pass"),
+        ({"views_per_pass": 9}, "views_per_pass"),
+        ({"view_size": (0, 216)}, "view_size"),
+        ({"view_size": (20000, 216)}, "view_size"),
+    ],
+)
+def test_bad_mrt_settings_name_their_field(options: dict[str, object], field: str) -> None:
+    with pytest.raises(InputError, match=f"^{field}: "):
+        _settings(**options)
+
+
+# -- against ground truth (GPU) ---------------------------------------------
+
+
+@pytest.mark.parametrize(("scene_name", "per_pass"), sorted(FLOORS))
+def test_views_match_ground_truth(gpu: Renderer, scene_name: str, per_pass: int) -> None:
+    frame, _, exact = _scene(scene_name)
+    views = gpu.render_views(frame, _settings(views_per_pass=per_pass))
+    centre = VIEWS // 2  # copied from the source by the combiner
+    assert psnr(views[centre][2:-2, 2:-2], exact[centre][0][2:-2, 2:-2]) > 60.0
+    visible, whole = _scores(views, exact)
+    lowest, mean, mean_all = FLOORS[(scene_name, per_pass)]
+    assert min(visible) >= lowest, [round(x, 2) for x in visible]
+    assert np.mean(visible) >= mean, [round(x, 2) for x in visible]
+    assert np.mean(whole) >= mean_all, [round(x, 2) for x in whole]
+
+
+@pytest.mark.parametrize("scene_name", ["layers", "smooth", "text"])
+def test_artifacts_grow_with_views_per_pass(gpu: Renderer, scene_name: str) -> None:
+    frame, _, exact = _scene(scene_name)
+    means = []
+    for per_pass in (1, 2, 4):
+        visible, _ = _scores(gpu.render_views(frame, _settings(views_per_pass=per_pass)), exact)
+        means.append(float(np.mean(visible)))
+    assert means[0] > means[1] + 0.25 and means[1] > means[2] + 0.25, means
+
+
+def test_one_view_per_pass_is_the_brute_force(gpu: Renderer) -> None:
+    # Every view drawn through its own shear: the mesh method's pixels (side views;
+    # the centre one mrt copies from the source instead of drawing it).
+    frame, _, _ = _scene("layers")
+    mesh = gpu.render_views(frame, _settings(method="mesh"))
+    single = gpu.render_views(frame, _settings(views_per_pass=1))
+    four = gpu.render_views(frame, _settings(views_per_pass=4))
+    side = [v for v in range(VIEWS) if v != VIEWS // 2]
+    np.testing.assert_allclose(single[side], mesh[side], atol=1e-3)
+    # At 4 per pass only each pass's base view (3 and 5) is drawn through its shear.
+    bases = [p.base_view for p in mrt.pass_plan(VIEWS, 4)]
+    assert bases == [3, 5]
+    np.testing.assert_allclose(four[bases], mesh[bases], atol=1e-3)
+    for view in set(side) - set(bases):
+        assert np.abs(four[view] - mesh[view]).max() > 0.1
+
+
+def test_even_view_counts_and_the_largest_pass(gpu: Renderer) -> None:
+    frame, scene, _ = _scene("layers")
+    for per_pass in (1, 8):  # 8 is GL_MAX_DRAW_BUFFERS on llvmpipe: clamped where lower
+        views = gpu.render_views(frame, _settings(views=8, views_per_pass=per_pass))
+        scores = [
+            psnr(views[v], *scene.view(float(s), DISPARITY, CONVERGENCE))
+            for v, s in enumerate(camera_positions(8))
+        ]
+        # Measured 35.95 (worst) at 1 per pass; 25.8 at 8 per pass (one pass a side, 3 pulls).
+        assert min(scores) >= (35.5 if per_pass == 1 else 25.3), scores
+
+
+def test_render_targets_larger_than_the_tile_are_down_sampled(gpu: Renderer) -> None:
+    frame, _, exact = _scene("smooth")
+    views = gpu.render_views(frame, _settings(views_per_pass=1, view_size=(2 * WIDTH, 2 * HEIGHT)))
+    visible, _ = _scores(views, exact)
+    # Measured 52.1: drawn at twice the source size, then halved (two resamplings).
+    assert min(visible) >= 51.5, visible
+    assert gpu._texture_arrays["mrt_left"].size == (2 * WIDTH, 2 * HEIGHT, VIEWS // 2)
+    back = gpu.render_views(frame, _settings(views_per_pass=1))
+    assert gpu._texture_arrays["mrt_left"].size == (WIDTH, HEIGHT, VIEWS // 2)
+    assert min(_scores(back, exact)[0]) >= FLOORS[("smooth", 1)][0]
+
+
+def test_a_grid_far_finer_than_the_frame_is_refused(gpu: Renderer) -> None:
+    frame, _, _ = _scene("smooth")
+    with pytest.raises(InputError, match="^grid: "):
+        gpu.render_views(frame, _settings(grid=(16384, 16384)))
+
+
+def test_every_mrt_object_is_released_on_close() -> None:
+    renderer = Renderer()
+    frame, _, _ = _scene("smooth")
+    renderer.render_views(frame, _settings(views_per_pass=2, grid=(64, 36)))
+    assert renderer._texture_arrays and renderer._renderbuffers
+    assert any(key.startswith("mrt-") for key in renderer._framebuffers)
+    renderer.close()
+    assert not renderer._texture_arrays and not renderer._renderbuffers
+    assert not renderer._framebuffers and not renderer._arrays and not renderer._programs
