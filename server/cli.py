@@ -66,14 +66,22 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
         "--views", type=int, help="number of views N, 1..128 (default: the profile's)"
     )
     views.add_argument(
-        "--method", choices=("raymarch", "mesh"), default="raymarch", help="view synthesis method"
+        "--method",
+        choices=("raymarch", "mesh", "mrt"),
+        default="raymarch",
+        help="view synthesis method",
     )
     views.add_argument(
         "--disparity", type=float, help="max disparity D in source pixels (default: the profile's)"
     )
     views.add_argument("--convergence", type=float, help="nearness of the screen plane c, 0..1")
     views.add_argument(
-        "--grid", type=_size, help="mesh: grid nodes COLSxROWS (default: one per source pixel)"
+        "--grid", type=_size, help="mesh, mrt: grid nodes COLSxROWS (default: one per source pixel)"
+    )
+    views.add_argument(
+        "--views-per-pass",
+        type=int,
+        help="mrt: views per pass through multiple render targets, 1..8 (default 4)",
     )
     views.add_argument(
         "--quilt", type=_size, metavar="COLSxROWS", help="atlas columns x rows (default: fitted)"
@@ -384,8 +392,14 @@ def _import_visual_json(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from server.bench import run_bench
+    from server.bench import run_bench, run_seed_table
 
+    if args.seed_table:
+        report = run_seed_table(
+            frames=args.frames, size=args.size, views=args.views, device=args.device
+        )
+        print(json.dumps(report, indent=2) if args.json else report["text"])
+        return EXIT_OK
     report = run_bench(
         views=args.views,
         frames=args.frames,
@@ -670,6 +684,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--disparity",
         "--convergence",
         "--grid",
+        "--views-per-pass",
         "--quilt",
         "--device",
     ):
@@ -716,11 +731,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--size", type=_size, default=(1920, 1080), help="frame, atlas and panel size"
     )
     bench.add_argument(
-        "--methods", nargs="+", default=["raymarch", "mesh"], choices=("raymarch", "mesh")
+        "--methods",
+        nargs="+",
+        default=["raymarch", "mesh"],
+        choices=("raymarch", "mesh", "mrt"),
     )
     bench.add_argument("--profile", default="default")
     bench.add_argument("--device", type=int)
     bench.add_argument("--json", action="store_true", help="print the figures as JSON")
+    bench.add_argument(
+        "--seed-table",
+        action="store_true",
+        help="the seed thesis's table: mrt at grid x view x views per pass, beside its figures",
+    )
     bench.set_defaults(run=cmd_bench)
     return parser
 

@@ -32,7 +32,7 @@ class RenderOptions(BaseModel):
 
     profile: str = "default"
     views: int | None = Field(None, ge=1, le=128)
-    method: Literal["raymarch", "mesh"] = "raymarch"
+    method: Literal["raymarch", "mesh", "mrt"] = "raymarch"
     depth_kind: Literal["nearness", "farness", "metric", "disparity"] | None = None
     depth_channel: str | None = Field(None, max_length=64)
     near: float | None = Field(None, gt=0.0, allow_inf_nan=False)
@@ -47,6 +47,7 @@ class RenderOptions(BaseModel):
     quilt: (
         tuple[Annotated[int, Field(ge=1, le=128)], Annotated[int, Field(ge=1, le=128)]] | None
     ) = None
+    views_per_pass: int = Field(4, ge=1, le=8)  # mrt: views per pass (capped by the GL)
 
     def depth_spec(self, profile: Profile) -> DepthSpec:
         defaults = profile.depth
@@ -80,6 +81,7 @@ class RenderOptions(BaseModel):
             convergence=self.convergence if self.convergence is not None else convergence,
             method=self.method,
             grid=self.grid,
+            views_per_pass=self.views_per_pass,
         )
 
     def layout(
