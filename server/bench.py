@@ -128,3 +128,166 @@ def _format(report: dict[str, Any]) -> str:
         "waited for; overlapped: the same chain timed whole, without the waits between stages."
     )
     return "\n".join(lines)
+
+
+# -- ``lentimux bench --seed-table``: the seed thesis's §3.2 table ------------
+
+# What the thesis text keeps of its graphs 1-5 is their value axes, not the
+# bars: printed as ranges, never as figures. Keys: (grid, view) as fractions
+# of the 1920x1080 frame (1/5 = 384x216, 1/2 = 960x540).
+SEED_MRT_RANGES: dict[tuple[int, int], tuple[str, float, float]] = {
+    (5, 5): ("graph 1", 32.0, 40.0),
+    (5, 2): ("graph 2", 13.0, 16.0),
+    (2, 5): ("graph 3", 0.0, 45.0),
+    (2, 2): ("graph 4", 7.0, 8.4),
+}
+SEED_BRUTE_FORCE_RANGE = ("graph 5", 0.0, 60.0)
+SEED_VIEWS_PER_PASS = (1, 2, 4)
+# Methods shown beside the seed's, at the same output (the quilt's tile size).
+# "direct" joins this tuple when it lands.
+SEED_TABLE_OTHER_METHODS: tuple[str, ...] = ("raymarch",)
+
+
+def _synthesis_fps(renderer: Any, settings: Any, layout: Any, frames: int) -> float:
+    """Median frames/s of synthesis alone (all views into the quilt), after one warm-up."""
+    runs = []
+    for index in range(frames + 1):
+        timings: dict[str, float] = {}
+        renderer.synthesize(settings, layout, 8, timings)
+        if index:
+            runs.append(timings["synthesis"])
+    return round(1000.0 / statistics.median(runs), 2)
+
+
+def run_seed_table(
+    frames: int = 5,
+    size: tuple[int, int] = (1920, 1080),
+    views: int = 25,
+    device: int | None = None,
+) -> dict[str, Any]:
+    """The seed's performance table (thesis §3.2): 25 views, grid x view x views per pass.
+
+    The frame, quilt and panel are ``size`` (1920x1080 as in the seed); grid
+    and render-target sizes are 1/5 and 1/2 of it (384x216 and 960x540), so a
+    smaller ``size`` keeps the table's shape. Only synthesis is timed: the
+    seed's figures are view rendering into the atlas.
+    """
+    import numpy as np
+
+    from renderer.frame import Frame
+    from renderer.pipeline import Renderer, panel_layout
+    from renderer.profiles import load_profile
+    from renderer.scenes import make_scene
+    from renderer.views import SynthesisSettings
+
+    width, height = size
+    profile = load_profile("default")
+    profile = profile.model_copy(
+        update={"panel": profile.panel.model_copy(update={"width": width, "height": height})}
+    )
+    color, nearness = make_scene("layers", width, height).frame()
+    frame = Frame(np.round(color * 255).astype(np.uint8), nearness.astype(np.float32))
+    layout = panel_layout(profile, views, width / height)
+    depth = {"max_disparity": profile.depth.max_disparity, "convergence": profile.depth.convergence}
+    rows: list[dict[str, Any]] = []
+    others: dict[str, float] = {}
+    with Renderer(device) as renderer:
+        renderer.upload(frame)
+        gl = renderer.gl_renderer
+        for grid_part in (5, 2):
+            grid = (width // grid_part, height // grid_part)
+            # The seed's brute force is one view per draw through its own shear:
+            # the mesh method, which draws at the quilt's tile size.
+            brute = _synthesis_fps(
+                renderer,
+                SynthesisSettings(views=views, method="mesh", grid=grid, **depth),  # type: ignore[arg-type]
+                layout,
+                frames,
+            )
+            for view_part in (5, 2):
+                view = (width // view_part, height // view_part)
+                fps = {
+                    per_pass: _synthesis_fps(
+                        renderer,
+                        SynthesisSettings(
+                            views=views,
+                            method="mrt",
+                            grid=grid,
+                            view_size=view,
+                            views_per_pass=per_pass,
+                            **depth,  # type: ignore[arg-type]
+                        ),
+                        layout,
+                        frames,
+                    )
+                    for per_pass in SEED_VIEWS_PER_PASS
+                }
+                graph, low, high = SEED_MRT_RANGES[(grid_part, view_part)]
+                tile = (layout.tile_width, layout.tile_height)
+                rows.append(
+                    {
+                        "grid": f"{grid[0]}x{grid[1]}",
+                        "view": f"{view[0]}x{view[1]}",
+                        "mrt_fps": {str(k): v for k, v in fps.items()},
+                        # mesh draws straight into the tiles: only comparable where view = tile.
+                        "mesh_fps": brute if view == tile else None,
+                        "thesis_mrt_fps_range": [low, high],
+                        "thesis_graph": graph,
+                    }
+                )
+        for method in SEED_TABLE_OTHER_METHODS:
+            others[method] = _synthesis_fps(
+                renderer,
+                SynthesisSettings(views=views, method=method, **depth),  # type: ignore[arg-type]
+                layout,
+                frames,
+            )
+    report: dict[str, Any] = {
+        "views": views,
+        "size": f"{width}x{height}",
+        "quilt": f"{layout.columns}x{layout.rows} of {layout.tile_width}x{layout.tile_height}",
+        "frames": frames,
+        "gl_renderer": gl,
+        "rows": rows,
+        "other_methods_fps": others,
+        "thesis_brute_force_fps_range": [SEED_BRUTE_FORCE_RANGE[1], SEED_BRUTE_FORCE_RANGE[2]],
+    }
+    report["text"] = _format_seed_table(report)
+    return report
+
+
+def _format_seed_table(report: dict[str, Any]) -> str:
+    low, high = report["thesis_brute_force_fps_range"]
+    lines = [
+        f"lentimux bench --seed-table: {report['views']} views of a {report['size']} frame into a "
+        f"{report['size']} quilt ({report['quilt']}), synthesis only, median of {report['frames']} frame(s)",
+        f"GL renderer: {report['gl_renderer']}",
+        "thesis: its own GPU (target: GeForce 8800 GT); its text keeps only the value-axis range",
+        "of each graph, so those are printed as ranges, not as measured figures.",
+        "",
+        f"{'grid':<11}{'view':<11}{'mrt 1/pass':>11}{'mrt 2/pass':>11}{'mrt 4/pass':>11}"
+        f"{'thesis mrt':>18}{'mesh (brute)':>14}{'thesis brute':>16}",
+    ]
+    for row in report["rows"]:
+        fps = row["mrt_fps"]
+        thesis_low, thesis_high = row["thesis_mrt_fps_range"]
+        mesh = f"{row['mesh_fps']:.2f}" if row["mesh_fps"] is not None else "n/a"
+        thesis = f"{thesis_low:g}-{thesis_high:g} ({row['thesis_graph']})"
+        brute = f"{low:g}-{high:g} (graph 5)"
+        lines.append(
+            f"{row['grid']:<11}{row['view']:<11}"
+            + "".join(f"{fps[str(k)]:>11.2f}" for k in SEED_VIEWS_PER_PASS)
+            + f"{thesis:>18}{mesh:>14}{brute:>16}"
+        )
+    lines.append("")
+    for method, fps in report["other_methods_fps"].items():
+        lines.append(f"{method:<22}{fps:>11.2f} fps (at the tile size; no grid, no render targets)")
+    lines.append("")
+    lines.append(
+        "fps: 1000 / median synthesis ms (every view into the quilt, glFinish). mesh (brute): the"
+    )
+    lines.append(
+        "seed's brute force, one draw per view at the tile size; n/a where the seed's view size is"
+    )
+    lines.append("not the tile (mesh has no render targets of its own).")
+    return "\n".join(lines)

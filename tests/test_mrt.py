@@ -12,19 +12,26 @@ asserted as a strict fall of the mean from one setting to the next.
 from __future__ import annotations
 
 import functools
+import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from renderer import mrt
+from renderer import io, mrt
 from renderer.errors import InputError
 from renderer.frame import Frame
+from renderer.loading import load_frame
 from renderer.metrics import psnr
 from renderer.pipeline import Renderer
+from renderer.profiles import load_profile
 from renderer.scenes import Scene, camera_positions, make_scene
 from renderer.views import SynthesisSettings
 
+REPO = Path(__file__).resolve().parents[1]
 WIDTH, HEIGHT, VIEWS, DISPARITY, CONVERGENCE = 384, 216, 9, 24.0, 0.5
 
 # (scene, views per pass) -> (worst side view visible, mean visible, mean all pixels),
@@ -238,3 +245,101 @@ def test_every_mrt_object_is_released_on_close() -> None:
     renderer.close()
     assert not renderer._texture_arrays and not renderer._renderbuffers
     assert not renderer._framebuffers and not renderer._arrays and not renderer._programs
+
+
+# -- the command line -------------------------------------------------------
+
+
+def _lentimux(*args: object) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "server.cli", *map(str, args)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def test_cli_render_with_mrt_matches_the_library(tmp_path: Path) -> None:
+    scene = make_scene("layers", 192, 108)
+    color, nearness = scene.frame()
+    color8 = np.round(color * 255).astype(np.uint8)
+    io.write_image(tmp_path / "c.png", color8, 8)
+    io.write_image(tmp_path / "d.png", np.round(nearness * 65535).astype(np.uint16), 16)
+    atlases = {}
+    for per_pass in (1, 4):
+        done = _lentimux(
+            "render",
+            "--color",
+            tmp_path / "c.png",
+            "--depth",
+            tmp_path / "d.png",
+            "--method",
+            "mrt",
+            "--views-per-pass",
+            per_pass,
+            "--views",
+            9,
+            "--atlas",
+            tmp_path / f"q{per_pass}.png",
+        )
+        assert done.returncode == 0, done.stderr
+        atlases[per_pass] = io.read_color(next(tmp_path.glob(f"q{per_pass}_qs3x3a*.png")))
+    loaded = load_frame(color=tmp_path / "c.png", depth=tmp_path / "d.png")
+    profile = load_profile("default")
+    with Renderer() as gpu:
+        for per_pass, atlas in atlases.items():
+            settings = SynthesisSettings(
+                views=9,
+                method="mrt",
+                views_per_pass=per_pass,
+                max_disparity=profile.depth.max_disparity,
+                convergence=profile.depth.convergence,
+            )
+            expected = gpu.render(loaded.frame, profile, settings, panel=False, atlas=True)
+            np.testing.assert_array_equal(atlas, expected.atlas)
+    assert not np.array_equal(atlases[1], atlases[4])
+
+
+def test_cli_refuses_views_per_pass_out_of_range(tmp_path: Path) -> None:
+    done = _lentimux(
+        "render",
+        "--packed",
+        tmp_path / "none.png",
+        "-o",
+        tmp_path / "panel.png",
+        "--method",
+        "mrt",
+        "--views-per-pass",
+        9,
+    )
+    assert done.returncode == 2 and "views_per_pass: " in done.stderr, done.stderr
+    assert not (tmp_path / "panel.png").exists()
+
+
+def test_cli_bench_seed_table_runs_and_prints_the_thesis_ranges() -> None:
+    done = _lentimux("bench", "--seed-table", "--frames", 1, "--size", "320x180", "--json")
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report["gl_renderer"] and report["views"] == 25
+    assert [(row["grid"], row["view"]) for row in report["rows"]] == [
+        ("64x36", "64x36"),
+        ("64x36", "160x90"),
+        ("160x90", "64x36"),
+        ("160x90", "160x90"),
+    ]
+    assert [row["thesis_mrt_fps_range"] for row in report["rows"]] == [
+        [32.0, 40.0],
+        [13.0, 16.0],
+        [0.0, 45.0],
+        [7.0, 8.4],
+    ]
+    for row in report["rows"]:
+        assert sorted(row["mrt_fps"]) == ["1", "2", "4"]
+        assert all(fps > 0 for fps in row["mrt_fps"].values())
+        # The brute force (mesh) draws at the tile size (64x36 here): only that row has it.
+        assert (row["mesh_fps"] is not None) == (row["view"] == "64x36")
+    assert report["other_methods_fps"]["raymarch"] > 0
+    text = report["text"]
+    assert f"GL renderer: {report['gl_renderer']}" in text
+    assert "32-40 (graph 1)" in text and "7-8.4 (graph 4)" in text and "0-60 (graph 5)" in text
