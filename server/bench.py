@@ -194,6 +194,15 @@ def run_seed_table(
     with Renderer(device) as renderer:
         renderer.upload(frame)
         gl = renderer.gl_renderer
+        # First: on llvmpipe raymarch measured up to 45 % slower after the
+        # large mrt render targets had been allocated in the same process.
+        for method in SEED_TABLE_OTHER_METHODS:
+            others[method] = _synthesis_fps(
+                renderer,
+                SynthesisSettings(views=views, method=method, **depth),  # type: ignore[arg-type]
+                layout,
+                frames,
+            )
         for grid_part in (5, 2):
             grid = (width // grid_part, height // grid_part)
             # The seed's brute force is one view per draw through its own shear:
@@ -235,13 +244,6 @@ def run_seed_table(
                         "thesis_graph": graph,
                     }
                 )
-        for method in SEED_TABLE_OTHER_METHODS:
-            others[method] = _synthesis_fps(
-                renderer,
-                SynthesisSettings(views=views, method=method, **depth),  # type: ignore[arg-type]
-                layout,
-                frames,
-            )
     report: dict[str, Any] = {
         "views": views,
         "size": f"{width}x{height}",
