@@ -32,7 +32,7 @@ class RenderOptions(BaseModel):
 
     profile: str = "default"
     views: int | None = Field(None, ge=1, le=128)
-    method: Literal["raymarch", "mesh"] = "raymarch"
+    method: Literal["raymarch", "mesh", "mrt"] = "raymarch"
     holes: Literal["background", "stretch"] = "background"
     depth_edges: Literal["keep", "align"] = "keep"
     depth_kind: Literal["nearness", "farness", "metric", "disparity"] | None = None
@@ -49,6 +49,7 @@ class RenderOptions(BaseModel):
     quilt: (
         tuple[Annotated[int, Field(ge=1, le=128)], Annotated[int, Field(ge=1, le=128)]] | None
     ) = None
+    views_per_pass: int = Field(4, ge=1, le=8)  # mrt: views per pass (capped by the GL)
 
     def depth_spec(self, profile: Profile) -> DepthSpec:
         defaults = profile.depth
@@ -84,6 +85,7 @@ class RenderOptions(BaseModel):
             grid=self.grid,
             holes=self.holes,
             depth_edges=self.depth_edges,
+            views_per_pass=self.views_per_pass,
         )
 
     def layout(
