@@ -25,6 +25,7 @@ import numpy as np
 
 from . import mrt, shaders
 from .atlas import AtlasLayout, layout_for
+from .color import is_srgb
 from .context import create_context, gl_info
 from .edges import align_depth_edges
 from .errors import GPUError, InputError, ShaderError
@@ -609,8 +610,14 @@ class Renderer:
         layout: AtlasLayout,
         bit_depth: int = 8,
         timings: dict[str, float] | None = None,
+        *,
+        srgb: bool = True,
     ) -> None:
-        """Map the atlas texture through the profile's lens pattern into the panel texture."""
+        """Map the atlas texture through the profile's lens pattern into the panel texture.
+
+        ``srgb``: the atlas holds sRGB codes (blended views mix in linear light);
+        False for linear values (EXR).
+        """
         self._activate()
         geometry = LensGeometry.from_profile(profile)
         if geometry.views != layout.views:
@@ -618,7 +625,7 @@ class Renderer:
                 f"weave: profile has {geometry.views} views, the atlas holds {layout.views}"
             )
         with self._stage(timings, "weave"):
-            defines = weave_defines(geometry)
+            defines = weave_defines(geometry, srgb)
             program = self._program("fullscreen.vert", "weave.frag", defines)
             self._texture("panel", (geometry.width, geometry.height), 4, _GL_DTYPE[bit_depth])
             framebuffer = self._framebuffer("weave", "panel")
@@ -673,7 +680,8 @@ class Renderer:
         self.upload(frame, timings, align_edges=settings.depth_edges == "align")
         self.synthesize(settings, layout, bits, timings)
         if panel:
-            self.weave(profile, layout, bits, timings)
+            srgb = is_srgb(settings.color_encoding, frame.color.dtype)
+            self.weave(profile, layout, bits, timings, srgb=srgb)
             result.panel = self.read("panel", timings)
         if atlas:
             result.atlas = self.read("atlas", timings)

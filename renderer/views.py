@@ -12,6 +12,7 @@ from typing import Literal
 
 import numpy as np
 
+from .color import COLOR_ENCODINGS, ColorEncoding
 from .errors import InputError
 
 HoleMode = Literal["background", "stretch"]
@@ -49,6 +50,10 @@ class SynthesisSettings:
     """Source pixels of stretch across a depth step that make it a hole."""
     depth_edges: DepthEdges = "keep"
     """``align``: snap soft depth edges to the colour edges first (renderer.edges)."""
+    color_encoding: ColorEncoding = "auto"
+    """How the colour is coded: ``srgb`` codes are decoded to blend views in
+    linear light; ``linear`` values (EXR) are blended as they are; ``auto``:
+    linear for float images, sRGB for 8- and 16-bit ones (renderer.color)."""
     views_per_pass: int = 4
     """mrt: views drawn per pass through multiple render targets, 1..8 (capped by the GL)."""
     view_size: tuple[int, int] | None = None
@@ -71,6 +76,10 @@ class SynthesisSettings:
             raise InputError(f"refine_steps: {self.refine_steps} is out of range 0..16")
         if self.holes not in HOLE_MODES:
             raise InputError(f"holes: {self.holes!r} is not one of {', '.join(HOLE_MODES)}")
+        if self.color_encoding not in COLOR_ENCODINGS:
+            raise InputError(
+                f"color_encoding: {self.color_encoding!r} is not one of {', '.join(COLOR_ENCODINGS)}"
+            )
         if self.depth_edges not in DEPTH_EDGES:
             raise InputError(
                 f"depth_edges: {self.depth_edges!r} is not one of {', '.join(DEPTH_EDGES)}"

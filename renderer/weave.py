@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .atlas import AtlasLayout
+from .color import linear_to_srgb, srgb_to_linear
 from .profiles import Profile
 
 
@@ -112,11 +113,14 @@ def _bilinear(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return top * (1 - fy) + bottom * fy
 
 
-def weave(views: np.ndarray, geometry: LensGeometry) -> np.ndarray:
+def weave(views: np.ndarray, geometry: LensGeometry, srgb: bool = False) -> np.ndarray:
     """Weave (N, h, w, 3) float views into an (H, W, 3) panel image: the numpy oracle of the GPU weave.
 
     Each subpixel samples its view bilinearly at the subpixel's centre, like
-    the shader does; a float64 image is returned.
+    the shader does; a float64 image is returned. ``srgb``: the views hold
+    sRGB codes, so ``linear`` blending decodes the two samples, blends the
+    light and encodes the result (sampling itself works on the codes, as the
+    GPU's texture filter does).
     """
     if views.shape[0] != geometry.views:
         raise ValueError(f"{views.shape[0]} views given, the geometry has {geometry.views}")
@@ -129,6 +133,7 @@ def weave(views: np.ndarray, geometry: LensGeometry) -> np.ndarray:
         weight = np.zeros(positions.shape)
     else:
         v0, v1, weight = blend_pair(positions, geometry.views)
+    blend_light = srgb and geometry.blend == "linear"
     panel = np.zeros((geometry.height, geometry.width, 3))
     for n in range(geometry.views):
         share = np.where(v0 == n, 1.0 - weight, 0.0) + np.where(v1 == n, weight, 0.0)
@@ -136,13 +141,14 @@ def weave(views: np.ndarray, geometry: LensGeometry) -> np.ndarray:
             continue
         view = views[n].astype(np.float64)
         sample = np.stack([_bilinear(view[:, :, c], uu[..., c], vv[..., c]) for c in range(3)], -1)
-        panel += share * sample
-    return panel
+        panel += share * (srgb_to_linear(sample) if blend_light else sample)
+    return linear_to_srgb(panel) if blend_light else panel
 
 
-def weave_defines(geometry: LensGeometry) -> dict[str, object]:
-    """Compile-time switches of ``weave.frag`` (one program per blend mode)."""
-    return {"BLEND_LINEAR": geometry.blend == "linear"}
+def weave_defines(geometry: LensGeometry, srgb: bool = False) -> dict[str, object]:
+    """Compile-time switches of ``weave.frag`` (one program per blend mode and encoding)."""
+    blend = geometry.blend == "linear"
+    return {"BLEND_LINEAR": blend, "SRGB_BLEND": blend and srgb}
 
 
 def _high_bits(value: float, bits: int = 9) -> float:

@@ -39,6 +39,12 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
         "--packed", type=Path, help="2D+Z side-by-side image: colour left, depth right"
     )
     source.add_argument(
+        "--color-encoding",
+        choices=("auto", "srgb", "linear"),
+        help="how colour values are coded: srgb (decoded so that blended views mix in "
+        "linear light) or linear (EXR); default auto: linear for float images",
+    )
+    source.add_argument(
         "--declipse",
         type=Path,
         help="Declipse image: colour | depth over background colour | background depth",
@@ -232,12 +238,14 @@ def _weave_quilt(args: argparse.Namespace) -> int:
     profile = profile.model_copy(
         update={"views": profile.views.model_copy(update={"count": layout.views})}
     )
+    from renderer.color import is_srgb
     from renderer.frame import bit_depth_of
 
     bits = bit_depth_of(atlas)  # a float (EXR) quilt is woven in float, not squeezed to 8 bits
+    srgb = is_srgb(args.color_encoding or "auto", atlas.dtype)
     with Renderer(args.device) as renderer:
         renderer.load_atlas(atlas, layout)
-        renderer.weave(profile, layout, bits)
+        renderer.weave(profile, layout, bits, srgb=srgb)
         panel = renderer.read("panel")
     print(f"panel: {io.write_image(args.output, panel)}")
     print(f"{layout.views} views from quilt {layout.columns}x{layout.rows}, profile {profile.name}")
@@ -978,6 +986,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--far",
         "--depth-unknown",
         "--depth-edges",
+        "--color-encoding",
         "--disparity-scale",
         "--disparity",
         "--convergence",

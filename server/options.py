@@ -35,6 +35,7 @@ class RenderOptions(BaseModel):
     method: Literal["raymarch", "mesh", "mrt"] = "raymarch"
     holes: Literal["background", "stretch"] = "background"
     depth_edges: Literal["keep", "align"] = "keep"
+    color_encoding: Literal["auto", "srgb", "linear"] = "auto"
     depth_kind: Literal["nearness", "farness", "metric", "disparity"] | None = None
     depth_channel: str | None = Field(None, max_length=64)
     near: float | None = Field(None, gt=0.0, allow_inf_nan=False)
@@ -85,6 +86,7 @@ class RenderOptions(BaseModel):
             grid=self.grid,
             holes=self.holes,
             depth_edges=self.depth_edges,
+            color_encoding=self.color_encoding,
             views_per_pass=self.views_per_pass,
         )
 

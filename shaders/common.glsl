@@ -17,3 +17,12 @@ vec2 tile_origin(int view, ivec2 quilt, vec2 tile_size) {
     float column = float(view) - row_from_bottom * float(quilt.x);
     return vec2(column, float(quilt.y - 1) - row_from_bottom) * tile_size;
 }
+
+// sRGB code values <-> linear light (IEC 61966-2-1; renderer/color.py).
+vec3 srgb_to_linear(vec3 c) {
+    return mix(c / 12.92, pow((c + 0.055) / 1.055, vec3(2.4)), greaterThan(c, vec3(0.04045)));
+}
+vec3 linear_to_srgb(vec3 c) {
+    c = max(c, vec3(0.0));
+    return mix(c * 12.92, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, greaterThan(c, vec3(0.0031308)));
+}

@@ -15,7 +15,8 @@
 //   Python: on llvmpipe every division here showed in the frame time.
 // Defines: BLEND_LINEAR (1: blend adjacent views, 0: nearest view). A define,
 //   not a uniform: llvmpipe runs both sides of a uniform branch, which
-//   doubled the cost of the weave.
+//   doubled the cost of the weave. SRGB_BLEND (1: the atlas holds sRGB codes,
+//   blended in linear light; 0: values blended as they are, e.g. linear EXR).
 // Output: f_color, one fragment per panel pixel.
 #include "common.glsl"
 
@@ -80,7 +81,14 @@ vec4 shown(float position, float k, float y) {
     float weight = (first < 0.0 || first >= float(u_views - 1)) ? 0.0 : centred - first;
     int v0 = clamp(int(first), 0, u_views - 1);
     int v1 = min(v0 + 1, u_views - 1);
-    return mix(sample_view(v0, k, y), sample_view(v1, k, y), weight);
+    vec4 a = sample_view(v0, k, y);
+    vec4 b = sample_view(v1, k, y);
+#if SRGB_BLEND
+    // Light adds linearly: blend intensities, not sRGB code values.
+    return vec4(linear_to_srgb(mix(srgb_to_linear(a.rgb), srgb_to_linear(b.rgb), weight)), 1.0);
+#else
+    return mix(a, b, weight);
+#endif
 }
 #else
 vec4 shown(float position, float k, float y) {

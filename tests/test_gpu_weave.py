@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from renderer.atlas import compose, layout_for
+from renderer.color import linear_to_srgb
 from renderer.pipeline import Renderer
 from renderer.profiles import Profile, load_profile
-from renderer.weave import LensGeometry, nearest_views, view_positions, weave
+from renderer.weave import LensGeometry, blend_pair, nearest_views, view_positions, weave
 
 
 def _profile(name: str, width: int, height: int, **lens: object) -> Profile:
@@ -27,9 +28,15 @@ def _profile(name: str, width: int, height: int, **lens: object) -> Profile:
     )
 
 
-def _weave_on_gpu(gpu: Renderer, atlas: np.ndarray, profile: Profile, layout) -> np.ndarray:  # noqa: ANN001
+def _weave_on_gpu(
+    gpu: Renderer,
+    atlas: np.ndarray,
+    profile: Profile,
+    layout,  # noqa: ANN001
+    srgb: bool = True,
+) -> np.ndarray:
     gpu.load_atlas(atlas, layout)
-    gpu.weave(profile, layout, bit_depth=8 if atlas.dtype == np.uint8 else 32)
+    gpu.weave(profile, layout, bit_depth=8 if atlas.dtype == np.uint8 else 32, srgb=srgb)
     return gpu.read("panel")
 
 
@@ -75,9 +82,11 @@ def test_full_1080p_default_panel_is_exact(gpu: Renderer) -> None:
     assert geometry.views == 9
 
 
-@pytest.mark.parametrize("blend", ["nearest", "linear"])
+@pytest.mark.parametrize(
+    ("blend", "srgb"), [("nearest", True), ("linear", True), ("linear", False)]
+)
 def test_textured_weave_matches_the_oracle(
-    gpu: Renderer, blend: str, rng: np.random.Generator
+    gpu: Renderer, blend: str, srgb: bool, rng: np.random.Generator
 ) -> None:
     # A general (non-integer) lens and real texture: bilinear sampling on the GPU
     # uses 8-bit weights, so allow a small tolerance, and a few subpixels may sit
@@ -94,8 +103,29 @@ def test_textured_weave_matches_the_oracle(
             for v in smooth
         ]
     ).astype(np.float32)
-    panel = _weave_on_gpu(gpu, compose(views, layout), profile, layout)
-    expected = weave(views, geometry)
+    panel = _weave_on_gpu(gpu, compose(views, layout), profile, layout, srgb)
+    expected = weave(views, geometry, srgb)
     error = np.abs(panel - expected)
     assert np.mean(error > 0.02) < 0.001, f"{np.mean(error > 0.02):.4%} of subpixels differ"
     assert np.median(error) < 1e-3
+
+
+@pytest.mark.parametrize("srgb", [True, False])
+def test_blended_views_mix_light_not_codes(gpu: Renderer, srgb: bool) -> None:
+    # Black and white views alternate, so a blended subpixel shows the light
+    # (1 - w) v0 + w v1 of its two views: as sRGB code 0.7354 half-way, not
+    # 0.5, unless the values are linear already.
+    profile = _profile("default", 96, 54, pitch=5.3, tan_slant=0.1372, blend="linear")
+    geometry = LensGeometry.from_profile(profile)
+    layout = layout_for(9, 96, 54, 16 / 9)
+    tiles = np.stack(
+        [np.full((layout.tile_height, layout.tile_width, 3), v % 2, np.float32) for v in range(9)]
+    )
+    panel = _weave_on_gpu(gpu, compose(tiles, layout), profile, layout, srgb)
+    v0, v1, weight = blend_pair(view_positions(geometry), geometry.views)
+    light = (1.0 - weight) * (v0 % 2) + weight * (v1 % 2)
+    expected = linear_to_srgb(light) if srgb else light
+    assert np.abs(linear_to_srgb(light) - light).max() > 0.2  # the two modes differ
+    error = np.abs(panel - expected)
+    assert np.mean(error > 0.01) < 0.002, f"{np.mean(error > 0.01):.3%} of subpixels differ"
+    np.testing.assert_allclose(weave(tiles, geometry, srgb), expected, atol=1e-9)

@@ -1,0 +1,34 @@
+"""Colour encodings: sRGB and linear light (pure numpy; shaders/common.glsl has the same).
+
+Light mixes linearly: a blend of two views, a filter, or a lens showing two
+subpixels at once adds intensities, not the sRGB code values stored in a PNG.
+Images from PNG, TIFF and JPEG are sRGB-encoded; EXR holds linear values.
+``srgb_to_linear`` and ``linear_to_srgb`` are the exact piecewise curves of
+IEC 61966-2-1, on floats in [0, 1].
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+ColorEncoding = Literal["auto", "srgb", "linear"]
+COLOR_ENCODINGS: tuple[str, ...] = ("auto", "srgb", "linear")
+
+
+def srgb_to_linear(encoded: np.ndarray) -> np.ndarray:
+    c = np.asarray(encoded, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def linear_to_srgb(linear: np.ndarray) -> np.ndarray:
+    c = np.clip(np.asarray(linear, dtype=np.float64), 0.0, None)
+    return np.where(c <= 0.0031308, c * 12.92, 1.055 * c ** (1.0 / 2.4) - 0.055)
+
+
+def is_srgb(encoding: ColorEncoding, dtype: np.dtype) -> bool:
+    """Whether values of ``dtype`` under ``encoding`` are sRGB codes (``auto``: integer images are)."""
+    if encoding == "auto":
+        return np.dtype(dtype) != np.dtype(np.float32)
+    return encoding == "srgb"
