@@ -32,12 +32,20 @@ from .errors import GPUError, InputError, ShaderError
 from .frame import Frame, bit_depth_of
 from .holes import fill_holes
 from .profiles import Profile
-from .views import SynthesisSettings, camera_positions, grid_indices, shear_matrix
+from .views import (
+    PANEL_ONLY_METHODS,
+    SynthesisSettings,
+    camera_positions,
+    grid_indices,
+    shear_matrix,
+)
 from .weave import LensGeometry, weave_defines, weave_uniforms
 
 # Texture formats by bits per channel: 8 -> RGBA8, 16 -> RGBA16 (normalised), 32 -> RGBA32F.
 _GL_DTYPE = {8: "f1", 16: "nu2", 32: "f4"}
 _NUMPY_DTYPE = {8: np.uint8, 16: np.uint16, 32: np.float32}
+# Pixels per block of the local nearness ranges the search starts from (synthesis.glsl).
+NEARNESS_BLOCK = 16
 _SOURCE_DTYPE = {np.dtype(np.uint8): "f1", np.dtype(np.uint16): "nu2", np.dtype(np.float32): "f4"}
 
 
@@ -298,6 +306,11 @@ class Renderer:
         # exist nowhere in the frame (and llvmpipe searches ~40% faster).
         depth = self._texture(f"{prefix}nearness", size, 1, "f4", filtered=False)
         depth.write(np.ascontiguousarray(nearness, dtype=np.float32))
+        ranges = nearness_blocks(nearness, NEARNESS_BLOCK)
+        blocks = self._texture(
+            f"{prefix}nearness_blocks", (ranges.shape[1], ranges.shape[0]), 2, "f4", filtered=False
+        )
+        blocks.write(ranges)
 
     def synthesize(
         self,
@@ -313,6 +326,11 @@ class Renderer:
         if layout.views != settings.views:
             raise InputError(
                 f"atlas: layout holds {layout.views} views, settings ask for {settings.views}"
+            )
+        if settings.method in PANEL_ONLY_METHODS:
+            raise InputError(
+                f"method: {settings.method} renders the panel's subpixels directly, "
+                "without views or an atlas; use raymarch (the same search) for those"
             )
         source_w, source_h = self._textures["color"].size
         with self._stage(timings, "synthesis"):
@@ -348,12 +366,14 @@ class Renderer:
     def _bind_synthesis_inputs(
         self, settings: SynthesisSettings, source_w: int, steps_per_pixel: float, background: bool
     ) -> dict[str, object]:
-        """Bind the source textures to units 0-3; the uniforms of ``synthesis.glsl``."""
+        """Bind the source textures to units 0-5; the uniforms of ``synthesis.glsl``."""
         self._textures["color"].use(0)
         self._textures["nearness"].use(1)
+        self._textures["nearness_blocks"].use(4)
         uniforms: dict[str, object] = {
             "u_color": 0,
             "u_nearness": 1,
+            "u_nearness_blocks": 4,
             "u_max_disparity": settings.max_disparity,
             "u_convergence": settings.convergence,
             "u_source_width": float(source_w),
@@ -364,10 +384,12 @@ class Renderer:
         if background:
             self._textures["background_color"].use(2)
             self._textures["background_nearness"].use(3)
+            self._textures["background_nearness_blocks"].use(5)
             uniforms.update(
                 {
                     "u_background_color": 2,
                     "u_background_nearness": 3,
+                    "u_background_blocks": 5,
                     "u_background_range": self._background_range,
                 }
             )
@@ -590,6 +612,41 @@ class Renderer:
 
     # -- end of method "mrt" ------------------------------------------------
 
+    def synthesize_panel(
+        self,
+        profile: Profile,
+        settings: SynthesisSettings,
+        bit_depth: int = 8,
+        timings: dict[str, float] | None = None,
+    ) -> None:
+        """Method ``direct``: every subpixel of the panel synthesized at its own view position."""
+        self._activate()
+        if "color" not in self._textures:
+            raise GPUError("synthesize_panel: no frame uploaded")
+        geometry = LensGeometry.from_profile(profile)
+        source_w = self._textures["color"].size[0]
+        with self._stage(timings, "synthesis"):
+            background = self._has_background and settings.holes == "background"
+            defines = {**weave_defines(geometry), **_synthesis_defines(settings, background)}
+            program = self._program("fullscreen.vert", "direct.frag", defines)
+            self._texture("panel", (geometry.width, geometry.height), 4, _GL_DTYPE[bit_depth])
+            self._framebuffer("weave", "panel").use()
+            # The panel's pixels are the views' pixels: search as finely as a
+            # panel-wide view would.
+            scale = geometry.width / source_w * settings.steps_per_pixel
+            uniforms = self._bind_synthesis_inputs(settings, source_w, scale, background)
+            # One layout-free weave: only the lens uniforms of weave_uniforms matter here.
+            lens = weave_uniforms(geometry, layout_for(1, geometry.width, geometry.height, 1.0))
+            _set_uniforms(
+                program,
+                {
+                    **uniforms,
+                    **lens,
+                    "u_panel_size": (float(geometry.width), float(geometry.height)),
+                },
+            )
+            self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
+
     def load_atlas(self, atlas: np.ndarray, layout: AtlasLayout) -> None:
         """Upload an existing quilt image (H, W, 3) so it can be woven without synthesis."""
         self._activate()
@@ -674,6 +731,8 @@ class Renderer:
             profile = profile.model_copy(
                 update={"views": profile.views.model_copy(update={"count": settings.views})}
             )
+        if settings.method in PANEL_ONLY_METHODS:
+            return self._render_direct(frame, profile, settings, panel, atlas, bits, timed)
         layout = layout or panel_layout(profile, settings.views, frame.width / frame.height)
         result = RenderResult(layout=layout)
         timings = result.timings_ms if timed else None
@@ -685,6 +744,28 @@ class Renderer:
             result.panel = self.read("panel", timings)
         if atlas:
             result.atlas = self.read("atlas", timings)
+        return result
+
+    def _render_direct(
+        self,
+        frame: Frame,
+        profile: Profile,
+        settings: SynthesisSettings,
+        panel: bool,
+        atlas: bool,
+        bits: int,
+        timed: bool,
+    ) -> RenderResult:
+        if atlas or not panel:
+            raise InputError(f"method: {settings.method} makes the panel image only, no atlas")
+        # No atlas: the layout reported is the one a view-based method would use.
+        result = RenderResult(
+            layout=panel_layout(profile, settings.views, frame.width / frame.height)
+        )
+        timings = result.timings_ms if timed else None
+        self.upload(frame, timings, align_edges=settings.depth_edges == "align")
+        self.synthesize_panel(profile, settings, bits, timings)
+        result.panel = self.read("panel", timings)
         return result
 
     def render_views(self, frame: Frame, settings: SynthesisSettings) -> np.ndarray:
@@ -709,9 +790,25 @@ def _prepared_nearness(nearness: np.ndarray, what: str) -> tuple[np.ndarray, tup
     return nearness, (low, high)
 
 
+def nearness_blocks(nearness: np.ndarray, block: int) -> np.ndarray:
+    """(H, ceil(W / block), 2) float32: the smallest and largest nearness of each
+    run of ``block`` pixels in each row (the last run takes the row's last pixels)."""
+    height, width = nearness.shape
+    runs = -(-width // block)
+    padded = np.pad(nearness, ((0, 0), (0, runs * block - width)), mode="edge")
+    ranges = np.empty((height, runs, 2), dtype=np.float32)
+    low, high = ranges[:, :, 0], ranges[:, :, 1]
+    low[...] = high[...] = padded[:, 0::block]
+    for offset in range(1, block):  # strided slices: far faster than a reduction over 8
+        np.minimum(low, padded[:, offset::block], out=low)
+        np.maximum(high, padded[:, offset::block], out=high)
+    return ranges
+
+
 def _synthesis_defines(settings: SynthesisSettings, background: bool) -> dict[str, object]:
     """The defines of ``synthesis.glsl`` for these settings."""
     return {
+        "NEARNESS_BLOCK": NEARNESS_BLOCK,
         "REFINE_STEPS": settings.refine_steps,
         "HOLES": "HOLES_BACKGROUND" if settings.holes == "background" else "HOLES_STRETCH",
         "BACKGROUND_LAYER": int(background),

@@ -19,8 +19,10 @@ HoleMode = Literal["background", "stretch"]
 HOLE_MODES: tuple[str, ...] = ("background", "stretch")
 DepthEdges = Literal["keep", "align"]
 DEPTH_EDGES: tuple[str, ...] = ("keep", "align")
-Method = Literal["raymarch", "mesh", "mrt"]
-METHODS: tuple[str, ...] = ("raymarch", "mesh", "mrt")
+Method = Literal["raymarch", "mesh", "mrt", "direct"]
+METHODS: tuple[str, ...] = ("raymarch", "mesh", "mrt", "direct")
+PANEL_ONLY_METHODS: tuple[str, ...] = ("direct",)
+"""Methods that synthesize the panel's subpixels themselves: no atlas, no views."""
 MAX_VIEWS = 128
 
 

@@ -85,9 +85,10 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
     )
     views.add_argument(
         "--method",
-        choices=("raymarch", "mesh", "mrt"),
+        choices=("raymarch", "mesh", "mrt", "direct"),
         default="raymarch",
-        help="view synthesis method",
+        help="view synthesis method (direct: each panel subpixel synthesized at its own "
+        "view position, no atlas)",
     )
     views.add_argument(
         "--holes",

@@ -32,7 +32,7 @@ class RenderOptions(BaseModel):
 
     profile: str = "default"
     views: int | None = Field(None, ge=1, le=128)
-    method: Literal["raymarch", "mesh", "mrt"] = "raymarch"
+    method: Literal["raymarch", "mesh", "mrt", "direct"] = "raymarch"
     holes: Literal["background", "stretch"] = "background"
     depth_edges: Literal["keep", "align"] = "keep"
     color_encoding: Literal["auto", "srgb", "linear"] = "auto"

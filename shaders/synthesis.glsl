@@ -32,20 +32,29 @@
 //                     hole with the same colour and nothing shimmers as the
 //                     eye moves through the cone.
 //
+// Local range. Before stepping, the search reads the nearest and farthest
+// nearness over the stretch of the row its ray can sample (u_nearness_blocks
+// holds both per block of NEARNESS_BLOCK pixels), and searches only between
+// them: nothing above the nearest can be hit, and at the farthest the ray is
+// sure to have hit. On flat or gently sloped ground that leaves a step or
+// two instead of one per couple of pixels of the frame's whole range.
+//
 // Uniforms: u_color (RGB), u_nearness (R32F, NEAREST, NaN holes already
-//   filled), u_max_disparity (D, source px), u_convergence (c),
+//   filled), u_nearness_blocks (RG32F, NEAREST: min and max of each block),
+//   u_max_disparity (D, source px), u_convergence (c),
 //   u_source_width (W px), u_nearness_range (lo, hi of u_nearness),
 //   u_steps_per_pixel (coarse steps per source pixel of search span),
 //   u_hole_threshold (px of stretch that make a hole);
 //   with BACKGROUND_LAYER also u_background_color, u_background_nearness,
-//   u_background_range.
+//   u_background_blocks, u_background_range.
 // Defines: REFINE_STEPS, HOLES (HOLES_STRETCH or HOLES_BACKGROUND),
-//   BACKGROUND_LAYER (0 or 1).
+//   BACKGROUND_LAYER (0 or 1), NEARNESS_BLOCK (pixels per block).
 #define HOLES_STRETCH 0
 #define HOLES_BACKGROUND 1
 
 uniform sampler2D u_color;
 uniform sampler2D u_nearness;
+uniform sampler2D u_nearness_blocks;
 uniform float u_max_disparity;
 uniform float u_convergence;
 uniform float u_source_width;
@@ -55,6 +64,7 @@ uniform float u_hole_threshold;
 #if BACKGROUND_LAYER
 uniform sampler2D u_background_color;
 uniform sampler2D u_background_nearness;
+uniform sampler2D u_background_blocks;
 uniform vec2 u_background_range;
 #endif
 
@@ -66,11 +76,36 @@ struct Hit {
 
 // The first surface of `depth` along the ray of uv, for a shift of `shift`
 // uv units per unit of nearness.
-Hit search(sampler2D depth, vec2 uv, float shift, vec2 range) {
+// The (farthest, nearest) nearness of `depth` where the ray of uv can sample it.
+vec2 local_range(sampler2D blocks, vec2 uv, float shift, vec2 range) {
+    float a = (uv.x + shift * (range.x - u_convergence)) * u_source_width;
+    float b = (uv.x + shift * (range.y - u_convergence)) * u_source_width;
+    ivec2 size = textureSize(blocks, 0);
+    int row = clamp(int(uv.y * float(textureSize(u_nearness, 0).y)), 0, size.y - 1);
+    // Samples outside the frame clamp to its edge pixels, which lie in the end blocks.
+    // Float arithmetic: integer division is slow on llvmpipe.
+    float per_block = 1.0 / float(NEARNESS_BLOCK);
+    int first = clamp(int(floor(min(a, b) * per_block)), 0, size.x - 1);
+    int last = clamp(int(floor(max(a, b) * per_block)), 0, size.x - 1);
+    vec2 found = vec2(1.0, 0.0);
+    for (int block = first; block <= last; ++block) {
+        vec2 extent = texelFetch(blocks, ivec2(block, row), 0).rg;
+        found = vec2(min(found.x, extent.x), max(found.y, extent.y));
+    }
+    return vec2(max(found.x, range.x), min(found.y, range.y));
+}
+
+Hit search(sampler2D depth, sampler2D blocks, vec2 uv, float shift, vec2 range) {
     float lo = range.x;
     float hi = range.y;
-    float span_px = abs(shift) * u_source_width * (hi - lo);
-    int steps = int(clamp(ceil(span_px * u_steps_per_pixel), 1.0, 256.0));
+    float steps_per_nearness = abs(shift) * u_source_width * u_steps_per_pixel;
+    // A few steps cost less than reading the blocks (small or far-off views).
+    if ((hi - lo) * steps_per_nearness > 4.0) {
+        vec2 local = local_range(blocks, uv, shift, range);
+        lo = local.x;
+        hi = max(local.y, local.x);
+    }
+    int steps = int(clamp(ceil((hi - lo) * steps_per_nearness), 1.0, 256.0));
     float above = hi;  // ray still in front of the surface here
     float below = lo;  // ray at or behind the surface here (every nearness is >= lo)
     float gap_above = -1.0;
@@ -115,9 +150,9 @@ Hit search(sampler2D depth, vec2 uv, float shift, vec2 range) {
 // uv; `hole` tells that the ray met the side of a depth step there, and the
 // colour returned is then the background continued (see above), or with
 // HOLES_STRETCH, the step's side.
-vec3 layer_color(sampler2D color, sampler2D depth, vec2 range, vec2 uv, float s, float shift,
-                 out bool hole) {
-    Hit hit = search(depth, uv, shift, range);
+vec3 layer_color(sampler2D color, sampler2D depth, sampler2D blocks, vec2 range, vec2 uv,
+                 float s, float shift, out bool hole) {
+    Hit hit = search(depth, blocks, uv, shift, range);
     float hit_x = uv.x + shift * (hit.n - u_convergence);
     hole = false;
 #if HOLES == HOLES_BACKGROUND
@@ -148,14 +183,15 @@ vec3 synthesize(vec2 uv, float s) {
         return textureLod(u_color, uv, 0.0).rgb;
     }
     bool hole;
-    vec3 seen = layer_color(u_color, u_nearness, u_nearness_range, uv, s, shift, hole);
+    vec3 seen = layer_color(u_color, u_nearness, u_nearness_blocks, u_nearness_range, uv, s,
+                            shift, hole);
 #if BACKGROUND_LAYER
     // Behind the foreground: what the background layer shows along the same
     // ray (continued in its turn where it has a step of its own).
     if (hole) {
         bool behind_hole;
-        seen = layer_color(u_background_color, u_background_nearness, u_background_range,
-                           uv, s, shift, behind_hole);
+        seen = layer_color(u_background_color, u_background_nearness, u_background_blocks,
+                           u_background_range, uv, s, shift, behind_hole);
     }
 #endif
     return seen;

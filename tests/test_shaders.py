@@ -8,7 +8,9 @@ import pytest
 
 from renderer import shaders
 from renderer.errors import ShaderError
-from renderer.pipeline import Renderer
+from renderer.pipeline import Renderer, _synthesis_defines
+from renderer.resources import shaders_dir
+from renderer.views import SynthesisSettings
 
 
 def _write(directory: Path, files: dict[str, str]) -> None:
@@ -81,13 +83,36 @@ def test_driver_logs_are_mapped_to_files(tmp_path: Path, log: str) -> None:
     assert ">   2 | float z = x;" in message
 
 
+def _shipped_programs() -> list[tuple[str, str, dict[str, object]]]:
+    """Every program the renderer builds, with every combination of its defines."""
+    programs: list[tuple[str, str, dict[str, object]]] = []
+    for holes in ("background", "stretch"):
+        for background in (False, True):
+            defines = _synthesis_defines(SynthesisSettings(holes=holes), background)  # type: ignore[arg-type]
+            programs.append(("fullscreen.vert", "raymarch.frag", defines))
+            for blend in (0, 1):
+                programs.append(
+                    ("fullscreen.vert", "direct.frag", {**defines, "BLEND_LINEAR": blend})
+                )
+        programs.append(("mesh.vert", "mesh.frag", {"HOLES": f"HOLES_{holes.upper()}"}))
+    for blend, srgb in ((0, 0), (1, 0), (1, 1)):
+        programs.append(
+            ("fullscreen.vert", "weave.frag", {"BLEND_LINEAR": blend, "SRGB_BLEND": srgb})
+        )
+    programs.append(("fullscreen.vert", "mesh_fill.frag", {}))
+    programs.append(("fullscreen.vert", "combine.frag", {}))
+    programs.extend(("mesh.vert", "mrt.frag", {"MRT_VIEWS": n}) for n in range(1, 9))
+    return programs
+
+
 def test_every_shipped_program_compiles(gpu: Renderer) -> None:
-    for vertex, fragment, defines in [
-        ("fullscreen.vert", "raymarch.frag", {"REFINE_STEPS": 4}),
-        ("fullscreen.vert", "weave.frag", None),
-        ("mesh.vert", "mesh.frag", None),
-    ]:
-        assert gpu._program(vertex, fragment, defines) is not None
+    programs = _shipped_programs()
+    for vertex, fragment, defines in programs:
+        assert gpu._program(vertex, fragment, defines) is not None, (fragment, defines)
+    # Every shader file in shaders/ is part of one of them (none is left untested).
+    used = {name for vertex, fragment, _ in programs for name in (vertex, fragment)}
+    shipped = {path.name for path in shaders_dir().glob("*") if path.suffix in (".vert", ".frag")}
+    assert shipped == used
 
 
 def test_a_real_compile_error_names_the_included_file_and_line(

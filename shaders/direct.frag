@@ -1,0 +1,45 @@
+#version 430 core
+// Method "direct": no atlas. Each subpixel of the panel finds the fractional
+// view position its lens shows (lens.glsl) and synthesizes its own colour
+// straight from the V+D textures by the backward search of synthesis.glsl,
+// at the camera position of that view and at the subpixel's own centre.
+//   nearest (BLEND_LINEAR 0): the camera of view floor(p), as the atlas path
+//     with nearest views shows it;
+//   linear (BLEND_LINEAR 1): the continuous camera s(p) = 2 (p - 1/2) / (N - 1) - 1,
+//     held at the end views like the atlas path's blend, so each subpixel
+//     sees its own position in the cone instead of a mix of two views.
+//
+// Uniforms: those of lens.glsl and synthesis.glsl, plus u_panel_size (px).
+// Defines: BLEND_LINEAR, and those of synthesis.glsl.
+// Output: f_color, one fragment per panel pixel.
+#include "common.glsl"
+#include "lens.glsl"
+#include "synthesis.glsl"
+
+uniform vec2 u_panel_size;
+
+out vec4 f_color;
+
+float camera_at(float position) {
+#if BLEND_LINEAR
+    if (u_views == 1) {
+        return 0.0;
+    }
+    return clamp(2.0 * (position - 0.5) / float(u_views - 1) - 1.0, -1.0, 1.0);
+#else
+    return camera_position(clamp(int(floor(position)), 0, u_views - 1), u_views);
+#endif
+}
+
+void main() {
+    vec2 pixel = floor(gl_FragCoord.xy);
+    vec3 k = subpixel_columns(pixel.x);
+    vec3 position = view_positions(k, pixel.y);
+    // The centre of each subpixel, in source coordinates.
+    vec3 u = (k + 0.5) / (3.0 * u_panel_size.x);
+    float v = (pixel.y + 0.5) / u_panel_size.y;
+    f_color = vec4(synthesize(vec2(u.r, v), camera_at(position.r)).r,
+                   synthesize(vec2(u.g, v), camera_at(position.g)).g,
+                   synthesize(vec2(u.b, v), camera_at(position.b)).b,
+                   1.0);
+}
