@@ -380,6 +380,9 @@ class Renderer:
             "u_steps_per_pixel": steps_per_pixel,
             "u_nearness_range": self._nearness_range,
             "u_hole_threshold": settings.hole_threshold,
+            # Neighbouring cameras are 2 / (N - 1) apart: content at nearness n
+            # moves that times D |n - c| pixels between them.
+            "u_prefilter_scale": 2.0 / max(settings.views - 1, 1) * settings.max_disparity,
         }
         if background:
             self._textures["background_color"].use(2)
@@ -812,6 +815,8 @@ def _synthesis_defines(settings: SynthesisSettings, background: bool) -> dict[st
         "REFINE_STEPS": settings.refine_steps,
         "HOLES": "HOLES_BACKGROUND" if settings.holes == "background" else "HOLES_STRETCH",
         "BACKGROUND_LAYER": int(background),
+        "PREFILTER": int(settings.prefilter),
+        "PREFILTER_TAPS": 4,
     }
 
 

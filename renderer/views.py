@@ -50,6 +50,9 @@ class SynthesisSettings:
     (from the frame's background layer where it has one) or the edge stretched."""
     hole_threshold: float = 1.0
     """Source pixels of stretch across a depth step that make it a hole."""
+    prefilter: bool = False
+    """Low-pass content along x where it shifts more than a pixel between
+    neighbouring views (anti-aliasing between views, raymarch and direct)."""
     depth_edges: DepthEdges = "keep"
     """``align``: snap soft depth edges to the colour edges first (renderer.edges)."""
     color_encoding: ColorEncoding = "auto"

@@ -97,6 +97,13 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
         "(default; the frame's background layer where it has one) or the edge stretched",
     )
     views.add_argument(
+        "--prefilter",
+        action="store_true",
+        default=None,
+        help="raymarch, direct: blur content along x where it moves more than a pixel "
+        "between neighbouring views (anti-aliasing between views; off by default)",
+    )
+    views.add_argument(
         "--disparity", type=float, help="max disparity D in source pixels (default: the profile's)"
     )
     views.add_argument("--convergence", type=float, help="nearness of the screen plane c, 0..1")
@@ -1005,6 +1012,12 @@ def build_parser() -> argparse.ArgumentParser:
             help=template.help,
             default=None,
         )
+    batch.add_argument(
+        "--prefilter",
+        action="store_true",
+        default=None,
+        help=next(a for a in render._actions if "--prefilter" in a.option_strings).help,
+    )
     batch.set_defaults(run=cmd_batch)
 
     serve = commands.add_parser(

@@ -35,6 +35,7 @@ class RenderOptions(BaseModel):
     method: Literal["raymarch", "mesh", "mrt", "direct"] = "raymarch"
     holes: Literal["background", "stretch"] = "background"
     depth_edges: Literal["keep", "align"] = "keep"
+    prefilter: bool = False
     color_encoding: Literal["auto", "srgb", "linear"] = "auto"
     depth_kind: Literal["nearness", "farness", "metric", "disparity"] | None = None
     depth_channel: str | None = Field(None, max_length=64)
@@ -86,6 +87,7 @@ class RenderOptions(BaseModel):
             grid=self.grid,
             holes=self.holes,
             depth_edges=self.depth_edges,
+            prefilter=self.prefilter,
             color_encoding=self.color_encoding,
             views_per_pass=self.views_per_pass,
         )

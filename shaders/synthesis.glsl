@@ -48,7 +48,9 @@
 //   with BACKGROUND_LAYER also u_background_color, u_background_nearness,
 //   u_background_blocks, u_background_range.
 // Defines: REFINE_STEPS, HOLES (HOLES_STRETCH or HOLES_BACKGROUND),
-//   BACKGROUND_LAYER (0 or 1), NEARNESS_BLOCK (pixels per block).
+//   BACKGROUND_LAYER (0 or 1), NEARNESS_BLOCK (pixels per block), PREFILTER
+//   (0 or 1) with PREFILTER_TAPS; uniform u_prefilter_scale (source px of
+//   shift per view step and unit of nearness).
 #define HOLES_STRETCH 0
 #define HOLES_BACKGROUND 1
 
@@ -61,6 +63,7 @@ uniform float u_source_width;
 uniform float u_steps_per_pixel;
 uniform vec2 u_nearness_range;
 uniform float u_hole_threshold;
+uniform float u_prefilter_scale;
 #if BACKGROUND_LAYER
 uniform sampler2D u_background_color;
 uniform sampler2D u_background_nearness;
@@ -146,6 +149,27 @@ Hit search(sampler2D depth, sampler2D blocks, vec2 uv, float shift, vec2 range) 
     return hit;
 }
 
+// Anti-aliasing between views (Zwicker et al., EGSR 2006). Content at
+// nearness n moves u_prefilter_scale |n - c| source pixels from one view to
+// the next; where that exceeds a pixel, a panel cannot show its detail
+// without it jumping (aliasing) between neighbouring views, so the colour is
+// low-passed along x over that width: PREFILTER_TAPS bilinear taps spread
+// over it, a box filter in effect.
+vec3 prefiltered(sampler2D color, float x, float y, float n) {
+#if PREFILTER
+    float width = u_prefilter_scale * abs(n - u_convergence);
+    if (width > 1.0) {
+        vec3 sum = vec3(0.0);
+        for (int i = 0; i < PREFILTER_TAPS; ++i) {
+            float t = (float(i) + 0.5) / float(PREFILTER_TAPS) - 0.5;
+            sum += textureLod(color, vec2(x + t * width / u_source_width, y), 0.0).rgb;
+        }
+        return sum / float(PREFILTER_TAPS);
+    }
+#endif
+    return textureLod(color, vec2(x, y), 0.0).rgb;
+}
+
 // Colour of the layer (`color`, `depth`, nearness `range`) along the ray of
 // uv; `hole` tells that the ray met the side of a depth step there, and the
 // colour returned is then the background continued (see above), or with
@@ -174,13 +198,17 @@ vec3 layer_color(sampler2D color, sampler2D depth, sampler2D blocks, vec2 range,
         return textureLod(color, vec2((edge + away + 0.5) / u_source_width, uv.y), 0.0).rgb;
     }
 #endif
-    return textureLod(color, vec2(hit_x, uv.y), 0.0).rgb;
+    return prefiltered(color, hit_x, uv.y, hit.n);
 }
 
 vec3 synthesize(vec2 uv, float s) {
     float shift = s * u_max_disparity / u_source_width;
-    if (shift == 0.0) {
+    if (shift == 0.0) {  // the source view itself, filtered like its neighbours
+#if PREFILTER
+        return prefiltered(u_color, uv.x, uv.y, textureLod(u_nearness, uv, 0.0).r);
+#else
         return textureLod(u_color, uv, 0.0).rgb;
+#endif
     }
     bool hole;
     vec3 seen = layer_color(u_color, u_nearness, u_nearness_blocks, u_nearness_range, uv, s,
