@@ -60,7 +60,7 @@ def _window_extreme(
 
 
 def align_depth_edges(
-    nearness: np.ndarray, color: np.ndarray, radius: int = 4, step: float = 0.1
+    nearness: np.ndarray, color: np.ndarray, radius: int = 6, step: float = 0.1
 ) -> np.ndarray:
     """``nearness`` (H, W) with each depth ramp snapped to the side its colour belongs to.
 

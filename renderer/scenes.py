@@ -937,6 +937,19 @@ def _filter3x3(
 # --------------------------------------------------------------------------
 
 
+def blurred_depth(nearness: np.ndarray, sigma: float) -> np.ndarray:
+    """``nearness`` blurred by a Gaussian of ``sigma`` pixels (edges clamped): the soft
+    depth edges an estimator or a video codec makes of a sharp map."""
+    if sigma <= 0.0 or not np.isfinite(sigma):
+        raise InputError(f"depth blur: sigma {sigma} must be a positive number of pixels")
+    radius = max(1, int(np.ceil(3.0 * sigma)))
+    taps = np.exp(-(np.arange(-radius, radius + 1) ** 2) / (2.0 * sigma**2))
+    taps /= taps.sum()
+    padded = np.pad(nearness.astype(np.float64), radius, mode="edge")
+    rows = np.apply_along_axis(np.convolve, 1, padded, taps, mode="valid")
+    return np.apply_along_axis(np.convolve, 0, rows, taps, mode="valid").astype(np.float32)
+
+
 def camera_positions(views: int) -> np.ndarray:
     """Camera positions ``s_v = 2v/(N-1) - 1`` for ``v = 0..N-1`` (float64; ``[0.0]`` for N = 1).
 

@@ -374,6 +374,12 @@ def _eval_mode(args: argparse.Namespace) -> str:
                 f"eval: --scene makes its own frame and views; drop {', '.join(extra)}"
             )
         return "scene"
+    for flag, value in (
+        ("--blur-depth", args.blur_depth),
+        ("--with-background", args.with_background),
+    ):
+        if value:
+            raise InputError(f"eval: {flag} changes a ground-truth --scene; give --scene NAME")
     if given_pair:
         missing = [flag for flag, value in pair.items() if value is None]
         if missing:
@@ -448,7 +454,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from renderer.loading import LoadedFrame, load_frame
     from renderer.pipeline import Renderer
     from renderer.profiles import load_profile
-    from renderer.scenes import camera_positions, make_scene
+    from renderer.scenes import blurred_depth, camera_positions, make_scene
 
     mode = _eval_mode(args)
     if not (math.isfinite(args.error_gain) and args.error_gain > 0.0):
@@ -466,8 +472,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
         width, height = args.size
         scene = make_scene(args.scene, width, height)
         color, nearness = scene.frame()
-        loaded = LoadedFrame(Frame(color, nearness))
+        behind = scene.behind_top_layer().frame() if args.with_background else (None, None)
+        if args.blur_depth is not None:
+            nearness = blurred_depth(nearness, args.blur_depth)
+        loaded = LoadedFrame(Frame(color, nearness, *behind))
         source: dict[str, object] = {"scene": args.scene, "size": [width, height]}
+        if args.blur_depth is not None:
+            source["blur_depth"] = args.blur_depth
+        if args.with_background:
+            source["background_layer"] = True
     elif mode == "stereo":
         views = [ViewSpec(args.right, STEREO_RIGHT_POSITION)]
         loaded = load_frame(args.left, args.disparity_map, None, spec, channel)
@@ -612,6 +625,17 @@ def _add_eval_command(commands: argparse._SubParsersAction) -> None:
     )
     ground.add_argument(
         "--size", type=_size, default=(384, 216), help="scene WIDTHxHEIGHT (default 384x216)"
+    )
+    ground.add_argument(
+        "--blur-depth",
+        type=float,
+        metavar="SIGMA",
+        help="blur the scene's depth by a Gaussian of SIGMA px first (soft, estimator-like edges)",
+    )
+    ground.add_argument(
+        "--with-background",
+        action="store_true",
+        help="give the frame the scene's exact background layer (as a Declipse frame carries)",
     )
     out = evaluate.add_argument_group("output")
     out.add_argument(

@@ -345,3 +345,40 @@ def test_json_is_strict_when_a_score_is_undefined(
     assert row["visible_fraction"] == 0.0
     assert row["psnr_visible"] is None and row["ssim_visible"] is None
     assert row["ssim_all"] == pytest.approx(1.0)
+
+
+def test_scene_mode_blurs_depth_and_lends_a_background_layer(
+    gpu: Renderer, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def mean(*extra: object) -> dict:
+        report = _eval_json(capsys, "--scene", "layers", "--size", "192x108", *extra)
+        return report["mean"]
+
+    sharp = mean()
+    blurred = mean("--blur-depth", "1.5")
+    aligned = mean("--blur-depth", "1.5", "--depth-edges", "align")
+    layered = mean("--with-background")
+    assert blurred["psnr_visible"] < sharp["psnr_visible"] - 2.0
+    assert aligned["psnr_visible"] > blurred["psnr_visible"] + 1.0
+    assert layered["psnr_all"] > sharp["psnr_all"] + 0.5
+    assert layered["psnr_visible"] == pytest.approx(sharp["psnr_visible"], abs=0.05)
+
+
+def test_scene_options_need_a_scene(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    assert (
+        main(
+            [
+                "eval",
+                "--color",
+                "c.png",
+                "--depth",
+                "d.png",
+                "--view",
+                "v.png@1",
+                "--blur-depth",
+                "1.5",
+            ]
+        )
+        == 2
+    )
+    assert "--blur-depth changes a ground-truth --scene" in capsys.readouterr().err
