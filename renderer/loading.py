@@ -26,10 +26,17 @@ class LoadedFrame:
 
 
 def declipse_from_image(image: np.ndarray, spec: DepthSpec, source: str) -> LoadedFrame:
-    """A Declipse frame: four quadrants, image | depth over background image | background depth.
+    """A Declipse frame: four quadrants of W/2 x H/2 (lenticular.md §4).
 
-    The two layers are converted as one depth image, so a disparity map's D
-    and any remapping are shared and both layers shift alike.
+    ============================ ================================
+    top-left: colour             top-right: depth
+    bottom-left: background      bottom-right: background depth
+    ============================ ================================
+
+    Depth quadrants are grey (the mean of the channels is the code), in the
+    frame's depth kind. The two layers are converted as one depth image, so
+    a disparity map's D and any remapping are shared and both layers shift
+    alike. The WOWvx header, if any, sits in the colour quadrant's top row.
     """
     height = image.shape[0]
     if height % 2:

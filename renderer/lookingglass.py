@@ -42,10 +42,11 @@ channel (an RGB profile) when flipImageX and flipSubp agree, and is mirrored
 (a BGR profile) when exactly one of them is set. ``invView`` is the profile's
 ``invert_views`` (``floor((1 - z) N) = floor(N - zN)``).
 
-What a profile cannot express: flipImageX / flipImageY as *mirroring of the
-picture* (Looking Glass software shows the quilt mirrored on such panels).
-The lens phase above is reproduced exactly; the picture itself must be
-mirrored before the weave, which :func:`mirror_quilt_tiles` does. The OLED
+flipImageX / flipImageY also mirror the *picture* (Looking Glass software
+shows the quilt mirrored on such panels): the profile's ``panel.mirror_x`` /
+``mirror_y``, which make the weave sample every view mirrored while the lens
+phase above stays exact (:func:`mirror_quilt_tiles` does the same to a
+quilt image, for tools that weave without lentimux). The OLED
 ``subpixelCells`` pattern (``CellPatternMode`` != 0) has per-subpixel
 offsets a single van Berkel lens cannot express; such calibrations are refused.
 """
@@ -323,9 +324,8 @@ def profile_from_calibration(
 
     Nearest blend; the quilt is 5x9 for 45 views and 8x6 for 48 (the Looking
     Glass presets) unless ``columns`` and ``rows`` say otherwise. Save it with
-    :func:`renderer.profiles.profile_to_toml`. The picture mirroring that
-    flipImageX / flipImageY ask for is not part of a profile (see
-    :func:`mirror_quilt_tiles`); the description says when it is needed.
+    :func:`renderer.profiles.profile_to_toml`. flipImageX / flipImageY
+    become ``panel.mirror_x`` / ``mirror_y``: the picture is shown mirrored.
     Raises ProfileError when the lens falls outside the profile's bounds
     (e.g. ``|slope| < 0.5`` gives ``|tan_slant| > 2``).
     """
@@ -334,18 +334,21 @@ def profile_from_calibration(
     pitch, tan_slant, offset, order = van_berkel_terms(cal)
     if columns is None and rows is None:
         columns, rows = QUILT_PRESETS.get(views, (None, None))
-    mirrored = [axis for axis, flip in (("x", cal.flip_image_x), ("y", cal.flip_image_y)) if flip]
     description = (
         f"Looking Glass {cal.serial or 'panel'} {cal.screen_w}x{cal.screen_h}"
         f" (from {Path(cal.source).name}: pitch {cal.pitch:g}/in, slope {cal.slope:g},"
         f" center {cal.center:g}, DPI {cal.dpi:g})"
     )
-    if mirrored:
-        description += f"; mirror the quilt tiles in {' and '.join(mirrored)} before weaving"
     data: dict[str, object] = {
         "name": name,
         "description": description,
-        "panel": {"width": cal.screen_w, "height": cal.screen_h, "subpixel_order": order},
+        "panel": {
+            "width": cal.screen_w,
+            "height": cal.screen_h,
+            "subpixel_order": order,
+            "mirror_x": cal.flip_image_x,
+            "mirror_y": cal.flip_image_y,
+        },
         "lens": {
             "pitch": pitch,
             "tan_slant": tan_slant,

@@ -45,6 +45,10 @@ class Panel(_Model):
     """Panel height in pixels."""
     subpixel_order: Literal["RGB", "BGR"] = "RGB"
     """Physical order of the colour subpixels, left to right."""
+    mirror_x: bool = False
+    """Show the picture mirrored left to right (every view sampled mirrored; the lens is unchanged)."""
+    mirror_y: bool = False
+    """Show the picture mirrored top to bottom."""
 
 
 class Lens(_Model):

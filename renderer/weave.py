@@ -41,6 +41,8 @@ class LensGeometry:
     bgr: bool
     invert: bool
     blend: str
+    mirror_x: bool = False
+    mirror_y: bool = False
 
     @classmethod
     def from_profile(cls, profile: Profile) -> LensGeometry:
@@ -54,6 +56,8 @@ class LensGeometry:
             bgr=profile.panel.subpixel_order == "BGR",
             invert=profile.lens.invert_views,
             blend=profile.views.blend,
+            mirror_x=profile.panel.mirror_x,
+            mirror_y=profile.panel.mirror_y,
         )
 
 
@@ -93,11 +97,12 @@ def blend_pair(positions: np.ndarray, views: int) -> tuple[np.ndarray, np.ndarra
 
 
 def sample_positions(geometry: LensGeometry) -> tuple[np.ndarray, np.ndarray]:
-    """Normalised (u, v) at which each subpixel samples its view: the subpixel's own centre."""
+    """Normalised (u, v) at which each subpixel samples its view: the subpixel's own centre
+    (mirrored in a view when the panel shows the picture mirrored)."""
     k = subpixel_columns(geometry).astype(np.float64)
     u = (k + 0.5) / (3.0 * geometry.width)  # (W, 3)
     v = (np.arange(geometry.height) + 0.5) / geometry.height  # (H,)
-    return u, v
+    return (1.0 - u if geometry.mirror_x else u), (1.0 - v if geometry.mirror_y else v)
 
 
 def _bilinear(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -173,6 +178,7 @@ def weave_uniforms(geometry: LensGeometry, layout: AtlasLayout) -> dict[str, obj
         "u_offset": geometry.offset,
         "u_bgr": int(geometry.bgr),
         "u_invert": int(geometry.invert),
+        "u_mirror": (float(geometry.mirror_x), float(geometry.mirror_y)),
         "u_layout": (layout.columns, layout.rows),
         "u_tile_size": (float(layout.tile_width), float(layout.tile_height)),
         "u_inv_atlas_size": (1.0 / layout.width, 1.0 / layout.height),

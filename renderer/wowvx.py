@@ -2,8 +2,8 @@
 
 Layout: one frame holds the colour image in the left half and the depth map
 (grey, white = near: *nearness*) in the right half, each squeezed to half
-width. "Declipse" frames add the background: four quadrants, documented at
-:func:`declipse_quadrants`.
+width. "Declipse" frames add the background: four quadrants, read by
+:func:`renderer.loading.declipse_from_image`.
 
 Header: 10 bytes on the top scan line, in the blue channel. Bit ``j`` of byte
 ``b`` (``j = 0`` the most significant) is pixel ``16 b + 2 j``: full scale for
@@ -269,39 +269,3 @@ def unpack_2dz(
         color = np.repeat(color, 2, axis=1)
         nearness = np.repeat(nearness, 2, axis=1)
     return color, nearness, header
-
-
-def declipse_quadrants(
-    image: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Split a Declipse frame into (colour, nearness, background colour, background nearness).
-
-    Quadrants, each W/2 x H/2:
-
-    ============================ ================================
-    top-left: colour             top-right: depth (nearness)
-    bottom-left: background      bottom-right: background depth
-    ============================ ================================
-
-    Colours keep the image's dtype; depths are float32 nearness in [0, 1]
-    (mean of the channels over full scale). Odd widths or heights are refused:
-    the quadrants would differ in size. The header, if any, is in the colour
-    quadrant's top row (read it with :func:`read_header` on the whole frame).
-    """
-    _check_rgb(image, "Declipse frame")
-    height, width = image.shape[:2]
-    if width % 2 or height % 2:
-        raise InputError(
-            f"Declipse frame: {width}x{height} has an odd side; expected four equal quadrants"
-        )
-    w, h = width // 2, height // 2
-
-    def depth(quadrant: np.ndarray) -> np.ndarray:
-        return to_float(quadrant).astype(np.float64).mean(axis=2).astype(np.float32)
-
-    return (
-        np.ascontiguousarray(image[:h, :w]),
-        depth(image[:h, w:]),
-        np.ascontiguousarray(image[h:, :w]),
-        depth(image[h:, w:]),
-    )

@@ -35,11 +35,8 @@ void main() {
     vec2 pixel = floor(gl_FragCoord.xy);
     vec3 k = subpixel_columns(pixel.x);
     vec3 position = view_positions(k, pixel.y);
-    // The centre of each subpixel, in source coordinates.
-    vec3 u = (k + 0.5) / (3.0 * u_panel_size.x);
-    float v = (pixel.y + 0.5) / u_panel_size.y;
-    f_color = vec4(synthesize(vec2(u.r, v), camera_at(position.r)).r,
-                   synthesize(vec2(u.g, v), camera_at(position.g)).g,
-                   synthesize(vec2(u.b, v), camera_at(position.b)).b,
+    f_color = vec4(synthesize(view_coordinate(k.r, pixel.y, u_panel_size), camera_at(position.r)).r,
+                   synthesize(view_coordinate(k.g, pixel.y, u_panel_size), camera_at(position.g)).g,
+                   synthesize(view_coordinate(k.b, pixel.y, u_panel_size), camera_at(position.b)).b,
                    1.0);
 }

@@ -8,7 +8,8 @@
 //
 // Uniforms: u_views, u_pitch_hi + u_pitch_lo (the pitch X in subpixels, split
 //   for exact reduction), u_inv_pitch, u_tan_hi + u_tan_lo (tan(slant), split
-//   alike), u_offset (k_off, subpixels), u_bgr, u_invert.
+//   alike), u_offset (k_off, subpixels), u_bgr, u_invert, u_mirror (1 per
+//   axis where the panel shows the picture mirrored).
 uniform int u_views;
 uniform float u_pitch_hi;
 uniform float u_pitch_lo;
@@ -18,6 +19,7 @@ uniform float u_tan_lo;
 uniform float u_offset;
 uniform int u_bgr;
 uniform int u_invert;
+uniform vec2 u_mirror;
 
 // x - X floor(x / X): the reduction modulo the pitch that keeps float32 precise.
 // X is split as X_hi + X_lo with X_hi holding few enough bits that n X_hi is
@@ -49,4 +51,11 @@ vec3 view_positions(vec3 k, float y) {
 // Physical subpixel column of the R, G and B channel of pixel column x.
 vec3 subpixel_columns(float x) {
     return 3.0 * x + (u_bgr != 0 ? vec3(2.0, 1.0, 0.0) : vec3(0.0, 1.0, 2.0));
+}
+
+// Where in its view a subpixel looks, normalised: its own centre, mirrored
+// on panels that show the picture mirrored (the lens phase stays as it is).
+vec2 view_coordinate(float k, float y, vec2 panel_size) {
+    vec2 at = vec2((k + 0.5) / (3.0 * panel_size.x), (y + 0.5) / panel_size.y);
+    return mix(at, 1.0 - at, u_mirror);
 }

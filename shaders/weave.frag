@@ -25,7 +25,8 @@ out vec4 f_color;
 
 // View `view` sampled at the centre of subpixel column k in row y.
 vec4 sample_view(int view, float k, float y) {
-    vec2 at = vec2(k + 0.5, y + 0.5) * u_tile_scale;
+    vec2 at = mix(vec2(k + 0.5, y + 0.5) * u_tile_scale,
+                  u_tile_size - vec2(k + 0.5, y + 0.5) * u_tile_scale, u_mirror);
     at = clamp(at, vec2(0.5), u_tile_size - 0.5);  // never bleed into the neighbouring tile
     vec2 texel = tile_origin(view, u_layout, u_tile_size) + at;
     return textureLod(u_atlas, texel * u_inv_atlas_size, 0.0);

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from renderer.atlas import AtlasLayout, compose, layout_for
+from renderer.atlas import AtlasLayout, compose, layout_for, split
 from renderer.errors import InputError, ProfileError
 from renderer.io import write_image
 from renderer.lookingglass import (
@@ -26,7 +26,7 @@ from renderer.lookingglass import (
 )
 from renderer.pipeline import Renderer
 from renderer.profiles import parse_profile, profile_to_toml
-from renderer.weave import LensGeometry, nearest_views, view_positions
+from renderer.weave import LensGeometry, nearest_views, view_positions, weave
 
 # The 15.6-inch example of lenticular.md §3 (published in sgumhold/cgv), verbatim.
 VISUAL_15_6 = (
@@ -181,7 +181,7 @@ def test_profile_fields() -> None:
     assert profile.lens.invert_views is True
     assert (profile.atlas.columns, profile.atlas.rows) == (5, 9)
     assert profile.views.count == 45 and profile.views.blend == "nearest"
-    assert "mirror" not in profile.description
+    assert not profile.panel.mirror_x and not profile.panel.mirror_y
 
 
 @pytest.mark.parametrize(
@@ -196,7 +196,7 @@ def test_switches_map_to_the_profile(name: str, order: str, inverted: bool, mirr
     profile = profile_from_calibration(_calibration(name), "lkg")
     assert profile.panel.subpixel_order == order
     assert profile.lens.invert_views is inverted
-    assert ("mirror the quilt tiles in x" in profile.description) is mirror
+    assert profile.panel.mirror_x is mirror and profile.panel.mirror_y is False
 
 
 def test_profile_survives_toml() -> None:
@@ -233,6 +233,31 @@ def test_gpu_weave_of_the_converted_profile_equals_the_oracle(gpu: Renderer, nam
     shown = (panel.astype(np.int32) - 10) // 5
     differ = _assert_equal_away_from_boundaries(shown, cal, 45, 1e-5)
     assert differ <= 4
+
+
+def test_a_mirrored_panel_weaves_the_quilt_mirrored(
+    gpu: Renderer, rng: np.random.Generator
+) -> None:
+    # Weaving with mirror_x / mirror_y equals weaving the quilt whose tiles were
+    # mirrored beforehand, and the numpy oracle agrees.
+    profile = profile_from_calibration(_calibration("8.9in-flipX-invView0", (120, 75)), "lkg")
+    profile = profile.model_copy(
+        update={"panel": profile.panel.model_copy(update={"mirror_y": True})}
+    )
+    plain = profile.model_copy(
+        update={"panel": profile.panel.model_copy(update={"mirror_x": False, "mirror_y": False})}
+    )
+    layout = layout_for(45, 120, 75, 120 / 75, columns=5, rows=9)
+    atlas = (rng.random((layout.height, layout.width, 3)) * 255).astype(np.uint8)
+    gpu.load_atlas(atlas, layout)
+    gpu.weave(profile, layout, bit_depth=8)
+    mirrored = gpu.read("panel").copy()
+    gpu.load_atlas(mirror_quilt_tiles(atlas, layout, flip_x=True, flip_y=True), layout)
+    gpu.weave(plain, layout, bit_depth=8)
+    np.testing.assert_array_equal(mirrored, gpu.read("panel"))
+    views = split(atlas.astype(np.float64), layout)
+    expected = weave(views, LensGeometry.from_profile(profile))
+    assert np.mean(np.abs(mirrored - expected) > 1.0) < 0.01
 
 
 # --------------------------------------------------------------------------- malformed input

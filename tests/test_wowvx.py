@@ -12,7 +12,6 @@ from renderer.wowvx import (
     HEADER_PIXELS,
     Header,
     crc32_wowvx,
-    declipse_quadrants,
     decode_header,
     encode_header,
     pack_2dz,
@@ -173,24 +172,3 @@ def test_pack_refuses_bad_input() -> None:
         pack_2dz(np.zeros((2, 4, 3), np.uint8), np.full((2, 4), np.nan))
     with pytest.raises(InputError, match="odd width"):
         unpack_2dz(np.zeros((2, 5, 3), np.uint8))
-
-
-def test_declipse_quadrants() -> None:
-    frame = np.zeros((6, 8, 3), np.uint8)
-    frame[:3, :4] = (10, 20, 30)  # colour
-    frame[:3, 4:] = 255  # depth: near
-    frame[3:, :4] = (40, 50, 60)  # background colour
-    frame[3:, 4:] = 51  # background depth: 0.2
-    color, depth, bg_color, bg_depth = declipse_quadrants(frame)
-    assert color.shape == bg_color.shape == (3, 4, 3) and depth.shape == bg_depth.shape == (3, 4)
-    np.testing.assert_array_equal(color, np.broadcast_to([10, 20, 30], (3, 4, 3)))
-    np.testing.assert_array_equal(bg_color, np.broadcast_to([40, 50, 60], (3, 4, 3)))
-    np.testing.assert_allclose(depth, 1.0)
-    np.testing.assert_allclose(bg_depth, 0.2, atol=1e-7)
-    assert depth.dtype == np.float32
-
-
-@pytest.mark.parametrize("shape", [(5, 8, 3), (6, 7, 3)])
-def test_declipse_refuses_odd_sizes(shape: tuple[int, int, int]) -> None:
-    with pytest.raises(InputError, match="odd side"):
-        declipse_quadrants(np.zeros(shape, np.uint8))
