@@ -30,6 +30,7 @@ from .edges import align_depth_edges
 from .errors import GPUError, InputError, ShaderError
 from .frame import Frame, bit_depth_of
 from .holes import fill_holes
+from .meshpass import MeshPass, column_major, mesh_passes
 from .profiles import Profile
 from .views import SynthesisSettings, camera_positions, grid_indices, shear_matrix
 from .weave import LensGeometry, weave_defines, weave_uniforms
@@ -37,6 +38,8 @@ from .weave import LensGeometry, weave_defines, weave_uniforms
 # Texture formats by bits per channel: 8 -> RGBA8, 16 -> RGBA16 (normalised), 32 -> RGBA32F.
 _GL_DTYPE = {8: "f1", 16: "nu2", 32: "f4"}
 _NUMPY_DTYPE = {8: np.uint8, 16: np.uint16, 32: np.float32}
+# GL_CLIP_DISTANCE0..3: the tile bounds of mesh_instanced.vert.
+_CLIP_PLANES = (0x3000, 0x3001, 0x3002, 0x3003)
 _SOURCE_DTYPE = {np.dtype(np.uint8): "f1", np.dtype(np.uint16): "nu2", np.dtype(np.float32): "f4"}
 
 
@@ -372,6 +375,10 @@ class Renderer:
             )
         return uniforms
 
+    # -- method "mesh": the displacement grid, per pass or instanced -------
+    # Shaders mesh_grid.glsl (the grid), mesh.vert (one view per draw),
+    # mesh_instanced.vert (every view in one draw), mesh.frag, mesh_fill.frag.
+
     def _mesh(
         self, settings: SynthesisSettings, layout: AtlasLayout, source_w: int, source_h: int
     ) -> None:
@@ -384,19 +391,18 @@ class Renderer:
             )
         tear = settings.holes == "background"
         defines = {"HOLES": "HOLES_BACKGROUND" if tear else "HOLES_STRETCH"}
-        program = self._program("mesh.vert", "mesh.frag", defines)
+        vertex = "mesh.vert" if settings.mesh_draw == "passes" else "mesh_instanced.vert"
+        program = self._program(vertex, "mesh.frag", defines)
         _, array = self._grid(columns, rows, program)
         if tear:
             # Colour and nearness of every view, holes marked by alpha < 0,
             # then filled into the atlas by mesh_fill.frag.
             self._texture("mesh_views", (layout.width, layout.height), 4, "f4", filtered=False)
             framebuffer = self._framebuffer("mesh", "mesh_views", depth=True)
-            framebuffer.use()
-            framebuffer.clear(0.0, 0.0, 0.0, -1.0, depth=1.0)
+            clear = (0.0, 0.0, 0.0, -1.0)
         else:
             framebuffer = self._framebuffer("mesh", "atlas", depth=True)
-            framebuffer.use()
-            framebuffer.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+            clear = (0.0, 0.0, 0.0, 1.0)
         # A background layer is one more torn mesh behind the frame's: the
         # depth test shows it through the holes of the first, and the fill
         # pass only sees what neither covers.
@@ -416,29 +422,90 @@ class Renderer:
         # Nearness 0 lands on the far plane, z = 1, the cleared depth: it must pass.
         self.ctx.depth_func = "<="
         try:
-            for view, s in enumerate(camera_positions(settings.views)):
-                x0, y0 = layout.tile_origin(view)
-                framebuffer.viewport = (x0, y0, layout.tile_width, layout.tile_height)
-                framebuffer.scissor = (x0, y0, layout.tile_width, layout.tile_height)
-                shear = shear_matrix(s, settings.max_disparity, settings.convergence, source_w)
-                _uniform(program, "u_shear").write(shear.T.astype("f4").tobytes())  # column-major
-                _uniform(program, "u_edge_extend").value = (
-                    abs(float(shear[0, 2])) + 4.0 / layout.tile_width
+            if settings.mesh_draw == "passes":
+                passes = mesh_passes(
+                    settings, layout, source_w, array, program, framebuffer, clear, tuple(layers)
                 )
-                if "u_stretch_scale" in program:
-                    # Stretch in source pixels: the shear moves nodes by source
-                    # pixels, so a cell widens by -s D dn whatever the grid size.
-                    _uniform(program, "u_stretch_scale").value = s * settings.max_disparity
-                for color, nearness in layers:
-                    self._textures[color].use(0)
-                    self._textures[nearness].use(1)
-                    array.render(moderngl.TRIANGLES)
+                if layout.columns * layout.rows > layout.views:
+                    # Tiles no pass owns must read as empty, not as the last frame.
+                    framebuffer.use()
+                    framebuffer.clear(*clear, depth=1.0)
+                self._run_mesh_passes(passes)
+            else:
+                self._mesh_instanced(
+                    settings, layout, source_w, program, array, framebuffer, clear, layers
+                )
         finally:
             self.ctx.disable(moderngl.DEPTH_TEST)
-            framebuffer.scissor = None  # type: ignore[assignment]  # None disables the scissor
-            framebuffer.viewport = (0, 0, layout.width, layout.height)
         if tear:
             self._fill_mesh_holes(settings, layout, source_w)
+
+    def _run_mesh_passes(
+        self,
+        passes: list[MeshPass[moderngl.VertexArray, moderngl.Program, moderngl.Framebuffer]],
+    ) -> None:
+        """The seed's render loop (thesis §2.1.2.1): each pass binds, sets uniforms, clears, draws."""
+        try:
+            for step in passes:
+                step.framebuffer.use()
+                for name, value in step.uniforms.items():
+                    if name not in step.program:
+                        continue  # optimised away
+                    if isinstance(value, np.ndarray):
+                        _uniform(step.program, name).write(column_major(value))
+                    else:
+                        _uniform(step.program, name).value = value
+                step.framebuffer.viewport = step.viewport
+                step.framebuffer.scissor = step.viewport
+                # The pass's own depth buffer: its tile of the atlas-sized one,
+                # cleared here (the seed kept one render buffer per pass).
+                step.framebuffer.clear(*step.clear_color, depth=1.0, viewport=step.viewport)
+                for color, nearness in step.layers:
+                    self._textures[color].use(0)
+                    self._textures[nearness].use(1)
+                    step.vertex_array.render(moderngl.TRIANGLES)
+        finally:
+            for framebuffer in {id(step.framebuffer): step.framebuffer for step in passes}.values():
+                framebuffer.scissor = None  # type: ignore[assignment]  # None disables the scissor
+                width, height = framebuffer.size
+                framebuffer.viewport = (0, 0, width, height)
+
+    def _mesh_instanced(
+        self,
+        settings: SynthesisSettings,
+        layout: AtlasLayout,
+        source_w: int,
+        program: moderngl.Program,
+        array: moderngl.VertexArray,
+        framebuffer: moderngl.Framebuffer,
+        clear: tuple[float, float, float, float],
+        layers: list[tuple[str, str]],
+    ) -> None:
+        """Every view in one draw per layer: instance v is view v, clipped to its tile."""
+        framebuffer.use()
+        framebuffer.clear(*clear, depth=1.0)
+        _set_uniforms(
+            program,
+            {
+                "u_views": settings.views,
+                "u_layout": (layout.columns, layout.rows),
+                "u_tile_size": (float(layout.tile_width), float(layout.tile_height)),
+                "u_atlas_size": (float(layout.width), float(layout.height)),
+                "u_max_disparity": settings.max_disparity,
+                "u_convergence": settings.convergence,
+                "u_source_width": float(source_w),
+            },
+        )
+        for plane in _CLIP_PLANES:
+            self.ctx.enable_direct(plane)
+        try:
+            for color, nearness in layers:
+                self._textures[color].use(0)
+                self._textures[nearness].use(1)
+                array.render(moderngl.TRIANGLES, instances=settings.views)
+        finally:
+            for plane in _CLIP_PLANES:
+                self.ctx.disable_direct(plane)
 
     def _fill_mesh_holes(
         self, settings: SynthesisSettings, layout: AtlasLayout, source_w: int

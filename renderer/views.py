@@ -20,6 +20,8 @@ DepthEdges = Literal["keep", "align"]
 DEPTH_EDGES: tuple[str, ...] = ("keep", "align")
 Method = Literal["raymarch", "mesh", "mrt"]
 METHODS: tuple[str, ...] = ("raymarch", "mesh", "mrt")
+MeshDraw = Literal["instanced", "passes"]
+MESH_DRAWS: tuple[str, ...] = ("instanced", "passes")
 MAX_VIEWS = 128
 
 
@@ -53,6 +55,8 @@ class SynthesisSettings:
     """mrt: views drawn per pass through multiple render targets, 1..8 (capped by the GL)."""
     view_size: tuple[int, int] | None = None
     """mrt: render-target size (width, height) of each view; None = the atlas tile."""
+    mesh_draw: MeshDraw = "instanced"
+    """mesh: every view in one instanced draw, or one render pass per view as the seed ran it."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.views <= MAX_VIEWS:
@@ -81,6 +85,8 @@ class SynthesisSettings:
             )
         if not 1 <= self.views_per_pass <= 8:
             raise InputError(f"views_per_pass: {self.views_per_pass} is out of range 1..8")
+        if self.mesh_draw not in MESH_DRAWS:
+            raise InputError(f"mesh_draw: {self.mesh_draw!r} is not one of {', '.join(MESH_DRAWS)}")
         if self.view_size is not None and (min(self.view_size) < 1 or max(self.view_size) > 16384):
             raise InputError(f"view_size: {self.view_size} must be 1..16384 pixels per side")
 
@@ -109,6 +115,51 @@ def shear_matrix(
             [0.0, 0.0, 0.0, 1.0],
         ]
     )
+
+
+def orthographic_matrix(
+    left: float, right: float, bottom: float, top: float, near: float, far: float
+) -> np.ndarray:
+    """The orthographic projection of ``glOrtho``, as the seed built its projection."""
+    return np.array(
+        [
+            [2.0 / (right - left), 0.0, 0.0, -(right + left) / (right - left)],
+            [0.0, 2.0 / (top - bottom), 0.0, -(top + bottom) / (top - bottom)],
+            [0.0, 0.0, -2.0 / (far - near), -(far + near) / (far - near)],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+
+
+def seed_view_matrix(
+    s: float, max_disparity: float, convergence: float, source_width: int
+) -> np.ndarray:
+    """The seed's per-pass matrix (thesis §2.2.4.2): an orthographic projection times a shear.
+
+    The shear moves x by ``-k (n - c)`` with ``k = 2 s D / W`` (NDC per unit of
+    nearness) and leaves z = n; ``glOrtho(-1, 1, -1, 1, -1, 0)`` keeps x and y
+    and maps n to ``z = 1 - 2n``. The product is :func:`shear_matrix`, to the bit.
+
+    How it relates to the seed: the seed sheared x by ``a h`` (no convergence
+    plane) and pulled one side of the projection in to hide the gap the shear
+    leaves at the view's edge. A pulled-in side is a zoom of
+    ``W / (W - |s| D max|n - c|)`` about the other edge, different in every
+    view: points at the convergence plane would move between views and every
+    pixel would leave ``x_v = x - s D (n - c)`` by up to that gap. Ours keeps
+    the projection whole and covers the gap instead by pushing the grid's
+    outer columns out by ``u_edge_extend`` (shaders/mesh.vert), which
+    stretches only the outermost cell.
+    """
+    k = 2.0 * s * max_disparity / source_width
+    shear = np.array(
+        [
+            [1.0, 0.0, -k, k * convergence],
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+    return orthographic_matrix(-1.0, 1.0, -1.0, 1.0, -1.0, 0.0) @ shear
 
 
 def grid_indices(columns: int, rows: int) -> np.ndarray:

@@ -1,0 +1,54 @@
+// Method "mesh" and "mrt": one node of the displacement grid, before any view's
+// shear. Node (column, row) of a u_grid.x by u_grid.y grid sits at the centre
+// of its grid cell and takes its nearness from the depth map; the outer nodes
+// are pulled to the frame edge (edge = -1 left column, +1 right column, 0
+// elsewhere) so that a view can push them out past it.
+//
+// Stretch: a view's shear moves a node by -s D (n - c) source pixels, so a
+// cell whose right corner is dn nearer than its left one gets s D dn pixels
+// narrower: -s D dn wider. `drop` holds the nearness drop along the cell's
+// bottom and top edge (steps in y only slant a cell); `grid_stretch` turns
+// it into the cell's stretch for one view. Both triangles of the cell whose
+// bottom-left corner is node (column, row) end on that node
+// (renderer.views.grid_indices), and GL takes flat values from a triangle's
+// last vertex, so each node passes its cell's stretch as a flat value.
+//
+// Uniforms: u_nearness (R32F, NEAREST), u_grid.
+// Inputs: the vertex id, row * u_grid.x + column (from the index buffer).
+uniform sampler2D u_nearness;
+uniform ivec2 u_grid;
+
+struct GridNode {
+    vec2 uv;        // colour texture coordinate, 0..1 across the frame
+    float nearness;
+    float edge;     // -1 / +1 on the left / right column, else 0
+    vec2 drop;      // nearness drop along the cell's bottom and top edge
+};
+
+float nearness_at(ivec2 node) {
+    node = clamp(node, ivec2(0), u_grid - 1);
+    return textureLod(u_nearness, (vec2(node) + 0.5) / vec2(u_grid), 0.0).r;
+}
+
+GridNode grid_node(int vertex_id) {
+    ivec2 node = ivec2(vertex_id % u_grid.x, vertex_id / u_grid.x);
+    vec2 centre = (vec2(node) + 0.5) / vec2(u_grid);
+    GridNode result;
+    result.nearness = textureLod(u_nearness, centre, 0.0).r;
+    float right = nearness_at(node + ivec2(1, 0));
+    float up = nearness_at(node + ivec2(0, -1));
+    float diagonal = nearness_at(node + ivec2(1, -1));
+    result.drop = vec2(result.nearness - right, up - diagonal);
+    result.uv = centre;
+    result.edge = 0.0;
+    if (node.x == 0) { result.uv.x = 0.0; result.edge = -1.0; }
+    if (node.x == u_grid.x - 1) { result.uv.x = 1.0; result.edge = 1.0; }
+    if (node.y == 0) result.uv.y = 0.0;
+    if (node.y == u_grid.y - 1) result.uv.y = 1.0;
+    return result;
+}
+
+// The cell's stretch in source pixels for the view at s (stretch_scale = s D).
+float grid_stretch(GridNode node, float stretch_scale) {
+    return max(node.drop.x * stretch_scale, node.drop.y * stretch_scale);
+}
