@@ -12,7 +12,7 @@ import statistics
 import time
 from typing import Any, cast
 
-from renderer.views import Method
+from renderer.views import MeshDraw, Method
 
 CHAIN = ("prepare", "upload", "synthesis", "weave", "readback_panel")
 
@@ -51,19 +51,25 @@ def run_bench(
     with Renderer(device) as renderer:
         report["gl_renderer"] = renderer.gl_renderer
         for method in methods or ["raymarch", "mesh"]:
-            # The seed benchmarks its grids at the view size; one node per
-            # source pixel is also measured for mesh, on fewer frames (it is slow on CPUs).
-            variants: list[tuple[str, tuple[int, int] | None]] = [(method, None)]
+            # The seed benchmarks its grids at the view size, and ran its brute
+            # force as one pass per view: mesh is measured both ways there, and
+            # with one node per source pixel on fewer frames (slow on CPUs).
+            variants: list[tuple[str, tuple[int, int] | None, MeshDraw]] = [
+                (method, None, "instanced")
+            ]
             if method == "mesh":
+                tile = (layout.tile_width, layout.tile_height)
                 variants = [
-                    ("mesh", (layout.tile_width, layout.tile_height)),
-                    ("mesh-full-grid", (width, height)),
+                    ("mesh-passes", tile, "passes"),
+                    ("mesh-instanced", tile, "instanced"),
+                    ("mesh-full-grid", (width, height), "instanced"),
                 ]
-            for label, grid in variants:
+            for label, grid, draw in variants:
                 settings = SynthesisSettings(
                     views=views,
                     method=cast(Method, method),
                     grid=grid,
+                    mesh_draw=draw,
                     max_disparity=profile.depth.max_disparity,
                     convergence=profile.depth.convergence,
                 )
@@ -92,6 +98,13 @@ def run_bench(
                     "overlapped_chain_fps": round(1000.0 / overlapped, 1),
                     "frames": count,
                 }
+    figures = report["methods"]
+    if "raymarch" in figures and "mesh-passes" in figures:
+        # The yardstick: raymarch against the seed-style per-pass mesh, same quilt.
+        report["raymarch_over_mesh_passes"] = {
+            key: round(figures["raymarch"][key] / figures["mesh-passes"][key], 2)
+            for key in ("atlas_fps", "chain_fps", "overlapped_chain_fps")
+        }
     report["text"] = _format(report)
     return report
 
@@ -117,7 +130,17 @@ def _format(report: dict[str, Any]) -> str:
             row + f"{figures['atlas_fps']:>11.1f}{figures['chain_fps']:>11.1f}"
             f"{figures['overlapped_chain_fps']:>12.1f}"
         )
+    ratio = report.get("raymarch_over_mesh_passes")
+    if ratio:
+        lines.append(
+            f"raymarch / mesh-passes: {ratio['atlas_fps']:.2f}x atlas fps, "
+            f"{ratio['chain_fps']:.2f}x chain fps, {ratio['overlapped_chain_fps']:.2f}x overlapped"
+        )
     lines.append("")
+    lines.append(
+        "mesh-passes: one render pass per view, as the seed's brute force; mesh-instanced: every"
+    )
+    lines.append("view in one instanced draw (the default); both at a grid of the tile's size.")
     lines.append(
         "atlas fps: synthesis of all views into the quilt on the GPU; chain fps: frame in memory ->"
     )
@@ -205,14 +228,24 @@ def run_seed_table(
             )
         for grid_part in (5, 2):
             grid = (width // grid_part, height // grid_part)
-            # The seed's brute force is one view per draw through its own shear:
-            # the mesh method, which draws at the quilt's tile size.
-            brute = _synthesis_fps(
-                renderer,
-                SynthesisSettings(views=views, method="mesh", grid=grid, **depth),  # type: ignore[arg-type]
-                layout,
-                frames,
-            )
+            # The seed's brute force is one render pass per view through its own
+            # shear: mesh drawn as passes, at the quilt's tile size; beside it
+            # the same views in one instanced draw.
+            mesh = {
+                draw: _synthesis_fps(
+                    renderer,
+                    SynthesisSettings(
+                        views=views,
+                        method="mesh",
+                        grid=grid,
+                        mesh_draw=draw,
+                        **depth,  # type: ignore[arg-type]
+                    ),
+                    layout,
+                    frames,
+                )
+                for draw in ("passes", "instanced")
+            }
             for view_part in (5, 2):
                 view = (width // view_part, height // view_part)
                 fps = {
@@ -239,7 +272,8 @@ def run_seed_table(
                         "view": f"{view[0]}x{view[1]}",
                         "mrt_fps": {str(k): v for k, v in fps.items()},
                         # mesh draws straight into the tiles: only comparable where view = tile.
-                        "mesh_fps": brute if view == tile else None,
+                        "mesh_passes_fps": mesh["passes"] if view == tile else None,
+                        "mesh_instanced_fps": mesh["instanced"] if view == tile else None,
                         "thesis_mrt_fps_range": [low, high],
                         "thesis_graph": graph,
                     }
@@ -268,28 +302,34 @@ def _format_seed_table(report: dict[str, Any]) -> str:
         "of each graph, so those are printed as ranges, not as measured figures.",
         "",
         f"{'grid':<11}{'view':<11}{'mrt 1/pass':>11}{'mrt 2/pass':>11}{'mrt 4/pass':>11}"
-        f"{'thesis mrt':>18}{'mesh (brute)':>14}{'thesis brute':>16}",
+        f"{'thesis mrt':>18}{'mesh passes':>13}{'thesis brute':>16}{'mesh inst.':>12}",
     ]
     for row in report["rows"]:
         fps = row["mrt_fps"]
         thesis_low, thesis_high = row["thesis_mrt_fps_range"]
-        mesh = f"{row['mesh_fps']:.2f}" if row["mesh_fps"] is not None else "n/a"
+        passes = row["mesh_passes_fps"]
+        instanced = row["mesh_instanced_fps"]
+        mesh = f"{passes:.2f}" if passes is not None else "n/a"
+        inst = f"{instanced:.2f}" if instanced is not None else "n/a"
         thesis = f"{thesis_low:g}-{thesis_high:g} ({row['thesis_graph']})"
         brute = f"{low:g}-{high:g} (graph 5)"
         lines.append(
             f"{row['grid']:<11}{row['view']:<11}"
             + "".join(f"{fps[str(k)]:>11.2f}" for k in SEED_VIEWS_PER_PASS)
-            + f"{thesis:>18}{mesh:>14}{brute:>16}"
+            + f"{thesis:>18}{mesh:>13}{brute:>16}{inst:>12}"
         )
     lines.append("")
     for method, fps in report["other_methods_fps"].items():
         lines.append(f"{method:<22}{fps:>11.2f} fps (at the tile size; no grid, no render targets)")
     lines.append("")
     lines.append(
-        "fps: 1000 / median synthesis ms (every view into the quilt, glFinish). mesh (brute): the"
+        "fps: 1000 / median synthesis ms (every view into the quilt, glFinish). mesh passes: the"
     )
     lines.append(
-        "seed's brute force, one draw per view at the tile size; n/a where the seed's view size is"
+        "seed's brute force, one render pass per view at the tile size; mesh inst.: the same views"
     )
-    lines.append("not the tile (mesh has no render targets of its own).")
+    lines.append(
+        "in one instanced draw; n/a where the seed's view size is not the tile (mesh has no render"
+    )
+    lines.append("targets of its own).")
     return "\n".join(lines)

@@ -102,6 +102,12 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
         help="mrt: views per pass through multiple render targets, 1..8 (default 4)",
     )
     views.add_argument(
+        "--mesh-draw",
+        choices=("instanced", "passes"),
+        help="mesh: every view in one instanced draw (default), or one render pass per view "
+        "as the seed ran it (same views, for comparison)",
+    )
+    views.add_argument(
         "--quilt", type=_size, metavar="COLSxROWS", help="atlas columns x rows (default: fitted)"
     )
     views.add_argument(
@@ -983,6 +989,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--convergence",
         "--grid",
         "--views-per-pass",
+        "--mesh-draw",
         "--quilt",
         "--device",
     ):

@@ -50,6 +50,7 @@ class RenderOptions(BaseModel):
         tuple[Annotated[int, Field(ge=1, le=128)], Annotated[int, Field(ge=1, le=128)]] | None
     ) = None
     views_per_pass: int = Field(4, ge=1, le=8)  # mrt: views per pass (capped by the GL)
+    mesh_draw: Literal["instanced", "passes"] = "instanced"  # mesh: one draw, or a pass per view
 
     def depth_spec(self, profile: Profile) -> DepthSpec:
         defaults = profile.depth
@@ -86,6 +87,7 @@ class RenderOptions(BaseModel):
             holes=self.holes,
             depth_edges=self.depth_edges,
             views_per_pass=self.views_per_pass,
+            mesh_draw=self.mesh_draw,
         )
 
     def layout(

@@ -126,7 +126,18 @@ def test_bench_json_names_the_renderer_and_stages() -> None:
     assert report["gl_renderer"]
     stages = report["methods"]["raymarch"]["stages_ms"]
     assert {"upload", "synthesis", "weave", "readback_panel", "readback_atlas"} <= set(stages)
-    assert set(report["methods"]) == {"raymarch", "mesh", "mesh-full-grid"}
+    assert set(report["methods"]) == {
+        "raymarch",
+        "mesh-passes",
+        "mesh-instanced",
+        "mesh-full-grid",
+    }
+    ratio = report["raymarch_over_mesh_passes"]["atlas_fps"]
+    methods = report["methods"]
+    assert ratio == pytest.approx(
+        methods["raymarch"]["atlas_fps"] / methods["mesh-passes"]["atlas_fps"], rel=0.02
+    )
+    assert "raymarch / mesh-passes:" in report["text"]
 
 
 # -- bad input: one line naming the problem, exit 2, nothing written ------------------------------

@@ -175,3 +175,25 @@ def test_passes_meet_the_ground_truth_floors(gpu: Renderer, scene_name: str, met
         scores.append(psnr(views[view], exact, visible))
     lowest, mean = FLOORS[(scene_name, method)]
     assert min(scores) >= lowest and np.mean(scores) >= mean, scores
+
+
+# -- selection from the command line and the HTTP form fields -------------------
+
+
+def test_mesh_draw_flag_reaches_the_settings() -> None:
+    from server.cli import _options, build_parser
+    from server.options import OptionsError, parse_options
+
+    parser = build_parser()
+    render = parser.parse_args(
+        ["render", "--color", "c.png", "--depth", "d.png", "-o", "p.png", "--mesh-draw", "passes"]
+    )
+    assert _options(render).mesh_draw == "passes"
+    batch = parser.parse_args(["batch", "--mesh-draw", "passes"])
+    assert _options(batch).mesh_draw == "passes"
+    assert parser.parse_args(["batch"]).mesh_draw is None  # unset: the job file's value
+    assert parse_options({}).mesh_draw == "instanced"
+    with pytest.raises(OptionsError, match="mesh_draw"):
+        parse_options({"mesh_draw": "loop"})
+    with pytest.raises(SystemExit):
+        parser.parse_args(["render", "--mesh-draw", "loop"])

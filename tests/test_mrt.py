@@ -338,8 +338,10 @@ def test_cli_bench_seed_table_runs_and_prints_the_thesis_ranges() -> None:
     for row in report["rows"]:
         assert sorted(row["mrt_fps"]) == ["1", "2", "4"]
         assert all(fps > 0 for fps in row["mrt_fps"].values())
-        # The brute force (mesh) draws at the tile size (64x36 here): only that row has it.
-        assert (row["mesh_fps"] is not None) == (row["view"] == "64x36")
+        # The brute force (mesh passes) and mesh instanced draw at the tile size
+        # (64x36 here): only that row has them.
+        for key in ("mesh_passes_fps", "mesh_instanced_fps"):
+            assert (row[key] is not None) == (row["view"] == "64x36"), key
     assert report["other_methods_fps"]["raymarch"] > 0
     text = report["text"]
     assert f"GL renderer: {report['gl_renderer']}" in text
