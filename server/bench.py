@@ -101,9 +101,16 @@ def run_bench(
     figures = report["methods"]
     if "raymarch" in figures and "mesh-passes" in figures:
         # The yardstick: raymarch against the seed-style per-pass mesh, same quilt.
+        # From the milliseconds: the fps figures are rounded to 0.1.
+        passes, raymarch = figures["mesh-passes"], figures["raymarch"]
         report["raymarch_over_mesh_passes"] = {
-            key: round(figures["raymarch"][key] / figures["mesh-passes"][key], 2)
-            for key in ("atlas_fps", "chain_fps", "overlapped_chain_fps")
+            "atlas_fps": round(
+                passes["stages_ms"]["synthesis"] / raymarch["stages_ms"]["synthesis"], 2
+            ),
+            "chain_fps": round(passes["chain_ms"] / raymarch["chain_ms"], 2),
+            "overlapped_chain_fps": round(
+                passes["overlapped_chain_ms"] / raymarch["overlapped_chain_ms"], 2
+            ),
         }
     report["text"] = _format(report)
     return report

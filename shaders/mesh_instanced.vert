@@ -6,7 +6,8 @@
 // in the NDC of the view's own tile, outer columns pushed out by
 // |k| + 4 / tile width as mesh.vert's u_edge_extend. The tile's NDC is then
 // mapped into the atlas at tile_origin(v) and clipped to the tile by four
-// clip distances (GL_CLIP_DISTANCE0..3 enabled by the caller), so the pushed-
+// clip distances (GL_CLIP_DISTANCE0..3, which GL requires the caller to
+// enable; llvmpipe clips by them even without), so the pushed-
 // out columns cannot reach the neighbouring tile; the tiles share the atlas's
 // one depth buffer and never overlap.
 //

@@ -134,9 +134,8 @@ def test_bench_json_names_the_renderer_and_stages() -> None:
     }
     ratio = report["raymarch_over_mesh_passes"]["atlas_fps"]
     methods = report["methods"]
-    assert ratio == pytest.approx(
-        methods["raymarch"]["atlas_fps"] / methods["mesh-passes"]["atlas_fps"], rel=0.02
-    )
+    synthesis = {name: methods[name]["stages_ms"]["synthesis"] for name in methods}
+    assert ratio == pytest.approx(synthesis["mesh-passes"] / synthesis["raymarch"], rel=0.01)
     assert "raymarch / mesh-passes:" in report["text"]
 
 
