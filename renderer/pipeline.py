@@ -40,6 +40,8 @@ _GL_DTYPE = {8: "f1", 16: "nu2", 32: "f4"}
 _NUMPY_DTYPE = {8: np.uint8, 16: np.uint16, 32: np.float32}
 # GL_CLIP_DISTANCE0..3: the tile bounds of mesh_instanced.vert.
 _CLIP_PLANES = (0x3000, 0x3001, 0x3002, 0x3003)
+# mesh, instanced: triangles per draw call (see Renderer._mesh_instanced).
+_TRIANGLES_PER_DRAW = 2_000_000
 _SOURCE_DTYPE = {np.dtype(np.uint8): "f1", np.dtype(np.uint16): "nu2", np.dtype(np.float32): "f4"}
 
 
@@ -496,13 +498,20 @@ class Renderer:
                 "u_source_width": float(source_w),
             },
         )
+        # Views per draw, by triangles: moderngl holds the GIL through a call,
+        # and on llvmpipe a draw of every view of a fine grid blocks for
+        # seconds; bounded draws let the server's other threads run between them.
+        triangles = array.vertices // 3
+        chunk = max(1, min(settings.views, _TRIANGLES_PER_DRAW // max(1, triangles)))
         for plane in _CLIP_PLANES:
             self.ctx.enable_direct(plane)
         try:
-            for color, nearness in layers:
-                self._textures[color].use(0)
-                self._textures[nearness].use(1)
-                array.render(moderngl.TRIANGLES, instances=settings.views)
+            for first in range(0, settings.views, chunk):
+                _set_uniforms(program, {"u_first_view": first})
+                for color, nearness in layers:
+                    self._textures[color].use(0)
+                    self._textures[nearness].use(1)
+                    array.render(moderngl.TRIANGLES, instances=min(chunk, settings.views - first))
         finally:
             for plane in _CLIP_PLANES:
                 self.ctx.disable_direct(plane)

@@ -1,6 +1,7 @@
 #version 430 core
-// Method "mesh", draw "instanced": every view in one draw, one instance per
-// view. Instance v is view v at camera position s = camera_position(v, N);
+// Method "mesh", draw "instanced": views in one draw, one instance per view.
+// Instance i is view v = u_first_view + i at camera position
+// s = camera_position(v, N);
 // its shear is the one renderer.views.shear_matrix builds, computed here:
 //     x_tile' = x_tile - k (n - c),  k = 2 s D / W,   z_ndc = 1 - 2n
 // in the NDC of the view's own tile, outer columns pushed out by
@@ -11,15 +12,16 @@
 // out columns cannot reach the neighbouring tile; the tiles share the atlas's
 // one depth buffer and never overlap.
 //
-// Uniforms: u_nearness, u_grid (mesh_grid.glsl), u_views (N), u_layout
+// Uniforms: u_nearness, u_grid (mesh_grid.glsl), u_views (N), u_first_view, u_layout
 //   (quilt columns, rows), u_tile_size (px), u_atlas_size (px),
 //   u_max_disparity (D, source px), u_convergence (c), u_source_width (W, px).
 // Inputs: gl_VertexID = row * u_grid.x + column (from the index buffer),
-//   gl_InstanceID = view.
+//   gl_InstanceID = view - u_first_view.
 // Outputs: v_uv, v_nearness, v_stretch (flat, px) as mesh.vert; gl_ClipDistance[4].
 #include "common.glsl"
 #include "mesh_grid.glsl"
 uniform int u_views;
+uniform int u_first_view;
 uniform ivec2 u_layout;
 uniform vec2 u_tile_size;
 uniform vec2 u_atlas_size;
@@ -33,7 +35,7 @@ flat out float v_stretch;
 out float gl_ClipDistance[4];
 
 void main() {
-    int view = gl_InstanceID;
+    int view = u_first_view + gl_InstanceID;
     float s = camera_position(view, u_views);
     float k = 2.0 * s * u_max_disparity / u_source_width;
     GridNode node = grid_node(gl_VertexID);

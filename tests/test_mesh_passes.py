@@ -197,3 +197,18 @@ def test_mesh_draw_flag_reaches_the_settings() -> None:
         parse_options({"mesh_draw": "loop"})
     with pytest.raises(SystemExit):
         parser.parse_args(["render", "--mesh-draw", "loop"])
+
+
+def test_instanced_views_split_over_draws_give_the_same_quilt(
+    gpu: Renderer, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A fine grid is drawn a few views per call (renderer.pipeline._TRIANGLES_PER_DRAW).
+    import renderer.pipeline
+
+    frame = Frame(*make_scene("layers", WIDTH, HEIGHT).frame())
+    layout = layout_for(9, 600, 360, WIDTH / HEIGHT, 5, 2)
+    whole = _atlas(gpu, frame, layout, views=9, mesh_draw="instanced")
+    triangles_per_view = 2 * (WIDTH - 1) * (HEIGHT - 1)
+    monkeypatch.setattr(renderer.pipeline, "_TRIANGLES_PER_DRAW", 2 * triangles_per_view)
+    split_up = _atlas(gpu, frame, layout, views=9, mesh_draw="instanced")
+    np.testing.assert_array_equal(split_up, whole)
