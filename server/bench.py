@@ -145,9 +145,9 @@ def _format(report: dict[str, Any]) -> str:
         )
     lines.append("")
     lines.append(
-        "mesh-passes: one render pass per view, as the seed's brute force; mesh-instanced: every"
+        "mesh-passes: one render pass per view, as the seed's brute force; mesh-instanced: the"
     )
-    lines.append("view in one instanced draw (the default); both at a grid of the tile's size.")
+    lines.append("views as instances of one draw (the default); both at a grid of the tile's size.")
     lines.append(
         "atlas fps: synthesis of all views into the quilt on the GPU; chain fps: frame in memory ->"
     )
