@@ -104,7 +104,7 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
     views.add_argument(
         "--mesh-draw",
         choices=("instanced", "passes"),
-        help="mesh: every view in one instanced draw (default), or one render pass per view "
+        help="mesh: the views as instances of one draw (default), or one render pass per view "
         "as the seed ran it (same views, for comparison)",
     )
     views.add_argument(
