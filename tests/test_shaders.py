@@ -94,7 +94,8 @@ def _shipped_programs() -> list[tuple[str, str, dict[str, object]]]:
                 programs.append(
                     ("fullscreen.vert", "direct.frag", {**defines, "BLEND_LINEAR": blend})
                 )
-        programs.append(("mesh.vert", "mesh.frag", {"HOLES": f"HOLES_{holes.upper()}"}))
+        for vertex in ("mesh.vert", "mesh_instanced.vert"):
+            programs.append((vertex, "mesh.frag", {"HOLES": f"HOLES_{holes.upper()}"}))
     for blend, srgb in ((0, 0), (1, 0), (1, 1)):
         programs.append(
             ("fullscreen.vert", "weave.frag", {"BLEND_LINEAR": blend, "SRGB_BLEND": srgb})
