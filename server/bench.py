@@ -173,17 +173,28 @@ SEED_MRT_RANGES: dict[tuple[int, int], tuple[str, float, float]] = {
 }
 SEED_BRUTE_FORCE_RANGE = ("graph 5", 0.0, 60.0)
 SEED_VIEWS_PER_PASS = (1, 2, 4)
-# Methods shown beside the seed's, at the same output (the quilt's tile size).
-# "direct" joins this tuple when it lands.
-SEED_TABLE_OTHER_METHODS: tuple[str, ...] = ("raymarch",)
+# Methods shown beside the seed's, at the same output: every view into the
+# quilt (raymarch), or the panel those views weave into, each subpixel
+# synthesized at its own view (direct: its row is the whole panel).
+SEED_TABLE_OTHER_METHODS: tuple[str, ...] = ("raymarch", "direct")
 
 
-def _synthesis_fps(renderer: Any, settings: Any, layout: Any, frames: int) -> float:
-    """Median frames/s of synthesis alone (all views into the quilt), after one warm-up."""
+def _synthesis_fps(
+    renderer: Any, settings: Any, layout: Any, frames: int, profile: Any = None
+) -> float:
+    """Median frames/s of synthesis alone (all views into the quilt), after one warm-up.
+
+    ``direct`` has no quilt: its synthesis is the whole panel for ``profile``.
+    """
+    from renderer.views import PANEL_ONLY_METHODS
+
     runs = []
     for index in range(frames + 1):
         timings: dict[str, float] = {}
-        renderer.synthesize(settings, layout, 8, timings)
+        if settings.method in PANEL_ONLY_METHODS:
+            renderer.synthesize_panel(profile, settings, 8, timings)
+        else:
+            renderer.synthesize(settings, layout, 8, timings)
         if index:
             runs.append(timings["synthesis"])
     return round(1000.0 / statistics.median(runs), 2)
@@ -226,12 +237,16 @@ def run_seed_table(
         gl = renderer.gl_renderer
         # First: on llvmpipe raymarch measured up to 45 % slower after the
         # large mrt render targets had been allocated in the same process.
+        woven = profile.model_copy(
+            update={"views": profile.views.model_copy(update={"count": views})}
+        )
         for method in SEED_TABLE_OTHER_METHODS:
             others[method] = _synthesis_fps(
                 renderer,
                 SynthesisSettings(views=views, method=method, **depth),  # type: ignore[arg-type]
                 layout,
                 frames,
+                woven,
             )
         for grid_part in (5, 2):
             grid = (width // grid_part, height // grid_part)
@@ -326,8 +341,12 @@ def _format_seed_table(report: dict[str, Any]) -> str:
             + f"{thesis:>18}{mesh:>13}{brute:>16}{inst:>12}"
         )
     lines.append("")
+    notes = {
+        "raymarch": "every view at the tile size; no grid, no render targets",
+        "direct": "no quilt: the whole panel, every subpixel at its own view",
+    }
     for method, fps in report["other_methods_fps"].items():
-        lines.append(f"{method:<22}{fps:>11.2f} fps (at the tile size; no grid, no render targets)")
+        lines.append(f"{method:<22}{fps:>11.2f} fps ({notes.get(method, '')})")
     lines.append("")
     lines.append(
         "fps: 1000 / median synthesis ms (every view into the quilt, glFinish). mesh passes: the"
