@@ -209,9 +209,16 @@ def cmd_render(args: argparse.Namespace) -> int:
     for what, path in written:
         print(f"{what}: {path}")
     total = sum(result.timings_ms.values())
+    from renderer.views import PANEL_ONLY_METHODS
+
+    quilt = (
+        "no quilt: every subpixel at its own view"
+        if settings.method in PANEL_ONLY_METHODS
+        else f"quilt {result.layout.columns}x{result.layout.rows} "
+        f"of {result.layout.tile_width}x{result.layout.tile_height}"
+    )
     print(
-        f"{settings.views} views ({settings.method}), quilt {result.layout.columns}x{result.layout.rows} "
-        f"of {result.layout.tile_width}x{result.layout.tile_height}, profile {profile.name}, "
+        f"{settings.views} views ({settings.method}), {quilt}, profile {profile.name}, "
         f"{total:.0f} ms on {gl}"
     )
     return EXIT_OK
