@@ -311,11 +311,17 @@ class Renderer:
         # exist nowhere in the frame (and llvmpipe searches ~40% faster).
         depth = self._texture(f"{prefix}nearness", size, 1, "f4", filtered=False)
         depth.write(np.ascontiguousarray(nearness, dtype=np.float32))
-        ranges = nearness_blocks(nearness, NEARNESS_BLOCK)
-        blocks = self._texture(
-            f"{prefix}nearness_blocks", (ranges.shape[1], ranges.shape[0]), 2, "f4", filtered=False
+        # Reduced on the GPU: numpy takes ~12 ms for a 1080p map, the GPU ~1.
+        runs = -(-size[0] // NEARNESS_BLOCK)
+        self._texture(f"{prefix}nearness_blocks", (runs, size[1]), 2, "f4", filtered=False)
+        program = self._program(
+            "fullscreen.vert", "nearness_blocks.frag", {"NEARNESS_BLOCK": NEARNESS_BLOCK}
         )
-        blocks.write(ranges)
+        framebuffer = self._framebuffer("blocks", f"{prefix}nearness_blocks")
+        framebuffer.use()
+        depth.use(0)
+        _set_uniforms(program, {"u_nearness": 0})
+        self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
 
     def synthesize(
         self,

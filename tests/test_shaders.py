@@ -101,6 +101,7 @@ def _shipped_programs() -> list[tuple[str, str, dict[str, object]]]:
             ("fullscreen.vert", "weave.frag", {"BLEND_LINEAR": blend, "SRGB_BLEND": srgb})
         )
     programs.append(("fullscreen.vert", "mesh_fill.frag", {}))
+    programs.append(("fullscreen.vert", "nearness_blocks.frag", {"NEARNESS_BLOCK": 16}))
     programs.append(("fullscreen.vert", "combine.frag", {}))
     programs.extend(("mesh.vert", "mrt.frag", {"MRT_VIEWS": n}) for n in range(1, 9))
     return programs

@@ -241,3 +241,16 @@ def test_a_mesh_grid_far_finer_than_the_frame_is_refused(gpu: Renderer) -> None:
     frame, _ = _frame("smooth")
     with pytest.raises(InputError, match="grid: 16384x16384 nodes for a 384x216 frame"):
         gpu.render_views(frame, SynthesisSettings(views=3, method="mesh", grid=(16384, 16384)))
+
+
+def test_the_local_nearness_ranges_match_their_numpy_reference(
+    gpu: Renderer, rng: np.random.Generator
+) -> None:
+    from renderer.pipeline import NEARNESS_BLOCK, nearness_blocks
+
+    nearness = rng.random((7, 100)).astype(np.float32)  # 100 = 6 blocks of 16 and 4 pixels
+    gpu.upload(Frame(np.zeros((7, 100, 3), np.float32), nearness))
+    texture = gpu._textures["nearness_blocks"]
+    assert texture.size == (7, 7)
+    ranges = np.frombuffer(texture.read(), np.float32).reshape(7, 7, 2)
+    np.testing.assert_array_equal(ranges, nearness_blocks(nearness, NEARNESS_BLOCK))
