@@ -89,6 +89,7 @@ class Renderer:
         self._nearness_range = (0.0, 1.0)
         self._background_range = (0.0, 1.0)
         self._has_background = False
+        self._blocks_stale: set[str] = set()  # layers whose nearness_blocks are out of date
         self._closed = False
 
     # -- lifetime ---------------------------------------------------------
@@ -311,9 +312,19 @@ class Renderer:
         # exist nowhere in the frame (and llvmpipe searches ~40% faster).
         depth = self._texture(f"{prefix}nearness", size, 1, "f4", filtered=False)
         depth.write(np.ascontiguousarray(nearness, dtype=np.float32))
-        # Reduced on the GPU: numpy takes ~12 ms for a 1080p map, the GPU ~1.
-        runs = -(-size[0] // NEARNESS_BLOCK)
-        self._texture(f"{prefix}nearness_blocks", (runs, size[1]), 2, "f4", filtered=False)
+        self._blocks_stale.add(prefix)
+
+    def _reduce_blocks(self, prefix: str) -> None:
+        """The local nearness ranges of a layer, made when a search first needs them.
+
+        Reduced on the GPU: numpy takes ~12 ms for a 1080p map, the GPU ~1.
+        """
+        if prefix not in self._blocks_stale:
+            return
+        depth = self._textures[f"{prefix}nearness"]
+        width, height = depth.size
+        runs = -(-width // NEARNESS_BLOCK)
+        self._texture(f"{prefix}nearness_blocks", (runs, height), 2, "f4", filtered=False)
         program = self._program(
             "fullscreen.vert", "nearness_blocks.frag", {"NEARNESS_BLOCK": NEARNESS_BLOCK}
         )
@@ -322,6 +333,7 @@ class Renderer:
         depth.use(0)
         _set_uniforms(program, {"u_nearness": 0})
         self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
+        self._blocks_stale.discard(prefix)
 
     def synthesize(
         self,
@@ -375,12 +387,20 @@ class Renderer:
         self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
 
     def _bind_synthesis_inputs(
-        self, settings: SynthesisSettings, source_w: int, steps_per_pixel: float, background: bool
+        self,
+        settings: SynthesisSettings,
+        source_w: int,
+        steps_per_pixel: float,
+        background: bool,
+        local_range: bool = False,
     ) -> dict[str, object]:
         """Bind the source textures to units 0-5; the uniforms of ``synthesis.glsl``."""
+        if local_range:
+            for prefix in ("", "background_") if background else ("",):
+                self._reduce_blocks(prefix)
+            self._textures["nearness_blocks"].use(4)
         self._textures["color"].use(0)
         self._textures["nearness"].use(1)
-        self._textures["nearness_blocks"].use(4)
         uniforms: dict[str, object] = {
             "u_color": 0,
             "u_nearness": 1,
@@ -398,7 +418,8 @@ class Renderer:
         if background:
             self._textures["background_color"].use(2)
             self._textures["background_nearness"].use(3)
-            self._textures["background_nearness_blocks"].use(5)
+            if local_range:
+                self._textures["background_nearness_blocks"].use(5)
             uniforms.update(
                 {
                     "u_background_color": 2,
@@ -712,14 +733,20 @@ class Renderer:
         source_w = self._textures["color"].size[0]
         with self._stage(timings, "synthesis"):
             background = self._has_background and settings.holes == "background"
-            defines = {**weave_defines(geometry), **_synthesis_defines(settings, background)}
+            defines = {
+                **weave_defines(geometry),
+                **_synthesis_defines(settings, background, local_range=True),
+            }
             program = self._program("fullscreen.vert", "direct.frag", defines)
             self._texture("panel", (geometry.width, geometry.height), 4, _GL_DTYPE[bit_depth])
-            self._framebuffer("weave", "panel").use()
             # The panel's pixels are the views' pixels: search as finely as a
             # panel-wide view would.
             scale = geometry.width / source_w * settings.steps_per_pixel
-            uniforms = self._bind_synthesis_inputs(settings, source_w, scale, background)
+            # (Binding may first draw the local ranges into their own texture.)
+            uniforms = self._bind_synthesis_inputs(
+                settings, source_w, scale, background, local_range=True
+            )
+            self._framebuffer("weave", "panel").use()
             # One layout-free weave: only the lens uniforms of weave_uniforms matter here.
             lens = weave_uniforms(geometry, layout_for(1, geometry.width, geometry.height, 1.0))
             _set_uniforms(
@@ -890,10 +917,13 @@ def nearness_blocks(nearness: np.ndarray, block: int) -> np.ndarray:
     return ranges
 
 
-def _synthesis_defines(settings: SynthesisSettings, background: bool) -> dict[str, object]:
-    """The defines of ``synthesis.glsl`` for these settings."""
+def _synthesis_defines(
+    settings: SynthesisSettings, background: bool, local_range: bool = False
+) -> dict[str, object]:
+    """The defines of ``synthesis.glsl`` for these settings (``local_range``: for direct)."""
     return {
         "NEARNESS_BLOCK": NEARNESS_BLOCK,
+        "LOCAL_RANGE": int(local_range),
         "REFINE_STEPS": settings.refine_steps,
         "HOLES": "HOLES_BACKGROUND" if settings.holes == "background" else "HOLES_STRETCH",
         "BACKGROUND_LAYER": int(background),

@@ -32,12 +32,14 @@
 //                     hole with the same colour and nothing shimmers as the
 //                     eye moves through the cone.
 //
-// Local range. Before stepping, the search reads the nearest and farthest
-// nearness over the stretch of the row its ray can sample (u_nearness_blocks
-// holds both per block of NEARNESS_BLOCK pixels), and searches only between
-// them: nothing above the nearest can be hit, and at the farthest the ray is
-// sure to have hit. On flat or gently sloped ground that leaves a step or
-// two instead of one per couple of pixels of the frame's whole range.
+// Local range (LOCAL_RANGE 1). Before stepping, the search reads the nearest
+// and farthest nearness over the stretch of the row its ray can sample
+// (u_nearness_blocks holds both per block of NEARNESS_BLOCK pixels), and
+// searches only between them: nothing above the nearest can be hit, and at
+// the farthest the ray is sure to have hit; where both agree there is
+// nothing to search. It pays where searches are long (direct: one per
+// subpixel, at full resolution: 30 % faster on llvmpipe); for the short
+// searches of a quilt's small views the extra code alone cost raymarch 15 %.
 //
 // Uniforms: u_color (RGB), u_nearness (R32F, NEAREST, NaN holes already
 //   filled), u_nearness_blocks (RG32F, NEAREST: min and max of each block),
@@ -48,7 +50,7 @@
 //   with BACKGROUND_LAYER also u_background_color, u_background_nearness,
 //   u_background_blocks, u_background_range.
 // Defines: REFINE_STEPS, HOLES (HOLES_STRETCH or HOLES_BACKGROUND),
-//   BACKGROUND_LAYER (0 or 1), NEARNESS_BLOCK (pixels per block), PREFILTER
+//   BACKGROUND_LAYER (0 or 1), LOCAL_RANGE (0 or 1), NEARNESS_BLOCK (pixels per block), PREFILTER
 //   (0 or 1) with PREFILTER_TAPS; uniform u_prefilter_scale (source px of
 //   shift per view step and unit of nearness).
 #define HOLES_STRETCH 0
@@ -102,12 +104,18 @@ Hit search(sampler2D depth, sampler2D blocks, vec2 uv, float shift, vec2 range) 
     float lo = range.x;
     float hi = range.y;
     float steps_per_nearness = abs(shift) * u_source_width * u_steps_per_pixel;
-    // A few steps cost less than reading the blocks (small or far-off views).
-    if ((hi - lo) * steps_per_nearness > 4.0) {
-        vec2 local = local_range(blocks, uv, shift, range);
-        lo = local.x;
-        hi = max(local.y, local.x);
+#if LOCAL_RANGE
+    vec2 local = local_range(blocks, uv, shift, range);
+    lo = local.x;
+    hi = max(local.y, local.x);
+    if (hi - lo < 1e-6) {  // flat under the whole ray: it meets the surface there
+        Hit level;
+        level.n = lo;
+        level.jump = 0.0;
+        level.above_x = uv.x + shift * (lo - u_convergence);
+        return level;
     }
+#endif
     int steps = int(clamp(ceil((hi - lo) * steps_per_nearness), 1.0, 256.0));
     float above = hi;  // ray still in front of the surface here
     float below = lo;  // ray at or behind the surface here (every nearness is >= lo)

@@ -92,7 +92,11 @@ def _shipped_programs() -> list[tuple[str, str, dict[str, object]]]:
             programs.append(("fullscreen.vert", "raymarch.frag", defines))
             for blend in (0, 1):
                 programs.append(
-                    ("fullscreen.vert", "direct.frag", {**defines, "BLEND_LINEAR": blend})
+                    (
+                        "fullscreen.vert",
+                        "direct.frag",
+                        {**defines, "LOCAL_RANGE": 1, "BLEND_LINEAR": blend},
+                    )
                 )
         for vertex in ("mesh.vert", "mesh_instanced.vert"):
             programs.append((vertex, "mesh.frag", {"HOLES": f"HOLES_{holes.upper()}"}))

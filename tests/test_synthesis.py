@@ -250,6 +250,7 @@ def test_the_local_nearness_ranges_match_their_numpy_reference(
 
     nearness = rng.random((7, 100)).astype(np.float32)  # 100 = 6 blocks of 16 and 4 pixels
     gpu.upload(Frame(np.zeros((7, 100, 3), np.float32), nearness))
+    gpu._reduce_blocks("")  # made on demand, by the first search that reads them
     texture = gpu._textures["nearness_blocks"]
     assert texture.size == (7, 7)
     ranges = np.frombuffer(texture.read(), np.float32).reshape(7, 7, 2)
