@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes.util
 import os
+from collections.abc import Callable
 from typing import Any
 
 import moderngl
@@ -77,3 +78,25 @@ def gl_info(ctx: moderngl.Context) -> dict[str, Any]:
         "max_viewport_dims": tuple(int(v) for v in info["GL_MAX_VIEWPORT_DIMS"]),
         "max_samples": int(info["GL_MAX_SAMPLES"]),
     }
+
+
+def gil_free_finish(ctx: moderngl.Context) -> Callable[[], None]:
+    """``glFinish`` for the calling thread's current context, called through ctypes.
+
+    moderngl keeps the GIL while the driver waits for the GPU, and on
+    llvmpipe that wait is the whole rasterisation (tens of milliseconds a
+    frame), during which no other Python thread (a batch's decoders and
+    encoders) can run. ctypes releases the GIL for the call; after it, the
+    moderngl call that would have waited finds the work done. Falls back to
+    ``ctx.finish`` where EGL does not hand out the core entry point.
+    """
+    library = ctypes.util.find_library("EGL")
+    if library is None:
+        return ctx.finish
+    egl = ctypes.CDLL(library)
+    egl.eglGetProcAddress.restype = ctypes.c_void_p
+    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    address = egl.eglGetProcAddress(b"glFinish")
+    if not address:
+        return ctx.finish
+    return ctypes.CFUNCTYPE(None)(address)

@@ -25,7 +25,7 @@ import numpy as np
 
 from . import mrt, shaders
 from .atlas import AtlasLayout, layout_for
-from .context import create_context, gl_info
+from .context import create_context, gil_free_finish, gl_info
 from .edges import align_depth_edges
 from .errors import GPUError, InputError, ShaderError
 from .frame import Frame, bit_depth_of
@@ -64,6 +64,7 @@ class Renderer:
     def __init__(self, device: int | None = None) -> None:
         self.ctx = create_context(device)
         self.info = gl_info(self.ctx)
+        self._finish = gil_free_finish(self.ctx)
         self._programs: dict[str, moderngl.Program] = {}
         self._arrays: dict[int, moderngl.VertexArray] = {}
         self._textures: dict[str, moderngl.Texture] = {}
@@ -253,7 +254,7 @@ class Renderer:
         start = time.perf_counter()
         yield
         if timings is not None:
-            self.ctx.finish()
+            self._finish()
             timings[name] = timings.get(name, 0.0) + (time.perf_counter() - start) * 1000.0
         self._check(name)
 
@@ -617,6 +618,10 @@ class Renderer:
             raise InputError(
                 f"weave: profile has {geometry.views} views, the atlas holds {layout.views}"
             )
+        if self.info["software"]:
+            # llvmpipe finishes the atlas inside the weave's draw call, which
+            # holds the GIL: finish it here without it (a GPU need not wait).
+            self._finish()
         with self._stage(timings, "weave"):
             defines = weave_defines(geometry)
             program = self._program("fullscreen.vert", "weave.frag", defines)
@@ -633,6 +638,7 @@ class Renderer:
         texture = self._textures[name]
         numpy_dtype = {"f1": np.uint8, "nu2": np.uint16, "f4": np.float32}[texture.dtype]
         with self._stage(timings, f"readback_{name}"):
+            self._finish()  # the read waits for the GPU anyway; wait without holding the GIL
             data = texture.read(alignment=1)
             width, height = texture.size
             image = np.frombuffer(data, dtype=numpy_dtype).reshape(height, width, 4)[:, :, :3]
