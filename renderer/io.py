@@ -26,6 +26,8 @@ from .errors import InputError
 # other format OIIO knows (BMP, GIF, ...) is refused.
 READ_EXTENSIONS: tuple[str, ...] = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".exr")
 PNG_COMPRESSION_LEVEL = 1
+PNG_FILTER_UP = 0x20
+"""libpng's PNG_FILTER_UP bit, for OIIO's ``png:filter``."""
 LOSSLESS_EXTENSIONS: tuple[str, ...] = (".png", ".tif", ".tiff", ".exr")
 """What woven images may be written as: lossy coding destroys the subpixel pattern."""
 WRITE_EXTENSIONS: tuple[str, ...] = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".exr")
@@ -167,7 +169,10 @@ def _read_rgb(path: str | os.PathLike[str]) -> tuple[np.ndarray, oiio.ImageSpec]
         pixels = _read_channels(inp, path, 0, end)
     finally:
         inp.close()
-    rgb = np.ascontiguousarray(pixels[:, :, indices])
+    if indices == [0, 1, 2] and pixels.shape[2] == 3:
+        rgb = pixels  # already RGB: a fancy-indexed copy of 1080p costs ~10 ms for nothing
+    else:
+        rgb = np.ascontiguousarray(pixels[:, :, indices])
     return _normalise_dtype(rgb, path), spec
 
 
@@ -404,6 +409,12 @@ def _oiio_write(tmp: Path, final: Path, pixels: np.ndarray, sample: str) -> None
         # zlib level 1: a 1080p panel image encodes in ~115 ms instead of ~310 ms
         # at the default level, for files about a quarter larger. Still lossless.
         spec.attribute("png:compressionLevel", PNG_COMPRESSION_LEVEL)
+        # The Up filter alone: libpng's default tries all five filters on every
+        # row, which was half of the encode, and on a woven panel (each row is
+        # the row above shifted by one view) it picks Up anyway. 1080p panel:
+        # ~63 ms instead of ~115 ms, the same size; photos: half the time, ~3 %
+        # larger. Filters only change the bytes, never a pixel.
+        spec.attribute("png:filter", PNG_FILTER_UP)
     opened = out.open(str(tmp), spec)
     written = opened and out.write_image(np.ascontiguousarray(pixels))
     error = _error_text(out)
