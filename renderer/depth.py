@@ -152,8 +152,11 @@ def to_nearness(depth: DepthImage, spec: DepthSpec) -> Nearness:
         raise InputError(f"{depth.source}: depth map has no valid pixels (all holes)")
 
     # Work on the valid pixels only: holes never enter arithmetic, so no
-    # numpy warnings for 1/0 or NaN and no NaN leaking into min/max.
-    values = raw[valid].astype(np.float64)
+    # numpy warnings for 1/0 or NaN and no NaN leaking into min/max. Without
+    # holes that is every pixel in order: the flat view gives the same values
+    # without the masked gather and scatter (~15 ms a 1080p frame).
+    whole = bool(valid.all())
+    values = (raw.reshape(-1) if whole else raw[valid]).astype(np.float64)
     max_disparity: float | None = None
     if spec.kind in ("nearness", "farness"):
         if depth.integer_max is not None:
@@ -166,8 +169,11 @@ def to_nearness(depth: DepthImage, spec: DepthSpec) -> Nearness:
     else:
         values, max_disparity = _disparity_to_nearness(values, spec, depth.source)
 
-    nearness = np.full(raw.shape, np.nan, dtype=np.float32)
-    nearness[valid] = values
+    if whole:
+        nearness = values.astype(np.float32).reshape(raw.shape)
+    else:
+        nearness = np.full(raw.shape, np.nan, dtype=np.float32)
+        nearness[valid] = values
     return Nearness(nearness=nearness, max_disparity=max_disparity)
 
 

@@ -67,7 +67,9 @@ def frame_from_arrays(color: np.ndarray, depth: DepthImage, spec: DepthSpec) -> 
     height, width = color.shape[:2]
     if nearness.shape != (height, width):
         nearness = resample_nearness(nearness, height, width, depth.source)
-    return LoadedFrame(Frame(color, nearness.astype(np.float32)), disparity, convergence)
+    # Usually float32 already: convert only then, not copy 8 MB a 1080p frame.
+    nearness = nearness.astype(np.float32, copy=False)
+    return LoadedFrame(Frame(color, nearness), disparity, convergence)
 
 
 def load_frame(

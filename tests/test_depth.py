@@ -397,3 +397,22 @@ def test_resample_1080p_is_fast():
     resample_nearness(src, 1080, 1920, "depth.png")
     # The target is < 100 ms; the bound leaves room for a loaded CI machine.
     assert time.perf_counter() - start < 0.5
+
+
+@pytest.mark.parametrize("kind", DEPTH_KINDS)
+def test_map_without_holes_converts_like_the_masked_path(kind: str) -> None:
+    # A map without holes takes a path with no masked gather and scatter; one
+    # hole at a pixel that is neither the nearest nor the farthest leaves the
+    # data's range, and so every other pixel's value, as it was.
+    rng = np.random.default_rng(7)
+    codes = rng.integers(1, 65535, size=(48, 64)).astype(np.float32)
+    codes[0, 0], codes[0, 1] = 1.0, 65534.0  # the extremes, kept valid
+    whole = convert(codes, 65535, kind=kind)
+    holed = codes.copy()
+    holed[20, 30] = np.nan
+    masked = convert(holed, 65535, kind=kind)
+    assert np.isnan(masked.nearness[20, 30]) and not np.isnan(whole.nearness).any()
+    keep = ~np.isnan(masked.nearness)
+    assert whole.nearness.dtype == np.float32 and whole.nearness.shape == codes.shape
+    assert whole.nearness[keep].tobytes() == masked.nearness[keep].tobytes()
+    assert whole.max_disparity == masked.max_disparity
