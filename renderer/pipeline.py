@@ -639,9 +639,14 @@ class Renderer:
         numpy_dtype = {"f1": np.uint8, "nu2": np.uint16, "f4": np.float32}[texture.dtype]
         with self._stage(timings, f"readback_{name}"):
             self._finish()  # the read waits for the GPU anyway; wait without holding the GIL
-            data = texture.read(alignment=1)
             width, height = texture.size
-            image = np.frombuffer(data, dtype=numpy_dtype).reshape(height, width, 4)[:, :, :3]
+            # RGB straight from GL (glReadPixels drops alpha as it packs): reading
+            # RGBA gave a strided view that every writer then copied, ~9 ms a
+            # 1080p panel on llvmpipe against ~1 ms more for the packing.
+            data = self._framebuffer("readback", name).read(
+                viewport=(0, 0, width, height), components=3, alignment=1, dtype=texture.dtype
+            )
+            image = np.frombuffer(data, dtype=numpy_dtype).reshape(height, width, 3)
         return image
 
     # -- the whole chain --------------------------------------------------

@@ -99,3 +99,30 @@ def test_textured_weave_matches_the_oracle(
     error = np.abs(panel - expected)
     assert np.mean(error > 0.02) < 0.001, f"{np.mean(error > 0.02):.4%} of subpixels differ"
     assert np.median(error) < 1e-3
+
+
+@pytest.mark.parametrize("bits", [8, 16, 32])
+def test_read_returns_the_textures_rgb_exactly(gpu: Renderer, bits: int) -> None:
+    # read() asks GL for RGB directly; it must give the texture's texels, alpha dropped.
+    from renderer.frame import Frame
+    from renderer.views import SynthesisSettings
+
+    rng = np.random.default_rng(bits)
+    color = rng.integers(0, 256, size=(54, 96, 3)).astype(np.uint8)
+    nearness = rng.random((54, 96)).astype(np.float32)
+    profile = _profile("default", 96, 54)
+    result = gpu.render(
+        Frame(color, nearness),
+        profile,
+        SynthesisSettings(views=profile.views.count, max_disparity=6.0),
+        atlas=True,
+        bit_depth=bits,
+        timed=False,
+    )
+    dtype = {8: np.uint8, 16: np.uint16, 32: np.float32}[bits]
+    for name, image in (("panel", result.panel), ("atlas", result.atlas)):
+        texture = gpu._textures[name]
+        width, height = texture.size
+        texels = np.frombuffer(texture.read(alignment=1), dtype).reshape(height, width, 4)
+        assert image is not None and image.dtype == dtype and image.flags.c_contiguous
+        assert image.tobytes() == np.ascontiguousarray(texels[:, :, :3]).tobytes(), name
