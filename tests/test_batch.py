@@ -127,6 +127,32 @@ def test_batch_renders_skips_and_redoes(shot: Path, tmp_path: Path) -> None:
     )
 
 
+def test_batch_output_is_lentimux_render_output_byte_for_byte(shot: Path, tmp_path: Path) -> None:
+    batch = _batch(shot, tmp_path, "--frames", "2-3", "--atlas", tmp_path / "atlas_%04d.png")
+    assert batch.returncode == 0, batch.stderr
+    for frame in (2, 3):
+        single = tmp_path / f"single_{frame}"
+        single.mkdir()
+        done = lentimux(
+            "render",
+            "--color",
+            shot / f"color_{frame:04d}.png",
+            "--depth",
+            shot / f"depth_{frame:04d}.png",
+            "--profile",
+            shot / "small.toml",
+            "-o",
+            single / "panel.png",
+            "--atlas",
+            single / "atlas.png",
+        )
+        assert done.returncode == 0, done.stderr
+        (atlas,) = single.glob("atlas*.png")  # render names the quilt's layout in a suffix
+        for kind, alone in (("panel", single / "panel.png"), ("atlas", atlas)):
+            pipelined = (tmp_path / f"{kind}_{frame:04d}.png").read_bytes()
+            assert pipelined == alone.read_bytes(), f"{kind} {frame}"
+
+
 def test_ranges_and_missing_frames(shot: Path, tmp_path: Path) -> None:
     done = _batch(shot, tmp_path, "--frames", "2-8:2", "--on-error", "skip")
     assert done.returncode == 2, "a missing frame is a failure, not silence"
