@@ -1,18 +1,27 @@
 """Batch throughput against the codec floor, measured in one run.
 
-    python tests/bench_batch.py [--frames 24] [--size 1920x1080] [--json]
+    python tests/bench_batch.py [--frames 24] [--size 1920x1080] [--repeat 1] [--json]
 
 The floor is what the same job costs with no rendering at all: decode every
-colour and depth PNG and encode one panel-sized PNG per frame, with the same
+colour and depth PNG and encode one panel PNG per frame, with the same
 threads as ``lentimux batch`` (2 readers, 2 writers) and the same PNG
-settings. ``lentimux batch`` is then timed as a user runs it (a process,
-PNG in, PNG panel out, default profile). ratio = batch fps / floor fps.
+settings (``io.write_image``). The panel it encodes is a real woven panel of
+the sequence (made once by ``lentimux render`` before the clock starts): a
+woven panel costs about twice as much to encode as a photo of the same
+size, so encoding the colour image instead would flatter the floor.
+``lentimux batch`` is then timed as a user runs it (a process, PNG in, PNG
+panel out, default profile). ratio = batch fps / floor fps, with the batch
+timed from process start (``batch_fps``) and by its own summary, which leaves
+out interpreter start-up (``batch_fps_own``). ``--repeat`` measures floor and
+batch alternately that many times and reports every run and the spread.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -27,13 +36,9 @@ from renderer import io  # noqa: E402
 from renderer.context import create_context  # noqa: E402
 
 
-def codec_floor(source: Path, frames: int, panel_shape: tuple[int, int, int]) -> float:
-    """Seconds to decode all inputs and encode one panel-sized output per frame."""
-    import numpy as np
-
-    panel = io.read_color(source / "color_0001.png")
-    panel = np.resize(panel, panel_shape).astype(np.uint8)  # realistic content, the panel's size
-    out = Path(tempfile.mkdtemp(prefix="lentimux-floor-"))
+def codec_floor(source: Path, frames: int, panel_path: Path, out: Path) -> float:
+    """Seconds to decode all inputs and encode one panel (``panel_path``'s pixels) per frame."""
+    panel = io.read_color(panel_path)
 
     def decode(number: int) -> None:
         io.read_color(source / f"color_{number:04d}.png")
@@ -54,19 +59,45 @@ def codec_floor(source: Path, frames: int, panel_shape: tuple[int, int, int]) ->
     return time.perf_counter() - start
 
 
+def run_batch(cli: list[str], source: Path, out: Path) -> tuple[float, float]:
+    """(process seconds, the batch's own seconds from its summary) of one ``lentimux batch``."""
+    start = time.perf_counter()
+    done = subprocess.run(
+        [
+            *cli,
+            "batch",
+            "--color",
+            str(source / "color_%04d.png"),
+            "--depth",
+            str(source / "depth_%04d.png"),
+            "-o",
+            str(out / "panel_%04d.png"),
+        ],
+        cwd=REPO,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    seconds = time.perf_counter() - start
+    own = re.search(r"done, .* in ([0-9.]+) s \(", done.stderr)
+    return seconds, float(own.group(1)) if own else seconds
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=24)
     parser.add_argument("--size", default="1920x1080")
+    parser.add_argument("--repeat", type=int, default=1)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    width, height = (int(v) for v in args.size.split("x"))
     ctx = create_context()
     renderer = ctx.info["GL_RENDERER"]
     ctx.release()
+    runs = []
     with tempfile.TemporaryDirectory(prefix="lentimux-bench-") as scratch:
-        source, out = Path(scratch) / "src", Path(scratch) / "out"
+        source, out, floor_out = (Path(scratch) / name for name in ("src", "out", "floor"))
         out.mkdir()
+        floor_out.mkdir()
         cli = [sys.executable, "-m", "server.cli"]
         subprocess.run(
             [*cli, "sample", "--frames", str(args.frames), "--size", args.size, str(source)],
@@ -74,43 +105,62 @@ def main() -> None:
             check=True,
             capture_output=True,
         )
-        floor = codec_floor(source, args.frames, (1080, 1920, 3))
-        start = time.perf_counter()
+        panel = Path(scratch) / "panel.png"
         subprocess.run(
             [
                 *cli,
-                "batch",
+                "render",
                 "--color",
-                str(source / "color_%04d.png"),
+                str(source / "color_0001.png"),
                 "--depth",
-                str(source / "depth_%04d.png"),
+                str(source / "depth_0001.png"),
                 "-o",
-                str(out / "panel_%04d.png"),
-                "--quiet",
+                str(panel),
             ],
             cwd=REPO,
             check=True,
             capture_output=True,
         )
-        batch = time.perf_counter() - start
+        for _ in range(args.repeat):
+            floor = codec_floor(source, args.frames, panel, floor_out)
+            for leftover in out.iterdir():  # a rerun over finished outputs would skip them all
+                leftover.unlink()
+            batch, own = run_batch(cli, source, out)
+            runs.append(
+                {
+                    "floor_fps": round(args.frames / floor, 2),
+                    "batch_fps": round(args.frames / batch, 2),
+                    "batch_fps_own": round(args.frames / own, 2),
+                    "ratio": round(floor / batch, 3),
+                    "ratio_own": round(floor / own, 3),
+                }
+            )
+    ratios = [run["ratio"] for run in runs]
     report = {
         "gl_renderer": renderer,
         "frames": args.frames,
         "size": args.size,
-        "floor_fps": round(args.frames / floor, 2),
-        "batch_fps": round(args.frames / batch, 2),
-        "ratio": round(floor / batch, 3),
-        "note": "batch time includes process start-up and the GL context",
+        "runs": runs,
+        "ratio_median": round(statistics.median(ratios), 3),
+        "ratio_range": [min(ratios), max(ratios)],
+        "note": "batch_fps includes process start-up; batch_fps_own is the batch's own summary",
     }
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         print(f"GL renderer: {renderer}")
-        print(f"{args.frames} frames {args.size} PNG in -> 1920x1080 PNG panel out")
-        print(
-            f"codec floor: {report['floor_fps']} frames/s; lentimux batch: {report['batch_fps']} frames/s; "
-            f"ratio {report['ratio']:.0%}"
-        )
+        print(f"{args.frames} frames {args.size} PNG in -> PNG panel out")
+        for run in runs:
+            print(
+                f"codec floor: {run['floor_fps']} frames/s; lentimux batch: {run['batch_fps']} "
+                f"frames/s ({run['batch_fps_own']} by its own summary); ratio {run['ratio']:.0%} "
+                f"({run['ratio_own']:.0%})"
+            )
+        if len(runs) > 1:
+            print(
+                f"ratio median {report['ratio_median']:.0%}, "
+                f"range {min(ratios):.0%}-{max(ratios):.0%}"
+            )
 
 
 if __name__ == "__main__":
