@@ -159,11 +159,13 @@ def to_nearness(depth: DepthImage, spec: DepthSpec) -> Nearness:
     values = (raw.reshape(-1) if whole else raw[valid]).astype(np.float64)
     max_disparity: float | None = None
     if spec.kind in ("nearness", "farness"):
+        # In place: ``values`` is this call's own copy, and each fresh 16 MB
+        # temporary of a 1080p map costs more in page faults than its arithmetic.
         if depth.integer_max is not None:
-            values = values / depth.integer_max
-        values = np.clip(values, 0.0, 1.0)
+            np.divide(values, depth.integer_max, out=values)
+        np.clip(values, 0.0, 1.0, out=values)
         if spec.kind == "farness":
-            values = 1.0 - values
+            np.subtract(1.0, values, out=values)
     elif spec.kind == "metric":
         values = _metric_to_nearness(values, spec, depth.source)
     else:
