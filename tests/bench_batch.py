@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import resource
 import statistics
 import subprocess
 import sys
@@ -59,8 +60,14 @@ def codec_floor(source: Path, frames: int, panel_path: Path, out: Path) -> float
     return time.perf_counter() - start
 
 
-def run_batch(cli: list[str], source: Path, out: Path) -> tuple[float, float]:
-    """(process seconds, the batch's own seconds from its summary) of one ``lentimux batch``."""
+def _cpu(who: int) -> float:
+    usage = resource.getrusage(who)
+    return usage.ru_utime + usage.ru_stime
+
+
+def run_batch(cli: list[str], source: Path, out: Path) -> tuple[float, float, float]:
+    """Process seconds, the batch's own seconds (its summary) and CPU seconds of one batch."""
+    cpu = _cpu(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     done = subprocess.run(
         [
@@ -80,7 +87,7 @@ def run_batch(cli: list[str], source: Path, out: Path) -> tuple[float, float]:
     )
     seconds = time.perf_counter() - start
     own = re.search(r"done, .* in ([0-9.]+) s \(", done.stderr)
-    return seconds, float(own.group(1)) if own else seconds
+    return seconds, float(own.group(1)) if own else seconds, _cpu(resource.RUSAGE_CHILDREN) - cpu
 
 
 def main() -> None:
@@ -122,10 +129,12 @@ def main() -> None:
             capture_output=True,
         )
         for _ in range(args.repeat):
+            floor_cpu = _cpu(resource.RUSAGE_SELF)
             floor = codec_floor(source, args.frames, panel, floor_out)
+            floor_cpu = _cpu(resource.RUSAGE_SELF) - floor_cpu
             for leftover in out.iterdir():  # a rerun over finished outputs would skip them all
                 leftover.unlink()
-            batch, own = run_batch(cli, source, out)
+            batch, own, batch_cpu = run_batch(cli, source, out)
             runs.append(
                 {
                     "floor_fps": round(args.frames / floor, 2),
@@ -133,6 +142,12 @@ def main() -> None:
                     "batch_fps_own": round(args.frames / own, 2),
                     "ratio": round(floor / batch, 3),
                     "ratio_own": round(floor / own, 3),
+                    # CPU per frame, all threads: on a machine whose cores are all
+                    # busy (llvmpipe), fps follows cores / CPU per frame.
+                    "floor_cpu_ms": round(1000 * floor_cpu / args.frames),
+                    "batch_cpu_ms": round(1000 * batch_cpu / args.frames),
+                    "floor_cores_busy": round(floor_cpu / floor, 2),
+                    "batch_cores_busy": round(batch_cpu / batch, 2),
                 }
             )
     ratios = [run["ratio"] for run in runs]
@@ -154,7 +169,9 @@ def main() -> None:
             print(
                 f"codec floor: {run['floor_fps']} frames/s; lentimux batch: {run['batch_fps']} "
                 f"frames/s ({run['batch_fps_own']} by its own summary); ratio {run['ratio']:.0%} "
-                f"({run['ratio_own']:.0%})"
+                f"({run['ratio_own']:.0%}); CPU per frame {run['floor_cpu_ms']} ms floor, "
+                f"{run['batch_cpu_ms']} ms batch; cores busy {run['floor_cores_busy']} floor, "
+                f"{run['batch_cores_busy']} batch"
             )
         if len(runs) > 1:
             print(
