@@ -86,7 +86,7 @@ def gil_free_finish(ctx: moderngl.Context) -> Callable[[], None]:
     moderngl keeps the GIL while the driver waits for the GPU, and on
     llvmpipe that wait is the whole rasterisation (tens of milliseconds a
     frame), during which no other Python thread (a batch's decoders and
-    encoders) can run. ctypes releases the GIL for the call; after it, the
+    encoders) can run any Python code. ctypes releases the GIL for the call; after it, the
     moderngl call that would have waited finds the work done. Falls back to
     ``ctx.finish`` where EGL does not hand out the core entry point.
     """
