@@ -249,7 +249,8 @@ class Renderer:
     def _stage(self, timings: dict[str, float] | None, name: str) -> Iterator[None]:
         """Run one stage; with a ``timings`` dict, wait for the GPU and record its milliseconds.
 
-        Without one the GPU is left to overlap stages: only the final readback waits.
+        Without one the GPU is left to overlap stages: only the readback waits (and on
+        llvmpipe the weave, for the atlas it samples).
         """
         start = time.perf_counter()
         yield
