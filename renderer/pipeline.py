@@ -26,7 +26,7 @@ import numpy as np
 from . import mrt, shaders
 from .atlas import AtlasLayout, layout_for
 from .color import is_srgb
-from .context import create_context, gl_info
+from .context import create_context, gil_free_finish, gl_info
 from .edges import align_depth_edges
 from .errors import GPUError, InputError, ShaderError
 from .frame import Frame, bit_depth_of
@@ -47,6 +47,9 @@ _GL_DTYPE = {8: "f1", 16: "nu2", 32: "f4"}
 _NUMPY_DTYPE = {8: np.uint8, 16: np.uint16, 32: np.float32}
 # Pixels per block of the local nearness ranges the search starts from (synthesis.glsl).
 NEARNESS_BLOCK = 16
+# raymarch: coarse steps at the cone's edge above which a search starts from its
+# local range (at 4 or fewer, the ranges' code costs more than it saves).
+LOCAL_RANGE_STEPS = 4.0
 # GL_CLIP_DISTANCE0..3: the tile bounds of mesh_instanced.vert.
 _CLIP_PLANES = (0x3000, 0x3001, 0x3002, 0x3003)
 # mesh, instanced: triangles per draw call (see Renderer._mesh_instanced).
@@ -78,6 +81,7 @@ class Renderer:
     def __init__(self, device: int | None = None) -> None:
         self.ctx = create_context(device)
         self.info = gl_info(self.ctx)
+        self._finish = gil_free_finish(self.ctx)
         self._programs: dict[str, moderngl.Program] = {}
         self._arrays: dict[int, moderngl.VertexArray] = {}
         self._textures: dict[str, moderngl.Texture] = {}
@@ -263,12 +267,13 @@ class Renderer:
     def _stage(self, timings: dict[str, float] | None, name: str) -> Iterator[None]:
         """Run one stage; with a ``timings`` dict, wait for the GPU and record its milliseconds.
 
-        Without one the GPU is left to overlap stages: only the final readback waits.
+        Without one the GPU is left to overlap stages: only the readback waits (and on
+        llvmpipe the weave, for the atlas it samples).
         """
         start = time.perf_counter()
         yield
         if timings is not None:
-            self.ctx.finish()
+            self._finish()
             timings[name] = timings.get(name, 0.0) + (time.perf_counter() - start) * 1000.0
         self._check(name)
 
@@ -367,18 +372,23 @@ class Renderer:
 
     def _raymarch(self, settings: SynthesisSettings, layout: AtlasLayout, source_w: int) -> None:
         background = self._has_background and settings.holes == "background"
-        program = self._program(
-            "fullscreen.vert", "raymarch.frag", _synthesis_defines(settings, background)
-        )
-        framebuffer = self._framebuffer("synthesis", "atlas")
-        framebuffer.use()
         # One coarse step per pixel of the view being drawn: finer steps only
         # find features the view is too small to show.
         scale = layout.tile_width / source_w * settings.steps_per_pixel
+        # Long searches (large views) start from the local range of their ray,
+        # short ones (a panel-sized quilt's small views) are cheaper without.
+        low, high = self._nearness_range
+        local = settings.max_disparity * (high - low) * scale > LOCAL_RANGE_STEPS
+        uniforms = self._bind_synthesis_inputs(settings, source_w, scale, background, local)
+        program = self._program(
+            "fullscreen.vert", "raymarch.frag", _synthesis_defines(settings, background, local)
+        )
+        framebuffer = self._framebuffer("synthesis", "atlas")
+        framebuffer.use()
         _set_uniforms(
             program,
             {
-                **self._bind_synthesis_inputs(settings, source_w, scale, background),
+                **uniforms,
                 "u_layout": (layout.columns, layout.rows),
                 "u_inv_tile_size": (1.0 / layout.tile_width, 1.0 / layout.tile_height),
                 "u_views": settings.views,
@@ -793,6 +803,10 @@ class Renderer:
             raise InputError(
                 f"weave: profile has {geometry.views} views, the atlas holds {layout.views}"
             )
+        if self.info["software"]:
+            # llvmpipe finishes the atlas inside the weave's draw call, which
+            # holds the GIL: finish it here without it (a GPU need not wait).
+            self._finish()
         with self._stage(timings, "weave"):
             defines = weave_defines(geometry, srgb)
             program = self._program("fullscreen.vert", "weave.frag", defines)
@@ -809,9 +823,15 @@ class Renderer:
         texture = self._textures[name]
         numpy_dtype = {"f1": np.uint8, "nu2": np.uint16, "f4": np.float32}[texture.dtype]
         with self._stage(timings, f"readback_{name}"):
-            data = texture.read(alignment=1)
+            self._finish()  # the read waits for the GPU anyway; wait without holding the GIL
             width, height = texture.size
-            image = np.frombuffer(data, dtype=numpy_dtype).reshape(height, width, 4)[:, :, :3]
+            # RGB straight from GL (glReadPixels drops alpha as it packs): reading
+            # RGBA gave a strided view that every writer then copied, ~9 ms a
+            # 1080p panel on llvmpipe against ~1 ms more for the packing.
+            data = self._framebuffer("readback", name).read(
+                viewport=(0, 0, width, height), components=3, alignment=1, dtype=texture.dtype
+            )
+            image = np.frombuffer(data, dtype=numpy_dtype).reshape(height, width, 3)
         return image
 
     # -- the whole chain --------------------------------------------------

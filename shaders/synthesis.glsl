@@ -37,9 +37,11 @@
 // (u_nearness_blocks holds both per block of NEARNESS_BLOCK pixels), and
 // searches only between them: nothing above the nearest can be hit, and at
 // the farthest the ray is sure to have hit; where both agree there is
-// nothing to search. It pays where searches are long (direct: one per
-// subpixel, at full resolution: 30 % faster on llvmpipe); for the short
-// searches of a quilt's small views the extra code alone cost raymarch 15 %.
+// nothing to search; and a narrower span steps more finely. It pays where
+// searches are long (direct, one per subpixel at full resolution: 30 %
+// faster on llvmpipe; raymarch into views as large as the source); for the
+// short searches of a panel-sized quilt's small views the extra code alone
+// cost raymarch 15 %, so the renderer turns it on per draw.
 //
 // Uniforms: u_color (RGB), u_nearness (R32F, NEAREST, NaN holes already
 //   filled), u_nearness_blocks (RG32F, NEAREST: min and max of each block),
