@@ -12,7 +12,7 @@ import statistics
 import time
 from typing import Any, cast
 
-from renderer.views import MeshDraw, Method
+from renderer.views import PANEL_ONLY_METHODS, MeshDraw, Method
 
 CHAIN = ("prepare", "upload", "synthesis", "weave", "readback_panel")
 
@@ -50,7 +50,7 @@ def run_bench(
     }
     with Renderer(device) as renderer:
         report["gl_renderer"] = renderer.gl_renderer
-        for method in methods or ["raymarch", "mesh"]:
+        for method in methods or ["raymarch", "mesh", "direct"]:
             # The seed benchmarks its grids at the view size, and ran its brute
             # force as one pass per view: mesh is measured both ways there, and
             # with one node per source pixel on fewer frames (slow on CPUs).
@@ -75,12 +75,14 @@ def run_bench(
                 )
                 count = frames if label != "mesh-full-grid" else max(1, min(frames, 2))
                 runs = []
+                # direct has no quilt: its synthesis is the panel, and nothing is woven.
+                quilt = method not in PANEL_ONLY_METHODS
                 for index in range(count + 1):
-                    result = renderer.render(frame, profile, settings, atlas=True, layout=layout)
+                    result = renderer.render(frame, profile, settings, atlas=quilt, layout=layout)
                     if index:
                         runs.append(result.timings_ms)
                 stages = {stage: statistics.median(run[stage] for run in runs) for stage in runs[0]}
-                chain = sum(stages[stage] for stage in CHAIN)
+                chain = sum(stages.get(stage, 0.0) for stage in CHAIN)
                 # The same chain without a wait after each stage: what a caller gets.
                 walls = []
                 for _ in range(count):
@@ -148,6 +150,9 @@ def _format(report: dict[str, Any]) -> str:
         "mesh-passes: one render pass per view, as the seed's brute force; mesh-instanced: the"
     )
     lines.append("views as instances of one draw (the default); both at a grid of the tile's size.")
+    lines.append(
+        "direct: no quilt; its synthesis is the whole panel (so its atlas fps is panel synthesis)."
+    )
     lines.append(
         "atlas fps: synthesis of all views into the quilt on the GPU; chain fps: frame in memory ->"
     )

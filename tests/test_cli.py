@@ -131,7 +131,15 @@ def test_bench_json_names_the_renderer_and_stages() -> None:
         "mesh-passes",
         "mesh-instanced",
         "mesh-full-grid",
+        "direct",
     }
+    # direct weaves nothing: its chain is prepare, upload, synthesis of the panel, readback.
+    direct = report["methods"]["direct"]["stages_ms"]
+    assert "weave" not in direct and "readback_atlas" not in direct
+    assert report["methods"]["direct"]["chain_ms"] == pytest.approx(
+        sum(direct[stage] for stage in ("prepare", "upload", "synthesis", "readback_panel")),
+        abs=0.05,
+    )
     ratio = report["raymarch_over_mesh_passes"]["atlas_fps"]
     methods = report["methods"]
     synthesis = {name: methods[name]["stages_ms"]["synthesis"] for name in methods}
