@@ -1092,8 +1092,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--methods",
         nargs="+",
-        default=["raymarch", "mesh"],
-        choices=("raymarch", "mesh", "mrt"),
+        default=["raymarch", "mesh", "direct"],
+        choices=("raymarch", "mesh", "mrt", "direct"),
     )
     bench.add_argument("--profile", default="default")
     bench.add_argument("--device", type=int)
