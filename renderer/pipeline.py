@@ -380,9 +380,8 @@ class Renderer:
         low, high = self._nearness_range
         local = settings.max_disparity * (high - low) * scale > LOCAL_RANGE_STEPS
         uniforms = self._bind_synthesis_inputs(settings, source_w, scale, background, local)
-        program = self._program(
-            "fullscreen.vert", "raymarch.frag", _synthesis_defines(settings, background, local)
-        )
+        defines = _synthesis_defines(settings, background, local, self._textures["color"].dtype)
+        program = self._program("fullscreen.vert", "raymarch.frag", defines)
         framebuffer = self._framebuffer("synthesis", "atlas")
         framebuffer.use()
         _set_uniforms(
@@ -745,7 +744,12 @@ class Renderer:
             background = self._has_background and settings.holes == "background"
             defines = {
                 **weave_defines(geometry),
-                **_synthesis_defines(settings, background, local_range=True),
+                **_synthesis_defines(
+                    settings,
+                    background,
+                    local_range=True,
+                    color_dtype=self._textures["color"].dtype,
+                ),
             }
             program = self._program("fullscreen.vert", "direct.frag", defines)
             self._texture("panel", (geometry.width, geometry.height), 4, _GL_DTYPE[bit_depth])
@@ -938,10 +942,16 @@ def nearness_blocks(nearness: np.ndarray, block: int) -> np.ndarray:
 
 
 def _synthesis_defines(
-    settings: SynthesisSettings, background: bool, local_range: bool = False
+    settings: SynthesisSettings,
+    background: bool,
+    local_range: bool = False,
+    color_dtype: str = "f1",
 ) -> dict[str, object]:
-    """The defines of ``synthesis.glsl`` for these settings (``local_range``: for direct)."""
+    """The defines of ``synthesis.glsl`` for these settings (``local_range``: long
+    searches; ``color_dtype``: the colour texture's, for the encoding ``auto`` means)."""
+    numpy_dtype = np.dtype(np.float32 if color_dtype == "f4" else np.uint8)
     return {
+        "COLOR_SRGB": int(settings.prefilter and is_srgb(settings.color_encoding, numpy_dtype)),
         "NEARNESS_BLOCK": NEARNESS_BLOCK,
         "LOCAL_RANGE": int(local_range),
         "REFINE_STEPS": settings.refine_steps,

@@ -54,7 +54,8 @@
 // Defines: REFINE_STEPS, HOLES (HOLES_STRETCH or HOLES_BACKGROUND),
 //   BACKGROUND_LAYER (0 or 1), LOCAL_RANGE (0 or 1), NEARNESS_BLOCK (pixels per block), PREFILTER
 //   (0 or 1) with PREFILTER_TAPS; uniform u_prefilter_scale (source px of
-//   shift per view step and unit of nearness).
+//   shift per view step and unit of nearness); COLOR_SRGB (1: the colour
+//   holds sRGB codes, averaged by the prefilter in linear light).
 #define HOLES_STRETCH 0
 #define HOLES_BACKGROUND 1
 
@@ -172,9 +173,17 @@ vec3 prefiltered(sampler2D color, float x, float y, float n) {
         vec3 sum = vec3(0.0);
         for (int i = 0; i < PREFILTER_TAPS; ++i) {
             float t = (float(i) + 0.5) / float(PREFILTER_TAPS) - 0.5;
-            sum += textureLod(color, vec2(x + t * width / u_source_width, y), 0.0).rgb;
+            vec3 tap = textureLod(color, vec2(x + t * width / u_source_width, y), 0.0).rgb;
+#if COLOR_SRGB
+            tap = srgb_to_linear(tap);  // a filter averages light, not sRGB codes
+#endif
+            sum += tap;
         }
+#if COLOR_SRGB
+        return linear_to_srgb(sum / float(PREFILTER_TAPS));
+#else
         return sum / float(PREFILTER_TAPS);
+#endif
     }
 #endif
     return textureLod(color, vec2(x, y), 0.0).rgb;

@@ -50,3 +50,19 @@ def test_content_that_moves_less_than_a_pixel_is_untouched(gpu: Renderer) -> Non
 def test_prefilter_is_an_option_of_render_and_http() -> None:
     assert parse_options({"prefilter": "true"}).prefilter is True
     assert parse_options({}).prefilter is False
+
+
+def test_the_prefilter_averages_light(gpu: Renderer) -> None:
+    # A grating of 2 white and 2 black pixels at n = 1 with D = 64 moves 8 px per
+    # view step: the source view's four taps, 3 and 1 px either side of each
+    # pixel centre, land on pixel centres, two white and two black: half the
+    # light, sRGB code 0.735 for sRGB-coded colour, 0.5 for linear colour.
+    color = np.zeros((8, 96, 3), np.float32)
+    color[:, (np.arange(96) % 4) < 2] = 1.0
+    frame = Frame(color, np.ones((8, 96), np.float32))
+    for encoding, expected in (("srgb", 0.7354), ("linear", 0.5)):
+        settings = SynthesisSettings(
+            views=9, max_disparity=64.0, convergence=0.5, prefilter=True, color_encoding=encoding
+        )
+        view = gpu.render_views(frame, settings)[4]
+        np.testing.assert_allclose(view[4, 20:76], expected, atol=2e-3, err_msg=encoding)
