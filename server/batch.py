@@ -50,6 +50,7 @@ class BatchJob:
     color: str | None = None
     depth: str | None = None
     packed: str | None = None
+    declipse: str | None = None
     panel: str | None = None
     atlas: str | None = None
     frames: list[int] | None = None
@@ -99,10 +100,17 @@ class FrameInputs:
 
 
 def _check_job(job: BatchJob) -> None:
-    if job.packed is None and (job.color is None or job.depth is None):
-        raise InputError("input: give --color and --depth patterns, or --packed")
-    if job.packed is not None and (job.color is not None or job.depth is not None):
-        raise InputError("input: give --packed alone, or --color with --depth")
+    single = [
+        flag for flag, value in (("--packed", job.packed), ("--declipse", job.declipse)) if value
+    ]
+    if not single and (job.color is None or job.depth is None):
+        raise InputError("input: give --color and --depth patterns, --packed or --declipse")
+    if len(single) > 1 or (single and (job.color is not None or job.depth is not None)):
+        raise InputError("input: give --packed or --declipse alone, or --color with --depth")
+    if job.declipse is not None and is_video(job.declipse):
+        raise InputError(
+            f"--declipse {job.declipse}: Declipse frames are read as images, not from video"
+        )
     if job.panel is None and job.atlas is None:
         raise InputError("output: give -o PANEL_PATTERN and/or --atlas ATLAS_PATTERN")
     for name, pattern in (("-o", job.panel), ("--atlas", job.atlas)):
@@ -145,7 +153,11 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
         return present, {
             n: f"{video} has no frame {n} (it has {count})" for n in wanted if not 1 <= n <= count
         }
-    roles = {"packed": job.packed} if job.packed else {"color": job.color, "depth": job.depth}
+    roles: dict[str, str | None] = {"color": job.color, "depth": job.depth}
+    if job.packed:
+        roles = {"packed": job.packed}
+    elif job.declipse:
+        roles = {"declipse": job.declipse}
     found: dict[str, dict[int, Path]] = {}
     missing: dict[int, str] = {}
     for role, source in roles.items():
@@ -175,12 +187,19 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
     return frames, missing
 
 
+def _inputs(job: BatchJob) -> dict[str, str | None]:
+    inputs = {"color": job.color, "depth": job.depth, "packed": job.packed}
+    if job.declipse is not None:  # absent otherwise, so that earlier manifests still match
+        inputs["declipse"] = job.declipse
+    return inputs
+
+
 def _params_hash(job: BatchJob, profile: Profile) -> str:
     decided_by = {
         "options": job.options.model_dump(mode="json"),
         "profile": profile.model_dump(mode="json"),
         "outputs": {"panel": job.panel, "atlas": job.atlas},
-        "inputs": {"color": job.color, "depth": job.depth, "packed": job.packed},
+        "inputs": _inputs(job),
     }
     return hashlib.sha256(json.dumps(decided_by, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -205,7 +224,7 @@ class Manifest:
             "params_hash": params_hash,
             "profile": profile.model_dump(mode="json"),
             "options": job.options.model_dump(mode="json"),
-            "inputs": {"color": job.color, "depth": job.depth, "packed": job.packed},
+            "inputs": _inputs(job),
             "outputs": {"panel": job.panel, "atlas": job.atlas},
         }
 
@@ -370,6 +389,7 @@ class _Reader:
             paths.get("packed"),
             self.spec,
             self.job.options.depth_channel,
+            declipse=paths.get("declipse"),
         )
 
     def close(self) -> None:

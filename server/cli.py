@@ -786,6 +786,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         "color",
         "depth",
         "packed",
+        "declipse",
         "output",
         "atlas",
         "frames",
@@ -812,6 +813,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         color=_text(merged.get("color")),
         depth=_text(merged.get("depth")),
         packed=_text(merged.get("packed")),
+        declipse=_text(merged.get("declipse")),
         panel=_text(merged.get("output")),
         atlas=_text(merged.get("atlas")),
         frames=parse_range(str(frames)) if frames is not None else None,
@@ -1006,7 +1008,7 @@ def build_parser() -> argparse.ArgumentParser:
         "underscores); flags override it. Rerunning skips frames already done with the same settings.",
     )
     batch.add_argument("job", nargs="?", type=Path, help="TOML job file")
-    for flag in ("--color", "--depth", "--packed"):
+    for flag in ("--color", "--depth", "--packed", "--declipse"):
         batch.add_argument(flag, help=f"{flag[2:]} frames: pattern or directory")
     batch.add_argument(
         "-o", "--output", help="woven panel frames: pattern, e.g. out/panel_%%04d.png"

@@ -105,3 +105,46 @@ def test_http_takes_a_declipse_field(tmp_path: Path) -> None:
         )
         assert both.status_code == 400
         assert "one of packed, declipse" in both.json()["detail"]
+
+
+def test_batch_converts_a_declipse_sequence(tmp_path: Path) -> None:
+    for frame in (1, 2):
+        _declipse(tmp_path / f"frame_{frame:04d}.png")
+    (tmp_path / "out").mkdir()
+
+    def lentimux(*args: object) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [sys.executable, "-m", "server.cli", *map(str, args)],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+
+    done = lentimux(
+        "batch",
+        "--declipse",
+        tmp_path / "frame_%04d.png",
+        "-o",
+        tmp_path / "out/panel_%04d.png",
+        "--views",
+        4,
+        "--quiet",
+    )
+    assert done.returncode == 0, done.stderr
+    alone = lentimux(
+        "render", "--declipse", tmp_path / "frame_0002.png", "--views", 4, "-o", tmp_path / "p.png"
+    )
+    assert alone.returncode == 0, alone.stderr
+    assert (tmp_path / "out/panel_0002.png").read_bytes() == (tmp_path / "p.png").read_bytes()
+    both = lentimux(
+        "batch",
+        "--declipse",
+        tmp_path / "frame_%04d.png",
+        "--packed",
+        tmp_path / "x_%04d.png",
+        "-o",
+        tmp_path / "o_%04d.png",
+    )
+    assert both.returncode == 2
+    assert "--packed or --declipse alone" in both.stderr
