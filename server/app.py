@@ -245,7 +245,8 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         and the render options of ``lentimux render`` (``profile``, ``views``, ``method``,
         ``depth_kind``, ``disparity``, ``convergence``, ``near``, ``far``, ``depth_unknown``,
         ``disparity_scale``, ``depth_channel``, ``quilt`` as ``CxR``, ``grid`` as ``WxH``,
-        ``views_per_pass``, ``mesh_draw``)."""
+        ``views_per_pass``, ``mesh_draw``, ``holes``, ``depth_edges``, ``prefilter``,
+        ``color_encoding``)."""
         if settings.token_for_render:
             _require_token(settings, request)
         started = time.perf_counter()
