@@ -30,10 +30,11 @@ from .errors import InputError
 from .frame import Frame
 from .holes import fill_holes
 from .metrics import psnr, ssim, to_float
-from .views import SynthesisSettings
+from .views import SynthesisSettings, camera_positions
 
 if TYPE_CHECKING:
     from .pipeline import Renderer
+    from .scenes import Scene
 
 STEREO_RIGHT_POSITION = 1.0
 """Camera position of the right image of a stereo pair, the left image being the source."""
@@ -287,3 +288,22 @@ def error_image(
     hidden = ~np.asarray(visible, dtype=bool)
     error[..., 2] = np.where(hidden, 0.3 + 0.7 * error[..., 2], error[..., 2])
     return np.round(error * 255.0).astype(np.uint8)
+
+
+def side_view_psnr(
+    views: np.ndarray, scene: Scene, settings: SynthesisSettings
+) -> tuple[float, float]:
+    """(all, visible): mean PSNR of the side views (s != 0) against ``scene``'s exact ones.
+
+    *All*: every pixel whose source point lies in the frame; *visible*: the
+    pixels the source can know (``Scene.view_sample``'s ``in_frame`` and
+    ``visible & in_frame``). The figures of the README's quality table.
+    """
+    every, visible = [], []
+    for view, s in enumerate(camera_positions(settings.views)):
+        if s == 0.0:
+            continue
+        sample = scene.view_sample(float(s), settings.max_disparity, settings.convergence)
+        every.append(psnr(views[view], sample.color, sample.in_frame))
+        visible.append(psnr(views[view], sample.color, sample.visible & sample.in_frame))
+    return float(np.mean(every)), float(np.mean(visible))

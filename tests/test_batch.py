@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_process import lentimux
 
 from renderer import io
 from renderer.errors import InputError
@@ -19,16 +20,6 @@ from server.sequences import format_frame, frames_on_disk, parse_range, resolve
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL_PROFILE = "[panel]\nwidth = 320\nheight = 180\n[views]\ncount = 4\n"
-
-
-def lentimux(*args: object, timeout: float = 120) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "server.cli", *map(str, args)],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
 
 
 # -- patterns and ranges --------------------------------------------------------------------------

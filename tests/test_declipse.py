@@ -3,12 +3,11 @@ read from files, the command line and HTTP, and used to fill disocclusions."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_process import lentimux
 from fastapi.testclient import TestClient
 
 from renderer import io
@@ -16,8 +15,6 @@ from renderer.errors import InputError
 from renderer.loading import load_frame
 from server.app import create_app
 from server.settings import ServerSettings
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 def _declipse(path: Path, height: int = 24, width: int = 32) -> dict[str, np.ndarray]:
@@ -66,23 +63,14 @@ def test_declipse_goes_alone(tmp_path: Path) -> None:
 
 def test_render_a_declipse_frame_from_the_command_line(tmp_path: Path) -> None:
     _declipse(tmp_path / "frame.png")
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "server.cli",
-            "render",
-            "--declipse",
-            tmp_path / "frame.png",
-            "--views",
-            "4",
-            "--atlas",
-            tmp_path / "quilt.png",
-        ],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=120,
+    done = lentimux(
+        "render",
+        "--declipse",
+        tmp_path / "frame.png",
+        "--views",
+        4,
+        "--atlas",
+        tmp_path / "quilt.png",
     )
     assert done.returncode == 0, done.stderr
     written = list(tmp_path.glob("quilt_qs*.png"))
@@ -111,15 +99,6 @@ def test_batch_converts_a_declipse_sequence(tmp_path: Path) -> None:
     for frame in (1, 2):
         _declipse(tmp_path / f"frame_{frame:04d}.png")
     (tmp_path / "out").mkdir()
-
-    def lentimux(*args: object) -> subprocess.CompletedProcess[str]:
-        return subprocess.run(
-            [sys.executable, "-m", "server.cli", *map(str, args)],
-            cwd=REPO,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
 
     done = lentimux(
         "batch",

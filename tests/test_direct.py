@@ -8,12 +8,11 @@ of a ground-truth scene. Levels sit just under what was measured here
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_process import lentimux
 
 from renderer import io
 from renderer.errors import InputError
@@ -25,7 +24,6 @@ from renderer.scenes import camera_positions, make_scene
 from renderer.views import SynthesisSettings
 from renderer.weave import LensGeometry, subpixel_columns, view_positions, weave
 
-REPO = Path(__file__).resolve().parents[1]
 WIDTH, HEIGHT = 480, 270
 
 
@@ -94,26 +92,9 @@ def test_render_direct_from_the_command_line(tmp_path: Path) -> None:
     io.write_image(tmp_path / "color.png", np.round(color * 255).astype(np.uint8))
     io.write_image(tmp_path / "depth.png", np.round(nearness * 65535).astype(np.uint16))
 
-    def run(*args: object) -> subprocess.CompletedProcess[str]:
-        return subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "server.cli",
-                "render",
-                "--color",
-                tmp_path / "color.png",
-                "--depth",
-                tmp_path / "depth.png",
-                "--method",
-                "direct",
-                *map(str, args),
-            ],
-            cwd=REPO,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
+    def run(*args: object):  # noqa: ANN202
+        inputs = ("--color", tmp_path / "color.png", "--depth", tmp_path / "depth.png")
+        return lentimux("render", *inputs, "--method", "direct", *args)
 
     done = run("-o", tmp_path / "panel.png")
     assert done.returncode == 0, done.stderr

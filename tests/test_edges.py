@@ -13,11 +13,11 @@ import pytest
 
 from renderer.edges import align_depth_edges
 from renderer.errors import InputError
+from renderer.evaluate import side_view_psnr
 from renderer.frame import Frame
-from renderer.metrics import psnr
 from renderer.pipeline import Renderer
 from renderer.scenes import blurred_depth, make_scene
-from renderer.views import SynthesisSettings, camera_positions
+from renderer.views import SynthesisSettings
 
 WIDTH, HEIGHT, VIEWS, DISPARITY, CONVERGENCE = 384, 216, 9, 24.0, 0.5
 
@@ -91,14 +91,7 @@ def _scores(gpu: Renderer, scene_name: str, nearness_of, **options: object) -> t
         views=VIEWS, max_disparity=DISPARITY, convergence=CONVERGENCE, **options
     )
     views = gpu.render_views(Frame(color, nearness_of(nearness)), settings)
-    every, visible = [], []
-    for view, s in enumerate(camera_positions(VIEWS)):
-        if s == 0.0:
-            continue
-        sample = scene.view_sample(float(s), DISPARITY, CONVERGENCE)
-        every.append(psnr(views[view], sample.color, sample.in_frame))
-        visible.append(psnr(views[view], sample.color, sample.visible & sample.in_frame))
-    return float(np.mean(every)), float(np.mean(visible))
+    return side_view_psnr(views, scene, settings)
 
 
 # scene -> (dB gained over all in-frame pixels, over visible pixels) on blurred depth.

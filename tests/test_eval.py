@@ -9,12 +9,11 @@ against a pair made from a scene.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_process import lentimux
 
 from renderer import io
 from renderer.depth import DepthSpec
@@ -33,7 +32,6 @@ from renderer.scenes import camera_positions, make_scene
 from renderer.views import SynthesisSettings
 from server.cli import main
 
-REPO = Path(__file__).resolve().parents[1]
 SIZE = (192, 108)
 # Views of the 9-view sample scored in the tests: (index, camera position).
 SCORED = ((8, 1.0), (0, -1.0), (6, 0.5))
@@ -199,14 +197,7 @@ def test_stereo_pair_mode_synthesises_the_right_image(
 
 
 def test_human_output_and_error_images_from_a_real_process(sample: Path, tmp_path: Path) -> None:
-    done = subprocess.run(
-        [sys.executable, "-m", "server.cli", "eval", *_view_args(sample)]
-        + ["--error-image", str(tmp_path / "err.png")],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    done = lentimux("eval", *_view_args(sample), "--error-image", tmp_path / "err.png")
     assert done.returncode == 0, done.stderr
     lines = done.stdout.splitlines()
     assert " on " in lines[0] and "raymarch" in lines[0]

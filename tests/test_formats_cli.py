@@ -4,12 +4,11 @@ WOWvx 2D+Z out and in, calibration patterns, the simulated viewer."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_process import lentimux
 from fastapi.testclient import TestClient
 
 from renderer import io
@@ -22,7 +21,6 @@ from server.app import create_app
 from server.options import RenderOptions
 from server.settings import ServerSettings
 
-REPO = Path(__file__).resolve().parents[1]
 VISUAL_JSON = {
     "configVersion": "1.0",
     "serial": "LKG-TEST1",
@@ -40,16 +38,6 @@ VISUAL_JSON = {
     "flipImageY": {"value": 0.0},
     "flipSubp": {"value": 0.0},
 }
-
-
-def lentimux(*args: object) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "server.cli", *map(str, args)],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
 
 
 def test_import_a_looking_glass_calibration(tmp_path: Path) -> None:

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from renderer.errors import InputError
+from renderer.evaluate import side_view_psnr
 from renderer.frame import Frame
-from renderer.metrics import psnr
 from renderer.pipeline import Renderer
 from renderer.scenes import Everywhere, Gradient, Layer, Rect, Scene, Solid, flat, make_scene
 from renderer.views import SynthesisSettings, camera_positions
@@ -33,15 +33,7 @@ def _scores(gpu: Renderer, scene: Scene, frame: Frame, **options: object) -> tup
     settings = SynthesisSettings(
         views=VIEWS, max_disparity=DISPARITY, convergence=CONVERGENCE, **options
     )
-    views = gpu.render_views(frame, settings)
-    every, visible = [], []
-    for view, s in enumerate(camera_positions(VIEWS)):
-        if s == 0.0:
-            continue
-        sample = scene.view_sample(float(s), DISPARITY, CONVERGENCE)
-        every.append(psnr(views[view], sample.color, sample.in_frame))
-        visible.append(psnr(views[view], sample.color, sample.visible & sample.in_frame))
-    return float(np.mean(every)), float(np.mean(visible))
+    return side_view_psnr(gpu.render_views(frame, settings), scene, settings)
 
 
 @pytest.mark.parametrize(("scene_name", "method"), sorted(GAINS))

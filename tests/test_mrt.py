@@ -14,12 +14,11 @@ from __future__ import annotations
 import functools
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_process import lentimux
 
 from renderer import io, mrt
 from renderer.errors import InputError
@@ -31,7 +30,6 @@ from renderer.profiles import load_profile
 from renderer.scenes import Scene, camera_positions, make_scene
 from renderer.views import SynthesisSettings
 
-REPO = Path(__file__).resolve().parents[1]
 WIDTH, HEIGHT, VIEWS, DISPARITY, CONVERGENCE = 384, 216, 9, 24.0, 0.5
 
 # (scene, views per pass) -> (worst side view visible, mean visible, mean all pixels),
@@ -251,16 +249,6 @@ def test_every_mrt_object_is_released_on_close() -> None:
 # -- the command line -------------------------------------------------------
 
 
-def _lentimux(*args: object) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "server.cli", *map(str, args)],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-
-
 def test_cli_render_with_mrt_matches_the_library(tmp_path: Path) -> None:
     scene = make_scene("layers", 192, 108)
     color, nearness = scene.frame()
@@ -269,7 +257,7 @@ def test_cli_render_with_mrt_matches_the_library(tmp_path: Path) -> None:
     io.write_image(tmp_path / "d.png", np.round(nearness * 65535).astype(np.uint16), 16)
     atlases = {}
     for per_pass in (1, 4):
-        done = _lentimux(
+        done = lentimux(
             "render",
             "--color",
             tmp_path / "c.png",
@@ -303,7 +291,7 @@ def test_cli_render_with_mrt_matches_the_library(tmp_path: Path) -> None:
 
 
 def test_cli_refuses_views_per_pass_out_of_range(tmp_path: Path) -> None:
-    done = _lentimux(
+    done = lentimux(
         "render",
         "--packed",
         tmp_path / "none.png",
@@ -319,7 +307,7 @@ def test_cli_refuses_views_per_pass_out_of_range(tmp_path: Path) -> None:
 
 
 def test_cli_bench_seed_table_runs_and_prints_the_thesis_ranges() -> None:
-    done = _lentimux("bench", "--seed-table", "--frames", 1, "--size", "320x180", "--json")
+    done = lentimux("bench", "--seed-table", "--frames", 1, "--size", "320x180", "--json")
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
     assert report["gl_renderer"] and report["views"] == 25

@@ -1,0 +1,28 @@
+"""Running the real ``lentimux`` command in a child process, for the tests.
+
+``python -m server.cli`` from the checkout: the same entry point as the
+installed ``lentimux`` script, and it needs no install to run.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def lentimux(
+    *args: object, timeout: float = 120, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess[str]:
+    """Run ``lentimux ARGS...`` to the end; output captured as text."""
+    return subprocess.run(
+        [sys.executable, "-m", "server.cli", *map(str, args)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**os.environ, **(env or {})},
+    )
