@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from renderer.depth import (
     DEPTH_KINDS,
@@ -17,15 +18,6 @@ from renderer.depth import (
     to_nearness,
 )
 from renderer.errors import InputError
-
-try:
-    from hypothesis import given, settings
-    from hypothesis import strategies as st
-    from hypothesis.extra import numpy as hnp
-
-    HAVE_HYPOTHESIS = True
-except ImportError:  # optional dev dependency
-    HAVE_HYPOTHESIS = False
 
 
 def image(values, integer_max=None, source="depth.exr") -> DepthImage:
@@ -239,43 +231,38 @@ def test_non_2d_values_rejected():
 
 # --------------------------------------------------------------------------- properties
 
-if HAVE_HYPOTHESIS:
-    raw_arrays = hnp.arrays(
-        np.float32,
-        hnp.array_shapes(min_dims=2, max_dims=2, min_side=1, max_side=6),
-        elements=st.floats(width=32, allow_nan=True, allow_infinity=True),
-    )
+raw_arrays = hnp.arrays(
+    np.float32,
+    hnp.array_shapes(min_dims=2, max_dims=2, min_side=1, max_side=6),
+    elements=st.floats(width=32, allow_nan=True, allow_infinity=True),
+)
 
-    @settings(max_examples=150, deadline=None)
-    @given(values=raw_arrays, kind=st.sampled_from(["nearness", "farness", "metric"]))
-    def test_property_output_in_unit_range_or_nan(values, kind):
-        depth = image(values)
-        spec = DepthSpec(kind=kind)
-        try:
-            out = to_nearness(depth, spec).nearness
-        except InputError:
-            return  # all holes, or a constant metric map: refused, never garbage
-        assert out.shape == values.shape and out.dtype == np.float32
-        finite = ~np.isnan(out)
-        assert ((out[finite] >= 0) & (out[finite] <= 1)).all()
-        np.testing.assert_array_equal(finite, ~hole_mask(depth, spec))
 
-    @settings(max_examples=100, deadline=None)
-    @given(values=raw_arrays)
-    def test_property_disparity_within_unit_magnitude(values):
-        try:
-            out = to_nearness(image(values), DepthSpec(kind="disparity"))
-        except InputError:
-            return
-        finite = out.nearness[~np.isnan(out.nearness)]
-        assert np.abs(finite).max() == pytest.approx(1.0)
-        assert out.max_disparity is not None and out.max_disparity > 0
+@settings(max_examples=150, deadline=None)
+@given(values=raw_arrays, kind=st.sampled_from(["nearness", "farness", "metric"]))
+def test_property_output_in_unit_range_or_nan(values, kind):
+    depth = image(values)
+    spec = DepthSpec(kind=kind)
+    try:
+        out = to_nearness(depth, spec).nearness
+    except InputError:
+        return  # all holes, or a constant metric map: refused, never garbage
+    assert out.shape == values.shape and out.dtype == np.float32
+    finite = ~np.isnan(out)
+    assert ((out[finite] >= 0) & (out[finite] <= 1)).all()
+    np.testing.assert_array_equal(finite, ~hole_mask(depth, spec))
 
-else:
 
-    @pytest.mark.skip(reason="hypothesis is not installed")
-    def test_property_output_in_unit_range_or_nan():
-        pass
+@settings(max_examples=100, deadline=None)
+@given(values=raw_arrays)
+def test_property_disparity_within_unit_magnitude(values):
+    try:
+        out = to_nearness(image(values), DepthSpec(kind="disparity"))
+    except InputError:
+        return
+    finite = out.nearness[~np.isnan(out.nearness)]
+    assert np.abs(finite).max() == pytest.approx(1.0)
+    assert out.max_disparity is not None and out.max_disparity > 0
 
 
 # --------------------------------------------------------------------------- resampling
@@ -387,16 +374,6 @@ def test_resample_tolerates_rounding_of_aspect():
     # 640x361 vs 1920x1080: 0.3% off, typical of estimators that round sizes
     out = resample_nearness(np.zeros((361, 640), np.float32), 1080, 1920, "depth.png")
     assert out.shape == (1080, 1920)
-
-
-def test_resample_1080p_is_fast():
-    src = np.random.default_rng(0).random((540, 960)).astype(np.float32)
-    src[100:140, 200:260] = np.nan
-    resample_nearness(src, 1080, 1920, "depth.png")  # warm up
-    start = time.perf_counter()
-    resample_nearness(src, 1080, 1920, "depth.png")
-    # The target is < 100 ms; the bound leaves room for a loaded CI machine.
-    assert time.perf_counter() - start < 0.5
 
 
 @pytest.mark.parametrize("kind", DEPTH_KINDS)

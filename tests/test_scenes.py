@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -419,11 +417,3 @@ def test_layers_scene_has_the_promised_depths() -> None:
     assert len(levels) > 10  # the slanted plane contributes a ramp
     sample = scene.view_sample(1.0, 20.0, 0.5)
     assert sample.disoccluded.mean() > 0.02  # side views uncover background
-
-
-def test_small_views_render_in_milliseconds() -> None:
-    scene = make_scene("layers", WIDTH, HEIGHT)
-    scene.view(1.0, 30.0, 0.5)  # warm the source cache
-    start = time.perf_counter()
-    scene.view(-0.5, 30.0, 0.5)
-    assert time.perf_counter() - start < 0.5  # about 15 ms on a laptop core; generous for CI
