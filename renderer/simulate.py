@@ -26,14 +26,16 @@ reconstruction fills the gaps but keeps as much detail as the lens lets
 through. Where no sample falls inside a kernel the sigma is doubled there.
 
 Values are in the panel's units converted by :func:`renderer.metrics.to_float`
-(uint8 / 255, ...); light adds linearly, so a careful user simulates on
-linear-light panels.
+(uint8 / 255, ...). Light adds linearly: with ``srgb=True`` (what the command
+line does for 8- and 16-bit panels) the codes are decoded first and the
+picture encoded again.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .color import linear_to_srgb, srgb_to_linear
 from .errors import InputError
 from .metrics import to_float
 from .weave import LensGeometry, nearest_views, subpixel_columns, view_positions
@@ -134,6 +136,7 @@ def simulate_view(
     kernel: str = "nearest",
     width: float = 0.5,
     sigma: float | None = None,
+    srgb: bool = False,
 ) -> np.ndarray:
     """(H, W, 3) float64 picture an eye at view position ``position`` (0..N) sees.
 
@@ -141,6 +144,8 @@ def simulate_view(
     ``gaussian`` (``width`` its standard deviation in views). ``sigma``: the
     reconstruction blur in pixels (default from the sample density). Pixels
     no subpixel reaches at all (zero weight everywhere) come out 0.
+    ``srgb``: the panel holds sRGB codes; they are decoded so that subpixels
+    add up as light, and the picture is encoded again.
     """
     if panel.shape != (geometry.height, geometry.width, 3):
         raise InputError(
@@ -148,6 +153,8 @@ def simulate_view(
             f" ({geometry.height}, {geometry.width}, 3)"
         )
     image = to_float(panel).astype(np.float64)
+    if srgb:
+        image = srgb_to_linear(image)
     weights = view_weights(geometry, position, kernel, width)
     shifts = _channel_shifts(geometry)
     out = np.zeros(image.shape)
@@ -158,4 +165,4 @@ def simulate_view(
             continue
         blur = sigma if sigma is not None else SIGMA_PER_SPACING / np.sqrt(density)
         out[:, :, channel] = _resample(image[:, :, channel], w, blur, float(shifts[channel]))
-    return out
+    return linear_to_srgb(out) if srgb else out

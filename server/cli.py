@@ -304,8 +304,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     geometry = LensGeometry.from_profile(profile)
     if not 0.0 <= args.view <= geometry.views:
         raise InputError(f"view: {args.view} is outside 0..{geometry.views}")
+    from renderer.color import is_srgb
+
     panel = io.read_color(args.panel)
-    seen = simulate_view(panel, geometry, args.view, args.kernel, args.width)
+    srgb = is_srgb(args.color_encoding, panel.dtype)
+    seen = simulate_view(panel, geometry, args.view, args.kernel, args.width, srgb=srgb)
     print(
         f"view {args.view:g} of {args.panel}: {io.write_image(args.output, seen.astype('float32'), 8)}"
     )
@@ -975,6 +978,13 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--kernel", choices=("nearest", "gaussian"), default="nearest")
     simulate.add_argument(
         "--width", type=float, default=0.5, help="gaussian: crosstalk width in views"
+    )
+    simulate.add_argument(
+        "--color-encoding",
+        choices=("auto", "srgb", "linear"),
+        default="auto",
+        help="how the panel's values are coded (auto: float images linear, others sRGB); "
+        "subpixels are mixed as light",
     )
     simulate.add_argument("--profile", default="default")
     simulate.add_argument("--profiles-dir", type=Path)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from renderer.color import linear_to_srgb
 from renderer.errors import InputError
 from renderer.metrics import psnr
 from renderer.patterns import view_colours
@@ -130,3 +131,19 @@ def test_bad_arguments(kwargs: dict, message: str) -> None:
 def test_the_panel_must_match_the_geometry() -> None:
     with pytest.raises(InputError, match="does not match the geometry"):
         simulate_view(np.zeros((10, 10, 3)), _geometry("default", 32, 18), 1.0)
+
+
+def test_crosstalk_mixes_light_not_codes() -> None:
+    # Views alternate black and white; an eye between two views with a wide
+    # crosstalk kernel sees a mix of both. Black and white are the same in
+    # light and in codes, so mixed as light the picture is the codes' mix
+    # passed through the sRGB curve: brighter.
+    geometry = _geometry("default", 96, 54)
+    views = np.stack([np.full((54, 96, 3), float(v % 2)) for v in range(geometry.views)])
+    panel = weave(views, geometry)
+    codes = simulate_view(panel, geometry, 4.0, kernel="gaussian", width=0.6)
+    light = simulate_view(panel, geometry, 4.0, kernel="gaussian", width=0.6, srgb=True)
+    inside = np.s_[10:-10, 10:-10]
+    assert 0.2 < codes[inside].mean() < 0.8
+    np.testing.assert_allclose(light[inside], linear_to_srgb(codes[inside]), atol=1e-9)
+    assert light[inside].mean() > codes[inside].mean() + 0.05
