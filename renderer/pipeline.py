@@ -304,7 +304,8 @@ class Renderer:
                 )
         with self._stage(timings, "upload"):
             self._upload_layer("", frame.color, nearness)
-            self._has_background = frame.background_color is not None and background is not None
+            # Frame holds both background images or neither.
+            self._has_background = frame.background_color is not None
             if frame.background_color is not None and background is not None:
                 self._upload_layer("background_", frame.background_color, background)
 
