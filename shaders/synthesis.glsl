@@ -1,6 +1,7 @@
 // View synthesis by backward search: the colour that the camera at position
-// s sees at source coordinate uv. Shared by every method that synthesizes
-// per pixel (raymarch.frag: one view per quilt tile).
+// s sees at source coordinate uv. Shared by the methods that synthesize per
+// pixel: raymarch.frag (every pixel of every quilt tile) and direct.frag
+// (every subpixel of the panel, at its own camera position).
 //
 // A source point at u_src with nearness n lands in view s at
 //     u = u_src - s * D * (n - c) / W            (lenticular.md §1)
@@ -50,12 +51,12 @@
 //   u_steps_per_pixel (coarse steps per source pixel of search span),
 //   u_hole_threshold (px of stretch that make a hole);
 //   with BACKGROUND_LAYER also u_background_color, u_background_nearness,
-//   u_background_blocks, u_background_range.
+//   u_background_blocks, u_background_range;
+//   u_prefilter_scale (source px of shift per view step and unit of nearness).
 // Defines: REFINE_STEPS, HOLES (HOLES_STRETCH or HOLES_BACKGROUND),
-//   BACKGROUND_LAYER (0 or 1), LOCAL_RANGE (0 or 1), NEARNESS_BLOCK (pixels per block), PREFILTER
-//   (0 or 1) with PREFILTER_TAPS; uniform u_prefilter_scale (source px of
-//   shift per view step and unit of nearness); COLOR_SRGB (1: the colour
-//   holds sRGB codes, averaged by the prefilter in linear light).
+//   BACKGROUND_LAYER (0 or 1), LOCAL_RANGE (0 or 1), NEARNESS_BLOCK (pixels
+//   per block), PREFILTER (0 or 1) with PREFILTER_TAPS, COLOR_SRGB (1: the
+//   colour holds sRGB codes, averaged by the prefilter in linear light).
 #define HOLES_STRETCH 0
 #define HOLES_BACKGROUND 1
 
