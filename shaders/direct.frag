@@ -8,6 +8,7 @@
 //   linear (BLEND_LINEAR 1): the continuous camera s(p) = 2 (p - 1/2) / (N - 1) - 1,
 //     held at the end views like the atlas path's blend, so each subpixel
 //     sees its own position in the cone instead of a mix of two views.
+// The three subpixels of a pixel share one local depth range (synthesis.glsl).
 //
 // Uniforms: those of lens.glsl and synthesis.glsl, plus u_panel_size (px).
 // Defines: BLEND_LINEAR, and those of synthesis.glsl.
@@ -35,8 +36,23 @@ void main() {
     vec2 pixel = floor(gl_FragCoord.xy);
     vec3 k = subpixel_columns(pixel.x);
     vec3 position = view_positions(k, pixel.y);
-    f_color = vec4(synthesize(view_coordinate(k.r, pixel.y, u_panel_size), camera_at(position.r)).r,
-                   synthesize(view_coordinate(k.g, pixel.y, u_panel_size), camera_at(position.g)).g,
-                   synthesize(view_coordinate(k.b, pixel.y, u_panel_size), camera_at(position.b)).b,
+    vec2 r = view_coordinate(k.r, pixel.y, u_panel_size);
+    vec2 g = view_coordinate(k.g, pixel.y, u_panel_size);
+    vec2 b = view_coordinate(k.b, pixel.y, u_panel_size);
+    vec3 s = vec3(camera_at(position.r), camera_at(position.g), camera_at(position.b));
+    // One local range for the three searches of the pixel: the union of the
+    // stretches their rays can sample (they lie within a few pixels of each
+    // other), read once instead of three times.
+    vec3 u = vec3(r.x, g.x, b.x);
+    vec3 shift = s * (u_max_disparity / u_source_width);
+    vec3 near_end = (u + shift * (u_nearness_range.y - u_convergence)) * u_source_width;
+    vec3 far_end = (u + shift * (u_nearness_range.x - u_convergence)) * u_source_width;
+    vec3 low = min(near_end, far_end);
+    vec3 high = max(near_end, far_end);
+    vec2 span = blocks_range(u_nearness_blocks, min(low.x, min(low.y, low.z)),
+                             max(high.x, max(high.y, high.z)), r.y, u_nearness_range);
+    f_color = vec4(synthesize_in(r, s.r, span).r,
+                   synthesize_in(g, s.g, span).g,
+                   synthesize_in(b, s.b, span).b,
                    1.0);
 }

@@ -83,14 +83,11 @@ struct Hit {
     float above_x;    // source x (uv units) of the bracket's front end
 };
 
-// The first surface of `depth` along the ray of uv, for a shift of `shift`
-// uv units per unit of nearness.
-// The (farthest, nearest) nearness of `depth` where the ray of uv can sample it.
-vec2 local_range(sampler2D blocks, vec2 uv, float shift, vec2 range) {
-    float a = (uv.x + shift * (range.x - u_convergence)) * u_source_width;
-    float b = (uv.x + shift * (range.y - u_convergence)) * u_source_width;
+// The (farthest, nearest) nearness of the blocks that source pixels a..b
+// (either order) of the row at uv_y lie in, within `range`.
+vec2 blocks_range(sampler2D blocks, float a, float b, float uv_y, vec2 range) {
     ivec2 size = textureSize(blocks, 0);
-    int row = clamp(int(uv.y * float(textureSize(u_nearness, 0).y)), 0, size.y - 1);
+    int row = clamp(int(uv_y * float(textureSize(u_nearness, 0).y)), 0, size.y - 1);
     // Samples outside the frame clamp to its edge pixels, which lie in the end blocks.
     // Float arithmetic: integer division is slow on llvmpipe.
     float per_block = 1.0 / float(NEARNESS_BLOCK);
@@ -104,14 +101,21 @@ vec2 local_range(sampler2D blocks, vec2 uv, float shift, vec2 range) {
     return vec2(max(found.x, range.x), min(found.y, range.y));
 }
 
-Hit search(sampler2D depth, sampler2D blocks, vec2 uv, float shift, vec2 range) {
-    float lo = range.x;
-    float hi = range.y;
+// The (farthest, nearest) nearness of `depth` where the ray of uv can sample it.
+vec2 local_range(sampler2D blocks, vec2 uv, float shift, vec2 range) {
+    float a = (uv.x + shift * (range.x - u_convergence)) * u_source_width;
+    float b = (uv.x + shift * (range.y - u_convergence)) * u_source_width;
+    return blocks_range(blocks, a, b, uv.y, range);
+}
+
+// The first surface of `depth` along the ray of uv, for a shift of `shift`
+// uv units per unit of nearness, searched between the nearness span.x and
+// span.y (the layer's range, or with LOCAL_RANGE a local one).
+Hit search_in(sampler2D depth, vec2 uv, float shift, vec2 span) {
+    float lo = span.x;
+    float hi = max(span.y, span.x);
     float steps_per_nearness = abs(shift) * u_source_width * u_steps_per_pixel;
 #if LOCAL_RANGE
-    vec2 local = local_range(blocks, uv, shift, range);
-    lo = local.x;
-    hi = max(local.y, local.x);
     if (hi - lo < 1e-6) {  // flat under the whole ray: it meets the surface there
         Hit level;
         level.n = lo;
@@ -190,13 +194,13 @@ vec3 prefiltered(sampler2D color, float x, float y, float n) {
     return textureLod(color, vec2(x, y), 0.0).rgb;
 }
 
-// Colour of the layer (`color`, `depth`, nearness `range`) along the ray of
-// uv; `hole` tells that the ray met the side of a depth step there, and the
+// Colour of the layer (`color`, `depth`, searched between the nearness `span`)
+// along the ray of uv; `hole` tells that the ray met the side of a depth step there, and the
 // colour returned is then the background continued (see above), or with
 // HOLES_STRETCH, the step's side.
-vec3 layer_color(sampler2D color, sampler2D depth, sampler2D blocks, vec2 range, vec2 uv,
-                 float s, float shift, out bool hole) {
-    Hit hit = search(depth, blocks, uv, shift, range);
+vec3 layer_color(sampler2D color, sampler2D depth, vec2 span, vec2 uv, float s, float shift,
+                 out bool hole) {
+    Hit hit = search_in(depth, uv, shift, span);
     float hit_x = uv.x + shift * (hit.n - u_convergence);
     hole = false;
 #if HOLES == HOLES_BACKGROUND
@@ -221,7 +225,9 @@ vec3 layer_color(sampler2D color, sampler2D depth, sampler2D blocks, vec2 range,
     return prefiltered(color, hit_x, uv.y, hit.n);
 }
 
-vec3 synthesize(vec2 uv, float s) {
+// The colour the camera at s sees at uv, its search of the frame's layer held
+// between the nearness span.x and span.y (see synthesize).
+vec3 synthesize_in(vec2 uv, float s, vec2 span) {
     float shift = s * u_max_disparity / u_source_width;
     if (shift == 0.0) {  // the source view itself, filtered like its neighbours
 #if PREFILTER
@@ -231,16 +237,29 @@ vec3 synthesize(vec2 uv, float s) {
 #endif
     }
     bool hole;
-    vec3 seen = layer_color(u_color, u_nearness, u_nearness_blocks, u_nearness_range, uv, s,
-                            shift, hole);
+    vec3 seen = layer_color(u_color, u_nearness, span, uv, s, shift, hole);
 #if BACKGROUND_LAYER
     // Behind the foreground: what the background layer shows along the same
     // ray (continued in its turn where it has a step of its own).
     if (hole) {
         bool behind_hole;
-        seen = layer_color(u_background_color, u_background_nearness, u_background_blocks,
-                           u_background_range, uv, s, shift, behind_hole);
+#if LOCAL_RANGE
+        vec2 behind = local_range(u_background_blocks, uv, shift, u_background_range);
+#else
+        vec2 behind = u_background_range;
+#endif
+        seen = layer_color(u_background_color, u_background_nearness, behind, uv, s, shift,
+                           behind_hole);
     }
 #endif
     return seen;
+}
+
+vec3 synthesize(vec2 uv, float s) {
+#if LOCAL_RANGE
+    float shift = s * u_max_disparity / u_source_width;
+    return synthesize_in(uv, s, local_range(u_nearness_blocks, uv, shift, u_nearness_range));
+#else
+    return synthesize_in(uv, s, u_nearness_range);
+#endif
 }

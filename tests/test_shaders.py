@@ -90,6 +90,7 @@ def _shipped_programs() -> list[tuple[str, str, dict[str, object]]]:
         for background in (False, True):
             defines = _synthesis_defines(SynthesisSettings(holes=holes), background)  # type: ignore[arg-type]
             programs.append(("fullscreen.vert", "raymarch.frag", defines))
+            programs.append(("fullscreen.vert", "raymarch.frag", {**defines, "LOCAL_RANGE": 1}))
             filtered = SynthesisSettings(holes=holes, prefilter=True)  # type: ignore[arg-type]
             programs.append(
                 ("fullscreen.vert", "raymarch.frag", _synthesis_defines(filtered, background))
