@@ -153,7 +153,11 @@ def weave(views: np.ndarray, geometry: LensGeometry, srgb: bool = False) -> np.n
 def weave_defines(geometry: LensGeometry, srgb: bool = False) -> dict[str, object]:
     """Compile-time switches of ``weave.frag`` (one program per blend mode and encoding)."""
     blend = geometry.blend == "linear"
-    return {"BLEND_LINEAR": blend, "SRGB_BLEND": blend and srgb}
+    return {
+        "BLEND_LINEAR": blend,
+        "SRGB_BLEND": blend and srgb,
+        "MIRROR": geometry.mirror_x or geometry.mirror_y,
+    }
 
 
 def _high_bits(value: float, bits: int = 9) -> float:
@@ -180,6 +184,7 @@ def weave_uniforms(geometry: LensGeometry, layout: AtlasLayout) -> dict[str, obj
         "u_invert": int(geometry.invert),
         "u_mirror": (float(geometry.mirror_x), float(geometry.mirror_y)),
         "u_layout": (layout.columns, layout.rows),
+        "u_inv_columns": 1.0 / layout.columns,
         "u_tile_size": (float(layout.tile_width), float(layout.tile_height)),
         "u_inv_atlas_size": (1.0 / layout.width, 1.0 / layout.height),
         # tile pixels per subpixel column and per panel row

@@ -11,11 +11,18 @@ float camera_position(int view, int views) {
 // Top-left pixel of a quilt tile. Tiles fill columns left to right and rows
 // from the *bottom* of the image up: view 0 bottom-left, last view top-right.
 // Float arithmetic on purpose: integer division has no vector instruction on
-// CPUs, and llvmpipe spent a third of the weave in `view / columns`.
-vec2 tile_origin(int view, ivec2 quilt, vec2 tile_size) {
-    float row_from_bottom = floor((float(view) + 0.5) / float(quilt.x));
+// CPUs, and llvmpipe spent a third of the weave in `view / columns`. Given
+// 1 / columns (`inv_columns`), a multiplication replaces the float division
+// too (the weave calls this for every subpixel). That is exact:
+// (view + 1/2) / columns lies at least 1 / (2 columns) from an integer, far
+// beyond the reciprocal's rounding.
+vec2 tile_origin(int view, ivec2 quilt, vec2 tile_size, float inv_columns) {
+    float row_from_bottom = floor((float(view) + 0.5) * inv_columns);
     float column = float(view) - row_from_bottom * float(quilt.x);
     return vec2(column, float(quilt.y - 1) - row_from_bottom) * tile_size;
+}
+vec2 tile_origin(int view, ivec2 quilt, vec2 tile_size) {
+    return tile_origin(view, quilt, tile_size, 1.0 / float(quilt.x));
 }
 
 // sRGB code values <-> linear light (IEC 61966-2-1; renderer/color.py).

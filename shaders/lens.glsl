@@ -9,7 +9,7 @@
 // Uniforms: u_views, u_pitch_hi + u_pitch_lo (the pitch X in subpixels, split
 //   for exact reduction), u_inv_pitch, u_tan_hi + u_tan_lo (tan(slant), split
 //   alike), u_offset (k_off, subpixels), u_bgr, u_invert, u_mirror (1 per
-//   axis where the panel shows the picture mirrored).
+//   axis where the panel shows the picture mirrored, read when MIRROR is 1).
 uniform int u_views;
 uniform float u_pitch_hi;
 uniform float u_pitch_lo;
@@ -57,5 +57,8 @@ vec3 subpixel_columns(float x) {
 // on panels that show the picture mirrored (the lens phase stays as it is).
 vec2 view_coordinate(float k, float y, vec2 panel_size) {
     vec2 at = vec2((k + 0.5) / (3.0 * panel_size.x), (y + 0.5) / panel_size.y);
-    return mix(at, 1.0 - at, u_mirror);
+#if MIRROR
+    at = mix(at, 1.0 - at, u_mirror);
+#endif
+    return at;
 }

@@ -5,12 +5,13 @@
 //
 // Uniforms: those of lens.glsl, plus u_atlas (quilt), u_layout, u_tile_size
 //   (px), u_inv_atlas_size (1/px), u_tile_scale (tile px per subpixel column
-//   and per panel row). Reciprocals come from Python: on llvmpipe every
-//   division here showed in the frame time.
+//   and per panel row), u_inv_columns (1 / quilt columns). Reciprocals come
+//   from Python: on llvmpipe every division here showed in the frame time.
 // Defines: BLEND_LINEAR (1: blend adjacent views, 0: nearest view). A define,
 //   not a uniform: llvmpipe runs both sides of a uniform branch, which
 //   doubled the cost of the weave. SRGB_BLEND (1: the atlas holds sRGB codes,
 //   blended in linear light; 0: values blended as they are, e.g. linear EXR).
+//   MIRROR (1: the panel shows the picture mirrored, see lens.glsl).
 // Output: f_color, one fragment per panel pixel.
 #include "common.glsl"
 #include "lens.glsl"
@@ -20,15 +21,18 @@ uniform ivec2 u_layout;
 uniform vec2 u_tile_size;
 uniform vec2 u_inv_atlas_size;
 uniform vec2 u_tile_scale;
+uniform float u_inv_columns;
 
 out vec4 f_color;
 
 // View `view` sampled at the centre of subpixel column k in row y.
 vec4 sample_view(int view, float k, float y) {
-    vec2 at = mix(vec2(k + 0.5, y + 0.5) * u_tile_scale,
-                  u_tile_size - vec2(k + 0.5, y + 0.5) * u_tile_scale, u_mirror);
+    vec2 at = vec2(k + 0.5, y + 0.5) * u_tile_scale;
+#if MIRROR
+    at = mix(at, u_tile_size - at, u_mirror);
+#endif
     at = clamp(at, vec2(0.5), u_tile_size - 0.5);  // never bleed into the neighbouring tile
-    vec2 texel = tile_origin(view, u_layout, u_tile_size) + at;
+    vec2 texel = tile_origin(view, u_layout, u_tile_size, u_inv_columns) + at;
     return textureLod(u_atlas, texel * u_inv_atlas_size, 0.0);
 }
 

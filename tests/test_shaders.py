@@ -100,15 +100,14 @@ def _shipped_programs() -> list[tuple[str, str, dict[str, object]]]:
                     (
                         "fullscreen.vert",
                         "direct.frag",
-                        {**defines, "LOCAL_RANGE": 1, "BLEND_LINEAR": blend},
+                        {**defines, "LOCAL_RANGE": 1, "BLEND_LINEAR": blend, "MIRROR": blend},
                     )
                 )
         for vertex in ("mesh.vert", "mesh_instanced.vert"):
             programs.append((vertex, "mesh.frag", {"HOLES": f"HOLES_{holes.upper()}"}))
-    for blend, srgb in ((0, 0), (1, 0), (1, 1)):
-        programs.append(
-            ("fullscreen.vert", "weave.frag", {"BLEND_LINEAR": blend, "SRGB_BLEND": srgb})
-        )
+    for blend, srgb, mirror in ((0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 0, 1)):
+        defines = {"BLEND_LINEAR": blend, "SRGB_BLEND": srgb, "MIRROR": mirror}
+        programs.append(("fullscreen.vert", "weave.frag", defines))
     programs.append(("fullscreen.vert", "mesh_fill.frag", {}))
     programs.append(("fullscreen.vert", "nearness_blocks.frag", {"NEARNESS_BLOCK": 16}))
     programs.append(("fullscreen.vert", "combine.frag", {}))
