@@ -23,7 +23,7 @@ def _fraction(value: object) -> object:
     if isinstance(value, str):
         try:
             return float(Fraction(value.strip()))
-        except (ValueError, ZeroDivisionError):
+        except (ValueError, ZeroDivisionError, OverflowError):
             raise ValueError(f"{value!r} is not a number or a fraction like '1/6'") from None
     return value
 
@@ -35,7 +35,9 @@ PROFILE_NAME = r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}"
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    # Strict: `width = true` or `count = "9"` is a mistake in the file, not a 1 or a 9.
+    # Finite: a bound alone lets `near = inf` through.
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True, allow_inf_nan=False)
 
 
 class Panel(_Model):
@@ -94,6 +96,12 @@ class DepthDefaults(_Model):
     far: float | None = Field(None, gt=0.0)
     """metric: distance that maps to nearness 0 (file units)."""
 
+    @model_validator(mode="after")
+    def _near_before_far(self) -> DepthDefaults:
+        if self.near is not None and self.far is not None and self.near >= self.far:
+            raise ValueError(f"near ({self.near}) must be less than far ({self.far})")
+        return self
+
 
 class Profile(_Model):
     name: str = Field(pattern=rf"^{PROFILE_NAME}$")
@@ -136,11 +144,17 @@ def load_profile_file(path: Path) -> Profile:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ProfileError(f"{path}: cannot read profile: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ProfileError(f"{path}: not UTF-8 text (byte {exc.start})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ProfileError(f"{path}: not valid TOML: {exc}") from None
-    data.setdefault("name", path.stem)
+    # A profile is known by its file's name: one that says otherwise inside
+    # would be listed under one name and render (and report itself) as another.
+    name = data.setdefault("name", path.stem)
+    if name != path.stem:
+        raise ProfileError(f"{path}: name: {name!r} differs from the file name {path.stem!r}")
     return parse_profile(data, str(path))
 
 

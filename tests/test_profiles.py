@@ -42,6 +42,12 @@ def test_fractions_are_exact() -> None:
         ({"atlas": {"columns": 3}}, "atlas"),
         ({"depth": {"convergence": 1.5}}, "depth.convergence"),
         ({"name": "../evil"}, "name"),
+        ({"lens": {"pitch": "1e400"}}, "lens.pitch"),
+        ({"panel": {"width": True}}, "panel.width"),
+        ({"views": {"count": "9"}}, "views.count"),
+        ({"panel": {"mirror_x": 1}}, "panel.mirror_x"),
+        ({"depth": {"near": float("inf")}}, "depth.near"),
+        ({"depth": {"near": 5.0, "far": 5.0}}, "near (5.0) must be less than far (5.0)"),
     ],
 )
 def test_invalid_values_name_the_field(data: dict, field: str) -> None:
@@ -81,3 +87,17 @@ def test_toml_round_trip(tmp_path: Path) -> None:
         path = tmp_path / f"{name}.toml"
         path.write_text(profile_to_toml(profile))
         assert load_profile_file(path) == profile
+
+
+def test_a_file_that_is_not_utf8_is_named(tmp_path: Path) -> None:
+    path = tmp_path / "latin.toml"
+    path.write_bytes(b'description = "caf\xe9"\n')
+    with pytest.raises(ProfileError, match=r"latin.toml: not UTF-8 text"):
+        load_profile_file(path)
+
+
+def test_the_name_inside_must_be_the_file_name(tmp_path: Path) -> None:
+    path = tmp_path / "mine.toml"
+    path.write_text('name = "alioscopy-8view"\n')
+    with pytest.raises(ProfileError, match=r"mine.toml: name: 'alioscopy-8view' differs"):
+        load_profile("mine", tmp_path)
