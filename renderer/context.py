@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import ctypes.util
 import os
+import re
 from collections.abc import Callable
 from typing import Any
 
 import moderngl
 
-from .errors import GPUError
+from .errors import GPUError, InputError
 
 REQUIRED_GL = 430
 DEVICE_ENV = "LENTIMUX_DEVICE"
@@ -26,6 +27,8 @@ _SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "lavapipe")
 def device_from_env(device: int | None = None) -> int | None:
     """The EGL device index to use: the argument, else ``$LENTIMUX_DEVICE``, else the default."""
     if device is not None:
+        if device < 0:
+            raise InputError(f"device: {device} is not an EGL device index (0, 1, ...)")
         return device
     raw = os.environ.get(DEVICE_ENV, "").strip()
     if not raw:
@@ -33,9 +36,9 @@ def device_from_env(device: int | None = None) -> int | None:
     try:
         value = int(raw)
     except ValueError:
-        raise GPUError(f"{DEVICE_ENV}={raw!r} is not an EGL device index (0, 1, ...)") from None
+        raise InputError(f"{DEVICE_ENV}={raw!r} is not an EGL device index (0, 1, ...)") from None
     if value < 0:
-        raise GPUError(f"{DEVICE_ENV}={raw!r} is not an EGL device index (0, 1, ...)")
+        raise InputError(f"{DEVICE_ENV}={raw!r} is not an EGL device index (0, 1, ...)")
     return value
 
 
@@ -54,6 +57,12 @@ def create_context(device: int | None = None) -> moderngl.Context:
         ctx = moderngl.create_standalone_context(**kwargs)
     except Exception as exc:  # glcontext raises bare Exception/OSError subclasses
         where = f"EGL device {index}" if index is not None else "the default EGL device"
+        found = re.search(r"found (\d+) devices", str(exc))
+        if index is not None and found:  # a wrong index, not a broken driver
+            raise InputError(
+                f"device: there is no {where}; this host has {found.group(1)} "
+                f"(indices 0 to {int(found.group(1)) - 1})"
+            ) from None
         raise GPUError(
             f"cannot create an OpenGL {REQUIRED_GL // 100}.{REQUIRED_GL % 100 // 10} core context on "
             f"{where}: {exc}. On Debian/Ubuntu install {MESA_PACKAGES} for the Mesa software "

@@ -215,8 +215,17 @@ def test_lossy_panel_output_is_refused(tmp_path: Path, sample: Path) -> None:
 
 
 def test_gpu_failure_has_its_own_exit_code(tmp_path: Path, sample: Path) -> None:
+    # No EGL vendor library to load: the driver, not the input, is at fault.
     args = _sample_render(sample, tmp_path / "p.png")
-    _bad(tmp_path, *args, env={"LENTIMUX_DEVICE": "99"}, code=3, expect="EGL device 99")
+    no_driver = {"__EGL_VENDOR_LIBRARY_FILENAMES": str(tmp_path / "none.json")}
+    _bad(tmp_path, *args, env=no_driver, code=3, expect="install libegl1")
+
+
+@pytest.mark.parametrize("env", [{"LENTIMUX_DEVICE": "99"}, {"LENTIMUX_DEVICE": "-1"}])
+def test_a_device_index_that_does_not_exist_is_bad_input(
+    tmp_path: Path, sample: Path, env: dict[str, str]
+) -> None:
+    _bad(tmp_path, *_sample_render(sample, tmp_path / "p.png"), env=env, code=2, expect="device")
 
 
 def test_existing_output_survives_a_failed_run(tmp_path: Path, sample: Path) -> None:
