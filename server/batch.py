@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
 from renderer import __version__, io
 from renderer.errors import InputError, LentimuxError
@@ -41,6 +42,7 @@ from server.sequences import format_frame, has_placeholder, is_video, resolve
 from server.video import LosslessVideoWriter, PackedVideoReader
 
 MANIFEST_NAME = "lentimux-manifest.json"
+LOCK_NAME = ".lentimux-batch.lock"
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,29 @@ class BatchJob:
     readers: int = 2
     writers: int = 2
     queue: int = 4
+
+
+class JobSettings(BaseModel):
+    """The settings of a batch job that are not render options: job-file keys and flags."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    color: str | None = None
+    depth: str | None = None
+    packed: str | None = None
+    declipse: str | None = None
+    output: str | None = None
+    atlas: str | None = None
+    frames: str | int | None = None
+    on_error: Literal["stop", "skip"] = "stop"
+    profiles_dir: str | None = None
+    device: int | None = Field(None, ge=0)
+    readers: int = Field(2, ge=1, le=64)
+    writers: int = Field(2, ge=1, le=64)
+
+
+JOB_PATH_KEYS = ("color", "depth", "packed", "declipse", "output", "atlas", "profiles_dir")
+"""Job-file keys that hold paths: relative ones are relative to the job file."""
 
 
 @dataclass
@@ -135,6 +160,32 @@ def _check_job(job: BatchJob) -> None:
             )
         if not Path(pattern).parent.exists():
             raise InputError(f"{name} {pattern}: directory {Path(pattern).parent} does not exist")
+    both = job.panel is not None and job.atlas is not None
+    if both and _first_file(str(job.panel)).resolve() == _first_file(str(job.atlas)).resolve():
+        raise InputError(
+            f"--atlas {job.atlas}: names the same files as -o {job.panel}; one would overwrite the other"
+        )
+
+
+def _first_file(pattern: str) -> Path:
+    """The file an output pattern names for frame 1 (a video: the video itself)."""
+    return Path(pattern) if is_video(pattern) else format_frame(pattern, 1)
+
+
+def _check_outputs_spare_inputs(job: BatchJob, frames: list[FrameInputs]) -> None:
+    """Refuse a job that would write any output over any of its inputs."""
+    inputs = {path.resolve(): path for inputs in frames for path in inputs.paths.values()}
+    for flag, pattern in (("-o", job.panel), ("--atlas", job.atlas)):
+        if pattern is None:
+            continue
+        if is_video(pattern):
+            targets = [Path(pattern)]
+        else:
+            targets = [format_frame(pattern, inputs.frame) for inputs in frames]
+        for target in targets:
+            source = inputs.get(target.resolve())
+            if source is not None:
+                raise InputError(f"{flag} {pattern}: would overwrite the input {source}")
 
 
 def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
@@ -213,12 +264,20 @@ class Manifest:
     def __init__(self, path: Path, params_hash: str, profile: Profile, job: BatchJob) -> None:
         self.path, self.params_hash = path, params_hash
         self.frames: dict[str, dict[str, Any]] = {}
+        if path.exists() and not path.is_file():
+            raise InputError(f"{path}: is not a file; the batch manifest is kept there")
         if path.exists():
             try:
-                self.frames = dict(json.loads(path.read_text())["frames"])
+                frames = json.loads(path.read_text(encoding="utf-8"))["frames"]
             except (ValueError, KeyError, TypeError):
-                # A damaged manifest costs re-rendering, never a wrong skip.
-                self.frames = {}
+                frames = {}
+            # A damaged manifest (or damaged entries) costs re-rendering, never a wrong skip.
+            if isinstance(frames, dict):
+                self.frames = {
+                    number: record
+                    for number, record in frames.items()
+                    if number.isdigit() and isinstance(record, dict)
+                }
         self.header = {
             "lentimux": __version__,
             "params_hash": params_hash,
@@ -317,10 +376,43 @@ def run_batch(
     _check_job(job)
     profile = load_profile(job.options.profile, job.profiles_dir)
     frames, missing = gather_inputs(job)
-    first_output = Path(job.panel or job.atlas or ".")
-    manifest = Manifest(
-        first_output.parent / MANIFEST_NAME, _params_hash(job, profile), profile, job
-    )
+    _check_outputs_spare_inputs(job, frames)
+    output_dir = Path(job.panel or job.atlas or ".").parent
+    with _output_lock(output_dir):
+        return _run_locked(job, profile, frames, missing, output_dir, quiet, log)
+
+
+@contextlib.contextmanager
+def _output_lock(directory: Path) -> Iterator[None]:
+    """Hold the output folder for this run: two runs there would share one manifest
+    and take each other's half-written files for a killed run's leftovers."""
+    import fcntl
+
+    try:
+        handle = open(directory / LOCK_NAME, "a")  # noqa: SIM115 - held for the run
+    except OSError as exc:
+        raise InputError(f"{directory}: cannot write there: {exc.strerror}") from None
+    with handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise InputError(
+                f"{directory}: another lentimux batch is writing there; "
+                "wait for it, or give this job another output folder"
+            ) from None
+        yield
+
+
+def _run_locked(
+    job: BatchJob,
+    profile: Profile,
+    frames: list[FrameInputs],
+    missing: dict[int, str],
+    output_dir: Path,
+    quiet: bool,
+    log: Callable[[str], None],
+) -> BatchSummary:
+    manifest = Manifest(output_dir / MANIFEST_NAME, _params_hash(job, profile), profile, job)
     summary = BatchSummary()
     for frame, reason in sorted(missing.items()):
         summary.failed[frame] = reason
@@ -356,14 +448,19 @@ def _remove_stale_temporaries(job: BatchJob) -> None:
     for pattern in (job.panel, job.atlas):
         if pattern is None:
             continue
-        name = Path(pattern).name
-        stem_prefix = re.split(r"%0?\d*d|#+", name)[0]
-        directory = Path(pattern).parent
-        for leftover in directory.glob(f".{stem_prefix}*{Path(pattern).suffix}"):
-            if re.fullmatch(
-                rf"\.{re.escape(stem_prefix)}.*\.[0-9a-f]{{12}}{re.escape(Path(pattern).suffix)}",
-                leftover.name,
-            ):
+        # io.write_image's temporaries: ".<output stem>.<12 hex digits><suffix>";
+        # only those of names this pattern makes, nothing else in the folder.
+        path = Path(pattern)
+        suffix = path.suffix
+        stem = path.name[: -len(suffix)] if suffix else path.name
+        placeholder = r"%0?\d*d|#+"
+        stem_pattern = "".join(
+            r"\d+" if re.fullmatch(placeholder, part) and not is_video(pattern) else re.escape(part)
+            for part in re.split(f"({placeholder})", stem)
+        )
+        temporary = re.compile(rf"\.{stem_pattern}\.[0-9a-f]{{12}}{re.escape(suffix)}")
+        for leftover in path.parent.glob(f".*{suffix}"):
+            if temporary.fullmatch(leftover.name):
                 leftover.unlink(missing_ok=True)
     manifest_dir = Path(job.panel or job.atlas or ".").parent
     for leftover in manifest_dir.glob(".lentimux-manifest.*"):
@@ -422,7 +519,8 @@ class _Writer:
 
     def close(self, complete: bool) -> None:
         for video in self.videos.values():
-            if complete:
+            # A video with no frame is no video: whatever was at its path stays.
+            if complete and video.frames:
                 video.finish()
             else:
                 video.abandon()

@@ -12,6 +12,7 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from renderer import __version__
 from renderer.errors import GPUError, InputError, LentimuxError
@@ -769,39 +770,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def cmd_batch(args: argparse.Namespace) -> int:
     import signal
-    import tomllib
 
-    from server.batch import BatchJob, run_batch
+    from server.batch import BatchJob, JobSettings, run_batch
     from server.options import RenderOptions, parse_options
     from server.sequences import parse_range
 
-    settings: dict[str, object] = {}
-    if args.job is not None:
-        try:
-            settings = tomllib.loads(args.job.read_text())
-        except OSError as exc:
-            raise InputError(f"{args.job}: cannot read job file: {exc.strerror}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError(f"{args.job}: not valid TOML: {exc}") from None
+    settings = _read_job_file(args.job) if args.job is not None else {}
     flags = {key: value for key, value in vars(args).items() if value is not None}
     merged = {**settings, **flags}  # flags override the job file
-    known = set(RenderOptions.model_fields) | {
-        "color",
-        "depth",
-        "packed",
-        "declipse",
-        "output",
-        "atlas",
-        "frames",
-        "on_error",
-        "profiles_dir",
-        "device",
-        "readers",
-        "writers",
-    }
-    unknown = sorted(set(settings) - known)
-    if unknown:
-        raise InputError(f"{args.job}: unknown setting(s) {', '.join(unknown)}")
     for key in ("grid", "quilt"):
         if isinstance(merged.get(key), str):
             try:
@@ -811,24 +787,24 @@ def cmd_batch(args: argparse.Namespace) -> int:
     options = parse_options(
         {key: merged[key] for key in RenderOptions.model_fields if key in merged}
     )
-    frames = merged.get("frames")
-    job = BatchJob(
-        color=_text(merged.get("color")),
-        depth=_text(merged.get("depth")),
-        packed=_text(merged.get("packed")),
-        declipse=_text(merged.get("declipse")),
-        panel=_text(merged.get("output")),
-        atlas=_text(merged.get("atlas")),
-        frames=parse_range(str(frames)) if frames is not None else None,
-        options=options,
-        profiles_dir=Path(str(merged["profiles_dir"])) if "profiles_dir" in merged else None,
-        on_error=str(merged.get("on_error", "stop")),  # type: ignore[arg-type]
-        device=merged.get("device"),  # type: ignore[arg-type]
-        readers=int(merged.get("readers", 2)),
-        writers=int(merged.get("writers", 2)),  # type: ignore[call-overload]
+    keys = _validated(
+        JobSettings, {key: merged[key] for key in JobSettings.model_fields if key in merged}, ""
     )
-    if job.on_error not in ("stop", "skip"):
-        raise InputError(f"on_error: {job.on_error!r} is not stop or skip")
+    job = BatchJob(
+        color=keys.color,
+        depth=keys.depth,
+        packed=keys.packed,
+        declipse=keys.declipse,
+        panel=keys.output,
+        atlas=keys.atlas,
+        frames=parse_range(str(keys.frames)) if keys.frames is not None else None,
+        options=options,
+        profiles_dir=Path(keys.profiles_dir) if keys.profiles_dir is not None else None,
+        on_error=keys.on_error,
+        device=keys.device,
+        readers=keys.readers,
+        writers=keys.writers,
+    )
     # SIGTERM stops like Ctrl-C: finish the frames being written, save the manifest.
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     summary = run_batch(job, quiet=args.quiet)
@@ -850,8 +826,62 @@ def cmd_batch(args: argparse.Namespace) -> int:
     return EXIT_INPUT if summary.failed else EXIT_OK
 
 
-def _text(value: object) -> str | None:
-    return None if value is None else str(value)
+def _read_job_file(path: Path) -> dict[str, object]:
+    """A batch job file's settings, checked on their own (so errors name the file), with
+    relative paths made relative to the file, the way a shot's job lives beside its frames."""
+    import tomllib
+
+    from server.batch import JOB_PATH_KEYS, JobSettings
+    from server.options import RenderOptions
+
+    try:
+        settings: dict[str, object] = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read job file: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    unknown = sorted(
+        set(settings) - set(RenderOptions.model_fields) - set(JobSettings.model_fields)
+    )
+    if unknown:
+        raise InputError(f"{path}: unknown setting(s) {', '.join(unknown)}")
+    for key in ("grid", "quilt"):
+        value = settings.get(key)
+        if isinstance(value, str):
+            try:
+                settings[key] = _size(value)
+            except argparse.ArgumentTypeError as exc:
+                raise InputError(f"{path}: {key}: {exc}") from None
+        elif isinstance(value, list):
+            settings[key] = tuple(value)
+    # Strict: in a file, `views = true` or `readers = "two"` is a mistake, not a value.
+    render = {key: settings[key] for key in RenderOptions.model_fields if key in settings}
+    _validated(RenderOptions, render, f"{path}: ", strict=True)
+    job = {key: settings[key] for key in JobSettings.model_fields if key in settings}
+    _validated(JobSettings, job, f"{path}: ", strict=True)
+    base = path.parent
+    for key in (*JOB_PATH_KEYS, "profile"):
+        value = settings.get(key)
+        if key == "profile" and not str(value).endswith(".toml"):
+            continue  # a profile name, not a file
+        if isinstance(value, str) and not Path(value).is_absolute():
+            settings[key] = str(base / value)
+    return settings
+
+
+def _validated(model: Any, values: dict[str, object], source: str, strict: bool = False) -> Any:
+    """``model`` validated from ``values``; an InputError naming ``source`` and every bad field."""
+    from pydantic import ValidationError
+
+    try:
+        return model.model_validate(values, strict=strict)
+    except ValidationError as exc:
+        problems = [
+            f"{'.'.join(str(part) for part in item['loc'])}: {item['msg']}" for item in exc.errors()
+        ]
+        raise InputError(source + "; ".join(problems)) from None
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
@@ -1013,9 +1043,10 @@ def build_parser() -> argparse.ArgumentParser:
     batch = commands.add_parser(
         "batch",
         help="render a V+D sequence (patterns or directories), resumable",
-        description="Render every frame of a V+D sequence. Patterns: color_%%04d.png or depth_####.exr, "
+        description="Render every frame of a V+D sequence. Patterns: color_%04d.png or depth_####.exr, "
         "or a directory. A TOML job file can hold the same settings (keys as the long flags, with "
-        "underscores); flags override it. Rerunning skips frames already done with the same settings.",
+        "underscores; relative paths are relative to the file); flags override it. Rerunning skips "
+        "frames already done with the same settings.",
     )
     batch.add_argument("job", nargs="?", type=Path, help="TOML job file")
     for flag in ("--color", "--depth", "--packed", "--declipse"):

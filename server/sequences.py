@@ -19,6 +19,8 @@ _PRINTF = re.compile(r"%(0?)(\d*)d")
 _HASHES = re.compile(r"#+")
 _LAST_NUMBER = re.compile(r"(\d+)(?!.*\d)")
 VIDEO_EXTENSIONS = (".mp4", ".mkv", ".mov", ".avi", ".webm")
+MAX_FRAMES = 10_000_000
+"""More frames than one job should hold (a day at 100 fps): a typo, not a shot."""
 
 
 def has_placeholder(pattern: str) -> bool:
@@ -49,7 +51,11 @@ def parse_range(text: str) -> list[int]:
         step = int(match.group(3)) if match.group(3) else 1
         if last < first or step < 1:
             raise InputError(f"frames: {part!r} is an empty range")
+        if (last - first) // step + 1 > MAX_FRAMES:
+            raise InputError(f"frames: {part!r} spans more than {MAX_FRAMES} frames")
         frames.extend(range(first, last + 1, step))
+        if len(frames) > MAX_FRAMES:
+            raise InputError(f"frames: {text!r} lists more than {MAX_FRAMES} frames")
     return list(dict.fromkeys(frames))
 
 

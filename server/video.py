@@ -89,6 +89,7 @@ class LosslessVideoWriter:
         self._stream = self._container.add_stream("ffv1", rate=rate)
         self._stream.pix_fmt = "bgr0"
         self._opened = False
+        self.frames = 0
 
     def write(self, image: np.ndarray) -> None:
         import av
@@ -103,6 +104,7 @@ class LosslessVideoWriter:
         picture = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
         for packet in self._stream.encode(picture):
             self._container.mux(packet)
+        self.frames += 1
 
     def finish(self) -> Path:
         for packet in self._stream.encode():

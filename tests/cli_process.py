@@ -15,14 +15,18 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def lentimux(
-    *args: object, timeout: float = 120, env: dict[str, str] | None = None
+    *args: object,
+    timeout: float = 120,
+    env: dict[str, str] | None = None,
+    cwd: Path = REPO,
 ) -> subprocess.CompletedProcess[str]:
-    """Run ``lentimux ARGS...`` to the end; output captured as text."""
+    """Run ``lentimux ARGS...`` (in ``cwd``) to the end; output captured as text."""
+    path = os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))
     return subprocess.run(
         [sys.executable, "-m", "server.cli", *map(str, args)],
-        cwd=REPO,
+        cwd=cwd,
         capture_output=True,
         text=True,
         timeout=timeout,
-        env={**os.environ, **(env or {})},
+        env={**os.environ, "PYTHONPATH": path, **(env or {})},
     )

@@ -341,3 +341,137 @@ def test_video_round_trip(shot: Path, tmp_path: Path) -> None:
         "skip",
     )
     assert beyond.returncode == 2 and "has no frame 7" in beyond.stderr
+
+
+# -- what a job must not do to files already there -------------------------------------------------
+
+
+def _digests(directory: Path) -> dict[str, bytes]:
+    return {path.name: path.read_bytes() for path in sorted(directory.iterdir()) if path.is_file()}
+
+
+@pytest.mark.parametrize("output", ["color_%04d.png", "./depth_####.png", "../shot/color_%04d.png"])
+def test_an_output_over_an_input_is_refused(tmp_path: Path, output: str) -> None:
+    shot = tmp_path / "shot"
+    assert lentimux("sample", "--frames", 3, "--size", "64x36", shot).returncode == 0
+    before = _digests(shot)
+    done = lentimux(
+        "batch",
+        "--color",
+        shot / "color_%04d.png",
+        "--depth",
+        shot / "depth_%04d.png",
+        "-o",
+        f"{shot}/{output}",
+    )
+    assert done.returncode == 2 and "would overwrite the input" in done.stderr, done.stderr
+    assert _digests(shot) == before
+
+
+def test_panel_and_atlas_cannot_share_files(shot: Path, tmp_path: Path) -> None:
+    done = _batch(shot, tmp_path, "--atlas", tmp_path / "panel_####.png")
+    assert done.returncode == 2 and "names the same files as -o" in done.stderr
+    assert not list(tmp_path.glob("panel_*"))
+
+
+def test_a_damaged_manifest_costs_rerendering_only(shot: Path, tmp_path: Path) -> None:
+    manifest = tmp_path / "lentimux-manifest.json"
+    for body in ('{"frames": {"1": "done"}}', '{"frames": {"x": {"status": "done"}}}', "[1]"):
+        manifest.write_text(body)
+        done = _batch(shot, tmp_path, "--frames", "1-2")
+        assert done.returncode == 0, done.stderr
+    manifest.unlink()
+    manifest.mkdir()
+    refused = _batch(shot, tmp_path / "", "--frames", "1")
+    assert refused.returncode == 2 and "lentimux-manifest.json: is not a file" in refused.stderr
+
+
+def test_a_second_run_into_the_same_folder_is_refused(shot: Path, tmp_path: Path) -> None:
+    import fcntl
+
+    with open(tmp_path / ".lentimux-batch.lock", "a") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)  # as a running batch holds it
+        done = _batch(shot, tmp_path)
+    assert done.returncode == 2 and "another lentimux batch is writing there" in done.stderr
+    assert not list(tmp_path.glob("panel_*"))
+
+
+def test_only_this_jobs_leftovers_are_removed(shot: Path, tmp_path: Path) -> None:
+    mine = tmp_path / ".panel_0003.0123456789ab.png"  # what a killed run of this job leaves
+    theirs = tmp_path / ".panel_mine.0123456789ab.png"  # not a name this job writes
+    other = tmp_path / ".quilt_0003.0123456789ab.png"
+    for path in (mine, theirs, other):
+        path.write_bytes(b"x")
+    assert _batch(shot, tmp_path, "--frames", "1").returncode == 0
+    assert not mine.exists() and theirs.exists() and other.exists()
+
+
+@pytest.mark.parametrize(
+    ("setting", "expect"),
+    [
+        ("readers = 0", "readers: Input should be greater than or equal to 1"),
+        ('readers = "two"', "readers: Input should be a valid integer"),
+        ("views = true", "views: Input should be a valid integer"),
+        ('prefilter = "yes"', "prefilter: Input should be a valid boolean"),
+        ("output = true", "output: Input should be a valid string"),
+        ("device = -1", "device: Input should be greater than or equal to 0"),
+        ('frames = "1-99999999999"', "spans more than"),
+    ],
+)
+def test_job_file_values_are_checked_strictly(
+    shot: Path, tmp_path: Path, setting: str, expect: str
+) -> None:
+    lines = {
+        "color": f'"{shot}/color_%04d.png"',
+        "depth": f'"{shot}/depth_%04d.png"',
+        "output": f'"{tmp_path}/panel_%04d.png"',
+    }
+    key, value = (part.strip() for part in setting.split("=", 1))
+    lines[key] = value
+    job = tmp_path / "job.toml"
+    job.write_text("".join(f"{k} = {v}\n" for k, v in lines.items()))
+    done = lentimux("batch", job)
+    assert done.returncode == 2, done.stderr
+    assert expect in done.stderr
+    if key != "frames":  # a range is checked as it is read, wherever it came from
+        assert f"{job}: " in done.stderr
+    assert not list(tmp_path.glob("panel_*"))
+
+
+def test_job_file_paths_are_relative_to_the_file(shot: Path, tmp_path: Path) -> None:
+    (tmp_path / "renders").mkdir()
+    job = tmp_path / "job.toml"
+    job.write_text(
+        f'color = "{shot}/color_%04d.png"\ndepth = "{shot}/depth_%04d.png"\n'
+        'output = "renders/panel_%04d.png"\nprofile = "small.toml"\nframes = "1"\n'
+    )
+    (tmp_path / "small.toml").write_text(SMALL_PROFILE)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    done = lentimux("batch", job, cwd=elsewhere)
+    assert done.returncode == 0, done.stderr
+    assert io.read_color(tmp_path / "renders" / "panel_0001.png").shape == (180, 320, 3)
+
+
+def test_a_job_file_that_is_not_utf8_is_named(tmp_path: Path) -> None:
+    job = tmp_path / "job.toml"
+    job.write_bytes(b'color = "caf\xe9"\n')
+    done = lentimux("batch", job)
+    assert done.returncode == 2 and f"{job}: not UTF-8 text" in done.stderr
+
+
+def test_a_video_with_no_frame_rendered_is_not_written(shot: Path, tmp_path: Path) -> None:
+    from server.video import LosslessVideoWriter
+
+    video = tmp_path / "in.mkv"
+    writer = LosslessVideoWriter(video)
+    writer.write(np.zeros((18, 64, 3), np.uint8))
+    writer.finish()
+    keep = tmp_path / "keep.mkv"
+    keep.write_bytes(b"precious")
+    done = lentimux(
+        "batch", "--packed", video, "-o", keep, "--frames", "100-101", "--on-error", "skip"
+    )
+    assert done.returncode == 2, done.stderr
+    assert "internal error" not in done.stderr and "has no frame 100" in done.stderr
+    assert keep.read_bytes() == b"precious"
