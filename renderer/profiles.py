@@ -168,7 +168,7 @@ def available_profiles(user_dir: Path | None = None) -> dict[str, Path]:
     found: dict[str, Path] = {}
     for directory in reversed(profile_dirs(user_dir)):  # shipped first: they win
         if directory.is_dir():
-            for path in sorted(directory.glob("*.toml")):
+            for path in sorted(p for p in directory.glob("*.toml") if p.is_file()):
                 found.setdefault(path.stem, path)
     return dict(sorted(found.items()))
 

@@ -36,6 +36,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from renderer import __version__, io
 from renderer.atlas import compose
+from renderer.errors import InputError, ProfileError
 from renderer.lookingglass import parse_visual_json, profile_from_calibration
 from renderer.patterns import PATTERNS, pattern_views
 from renderer.pipeline import Renderer, panel_layout
@@ -155,6 +156,8 @@ class BodyLimit:
 
         async def tracked(message: Message) -> None:
             nonlocal started
+            if exceeded and not started:
+                return  # the app's answer to a body it could not read (FastAPI: 400): 413 instead
             started = started or message["type"] == "http.response.start"
             await send(message)
 
@@ -163,6 +166,9 @@ class BodyLimit:
         except BaseException:
             if not exceeded or started:
                 raise
+            await too_large(scope, receive, send)
+            return
+        if exceeded and not started:
             await too_large(scope, receive, send)
 
 
@@ -249,6 +255,13 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         ``color_encoding``)."""
         if settings.token_for_render:
             _require_token(settings, request)
+        if request.query_params:
+            raise ServiceError(
+                422,
+                "invalid_option",
+                f"unknown query parameter(s) {', '.join(sorted(request.query_params))}: "
+                "render options are form fields",
+            )
         started = time.perf_counter()
         files, fields = await _read_form(request)
         output = fields.pop("output", "panel")
@@ -280,6 +293,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         options = parse_options(fields)
         # Over HTTP a profile is a name, never a path on the server.
         profile = load_profile(_profile_name(options.profile), settings.profiles_dir)
+        _check_render_size(profile, settings.max_pixels, options.grid)
         loaded = await run_in_threadpool(
             decode_frame,
             files,
@@ -330,6 +344,26 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         return Response(body, media_type=MEDIA_TYPES[image_format], headers=headers)
 
     return router
+
+
+def _check_render_size(
+    profile: Profile, max_pixels: int, grid: tuple[int, int] | None = None
+) -> None:
+    """413 for work the pixel limit rules out: a panel (and so its quilt), or a mesh grid."""
+    width, height = profile.panel.width, profile.panel.height
+    if width * height > max_pixels:
+        raise ServiceError(
+            413,
+            "too_large",
+            f"profile {profile.name}: panel {width}x{height} exceeds the limit of "
+            f"{max_pixels} pixels",
+        )
+    if grid is not None and grid[0] * grid[1] > max_pixels:
+        raise ServiceError(
+            413,
+            "too_large",
+            f"grid: {grid[0]}x{grid[1]} exceeds the limit of {max_pixels} nodes",
+        )
 
 
 def _profile_name(name: str) -> str:
@@ -406,10 +440,16 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
 
     @router.get("", summary="List shipped and user profiles")
     def list_profiles() -> list[dict[str, Any]]:
-        return [
-            describe(load_profile(path), path)
-            for path in available_profiles(settings.profiles_dir).values()
-        ]
+        """Every profile; a user file that does not load is listed with its error, not
+        served, so that one bad file neither hides the others nor fails the list."""
+        listed = []
+        for name, path in available_profiles(settings.profiles_dir).items():
+            try:
+                listed.append(describe(load_profile(path), path))
+            except ProfileError as exc:
+                reason = str(exc).replace(str(path), path.name)
+                listed.append({"name": name, "source": "user", "error": reason})
+        return listed
 
     @router.get("/{name}", summary="One profile")
     def get_profile(name: str) -> dict[str, Any]:
@@ -434,10 +474,9 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
             )
         body.pop("source", None)
         profile = parse_profile({**body, "name": name}, f"profile {name}")
-        settings.profiles_dir.mkdir(parents=True, exist_ok=True)
         target = settings.profiles_dir / f"{name}.toml"
         existed = target.exists()
-        io.write_text(target, profile_to_toml(profile))
+        _store(target, profile)
         response.status_code = 200 if existed else 201
         return describe(profile, target)
 
@@ -457,9 +496,8 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
             )
         calibration = parse_visual_json(json.dumps(body), "visual.json")
         profile = profile_from_calibration(calibration, name, views)
-        settings.profiles_dir.mkdir(parents=True, exist_ok=True)
         target = settings.profiles_dir / f"{name}.toml"
-        io.write_text(target, profile_to_toml(profile))
+        _store(target, profile)
         return describe(profile, target)
 
     @router.delete(
@@ -475,10 +513,30 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
                 409, "shipped_profile", f"{name}: shipped profiles cannot be deleted"
             )
         target = settings.profiles_dir / f"{name}.toml"
-        if not target.is_file():
-            raise ServiceError(404, "profile_not_found", f"no user profile {name!r}")
-        target.unlink()
+        try:
+            if not target.is_file():
+                raise FileNotFoundError(target)
+            target.unlink()
+        except FileNotFoundError:  # never there, or another request deleted it first
+            raise ServiceError(404, "profile_not_found", f"no user profile {name!r}") from None
         return Response(status_code=204)
+
+    def _store(target: Path, profile: Profile) -> None:
+        """Write a user profile; a folder that cannot take it is the server's fault (500)."""
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if target.exists() and not target.is_file():
+                raise IsADirectoryError(target)
+            io.write_text(target, profile_to_toml(profile))
+        except (OSError, InputError) as exc:
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else "not a file"
+            if isinstance(exc, InputError):
+                reason = str(exc).rsplit(": ", 1)[-1]
+            raise ServiceError(
+                500,
+                "profile_storage",
+                f"cannot store profile {profile.name} in the server's profile folder: {reason}",
+            ) from None
 
     return router
 
@@ -495,11 +553,15 @@ def _patterns_router(settings: ServerSettings, worker: RenderWorker) -> APIRoute
     async def pattern(
         request: Request, kind: str, profile: str = "default", view: int | None = None
     ) -> Response:
+        if settings.token_for_render:  # it renders, like /v1/render
+            _require_token(settings, request)
         if kind not in PATTERNS:
             raise ServiceError(
                 404, "not_found", f"no pattern {kind!r} (one of {', '.join(PATTERNS)})"
             )
-        chosen = load_profile(profile, settings.profiles_dir)
+        # A profile name, never a path on the server.
+        chosen = load_profile(_profile_name(profile), settings.profiles_dir)
+        _check_render_size(chosen, settings.max_pixels)
         layout = panel_layout(chosen, chosen.views.count, chosen.panel.width / chosen.panel.height)
         tiles = pattern_views(kind, chosen.views.count, layout.tile_width, layout.tile_height, view)
 

@@ -7,6 +7,7 @@ limit before anything is decoded (decompression bombs).
 
 from __future__ import annotations
 
+import re
 import tempfile
 from pathlib import Path
 
@@ -82,7 +83,12 @@ def decode_frame(
         try:
             return _decode(directory, files, spec, depth_channel, max_pixels)
         except InputError as exc:  # name the form field, not the scratch file
-            raise type(exc)(str(exc).replace(f"{directory}/", "")) from None
+            raise type(exc)(_field_names(str(exc), directory)) from None
+
+
+def _field_names(message: str, directory: Path) -> str:
+    """``<scratch>/color.png`` -> ``color``: the uploads are staged under their field's name."""
+    return re.sub(rf"{re.escape(str(directory))}/(\w+)\.\w+", r"\1", message)
 
 
 def _decode(
@@ -110,7 +116,7 @@ def _decode(
         raise ServiceError(
             400, "bad_input", "send the fields color and depth, or packed, or declipse"
         )
-    raw = DepthImage(raw.values, raw.integer_max, raw.source.replace(f"{directory}/", ""))
+    raw = DepthImage(raw.values, raw.integer_max, _field_names(raw.source, directory))
     return frame_from_arrays(rgb, raw, spec)
 
 

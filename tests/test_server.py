@@ -301,3 +301,107 @@ def test_serve_refuses_an_open_bind_without_a_token() -> None:
     )
     assert done.returncode == 2
     assert "without a token" in done.stderr
+
+
+def test_patterns_take_a_profile_name_and_the_render_token(
+    tmp_path: Path, frame_files: dict[str, bytes]
+) -> None:
+    settings = ServerSettings(profiles_dir=tmp_path, token="s3cret", token_for_render=True)
+    (tmp_path / "small.toml").write_text("[panel]\nwidth = 320\nheight = 180\n[views]\ncount = 4\n")
+    with TestClient(create_app(settings)) as guarded:
+        bearer = {"Authorization": "Bearer s3cret"}
+        _error(guarded.get("/v1/patterns/views?profile=small"), 401, "unauthorized")
+        shown = guarded.get("/v1/patterns/views?profile=small", headers=bearer)
+        assert shown.status_code == 200 and shown.headers["x-lentimux-profile"] == "small"
+        for path in (str(tmp_path / "small.toml"), "/etc/nothing.toml"):
+            _error(
+                guarded.get("/v1/patterns/views", params={"profile": path}, headers=bearer),
+                400,
+                "bad_name",
+            )
+
+
+def test_work_over_the_pixel_limit_is_refused_before_it_starts(
+    tmp_path: Path, frame_files: dict[str, bytes]
+) -> None:
+    settings = ServerSettings(profiles_dir=tmp_path, max_pixels=320 * 180)
+    with TestClient(create_app(settings)) as small:
+        huge = {"panel": {"width": 16384, "height": 16384}, "views": {"count": 128}}
+        assert small.put("/v1/profiles/huge", json=huge).status_code == 201
+        detail = _error(small.get("/v1/patterns/views?profile=huge"), 413, "too_large")
+        assert "panel 16384x16384" in detail
+        files = {"color": frame_files["color"], "depth": frame_files["depth"]}
+        _error(_render(small, files, profile="huge"), 413, "too_large")
+        assert small.put("/v1/profiles/small", json=SMALL).status_code == 201
+        detail = _error(_render(small, files, method="mesh", grid="4000x4000"), 413, "too_large")
+        assert detail.startswith("grid:")
+
+
+def test_a_streamed_body_over_the_limit_is_413_for_profiles_too(tmp_path: Path) -> None:
+    settings = ServerSettings(profiles_dir=tmp_path, max_upload_bytes=1024)
+
+    def chunks() -> Iterator[bytes]:
+        yield b'{"description": "'
+        for _ in range(8):
+            yield b"x" * 512
+        yield b'"}'
+
+    with TestClient(create_app(settings)) as small:
+        response = small.put(
+            "/v1/profiles/chunked",
+            content=chunks(),
+            headers={"content-type": "application/json"},
+        )
+        _error(response, 413, "too_large")
+        assert not (tmp_path / "chunked.toml").exists()
+
+
+def test_unknown_query_parameters_are_refused(
+    client: TestClient, frame_files: dict[str, bytes]
+) -> None:
+    upload = {"packed": ("p.png", frame_files["packed"])}
+    response = client.post("/v1/render?views=3", files=upload, data={"profile": "small"})
+    assert "views" in _error(response, 422, "invalid_option")
+
+
+def test_messages_name_the_form_field(client: TestClient, frame_files: dict[str, bytes]) -> None:
+    half = frame_files["color"][: len(frame_files["color"]) // 2]
+    detail = _error(
+        _render(client, {"color": half, "depth": frame_files["depth"]}), 400, "bad_input"
+    )
+    assert detail.startswith("color: ") and "color.png" not in detail
+
+
+def test_profile_folder_problems_are_the_servers(tmp_path: Path) -> None:
+    folder = tmp_path / "profiles"
+    folder.mkdir()
+    (folder / "broken.toml").write_text("[lens]\npitch = -1\n")
+    (folder / "odd.toml").mkdir()  # a directory with a profile's name
+    with TestClient(create_app(ServerSettings(profiles_dir=folder))) as server:
+        listed = {item["name"]: item for item in server.get("/v1/profiles").json()}
+        assert "default" in listed and "odd" not in listed
+        assert listed["broken"]["error"].startswith("broken.toml: lens.pitch")
+        assert str(folder) not in listed["broken"]["error"]
+        (folder / "taken.toml").mkdir()
+        _error(server.put("/v1/profiles/taken", json=SMALL), 500, "profile_storage")
+    plain = tmp_path / "not-a-folder"
+    plain.write_text("x")
+    with TestClient(create_app(ServerSettings(profiles_dir=plain))) as server:
+        _error(server.put("/v1/profiles/small", json=SMALL), 500, "profile_storage")
+
+
+def test_concurrent_deletes_answer_204_or_404(client: TestClient) -> None:
+    statuses: list[int] = []
+    for _ in range(5):
+        assert client.put("/v1/profiles/gone", json=SMALL).status_code in (200, 201)
+        threads = [
+            threading.Thread(
+                target=lambda: statuses.append(client.delete("/v1/profiles/gone").status_code)
+            )
+            for _ in range(4)
+        ]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+    assert set(statuses) <= {204, 404} and statuses.count(204) == 5
