@@ -293,7 +293,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         options = parse_options(fields)
         # Over HTTP a profile is a name, never a path on the server.
         profile = load_profile(_profile_name(options.profile), settings.profiles_dir)
-        _check_render_size(profile, settings.max_pixels, options.grid)
+        _check_render_size(profile, settings.max_panel_pixels, options.grid)
         loaded = await run_in_threadpool(
             decode_frame,
             files,
@@ -349,7 +349,10 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
 def _check_render_size(
     profile: Profile, max_pixels: int, grid: tuple[int, int] | None = None
 ) -> None:
-    """413 for work the pixel limit rules out: a panel (and so its quilt), or a mesh grid."""
+    """413 for work the panel limit rules out: a panel (and so its quilt), or a mesh grid.
+
+    Checked before the job is queued: a client-made 16384x16384 profile would
+    otherwise hold the worker for a minute and end in GL_OUT_OF_MEMORY."""
     width, height = profile.panel.width, profile.panel.height
     if width * height > max_pixels:
         raise ServiceError(
@@ -561,7 +564,7 @@ def _patterns_router(settings: ServerSettings, worker: RenderWorker) -> APIRoute
             )
         # A profile name, never a path on the server.
         chosen = load_profile(_profile_name(profile), settings.profiles_dir)
-        _check_render_size(chosen, settings.max_pixels)
+        _check_render_size(chosen, settings.max_panel_pixels)
         layout = panel_layout(chosen, chosen.views.count, chosen.panel.width / chosen.panel.height)
         tiles = pattern_views(kind, chosen.views.count, layout.tile_width, layout.tile_height, view)
 

@@ -33,6 +33,8 @@ class ServerSettings(BaseSettings):
     """Largest request body."""
     max_pixels: int = Field(64 * 1024 * 1024, ge=1)
     """Largest image (width x height) accepted, read from the header before decoding."""
+    max_panel_pixels: int = Field(8192 * 8192, ge=1)
+    """Largest panel (and so quilt) a profile may ask for, and largest mesh grid (nodes)."""
 
     def bind_is_loopback(self) -> bool:
         if self.host == "localhost":

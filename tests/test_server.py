@@ -324,7 +324,7 @@ def test_patterns_take_a_profile_name_and_the_render_token(
 def test_work_over_the_pixel_limit_is_refused_before_it_starts(
     tmp_path: Path, frame_files: dict[str, bytes]
 ) -> None:
-    settings = ServerSettings(profiles_dir=tmp_path, max_pixels=320 * 180)
+    settings = ServerSettings(profiles_dir=tmp_path, max_panel_pixels=320 * 180)
     with TestClient(create_app(settings)) as small:
         huge = {"panel": {"width": 16384, "height": 16384}, "views": {"count": 128}}
         assert small.put("/v1/profiles/huge", json=huge).status_code == 201

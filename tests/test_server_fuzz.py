@@ -683,7 +683,7 @@ def test_exr_with_a_damaged_header_is_a_client_error(
     exr[exr.index(b"lineOrder\x00lineOrder") + 9] ^= 0x80
     files = good_files(blobs) | {field: (f"{field}.exr", bytes(exr), "image/x-exr")}
     detail = error_of(post(client, files, {"profile": "small"}), 400, "bad_input")
-    assert f"{field}.exr" in detail
+    assert detail.startswith(f"{field}: ")  # the form field, not the scratch file
 
 
 def multipart_cut_inside_a_file(blobs: dict[str, bytes]) -> bytes:
