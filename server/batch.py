@@ -213,6 +213,9 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
     missing: dict[int, str] = {}
     for role, source in roles.items():
         assert source is not None
+        folder = Path(source).parent
+        if not Path(source).is_dir() and not folder.is_dir():
+            raise InputError(f"--{role} {source}: directory {folder} does not exist")
         files, absent = resolve(source, job.frames)
         found[role] = files
         for frame in absent:

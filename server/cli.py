@@ -20,14 +20,18 @@ from renderer.errors import GPUError, InputError, LentimuxError
 EXIT_OK, EXIT_UNEXPECTED, EXIT_INPUT, EXIT_GPU = 0, 1, 2, 3
 
 
-def _size(text: str) -> tuple[int, int]:
+def _size(text: str, form: str = "WIDTHxHEIGHT, e.g. 1920x1080") -> tuple[int, int]:
     try:
         width, height = (int(part) for part in text.lower().split("x"))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not WIDTHxHEIGHT, e.g. 1920x1080") from None
+        raise argparse.ArgumentTypeError(f"{text!r} is not {form}") from None
     if width < 1 or height < 1:
         raise argparse.ArgumentTypeError(f"{text!r} must be positive")
     return width, height
+
+
+def _quilt(text: str) -> tuple[int, int]:
+    return _size(text, "COLUMNSxROWS, e.g. 5x5")
 
 
 def _add_render_options(parser: argparse.ArgumentParser) -> None:
@@ -123,7 +127,7 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
         "as the seed ran it (same views, for comparison)",
     )
     views.add_argument(
-        "--quilt", type=_size, metavar="COLSxROWS", help="atlas columns x rows (default: fitted)"
+        "--quilt", type=_quilt, metavar="COLSxROWS", help="atlas columns x rows (default: fitted)"
     )
     views.add_argument(
         "--device", type=int, help="EGL device index (default: $LENTIMUX_DEVICE or the first)"
@@ -142,6 +146,12 @@ def _options(args: argparse.Namespace):  # noqa: ANN202 - RenderOptions, importe
 def _check_output(path: Path, what: str) -> None:
     from renderer.io import LOSSLESS_EXTENSIONS
 
+    if path.is_dir():
+        raise InputError(f"{path}: is a directory; name the file for {what}")
+    if not path.suffix:
+        raise InputError(
+            f"{path}: no file extension; {what} needs one of {', '.join(LOSSLESS_EXTENSIONS)}"
+        )
     if path.suffix.lower() not in LOSSLESS_EXTENSIONS:
         raise InputError(
             f"{path}: {what} must be lossless ({', '.join(LOSSLESS_EXTENSIONS)}); "
@@ -254,6 +264,18 @@ def _weave_quilt(args: argparse.Namespace) -> int:
 
     if args.output is None or args.atlas is not None or args.two_dz is not None:
         raise InputError("--from-quilt: give -o PANEL only (the quilt is the atlas)")
+    given = [
+        flag
+        for flag, value in (
+            ("--color", args.color),
+            ("--depth", args.depth),
+            ("--packed", args.packed),
+            ("--declipse", args.declipse),
+        )
+        if value is not None
+    ]
+    if given:
+        raise InputError(f"--from-quilt: the quilt is the input; drop {' and '.join(given)}")
     columns, rows = args.quilt if args.quilt else (None, None)
     atlas, layout = read_quilt(args.from_quilt, columns, rows, args.views)
     profile = load_profile(args.profile, args.profiles_dir)
@@ -697,7 +719,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_profiles(args: argparse.Namespace) -> int:
-    from renderer.profiles import available_profiles, load_profile, profile_to_toml
+    from renderer.errors import ProfileError
+    from renderer.profiles import available_profiles, is_shipped, load_profile, profile_to_toml
 
     if args.name == "import":
         return _import_visual_json(args)
@@ -709,12 +732,24 @@ def cmd_profiles(args: argparse.Namespace) -> int:
         print(profile_to_toml(load_profile(args.name, args.profiles_dir)), end="")
         return EXIT_OK
     for name, path in available_profiles(args.profiles_dir).items():
-        profile = load_profile(path)
+        try:
+            profile = load_profile(path)
+        except ProfileError as exc:  # listed, so that one bad file hides nothing else
+            print(f"{name:<20} (does not load: {exc})")
+            continue
         panel = profile.panel
         print(
             f"{name:<20} {panel.width}x{panel.height} {panel.subpixel_order} {profile.views.count:>3} views  "
             f"pitch {profile.lens.pitch:g} slant {profile.lens.tan_slant:.4g}  {profile.description}"
         )
+    if args.profiles_dir.is_dir():
+        for path in sorted(args.profiles_dir.glob("*.toml")):
+            if is_shipped(path.stem):
+                print(
+                    f"note: {path} is not used: {path.stem} is a shipped profile "
+                    "(rename the file to use it)",
+                    file=sys.stderr,
+                )
     return EXIT_OK
 
 
@@ -778,18 +813,14 @@ def cmd_batch(args: argparse.Namespace) -> int:
     settings = _read_job_file(args.job) if args.job is not None else {}
     flags = {key: value for key, value in vars(args).items() if value is not None}
     merged = {**settings, **flags}  # flags override the job file
-    for key in ("grid", "quilt"):
-        if isinstance(merged.get(key), str):
-            try:
-                merged[key] = _size(str(merged[key]))
-            except argparse.ArgumentTypeError as exc:
-                raise InputError(f"{key}: {exc}") from None
     options = parse_options(
         {key: merged[key] for key in RenderOptions.model_fields if key in merged}
     )
     keys = _validated(
         JobSettings, {key: merged[key] for key in JobSettings.model_fields if key in merged}, ""
     )
+    if keys.profiles_dir is not None and not Path(keys.profiles_dir).is_dir():
+        raise InputError(f"profiles_dir: {keys.profiles_dir} is no directory")
     job = BatchJob(
         color=keys.color,
         depth=keys.depth,
@@ -799,7 +830,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
         atlas=keys.atlas,
         frames=parse_range(str(keys.frames)) if keys.frames is not None else None,
         options=options,
-        profiles_dir=Path(keys.profiles_dir) if keys.profiles_dir is not None else None,
+        profiles_dir=(
+            Path(keys.profiles_dir) if keys.profiles_dir is not None else default_profiles_dir()
+        ),
         on_error=keys.on_error,
         device=keys.device,
         readers=keys.readers,
@@ -851,7 +884,7 @@ def _read_job_file(path: Path) -> dict[str, object]:
         value = settings.get(key)
         if isinstance(value, str):
             try:
-                settings[key] = _size(value)
+                settings[key] = _quilt(value) if key == "quilt" else _size(value)
             except argparse.ArgumentTypeError as exc:
                 raise InputError(f"{path}: {key}: {exc}") from None
         elif isinstance(value, list):
@@ -886,6 +919,7 @@ def _validated(model: Any, values: dict[str, object], source: str, strict: bool 
 
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
+    from pydantic import ValidationError
 
     from server.app import create_app
     from server.settings import ServerSettings
@@ -904,15 +938,21 @@ def cmd_serve(args: argparse.Namespace) -> int:
         overrides["allow_open_bind"] = True
     try:
         settings = ServerSettings(**overrides)
-    except Exception as exc:  # pydantic's message names the variable or flag
-        raise InputError(
-            f"settings: {exc}".splitlines()[0] + " " + " ".join(str(exc).split())[:300]
-        ) from None
+    except ValidationError as exc:
+        problems = []
+        for item in exc.errors():
+            name = str(item["loc"][0]) if item["loc"] else "settings"
+            where = (
+                f"--{name.replace('_', '-')}" if name in overrides else f"LENTIMUX_{name.upper()}"
+            )
+            problems.append(f"{where}: {item['msg']}")
+        raise InputError("; ".join(problems)) from None
     if not settings.bind_is_loopback() and settings.token is None and not settings.allow_open_bind:
         raise InputError(
             f"refusing to serve on {settings.host} without a token: set LENTIMUX_TOKEN, "
             "or pass --allow-open-bind to accept anyone on the network"
         )
+    _check_can_listen(settings.host, settings.port)
     uvicorn.run(
         create_app(settings),
         host=settings.host,
@@ -921,6 +961,25 @@ def cmd_serve(args: argparse.Namespace) -> int:
         timeout_graceful_shutdown=10,
     )
     return EXIT_OK
+
+
+def _check_can_listen(host: str, port: int) -> None:
+    """Bind once before the GL context starts, so a port in use is one clear line (exit 2)."""
+    import socket
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except socket.gaierror as exc:
+        raise InputError(f"--host {host}: cannot resolve it ({exc.strerror})") from None
+    family, kind, proto, _, address = infos[0]
+    with socket.socket(family, kind, proto) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn binds
+        try:
+            probe.bind(address)
+        except OSError as exc:
+            raise InputError(
+                f"--port {port}: cannot listen on {host}:{port}: {exc.strerror}"
+            ) from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -1172,9 +1231,37 @@ def _guarded(run: Callable[[argparse.Namespace], int], args: argparse.Namespace)
         return EXIT_UNEXPECTED
 
 
+PROFILES_DIR_ENV = "LENTIMUX_PROFILES_DIR"
+
+
+def default_profiles_dir() -> Path:
+    """Where user profiles live unless told: ``$LENTIMUX_PROFILES_DIR``, else ``./profiles``
+    (where `lentimux serve` keeps them and `lentimux profiles import` writes them)."""
+    import os
+
+    return Path(os.environ.get(PROFILES_DIR_ENV) or "profiles")
+
+
+def _with_profiles_dir(run: Callable[[argparse.Namespace], int]) -> Callable[..., int]:
+    """``run`` with ``args.profiles_dir`` settled: a folder given must exist (the commands
+    that create it aside); none given is the default folder, used when it is there."""
+
+    def settled(args: argparse.Namespace) -> int:
+        if not hasattr(args, "profiles_dir") or run in (cmd_serve, cmd_batch):
+            return run(args)  # serve: its settings; batch: its job file may name one
+        creates = run is cmd_profiles and args.name == "import"
+        if args.profiles_dir is None:
+            args.profiles_dir = default_profiles_dir()
+        elif not creates and not args.profiles_dir.is_dir():
+            raise InputError(f"--profiles-dir {args.profiles_dir}: no such directory")
+        return run(args)
+
+    return settled
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return _guarded(args.run, args)
+    return _guarded(_with_profiles_dir(args.run), args)
 
 
 if __name__ == "__main__":

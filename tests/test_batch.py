@@ -475,3 +475,19 @@ def test_a_video_with_no_frame_rendered_is_not_written(shot: Path, tmp_path: Pat
     assert done.returncode == 2, done.stderr
     assert "internal error" not in done.stderr and "has no frame 100" in done.stderr
     assert keep.read_bytes() == b"precious"
+
+
+def test_an_input_folder_that_does_not_exist_is_named(shot: Path, tmp_path: Path) -> None:
+    done = lentimux(
+        "batch",
+        "--color",
+        tmp_path / "nope" / "color_%04d.png",
+        "--depth",
+        shot / "depth_%04d.png",
+        "-o",
+        tmp_path / "panel_%04d.png",
+    )
+    assert done.returncode == 2
+    assert f"--color {tmp_path}/nope/color_%04d.png: directory {tmp_path}/nope does not exist" in (
+        done.stderr
+    )

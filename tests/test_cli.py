@@ -233,3 +233,24 @@ def test_existing_output_survives_a_failed_run(tmp_path: Path, sample: Path) -> 
     keep.write_bytes(b"precious")
     done = lentimux(*_sample_render(sample, keep, "--views", 0))
     assert done.returncode == 2 and keep.read_bytes() == b"precious"
+
+
+def test_outputs_that_are_no_image_file_are_told_apart(tmp_path: Path, sample: Path) -> None:
+    folder = tmp_path / "renders"
+    folder.mkdir()
+    _bad(tmp_path, *_sample_render(sample, folder), expect="is a directory")
+    _bad(tmp_path, *_sample_render(sample, tmp_path / "panel"), expect="no file extension")
+    _bad(tmp_path, *_sample_render(sample, tmp_path / "p.jpg"), expect="must be lossless")
+
+
+def test_a_quilt_to_weave_takes_no_frame(tmp_path: Path, sample: Path) -> None:
+    made = lentimux(*_sample_render(sample, tmp_path / "p.png", "--atlas", tmp_path / "q.png"))
+    assert made.returncode == 0, made.stderr
+    quilt = next(tmp_path.glob("q_qs*.png"))
+    args = ["render", "--from-quilt", quilt, "--color", sample / "color_0001.png"]
+    _bad(tmp_path, *args, "-o", tmp_path / "w.png", expect="drop --color")
+
+
+def test_quilt_flag_says_columns_and_rows(tmp_path: Path, sample: Path) -> None:
+    done = lentimux(*_sample_render(sample, tmp_path / "p.png", "--quilt", "abc"))
+    assert done.returncode == 2 and "COLUMNSxROWS, e.g. 5x5" in done.stderr

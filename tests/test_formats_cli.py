@@ -172,3 +172,42 @@ def test_http_import_and_patterns(tmp_path: Path) -> None:
         assert io.read_color(tmp_path / "pattern.png").shape == (270, 480, 3)
         assert client.get("/v1/patterns/nope").status_code == 404
         assert client.get("/v1/patterns/single", params={"view": 99}).status_code == 400
+
+
+def test_an_imported_profile_is_found_where_import_put_it(tmp_path: Path) -> None:
+    """`profiles import` writes ./profiles; every command looks there unless told otherwise."""
+    (tmp_path / "visual.json").write_text(json.dumps(VISUAL_JSON))
+    done = lentimux("profiles", "import", tmp_path / "visual.json", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "profiles" / "lkg-test1.toml").is_file()
+    listed = lentimux("profiles", cwd=tmp_path)
+    assert listed.returncode == 0 and "lkg-test1" in listed.stdout
+    shown = lentimux("profiles", "lkg-test1", cwd=tmp_path)
+    assert shown.returncode == 0 and 'name = "lkg-test1"' in shown.stdout
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    moved = lentimux(
+        "profiles", "lkg-test1", cwd=elsewhere, env={"LENTIMUX_PROFILES_DIR": "../profiles"}
+    )
+    assert moved.returncode == 0, moved.stderr
+
+
+def test_profiles_dir_problems_are_told(tmp_path: Path) -> None:
+    missing = lentimux("profiles", "--profiles-dir", tmp_path / "nope")
+    assert (
+        missing.returncode == 2
+        and "--profiles-dir" in missing.stderr
+        and "no such" in missing.stderr
+    )
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    (folder / "default.toml").write_text("[views]\ncount = 3\n")
+    (folder / "bad.toml").write_text("[lens]\npitch = -1\n")
+    listed = lentimux("profiles", "--profiles-dir", folder)
+    assert listed.returncode == 0, listed.stderr
+    assert "is not used: default is a shipped profile" in listed.stderr
+    assert (
+        "bad" in listed.stdout
+        and "does not load" in listed.stdout
+        and "lens.pitch" in listed.stdout
+    )

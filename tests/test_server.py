@@ -405,3 +405,24 @@ def test_concurrent_deletes_answer_204_or_404(client: TestClient) -> None:
         for thread in threads:
             thread.join()
     assert set(statuses) <= {204, 404} and statuses.count(204) == 5
+
+
+def test_serve_names_the_flag_or_variable_at_fault() -> None:
+    import socket
+
+    from cli_process import lentimux
+
+    port = lentimux("serve", "--port", "99999")
+    assert port.returncode == 2 and port.stderr.strip() == (
+        "lentimux: error: --port: Input should be less than or equal to 65535"
+    )
+    queue = lentimux("serve", env={"LENTIMUX_QUEUE_SIZE": "abc"})
+    assert queue.returncode == 2 and "LENTIMUX_QUEUE_SIZE: Input should be a valid integer" in (
+        queue.stderr
+    )
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        busy = lentimux("serve", "--port", taken.getsockname()[1])
+    assert busy.returncode == 2 and "cannot listen on 127.0.0.1" in busy.stderr
+    assert len(busy.stderr.strip().splitlines()) == 1, busy.stderr
