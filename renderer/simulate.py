@@ -148,9 +148,10 @@ def simulate_view(
     add up as light, and the picture is encoded again.
     """
     if panel.shape != (geometry.height, geometry.width, 3):
+        size = f"{panel.shape[1]}x{panel.shape[0]}" if panel.ndim >= 2 else str(panel.shape)
         raise InputError(
-            f"simulate: panel shape {panel.shape} does not match the geometry's"
-            f" ({geometry.height}, {geometry.width}, 3)"
+            f"simulate: the panel image is {size}, the profile's panel is"
+            f" {geometry.width}x{geometry.height} (RGB); simulate the profile it was woven for"
         )
     image = to_float(panel).astype(np.float64)
     if srgb:

@@ -72,7 +72,11 @@ class SynthesisSettings:
         if not 1 <= self.views <= MAX_VIEWS:
             raise InputError(f"views: {self.views} is out of range 1..{MAX_VIEWS}")
         if not (0.0 <= self.max_disparity <= 2048.0) or not np.isfinite(self.max_disparity):
-            raise InputError(f"disparity: {self.max_disparity} is out of range 0..2048 pixels")
+            raise InputError(
+                f"disparity: {self.max_disparity:g} is out of range 0..2048 pixels (from "
+                "--disparity, the profile, or a disparity map; a map stored scaled, as 16-bit "
+                "files often are, needs --disparity-scale)"
+            )
         if not 0.0 <= self.convergence <= 1.0:
             raise InputError(f"convergence: {self.convergence} is out of range 0..1 (nearness)")
         if self.method not in METHODS:

@@ -331,7 +331,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     panel = io.read_color(args.panel)
     srgb = is_srgb(args.color_encoding, panel.dtype)
-    seen = simulate_view(panel, geometry, args.view, args.kernel, args.width, srgb=srgb)
+    try:
+        seen = simulate_view(panel, geometry, args.view, args.kernel, args.width, srgb=srgb)
+    except InputError as exc:
+        raise InputError(f"{args.panel}: {exc}") from None
     print(
         f"view {args.view:g} of {args.panel}: {io.write_image(args.output, seen.astype('float32'), 8)}"
     )

@@ -75,9 +75,15 @@ def install_error_handlers(app: FastAPI) -> None:
         assert isinstance(exc, RequestValidationError)
         problems = []
         for item in exc.errors():
-            field = (
-                ".".join(str(part) for part in item.get("loc", ()) if part != "body") or "request"
-            )
+            location = tuple(item.get("loc", ()))
+            if item.get("type") == "json_invalid":  # pydantic's "0: JSON decode error"
+                reason = (item.get("ctx") or {}).get("error", "")
+                problems.append(f"body: not valid JSON{f' ({reason})' if reason else ''}")
+                continue
+            if location == ("body",) and item.get("type") == "missing":
+                problems.append("body: a JSON object is required")
+                continue
+            field = ".".join(str(part) for part in location if part != "body") or "request"
             problems.append(f"{field}: {item.get('msg', 'invalid')}")
         return error_response(422, "invalid_request", "; ".join(problems))
 

@@ -46,9 +46,16 @@ def test_single_lights_exactly_one_view() -> None:
     assert np.all(np.delete(views, 5, axis=0) == 0.0)
 
 
-@pytest.mark.parametrize("view", [None, -1, 8])
-def test_single_needs_a_valid_view(view: int | None) -> None:
-    with pytest.raises(InputError, match="single: view must be 0..7"):
+@pytest.mark.parametrize(
+    ("view", "message"),
+    [
+        (None, r"single: give the view to light \(--view 0..7\)"),
+        (-1, "single: view must be 0..7"),
+        (8, "single: view must be 0..7"),
+    ],
+)
+def test_single_needs_a_valid_view(view: int | None, message: str) -> None:
+    with pytest.raises(InputError, match=message):
         pattern_views("single", 8, 64, 36, view=view)
 
 

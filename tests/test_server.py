@@ -426,3 +426,12 @@ def test_serve_names_the_flag_or_variable_at_fault() -> None:
         busy = lentimux("serve", "--port", taken.getsockname()[1])
     assert busy.returncode == 2 and "cannot listen on 127.0.0.1" in busy.stderr
     assert len(busy.stderr.strip().splitlines()) == 1, busy.stderr
+
+
+def test_bodies_that_are_not_json_are_told_so(client: TestClient) -> None:
+    response = client.put(
+        "/v1/profiles/x", content=b"not json", headers={"content-type": "application/json"}
+    )
+    assert _error(response, 422, "invalid_request").startswith("body: not valid JSON")
+    empty = client.post("/v1/profiles/lkg/from-visual-json")
+    assert _error(empty, 422, "invalid_request") == "body: a JSON object is required"

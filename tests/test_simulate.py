@@ -129,7 +129,7 @@ def test_bad_arguments(kwargs: dict, message: str) -> None:
 
 
 def test_the_panel_must_match_the_geometry() -> None:
-    with pytest.raises(InputError, match="does not match the geometry"):
+    with pytest.raises(InputError, match="the panel image is .* the profile.s panel is"):
         simulate_view(np.zeros((10, 10, 3)), _geometry("default", 32, 18), 1.0)
 
 
