@@ -318,8 +318,8 @@ class Manifest:
 class Progress:
     """A tqdm bar on a terminal, a log line every few seconds otherwise, nothing when quiet."""
 
-    def __init__(self, total: int, quiet: bool, stream: Any = None) -> None:
-        self.total, self.quiet, self.count = total, quiet, 0
+    def __init__(self, total: int, quiet: bool, stream: Any = None, label: str = "batch") -> None:
+        self.total, self.quiet, self.count, self.label = total, quiet, 0, label
         self.stream = stream or sys.stderr
         self.started = self.last_line = time.monotonic()
         self.bar = None
@@ -340,7 +340,7 @@ class Progress:
             fps = self.count / elapsed if elapsed > 0 else 0.0
             eta = (self.total - self.count) / fps if fps > 0 else float("inf")
             print(
-                f"batch: {self.count}/{self.total} frames, {fps:.2f} frames/s, ETA {eta:.0f} s",
+                f"{self.label}: {self.count}/{self.total} frames, {fps:.2f} frames/s, ETA {eta:.0f} s",
                 file=self.stream,
                 flush=True,
             )

@@ -191,6 +191,9 @@ def cmd_render(args: argparse.Namespace) -> int:
     )
     settings = options.synthesis(profile, loaded)
     frame = loaded.frame
+    if args.output is None and args.atlas is None:  # only the 2D+Z image: nothing to render
+        print(f"2D+Z: {io.write_image(args.two_dz, _two_dz(frame, profile))}")
+        return EXIT_OK
     layout = options.layout(profile, settings, frame)
     with Renderer(args.device) as renderer:
         result = renderer.render(
@@ -202,7 +205,7 @@ def cmd_render(args: argparse.Namespace) -> int:
             layout=layout,
         )
         gl = renderer.gl_renderer
-    written = []
+    written = []  # every output once the render has succeeded: a failed run writes nothing
     if args.two_dz is not None:
         written.append(("2D+Z", io.write_image(args.two_dz, _two_dz(frame, profile))))
     if loaded.header is not None and not loaded.header.crc_ok:
@@ -355,18 +358,21 @@ def cmd_sample(args: argparse.Namespace) -> int:
         raise InputError(f"frames: {args.frames} must be at least 1")
     args.directory.mkdir(parents=True, exist_ok=True)
     if args.frames > 1:
-        from server.batch import synthetic_frame_arrays
+        from server.batch import Progress, synthetic_frame_arrays
 
+        progress = Progress(args.frames, quiet=False, label="sample")
         for number, (color, nearness) in enumerate(
             synthetic_frame_arrays(args.frames, width, height), 1
         ):
             io.write_image(args.directory / f"color_{number:04d}.png", color, 8)
             io.write_image(args.directory / f"depth_{number:04d}.png", nearness, 16)
+            progress.advance()
+        progress.close()
         where = args.directory
         print(f"{args.frames} frames: {where}/color_%04d.png and {where}/depth_%04d.png")
         print(
-            f"try: lentimux batch --color {where}/color_%04d.png --depth {where}/depth_%04d.png "
-            f"-o {where}/panel_%04d.png"
+            f"try: mkdir -p out && lentimux batch --color {where}/color_%04d.png "
+            f"--depth {where}/depth_%04d.png -o out/panel_%04d.png"
         )
         return EXIT_OK
     scene = make_scene(args.scene, width, height)
