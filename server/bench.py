@@ -128,12 +128,14 @@ def _format(report: dict[str, Any]) -> str:
     header = (
         f"{'method':<16}"
         + "".join(f"{s:>15}" for s in stages)
-        + f"{'atlas fps':>11}{'chain fps':>11}{'overlapped':>12}"
+        + f"{'quilt fps':>11}{'chain fps':>11}{'overlapped':>12}"
     )
     lines.append(header)
     for label, figures in report["methods"].items():
+        # A stage a method does not have (direct: no weave, no quilt to read) shows "-".
         row = f"{label:<16}" + "".join(
-            f"{figures['stages_ms'].get(s, 0.0):>13.1f}ms" for s in stages
+            f"{figures['stages_ms'][s]:>13.1f}ms" if s in figures["stages_ms"] else f"{'-':>15}"
+            for s in stages
         )
         lines.append(
             row + f"{figures['atlas_fps']:>11.1f}{figures['chain_fps']:>11.1f}"
@@ -142,7 +144,7 @@ def _format(report: dict[str, Any]) -> str:
     ratio = report.get("raymarch_over_mesh_passes")
     if ratio:
         lines.append(
-            f"raymarch / mesh-passes: {ratio['atlas_fps']:.2f}x atlas fps, "
+            f"raymarch / mesh-passes: {ratio['atlas_fps']:.2f}x quilt fps, "
             f"{ratio['chain_fps']:.2f}x chain fps, {ratio['overlapped_chain_fps']:.2f}x overlapped"
         )
     lines.append("")
@@ -151,10 +153,10 @@ def _format(report: dict[str, Any]) -> str:
     )
     lines.append("views as instances of one draw (the default); both at a grid of the tile's size.")
     lines.append(
-        "direct: no quilt; its synthesis is the whole panel (so its atlas fps is panel synthesis)."
+        "direct: no quilt; its synthesis is the whole panel (so its quilt fps is panel synthesis)."
     )
     lines.append(
-        "atlas fps: synthesis of all views into the quilt on the GPU; chain fps: frame in memory ->"
+        "quilt fps: synthesis of all views into the quilt on the GPU; chain fps: frame in memory ->"
     )
     lines.append(
         "panel image in memory (prepare + upload + synthesis + weave + panel readback), each stage"

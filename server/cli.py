@@ -795,7 +795,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         report = run_seed_table(
             frames=args.frames, size=args.size, views=args.views, device=args.device
         )
-        print(json.dumps(report, indent=2) if args.json else report["text"])
+        print(_bench_json(report) if args.json else report["text"])
         return EXIT_OK
     report = run_bench(
         views=args.views,
@@ -805,11 +805,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
         profile_name=args.profile,
         device=args.device,
     )
-    if args.json:
-        print(json.dumps(report, indent=2))
-    else:
-        print(report["text"])
+    print(_bench_json(report) if args.json else report["text"])
     return EXIT_OK
+
+
+def _bench_json(report: dict[str, Any]) -> str:
+    """The figures alone (the printed table is made from them)."""
+    return json.dumps({key: value for key, value in report.items() if key != "text"}, indent=2)
 
 
 def cmd_batch(args: argparse.Namespace) -> int:

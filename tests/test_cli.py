@@ -130,7 +130,12 @@ def test_bench_json_names_the_renderer_and_stages() -> None:
     methods = report["methods"]
     synthesis = {name: methods[name]["stages_ms"]["synthesis"] for name in methods}
     assert ratio == pytest.approx(synthesis["mesh-passes"] / synthesis["raymarch"], rel=0.01)
-    assert "raymarch / mesh-passes:" in report["text"]
+    assert "text" not in report  # the figures only
+    table = lentimux("bench", "--frames", 1, "--size", "192x108", "--views", 4)
+    assert "raymarch / mesh-passes:" in table.stdout
+    direct_row = next(line for line in table.stdout.splitlines() if line.startswith("direct "))
+    parts = direct_row.split()  # method, prepare, upload, synthesis, weave, readbacks
+    assert parts[4] == "-" and parts[6] == "-", direct_row
 
 
 # -- bad input: one line naming the problem, exit 2, nothing written ------------------------------
