@@ -331,6 +331,9 @@ def test_cli_bench_seed_table_runs_and_prints_the_thesis_ranges() -> None:
         for key in ("mesh_passes_fps", "mesh_instanced_fps"):
             assert (row[key] is not None) == (row["view"] == "64x36"), key
     assert report["other_methods_fps"]["raymarch"] > 0
-    text = report["text"]
+    from server.bench import _format_seed_table
+
+    assert "text" not in report  # --json: the figures only; the table is made from them
+    text = _format_seed_table(report)
     assert f"GL renderer: {report['gl_renderer']}" in text
     assert "32-40 (graph 1)" in text and "7-8.4 (graph 4)" in text and "0-60 (graph 5)" in text
