@@ -311,11 +311,27 @@ def split_packed(rgb: np.ndarray, source: str) -> tuple[np.ndarray, DepthImage]:
     half = width // 2
     color = np.ascontiguousarray(rgb[:, :half])
     right = rgb[:, half:]
+    check_grey_depth(right, source)
     # Mean in float64 so 16-bit codes average exactly before the float32 cast.
     grey = right.astype(np.float64).mean(axis=2)
     integer_max = {np.dtype(np.uint8): 255, np.dtype(np.uint16): 65535}.get(rgb.dtype)
     depth = DepthImage(values=grey.astype(np.float32), integer_max=integer_max, source=source)
     return color, depth
+
+
+def check_grey_depth(depth: np.ndarray, source: str) -> None:
+    """Refuse a depth half in colour: most likely a side-by-side stereo pair, not 2D+Z.
+
+    Lossy coding tints grey slightly (chroma noise, bleeding at the seam), so
+    only a clear spread between channels on more than 5 % of the pixels counts.
+    """
+    full_scale = float(np.iinfo(depth.dtype).max) if depth.dtype.kind in "ui" else 1.0
+    spread = depth.max(axis=2).astype(np.float32) - depth.min(axis=2).astype(np.float32)
+    if np.count_nonzero(spread > 0.1 * full_scale) > 0.05 * spread.size:
+        raise InputError(
+            f"{source}: the depth half (right) is in colour, not grey: 2D+Z is the image "
+            "on the left and its depth map on the right, not a stereo pair"
+        )
 
 
 def image_size(path: str | os.PathLike[str]) -> tuple[int, int]:

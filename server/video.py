@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from renderer import io
 from renderer.depth import DepthImage
 from renderer.errors import InputError
 
@@ -68,6 +69,7 @@ class PackedVideoReader:
                 f"{self.path}: frame width {image.shape[1]} is odd; 2D+Z needs two halves"
             )
         half = image.shape[1] // 2
+        io.check_grey_depth(image[:, half:], f"{self.path}#{frame}")
         depth = (
             image[:, half:].astype(np.float32).mean(axis=2)
         )  # coding makes R, G, B differ slightly

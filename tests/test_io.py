@@ -256,7 +256,9 @@ def test_depth_uint32_refused(tmp_path):
 
 def test_packed_split(tmp_path):
     colour = rand_u8(6, 8, 3)
-    depth = rand_u8(6, 8, 3)  # unequal channels, as after video coding
+    # Grey with channels a few codes apart, as after lossy coding.
+    tint = np.random.default_rng(3).integers(-6, 7, (6, 8, 3))
+    depth = np.clip(np.dstack([rand_u8(6, 8)] * 3).astype(int) + tint, 0, 255).astype(np.uint8)
     path = io.write_image(tmp_path / "packed.png", np.concatenate([colour, depth], axis=1))
     got_colour, got_depth = io.read_packed(path)
     np.testing.assert_array_equal(got_colour, colour)
@@ -273,6 +275,13 @@ def test_packed_16bit_grey_depth_exact(tmp_path):
     np.testing.assert_array_equal(got_colour, colour)
     assert got_depth.integer_max == 65535
     np.testing.assert_array_equal(got_depth.values, grey.astype(np.float32))
+
+
+def test_a_stereo_pair_is_not_taken_for_2dz(tmp_path):
+    left, right = rand_u8(6, 8, 3), rand_u8(6, 8, 3)  # side-by-side stereo: colour both sides
+    path = io.write_image(tmp_path / "sbs.png", np.concatenate([left, right], axis=1))
+    with pytest.raises(InputError, match=r"sbs\.png: the depth half \(right\) is in colour"):
+        io.read_packed(path)
 
 
 def test_packed_odd_width_is_error(tmp_path):
