@@ -163,6 +163,8 @@ def to_nearness(depth: DepthImage, spec: DepthSpec) -> Nearness:
         # temporary of a 1080p map costs more in page faults than its arithmetic.
         if depth.integer_max is not None:
             np.divide(values, depth.integer_max, out=values)
+        else:
+            _check_unit_range(values, spec.kind, depth.source)
         np.clip(values, 0.0, 1.0, out=values)
         if spec.kind == "farness":
             np.subtract(1.0, values, out=values)
@@ -177,6 +179,26 @@ def to_nearness(depth: DepthImage, spec: DepthSpec) -> Nearness:
         nearness = np.full(raw.shape, np.nan, dtype=np.float32)
         nearness[valid] = values
     return Nearness(nearness=nearness, max_disparity=max_disparity)
+
+
+def _check_unit_range(values: np.ndarray, kind: str, source: str) -> None:
+    """A float map of nearness or farness lies in [0, 1]; filtering may overshoot a
+    little, but a map mostly outside it holds something else (distances, pixels),
+    which clipping would flatten without a word."""
+    low, high = float(values.min()), float(values.max())
+    if low >= -UNIT_RANGE_SLACK and high <= 1.0 + UNIT_RANGE_SLACK:
+        return
+    outside = np.count_nonzero((values < -UNIT_RANGE_SLACK) | (values > 1.0 + UNIT_RANGE_SLACK))
+    if outside > 0.01 * values.size:
+        raise InputError(
+            f"{source}: {kind} lies in 0..1, but {100.0 * outside / values.size:.0f} % of "
+            f"the values do not (they span {low:g}..{high:g}); for distances give "
+            "--depth-kind metric with --near and --far, for pixels of shift --depth-kind disparity"
+        )
+
+
+UNIT_RANGE_SLACK = 0.01
+"""How far a float nearness or farness map may overshoot [0, 1] (then clipped)."""
 
 
 def _metric_to_nearness(z: np.ndarray, spec: DepthSpec, source: str) -> np.ndarray:

@@ -46,14 +46,23 @@ def test_nearness_integer_codes_divide_by_max():
 
 
 def test_nearness_float_clipped():
-    out = convert([[-0.5, 0.25, 1.5]])
-    np.testing.assert_array_equal(out.nearness, np.float32([[0.0, 0.25, 1.0]]))
+    # A filtered float map overshoots here and there: those few pixels are clipped.
+    row = [-0.5, 0.25, 1.5] + [0.5] * 297
+    out = convert([row])
+    np.testing.assert_array_equal(out.nearness[0, :3], np.float32([0.0, 0.25, 1.0]))
+
+
+@pytest.mark.parametrize("kind", ["nearness", "farness"])
+def test_a_float_map_mostly_outside_0_1_is_not_nearness(kind: str) -> None:
+    distances = [[1.5, 2.0, 87.0, 0.5]]  # metres, say
+    with pytest.raises(InputError, match=rf"d\.exr: {kind} lies in 0..1, but 75 % .* 0.5..87"):
+        to_nearness(DepthImage(np.float32(distances), None, "d.exr"), DepthSpec(kind=kind))
 
 
 def test_farness_is_one_minus():
     out = convert([[0, 51, 255]], integer_max=255, kind="farness")
     np.testing.assert_allclose(out.nearness, [[1.0, 0.8, 0.0]], atol=1e-7)
-    out = convert([[2.0, 0.75]], kind="farness")
+    out = convert([[1.0, 0.75]], kind="farness")
     np.testing.assert_allclose(out.nearness, [[0.0, 0.25]], atol=1e-7)
 
 
@@ -135,7 +144,7 @@ def test_disparity_all_zero_is_error():
 
 @pytest.mark.parametrize("kind", DEPTH_KINDS)
 def test_nan_inf_and_unknown_are_holes_for_every_kind(kind):
-    values = [[np.nan, np.inf, -np.inf, 7.0, 2.0, 4.0]]
+    values = [[np.nan, np.inf, -np.inf, 7.0, 0.25, 0.5]]  # fits every kind, nearness too
     out = convert(values, kind=kind, unknown=7.0)
     assert np.isnan(out.nearness[0, :4]).all()
     assert np.isfinite(out.nearness[0, 4:]).all()
