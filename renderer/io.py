@@ -103,6 +103,16 @@ def _open(path: str | os.PathLike[str]) -> oiio.ImageInput:
     return inp
 
 
+def _png_has_end(path: Path) -> bool:
+    """Whether a PNG holds its IEND chunk near its end: a truncated file (a download cut
+    short) is refused before libpng decodes it and prints its own complaint."""
+    size = path.stat().st_size
+    tail = min(size, 64 * 1024)  # readers accept trailing bytes after IEND; allow some
+    with open(path, "rb") as handle:
+        handle.seek(size - tail)
+        return b"IEND\xaeB`\x82" in handle.read(tail)
+
+
 def _read_channels(
     inp: oiio.ImageInput, path: str | os.PathLike[str], chbegin: int, chend: int
 ) -> np.ndarray:
@@ -112,6 +122,8 @@ def _read_channels(
     reports an error, so any error counts as a corrupt file.
     """
     spec = inp.spec()
+    if inp.format_name() == "png" and not _png_has_end(Path(path)):
+        raise _corrupt(path, "truncated (no IEND chunk)")
     try:
         pixels = inp.read_image(0, 0, chbegin, chend, oiio.UNKNOWN)
     except Exception as exc:  # OIIO raises assorted types from its bindings

@@ -259,3 +259,15 @@ def test_a_quilt_to_weave_takes_no_frame(tmp_path: Path, sample: Path) -> None:
 def test_quilt_flag_says_columns_and_rows(tmp_path: Path, sample: Path) -> None:
     done = lentimux(*_sample_render(sample, tmp_path / "p.png", "--quilt", "abc"))
     assert done.returncode == 2 and "COLUMNSxROWS, e.g. 5x5" in done.stderr
+
+
+def test_a_truncated_png_is_one_line_of_ours(tmp_path: Path, sample: Path) -> None:
+    data = (sample / "color_0001.png").read_bytes()
+    cut = tmp_path / "cut.png"
+    cut.write_bytes(data[: len(data) // 2])  # a download cut short
+    done = lentimux(*_render(cut, sample / "depth_0001.png", tmp_path / "p.png"))
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        f"lentimux: error: {cut}: cannot read image (not a PNG/TIFF/JPEG/EXR file or truncated): "
+        "truncated (no IEND chunk)"
+    ]
