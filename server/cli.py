@@ -135,12 +135,21 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _options(args: argparse.Namespace):  # noqa: ANN202 - RenderOptions, imported late
-    from server.options import RenderOptions, parse_options
+    from server.options import OptionsError, RenderOptions, parse_options
 
     names = RenderOptions.model_fields
-    return parse_options(
-        {name: getattr(args, name) for name in names if getattr(args, name, None) is not None}
-    )
+    try:
+        return parse_options(
+            {name: getattr(args, name) for name in names if getattr(args, name, None) is not None}
+        )
+    except OptionsError as exc:  # on the command line a field is a flag: name it so
+        flagged = []
+        for problem in str(exc).split("; "):
+            field, colon, rest = problem.partition(":")
+            flagged.append(
+                f"--{field.replace('_', '-')}{colon}{rest}" if field in names else problem
+            )
+        raise OptionsError("; ".join(flagged)) from None
 
 
 def _check_output(path: Path, what: str) -> None:
