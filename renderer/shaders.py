@@ -5,8 +5,11 @@ must be ``#version``. ``#include "name.glsl"`` pastes another file of the
 same directory (nested includes allowed up to ``MAX_INCLUDE_DEPTH``); every
 pasted piece is framed by ``#line`` markers so the driver's messages count
 lines in the real files. GLSL ``#line`` takes a number, not a name, for the
-source string, so each file gets an index and :func:`explain_compile_error`
-turns ``0:12(5): error`` back into ``raymarch.frag:12``.
+source string, so each file gets an index; and because Mesa reports many
+semantic errors under source string 0 whatever ``#line`` said, the index is
+also carried in the line number itself: line ``n`` of file ``k`` is numbered
+``k * LINE_BLOCK + n``. :func:`explain_compile_error` turns ``0:100012(5):
+error`` back into ``synthesis.glsl:12``.
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ from .errors import ShaderError
 from .resources import shaders_dir
 
 MAX_INCLUDE_DEPTH = 8
+LINE_BLOCK = 100_000
+"""Line numbers per file in the assembled source: file k's line n is k * LINE_BLOCK + n."""
 _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*$')
 # Mesa: "0:12(5): error: ..."; NVIDIA: "0(12) : error C1008: ..."
 _LOCATION = re.compile(r"^\s*(\d+)(?::(\d+)\(\d+\)|\((\d+)\))")
@@ -36,6 +41,11 @@ class ShaderSource:
         return f"{name}:{line}"
 
 
+def _marker(line: int, file_index: int) -> str:
+    """``#line`` for line ``line`` of file ``file_index`` (see the module docstring)."""
+    return f"#line {file_index * LINE_BLOCK + line} {file_index}"
+
+
 def load(
     name: str, defines: dict[str, object] | None = None, directory: Path | None = None
 ) -> ShaderSource:
@@ -49,7 +59,7 @@ def load(
     for key, value in (defines or {}).items():
         out.append(f"#define {key} {_glsl_literal(value)}")
     source.files.append(name)
-    out.append("#line 2 0")
+    out.append(_marker(2, 0))
     out.extend(_expand(directory, name, lines[1:], 2, 0, source, depth=0))
     source.text = "\n".join(out) + "\n"
     return source
@@ -98,7 +108,7 @@ def _expand(
             )
         index = len(source.files)
         source.files.append(included)
-        out.append(f"#line 1 {index}")
+        out.append(_marker(1, index))
         out.extend(
             _expand(
                 directory,
@@ -110,7 +120,7 @@ def _expand(
                 depth + 1,
             )
         )
-        out.append(f"#line {line_number + 1} {file_index}")
+        out.append(_marker(line_number + 1, file_index))
     return out
 
 
@@ -123,8 +133,8 @@ def explain_compile_error(stage: ShaderSource, log: str, directory: Path | None 
         if not match:
             explained.append(message)
             continue
-        file_index = int(match.group(1))
-        line = int(match.group(2) or match.group(3))
+        # The file is told by the line number's block, not the reported source string.
+        file_index, line = divmod(int(match.group(2) or match.group(3)), LINE_BLOCK)
         where = stage.location(file_index, line)
         explained.append(f"{where}: {message[match.end() :].lstrip(' :')}")
         if 0 <= file_index < len(stage.files):

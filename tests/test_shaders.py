@@ -33,7 +33,7 @@ def test_includes_are_framed_by_line_markers(tmp_path: Path) -> None:
     assert lines[4:] == [
         "#line 2 0",
         "int a;",
-        "#line 1 1",
+        "#line 100001 1",  # file 1, line 1: the file is in the line number too
         "int lib1;",
         "int lib2;",
         "#line 4 0",
@@ -67,7 +67,12 @@ def test_include_outside_the_shader_directory_is_refused(tmp_path: Path) -> None
 
 
 @pytest.mark.parametrize(
-    "log", ["0:2(7): error: 'x' undeclared", '1(2) : error C1008: undefined variable "x"']
+    "log",
+    [
+        "1:100002(7): error: 'x' undeclared",
+        "0:100002(7): error: 'x' undeclared",  # Mesa: semantic errors under source string 0
+        '1(100002) : error C1008: undefined variable "x"',
+    ],
 )
 def test_driver_logs_are_mapped_to_files(tmp_path: Path, log: str) -> None:
     _write(
@@ -78,7 +83,7 @@ def test_driver_logs_are_mapped_to_files(tmp_path: Path, log: str) -> None:
         },
     )
     source = shaders.load("m.frag", directory=tmp_path)
-    message = shaders.explain_compile_error(source, log.replace("0:2", "1:2"), directory=tmp_path)
+    message = shaders.explain_compile_error(source, log, directory=tmp_path)
     assert message.splitlines()[0].startswith("inc.glsl:2: ")
     assert ">   2 | float z = x;" in message
 
@@ -142,5 +147,7 @@ def test_a_real_compile_error_names_the_included_file_and_line(
             fragment_shader=source.text,
         )
     message = shaders.explain_compile_error(source, str(raised.value), directory=tmp_path)
-    assert "part.glsl:2:" in message
-    assert "undefined_name" in message
+    # Every message the driver gave names part.glsl, the first one included.
+    located = [line for line in message.splitlines() if ".glsl:" in line or ".frag:" in line]
+    assert located and all(line.startswith("part.glsl:2: ") for line in located), message
+    assert "undefined_name" in message and "broken.frag" not in message
