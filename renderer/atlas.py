@@ -34,6 +34,11 @@ class AtlasLayout:
     """Aspect (width / height) of the picture each view shows, written into the quilt name."""
 
     def __post_init__(self) -> None:
+        if self.columns < 1 or self.rows < 1 or self.views < 1:
+            raise InputError(
+                f"atlas: {self.columns}x{self.rows} tiles for {self.views} views: "
+                "columns, rows and views must be at least 1"
+            )
         if self.columns * self.rows < self.views:
             raise InputError(
                 f"atlas: {self.columns}x{self.rows} tiles cannot hold {self.views} views"

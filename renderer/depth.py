@@ -164,7 +164,7 @@ def to_nearness(depth: DepthImage, spec: DepthSpec) -> Nearness:
         if depth.integer_max is not None:
             np.divide(values, depth.integer_max, out=values)
         else:
-            _check_unit_range(values, spec.kind, depth.source)
+            check_unit_range(values, spec.kind, depth.source)
         np.clip(values, 0.0, 1.0, out=values)
         if spec.kind == "farness":
             np.subtract(1.0, values, out=values)
@@ -181,7 +181,7 @@ def to_nearness(depth: DepthImage, spec: DepthSpec) -> Nearness:
     return Nearness(nearness=nearness, max_disparity=max_disparity)
 
 
-def _check_unit_range(values: np.ndarray, kind: str, source: str) -> None:
+def check_unit_range(values: np.ndarray, kind: str, source: str) -> None:
     """A float map of nearness or farness lies in [0, 1]; filtering may overshoot a
     little, but a map mostly outside it holds something else (distances, pixels),
     which clipping would flatten without a word."""

@@ -35,6 +35,9 @@ class Frame:
     background_nearness: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        for name, array in (("colour", self.color), ("depth", self.nearness)):
+            if not isinstance(array, np.ndarray):
+                raise InputError(f"{name}: expected a numpy array, got {type(array).__name__}")
         if self.color.ndim != 3 or self.color.shape[2] != 3:
             raise InputError(f"colour: expected an (H, W, 3) array, got shape {self.color.shape}")
         if self.color.dtype not in (np.uint8, np.uint16, np.float32):
@@ -47,6 +50,10 @@ class Frame:
             raise InputError(f"depth: dtype {self.nearness.dtype} is not float32")
         if self.color.shape[0] == 0 or self.color.shape[1] == 0:
             raise InputError("colour: image has zero size")
+        for name, color in (("colour", self.color), ("background colour", self.background_color)):
+            # NaN or inf would travel through every view into the panel, unseen.
+            if color is not None and color.dtype == np.float32 and not np.isfinite(color).all():
+                raise InputError(f"{name}: holds NaN or infinite values")
         if (self.background_color is None) != (self.background_nearness is None):
             raise InputError("background layer: needs both a colour and a depth image")
         if self.background_color is not None and self.background_nearness is not None:

@@ -15,6 +15,7 @@ Data flow of :meth:`Renderer.render`::
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
@@ -27,6 +28,7 @@ from . import mrt, shaders
 from .atlas import AtlasLayout, layout_for
 from .color import is_srgb
 from .context import create_context, gil_free_finish, gl_info
+from .depth import UNIT_RANGE_SLACK, check_unit_range
 from .edges import align_depth_edges
 from .errors import GPUError, InputError, ShaderError
 from .frame import Frame, bit_depth_of
@@ -75,8 +77,17 @@ def panel_layout(profile: Profile, views: int, view_aspect: float) -> AtlasLayou
     return layout_for(views, profile.panel.width, profile.panel.height, view_aspect, columns, rows)
 
 
+KEPT_GRIDS = 4
+"""Mesh grid sizes whose index buffers a Renderer keeps (least recently used dropped)."""
+
+
 class Renderer:
-    """Owns one headless GL context and renders frames through it."""
+    """Owns one headless GL context and renders frames through it.
+
+    Close it (``close()``, or use it in a ``with`` block) on the thread that
+    uses it: its GL objects can only be released there, so it is never done
+    from a garbage collector, which warns (ResourceWarning) instead.
+    """
 
     def __init__(self, device: int | None = None) -> None:
         self.ctx = create_context(device)
@@ -143,6 +154,16 @@ class Renderer:
     def __enter__(self) -> Renderer:
         return self
 
+    def __del__(self) -> None:
+        if not getattr(self, "_closed", True):
+            import warnings
+
+            warnings.warn(
+                "Renderer was not closed: its GL context is leaked (use close() or `with`)",
+                ResourceWarning,
+                stacklevel=2,
+            )
+
     def __exit__(self, *exc: object) -> None:
         self.close()
 
@@ -187,14 +208,16 @@ class Renderer:
             dtype,
         ):
             return texture
-        self._drop_framebuffers_using(name)
-        if texture is not None:
-            texture.release()
+        # Checked before anything is released: a refused size leaves the renderer as it was.
         limit = self.info["max_texture_size"]
         if max(size) > limit:
             raise InputError(
                 f"image of {size[0]}x{size[1]} exceeds the GL texture limit of {limit} pixels"
             )
+        self._drop_framebuffers_using(name)
+        if texture is not None:
+            texture.release()
+            del self._textures[name]
         texture = self.ctx.texture(size, components, dtype=dtype, alignment=1)
         texture.repeat_x = texture.repeat_y = False
         # Always explicit: moderngl's default differs by format (NEAREST for
@@ -247,16 +270,35 @@ class Renderer:
     def _grid(
         self, columns: int, rows: int, program: moderngl.Program
     ) -> tuple[moderngl.Buffer, moderngl.VertexArray]:
-        """The index buffer of a grid and its vertex array for ``program`` (both kept)."""
+        """The index buffer of a grid and its vertex array for ``program`` (both kept).
+
+        The last ``KEPT_GRIDS`` grid sizes are kept: a 1080p grid's indices are
+        ~50 MB, and a long-running worker meets many frame sizes.
+        """
+        if columns < 2 or rows < 2:
+            raise InputError(
+                f"grid: {columns}x{rows} nodes make no cell; mesh and mrt need a frame "
+                "(or a --grid) of at least 2x2"
+            )
+        size = (columns, rows)
+        if size in self._grid_indices:  # most recently used last
+            self._grid_indices[size] = self._grid_indices.pop(size)
         key = (columns, rows, program.glo)
         if key not in self._grids:
-            indices = self._grid_indices.get((columns, rows))
+            indices = self._grid_indices.get(size)
             if indices is None:
+                while len(self._grid_indices) >= KEPT_GRIDS:
+                    self._drop_grid(next(iter(self._grid_indices)))
                 indices = self.ctx.buffer(grid_indices(columns, rows).tobytes())
-                self._grid_indices[(columns, rows)] = indices
+                self._grid_indices[size] = indices
             array = self.ctx.vertex_array(program, [], index_buffer=indices, index_element_size=4)
             self._grids[key] = (indices, array)
         return self._grids[key]
+
+    def _drop_grid(self, size: tuple[int, int]) -> None:
+        for key in [key for key in self._grids if key[:2] == size]:
+            self._grids.pop(key)[1].release()
+        self._grid_indices.pop(size).release()
 
     def _check(self, stage: str) -> None:
         error = self.ctx.error
@@ -271,11 +313,23 @@ class Renderer:
         llvmpipe the weave, for the atlas it samples).
         """
         start = time.perf_counter()
-        yield
+        try:
+            yield
+        except moderngl.Error as exc:  # the driver refused (framebuffer, memory): typed
+            self._clear_errors()
+            raise GPUError(f"{name}: {exc}") from None
+        except BaseException:
+            self._clear_errors()  # whatever the stage left is not the next stage's fault
+            raise
         if timings is not None:
             self._finish()
             timings[name] = timings.get(name, 0.0) + (time.perf_counter() - start) * 1000.0
         self._check(name)
+
+    def _clear_errors(self) -> None:
+        for _ in range(16):  # glGetError returns one flag a call
+            if self.ctx.error == "GL_NO_ERROR":
+                return
 
     # -- stages -----------------------------------------------------------
 
@@ -609,9 +663,6 @@ class Renderer:
         texture = self._texture_arrays.get(name)
         if texture is not None and (texture.size, texture.dtype) == ((*size, layers), dtype):
             return texture
-        self._drop_framebuffers_using(name)
-        if texture is not None:
-            texture.release()
         if max(size) > self.info["max_texture_size"]:
             raise InputError(
                 f"view_size: {size[0]}x{size[1]} exceeds the GL texture limit of "
@@ -622,6 +673,10 @@ class Renderer:
                 f"views: {layers} per side exceed the GL limit of "
                 f"{self.info['max_array_texture_layers']} array layers"
             )
+        self._drop_framebuffers_using(name)
+        if texture is not None:
+            texture.release()
+            del self._texture_arrays[name]
         array = self.ctx.texture_array((*size, layers), 4, dtype=dtype)
         array.repeat_x = array.repeat_y = False
         array.filter = (moderngl.LINEAR, moderngl.LINEAR)
@@ -777,6 +832,11 @@ class Renderer:
     def load_atlas(self, atlas: np.ndarray, layout: AtlasLayout) -> None:
         """Upload an existing quilt image (H, W, 3) so it can be woven without synthesis."""
         self._activate()
+        if not isinstance(atlas, np.ndarray) or atlas.ndim != 3 or atlas.shape[2] != 3:
+            shape = getattr(atlas, "shape", type(atlas).__name__)
+            raise InputError(f"atlas: expected an (H, W, 3) image, got {shape}")
+        if atlas.dtype not in (np.uint8, np.uint16, np.float32):
+            raise InputError(f"atlas: dtype {atlas.dtype} is not uint8, uint16 or float32")
         if atlas.shape[:2] != (layout.height, layout.width):
             raise InputError(
                 f"atlas: image is {atlas.shape[1]}x{atlas.shape[0]}, layout needs {layout.width}x{layout.height}"
@@ -808,6 +868,14 @@ class Renderer:
             raise InputError(
                 f"weave: profile has {geometry.views} views, the atlas holds {layout.views}"
             )
+        atlas = self._textures.get("atlas")
+        if atlas is None:
+            raise GPUError("weave: no atlas yet; synthesize a frame or load_atlas first")
+        if atlas.size != (layout.width, layout.height):
+            raise InputError(
+                f"weave: the layout is {layout.width}x{layout.height} pixels, "
+                f"the atlas {atlas.size[0]}x{atlas.size[1]}"
+            )
         if self.info["software"]:
             # llvmpipe finishes the atlas inside the weave's draw call, which
             # holds the GIL: finish it here without it (a GPU need not wait).
@@ -825,7 +893,11 @@ class Renderer:
     def read(self, name: str, timings: dict[str, float] | None = None) -> np.ndarray:
         """Read the ``atlas`` or ``panel`` texture back as (H, W, 3), row 0 at the top."""
         self._activate()
-        texture = self._textures[name]
+        if name not in ("atlas", "panel"):
+            raise InputError(f"read: {name!r} is not atlas or panel")
+        texture = self._textures.get(name)
+        if texture is None:
+            raise GPUError(f"read: no {name} rendered yet")
         numpy_dtype = {"f1": np.uint8, "nu2": np.uint16, "f4": np.float32}[texture.dtype]
         with self._stage(timings, f"readback_{name}"):
             self._finish()  # the read waits for the GPU anyway; wait without holding the GIL
@@ -861,7 +933,7 @@ class Renderer:
         ``timed`` waits for the GPU after each stage to fill ``timings_ms``;
         ``timed=False`` lets the stages overlap (faster, no per-stage figures).
         """
-        bits = bit_depth or frame.bit_depth
+        bits = bit_depth if bit_depth is not None else frame.bit_depth
         if bits not in _GL_DTYPE:
             raise InputError(f"bit depth: {bits} is not 8, 16 or 32")
         if profile.views.count != settings.views:
@@ -893,8 +965,10 @@ class Renderer:
         bits: int,
         timed: bool,
     ) -> RenderResult:
-        if atlas or not panel:
+        if atlas:
             raise InputError(f"method: {settings.method} makes the panel image only, no atlas")
+        if not panel:
+            raise InputError(f"method: {settings.method} makes the panel image; ask for it")
         # No atlas: the layout reported is the one a view-based method would use.
         result = RenderResult(
             layout=panel_layout(profile, settings.views, frame.width / frame.height)
@@ -916,11 +990,22 @@ class Renderer:
 
 
 def _prepared_nearness(nearness: np.ndarray, what: str) -> tuple[np.ndarray, tuple[float, float]]:
-    """Holes filled, clipped to [0, 1]; with its (nearest, farthest) range for the search."""
-    nearness = fill_holes(nearness)
-    if np.isnan(nearness).all():
-        raise InputError(f"{what}: no valid pixels (all holes)")
+    """Holes filled, clipped to [0, 1]; with its (nearest, farthest) range for the search.
+
+    NaN and infinities are holes, as in depth files; a map mostly outside
+    [0, 1] is refused (depth.check_unit_range), a few overshoots are clipped.
+    """
+    # Two passes in the common case (no holes, in range): the frame's prepare time.
     low, high = float(nearness.min()), float(nearness.max())
+    if not (math.isfinite(low) and math.isfinite(high)):  # NaN (min/max pass it on) or inf
+        finite = np.isfinite(nearness)
+        if not finite.any():
+            raise InputError(f"{what}: no valid pixels (all holes)")
+        check_unit_range(nearness[finite], "nearness", what)
+        nearness = fill_holes(np.where(finite, nearness, np.float32(np.nan)))
+        low, high = float(nearness.min()), float(nearness.max())
+    elif low < -UNIT_RANGE_SLACK or high > 1.0 + UNIT_RANGE_SLACK:
+        check_unit_range(nearness, "nearness", what)
     if low < 0.0 or high > 1.0:
         nearness = np.clip(nearness, 0.0, 1.0)
         low, high = max(low, 0.0), min(high, 1.0)

@@ -199,7 +199,9 @@ def _sample_render(sample: Path, output: Path, *options: object) -> list[object]
 
 @pytest.mark.parametrize("views", [0, 129])
 def test_views_out_of_range(tmp_path: Path, sample: Path, views: int) -> None:
-    _bad(tmp_path, *_sample_render(sample, tmp_path / "p.png", "--views", views), expect="--views: ")
+    _bad(
+        tmp_path, *_sample_render(sample, tmp_path / "p.png", "--views", views), expect="--views: "
+    )
 
 
 def test_unknown_profile(tmp_path: Path, sample: Path) -> None:

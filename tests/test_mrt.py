@@ -302,7 +302,7 @@ def test_cli_refuses_views_per_pass_out_of_range(tmp_path: Path) -> None:
         "--views-per-pass",
         9,
     )
-    assert done.returncode == 2 and "views_per_pass: " in done.stderr, done.stderr
+    assert done.returncode == 2 and "--views-per-pass: " in done.stderr, done.stderr
     assert not (tmp_path / "panel.png").exists()
 
 

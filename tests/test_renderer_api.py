@@ -1,0 +1,153 @@
+"""The Python API under misuse: typed errors, and a Renderer that stays usable after one."""
+
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+import pytest
+
+from renderer import AtlasLayout, Frame, GPUError, InputError, Renderer, SynthesisSettings
+from renderer.pipeline import KEPT_GRIDS, panel_layout
+from renderer.profiles import load_profile
+from renderer.scenes import make_scene
+
+SETTINGS = SynthesisSettings(views=4, max_disparity=8.0, convergence=0.5)
+
+
+@pytest.fixture(scope="module")
+def small_profile():  # noqa: ANN201 - Profile
+    profile = load_profile("default")
+    return profile.model_copy(
+        update={
+            "panel": profile.panel.model_copy(update={"width": 64, "height": 36}),
+            "views": profile.views.model_copy(update={"count": 4}),
+        }
+    )
+
+
+@pytest.fixture(scope="module")
+def frame() -> Frame:
+    return Frame(*make_scene("layers", 64, 36).frame())
+
+
+def test_a_refused_frame_leaves_the_renderer_as_it_was(
+    gpu: Renderer, frame: Frame, small_profile
+) -> None:
+    before = gpu.render(frame, small_profile, SETTINGS).panel
+    limit = gpu.info["max_texture_size"]
+    too_wide = Frame(np.zeros((1, limit + 1, 3), np.float32), np.zeros((1, limit + 1), np.float32))
+    with pytest.raises(InputError, match="exceeds the GL texture limit"):
+        gpu.render(too_wide, small_profile, SETTINGS)
+    after = gpu.render(frame, small_profile, SETTINGS).panel
+    np.testing.assert_array_equal(after, before)
+
+
+def test_a_driver_failure_in_a_stage_is_typed_and_does_not_linger(gpu: Renderer) -> None:
+    texture = gpu.ctx.texture((1, 1), 4)
+    try:
+        with pytest.raises(GPUError, match="synthesis: refused"), gpu._stage(None, "synthesis"):
+            texture.use(location=100000)  # GL_INVALID_ENUM, left for whoever asks next
+            raise moderngl.Error("refused")
+    finally:
+        texture.release()
+    assert gpu.ctx.error == "GL_NO_ERROR"
+
+
+@pytest.mark.parametrize(
+    ("nearness", "message"),
+    [
+        (np.full((36, 64), np.nan, np.float32), "no valid pixels"),
+        (np.full((36, 64), -np.inf, np.float32), "no valid pixels"),
+        (np.linspace(5, 10, 36 * 64, dtype=np.float32).reshape(36, 64), "lies in 0..1"),
+    ],
+)
+def test_nearness_that_is_no_nearness_is_refused(
+    gpu: Renderer, small_profile, nearness: np.ndarray, message: str
+) -> None:
+    color = np.zeros((36, 64, 3), np.float32)
+    with pytest.raises(InputError, match=message):
+        gpu.render(Frame(color, nearness), small_profile, SETTINGS)
+
+
+def test_colour_that_is_not_finite_is_refused() -> None:
+    color = np.zeros((4, 4, 3), np.float32)
+    color[1, 1, 0] = np.nan
+    with pytest.raises(InputError, match="colour: holds NaN"):
+        Frame(color, np.zeros((4, 4), np.float32))
+    with pytest.raises(InputError, match="colour: expected a numpy array, got list"):
+        Frame([[0.0]], np.zeros((1, 1), np.float32))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("size", [(1, 1), (2, 1), (1, 5)])
+@pytest.mark.parametrize("method", ["mesh", "mrt"])
+def test_a_frame_too_small_for_a_grid_is_told(
+    gpu: Renderer, small_profile, size: tuple[int, int], method: str
+) -> None:
+    width, height = size
+    frame = Frame(np.zeros((height, width, 3), np.float32), np.zeros((height, width), np.float32))
+    settings = SynthesisSettings(views=4, method=method)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="make no cell"):
+        gpu.render(frame, small_profile, settings)
+
+
+def test_weave_and_read_check_what_they_are_given(
+    gpu: Renderer, frame: Frame, small_profile
+) -> None:
+    gpu.render(frame, small_profile, SETTINGS)
+    wrong = AtlasLayout(4, 1, 7, 36, 4, 1.0)
+    with pytest.raises(InputError, match="the layout is 28x36 pixels, the atlas 64x36"):
+        gpu.weave(small_profile, wrong)
+    with pytest.raises(InputError, match="'bogus' is not atlas or panel"):
+        gpu.read("bogus")
+    with Renderer() as fresh:
+        with pytest.raises(GPUError, match="no atlas yet"):
+            fresh.weave(small_profile, panel_layout(small_profile, 4, 16 / 9))
+        with pytest.raises(GPUError, match="no panel rendered yet"):
+            fresh.read("panel")
+
+
+@pytest.mark.parametrize(
+    "args", [(-3, -3, 10, 10, 9, 1.0), (0, 0, 10, 10, 0, 1.0), (2, 2, 10, 10, 0, 1.0)]
+)
+def test_layouts_without_tiles_or_views_are_refused(args: tuple) -> None:
+    with pytest.raises(InputError, match="at least 1"):
+        AtlasLayout(*args)
+
+
+@pytest.mark.parametrize(
+    ("atlas", "message"),
+    [
+        (np.zeros((36, 64), np.uint8), r"expected an \(H, W, 3\) image"),
+        (np.zeros((36, 64, 4), np.uint8), r"expected an \(H, W, 3\) image"),
+        (np.zeros((36, 64, 3), np.int32), "dtype int32"),
+    ],
+)
+def test_load_atlas_checks_the_image(
+    gpu: Renderer, small_profile, atlas: np.ndarray, message: str
+) -> None:
+    with pytest.raises(InputError, match=message):
+        gpu.load_atlas(atlas, panel_layout(small_profile, 4, 16 / 9))
+
+
+def test_mesh_grids_of_many_sizes_are_not_all_kept(gpu: Renderer, small_profile) -> None:
+    settings = SynthesisSettings(views=4, method="mesh")
+    for width in range(16, 16 + 2 * (KEPT_GRIDS + 2), 2):
+        frame = Frame(*make_scene("layers", width, 9).frame())
+        gpu.render(frame, small_profile, settings)
+    assert len(gpu._grid_indices) <= KEPT_GRIDS
+    assert {key[:2] for key in gpu._grids} <= set(gpu._grid_indices)
+
+
+def test_a_renderer_dropped_open_warns() -> None:
+    renderer = Renderer()
+    try:
+        with pytest.warns(ResourceWarning, match="Renderer was not closed"):
+            renderer.__del__()
+    finally:
+        renderer.close()
+    renderer.__del__()  # closed: silent
+
+
+def test_a_bit_depth_of_zero_is_refused(gpu: Renderer, frame: Frame, small_profile) -> None:
+    with pytest.raises(InputError, match="bit depth: 0"):
+        gpu.render(frame, small_profile, SETTINGS, bit_depth=0)
