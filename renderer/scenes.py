@@ -937,11 +937,17 @@ def _filter3x3(
 # --------------------------------------------------------------------------
 
 
+MAX_BLUR_SIGMA = 256.0
+"""The widest depth blur :func:`blurred_depth` takes, in pixels."""
+
+
 def blurred_depth(nearness: np.ndarray, sigma: float) -> np.ndarray:
     """``nearness`` blurred by a Gaussian of ``sigma`` pixels (edges clamped): the soft
     depth edges an estimator or a video codec makes of a sharp map."""
     if sigma <= 0.0 or not np.isfinite(sigma):
         raise InputError(f"depth blur: sigma {sigma} must be a positive number of pixels")
+    if sigma > MAX_BLUR_SIGMA:  # past this the map is flat; the padding alone would not fit memory
+        raise InputError(f"depth blur: sigma {sigma:g} px is over {MAX_BLUR_SIGMA:g} px")
     radius = max(1, int(np.ceil(3.0 * sigma)))
     taps = np.exp(-(np.arange(-radius, radius + 1) ** 2) / (2.0 * sigma**2))
     taps /= taps.sum()

@@ -378,6 +378,8 @@ def run_batch(
     log = log or (lambda message: print(message, file=sys.stderr, flush=True))
     _check_job(job)
     profile = load_profile(job.options.profile, job.profiles_dir)
+    for note in job.options.unused(profile):
+        log(f"batch: note: {note}")
     frames, missing = gather_inputs(job)
     _check_outputs_spare_inputs(job, frames)
     output_dir = Path(job.panel or job.atlas or ".").parent

@@ -9,8 +9,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +34,41 @@ def _size(text: str, form: str = "WIDTHxHEIGHT, e.g. 1920x1080") -> tuple[int, i
 
 def _quilt(text: str) -> tuple[int, int]:
     return _size(text, "COLUMNSxROWS, e.g. 5x5")
+
+
+MAX_FRAME_SIDE = 16384
+"""The largest side of a generated frame (the GL texture limit of most drivers)."""
+
+
+def _frame_size(text: str) -> tuple[int, int]:
+    """WIDTHxHEIGHT of a frame this tool makes itself: checked before any pixel is."""
+    width, height = _size(text)
+    if max(width, height) > MAX_FRAME_SIDE:
+        raise argparse.ArgumentTypeError(f"{text!r}: a side over {MAX_FRAME_SIDE} pixels")
+    return width, height
+
+
+def _fraction(text: str) -> float:
+    """A number or an exact fraction (``1/256``, as disparity scales are quoted)."""
+    from fractions import Fraction
+
+    try:
+        value = float(Fraction(text.strip()))
+    except (ValueError, ZeroDivisionError, OverflowError):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a number or a fraction like 1/256"
+        ) from None
+    return value
+
+
+def _at_least_one(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: at least 1")
+    return value
 
 
 def _add_render_options(parser: argparse.ArgumentParser) -> None:
@@ -78,9 +115,8 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
     )
     depth.add_argument(
         "--disparity-scale",
-        type=float,
-        default=1.0,
-        help="disparity: pixels per stored unit (default 1)",
+        type=_fraction,
+        help="disparity: pixels per stored unit, a number or a fraction like 1/256 (default 1)",
     )
     views = parser.add_argument_group("views")
     views.add_argument("--profile", default="default", help="display profile name or .toml file")
@@ -146,10 +182,17 @@ def _options(args: argparse.Namespace):  # noqa: ANN202 - RenderOptions, importe
         flagged = []
         for problem in str(exc).split("; "):
             field, colon, rest = problem.partition(":")
+            base, _, part = field.partition(".")  # grid.0: the first of a pair
+            which = {"0": " (columns)", "1": " (rows)"}.get(part, "")
             flagged.append(
-                f"--{field.replace('_', '-')}{colon}{rest}" if field in names else problem
+                f"--{base.replace('_', '-')}{which}{colon}{rest}" if base in names else problem
             )
         raise OptionsError("; ".join(flagged)) from None
+
+
+def _note_unused(options, profile) -> None:  # noqa: ANN001 - RenderOptions, Profile
+    for note in options.unused(profile):
+        print(f"lentimux: note: {note}", file=sys.stderr)
 
 
 def _check_output(path: Path, what: str) -> None:
@@ -170,6 +213,21 @@ def _check_output(path: Path, what: str) -> None:
         raise InputError(f"{path}: directory {path.parent} does not exist")
 
 
+def _check_outputs_apart(outputs: dict[str, Path | None], inputs: list[Path | None]) -> None:
+    """Refuse outputs that name an input, or the same file twice (one would be lost)."""
+    sources = {path.resolve(): path for path in inputs if path is not None}
+    seen: dict[Path, str] = {}
+    for flag, path in outputs.items():
+        if path is None:
+            continue
+        target = path.resolve()
+        if target in sources:
+            raise InputError(f"{flag} {path}: would overwrite the input {sources[target]}")
+        if target in seen:
+            raise InputError(f"{flag} {path}: names the same file as {seen[target]}")
+        seen[target] = flag
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     from renderer import io
     from renderer.atlas import quilt_path
@@ -186,10 +244,15 @@ def cmd_render(args: argparse.Namespace) -> int:
     ):
         if path is not None:
             _check_output(path, what)
+    _check_outputs_apart(
+        {"-o": args.output, "--atlas": args.atlas, "--2dz": args.two_dz},
+        [args.color, args.depth, args.packed, args.declipse, args.from_quilt],
+    )
     if args.from_quilt is not None:
         return _weave_quilt(args)
     options = _options(args)
     profile = load_profile(options.profile, args.profiles_dir)
+    _note_unused(options, profile)
     loaded = load_frame(
         args.color,
         args.depth,
@@ -201,7 +264,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     settings = options.synthesis(profile, loaded)
     frame = loaded.frame
     if args.output is None and args.atlas is None:  # only the 2D+Z image: nothing to render
-        print(f"2D+Z: {io.write_image(args.two_dz, _two_dz(frame, profile))}")
+        print(f"2D+Z: {io.write_image(args.two_dz, _two_dz(frame, profile, options))}")
         return EXIT_OK
     layout = options.layout(profile, settings, frame)
     with Renderer(args.device) as renderer:
@@ -214,9 +277,15 @@ def cmd_render(args: argparse.Namespace) -> int:
             layout=layout,
         )
         gl = renderer.gl_renderer
+    atlas_path = quilt_path(args.atlas, result.layout) if args.atlas is not None else None
+    if atlas_path is not None:  # the name the quilt really gets, checked before any write
+        _check_outputs_apart(
+            {"-o": args.output, "--2dz": args.two_dz, "--atlas": atlas_path},
+            [args.color, args.depth, args.packed, args.declipse],
+        )
     written = []  # every output once the render has succeeded: a failed run writes nothing
     if args.two_dz is not None:
-        written.append(("2D+Z", io.write_image(args.two_dz, _two_dz(frame, profile))))
+        written.append(("2D+Z", io.write_image(args.two_dz, _two_dz(frame, profile, options))))
     if loaded.header is not None and not loaded.header.crc_ok:
         print(
             f"lentimux: warning: {args.packed or args.declipse}: WOWvx header CRC does not match; "
@@ -225,10 +294,8 @@ def cmd_render(args: argparse.Namespace) -> int:
         )
     if result.panel is not None:
         written.append(("panel", io.write_image(args.output, result.panel)))
-    if result.atlas is not None:
-        written.append(
-            ("atlas", io.write_image(quilt_path(args.atlas, result.layout), result.atlas))
-        )
+    if result.atlas is not None and atlas_path is not None:
+        written.append(("atlas", io.write_image(atlas_path, result.atlas)))
     for what, path in written:
         print(f"{what}: {path}")
     total = sum(result.timings_ms.values())
@@ -247,14 +314,32 @@ def cmd_render(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _two_dz(frame, profile):  # noqa: ANN001, ANN202 - Frame, Profile -> image
-    """The frame as a WOWvx 2D+Z image at the panel's resolution, with a valid header."""
+def _two_dz(frame, profile, options=None):  # noqa: ANN001, ANN202 - Frame, Profile -> image
+    """The frame as a WOWvx 2D+Z image at the panel's resolution, with a valid header.
+
+    ``--disparity`` and ``--convergence``, when given, go into the header as
+    its depth gain (64 = the profile's D) and screen-plane code, with their
+    select bits set, so a display (or ``--packed``) renders it the same way.
+    """
     import numpy as np
 
     from renderer.depth import resample_nearness
     from renderer.holes import fill_holes
     from renderer.metrics import to_float
-    from renderer.wowvx import pack_2dz
+    from renderer.wowvx import DEFAULT_HEADER, pack_2dz
+
+    header = DEFAULT_HEADER
+    if options is not None and options.disparity is not None:
+        base = profile.depth.max_disparity
+        factor = round(64 * options.disparity / base) if base > 0 else 255
+        if not 0 <= factor <= 255:
+            raise InputError(
+                f"--2dz: --disparity {options.disparity:g} is {factor / 64:.2f} times the "
+                f"profile's {base:g} px; a WOWvx header holds 0 to 3.98 times"
+            )
+        header = replace(header, factor=factor, factor_select=True)
+    if options is not None and options.convergence is not None:
+        header = replace(header, offset_cc=round(255 * options.convergence), offset_select=True)
 
     width, height = profile.panel.width, profile.panel.height
     color = to_float(frame.color)
@@ -264,7 +349,7 @@ def _two_dz(frame, profile):  # noqa: ANN001, ANN202 - Frame, Profile -> image
             [resample_nearness(color[..., c], height, width, "colour") for c in range(3)], -1
         )
         nearness = resample_nearness(nearness, height, width, "depth")
-    return pack_2dz(color, nearness)
+    return pack_2dz(color, nearness, header)
 
 
 def _weave_quilt(args: argparse.Namespace) -> int:
@@ -330,6 +415,7 @@ def cmd_pattern(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from renderer import io
+    from renderer.frame import bit_depth_of
     from renderer.profiles import load_profile
     from renderer.simulate import simulate_view
     from renderer.weave import LensGeometry
@@ -347,9 +433,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         seen = simulate_view(panel, geometry, args.view, args.kernel, args.width, srgb=srgb)
     except InputError as exc:
         raise InputError(f"{args.panel}: {exc}") from None
-    print(
-        f"view {args.view:g} of {args.panel}: {io.write_image(args.output, seen.astype('float32'), 8)}"
-    )
+    # The panel's own depth, as render keeps its input's: 8-bit in, 8-bit out; EXR in or
+    # out, float (a simulated view is an average, finer than the panel's codes).
+    bits = 32 if args.output.suffix.lower() == ".exr" else bit_depth_of(panel)
+    if bits == 32 and args.output.suffix.lower() != ".exr":
+        bits = 16
+    seen_path = io.write_image(args.output, seen.astype("float32"), bits)
+    print(f"view {args.view:g} of {args.panel}: {seen_path}")
     return EXIT_OK
 
 
@@ -421,7 +511,12 @@ def cmd_sample(args: argparse.Namespace) -> int:
 def _eval_mode(args: argparse.Namespace) -> str:
     """Which of the three inputs ``eval`` was given; InputError naming the flags when it is unclear."""
     pair = {"--left": args.left, "--right": args.right, "--disparity-map": args.disparity_map}
-    frame = {"--color": args.color, "--depth": args.depth, "--packed": args.packed}
+    frame = {
+        "--color": args.color,
+        "--depth": args.depth,
+        "--packed": args.packed,
+        "--declipse": args.declipse,
+    }
     given_pair = [flag for flag, value in pair.items() if value is not None]
     given_frame = [flag for flag, value in frame.items() if value is not None]
     if args.scene is not None:
@@ -460,7 +555,7 @@ def _eval_mode(args: argparse.Namespace) -> str:
         return "stereo"
     if not args.view:
         raise InputError(
-            "eval: give --view IMAGE@S with --color and --depth (or --packed), "
+            "eval: give --view IMAGE@S with --color and --depth (or --packed, --declipse), "
             "--left/--right/--disparity-map for a stereo pair, or --scene NAME"
         )
     return "views"
@@ -522,6 +617,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     # decides the pixels there decides them here.
     options = _options(args)
     profile = load_profile(options.profile, args.profiles_dir)
+    _note_unused(options, profile)
     spec, channel = options.depth_spec(profile), options.depth_channel
     scene = None
     views: list[ViewSpec] = []
@@ -544,8 +640,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
         source = {"left": str(args.left), "disparity_map": str(args.disparity_map)}
     else:
         views = [parse_view_spec(text) for text in args.view]
-        loaded = load_frame(args.color, args.depth, args.packed, spec, channel)
-        inputs = (("color", args.color), ("depth", args.depth), ("packed", args.packed))
+        loaded = load_frame(
+            args.color, args.depth, args.packed, spec, channel, declipse=args.declipse
+        )
+        inputs = (
+            ("color", args.color),
+            ("depth", args.depth),
+            ("packed", args.packed),
+            ("declipse", args.declipse),
+        )
         source = {key: str(value) for key, value in inputs if value is not None}
     settings = options.synthesis(profile, loaded)
     frame = loaded.frame
@@ -681,7 +784,7 @@ def _add_eval_command(commands: argparse._SubParsersAction) -> None:
         "--scene", help="built-in scene (layers, smooth, text): every view is scored"
     )
     ground.add_argument(
-        "--size", type=_size, default=(384, 216), help="scene WIDTHxHEIGHT (default 384x216)"
+        "--size", type=_frame_size, default=(384, 216), help="scene WIDTHxHEIGHT (default 384x216)"
     )
     ground.add_argument(
         "--blur-depth",
@@ -777,10 +880,18 @@ def _import_visual_json(args: argparse.Namespace) -> int:
 
     if args.file is None:
         raise InputError("profiles import: give the visual.json file")
+    from renderer.profiles import PROFILE_NAME
+
     calibration = load_visual_json(args.file)
     serial = (calibration.serial or args.file.stem).lower()
     name = args.name_as or (serial if serial.startswith("lkg") else f"lkg-{serial}")
-    profile: Profile = profile_from_calibration(calibration, name, args.views or 45)
+    if args.name_as is None and not re.fullmatch(PROFILE_NAME, name):
+        raise InputError(
+            f"profiles import: the name made from the serial, {name!r}, is not a profile name "
+            "(letters, digits, '.', '_', '-'); give one with --name"
+        )
+    views = args.views if args.views is not None else 45
+    profile: Profile = profile_from_calibration(calibration, name, views)
     directory = args.profiles_dir or Path("profiles")
     target = directory / f"{profile.name}.toml"
     if is_shipped(profile.name):
@@ -788,10 +899,12 @@ def _import_visual_json(args: argparse.Namespace) -> int:
     directory.mkdir(parents=True, exist_ok=True)
     from renderer import io
 
+    replaced = target.exists()
     io.write_text(target, profile_to_toml(profile))
     lens = profile.lens
     print(
-        f"profile {profile.name}: {target} ({profile.panel.width}x{profile.panel.height}, "
+        f"profile {profile.name}{' (replaced)' if replaced else ''}: {target} "
+        f"({profile.panel.width}x{profile.panel.height}, "
         f"{profile.views.count} views, pitch {lens.pitch:.4f}, slant {lens.tan_slant:.4f}, offset {lens.offset:.4f})"
     )
     return EXIT_OK
@@ -1044,7 +1157,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--scene", default="layers", help="ground-truth scene (layers, smooth, text)"
     )
     sample.add_argument(
-        "--size", type=_size, default=(1920, 1080), help="WIDTHxHEIGHT (default 1920x1080)"
+        "--size", type=_frame_size, default=(1920, 1080), help="WIDTHxHEIGHT (default 1920x1080)"
     )
     sample.add_argument(
         "--profile", default="default", help="profile giving views, disparity, convergence"
@@ -1204,12 +1317,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="per-stage timings and frames/s of the pipeline",
         description="Time upload, synthesis, weave and readback for each method.",
     )
-    bench.add_argument("--views", type=int, default=25)
+    bench.add_argument("--views", type=_at_least_one, default=25, help="views N (default 25)")
     bench.add_argument(
-        "--frames", type=int, default=10, help="timed frames per method (after one warm-up)"
+        "--frames",
+        type=_at_least_one,
+        default=10,
+        help="timed frames per method (after one warm-up)",
     )
     bench.add_argument(
-        "--size", type=_size, default=(1920, 1080), help="frame, atlas and panel size"
+        "--size", type=_frame_size, default=(1920, 1080), help="frame, atlas and panel size"
     )
     bench.add_argument(
         "--methods",

@@ -54,6 +54,33 @@ class RenderOptions(BaseModel):
     views_per_pass: int = Field(4, ge=1, le=8)  # mrt: views per pass (capped by the GL)
     mesh_draw: Literal["instanced", "passes"] = "instanced"  # mesh: one draw, or a pass per view
 
+    def unused(self, profile: Profile) -> list[str]:
+        """Options given that change nothing for this method and depth kind, to be told
+        (a `--grid` with raymarch is a misunderstanding worth a line, not an error)."""
+        given = self.model_fields_set
+        kind = self.depth_kind or profile.depth.kind
+        only = {
+            "grid": (("mesh", "mrt"), "method"),
+            "views_per_pass": (("mrt",), "method"),
+            "mesh_draw": (("mesh",), "method"),
+            "prefilter": (("raymarch", "direct"), "method"),
+            "holes": (("raymarch", "direct", "mesh"), "method"),
+            "near": (("metric",), "depth kind"),
+            "far": (("metric",), "depth kind"),
+            "disparity_scale": (("disparity",), "depth kind"),
+        }
+        notes = []
+        for name, (where, what) in only.items():
+            if name not in given:
+                continue
+            current = self.method if what == "method" else kind
+            if current not in where:
+                flag = "--" + name.replace("_", "-")
+                notes.append(
+                    f"{flag} has no effect with {what} {current} (only with {', '.join(where)})"
+                )
+        return notes
+
     def depth_spec(self, profile: Profile) -> DepthSpec:
         defaults = profile.depth
         return DepthSpec(

@@ -273,3 +273,75 @@ def test_a_truncated_png_is_one_line_of_ours(tmp_path: Path, sample: Path) -> No
         f"lentimux: error: {cut}: cannot read image (not a PNG/TIFF/JPEG/EXR file or truncated): "
         "truncated (no IEND chunk)"
     ]
+
+
+def test_outputs_never_land_on_inputs_or_on_each_other(tmp_path: Path, sample: Path) -> None:
+    color = tmp_path / "color.png"
+    color.write_bytes((sample / "color_0001.png").read_bytes())
+    depth = sample / "depth_0001.png"
+    _bad(tmp_path, *_render(color, depth, color), expect="would overwrite the input")
+    _bad(
+        tmp_path,
+        *_render(color, depth, tmp_path / "x.png", "--2dz", tmp_path / "x.png"),
+        expect="names the same file as -o",
+    )
+    # The quilt's real name carries the layout suffix: that is the name compared.
+    panel = tmp_path / "a_qs3x3a1.7778.png"
+    _bad(
+        tmp_path,
+        *_render(color, depth, panel, "--atlas", tmp_path / "a.png"),
+        expect="names the same file as -o",
+    )
+    assert color.read_bytes() == (sample / "color_0001.png").read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("args", "expect"),
+    [
+        (["bench", "--frames", "0"], "argument --frames: '0': at least 1"),
+        (["bench", "--views", "0"], "argument --views: '0': at least 1"),
+        (["bench", "--size", "20000x20000"], "a side over 16384 pixels"),
+        (["sample", "DIR", "--size", "20000x100"], "a side over 16384 pixels"),
+        (["eval", "--scene", "layers", "--blur-depth", "1e9"], "is over 256 px"),
+    ],
+)
+def test_sizes_and_counts_are_checked_before_any_work(
+    tmp_path: Path, args: list[str], expect: str
+) -> None:
+    done = lentimux(*[str(tmp_path / "d") if a == "DIR" else a for a in args], timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert expect in done.stderr
+    assert "internal error" not in done.stderr
+
+
+def test_disparity_scale_takes_a_fraction(tmp_path: Path, sample: Path) -> None:
+    grey = io.read_depth(sample / "depth_0001.png").values  # 16-bit codes
+    disparity = io.write_image(
+        tmp_path / "disp.png", np.round(grey / 65535 * 24 * 256).astype(np.uint16)
+    )
+    args = ["--color", sample / "color_0001.png", "--depth", disparity, "--depth-kind", "disparity"]
+    by_fraction = lentimux("render", *args, "--disparity-scale", "1/256", "-o", tmp_path / "a.png")
+    by_number = lentimux("render", *args, "--disparity-scale", 0.00390625, "-o", tmp_path / "b.png")
+    assert by_fraction.returncode == 0 and by_number.returncode == 0, by_fraction.stderr
+    np.testing.assert_array_equal(
+        io.read_color(tmp_path / "a.png"), io.read_color(tmp_path / "b.png")
+    )
+
+
+def test_options_without_effect_are_noted(tmp_path: Path, sample: Path) -> None:
+    done = lentimux(*_sample_render(sample, tmp_path / "p.png", "--grid", "64x36", "--near", 2))
+    assert done.returncode == 0, done.stderr
+    assert "note: --grid has no effect with method raymarch" in done.stderr
+    assert "note: --near has no effect with depth kind nearness" in done.stderr
+    quiet = lentimux(
+        *_sample_render(sample, tmp_path / "q.png", "--method", "mesh", "--grid", "64x36")
+    )
+    assert quiet.returncode == 0 and "note:" not in quiet.stderr
+
+
+def test_simulate_writes_float_exr(tmp_path: Path, sample: Path) -> None:
+    assert lentimux(*_sample_render(sample, tmp_path / "p.png")).returncode == 0
+    done = lentimux("simulate", tmp_path / "p.png", "--view", 4, "-o", tmp_path / "seen.exr")
+    assert done.returncode == 0, done.stderr
+    seen = io.read_color(tmp_path / "seen.exr")
+    assert seen.dtype == np.float32 and seen.shape == (1080, 1920, 3)

@@ -211,3 +211,53 @@ def test_profiles_dir_problems_are_told(tmp_path: Path) -> None:
         and "does not load" in listed.stdout
         and "lens.pitch" in listed.stdout
     )
+
+
+def test_import_checks_views_and_a_name_made_from_the_serial(tmp_path: Path) -> None:
+    (tmp_path / "visual.json").write_text(json.dumps(VISUAL_JSON))
+    args = ["profiles", "import", tmp_path / "visual.json", "--profiles-dir", tmp_path / "p"]
+    zero = lentimux(*args, "--views", 0)
+    assert zero.returncode == 2 and "views" in zero.stderr
+    odd = dict(VISUAL_JSON, serial="LKG 2/b")
+    (tmp_path / "odd.json").write_text(json.dumps(odd))
+    named = lentimux("profiles", "import", tmp_path / "odd.json", "--profiles-dir", tmp_path / "p")
+    assert (
+        named.returncode == 2
+        and "made from the serial" in named.stderr
+        and "--name" in named.stderr
+    )
+    assert lentimux(*args).returncode == 0
+    again = lentimux(*args)
+    assert again.returncode == 0 and "(replaced)" in again.stdout
+
+
+def test_2dz_carries_disparity_and_convergence_in_its_header(tmp_path: Path) -> None:
+    sample = tmp_path / "s"
+    assert lentimux("sample", sample, "--size", "320x180").returncode == 0
+    frame = ["--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png"]
+    done = lentimux(
+        "render", *frame, "--2dz", tmp_path / "f.png", "--disparity", 48, "--convergence", 0.25
+    )
+    assert done.returncode == 0, done.stderr
+    header = read_header(io.read_color(tmp_path / "f.png"))
+    assert header is not None and header.crc_ok
+    assert (header.header.factor, header.header.factor_select) == (128, True)  # 48 px = 2 x 24
+    assert (header.header.offset_cc, header.header.offset_select) == (64, True)
+    # The header's depth settings are what --packed renders with: as the flags would
+    # (the screen plane as the header holds it, in 1/255 steps).
+    by_header = lentimux("render", "--packed", tmp_path / "f.png", "-o", tmp_path / "h.png")
+    by_flags = lentimux(
+        "render",
+        "--packed",
+        tmp_path / "f.png",
+        "-o",
+        tmp_path / "g.png",
+        "--disparity",
+        48,
+        "--convergence",
+        64 / 255,
+    )
+    assert by_header.returncode == 0 and by_flags.returncode == 0
+    np.testing.assert_array_equal(
+        io.read_color(tmp_path / "h.png"), io.read_color(tmp_path / "g.png")
+    )
