@@ -341,6 +341,9 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
             "X-Lentimux-Queue-Ms": f"{(rendered - decoded - render_seconds) * 1000:.1f}",
             "X-Lentimux-Encode-Ms": f"{(finished - rendered) * 1000:.1f}",
         }
+        notes = options.unused(profile)
+        if notes:  # what the CLI prints as `note:` lines
+            headers["X-Lentimux-Notes"] = "; ".join(notes)
         return Response(body, media_type=MEDIA_TYPES[image_format], headers=headers)
 
     return router

@@ -435,3 +435,15 @@ def test_bodies_that_are_not_json_are_told_so(client: TestClient) -> None:
     assert _error(response, 422, "invalid_request").startswith("body: not valid JSON")
     empty = client.post("/v1/profiles/lkg/from-visual-json")
     assert _error(empty, 422, "invalid_request") == "body: a JSON object is required"
+
+
+def test_options_without_effect_are_noted_in_a_header(
+    client: TestClient, frame_files: dict[str, bytes]
+) -> None:
+    response = _render(client, {"packed": frame_files["packed"]}, grid="64x36")
+    assert response.status_code == 200, response.text
+    assert response.headers["x-lentimux-notes"] == (
+        "--grid has no effect with method raymarch (only with mesh, mrt)"
+    )
+    plain = _render(client, {"packed": frame_files["packed"]})
+    assert "x-lentimux-notes" not in plain.headers
