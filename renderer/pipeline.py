@@ -78,6 +78,8 @@ def panel_layout(profile: Profile, views: int, view_aspect: float) -> AtlasLayou
 
 
 KEPT_GRIDS = 4
+SWEEP_GROUP = 32
+"""Invocations per work group of ``sweep.comp`` (its local_size_x)."""
 """Mesh grid sizes whose index buffers a Renderer keeps (least recently used dropped)."""
 
 
@@ -94,6 +96,7 @@ class Renderer:
         self.info = gl_info(self.ctx)
         self._finish = gil_free_finish(self.ctx)
         self._programs: dict[str, moderngl.Program] = {}
+        self._computes: dict[str, moderngl.ComputeShader] = {}
         self._arrays: dict[int, moderngl.VertexArray] = {}
         self._textures: dict[str, moderngl.Texture] = {}
         self._texture_arrays: dict[str, moderngl.TextureArray] = {}  # mrt: views per side
@@ -141,6 +144,9 @@ class Renderer:
             texture_array.release()
         for program in self._programs.values():
             program.release()
+        for compute in self._computes.values():
+            compute.release()
+        self._computes.clear()
         self._framebuffers.clear()
         self._grids.clear()
         self._grid_indices.clear()
@@ -420,6 +426,8 @@ class Renderer:
             self._texture("atlas", (layout.width, layout.height), 4, _GL_DTYPE[bit_depth])
             if settings.method == "raymarch":
                 self._raymarch(settings, layout, source_w)
+            elif settings.method == "sweep":
+                self._sweep(settings, layout, source_w, source_h, _GL_DTYPE[bit_depth])
             elif settings.method == "mrt":
                 self._mrt(settings, layout, source_w, source_h, _GL_DTYPE[bit_depth])
             else:
@@ -449,6 +457,58 @@ class Renderer:
             },
         )
         self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
+
+    def _sweep(
+        self,
+        settings: SynthesisSettings,
+        layout: AtlasLayout,
+        source_w: int,
+        source_h: int,
+        dtype: str,
+    ) -> None:
+        """Method ``sweep`` (``shaders/sweep.comp``): every view row warped forward."""
+        image_format = {"f1": "rgba8", "nu2": "rgba16", "f4": "rgba32f"}[dtype]
+        defines = {
+            "HOLES": "HOLES_BACKGROUND" if settings.holes == "background" else "HOLES_STRETCH",
+            "IMAGE_FORMAT": image_format,
+        }
+        program = self._compute("sweep.comp", defines)
+        # One step per view pixel: tiles as wide as the source walk every pixel.
+        step = max(1, source_w // layout.tile_width)
+        self._textures["color"].use(0)
+        self._textures["nearness"].use(1)
+        self._textures["atlas"].bind_to_image(0, read=False, write=True)
+        _set_uniforms(
+            program,
+            {
+                "u_color": 0,
+                "u_nearness": 1,
+                "u_layout": (layout.columns, layout.rows),
+                "u_tile": (layout.tile_width, layout.tile_height),
+                "u_views": settings.views,
+                "u_max_disparity": settings.max_disparity,
+                "u_convergence": settings.convergence,
+                "u_source": (source_w, source_h),
+                "u_step": step,
+                "u_hole_threshold": settings.hole_threshold,
+            },
+        )
+        invocations = settings.views * layout.tile_height
+        program.run(-(-invocations // SWEEP_GROUP))
+        # The weave samples the atlas and the readback reads it: both after the stores.
+        self.ctx.memory_barrier()
+
+    def _compute(self, name: str, defines: Mapping[str, object]) -> moderngl.ComputeShader:
+        key = f"{name}|{sorted(defines.items())}"
+        if key not in self._computes:
+            source = shaders.load(name, dict(defines))
+            try:
+                self._computes[key] = self.ctx.compute_shader(source.text)
+            except moderngl.Error as exc:
+                raise ShaderError(
+                    f"{name}: compile failed\n{shaders.explain_compile_error(source, str(exc))}"
+                ) from None
+        return self._computes[key]
 
     def _bind_synthesis_inputs(
         self,
@@ -1052,14 +1112,16 @@ def _opaque(dtype: np.dtype) -> float:
     return {np.dtype(np.uint8): 255, np.dtype(np.uint16): 65535}.get(np.dtype(dtype), 1.0)
 
 
-def _uniform(program: moderngl.Program, name: str) -> moderngl.Uniform:
+def _uniform(program: moderngl.Program | moderngl.ComputeShader, name: str) -> moderngl.Uniform:
     member = program[name]
     if not isinstance(member, moderngl.Uniform):
         raise GPUError(f"{name} is not a uniform of the program")
     return member
 
 
-def _set_uniforms(program: moderngl.Program, values: Mapping[str, object]) -> None:
+def _set_uniforms(
+    program: moderngl.Program | moderngl.ComputeShader, values: Mapping[str, object]
+) -> None:
     # Uniforms the compiler optimised away are absent from the program; skipping them is fine.
     for name, value in values.items():
         if name in program:

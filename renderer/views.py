@@ -1,8 +1,9 @@
 """View synthesis settings and the pure math behind the GPU methods.
 
 Every method implements the disparity model of lenticular.md §1,
-``x_v = x_src - s_v * D * (n - c)``; see ``shaders/raymarch.frag`` and
-``shaders/mesh.vert`` for how each one evaluates it (``mrt``: ``renderer/mrt.py``).
+``x_v = x_src - s_v * D * (n - c)``; see ``shaders/raymarch.frag``,
+``shaders/sweep.comp`` and ``shaders/mesh.vert`` for how each one evaluates it
+(``mrt``: ``renderer/mrt.py``; ``direct``: ``shaders/direct.frag``).
 """
 
 from __future__ import annotations
@@ -19,8 +20,8 @@ HoleMode = Literal["background", "stretch"]
 HOLE_MODES: tuple[str, ...] = ("background", "stretch")
 DepthEdges = Literal["keep", "align"]
 DEPTH_EDGES: tuple[str, ...] = ("keep", "align")
-Method = Literal["raymarch", "mesh", "mrt", "direct"]
-METHODS: tuple[str, ...] = ("raymarch", "mesh", "mrt", "direct")
+Method = Literal["raymarch", "mesh", "mrt", "direct", "sweep"]
+METHODS: tuple[str, ...] = ("raymarch", "mesh", "mrt", "direct", "sweep")
 PANEL_ONLY_METHODS: tuple[str, ...] = ("direct",)
 """Methods that synthesize the panel's subpixels themselves: no atlas, no views."""
 MeshDraw = Literal["instanced", "passes"]

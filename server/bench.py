@@ -50,7 +50,7 @@ def run_bench(
     }
     with Renderer(device) as renderer:
         report["gl_renderer"] = renderer.gl_renderer
-        for method in methods or ["raymarch", "mesh", "direct"]:
+        for method in methods or ["raymarch", "sweep", "mesh", "direct"]:
             # The seed benchmarks its grids at the view size, and ran its brute
             # force as one pass per view: mesh is measured both ways there, and
             # with one node per source pixel on fewer frames (slow on CPUs).
@@ -183,7 +183,7 @@ SEED_VIEWS_PER_PASS = (1, 2, 4)
 # Methods shown beside the seed's, at the same output: every view into the
 # quilt (raymarch), or the panel those views weave into, each subpixel
 # synthesized at its own view (direct: its row is the whole panel).
-SEED_TABLE_OTHER_METHODS: tuple[str, ...] = ("raymarch", "direct")
+SEED_TABLE_OTHER_METHODS: tuple[str, ...] = ("raymarch", "sweep", "direct")
 
 
 def _synthesis_fps(

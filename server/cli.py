@@ -126,7 +126,7 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
     )
     views.add_argument(
         "--method",
-        choices=("raymarch", "mesh", "mrt", "direct"),
+        choices=("raymarch", "mesh", "mrt", "direct", "sweep"),
         default="raymarch",
         help="view synthesis method (direct: each panel subpixel synthesized at its own "
         "view position, no atlas)",
@@ -263,6 +263,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     )
     settings = options.synthesis(profile, loaded)
     frame = loaded.frame
+    for note in options.unused_layer(loaded):
+        print(f"lentimux: note: {note}", file=sys.stderr)
     if args.output is None and args.atlas is None:  # only the 2D+Z image: nothing to render
         print(f"2D+Z: {io.write_image(args.two_dz, _two_dz(frame, profile, options))}")
         return EXIT_OK
@@ -1330,8 +1332,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--methods",
         nargs="+",
-        default=["raymarch", "mesh", "direct"],
-        choices=("raymarch", "mesh", "mrt", "direct"),
+        default=["raymarch", "sweep", "mesh", "direct"],
+        choices=("raymarch", "mesh", "mrt", "direct", "sweep"),
     )
     bench.add_argument("--profile", default="default")
     bench.add_argument("--device", type=int)

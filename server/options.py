@@ -20,6 +20,9 @@ from renderer.loading import LoadedFrame
 from renderer.profiles import Profile
 from renderer.views import SynthesisSettings
 
+BACKGROUND_LAYER_METHODS = ("raymarch", "direct", "mesh")
+"""The methods that fill holes from a Declipse background layer (with --holes background)."""
+
 
 class OptionsError(InputError):
     """A render option is missing, unknown or out of range; the message names it."""
@@ -32,7 +35,7 @@ class RenderOptions(BaseModel):
 
     profile: str = "default"
     views: int | None = Field(None, ge=1, le=128)
-    method: Literal["raymarch", "mesh", "mrt", "direct"] = "raymarch"
+    method: Literal["raymarch", "mesh", "mrt", "direct", "sweep"] = "raymarch"
     holes: Literal["background", "stretch"] = "background"
     depth_edges: Literal["keep", "align"] = "keep"
     prefilter: bool = False
@@ -64,7 +67,7 @@ class RenderOptions(BaseModel):
             "views_per_pass": (("mrt",), "method"),
             "mesh_draw": (("mesh",), "method"),
             "prefilter": (("raymarch", "direct"), "method"),
-            "holes": (("raymarch", "direct", "mesh"), "method"),
+            "holes": (("raymarch", "direct", "mesh", "sweep"), "method"),
             "near": (("metric",), "depth kind"),
             "far": (("metric",), "depth kind"),
             "disparity_scale": (("disparity",), "depth kind"),
@@ -80,6 +83,16 @@ class RenderOptions(BaseModel):
                     f"{flag} has no effect with {what} {current} (only with {', '.join(where)})"
                 )
         return notes
+
+    def unused_layer(self, loaded: LoadedFrame) -> list[str]:
+        """A note when the frame brings a background layer that this render will not read."""
+        if not loaded.frame.has_background:
+            return []
+        if self.holes == "stretch":
+            return ["the background layer is not used with --holes stretch"]
+        if self.method in BACKGROUND_LAYER_METHODS:
+            return []
+        return [f"the background layer is not used by method {self.method}"]
 
     def depth_spec(self, profile: Profile) -> DepthSpec:
         defaults = profile.depth

@@ -41,6 +41,8 @@ VARIANTS = [  # (label, settings)
     ("mesh, stretch", {"method": "mesh", "holes": "stretch"}),
     ("mrt (4 per pass)", {"method": "mrt", "views_per_pass": 4}),
     ("direct, background", {"method": "direct", "holes": "background"}),
+    ("sweep, background", {"method": "sweep", "holes": "background"}),
+    ("sweep, stretch", {"method": "sweep", "holes": "stretch"}),
 ]
 
 

@@ -114,6 +114,7 @@ def test_bench_json_names_the_renderer_and_stages() -> None:
     assert {"upload", "synthesis", "weave", "readback_panel", "readback_atlas"} <= set(stages)
     assert set(report["methods"]) == {
         "raymarch",
+        "sweep",
         "mesh-passes",
         "mesh-instanced",
         "mesh-full-grid",

@@ -25,6 +25,8 @@ GAINS = {
     ("layers", "mesh"): 1.3,
     ("text", "raymarch"): 2.8,
     ("text", "mesh"): 1.4,
+    ("layers", "sweep"): 1.5,
+    ("text", "sweep"): 2.4,
 }
 
 
@@ -74,7 +76,7 @@ def _holes(scene: Scene, views: np.ndarray, settings: SynthesisSettings) -> list
     return found
 
 
-@pytest.mark.parametrize("method", ["raymarch", "mesh"])
+@pytest.mark.parametrize("method", ["raymarch", "mesh", "sweep"])
 def test_fill_is_background_and_the_same_in_every_view(gpu: Renderer, method: str) -> None:
     scene = _square_scene()
     frame = Frame(*scene.frame())

@@ -32,6 +32,9 @@ FLOORS = {
     ("smooth", "mesh"): (63.0, 63.6),
     ("text", "raymarch"): (17.3, 22.8),
     ("text", "mesh"): (17.3, 22.8),
+    ("layers", "sweep"): (35.5, 37.2),
+    ("smooth", "sweep"): (63.5, 64.0),
+    ("text", "sweep"): (17.3, 22.8),
 }
 
 
@@ -108,7 +111,7 @@ def _expected_edge(s: float, shift_per_s: float) -> float:
     return (56.0 if s < 0 else 40.0) - shift_per_s * s
 
 
-@pytest.mark.parametrize("method", ["raymarch", "mesh"])
+@pytest.mark.parametrize("method", ["raymarch", "mesh", "sweep"])
 def test_left_views_see_near_things_shifted_right(gpu: Renderer, method: str) -> None:
     settings = SynthesisSettings(views=5, method=method, max_disparity=20.0, convergence=0.5)
     views = gpu.render_views(_square_frame(), settings)

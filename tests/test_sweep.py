@@ -1,0 +1,64 @@
+"""Method ``sweep`` (shaders/sweep.comp) against raymarch, the method it must agree with.
+
+Ground truth, hole fill and view order are in test_synthesis.py and
+test_holes.py, parametrized over every quilt method.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from renderer import Frame, Renderer, SynthesisSettings
+from renderer.metrics import psnr
+from renderer.profiles import load_profile
+from renderer.scenes import make_scene
+
+
+def _settings(method: str, views: int = 9, **options: object) -> SynthesisSettings:
+    return SynthesisSettings(
+        views=views, method=method, max_disparity=24.0, convergence=0.5, **options
+    )
+
+
+def test_sweep_and_raymarch_agree_without_disocclusions(gpu: Renderer) -> None:
+    frame = Frame(*make_scene("smooth", 384, 216).frame())
+    sweep = gpu.render_views(frame, _settings("sweep"))
+    raymarch = gpu.render_views(frame, _settings("raymarch"))
+    interior = np.s_[:, 2:-2]  # the outermost columns are the clamped border in both
+    agreement = [psnr(sweep[v][interior], raymarch[v][interior]) for v in range(9)]
+    assert min(agreement) >= 55.0, [round(a, 1) for a in agreement]
+
+
+@pytest.mark.parametrize("holes", ["background", "stretch"])
+def test_a_panel_sized_quilt_steps_at_the_tile_resolution(gpu: Renderer, holes: str) -> None:
+    """25 views of 384x216 from a 1920x1080 frame: one step every 5 source pixels."""
+    profile = load_profile("default")
+    profile = profile.model_copy(update={"views": profile.views.model_copy(update={"count": 25})})
+    color, nearness = make_scene("layers", 1920, 1080).frame()
+    frame = Frame(np.round(color * 255).astype(np.uint8), nearness)
+    quilts = {
+        method: gpu.render(
+            frame, profile, _settings(method, 25, holes=holes), panel=False, atlas=True
+        ).atlas
+        for method in ("sweep", "raymarch")
+    }
+    agreement = psnr(quilts["sweep"] / 255.0, quilts["raymarch"] / 255.0)
+    assert agreement >= 33.0, agreement  # measured 34.3 (background) and 34.8 (stretch)
+
+
+@pytest.mark.parametrize(("dtype", "bits"), [(np.uint16, 16), (np.float32, 32)])
+def test_the_atlas_keeps_the_bit_depth(gpu: Renderer, dtype: type, bits: int) -> None:
+    profile = load_profile("default")
+    color, nearness = make_scene("layers", 192, 108).frame()
+    scale = 65535 if dtype == np.uint16 else 1
+    deep = Frame(np.round(color * 65535).astype(dtype) if bits == 16 else color, nearness)
+    eight = Frame(np.round(color * 255).astype(np.uint8), nearness)
+    settings = _settings("sweep")
+    wide = gpu.render(deep, profile, settings, panel=False, atlas=True).atlas
+    narrow = gpu.render(eight, profile, settings, panel=False, atlas=True).atlas
+    assert wide is not None and narrow is not None
+    assert wide.dtype == dtype and bits in (16, 32)
+    # The same views, finer: within the 8-bit rounding (and 8-bit filter weights).
+    difference = np.abs(wide / scale - narrow / 255.0)
+    assert difference.max() < 2.0 / 255.0 and difference.mean() < 0.5 / 255.0
