@@ -1,6 +1,6 @@
 """Batch throughput against the codec floor, measured in one run.
 
-    python tests/bench_batch.py [--frames 24] [--size 1920x1080] [--repeat 1] [--json]
+    python tests/bench_batch.py [--frames 24] [--size 1920x1080] [--repeat 1] [--method M] [--json]
 
 The floor is what the same job costs with no rendering at all: decode every
 colour and depth PNG and encode one panel PNG per frame, with the same
@@ -65,7 +65,9 @@ def _cpu(who: int) -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def run_batch(cli: list[str], source: Path, out: Path) -> tuple[float, float, float]:
+def run_batch(
+    cli: list[str], source: Path, out: Path, method: str = "raymarch"
+) -> tuple[float, float, float]:
     """Process seconds, the batch's own seconds (its summary) and CPU seconds of one batch."""
     cpu = _cpu(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
@@ -79,6 +81,8 @@ def run_batch(cli: list[str], source: Path, out: Path) -> tuple[float, float, fl
             str(source / "depth_%04d.png"),
             "-o",
             str(out / "panel_%04d.png"),
+            "--method",
+            method,
         ],
         cwd=REPO,
         check=True,
@@ -96,6 +100,7 @@ def main() -> None:
     parser.add_argument("--size", default="1920x1080")
     parser.add_argument("--repeat", type=int, default=1)
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--method", default="raymarch", help="the batch's --method")
     args = parser.parse_args()
     ctx = create_context()
     renderer = ctx.info["GL_RENDERER"]
@@ -134,7 +139,7 @@ def main() -> None:
             floor_cpu = _cpu(resource.RUSAGE_SELF) - floor_cpu
             for leftover in out.iterdir():  # a rerun over finished outputs would skip them all
                 leftover.unlink()
-            batch, own, batch_cpu = run_batch(cli, source, out)
+            batch, own, batch_cpu = run_batch(cli, source, out, args.method)
             runs.append(
                 {
                     "floor_fps": round(args.frames / floor, 2),
@@ -159,12 +164,13 @@ def main() -> None:
         "ratio_median": round(statistics.median(ratios), 3),
         "ratio_range": [min(ratios), max(ratios)],
         "note": "batch_fps includes process start-up; batch_fps_own is the batch's own summary",
+        "method": args.method,
     }
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         print(f"GL renderer: {renderer}")
-        print(f"{args.frames} frames {args.size} PNG in -> PNG panel out")
+        print(f"{args.frames} frames {args.size} PNG in -> PNG panel out, --method {args.method}")
         for run in runs:
             print(
                 f"codec floor: {run['floor_fps']} frames/s; lentimux batch: {run['batch_fps']} "
