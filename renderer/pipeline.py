@@ -108,6 +108,8 @@ class Renderer:
         self._background_range = (0.0, 1.0)
         self._has_background = False
         self._blocks_stale: set[str] = set()  # layers whose nearness_blocks are out of date
+        # The layout the atlas texture holds, and whether as views side by side per pixel.
+        self._atlas_arrangement: tuple[AtlasLayout, bool] | None = None
         self._closed = False
 
     # -- lifetime ---------------------------------------------------------
@@ -422,8 +424,20 @@ class Renderer:
                 "without views or an atlas; use raymarch (the same search) for those"
             )
         source_w, source_h = self._textures["color"].size
+        # sweep writes its views side by side per pixel where the row fits a texture
+        # (sweep.comp says why); read("atlas") gives the quilt either way.
+        interleave = (
+            settings.method == "sweep"
+            and layout.tile_width * layout.views <= self.info["max_texture_size"]
+        )
+        size = (
+            (layout.tile_width * layout.views, layout.tile_height)
+            if interleave
+            else (layout.width, layout.height)
+        )
         with self._stage(timings, "synthesis"):
-            self._texture("atlas", (layout.width, layout.height), 4, _GL_DTYPE[bit_depth])
+            self._texture("atlas", size, 4, _GL_DTYPE[bit_depth])
+            self._atlas_arrangement = (layout, interleave)
             if settings.method == "raymarch":
                 self._raymarch(settings, layout, source_w)
             elif settings.method == "sweep":
@@ -468,9 +482,11 @@ class Renderer:
     ) -> None:
         """Method ``sweep`` (``shaders/sweep.comp``): every view row warped forward."""
         image_format = {"f1": "rgba8", "nu2": "rgba16", "f4": "rgba32f"}[dtype]
+        assert self._atlas_arrangement is not None  # set by synthesize
         defines = {
             "HOLES": "HOLES_BACKGROUND" if settings.holes == "background" else "HOLES_STRETCH",
             "IMAGE_FORMAT": image_format,
+            "INTERLEAVED": int(self._atlas_arrangement[1]),
         }
         program = self._compute("sweep.comp", defines)
         # One step per view pixel: tiles as wide as the source walk every pixel.
@@ -906,6 +922,7 @@ class Renderer:
         )
         bits = bit_depth_of(atlas)
         texture = self._texture("atlas", (layout.width, layout.height), 4, _GL_DTYPE[bits])
+        self._atlas_arrangement = (layout, False)
         texture.write(np.ascontiguousarray(rgba.astype(_NUMPY_DTYPE[bits])))
 
     def weave(
@@ -929,19 +946,22 @@ class Renderer:
                 f"weave: profile has {geometry.views} views, the atlas holds {layout.views}"
             )
         atlas = self._textures.get("atlas")
-        if atlas is None:
+        if atlas is None or self._atlas_arrangement is None:
             raise GPUError("weave: no atlas yet; synthesize a frame or load_atlas first")
-        if atlas.size != (layout.width, layout.height):
+        made_for, interleaved = self._atlas_arrangement
+        if (made_for.width, made_for.height) != (layout.width, layout.height) or (
+            interleaved and made_for != layout
+        ):
             raise InputError(
                 f"weave: the layout is {layout.width}x{layout.height} pixels, "
-                f"the atlas {atlas.size[0]}x{atlas.size[1]}"
+                f"the atlas {made_for.width}x{made_for.height}"
             )
         if self.info["software"]:
             # llvmpipe finishes the atlas inside the weave's draw call, which
             # holds the GIL: finish it here without it (a GPU need not wait).
             self._finish()
         with self._stage(timings, "weave"):
-            defines = weave_defines(geometry, srgb)
+            defines = weave_defines(geometry, srgb, interleaved)
             program = self._program("fullscreen.vert", "weave.frag", defines)
             self._texture("panel", (geometry.width, geometry.height), 4, _GL_DTYPE[bit_depth])
             framebuffer = self._framebuffer("weave", "panel")
@@ -969,6 +989,8 @@ class Renderer:
                 viewport=(0, 0, width, height), components=3, alignment=1, dtype=texture.dtype
             )
             image = np.frombuffer(data, dtype=numpy_dtype).reshape(height, width, 3)
+            if name == "atlas" and self._atlas_arrangement and self._atlas_arrangement[1]:
+                image = _quilt_from_interleaved(image, self._atlas_arrangement[0])
         return image
 
     # -- the whole chain --------------------------------------------------
@@ -1047,6 +1069,17 @@ class Renderer:
         self.upload(frame, align_edges=settings.depth_edges == "align")
         self.synthesize(settings, layout, 32)
         return split(self.read("atlas"), layout)
+
+
+def _quilt_from_interleaved(image: np.ndarray, layout: AtlasLayout) -> np.ndarray:
+    """The quilt of an atlas stored as views side by side per pixel (sweep.comp):
+    texel (x N + v, y) is pixel (x, y) of view v."""
+    views = image.reshape(layout.tile_height, layout.tile_width, layout.views, 3)
+    quilt = np.zeros((layout.height, layout.width, 3), image.dtype)  # unused tiles black
+    for view in range(layout.views):
+        x0, y0 = layout.tile_origin(view)
+        quilt[y0 : y0 + layout.tile_height, x0 : x0 + layout.tile_width] = views[:, :, view]
+    return quilt
 
 
 def _prepared_nearness(nearness: np.ndarray, what: str) -> tuple[np.ndarray, tuple[float, float]]:

@@ -150,13 +150,17 @@ def weave(views: np.ndarray, geometry: LensGeometry, srgb: bool = False) -> np.n
     return linear_to_srgb(panel) if blend_light else panel
 
 
-def weave_defines(geometry: LensGeometry, srgb: bool = False) -> dict[str, object]:
-    """Compile-time switches of ``weave.frag`` (one program per blend mode and encoding)."""
+def weave_defines(
+    geometry: LensGeometry, srgb: bool = False, interleaved: bool = False
+) -> dict[str, object]:
+    """Compile-time switches of ``weave.frag`` (one program per blend mode and encoding;
+    ``interleaved``: the atlas holds the views side by side per pixel, see sweep.comp)."""
     blend = geometry.blend == "linear"
     return {
         "BLEND_LINEAR": blend,
         "SRGB_BLEND": blend and srgb,
         "MIRROR": geometry.mirror_x or geometry.mirror_y,
+        "INTERLEAVED": interleaved,
     }
 
 

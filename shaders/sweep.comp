@@ -28,12 +28,19 @@
 // the quilt tile's own resolution (a panel-sized quilt: every 5th pixel of a
 // 1920-wide source), every pixel when the tiles are as wide as the source.
 //
+// Where the views go: with INTERLEAVED 0 into their quilt tiles; with
+// INTERLEAVED 1 side by side per pixel, view pixel (x, row) of view v at
+// texel (x N + v, row), so that the weave's reads of one panel pixel's three
+// subpixels (three views at one place) fall in a few cache lines instead of
+// 25 tiles (21.5 -> 16.6 ms for a 25-view weave on llvmpipe). The renderer
+// turns it back into a quilt when the atlas is read.
+//
 // Uniforms: u_color (RGB, LINEAR), u_nearness (R32F, NEAREST, holes filled),
 //   u_layout (quilt columns, rows), u_tile (tile px), u_views (N),
 //   u_max_disparity (D, source px), u_convergence (c), u_source (W, H px),
 //   u_step (source px per step), u_hole_threshold (px of shift).
 // Defines: HOLES (HOLES_STRETCH or HOLES_BACKGROUND), IMAGE_FORMAT (the
-//   atlas's image format: rgba8, rgba16 or rgba32f).
+//   atlas's image format: rgba8, rgba16 or rgba32f), INTERLEAVED (0 or 1).
 // Output: the atlas image, every pixel of every view tile written.
 #include "common.glsl"
 
@@ -55,10 +62,12 @@ uniform int u_step;
 uniform float u_hole_threshold;
 
 void main() {
+    // Neighbouring invocations are neighbouring views of one row: they read the
+    // same source pixels, step by step, and (INTERLEAVED) store side by side.
     int id = int(gl_GlobalInvocationID.x);
-    int view = id / u_tile.y;
-    int row = id - view * u_tile.y;
-    if (view >= u_views) {
+    int row = id / u_views;
+    int view = id - row * u_views;
+    if (row >= u_tile.y) {
         return;
     }
     float shift = camera_position(view, u_views) * u_max_disparity;  // source px per unit (n - c)
@@ -109,7 +118,11 @@ void main() {
                 at = hole ? behind : at;
 #endif
                 vec3 seen = textureLod(u_color, vec2(at, v), 0.0).rgb;
+#if INTERLEAVED
+                imageStore(u_atlas, ivec2(x * u_views + view, row), vec4(seen, 1.0));
+#else
                 imageStore(u_atlas, origin + ivec2(x, row), vec4(seen, 1.0));
+#endif
             }
         }
         previous_t = t;

@@ -12,6 +12,8 @@
 //   doubled the cost of the weave. SRGB_BLEND (1: the atlas holds sRGB codes,
 //   blended in linear light; 0: values blended as they are, e.g. linear EXR).
 //   MIRROR (1: the panel shows the picture mirrored, see lens.glsl).
+//   INTERLEAVED (1: the atlas holds the views side by side per pixel, as
+//   sweep.comp writes it; 0: a quilt).
 // Output: f_color, one fragment per panel pixel.
 #include "common.glsl"
 #include "lens.glsl"
@@ -25,6 +27,27 @@ uniform float u_inv_columns;
 
 out vec4 f_color;
 
+#if INTERLEAVED
+// View `view` sampled at the centre of subpixel column k in row y, from an
+// atlas of views side by side per pixel (sweep.comp): texel (x N + view, y).
+// Bilinear by hand: the texture's own filter would mix neighbouring views.
+vec4 sample_view(int view, float k, float y) {
+    vec2 at = vec2(k + 0.5, y + 0.5) * u_tile_scale;
+#if MIRROR
+    at = mix(at, u_tile_size - at, u_mirror);
+#endif
+    vec2 p = clamp(at, vec2(0.5), u_tile_size - 0.5) - 0.5;
+    vec2 base = floor(p);
+    vec2 f = p - base;
+    ivec2 lo = ivec2(base);
+    ivec2 hi = min(lo + 1, ivec2(u_tile_size) - 1);
+    vec4 a = texelFetch(u_atlas, ivec2(lo.x * u_views + view, lo.y), 0);
+    vec4 b = texelFetch(u_atlas, ivec2(hi.x * u_views + view, lo.y), 0);
+    vec4 c = texelFetch(u_atlas, ivec2(lo.x * u_views + view, hi.y), 0);
+    vec4 d = texelFetch(u_atlas, ivec2(hi.x * u_views + view, hi.y), 0);
+    return mix(mix(a, b, f.x), mix(c, d, f.x), f.y);
+}
+#else
 // View `view` sampled at the centre of subpixel column k in row y.
 vec4 sample_view(int view, float k, float y) {
     vec2 at = vec2(k + 0.5, y + 0.5) * u_tile_scale;
@@ -35,6 +58,7 @@ vec4 sample_view(int view, float k, float y) {
     vec2 texel = tile_origin(view, u_layout, u_tile_size, u_inv_columns) + at;
     return textureLod(u_atlas, texel * u_inv_atlas_size, 0.0);
 }
+#endif
 
 #if BLEND_LINEAR
 // Blend the two views whose centres bracket the position; hold the end views

@@ -111,8 +111,14 @@ def _shipped_programs() -> list[tuple[str, str, dict[str, object]]]:
         for vertex in ("mesh.vert", "mesh_instanced.vert"):
             programs.append((vertex, "mesh.frag", {"HOLES": f"HOLES_{holes.upper()}"}))
     for blend, srgb, mirror in ((0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 0, 1)):
-        defines = {"BLEND_LINEAR": blend, "SRGB_BLEND": srgb, "MIRROR": mirror}
-        programs.append(("fullscreen.vert", "weave.frag", defines))
+        for interleaved in (0, 1):
+            defines = {
+                "BLEND_LINEAR": blend,
+                "SRGB_BLEND": srgb,
+                "MIRROR": mirror,
+                "INTERLEAVED": interleaved,
+            }
+            programs.append(("fullscreen.vert", "weave.frag", defines))
     programs.append(("fullscreen.vert", "mesh_fill.frag", {}))
     programs.append(("fullscreen.vert", "nearness_blocks.frag", {"NEARNESS_BLOCK": 16}))
     programs.append(("fullscreen.vert", "combine.frag", {}))

@@ -62,3 +62,30 @@ def test_the_atlas_keeps_the_bit_depth(gpu: Renderer, dtype: type, bits: int) ->
     # The same views, finer: within the 8-bit rounding (and 8-bit filter weights).
     difference = np.abs(wide / scale - narrow / 255.0)
     assert difference.max() < 2.0 / 255.0 and difference.mean() < 0.5 / 255.0
+
+
+@pytest.mark.parametrize(
+    "lens",
+    [
+        {},
+        {"views": {"count": 25, "blend": "linear"}},
+        {"panel": {"width": 1920, "height": 1080, "mirror_x": True}},
+    ],
+)
+def test_its_side_by_side_atlas_weaves_as_its_quilt_does(gpu: Renderer, lens: dict) -> None:
+    """sweep keeps the views side by side per pixel for the weave; read back, that atlas is
+    a quilt, and weaving the quilt gives the same panel (to the 8-bit filter weights)."""
+    base = load_profile("default")
+    update = {"views": base.views.model_copy(update={"count": 25})}
+    for section, values in lens.items():
+        update[section] = getattr(base, section).model_copy(update=values)
+    profile = base.model_copy(update=update)
+    color, nearness = make_scene("layers", 1920, 1080).frame()
+    frame = Frame(np.round(color * 255).astype(np.uint8), nearness)
+    result = gpu.render(frame, profile, _settings("sweep", 25), atlas=True)
+    assert result.atlas is not None and result.panel is not None
+    gpu.load_atlas(result.atlas, result.layout)
+    gpu.weave(profile, result.layout)
+    from_quilt = gpu.read("panel")
+    difference = np.abs(result.panel.astype(int) - from_quilt)
+    assert difference.max() <= 1 and difference.mean() < 0.1, (difference.max(), difference.mean())
