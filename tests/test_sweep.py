@@ -89,3 +89,12 @@ def test_its_side_by_side_atlas_weaves_as_its_quilt_does(gpu: Renderer, lens: di
     from_quilt = gpu.read("panel")
     difference = np.abs(result.panel.astype(int) - from_quilt)
     assert difference.max() <= 1 and difference.mean() < 0.1, (difference.max(), difference.mean())
+
+
+def test_its_compute_program_is_released_on_close() -> None:
+    renderer = Renderer()
+    frame = Frame(*make_scene("smooth", 64, 36).frame())
+    renderer.render_views(frame, _settings("sweep", 4))
+    assert renderer._computes
+    renderer.close()
+    assert not renderer._computes and not renderer._textures and not renderer._programs
