@@ -101,19 +101,20 @@ def run_bench(
                     "frames": count,
                 }
     figures = report["methods"]
-    if "raymarch" in figures and "mesh-passes" in figures:
-        # The yardstick: raymarch against the seed-style per-pass mesh, same quilt.
-        # From the milliseconds: the fps figures are rounded to 0.1.
-        passes, raymarch = figures["mesh-passes"], figures["raymarch"]
-        report["raymarch_over_mesh_passes"] = {
-            "atlas_fps": round(
-                passes["stages_ms"]["synthesis"] / raymarch["stages_ms"]["synthesis"], 2
-            ),
-            "chain_fps": round(passes["chain_ms"] / raymarch["chain_ms"], 2),
-            "overlapped_chain_fps": round(
-                passes["overlapped_chain_ms"] / raymarch["overlapped_chain_ms"], 2
-            ),
-        }
+    for method in ("raymarch", "sweep"):
+        if method in figures and "mesh-passes" in figures:
+            # The yardstick: a method against the seed-style per-pass mesh, same
+            # quilt. From the milliseconds: the fps figures are rounded to 0.1.
+            passes, ours = figures["mesh-passes"], figures[method]
+            report[f"{method}_over_mesh_passes"] = {
+                "atlas_fps": round(
+                    passes["stages_ms"]["synthesis"] / ours["stages_ms"]["synthesis"], 2
+                ),
+                "chain_fps": round(passes["chain_ms"] / ours["chain_ms"], 2),
+                "overlapped_chain_fps": round(
+                    passes["overlapped_chain_ms"] / ours["overlapped_chain_ms"], 2
+                ),
+            }
     report["text"] = _format(report)
     return report
 
@@ -141,12 +142,14 @@ def _format(report: dict[str, Any]) -> str:
             row + f"{figures['atlas_fps']:>11.1f}{figures['chain_fps']:>11.1f}"
             f"{figures['overlapped_chain_fps']:>12.1f}"
         )
-    ratio = report.get("raymarch_over_mesh_passes")
-    if ratio:
-        lines.append(
-            f"raymarch / mesh-passes: {ratio['atlas_fps']:.2f}x quilt fps, "
-            f"{ratio['chain_fps']:.2f}x chain fps, {ratio['overlapped_chain_fps']:.2f}x overlapped"
-        )
+    for method in ("raymarch", "sweep"):
+        ratio = report.get(f"{method}_over_mesh_passes")
+        if ratio:
+            lines.append(
+                f"{method} / mesh-passes: {ratio['atlas_fps']:.2f}x quilt fps, "
+                f"{ratio['chain_fps']:.2f}x chain fps, "
+                f"{ratio['overlapped_chain_fps']:.2f}x overlapped"
+            )
     lines.append("")
     lines.append(
         "mesh-passes: one render pass per view, as the seed's brute force; mesh-instanced: the"
@@ -350,6 +353,7 @@ def _format_seed_table(report: dict[str, Any]) -> str:
     lines.append("")
     notes = {
         "raymarch": "every view at the tile size; no grid, no render targets",
+        "sweep": "every view row warped forward at the tile size; no search",
         "direct": "no quilt: the whole panel, every subpixel at its own view",
     }
     for method, fps in report["other_methods_fps"].items():

@@ -127,10 +127,11 @@ def test_bench_json_names_the_renderer_and_stages() -> None:
         sum(direct[stage] for stage in ("prepare", "upload", "synthesis", "readback_panel")),
         abs=0.05,
     )
-    ratio = report["raymarch_over_mesh_passes"]["atlas_fps"]
     methods = report["methods"]
     synthesis = {name: methods[name]["stages_ms"]["synthesis"] for name in methods}
-    assert ratio == pytest.approx(synthesis["mesh-passes"] / synthesis["raymarch"], rel=0.01)
+    for method in ("raymarch", "sweep"):
+        ratio = report[f"{method}_over_mesh_passes"]["atlas_fps"]
+        assert ratio == pytest.approx(synthesis["mesh-passes"] / synthesis[method], rel=0.01)
     assert "text" not in report  # the figures only
     table = lentimux("bench", "--frames", 1, "--size", "192x108", "--views", 4)
     assert "raymarch / mesh-passes:" in table.stdout
