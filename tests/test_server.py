@@ -447,3 +447,16 @@ def test_options_without_effect_are_noted_in_a_header(
     )
     plain = _render(client, {"packed": frame_files["packed"]})
     assert "x-lentimux-notes" not in plain.headers
+
+
+def test_sweep_renders_over_http(
+    client: TestClient, frame_files: dict[str, bytes], tmp_path: Path
+) -> None:
+    files = {"color": frame_files["color"], "depth": frame_files["depth"]}
+    atlas = _render(client, files, method="sweep", output="atlas")
+    assert atlas.status_code == 200, atlas.text
+    assert atlas.headers["x-lentimux-method"] == "sweep"
+    quilt = _decode(atlas.content, ".png", tmp_path)
+    raymarch = _decode(_render(client, files, output="atlas").content, ".png", tmp_path)
+    assert quilt.shape == raymarch.shape
+    assert np.abs(quilt.astype(int) - raymarch).mean() < 3.0  # the same views, as a quilt
