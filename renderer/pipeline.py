@@ -491,6 +491,9 @@ class Renderer:
         program = self._compute("sweep.comp", defines)
         # One step per view pixel: tiles as wide as the source walk every pixel.
         step = max(1, source_w // layout.tile_width)
+        if not self._atlas_arrangement[1] and layout.views < layout.columns * layout.rows:
+            # Unused quilt tiles are black, as raymarch leaves them; sweep only writes views.
+            self._framebuffer("synthesis", "atlas").clear(0.0, 0.0, 0.0, 1.0)
         self._textures["color"].use(0)
         self._textures["nearness"].use(1)
         self._textures["atlas"].bind_to_image(0, read=False, write=True)

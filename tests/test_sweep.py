@@ -98,3 +98,28 @@ def test_its_compute_program_is_released_on_close() -> None:
     assert renderer._computes
     renderer.close()
     assert not renderer._computes and not renderer._textures and not renderer._programs
+
+
+def test_unused_quilt_tiles_are_black(gpu: Renderer) -> None:
+    """7 views in a 3x3 quilt, stored as a quilt (too wide side by side): two black tiles."""
+    from renderer.atlas import AtlasLayout
+
+    frame = Frame(*make_scene("smooth", 64, 36).frame())
+    base = load_profile()
+    profile = base.model_copy(
+        update={"panel": base.panel.model_copy(update={"width": 192, "height": 108})}
+    )
+    limit = gpu.info["max_texture_size"]
+    gpu.info["max_texture_size"] = 64 * 6  # 7 views side by side no longer fit
+    try:
+        # Every tile drawn first (9 views), so that what sweep leaves alone would show.
+        full = AtlasLayout(3, 3, 64, 36, 9, 16 / 9)
+        gpu.render(frame, profile, _settings("raymarch", 9), atlas=True, layout=full)
+        layout = AtlasLayout(3, 3, 64, 36, 7, 16 / 9)
+        result = gpu.render(frame, profile, _settings("sweep", 7), atlas=True, layout=layout)
+    finally:
+        gpu.info["max_texture_size"] = limit
+    assert result.atlas is not None
+    for view in (7, 8):
+        x0, y0 = layout.tile_origin(view)
+        assert not result.atlas[y0 : y0 + 36, x0 : x0 + 64].any()
