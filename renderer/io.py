@@ -338,7 +338,8 @@ def check_grey_depth(depth: np.ndarray, source: str) -> None:
     only a clear spread between channels on more than 5 % of the pixels counts.
     """
     full_scale = float(np.iinfo(depth.dtype).max) if depth.dtype.kind in "ui" else 1.0
-    spread = depth.max(axis=2).astype(np.float32) - depth.min(axis=2).astype(np.float32)
+    with np.errstate(invalid="ignore"):  # inf - inf: a hole, not a colour (NaN counts as grey)
+        spread = depth.max(axis=2).astype(np.float32) - depth.min(axis=2).astype(np.float32)
     if np.count_nonzero(spread > 0.1 * full_scale) > 0.05 * spread.size:
         raise InputError(
             f"{source}: the depth half (right) is in colour, not grey: 2D+Z is the image "

@@ -471,3 +471,12 @@ def test_oiio_write_failure_is_input_error(tmp_path, monkeypatch):
 def test_constants():
     assert set(io.READ_EXTENSIONS) >= {".png", ".tif", ".tiff", ".jpg", ".jpeg", ".exr"}
     assert set(io.WRITE_EXTENSIONS) == {".png", ".tif", ".tiff", ".jpg", ".jpeg", ".exr"}
+
+
+def test_a_packed_float_frame_with_infinite_depth_is_no_colour_half(tmp_path):
+    depth = np.full((4, 6), 0.5, np.float32)
+    depth[::2] = np.inf  # holes, as EXR writers mark them
+    frame = np.concatenate([np.full((4, 6, 3), 0.25, np.float32), np.dstack([depth] * 3)], axis=1)
+    path = io.write_image(tmp_path / "inf.exr", frame, 32)
+    colour, got = io.read_packed(path)  # no warning (the suite turns warnings into errors)
+    assert colour.shape == (4, 6, 3) and np.isinf(got.values[::2]).all()
