@@ -6,6 +6,8 @@ place each; nothing below them formats messages for a particular front end.
 
 from __future__ import annotations
 
+from typing import Any
+
 
 class LentimuxError(Exception):
     """Base of every error the renderer raises on purpose."""
@@ -32,3 +34,12 @@ class GPUError(LentimuxError):
 
 class ShaderError(GPUError):
     """A shader failed to compile or link; the message names file and line."""
+
+
+def describe_validation(error: Any, whole: str) -> str:
+    """``field: problem; ...`` for every problem of a pydantic ValidationError
+    (``whole`` names a problem of the model as a whole, which has no field)."""
+    return "; ".join(
+        f"{'.'.join(str(part) for part in item['loc']) or whole}: {item['msg']}"
+        for item in error.errors()
+    )

@@ -15,17 +15,20 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
-from .errors import ProfileError, UnknownProfileError
+from .errors import ProfileError, UnknownProfileError, describe_validation
 from .resources import configs_dir
 
 
+def parse_fraction(text: str) -> float:
+    """A number or an exact fraction (``"9/2"``, ``"1/256"``); ValueError otherwise."""
+    try:
+        return float(Fraction(text.strip()))
+    except (ValueError, ZeroDivisionError, OverflowError):
+        raise ValueError(f"{text!r} is not a number or a fraction like '1/6'") from None
+
+
 def _fraction(value: object) -> object:
-    if isinstance(value, str):
-        try:
-            return float(Fraction(value.strip()))
-        except (ValueError, ZeroDivisionError, OverflowError):
-            raise ValueError(f"{value!r} is not a number or a fraction like '1/6'") from None
-    return value
+    return parse_fraction(value) if isinstance(value, str) else value
 
 
 FractionFloat = Annotated[float, BeforeValidator(_fraction)]
@@ -123,20 +126,12 @@ class Profile(_Model):
         return self
 
 
-def _format_validation(source: str, error: ValidationError) -> str:
-    problems = []
-    for item in error.errors():
-        field = ".".join(str(part) for part in item["loc"]) or "profile"
-        problems.append(f"{field}: {item['msg']}")
-    return f"{source}: " + "; ".join(problems)
-
-
 def parse_profile(data: dict[str, object], source: str) -> Profile:
     """Validate a profile from a mapping (TOML, JSON body); ``source`` names it in errors."""
     try:
         return Profile.model_validate(data)
     except ValidationError as exc:
-        raise ProfileError(_format_validation(source, exc)) from None
+        raise ProfileError(f"{source}: {describe_validation(exc, 'profile')}") from None
 
 
 def load_profile_file(path: Path) -> Profile:

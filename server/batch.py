@@ -37,7 +37,7 @@ from renderer.io import LOSSLESS_EXTENSIONS
 from renderer.loading import LoadedFrame, frame_from_arrays, load_frame
 from renderer.pipeline import Renderer, RenderResult
 from renderer.profiles import Profile, load_profile
-from server.options import BACKGROUND_LAYER_METHODS, RenderOptions
+from server.options import RenderOptions
 from server.sequences import format_frame, has_placeholder, is_video, resolve
 from server.video import LosslessVideoWriter, PackedVideoReader
 
@@ -380,13 +380,9 @@ def run_batch(
     profile = load_profile(job.options.profile, job.profiles_dir)
     for note in job.options.unused(profile):
         log(f"batch: note: {note}")
-    if job.declipse is not None and (
-        job.options.holes == "stretch" or job.options.method not in BACKGROUND_LAYER_METHODS
-    ):
-        log(
-            f"batch: note: the Declipse background layers are not used by method {job.options.method}"
-            f"{' with --holes stretch' if job.options.holes == 'stretch' else ''}"
-        )
+    layer_note = job.options.background_layer_note()
+    if job.declipse is not None and layer_note:
+        log(f"batch: note: {layer_note}")
     frames, missing = gather_inputs(job)
     _check_outputs_spare_inputs(job, frames)
     output_dir = Path(job.panel or job.atlas or ".").parent

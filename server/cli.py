@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from renderer import __version__
-from renderer.errors import GPUError, InputError, LentimuxError
+from renderer.errors import GPUError, InputError, LentimuxError, describe_validation
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_INPUT, EXIT_GPU = 0, 1, 2, 3
 
@@ -50,15 +50,14 @@ def _frame_size(text: str) -> tuple[int, int]:
 
 def _fraction(text: str) -> float:
     """A number or an exact fraction (``1/256``, as disparity scales are quoted)."""
-    from fractions import Fraction
+    from renderer.profiles import parse_fraction
 
     try:
-        value = float(Fraction(text.strip()))
-    except (ValueError, ZeroDivisionError, OverflowError):
+        return parse_fraction(text)
+    except ValueError:
         raise argparse.ArgumentTypeError(
             f"{text!r} is not a number or a fraction like 1/256"
         ) from None
-    return value
 
 
 def _at_least_one(text: str) -> int:
@@ -1046,10 +1045,7 @@ def _validated(model: Any, values: dict[str, object], source: str, strict: bool 
     try:
         return model.model_validate(values, strict=strict)
     except ValidationError as exc:
-        problems = [
-            f"{'.'.join(str(part) for part in item['loc'])}: {item['msg']}" for item in exc.errors()
-        ]
-        raise InputError(source + "; ".join(problems)) from None
+        raise InputError(source + describe_validation(exc, "settings")) from None
 
 
 def cmd_serve(args: argparse.Namespace) -> int:

@@ -14,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from renderer.atlas import AtlasLayout, layout_for
 from renderer.depth import DepthSpec
-from renderer.errors import InputError
+from renderer.errors import InputError, describe_validation
 from renderer.frame import Frame
 from renderer.loading import LoadedFrame
 from renderer.profiles import Profile
@@ -86,13 +86,16 @@ class RenderOptions(BaseModel):
 
     def unused_layer(self, loaded: LoadedFrame) -> list[str]:
         """A note when the frame brings a background layer that this render will not read."""
-        if not loaded.frame.has_background:
-            return []
+        note = self.background_layer_note()
+        return [note] if loaded.frame.has_background and note else []
+
+    def background_layer_note(self) -> str | None:
+        """Why a background layer would go unread with these options (None: it is read)."""
         if self.holes == "stretch":
-            return ["the background layer is not used with --holes stretch"]
-        if self.method in BACKGROUND_LAYER_METHODS:
-            return []
-        return [f"the background layer is not used by method {self.method}"]
+            return "the background layer is not used with --holes stretch"
+        if self.method not in BACKGROUND_LAYER_METHODS:
+            return f"the background layer is not used by method {self.method}"
+        return None
 
     def depth_spec(self, profile: Profile) -> DepthSpec:
         defaults = profile.depth
@@ -149,8 +152,4 @@ def parse_options(values: Mapping[str, object]) -> RenderOptions:
     try:
         return RenderOptions.model_validate(dict(values))
     except ValidationError as exc:
-        problems = []
-        for item in exc.errors():
-            field = ".".join(str(part) for part in item["loc"]) or "options"
-            problems.append(f"{field}: {item['msg']}")
-        raise OptionsError("; ".join(problems)) from None
+        raise OptionsError(describe_validation(exc, "options")) from None
