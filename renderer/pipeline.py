@@ -409,8 +409,16 @@ class Renderer:
         layout: AtlasLayout,
         bit_depth: int = 8,
         timings: dict[str, float] | None = None,
+        *,
+        quilt: bool = False,
     ) -> None:
-        """Render every view of the uploaded frame into its tile of the atlas texture."""
+        """Render every view of the uploaded frame into the atlas texture.
+
+        raymarch and sweep store the views side by side per pixel, which the
+        weave reads faster (sweep.comp says why); ``quilt`` asks for quilt
+        tiles instead, cheaper when the atlas is to be read back. ``read("atlas")``
+        gives the quilt either way.
+        """
         self._activate()
         if "color" not in self._textures:
             raise GPUError("synthesize: no frame uploaded")
@@ -424,10 +432,10 @@ class Renderer:
                 "without views or an atlas; use raymarch (the same search) for those"
             )
         source_w, source_h = self._textures["color"].size
-        # sweep writes its views side by side per pixel where the row fits a texture
-        # (sweep.comp says why); read("atlas") gives the quilt either way.
+        # Side by side per pixel where the row fits a texture.
         interleave = (
-            settings.method == "sweep"
+            not quilt
+            and settings.method in ("sweep", "raymarch")
             and layout.tile_width * layout.views <= self.info["max_texture_size"]
         )
         size = (
@@ -458,6 +466,8 @@ class Renderer:
         local = settings.max_disparity * (high - low) * scale > LOCAL_RANGE_STEPS
         uniforms = self._bind_synthesis_inputs(settings, source_w, scale, background, local)
         defines = _synthesis_defines(settings, background, local, self._textures["color"].dtype)
+        assert self._atlas_arrangement is not None  # set by synthesize
+        defines["INTERLEAVED"] = int(self._atlas_arrangement[1])
         program = self._program("fullscreen.vert", "raymarch.frag", defines)
         framebuffer = self._framebuffer("synthesis", "atlas")
         framebuffer.use()
@@ -468,6 +478,7 @@ class Renderer:
                 "u_layout": (layout.columns, layout.rows),
                 "u_inv_tile_size": (1.0 / layout.tile_width, 1.0 / layout.tile_height),
                 "u_views": settings.views,
+                "u_inv_views": 1.0 / settings.views,
             },
         )
         self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
@@ -856,6 +867,7 @@ class Renderer:
                 "u_layout": (layout.columns, layout.rows),
                 "u_inv_tile_size": (1.0 / layout.tile_width, 1.0 / layout.tile_height),
                 "u_views": settings.views,
+                "u_inv_views": 1.0 / settings.views,
             },
         )
         self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
@@ -983,6 +995,9 @@ class Renderer:
             raise GPUError(f"read: no {name} rendered yet")
         numpy_dtype = {"f1": np.uint8, "nu2": np.uint16, "f4": np.float32}[texture.dtype]
         with self._stage(timings, f"readback_{name}"):
+            if name == "atlas" and self._atlas_arrangement and self._atlas_arrangement[1]:
+                name = "quilt"
+                texture = self._quilt_from_interleaved(self._atlas_arrangement[0])
             self._finish()  # the read waits for the GPU anyway; wait without holding the GIL
             width, height = texture.size
             # RGB straight from GL (glReadPixels drops alpha as it packs): reading
@@ -992,9 +1007,28 @@ class Renderer:
                 viewport=(0, 0, width, height), components=3, alignment=1, dtype=texture.dtype
             )
             image = np.frombuffer(data, dtype=numpy_dtype).reshape(height, width, 3)
-            if name == "atlas" and self._atlas_arrangement and self._atlas_arrangement[1]:
-                image = _quilt_from_interleaved(image, self._atlas_arrangement[0])
         return image
+
+    def _quilt_from_interleaved(self, layout: AtlasLayout) -> moderngl.Texture:
+        """The quilt of an atlas stored as views side by side per pixel, drawn
+        into the ``quilt`` texture (``shaders/quilt.frag``): on the GPU a copy,
+        in numpy ~9 ms a 1080p quilt."""
+        atlas = self._textures["atlas"]
+        quilt = self._texture("quilt", (layout.width, layout.height), 4, atlas.dtype)
+        program = self._program("fullscreen.vert", "quilt.frag", {})
+        self._framebuffer("quilt", "quilt").use()
+        atlas.use(0)
+        _set_uniforms(
+            program,
+            {
+                "u_atlas": 0,
+                "u_layout": (layout.columns, layout.rows),
+                "u_inv_tile_size": (1.0 / layout.tile_width, 1.0 / layout.tile_height),
+                "u_views": layout.views,
+            },
+        )
+        self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
+        return quilt
 
     # -- the whole chain --------------------------------------------------
 
@@ -1031,7 +1065,8 @@ class Renderer:
         result = RenderResult(layout=layout)
         timings = result.timings_ms if timed else None
         self.upload(frame, timings, align_edges=settings.depth_edges == "align")
-        self.synthesize(settings, layout, bits, timings)
+        # Read back, the atlas is cheaper as a quilt; woven only, interleaved.
+        self.synthesize(settings, layout, bits, timings, quilt=atlas)
         if panel:
             srgb = is_srgb(settings.color_encoding, frame.color.dtype)
             self.weave(profile, layout, bits, timings, srgb=srgb)
@@ -1070,19 +1105,8 @@ class Renderer:
 
         layout = tile_layout(settings.views, frame.width, frame.height)
         self.upload(frame, align_edges=settings.depth_edges == "align")
-        self.synthesize(settings, layout, 32)
+        self.synthesize(settings, layout, 32, quilt=True)
         return split(self.read("atlas"), layout)
-
-
-def _quilt_from_interleaved(image: np.ndarray, layout: AtlasLayout) -> np.ndarray:
-    """The quilt of an atlas stored as views side by side per pixel (sweep.comp):
-    texel (x N + v, y) is pixel (x, y) of view v."""
-    views = image.reshape(layout.tile_height, layout.tile_width, layout.views, 3)
-    quilt = np.zeros((layout.height, layout.width, 3), image.dtype)  # unused tiles black
-    for view in range(layout.views):
-        x0, y0 = layout.tile_origin(view)
-        quilt[y0 : y0 + layout.tile_height, x0 : x0 + layout.tile_width] = views[:, :, view]
-    return quilt
 
 
 def _prepared_nearness(nearness: np.ndarray, what: str) -> tuple[np.ndarray, tuple[float, float]]:

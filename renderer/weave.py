@@ -154,7 +154,8 @@ def weave_defines(
     geometry: LensGeometry, srgb: bool = False, interleaved: bool = False
 ) -> dict[str, object]:
     """Compile-time switches of ``weave.frag`` (one program per blend mode and encoding;
-    ``interleaved``: the atlas holds the views side by side per pixel, see sweep.comp)."""
+    ``interleaved``: the atlas holds the views side by side per pixel, see
+    Renderer.synthesize)."""
     blend = geometry.blend == "linear"
     return {
         "BLEND_LINEAR": blend,

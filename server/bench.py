@@ -78,7 +78,15 @@ def run_bench(
                 # direct has no quilt: its synthesis is the panel, and nothing is woven.
                 quilt = method not in PANEL_ONLY_METHODS
                 for index in range(count + 1):
-                    result = renderer.render(frame, profile, settings, atlas=quilt, layout=layout)
+                    # The chain as a caller asking for the panel runs it; the atlas's
+                    # readback as one asking for the atlas does (the renderer stores
+                    # the views for the weave in the one case, as a quilt in the other).
+                    result = renderer.render(frame, profile, settings, layout=layout)
+                    if quilt:
+                        atlas = renderer.render(
+                            frame, profile, settings, panel=False, atlas=True, layout=layout
+                        )
+                        result.timings_ms["readback_atlas"] = atlas.timings_ms["readback_atlas"]
                     if index:
                         runs.append(result.timings_ms)
                 stages = {stage: statistics.median(run[stage] for run in runs) for stage in runs[0]}
@@ -167,6 +175,10 @@ def _format(report: dict[str, Any]) -> str:
     lines.append(
         "waited for; overlapped: the same chain timed whole, without the waits between stages."
     )
+    lines.append(
+        "readback_atlas: from a render asking for the atlas, which draws the views as the quilt"
+    )
+    lines.append("(raymarch and sweep keep them side by side per pixel for a panel alone).")
     return "\n".join(lines)
 
 

@@ -13,7 +13,7 @@
 //   blended in linear light; 0: values blended as they are, e.g. linear EXR).
 //   MIRROR (1: the panel shows the picture mirrored, see lens.glsl).
 //   INTERLEAVED (1: the atlas holds the views side by side per pixel, as
-//   sweep.comp writes it; 0: a quilt).
+//   raymarch.frag and sweep.comp write it for a panel; 0: a quilt).
 // Output: f_color, one fragment per panel pixel.
 #include "common.glsl"
 #include "lens.glsl"
@@ -29,7 +29,7 @@ out vec4 f_color;
 
 #if INTERLEAVED
 // View `view` sampled at the centre of subpixel column k in row y, from an
-// atlas of views side by side per pixel (sweep.comp): texel (x N + view, y).
+// atlas of views side by side per pixel: texel (x N + view, y).
 // Bilinear by hand: the texture's own filter would mix neighbouring views.
 vec4 sample_view(int view, float k, float y) {
     vec2 at = vec2(k + 0.5, y + 0.5) * u_tile_scale;

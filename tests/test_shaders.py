@@ -94,12 +94,20 @@ def _shipped_programs() -> list[tuple[str, str, dict[str, object]]]:
     for holes in ("background", "stretch"):
         for background in (False, True):
             defines = _synthesis_defines(SynthesisSettings(holes=holes), background)  # type: ignore[arg-type]
-            programs.append(("fullscreen.vert", "raymarch.frag", defines))
-            programs.append(("fullscreen.vert", "raymarch.frag", {**defines, "LOCAL_RANGE": 1}))
             filtered = SynthesisSettings(holes=holes, prefilter=True)  # type: ignore[arg-type]
-            programs.append(
-                ("fullscreen.vert", "raymarch.frag", _synthesis_defines(filtered, background))
-            )
+            for interleaved in (0, 1):
+                for variant in (
+                    defines,
+                    {**defines, "LOCAL_RANGE": 1},
+                    _synthesis_defines(filtered, background),
+                ):
+                    programs.append(
+                        (
+                            "fullscreen.vert",
+                            "raymarch.frag",
+                            {**variant, "INTERLEAVED": interleaved},
+                        )
+                    )
             for blend in (0, 1):
                 programs.append(
                     (
@@ -122,6 +130,7 @@ def _shipped_programs() -> list[tuple[str, str, dict[str, object]]]:
     programs.append(("fullscreen.vert", "mesh_fill.frag", {}))
     programs.append(("fullscreen.vert", "nearness_blocks.frag", {"NEARNESS_BLOCK": 16}))
     programs.append(("fullscreen.vert", "combine.frag", {}))
+    programs.append(("fullscreen.vert", "quilt.frag", {}))
     programs.extend(("mesh.vert", "mrt.frag", {"MRT_VIEWS": n}) for n in range(1, 9))
     return programs
 

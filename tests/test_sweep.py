@@ -64,6 +64,7 @@ def test_the_atlas_keeps_the_bit_depth(gpu: Renderer, dtype: type, bits: int) ->
     assert difference.max() < 2.0 / 255.0 and difference.mean() < 0.5 / 255.0
 
 
+@pytest.mark.parametrize("method", ["sweep", "raymarch"])
 @pytest.mark.parametrize(
     "lens",
     [
@@ -72,9 +73,12 @@ def test_the_atlas_keeps_the_bit_depth(gpu: Renderer, dtype: type, bits: int) ->
         {"panel": {"width": 1920, "height": 1080, "mirror_x": True}},
     ],
 )
-def test_its_side_by_side_atlas_weaves_as_its_quilt_does(gpu: Renderer, lens: dict) -> None:
-    """sweep keeps the views side by side per pixel for the weave; read back, that atlas is
-    a quilt, and weaving the quilt gives the same panel (to the 8-bit filter weights)."""
+def test_the_side_by_side_atlas_weaves_as_the_quilt_does(
+    gpu: Renderer, method: str, lens: dict
+) -> None:
+    """Woven only, the views are stored side by side per pixel; asked for the atlas too,
+    as a quilt. Both weave into the same panel (to the 8-bit filter weights), and the
+    side-by-side atlas read back is that quilt (shaders/quilt.frag)."""
     base = load_profile("default")
     update = {"views": base.views.model_copy(update={"count": 25})}
     for section, values in lens.items():
@@ -82,13 +86,20 @@ def test_its_side_by_side_atlas_weaves_as_its_quilt_does(gpu: Renderer, lens: di
     profile = base.model_copy(update=update)
     color, nearness = make_scene("layers", 1920, 1080).frame()
     frame = Frame(np.round(color * 255).astype(np.uint8), nearness)
-    result = gpu.render(frame, profile, _settings("sweep", 25), atlas=True)
-    assert result.atlas is not None and result.panel is not None
-    gpu.load_atlas(result.atlas, result.layout)
-    gpu.weave(profile, result.layout)
-    from_quilt = gpu.read("panel")
-    difference = np.abs(result.panel.astype(int) - from_quilt)
-    assert difference.max() <= 1 and difference.mean() < 0.1, (difference.max(), difference.mean())
+    settings = _settings(method, 25)
+    as_quilt = gpu.render(frame, profile, settings, atlas=True)
+    assert gpu._atlas_arrangement is not None and not gpu._atlas_arrangement[1]
+    side_by_side = gpu.render(frame, profile, settings)
+    assert gpu._atlas_arrangement is not None and gpu._atlas_arrangement[1]
+    assert as_quilt.panel is not None and side_by_side.panel is not None
+    difference = np.abs(side_by_side.panel.astype(int) - as_quilt.panel)
+    # The quilt is filtered with the texture unit's 8-bit weights, the side-by-side atlas
+    # by hand in float; raymarch's view coordinates also round differently in the two
+    # layouts (a view pixel here and there 1 code apart, a woven subpixel up to 2).
+    assert difference.max() <= 2 and difference.mean() < 0.1, (difference.max(), difference.mean())
+    read_back = gpu.read("atlas")
+    assert read_back.shape == as_quilt.atlas.shape
+    assert np.abs(read_back.astype(int) - as_quilt.atlas).max() <= 1
 
 
 def test_its_compute_program_is_released_on_close() -> None:
@@ -101,7 +112,8 @@ def test_its_compute_program_is_released_on_close() -> None:
 
 
 def test_unused_quilt_tiles_are_black(gpu: Renderer) -> None:
-    """7 views in a 3x3 quilt, stored as a quilt (too wide side by side): two black tiles."""
+    """7 views in a 3x3 quilt: two black tiles, whether the views were stored as the quilt
+    (the atlas asked for) or side by side per pixel (woven only, read back after)."""
     from renderer.atlas import AtlasLayout
 
     frame = Frame(*make_scene("smooth", 64, 36).frame())
@@ -109,17 +121,15 @@ def test_unused_quilt_tiles_are_black(gpu: Renderer) -> None:
     profile = base.model_copy(
         update={"panel": base.panel.model_copy(update={"width": 192, "height": 108})}
     )
-    limit = gpu.info["max_texture_size"]
-    gpu.info["max_texture_size"] = 64 * 6  # 7 views side by side no longer fit
-    try:
-        # Every tile drawn first (9 views), so that what sweep leaves alone would show.
-        full = AtlasLayout(3, 3, 64, 36, 9, 16 / 9)
-        gpu.render(frame, profile, _settings("raymarch", 9), atlas=True, layout=full)
-        layout = AtlasLayout(3, 3, 64, 36, 7, 16 / 9)
-        result = gpu.render(frame, profile, _settings("sweep", 7), atlas=True, layout=layout)
-    finally:
-        gpu.info["max_texture_size"] = limit
-    assert result.atlas is not None
-    for view in (7, 8):
-        x0, y0 = layout.tile_origin(view)
-        assert not result.atlas[y0 : y0 + 36, x0 : x0 + 64].any()
+    full = AtlasLayout(3, 3, 64, 36, 9, 16 / 9)
+    layout = AtlasLayout(3, 3, 64, 36, 7, 16 / 9)
+    for method in ("sweep", "raymarch"):
+        for quilt in (True, False):
+            # Every tile drawn first (9 views), so that what is left alone would show.
+            gpu.render(frame, profile, _settings("raymarch", 9), atlas=True, layout=full)
+            gpu.render(frame, profile, _settings(method, 7), atlas=quilt, layout=layout)
+            atlas = gpu.read("atlas")
+            for view in (7, 8):
+                x0, y0 = layout.tile_origin(view)
+                assert not atlas[y0 : y0 + 36, x0 : x0 + 64].any(), (method, quilt, view)
+            assert atlas[:36, :64].any()
