@@ -87,6 +87,7 @@ def run_bench(
                             frame, profile, settings, panel=False, atlas=True, layout=layout
                         )
                         result.timings_ms["readback_atlas"] = atlas.timings_ms["readback_atlas"]
+                        result.timings_ms["synthesis_as_quilt"] = atlas.timings_ms["synthesis"]
                     if index:
                         runs.append(result.timings_ms)
                 stages = {stage: statistics.median(run[stage] for run in runs) for stage in runs[0]}
@@ -133,17 +134,27 @@ def _format(report: dict[str, Any]) -> str:
         f"GL renderer: {report['gl_renderer']}",
         "",
     ]
-    stages = ["prepare", "upload", "synthesis", "weave", "readback_panel", "readback_atlas"]
+    # The JSON's stage names, and the columns that show them.
+    columns = {
+        "prepare": "prepare",
+        "upload": "upload",
+        "synthesis": "synthesis",
+        "weave": "weave",
+        "readback_panel": "panel read",
+        "synthesis_as_quilt": "as quilt",
+        "readback_atlas": "atlas read",
+    }
+    stages = list(columns)
     header = (
         f"{'method':<16}"
-        + "".join(f"{s:>15}" for s in stages)
+        + "".join(f"{title:>12}" for title in columns.values())
         + f"{'quilt fps':>11}{'chain fps':>11}{'overlapped':>12}"
     )
     lines.append(header)
     for label, figures in report["methods"].items():
         # A stage a method does not have (direct: no weave, no quilt to read) shows "-".
         row = f"{label:<16}" + "".join(
-            f"{figures['stages_ms'][s]:>13.1f}ms" if s in figures["stages_ms"] else f"{'-':>15}"
+            f"{figures['stages_ms'][s]:>10.1f}ms" if s in figures["stages_ms"] else f"{'-':>12}"
             for s in stages
         )
         lines.append(
@@ -167,18 +178,21 @@ def _format(report: dict[str, Any]) -> str:
         "direct: no quilt; its synthesis is the whole panel (so its quilt fps is panel synthesis)."
     )
     lines.append(
-        "quilt fps: synthesis of all views into the quilt on the GPU; chain fps: frame in memory ->"
+        "quilt fps: 1000 / synthesis, all views into the atlas on the GPU; chain fps: frame in"
     )
     lines.append(
-        "panel image in memory (prepare + upload + synthesis + weave + panel readback), each stage"
+        "memory -> panel image in memory (prepare + upload + synthesis + weave + panel readback),"
     )
     lines.append(
-        "waited for; overlapped: the same chain timed whole, without the waits between stages."
+        "each stage waited for; overlapped: the same chain timed whole, without the waits."
     )
     lines.append(
-        "readback_atlas: from a render asking for the atlas, which draws the views as the quilt"
+        "as quilt, atlas read: synthesis and readback of a render asking for the atlas, which"
     )
-    lines.append("(raymarch and sweep keep them side by side per pixel for a panel alone).")
+    lines.append(
+        "draws the views as the quilt (raymarch and sweep keep them side by side per pixel for"
+    )
+    lines.append("a panel alone).")
     return "\n".join(lines)
 
 

@@ -112,6 +112,7 @@ def test_bench_json_names_the_renderer_and_stages() -> None:
     assert report["gl_renderer"]
     stages = report["methods"]["raymarch"]["stages_ms"]
     assert {"upload", "synthesis", "weave", "readback_panel", "readback_atlas"} <= set(stages)
+    assert "synthesis_as_quilt" in stages  # the atlas asked for: the views drawn as the quilt
     assert set(report["methods"]) == {
         "raymarch",
         "sweep",
