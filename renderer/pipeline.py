@@ -494,8 +494,10 @@ class Renderer:
         """Method ``sweep`` (``shaders/sweep.comp``): every view row warped forward."""
         image_format = {"f1": "rgba8", "nu2": "rgba16", "f4": "rgba32f"}[dtype]
         assert self._atlas_arrangement is not None  # set by synthesize
+        background = self._has_background and settings.holes == "background"
         defines = {
             "HOLES": "HOLES_BACKGROUND" if settings.holes == "background" else "HOLES_STRETCH",
+            "BACKGROUND_LAYER": int(background),
             "IMAGE_FORMAT": image_format,
             "INTERLEAVED": int(self._atlas_arrangement[1]),
         }
@@ -507,10 +509,16 @@ class Renderer:
             self._framebuffer("synthesis", "atlas").clear(0.0, 0.0, 0.0, 1.0)
         self._textures["color"].use(0)
         self._textures["nearness"].use(1)
+        layer: dict[str, object] = {}
+        if background:
+            self._textures["background_color"].use(2)
+            self._textures["background_nearness"].use(3)
+            layer = {"u_background_color": 2, "u_background_nearness": 3}
         self._textures["atlas"].bind_to_image(0, read=False, write=True)
         _set_uniforms(
             program,
             {
+                **layer,
                 "u_color": 0,
                 "u_nearness": 1,
                 "u_layout": (layout.columns, layout.rows),

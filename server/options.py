@@ -20,7 +20,7 @@ from renderer.loading import LoadedFrame
 from renderer.profiles import Profile
 from renderer.views import SynthesisSettings
 
-BACKGROUND_LAYER_METHODS = ("raymarch", "direct", "mesh")
+BACKGROUND_LAYER_METHODS = ("raymarch", "direct", "mesh", "sweep")
 """The methods that fill holes from a Declipse background layer (with --holes background)."""
 
 

@@ -24,6 +24,12 @@
 // Before the first point and after the last, the edge colour continues, as
 // the other methods clamp at the frame's border.
 //
+// With a background layer (BACKGROUND_LAYER 1, HOLES_BACKGROUND; the Declipse
+// format's second picture: what the foreground hides), the row of the
+// background layer is warped first, its own holes filled as above, and the
+// frame's row over it, drawing nothing across its holes: there the
+// background layer shows, what raymarch's second search through it finds.
+//
 // The walk takes one step per u_step source pixels: a view pixel per step at
 // the quilt tile's own resolution (a panel-sized quilt: every 5th pixel of a
 // 1920-wide source), every pixel when the tiles are as wide as the source.
@@ -36,11 +42,13 @@
 // turns it back into a quilt when the atlas is read.
 //
 // Uniforms: u_color (RGB, LINEAR), u_nearness (R32F, NEAREST, holes filled),
+//   with BACKGROUND_LAYER u_background_color and u_background_nearness alike,
 //   u_layout (quilt columns, rows), u_tile (tile px), u_views (N),
 //   u_max_disparity (D, source px), u_convergence (c), u_source (W, H px),
 //   u_step (source px per step), u_hole_threshold (px of shift).
-// Defines: HOLES (HOLES_STRETCH or HOLES_BACKGROUND), IMAGE_FORMAT (the
-//   atlas's image format: rgba8, rgba16 or rgba32f), INTERLEAVED (0 or 1).
+// Defines: HOLES (HOLES_STRETCH or HOLES_BACKGROUND), BACKGROUND_LAYER (0 or
+//   1, only with HOLES_BACKGROUND), IMAGE_FORMAT (the atlas's image format:
+//   rgba8, rgba16 or rgba32f), INTERLEAVED (0 or 1).
 // Output: the atlas image, every pixel of every view tile written.
 #include "common.glsl"
 
@@ -51,6 +59,10 @@ layout(local_size_x = 32) in;
 
 uniform sampler2D u_color;
 uniform sampler2D u_nearness;
+#if BACKGROUND_LAYER
+uniform sampler2D u_background_color;
+uniform sampler2D u_background_nearness;
+#endif
 layout(IMAGE_FORMAT, binding = 0) writeonly uniform image2D u_atlas;
 uniform ivec2 u_layout;
 uniform ivec2 u_tile;
@@ -61,15 +73,9 @@ uniform ivec2 u_source;
 uniform int u_step;
 uniform float u_hole_threshold;
 
-void main() {
-    // Neighbouring invocations are neighbouring views of one row: they read the
-    // same source pixels, step by step, and (INTERLEAVED) store side by side.
-    int id = int(gl_GlobalInvocationID.x);
-    int row = id / u_views;
-    int view = id - row * u_views;
-    if (row >= u_tile.y) {
-        return;
-    }
+// Warp one row of a layer (`color`, `nearness`) into view `view`. `over`: a
+// layer drawn over another, which leaves its holes undrawn.
+void warp_row(sampler2D color, sampler2D nearness, int view, int row, bool over) {
     float shift = camera_position(view, u_views) * u_max_disparity;  // source px per unit (n - c)
     float scale = float(u_tile.x) / float(u_source.x);
     float v = (float(row) + 0.5) / float(u_tile.y);
@@ -82,25 +88,31 @@ void main() {
     int first_x = dir > 0 ? 0 : u_source.x - 1;
     float previous_u = (float(first_x) + 0.5) * inv_width;
     int source_row = min(int(v * float(u_source.y)), u_source.y - 1);  // NEAREST, as sampled
-    float previous_n = texelFetch(u_nearness, ivec2(first_x, source_row), 0).r;
+    float previous_n = texelFetch(nearness, ivec2(first_x, source_row), 0).r;
     float previous_t = dir > 0 ? -1.0 : float(u_tile.x) + 1.0;  // the edge colour before it
+    // After a hole, the far side's first pixel is an edge pixel that mixes both
+    // surfaces (anti-aliasing in the source): the sheet beyond it samples no
+    // nearer than the pixel past it, or the edge draws a halo in the view.
+    float nearest_u = dir > 0 ? -1.0 : 2.0;
 
     for (int i = 0; i <= points; ++i) {
         // Point i: the source pixel i steps along; one past the last continues the edge.
         int sx = clamp(first_x + dir * i * u_step, 0, u_source.x - 1);
         float u = (float(sx) + 0.5) * inv_width;
-        float n = texelFetch(u_nearness, ivec2(sx, source_row), 0).r;
+        float n = texelFetch(nearness, ivec2(sx, source_row), 0).r;
         float t = (float(sx) + 0.5 - shift * (n - u_convergence)) * scale;
         if (i == points) {
             t = dir > 0 ? float(u_tile.x) + 1.0 : -1.0;
             n = previous_n;
         }
         float ahead = (t - previous_t) * float(dir);  // > 0: the sheet goes on; <= 0: it folds
-        if (ahead > 0.0) {
 #if HOLES == HOLES_BACKGROUND
-            bool hole = (previous_n - n) * abs(shift) > u_hole_threshold;
-            float behind = (float(clamp(sx + dir, 0, u_source.x - 1)) + 0.5) * inv_width;
+        bool hole = (previous_n - n) * abs(shift) > u_hole_threshold;
+        float behind = (float(clamp(sx + dir, 0, u_source.x - 1)) + 0.5) * inv_width;
+#else
+        bool hole = false;
 #endif
+        if (ahead > 0.0 && !(over && hole)) {
             // The view pixels whose centres lie in (previous_t, t] along dir, nearest first.
             int from_x, to_x;
             if (dir > 0) {
@@ -114,10 +126,11 @@ void main() {
             for (int x = from_x; (to_x - x) * dir >= 0; x += dir) {
                 float along = (float(x) + 0.5 - previous_t) * per_px;
                 float at = mix(previous_u, u, clamp(along, 0.0, 1.0));
+                at = dir > 0 ? max(at, nearest_u) : min(at, nearest_u);
 #if HOLES == HOLES_BACKGROUND
                 at = hole ? behind : at;
 #endif
-                vec3 seen = textureLod(u_color, vec2(at, v), 0.0).rgb;
+                vec3 seen = textureLod(color, vec2(at, v), 0.0).rgb;
 #if INTERLEAVED
                 imageStore(u_atlas, ivec2(x * u_views + view, row), vec4(seen, 1.0));
 #else
@@ -125,8 +138,29 @@ void main() {
 #endif
             }
         }
+#if HOLES == HOLES_BACKGROUND
+        nearest_u = hole ? behind : (dir > 0 ? -1.0 : 2.0);
+#endif
         previous_t = t;
         previous_u = u;
         previous_n = n;
     }
+}
+
+void main() {
+    // Neighbouring invocations are neighbouring views of one row: they read the
+    // same source pixels, step by step, and (INTERLEAVED) store side by side.
+    int id = int(gl_GlobalInvocationID.x);
+    int row = id / u_views;
+    int view = id - row * u_views;
+    if (row >= u_tile.y) {
+        return;
+    }
+#if BACKGROUND_LAYER
+    // One invocation writes both layers' pixels of its row, in this order.
+    warp_row(u_background_color, u_background_nearness, view, row, false);
+    warp_row(u_color, u_nearness, view, row, true);
+#else
+    warp_row(u_color, u_nearness, view, row, false);
+#endif
 }

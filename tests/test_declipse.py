@@ -132,8 +132,8 @@ def test_batch_converts_a_declipse_sequence(tmp_path: Path) -> None:
 def test_a_method_that_reads_no_background_layer_says_so(tmp_path: Path) -> None:
     image = tmp_path / "frame.png"
     _declipse(image)
-    done = lentimux("render", "--declipse", image, "--method", "sweep", "-o", tmp_path / "p.png")
+    done = lentimux("render", "--declipse", image, "--method", "mrt", "-o", tmp_path / "p.png")
     assert done.returncode == 0, done.stderr
-    assert "note: the background layer is not used by method sweep" in done.stderr
+    assert "note: the background layer is not used by method mrt" in done.stderr
     used = lentimux("render", "--declipse", image, "-o", tmp_path / "q.png")
     assert used.returncode == 0 and "note:" not in used.stderr

@@ -99,7 +99,7 @@ def test_fill_is_background_and_the_same_in_every_view(gpu: Renderer, method: st
     assert max(colors[:, 0].max() for colors in smeared) > 0.2
 
 
-@pytest.mark.parametrize("method", ["raymarch", "mesh"])
+@pytest.mark.parametrize("method", ["raymarch", "mesh", "sweep"])
 def test_a_background_layer_fills_holes_with_what_was_hidden(gpu: Renderer, method: str) -> None:
     scene = make_scene("layers", WIDTH, HEIGHT)
     color, nearness = scene.frame()
@@ -108,7 +108,8 @@ def test_a_background_layer_fills_holes_with_what_was_hidden(gpu: Renderer, meth
     known, _ = _scores(
         gpu, scene, Frame(color, nearness, behind_color, behind_nearness), method=method
     )
-    assert known - guessed >= 2.0, (known, guessed)  # measured: raymarch 2.9 dB, mesh 2.3 dB
+    # measured: raymarch 2.7 dB, mesh 2.3 dB, sweep 2.5 dB
+    assert known - guessed >= 2.0, (known, guessed)
 
 
 def test_stretch_ignores_a_background_layer(gpu: Renderer) -> None:

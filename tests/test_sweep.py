@@ -133,3 +133,26 @@ def test_unused_quilt_tiles_are_black(gpu: Renderer) -> None:
                 x0, y0 = layout.tile_origin(view)
                 assert not atlas[y0 : y0 + 36, x0 : x0 + 64].any(), (method, quilt, view)
             assert atlas[:36, :64].any()
+
+
+@pytest.mark.parametrize("layer", [False, True])
+def test_the_far_side_edge_pixel_draws_no_halo(gpu: Renderer, layer: bool) -> None:
+    """The first far pixel beside a depth step mixes both surfaces in real frames
+    (anti-aliasing): sweep fills the hole and goes on from the pixel past it, so that
+    pixel's colour (blue here, on a green background) reaches no side view, not even
+    through the colour's bilinear filter (raymarch lets a quarter of it through here)."""
+    width, height = 96, 48
+    color = np.zeros((height, width, 3), np.float32)
+    color[:] = (0.0, 0.8, 0.2)
+    nearness = np.zeros((height, width), np.float32)
+    color[12:36, 36:60] = (1.0, 0.0, 0.0)  # a red card in front
+    nearness[12:36, 36:60] = 1.0
+    color[12:36, 35] = color[12:36, 60] = (0.0, 0.0, 1.0)  # its edge pixels, far
+    background = (np.broadcast_to(color[0, 0], color.shape).copy(), np.zeros_like(nearness))
+    frame = Frame(color, nearness, *background) if layer else Frame(color, nearness)
+    # Shifts of 5.125 and 10.25 px: view pixels fall between source pixels.
+    settings = SynthesisSettings(views=5, max_disparity=20.5, convergence=0.5, method="sweep")
+    views = gpu.render_views(frame, settings)
+    assert views[2][..., 2].max() == pytest.approx(1.0)  # the source view shows the edge
+    for side in (0, 1, 3, 4):
+        assert views[side][..., 2].max() < 0.21, side
