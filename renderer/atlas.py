@@ -132,6 +132,24 @@ def split(atlas: np.ndarray, layout: AtlasLayout) -> np.ndarray:
     return np.stack(tiles)
 
 
+def side_by_side(views: np.ndarray) -> np.ndarray:
+    """Views (N, h, w, C) side by side per pixel, (h, w N, C): pixel (x, y) of view v at
+    (x N + v, y). How raymarch and sweep store the views for the weave (the numpy
+    reference of that texture)."""
+    count, height, width = views.shape[:3]
+    return np.ascontiguousarray(np.moveaxis(views, 0, 2)).reshape(
+        height, width * count, *views.shape[3:]
+    )
+
+
+def views_from_side_by_side(image: np.ndarray, views: int) -> np.ndarray:
+    """The views (N, h, w, C) of an image made by :func:`side_by_side`."""
+    height, width = image.shape[:2]
+    if width % views:
+        raise ValueError(f"{width} columns do not hold {views} views side by side")
+    return np.moveaxis(image.reshape(height, width // views, views, *image.shape[2:]), 2, 0)
+
+
 def quilt_path(path: Path, layout: AtlasLayout) -> Path:
     """``path`` with the layout's ``_qs`` suffix before the extension (replacing one already there)."""
     stem = _QUILT_SUFFIX.sub("", path.stem)

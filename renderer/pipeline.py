@@ -9,8 +9,12 @@ server and the batch runner give it a worker thread of its own).
 
 Data flow of :meth:`Renderer.render`::
 
-    Frame (colour, nearness) --upload--> textures --synthesis--> quilt atlas
+    Frame (colour, nearness) --upload--> textures --synthesis--> atlas
         --weave (profile)--> panel image --readback--> numpy
+
+The atlas holds the views as quilt tiles, or (raymarch and sweep, for a
+panel alone) side by side per pixel, which the weave reads faster; reading
+the atlas back gives the quilt either way (:class:`AtlasStorage`).
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import time
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import moderngl
 import numpy as np
@@ -37,6 +42,7 @@ from .meshpass import MeshPass, column_major, mesh_passes
 from .profiles import Profile
 from .views import (
     PANEL_ONLY_METHODS,
+    SIDE_BY_SIDE_METHODS,
     SynthesisSettings,
     camera_positions,
     grid_indices,
@@ -78,9 +84,23 @@ def panel_layout(profile: Profile, views: int, view_aspect: float) -> AtlasLayou
 
 
 KEPT_GRIDS = 4
+"""Mesh grid sizes whose index buffers a Renderer keeps (least recently used dropped)."""
 SWEEP_GROUP = 32
 """Invocations per work group of ``sweep.comp`` (its local_size_x)."""
-"""Mesh grid sizes whose index buffers a Renderer keeps (least recently used dropped)."""
+
+
+class AtlasStorage(NamedTuple):
+    """How the atlas texture holds the views of ``layout``: as its quilt tiles, or
+    ``side_by_side`` per pixel (:func:`renderer.atlas.side_by_side`)."""
+
+    layout: AtlasLayout
+    side_by_side: bool
+
+    @property
+    def texture(self) -> str:
+        """The renderer's texture of that storage (one each: alternating panel and
+        atlas renders re-create neither)."""
+        return "atlas_side_by_side" if self.side_by_side else "atlas"
 
 
 class Renderer:
@@ -108,8 +128,7 @@ class Renderer:
         self._background_range = (0.0, 1.0)
         self._has_background = False
         self._blocks_stale: set[str] = set()  # layers whose nearness_blocks are out of date
-        # The layout the atlas texture holds, and whether as views side by side per pixel.
-        self._atlas_arrangement: tuple[AtlasLayout, bool] | None = None
+        self._atlas_storage: AtlasStorage | None = None  # the views the last synthesis made
         self._closed = False
 
     # -- lifetime ---------------------------------------------------------
@@ -410,14 +429,14 @@ class Renderer:
         bit_depth: int = 8,
         timings: dict[str, float] | None = None,
         *,
-        quilt: bool = False,
+        as_quilt: bool = False,
     ) -> None:
         """Render every view of the uploaded frame into the atlas texture.
 
         raymarch and sweep store the views side by side per pixel, which the
-        weave reads faster (sweep.comp says why); ``quilt`` asks for quilt
-        tiles instead, cheaper when the atlas is to be read back. ``read("atlas")``
-        gives the quilt either way.
+        weave reads faster; ``as_quilt`` asks for quilt tiles instead, cheaper
+        when the atlas is to be read back. ``read("atlas")`` gives the quilt
+        either way.
         """
         self._activate()
         if "color" not in self._textures:
@@ -433,29 +452,31 @@ class Renderer:
             )
         source_w, source_h = self._textures["color"].size
         # Side by side per pixel where the row fits a texture.
-        interleave = (
-            not quilt
-            and settings.method in ("sweep", "raymarch")
+        side_by_side = (
+            not as_quilt
+            and settings.method in SIDE_BY_SIDE_METHODS
             and layout.tile_width * layout.views <= self.info["max_texture_size"]
         )
+        storage = AtlasStorage(layout, side_by_side)
         size = (
             (layout.tile_width * layout.views, layout.tile_height)
-            if interleave
+            if side_by_side
             else (layout.width, layout.height)
         )
         with self._stage(timings, "synthesis"):
-            self._texture("atlas", size, 4, _GL_DTYPE[bit_depth])
-            self._atlas_arrangement = (layout, interleave)
+            self._texture(storage.texture, size, 4, _GL_DTYPE[bit_depth])
+            self._atlas_storage = storage
             if settings.method == "raymarch":
-                self._raymarch(settings, layout, source_w)
+                self._raymarch(settings, storage, source_w)
             elif settings.method == "sweep":
-                self._sweep(settings, layout, source_w, source_h, _GL_DTYPE[bit_depth])
+                self._sweep(settings, storage, source_w, source_h, _GL_DTYPE[bit_depth])
             elif settings.method == "mrt":
                 self._mrt(settings, layout, source_w, source_h, _GL_DTYPE[bit_depth])
             else:
                 self._mesh(settings, layout, source_w, source_h)
 
-    def _raymarch(self, settings: SynthesisSettings, layout: AtlasLayout, source_w: int) -> None:
+    def _raymarch(self, settings: SynthesisSettings, storage: AtlasStorage, source_w: int) -> None:
+        layout = storage.layout
         background = self._has_background and settings.holes == "background"
         # One coarse step per pixel of the view being drawn: finer steps only
         # find features the view is too small to show.
@@ -466,45 +487,34 @@ class Renderer:
         local = settings.max_disparity * (high - low) * scale > LOCAL_RANGE_STEPS
         uniforms = self._bind_synthesis_inputs(settings, source_w, scale, background, local)
         defines = _synthesis_defines(settings, background, local, self._textures["color"].dtype)
-        assert self._atlas_arrangement is not None  # set by synthesize
-        defines["INTERLEAVED"] = int(self._atlas_arrangement[1])
+        defines["INTERLEAVED"] = int(storage.side_by_side)
         program = self._program("fullscreen.vert", "raymarch.frag", defines)
-        framebuffer = self._framebuffer("synthesis", "atlas")
-        framebuffer.use()
-        _set_uniforms(
-            program,
-            {
-                **uniforms,
-                "u_layout": (layout.columns, layout.rows),
-                "u_inv_tile_size": (1.0 / layout.tile_width, 1.0 / layout.tile_height),
-                "u_views": settings.views,
-                "u_inv_views": 1.0 / settings.views,
-            },
-        )
+        self._framebuffer("synthesis", storage.texture).use()
+        _set_uniforms(program, {**uniforms, **_quilt_uniforms(layout)})
         self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
 
     def _sweep(
         self,
         settings: SynthesisSettings,
-        layout: AtlasLayout,
+        storage: AtlasStorage,
         source_w: int,
         source_h: int,
         dtype: str,
     ) -> None:
         """Method ``sweep`` (``shaders/sweep.comp``): every view row warped forward."""
+        layout = storage.layout
         image_format = {"f1": "rgba8", "nu2": "rgba16", "f4": "rgba32f"}[dtype]
-        assert self._atlas_arrangement is not None  # set by synthesize
         background = self._has_background and settings.holes == "background"
         defines = {
             "HOLES": "HOLES_BACKGROUND" if settings.holes == "background" else "HOLES_STRETCH",
             "BACKGROUND_LAYER": int(background),
             "IMAGE_FORMAT": image_format,
-            "INTERLEAVED": int(self._atlas_arrangement[1]),
+            "INTERLEAVED": int(storage.side_by_side),
         }
         program = self._compute("sweep.comp", defines)
         # One step per view pixel: tiles as wide as the source walk every pixel.
         step = max(1, source_w // layout.tile_width)
-        if not self._atlas_arrangement[1] and layout.views < layout.columns * layout.rows:
+        if not storage.side_by_side and layout.views < layout.columns * layout.rows:
             # Unused quilt tiles are black, as raymarch leaves them; sweep only writes views.
             self._framebuffer("synthesis", "atlas").clear(0.0, 0.0, 0.0, 1.0)
         self._textures["color"].use(0)
@@ -514,7 +524,7 @@ class Renderer:
             self._textures["background_color"].use(2)
             self._textures["background_nearness"].use(3)
             layer = {"u_background_color": 2, "u_background_nearness": 3}
-        self._textures["atlas"].bind_to_image(0, read=False, write=True)
+        self._textures[storage.texture].bind_to_image(0, read=False, write=True)
         _set_uniforms(
             program,
             {
@@ -872,10 +882,7 @@ class Renderer:
                 "u_color": 0,
                 "u_left": 2,
                 "u_right": 3,
-                "u_layout": (layout.columns, layout.rows),
-                "u_inv_tile_size": (1.0 / layout.tile_width, 1.0 / layout.tile_height),
-                "u_views": settings.views,
-                "u_inv_views": 1.0 / settings.views,
+                **_quilt_uniforms(layout),
             },
         )
         self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
@@ -945,7 +952,7 @@ class Renderer:
         )
         bits = bit_depth_of(atlas)
         texture = self._texture("atlas", (layout.width, layout.height), 4, _GL_DTYPE[bits])
-        self._atlas_arrangement = (layout, False)
+        self._atlas_storage = AtlasStorage(layout, False)
         texture.write(np.ascontiguousarray(rgba.astype(_NUMPY_DTYPE[bits])))
 
     def weave(
@@ -968,45 +975,48 @@ class Renderer:
             raise InputError(
                 f"weave: profile has {geometry.views} views, the atlas holds {layout.views}"
             )
-        atlas = self._textures.get("atlas")
-        if atlas is None or self._atlas_arrangement is None:
+        storage = self._atlas_storage
+        if storage is None:
             raise GPUError("weave: no atlas yet; synthesize a frame or load_atlas first")
-        made_for, interleaved = self._atlas_arrangement
-        if (made_for.width, made_for.height) != (layout.width, layout.height) or (
-            interleaved and made_for != layout
-        ):
+        made_for = storage.layout
+        if (made_for.width, made_for.height) != (layout.width, layout.height):
             raise InputError(
                 f"weave: the layout is {layout.width}x{layout.height} pixels, "
                 f"the atlas {made_for.width}x{made_for.height}"
+            )
+        if storage.side_by_side and made_for != layout:
+            raise InputError(
+                f"weave: the atlas holds the views of a {made_for.columns}x{made_for.rows} "
+                f"quilt of {made_for.views}, side by side per pixel; the layout is "
+                f"{layout.columns}x{layout.rows} of {layout.views}: weave with the atlas's own"
             )
         if self.info["software"]:
             # llvmpipe finishes the atlas inside the weave's draw call, which
             # holds the GIL: finish it here without it (a GPU need not wait).
             self._finish()
         with self._stage(timings, "weave"):
-            defines = weave_defines(geometry, srgb, interleaved)
+            defines = weave_defines(geometry, srgb, storage.side_by_side)
             program = self._program("fullscreen.vert", "weave.frag", defines)
             self._texture("panel", (geometry.width, geometry.height), 4, _GL_DTYPE[bit_depth])
             framebuffer = self._framebuffer("weave", "panel")
             framebuffer.use()
-            self._textures["atlas"].use(0)
+            self._textures[storage.texture].use(0)
             _set_uniforms(program, {"u_atlas": 0, **weave_uniforms(geometry, layout)})
             self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
 
     def read(self, name: str, timings: dict[str, float] | None = None) -> np.ndarray:
-        """Read the ``atlas`` or ``panel`` texture back as (H, W, 3), row 0 at the top."""
+        """Read the atlas (as its quilt) or the panel back as (H, W, 3), row 0 at the top."""
         self._activate()
         if name not in ("atlas", "panel"):
             raise InputError(f"read: {name!r} is not atlas or panel")
-        texture = self._textures.get(name)
-        if texture is None:
+        storage = self._atlas_storage
+        if (storage is None) if name == "atlas" else ("panel" not in self._textures):
             raise GPUError(f"read: no {name} rendered yet")
-        numpy_dtype = {"f1": np.uint8, "nu2": np.uint16, "f4": np.float32}[texture.dtype]
         with self._stage(timings, f"readback_{name}"):
-            if name == "atlas" and self._atlas_arrangement and self._atlas_arrangement[1]:
-                name = "quilt"
-                texture = self._quilt_from_interleaved(self._atlas_arrangement[0])
+            if name == "atlas" and storage is not None and storage.side_by_side:
+                self._draw_quilt(storage)
             self._finish()  # the read waits for the GPU anyway; wait without holding the GIL
+            texture = self._textures[name]
             width, height = texture.size
             # RGB straight from GL (glReadPixels drops alpha as it packs): reading
             # RGBA gave a strided view that every writer then copied, ~9 ms a
@@ -1014,29 +1024,22 @@ class Renderer:
             data = self._framebuffer("readback", name).read(
                 viewport=(0, 0, width, height), components=3, alignment=1, dtype=texture.dtype
             )
-            image = np.frombuffer(data, dtype=numpy_dtype).reshape(height, width, 3)
-        return image
+            numpy_dtype = {"f1": np.uint8, "nu2": np.uint16, "f4": np.float32}[texture.dtype]
+            return np.frombuffer(data, dtype=numpy_dtype).reshape(height, width, 3)
 
-    def _quilt_from_interleaved(self, layout: AtlasLayout) -> moderngl.Texture:
-        """The quilt of an atlas stored as views side by side per pixel, drawn
-        into the ``quilt`` texture (``shaders/quilt.frag``): on the GPU a copy,
-        in numpy ~9 ms a 1080p quilt."""
-        atlas = self._textures["atlas"]
-        quilt = self._texture("quilt", (layout.width, layout.height), 4, atlas.dtype)
+    def _draw_quilt(self, storage: AtlasStorage) -> None:
+        """Draw the quilt of views stored side by side into the ``atlas`` texture
+        (``shaders/quilt.frag``), for reading back; the side-by-side views stay for the weave."""
+        if self.info["software"]:
+            self._finish()  # llvmpipe would finish the synthesis in the draw, holding the GIL
+        layout = storage.layout
+        views = self._textures[storage.texture]
+        self._texture("atlas", (layout.width, layout.height), 4, views.dtype)
         program = self._program("fullscreen.vert", "quilt.frag", {})
-        self._framebuffer("quilt", "quilt").use()
-        atlas.use(0)
-        _set_uniforms(
-            program,
-            {
-                "u_atlas": 0,
-                "u_layout": (layout.columns, layout.rows),
-                "u_inv_tile_size": (1.0 / layout.tile_width, 1.0 / layout.tile_height),
-                "u_views": layout.views,
-            },
-        )
+        self._framebuffer("synthesis", "atlas").use()
+        views.use(0)
+        _set_uniforms(program, {"u_atlas": 0, **_quilt_uniforms(layout)})
         self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
-        return quilt
 
     # -- the whole chain --------------------------------------------------
 
@@ -1052,7 +1055,7 @@ class Renderer:
         bit_depth: int | None = None,
         timed: bool = True,
     ) -> RenderResult:
-        """Frame -> views in a quilt -> woven panel image, returning the images asked for.
+        """Frame -> views in the atlas -> woven panel image, returning the images asked for.
 
         ``layout`` defaults to a panel-sized quilt (:func:`panel_layout`);
         ``bit_depth`` defaults to the colour source's (8, 16, or 32 = float).
@@ -1074,7 +1077,7 @@ class Renderer:
         timings = result.timings_ms if timed else None
         self.upload(frame, timings, align_edges=settings.depth_edges == "align")
         # Read back, the atlas is cheaper as a quilt; woven only, interleaved.
-        self.synthesize(settings, layout, bits, timings, quilt=atlas)
+        self.synthesize(settings, layout, bits, timings, as_quilt=atlas)
         if panel:
             srgb = is_srgb(settings.color_encoding, frame.color.dtype)
             self.weave(profile, layout, bits, timings, srgb=srgb)
@@ -1113,7 +1116,7 @@ class Renderer:
 
         layout = tile_layout(settings.views, frame.width, frame.height)
         self.upload(frame, align_edges=settings.depth_edges == "align")
-        self.synthesize(settings, layout, 32, quilt=True)
+        self.synthesize(settings, layout, 32, as_quilt=True)
         return split(self.read("atlas"), layout)
 
 
@@ -1173,6 +1176,18 @@ def _synthesis_defines(
         "BACKGROUND_LAYER": int(background),
         "PREFILTER": int(settings.prefilter),
         "PREFILTER_TAPS": 4,
+    }
+
+
+def _quilt_uniforms(layout: AtlasLayout) -> dict[str, object]:
+    """The uniforms of common.glsl's quilt_view and side_by_side_view: where a pixel of
+    the atlas lies in which view (raymarch.frag, combine.frag, quilt.frag)."""
+    return {
+        "u_layout": (layout.columns, layout.rows),
+        "u_tile_size": (float(layout.tile_width), float(layout.tile_height)),
+        "u_inv_tile_size": (1.0 / layout.tile_width, 1.0 / layout.tile_height),
+        "u_views": layout.views,
+        "u_inv_views": 1.0 / layout.views,
     }
 
 

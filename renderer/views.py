@@ -24,6 +24,9 @@ Method = Literal["raymarch", "mesh", "mrt", "direct", "sweep"]
 METHODS: tuple[str, ...] = ("raymarch", "mesh", "mrt", "direct", "sweep")
 PANEL_ONLY_METHODS: tuple[str, ...] = ("direct",)
 """Methods that synthesize the panel's subpixels themselves: no atlas, no views."""
+SIDE_BY_SIDE_METHODS: tuple[str, ...] = ("raymarch", "sweep")
+"""Methods that, for a panel alone, store the views side by side per pixel
+(:func:`renderer.atlas.side_by_side`) rather than as the quilt: the weave reads them faster."""
 MeshDraw = Literal["instanced", "passes"]
 MESH_DRAWS: tuple[str, ...] = ("instanced", "passes")
 MAX_VIEWS = 128

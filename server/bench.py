@@ -12,7 +12,7 @@ import statistics
 import time
 from typing import Any, cast
 
-from renderer.views import PANEL_ONLY_METHODS, MeshDraw, Method
+from renderer.views import PANEL_ONLY_METHODS, SIDE_BY_SIDE_METHODS, MeshDraw, Method
 
 CHAIN = ("prepare", "upload", "synthesis", "weave", "readback_panel")
 
@@ -78,16 +78,22 @@ def run_bench(
                 # direct has no quilt: its synthesis is the panel, and nothing is woven.
                 quilt = method not in PANEL_ONLY_METHODS
                 for index in range(count + 1):
-                    # The chain as a caller asking for the panel runs it; the atlas's
-                    # readback as one asking for the atlas does (the renderer stores
-                    # the views for the weave in the one case, as a quilt in the other).
-                    result = renderer.render(frame, profile, settings, layout=layout)
-                    if quilt:
+                    if quilt and method in SIDE_BY_SIDE_METHODS:
+                        # The chain as a caller asking for the panel runs it (the views
+                        # side by side for the weave); the quilt as one asking for the
+                        # atlas gets it (the views drawn as the quilt).
+                        result = renderer.render(frame, profile, settings, layout=layout)
                         atlas = renderer.render(
                             frame, profile, settings, panel=False, atlas=True, layout=layout
                         )
                         result.timings_ms["readback_atlas"] = atlas.timings_ms["readback_atlas"]
                         result.timings_ms["synthesis_as_quilt"] = atlas.timings_ms["synthesis"]
+                    else:  # one storage either way: one render gives every figure
+                        result = renderer.render(
+                            frame, profile, settings, atlas=quilt, layout=layout
+                        )
+                        if quilt:
+                            result.timings_ms["synthesis_as_quilt"] = result.timings_ms["synthesis"]
                     if index:
                         runs.append(result.timings_ms)
                 stages = {stage: statistics.median(run[stage] for run in runs) for stage in runs[0]}
@@ -102,7 +108,10 @@ def run_bench(
                 report["methods"][label] = {
                     "grid": f"{grid[0]}x{grid[1]}" if grid else None,
                     "stages_ms": {k: round(v, 2) for k, v in stages.items()},
-                    "atlas_fps": round(1000.0 / stages["synthesis"], 1),
+                    # The quilt rate: all views drawn as the quilt (direct: the panel).
+                    "atlas_fps": round(
+                        1000.0 / stages.get("synthesis_as_quilt", stages["synthesis"]), 1
+                    ),
                     "chain_ms": round(chain, 2),
                     "chain_fps": round(1000.0 / chain, 1),
                     "overlapped_chain_ms": round(overlapped, 2),
@@ -117,7 +126,9 @@ def run_bench(
             passes, ours = figures["mesh-passes"], figures[method]
             report[f"{method}_over_mesh_passes"] = {
                 "atlas_fps": round(
-                    passes["stages_ms"]["synthesis"] / ours["stages_ms"]["synthesis"], 2
+                    passes["stages_ms"]["synthesis_as_quilt"]
+                    / ours["stages_ms"]["synthesis_as_quilt"],
+                    2,
                 ),
                 "chain_fps": round(passes["chain_ms"] / ours["chain_ms"], 2),
                 "overlapped_chain_fps": round(
@@ -178,7 +189,7 @@ def _format(report: dict[str, Any]) -> str:
         "direct: no quilt; its synthesis is the whole panel (so its quilt fps is panel synthesis)."
     )
     lines.append(
-        "quilt fps: 1000 / synthesis, all views into the atlas on the GPU; chain fps: frame in"
+        "quilt fps: 1000 / as quilt, all views drawn as the quilt on the GPU; chain fps: frame in"
     )
     lines.append(
         "memory -> panel image in memory (prepare + upload + synthesis + weave + panel readback),"
@@ -187,12 +198,11 @@ def _format(report: dict[str, Any]) -> str:
         "each stage waited for; overlapped: the same chain timed whole, without the waits."
     )
     lines.append(
-        "as quilt, atlas read: synthesis and readback of a render asking for the atlas, which"
+        "as quilt, atlas read: synthesis and readback of a render asking for the atlas; for a"
     )
     lines.append(
-        "draws the views as the quilt (raymarch and sweep keep them side by side per pixel for"
+        "panel alone (synthesis), raymarch and sweep keep the views side by side per pixel."
     )
-    lines.append("a panel alone).")
     return "\n".join(lines)
 
 
@@ -230,7 +240,7 @@ def _synthesis_fps(
         if settings.method in PANEL_ONLY_METHODS:
             renderer.synthesize_panel(profile, settings, 8, timings)
         else:
-            renderer.synthesize(settings, layout, 8, timings)
+            renderer.synthesize(settings, layout, 8, timings, as_quilt=True)
         if index:
             runs.append(timings["synthesis"])
     return round(1000.0 / statistics.median(runs), 2)

@@ -8,26 +8,28 @@
 // from the colour texture. Render targets larger than a tile are
 // down-sampled here (bilinear), as in the seed.
 // Uniforms: u_color (source RGB), u_left, u_right (RGBA arrays), u_layout
-//   (quilt columns, rows), u_inv_tile_size, u_views (N).
+//   (quilt columns, rows), u_tile_size, u_inv_tile_size, u_views (N).
 // Output: f_color.
+#include "common.glsl"
+
 uniform sampler2D u_color;
 uniform sampler2DArray u_left;
 uniform sampler2DArray u_right;
 uniform ivec2 u_layout;
+uniform vec2 u_tile_size;
 uniform vec2 u_inv_tile_size;
 uniform int u_views;
 
 out vec4 f_color;
 
 void main() {
-    vec2 pixel = gl_FragCoord.xy;
-    vec2 tile = floor(pixel * u_inv_tile_size);
-    int view = int((float(u_layout.y - 1) - tile.y) * float(u_layout.x) + tile.x);
+    vec2 local;
+    int view = quilt_view(gl_FragCoord.xy, u_layout, u_tile_size, u_inv_tile_size, local);
     if (view >= u_views) {
         f_color = vec4(0.0, 0.0, 0.0, 1.0);  // unused quilt tile
         return;
     }
-    vec2 uv = pixel * u_inv_tile_size - tile;
+    vec2 uv = (local + 0.5) * u_inv_tile_size;
     int half_views = u_views / 2;
     vec3 rgb;
     if (view < half_views) {

@@ -25,6 +25,28 @@ vec2 tile_origin(int view, ivec2 quilt, vec2 tile_size) {
     return tile_origin(view, quilt, tile_size, 1.0 / float(quilt.x));
 }
 
+// The inverse: the view whose tile holds the quilt pixel whose centre is
+// `pixel` (gl_FragCoord.xy), >= the view count in a quilt's unused tiles, and
+// `local`, the pixel's column and row inside its tile (whole numbers).
+int quilt_view(vec2 pixel, ivec2 quilt, vec2 tile_size, vec2 inv_tile_size, out vec2 local) {
+    vec2 tile = floor(pixel * inv_tile_size);
+    local = floor(pixel - tile * tile_size);
+    return int((float(quilt.y - 1) - tile.y) * float(quilt.x) + tile.x);
+}
+
+// Views side by side per pixel (renderer.atlas.side_by_side): pixel `at` of
+// view `view` of `views` is texel (at.x views + view, at.y).
+ivec2 side_by_side_texel(ivec2 at, int view, int views) {
+    return ivec2(at.x * views + view, at.y);
+}
+
+// The inverse, for the texel whose centre is `pixel`: its view, and `local`,
+// the pixel of that view (whole numbers). `inv_views` = 1 / views.
+int side_by_side_view(vec2 pixel, int views, float inv_views, out vec2 local) {
+    local = vec2(floor(pixel.x * inv_views), floor(pixel.y));
+    return int(floor(pixel.x) - local.x * float(views));
+}
+
 // sRGB code values <-> linear light (IEC 61966-2-1; renderer/color.py).
 vec3 srgb_to_linear(vec3 c) {
     return mix(c / 12.92, pow((c + 0.055) / 1.055, vec3(2.4)), greaterThan(c, vec3(0.04045)));

@@ -35,11 +35,8 @@
 // 1920-wide source), every pixel when the tiles are as wide as the source.
 //
 // Where the views go: with INTERLEAVED 0 into their quilt tiles; with
-// INTERLEAVED 1 side by side per pixel, view pixel (x, row) of view v at
-// texel (x N + v, row), so that the weave's reads of one panel pixel's three
-// subpixels (three views at one place) fall in a few cache lines instead of
-// 25 tiles (21.5 -> 16.6 ms for a 25-view weave on llvmpipe). The renderer
-// turns it back into a quilt when the atlas is read.
+// INTERLEAVED 1 side by side per pixel (common.glsl's side_by_side_texel),
+// for a panel alone: the weave reads that faster (README, "Speed").
 //
 // Uniforms: u_color (RGB, LINEAR), u_nearness (R32F, NEAREST, holes filled),
 //   with BACKGROUND_LAYER u_background_color and u_background_nearness alike,
@@ -94,6 +91,7 @@ void warp_row(sampler2D color, sampler2D nearness, int view, int row, bool over)
     // surfaces (anti-aliasing in the source): the sheet beyond it samples no
     // nearer than the pixel past it, or the edge draws a halo in the view.
     float nearest_u = dir > 0 ? -1.0 : 2.0;
+    bool folded = false;  // the step to the previous point folded back
 
     for (int i = 0; i <= points; ++i) {
         // Point i: the source pixel i steps along; one past the last continues the edge.
@@ -113,13 +111,17 @@ void warp_row(sampler2D color, sampler2D nearness, int view, int row, bool over)
         bool hole = false;
 #endif
         if (ahead > 0.0 && !(over && hole)) {
-            // The view pixels whose centres lie in (previous_t, t] along dir, nearest first.
+            // The view pixels whose centres lie in (previous_t, t] along dir, nearest
+            // first; from [previous_t after a fold, where previous_t is the first
+            // point of a nearer surface and its own pixel is that surface's.
             int from_x, to_x;
             if (dir > 0) {
-                from_x = max(int(floor(previous_t - 0.5)) + 1, 0);
+                from_x = folded ? int(ceil(previous_t - 0.5)) : int(floor(previous_t - 0.5)) + 1;
+                from_x = max(from_x, 0);
                 to_x = min(int(floor(t - 0.5)), u_tile.x - 1);
             } else {
-                from_x = min(int(ceil(previous_t - 0.5)) - 1, u_tile.x - 1);
+                from_x = folded ? int(floor(previous_t - 0.5)) : int(ceil(previous_t - 0.5)) - 1;
+                from_x = min(from_x, u_tile.x - 1);
                 to_x = max(int(ceil(t - 0.5)), 0);
             }
             float per_px = 1.0 / (t - previous_t);
@@ -132,7 +134,7 @@ void warp_row(sampler2D color, sampler2D nearness, int view, int row, bool over)
 #endif
                 vec3 seen = textureLod(color, vec2(at, v), 0.0).rgb;
 #if INTERLEAVED
-                imageStore(u_atlas, ivec2(x * u_views + view, row), vec4(seen, 1.0));
+                imageStore(u_atlas, side_by_side_texel(ivec2(x, row), view, u_views), vec4(seen, 1.0));
 #else
                 imageStore(u_atlas, origin + ivec2(x, row), vec4(seen, 1.0));
 #endif
@@ -141,6 +143,7 @@ void warp_row(sampler2D color, sampler2D nearness, int view, int row, bool over)
 #if HOLES == HOLES_BACKGROUND
         nearest_u = hole ? behind : (dir > 0 ? -1.0 : 2.0);
 #endif
+        folded = ahead <= 0.0;
         previous_t = t;
         previous_u = u;
         previous_n = n;

@@ -3,7 +3,8 @@
 // eye (van Berkel 1999; the lens formula is in lens.glsl). Each subpixel
 // samples its view at its own centre.
 //
-// Uniforms: those of lens.glsl, plus u_atlas (quilt), u_layout, u_tile_size
+// Uniforms: those of lens.glsl, plus u_atlas (the views: a quilt, or side by
+//   side per pixel with INTERLEAVED), u_layout, u_tile_size
 //   (px), u_inv_atlas_size (1/px), u_tile_scale (tile px per subpixel column
 //   and per panel row), u_inv_columns (1 / quilt columns). Reciprocals come
 //   from Python: on llvmpipe every division here showed in the frame time.
@@ -29,7 +30,7 @@ out vec4 f_color;
 
 #if INTERLEAVED
 // View `view` sampled at the centre of subpixel column k in row y, from an
-// atlas of views side by side per pixel: texel (x N + view, y).
+// atlas of views side by side per pixel (common.glsl's side_by_side_texel).
 // Bilinear by hand: the texture's own filter would mix neighbouring views.
 vec4 sample_view(int view, float k, float y) {
     vec2 at = vec2(k + 0.5, y + 0.5) * u_tile_scale;
@@ -41,10 +42,10 @@ vec4 sample_view(int view, float k, float y) {
     vec2 f = p - base;
     ivec2 lo = ivec2(base);
     ivec2 hi = min(lo + 1, ivec2(u_tile_size) - 1);
-    vec4 a = texelFetch(u_atlas, ivec2(lo.x * u_views + view, lo.y), 0);
-    vec4 b = texelFetch(u_atlas, ivec2(hi.x * u_views + view, lo.y), 0);
-    vec4 c = texelFetch(u_atlas, ivec2(lo.x * u_views + view, hi.y), 0);
-    vec4 d = texelFetch(u_atlas, ivec2(hi.x * u_views + view, hi.y), 0);
+    vec4 a = texelFetch(u_atlas, side_by_side_texel(lo, view, u_views), 0);
+    vec4 b = texelFetch(u_atlas, side_by_side_texel(ivec2(hi.x, lo.y), view, u_views), 0);
+    vec4 c = texelFetch(u_atlas, side_by_side_texel(ivec2(lo.x, hi.y), view, u_views), 0);
+    vec4 d = texelFetch(u_atlas, side_by_side_texel(hi, view, u_views), 0);
     return mix(mix(a, b, f.x), mix(c, d, f.x), f.y);
 }
 #else

@@ -14,7 +14,9 @@ from renderer.atlas import (
     layout_for,
     parse_quilt_name,
     quilt_path,
+    side_by_side,
     split,
+    views_from_side_by_side,
 )
 from renderer.errors import InputError
 
@@ -74,3 +76,16 @@ def test_quilt_names() -> None:
 def test_a_layout_too_small_for_its_views_is_refused() -> None:
     with pytest.raises(InputError, match="cannot hold 10 views"):
         AtlasLayout(3, 3, 4, 4, 10, 1.0)
+
+
+def test_views_side_by_side_per_pixel() -> None:
+    views = np.arange(3 * 2 * 4 * 3).reshape(3, 2, 4, 3)  # 3 views of 4x2 pixels
+    image = side_by_side(views)
+    assert image.shape == (2, 12, 3)
+    for view in range(3):
+        for y in range(2):
+            for x in range(4):
+                np.testing.assert_array_equal(image[y, x * 3 + view], views[view, y, x])
+    np.testing.assert_array_equal(views_from_side_by_side(image, 3), views)
+    with pytest.raises(ValueError, match="do not hold 5 views"):
+        views_from_side_by_side(image, 5)

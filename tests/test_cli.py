@@ -129,16 +129,23 @@ def test_bench_json_names_the_renderer_and_stages() -> None:
         abs=0.05,
     )
     methods = report["methods"]
-    synthesis = {name: methods[name]["stages_ms"]["synthesis"] for name in methods}
+    # The quilt rate: every view drawn as the quilt (what a caller asking for the atlas gets).
+    as_quilt = {
+        name: methods[name]["stages_ms"]["synthesis_as_quilt"]
+        for name in methods
+        if name != "direct"
+    }
+    for name, ms in as_quilt.items():
+        assert methods[name]["atlas_fps"] == pytest.approx(1000.0 / ms, rel=0.01)
     for method in ("raymarch", "sweep"):
         ratio = report[f"{method}_over_mesh_passes"]["atlas_fps"]
-        assert ratio == pytest.approx(synthesis["mesh-passes"] / synthesis[method], rel=0.01)
+        assert ratio == pytest.approx(as_quilt["mesh-passes"] / as_quilt[method], rel=0.01)
     assert "text" not in report  # the figures only
     table = lentimux("bench", "--frames", 1, "--size", "192x108", "--views", 4)
     assert "raymarch / mesh-passes:" in table.stdout
     direct_row = next(line for line in table.stdout.splitlines() if line.startswith("direct "))
-    parts = direct_row.split()  # method, prepare, upload, synthesis, weave, readbacks
-    assert parts[4] == "-" and parts[6] == "-", direct_row
+    parts = direct_row.split()  # method, prepare, upload, synthesis, weave, panel read, ...
+    assert parts[4] == "-" and parts[6] == "-" and parts[7] == "-", direct_row
 
 
 # -- bad input: one line naming the problem, exit 2, nothing written ------------------------------

@@ -64,44 +64,6 @@ def test_the_atlas_keeps_the_bit_depth(gpu: Renderer, dtype: type, bits: int) ->
     assert difference.max() < 2.0 / 255.0 and difference.mean() < 0.5 / 255.0
 
 
-@pytest.mark.parametrize("method", ["sweep", "raymarch"])
-@pytest.mark.parametrize(
-    "lens",
-    [
-        {},
-        {"views": {"count": 25, "blend": "linear"}},
-        {"panel": {"width": 1920, "height": 1080, "mirror_x": True}},
-    ],
-)
-def test_the_side_by_side_atlas_weaves_as_the_quilt_does(
-    gpu: Renderer, method: str, lens: dict
-) -> None:
-    """Woven only, the views are stored side by side per pixel; asked for the atlas too,
-    as a quilt. Both weave into the same panel (to the 8-bit filter weights), and the
-    side-by-side atlas read back is that quilt (shaders/quilt.frag)."""
-    base = load_profile("default")
-    update = {"views": base.views.model_copy(update={"count": 25})}
-    for section, values in lens.items():
-        update[section] = getattr(base, section).model_copy(update=values)
-    profile = base.model_copy(update=update)
-    color, nearness = make_scene("layers", 1920, 1080).frame()
-    frame = Frame(np.round(color * 255).astype(np.uint8), nearness)
-    settings = _settings(method, 25)
-    as_quilt = gpu.render(frame, profile, settings, atlas=True)
-    assert gpu._atlas_arrangement is not None and not gpu._atlas_arrangement[1]
-    side_by_side = gpu.render(frame, profile, settings)
-    assert gpu._atlas_arrangement is not None and gpu._atlas_arrangement[1]
-    assert as_quilt.panel is not None and side_by_side.panel is not None
-    difference = np.abs(side_by_side.panel.astype(int) - as_quilt.panel)
-    # The quilt is filtered with the texture unit's 8-bit weights, the side-by-side atlas
-    # by hand in float; raymarch's view coordinates also round differently in the two
-    # layouts (a view pixel here and there 1 code apart, a woven subpixel up to 2).
-    assert difference.max() <= 2 and difference.mean() < 0.1, (difference.max(), difference.mean())
-    read_back = gpu.read("atlas")
-    assert read_back.shape == as_quilt.atlas.shape
-    assert np.abs(read_back.astype(int) - as_quilt.atlas).max() <= 1
-
-
 def test_its_compute_program_is_released_on_close() -> None:
     renderer = Renderer()
     frame = Frame(*make_scene("smooth", 64, 36).frame())
@@ -109,30 +71,6 @@ def test_its_compute_program_is_released_on_close() -> None:
     assert renderer._computes
     renderer.close()
     assert not renderer._computes and not renderer._textures and not renderer._programs
-
-
-def test_unused_quilt_tiles_are_black(gpu: Renderer) -> None:
-    """7 views in a 3x3 quilt: two black tiles, whether the views were stored as the quilt
-    (the atlas asked for) or side by side per pixel (woven only, read back after)."""
-    from renderer.atlas import AtlasLayout
-
-    frame = Frame(*make_scene("smooth", 64, 36).frame())
-    base = load_profile()
-    profile = base.model_copy(
-        update={"panel": base.panel.model_copy(update={"width": 192, "height": 108})}
-    )
-    full = AtlasLayout(3, 3, 64, 36, 9, 16 / 9)
-    layout = AtlasLayout(3, 3, 64, 36, 7, 16 / 9)
-    for method in ("sweep", "raymarch"):
-        for quilt in (True, False):
-            # Every tile drawn first (9 views), so that what is left alone would show.
-            gpu.render(frame, profile, _settings("raymarch", 9), atlas=True, layout=full)
-            gpu.render(frame, profile, _settings(method, 7), atlas=quilt, layout=layout)
-            atlas = gpu.read("atlas")
-            for view in (7, 8):
-                x0, y0 = layout.tile_origin(view)
-                assert not atlas[y0 : y0 + 36, x0 : x0 + 64].any(), (method, quilt, view)
-            assert atlas[:36, :64].any()
 
 
 @pytest.mark.parametrize("layer", [False, True])
@@ -156,3 +94,19 @@ def test_the_far_side_edge_pixel_draws_no_halo(gpu: Renderer, layer: bool) -> No
     assert views[2][..., 2].max() == pytest.approx(1.0)  # the source view shows the edge
     for side in (0, 1, 3, 4):
         assert views[side][..., 2].max() < 0.21, side
+
+
+def test_a_nearer_surface_keeps_its_first_pixel_after_a_fold(gpu: Renderer) -> None:
+    """A 5-pixel band in front (n = 1) of a plane at the screen (n = c): views 0 and 8
+    show it 8 px right and left, all 5 pixels. The view pixel on the band's first point
+    after the fold (where the walk meets the nearer surface) is the band's."""
+    width, height = 160, 90
+    color = np.zeros((height, width, 3), np.float32)
+    color[:, 78:83] = 1.0
+    nearness = np.full((height, width), 0.5, np.float32)
+    nearness[:, 78:83] = 1.0
+    settings = SynthesisSettings(views=9, max_disparity=16.0, convergence=0.5, method="sweep")
+    views = gpu.render_views(Frame(color, nearness), settings)
+    for view, shift in ((0, 8), (8, -8)):
+        lit = np.flatnonzero(views[view][45, :, 0] > 0.5)
+        np.testing.assert_array_equal(lit, np.arange(78, 83) + shift)
