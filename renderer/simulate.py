@@ -68,7 +68,8 @@ def view_weights(
     positions = view_positions(geometry)
     if kernel == "nearest":
         shown = min(int(np.floor(position)), geometry.views - 1)
-        return (nearest_views(positions, geometry.views) == shown).astype(np.float64)
+        shown_by = nearest_views(positions, geometry.views, geometry.invert)
+        return (shown_by == shown).astype(np.float64)
     if not width > 0.0:
         raise InputError(f"simulate: width: must be greater than 0 views, got {width}")
     distance = cyclic_distance(positions, position, geometry.views)

@@ -12,7 +12,7 @@ reduction ``k`` near 5760 leaves only ~1e-3 of a view of precision.
 
 Channel ``c`` (0=R, 1=G, 2=B) sits at ``p = c`` on an RGB panel and at
 ``p = 2 - c`` on a BGR one. Between views: ``nearest`` shows view
-``floor(view)``; ``linear`` blends the two views whose centres
+``floor(view)`` (inverted, ``ceil(view) - 1``: see :func:`nearest_views`); ``linear`` blends the two views whose centres
 (``v + 0.5``) bracket the position, and holds the end views pure rather than
 blending across the lens wrap (view N-1 beside view 0 is the pseudoscopic edge).
 """
@@ -79,9 +79,18 @@ def view_positions(geometry: LensGeometry) -> np.ndarray:
     return geometry.views - view if geometry.invert else view
 
 
-def nearest_views(positions: np.ndarray, views: int) -> np.ndarray:
-    """Integer view shown by each subpixel in ``nearest`` mode."""
-    return np.clip(np.floor(positions), 0, views - 1).astype(np.int32)
+def nearest_views(positions: np.ndarray, views: int, invert: bool = False) -> np.ndarray:
+    """Integer view shown by each subpixel in ``nearest`` mode.
+
+    A lens that inverts the order mirrors it view for view: the subpixels that
+    show view v on the plain lens show N-1-v. ``N - position`` alone would not
+    do that where a subpixel sits on a boundary between two views (on an
+    integer position, as every subpixel of an Alioscopy-style panel with
+    offset 0 does): ``floor(N - j) = N - j``, and view 0 would never be shown.
+    So inverted positions take the lower view on a boundary, ``ceil - 1``.
+    """
+    shown = np.ceil(positions) - 1 if invert else np.floor(positions)
+    return np.clip(shown, 0, views - 1).astype(np.int32)
 
 
 def blend_pair(positions: np.ndarray, views: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -134,7 +143,7 @@ def weave(views: np.ndarray, geometry: LensGeometry, srgb: bool = False) -> np.n
     vv = np.broadcast_to(v[:, None, None], (geometry.height, geometry.width, 3))
     positions = view_positions(geometry)
     if geometry.blend == "nearest":
-        v0 = v1 = nearest_views(positions, geometry.views)
+        v0 = v1 = nearest_views(positions, geometry.views, geometry.invert)
         weight = np.zeros(positions.shape)
     else:
         v0, v1, weight = blend_pair(positions, geometry.views)

@@ -28,7 +28,7 @@ float camera_at(float position) {
     }
     return clamp(2.0 * (position - 0.5) / float(u_views - 1) - 1.0, -1.0, 1.0);
 #else
-    return camera_position(clamp(int(floor(position)), 0, u_views - 1), u_views);
+    return camera_position(nearest_view(position), u_views);
 #endif
 }
 

@@ -48,6 +48,15 @@ vec3 view_positions(vec3 k, float y) {
     return u_invert != 0 ? float(u_views) - view : view;
 }
 
+// The view a subpixel at `position` shows in nearest mode (renderer.weave.
+// nearest_views): an inverting lens mirrors the order view for view, so its
+// positions take the lower view on a boundary between two (ceil - 1), or
+// view 0 would never show where positions are whole numbers.
+int nearest_view(float position) {
+    int view = u_invert != 0 ? int(ceil(position)) - 1 : int(floor(position));
+    return clamp(view, 0, u_views - 1);
+}
+
 // Physical subpixel column of the R, G and B channel of pixel column x.
 vec3 subpixel_columns(float x) {
     return 3.0 * x + (u_bgr != 0 ? vec3(2.0, 1.0, 0.0) : vec3(0.0, 1.0, 2.0));

@@ -81,7 +81,7 @@ vec4 shown(float position, float k, float y) {
 }
 #else
 vec4 shown(float position, float k, float y) {
-    return sample_view(clamp(int(floor(position)), 0, u_views - 1), k, y);
+    return sample_view(nearest_view(position), k, y);
 }
 #endif
 

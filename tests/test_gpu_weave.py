@@ -60,6 +60,9 @@ def _solid_view_atlas(views: int, width: int, height: int):  # noqa: ANN202
         ("default", {"bgr": True}),
         ("default", {"invert_views": True}),
         ("alioscopy-8view", {"offset": 3.0, "bgr": True, "invert_views": True}),
+        # Every subpixel on a view boundary (whole-number positions, exact in float32
+        # with this pitch and slant), inverted.
+        ("alioscopy-8view", {"offset": 0.0, "invert_views": True}),
     ],
 )
 def test_nearest_weave_equals_the_oracle_exactly(gpu: Renderer, name: str, lens: dict) -> None:
@@ -67,8 +70,11 @@ def test_nearest_weave_equals_the_oracle_exactly(gpu: Renderer, name: str, lens:
     geometry = LensGeometry.from_profile(profile)
     atlas, layout = _solid_view_atlas(geometry.views, 480, 270)
     panel = _weave_on_gpu(gpu, atlas, profile, layout)
-    expected = 10 + 20 * nearest_views(view_positions(geometry), geometry.views)
-    np.testing.assert_array_equal(panel, expected.astype(np.uint8))
+    shown = nearest_views(view_positions(geometry), geometry.views, geometry.invert)
+    np.testing.assert_array_equal(panel, (10 + 20 * shown).astype(np.uint8))
+    # Each view on an equal share of the subpixels (the panels' lenses repeat evenly).
+    counts = np.bincount(shown.ravel(), minlength=geometry.views)
+    assert counts.min() == counts.max(), counts
 
 
 def test_full_1080p_default_panel_is_exact(gpu: Renderer) -> None:

@@ -47,12 +47,18 @@ def test_bgr_panel_swaps_the_red_and_blue_columns() -> None:
     np.testing.assert_array_equal(bgr[..., 1], rgb[..., 1])
 
 
-def test_inverted_lens_mirrors_the_view_order() -> None:
-    normal = nearest_views(view_positions(_geometry("default", width=64, height=8)), 9)
-    inverted = nearest_views(
-        view_positions(_geometry("default", width=64, height=8, invert=True)), 9
-    )
-    np.testing.assert_array_equal(inverted, 8 - normal)
+@pytest.mark.parametrize("name", ["default", "alioscopy-8view"])
+@pytest.mark.parametrize("offset", [0.0, 0.25, 0.5])
+def test_inverted_lens_mirrors_the_view_order(name: str, offset: float) -> None:
+    """View for view, also where subpixels sit on view boundaries (alioscopy-8view at
+    offset 0 and default at 0.25: every position a whole number)."""
+    plain = _geometry(name, width=64, height=8, offset=offset)
+    views = plain.views
+    normal = nearest_views(view_positions(plain), views)
+    inverted_geometry = _geometry(name, width=64, height=8, offset=offset, invert=True)
+    inverted = nearest_views(view_positions(inverted_geometry), views, invert=True)
+    np.testing.assert_array_equal(inverted, views - 1 - normal)
+    assert set(np.unique(inverted)) == set(range(views))
 
 
 def test_offset_of_one_pitch_changes_nothing() -> None:
