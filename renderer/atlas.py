@@ -61,8 +61,10 @@ class AtlasLayout:
 
     @property
     def suffix(self) -> str:
-        """``_qs<cols>x<rows>a<aspect>``, the quilt naming convention."""
-        return f"_qs{self.columns}x{self.rows}a{round(self.aspect, 4):g}"
+        """``_qs<cols>x<rows>a<aspect>``, the quilt naming convention (the aspect to 4
+        decimals, trailing zeros dropped: ``a1.7778``, ``a0.75``, ``a123.4568``)."""
+        aspect = f"{self.aspect:.4f}".rstrip("0").rstrip(".")
+        return f"_qs{self.columns}x{self.rows}a{aspect}"
 
 
 def choose_grid(views: int, width: int, height: int, view_aspect: float) -> tuple[int, int]:

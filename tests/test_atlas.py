@@ -71,6 +71,9 @@ def test_quilt_names() -> None:
     assert quilt_path(Path("q_qs2x2a1.png"), layout) == Path("q_qs5x9a0.75.png")
     assert parse_quilt_name(Path("hop_qs8x6a1.7778.png")) == (8, 6, 1.7778)
     assert parse_quilt_name(Path("plain.png")) is None
+    # The aspect to 4 decimals, never in exponent notation or to 6 significant digits.
+    for aspect, written in ((16 / 9, "1.7778"), (2.0, "2"), (123.45678, "123.4568")):
+        assert AtlasLayout(1, 1, 4, 4, 1, aspect).suffix == f"_qs1x1a{written}"
 
 
 def test_a_layout_too_small_for_its_views_is_refused() -> None:
