@@ -14,6 +14,7 @@ import contextlib
 import os
 import secrets
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import OpenImageIO as oiio
@@ -299,7 +300,13 @@ def read_depth(path: str | os.PathLike[str], channel: str | None = None) -> Dept
     return _depth_image(path, values)
 
 
-def read_packed(path: str | os.PathLike[str]) -> tuple[np.ndarray, DepthImage]:
+PackedHalves = Literal["squeezed", "full"]
+PACKED_HALVES: tuple[str, ...] = ("squeezed", "full")
+
+
+def read_packed(
+    path: str | os.PathLike[str], halves: PackedHalves = "squeezed"
+) -> tuple[np.ndarray, DepthImage]:
     """Split a side-by-side 2D+Z frame (Philips WOWvx layout) into colour and depth.
 
     The left half is the colour (as read_color returns it), the right half the
@@ -307,14 +314,27 @@ def read_packed(path: str | os.PathLike[str]) -> tuple[np.ndarray, DepthImage]:
     and B: video coding leaves them slightly unequal, and the mean is the best
     estimate of the grey that was encoded. The file's width must be even. For
     integer files the depth keeps code units (``integer_max`` 255 or 65535),
-    though the mean may be fractional.
+    though the mean may be fractional. ``halves``: see :func:`split_packed`.
     """
     rgb, _ = _read_rgb(path)
-    return split_packed(rgb, str(path))
+    return split_packed(rgb, str(path), halves)
 
 
-def split_packed(rgb: np.ndarray, source: str) -> tuple[np.ndarray, DepthImage]:
-    """The colour (left half) and depth (right half) of a decoded 2D+Z frame; see read_packed."""
+def split_packed(
+    rgb: np.ndarray, source: str, halves: PackedHalves = "squeezed"
+) -> tuple[np.ndarray, DepthImage]:
+    """The colour (left half) and depth (right half) of a decoded 2D+Z frame; see read_packed.
+
+    ``halves``: ``squeezed`` (2D+Z as WOWvx defines it, lenticular.md §4: each half
+    the whole picture at half its width) widens both back to the frame's width,
+    so that pixels are square and disparities count pixels of the picture shown:
+    each pixel twice, so that a colour edge stays on its depth edge, a depth edge
+    stays a step, a hole a hole, and a frame that :func:`renderer.wowvx.pack_2dz`
+    made of pair-constant content comes back exactly; ``full``: each half is the
+    picture at its own size, taken as it is.
+    """
+    if halves not in PACKED_HALVES:
+        raise InputError(f"packed halves: expected squeezed or full, got {halves!r}")
     width = rgb.shape[1]
     if width % 2:
         raise InputError(
@@ -325,9 +345,11 @@ def split_packed(rgb: np.ndarray, source: str) -> tuple[np.ndarray, DepthImage]:
     right = rgb[:, half:]
     check_grey_depth(right, source)
     # Mean in float64 so 16-bit codes average exactly before the float32 cast.
-    grey = right.astype(np.float64).mean(axis=2)
+    grey = right.astype(np.float64).mean(axis=2).astype(np.float32)
+    if halves == "squeezed":
+        color, grey = np.repeat(color, 2, axis=1), np.repeat(grey, 2, axis=1)
     integer_max = {np.dtype(np.uint8): 255, np.dtype(np.uint16): 65535}.get(rgb.dtype)
-    depth = DepthImage(values=grey.astype(np.float32), integer_max=integer_max, source=source)
+    depth = DepthImage(values=grey, integer_max=integer_max, source=source)
     return color, depth
 
 

@@ -25,7 +25,9 @@ class LoadedFrame:
     """The WOWvx header of a packed 2D+Z frame, when it carries one."""
 
 
-def declipse_from_image(image: np.ndarray, spec: DepthSpec, source: str) -> LoadedFrame:
+def declipse_from_image(
+    image: np.ndarray, spec: DepthSpec, source: str, halves: io.PackedHalves = "squeezed"
+) -> LoadedFrame:
     """A Declipse frame: four quadrants of W/2 x H/2 (lenticular.md §4).
 
     ============================ ================================
@@ -37,6 +39,7 @@ def declipse_from_image(image: np.ndarray, spec: DepthSpec, source: str) -> Load
     frame's depth kind. The two layers are converted as one depth image, so
     a disparity map's D and any remapping are shared and both layers shift
     alike. The WOWvx header, if any, sits in the colour quadrant's top row.
+    ``halves``: as for a 2D+Z frame (:func:`renderer.io.split_packed`).
     """
     height = image.shape[0]
     if height % 2:
@@ -44,8 +47,8 @@ def declipse_from_image(image: np.ndarray, spec: DepthSpec, source: str) -> Load
             f"{source}: Declipse frame has odd height {height}; expected two rows of quadrants"
         )
     half = height // 2
-    color, depth = io.split_packed(image[:half], source)
-    background_color, background_depth = io.split_packed(image[half:], source)
+    color, depth = io.split_packed(image[:half], source, halves)
+    background_color, background_depth = io.split_packed(image[half:], source, halves)
     stacked = replace(depth, values=np.concatenate([depth.values, background_depth.values], axis=0))
     loaded = frame_from_arrays(np.concatenate([color, background_color], axis=0), stacked, spec)
     both = loaded.frame
@@ -86,9 +89,11 @@ def load_frame(
     spec: DepthSpec | None = None,
     depth_channel: str | None = None,
     declipse: str | Path | None = None,
+    packed_halves: io.PackedHalves = "squeezed",
 ) -> LoadedFrame:
     """Read a V+D frame from separate colour and depth files, one packed 2D+Z image,
-    or one Declipse image (2D+Z with a background layer)."""
+    or one Declipse image (2D+Z with a background layer). ``packed_halves``: how a
+    packed or Declipse image's halves hold the picture (:func:`renderer.io.split_packed`)."""
     spec = spec or DepthSpec()
     if packed is not None or declipse is not None:
         if color is not None or depth is not None or (packed is not None and declipse is not None):
@@ -101,8 +106,9 @@ def load_frame(
             image = image.copy()
             image[0] = image[1]
         if declipse is not None:
-            return replace(declipse_from_image(image, spec, str(declipse)), header=header)
-        rgb, raw = io.split_packed(image, str(packed))
+            loaded = declipse_from_image(image, spec, str(declipse), packed_halves)
+            return replace(loaded, header=header)
+        rgb, raw = io.split_packed(image, str(packed), packed_halves)
         return replace(frame_from_arrays(rgb, raw, spec), header=header)
     else:
         if color is None or depth is None:

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
+from .io import split_packed
 from .metrics import to_float
 
 HEADER_ID = 0xF1
@@ -248,7 +249,8 @@ def pack_2dz(
 def unpack_2dz(
     image: np.ndarray, full_width: bool = True
 ) -> tuple[np.ndarray, np.ndarray, HeaderRead | None]:
-    """(colour, nearness, header or None) of a side-by-side 2D+Z frame.
+    """(colour, nearness, header or None) of a side-by-side 2D+Z frame, split as
+    ``--packed`` reads it (:func:`renderer.io.split_packed`).
 
     colour keeps the image's dtype; nearness is float32 in [0, 1], the mean of
     the right half's channels over full scale (video coding leaves them
@@ -259,13 +261,8 @@ def unpack_2dz(
     row (its first 160 stored pixels, 320 once stretched).
     """
     _check_rgb(image, "2D+Z frame")
-    if image.shape[1] % 2:
-        raise InputError(f"2D+Z frame: odd width {image.shape[1]}; expected two equal halves")
-    half = image.shape[1] // 2
-    color = np.ascontiguousarray(image[:, :half])
-    nearness = to_float(image[:, half:]).astype(np.float64).mean(axis=2).astype(np.float32)
+    color, depth = split_packed(image, "2D+Z frame", "squeezed" if full_width else "full")
+    scale = float(depth.integer_max) if depth.integer_max else 1.0
+    nearness = (depth.values / scale).astype(np.float32)
     header = read_header(image)
-    if full_width:
-        color = np.repeat(color, 2, axis=1)
-        nearness = np.repeat(nearness, 2, axis=1)
     return color, nearness, header

@@ -300,6 +300,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
             options.depth_spec(profile),
             options.depth_channel,
             settings.max_pixels,
+            options.packed_halves,
         )
         synthesis = options.synthesis(profile, loaded)
         layout = options.layout(profile, synthesis, loaded.frame)

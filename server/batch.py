@@ -481,7 +481,8 @@ class _Reader:
     def __init__(self, job: BatchJob, profile: Profile) -> None:
         self.job, self.spec = job, job.options.depth_spec(profile)
         video = job.packed is not None and is_video(job.packed)
-        self.video = PackedVideoReader(Path(str(job.packed))) if video else None
+        halves = job.options.packed_halves
+        self.video = PackedVideoReader(Path(str(job.packed)), halves) if video else None
 
     def __call__(self, inputs: FrameInputs) -> LoadedFrame:
         if self.video is not None:
@@ -495,6 +496,7 @@ class _Reader:
             self.spec,
             self.job.options.depth_channel,
             declipse=paths.get("declipse"),
+            packed_halves=self.job.options.packed_halves,
         )
 
     def close(self) -> None:

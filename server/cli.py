@@ -90,6 +90,13 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
         type=Path,
         help="Declipse image: colour | depth over background colour | background depth",
     )
+    source.add_argument(
+        "--packed-halves",
+        choices=("squeezed", "full"),
+        help="--packed, --declipse: squeezed (default; 2D+Z as WOWvx defines it): each half "
+        "is the picture at half width, widened back on reading; full: each half is the "
+        "picture at its own size",
+    )
     depth = parser.add_argument_group("depth")
     depth.add_argument(
         "--depth-kind",
@@ -259,6 +266,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         options.depth_spec(profile),
         options.depth_channel,
         declipse=args.declipse,
+        packed_halves=options.packed_halves,
     )
     settings = options.synthesis(profile, loaded)
     frame = loaded.frame
@@ -642,7 +650,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
     else:
         views = [parse_view_spec(text) for text in args.view]
         loaded = load_frame(
-            args.color, args.depth, args.packed, spec, channel, declipse=args.declipse
+            args.color,
+            args.depth,
+            args.packed,
+            spec,
+            channel,
+            declipse=args.declipse,
+            packed_halves=options.packed_halves,
         )
         inputs = (
             ("color", args.color),
@@ -665,7 +679,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         if real.shape[:2] != (frame.height, frame.width):
             raise InputError(
                 f"{view.path}: image is {real.shape[1]}x{real.shape[0]}, the colour image "
-                f"{args.left or args.color or args.packed} is {frame.width}x{frame.height}"
+                f"{args.left or args.color or args.packed or args.declipse} is "
+                f"{frame.width}x{frame.height}"
             )
         targets.append((str(view.path), view.s, real, None))
     error_paths = _error_image_paths(args.error_image, len(targets))

@@ -16,6 +16,7 @@ import numpy as np
 from renderer import io
 from renderer.depth import DepthImage, DepthSpec
 from renderer.errors import InputError
+from renderer.io import PackedHalves
 from renderer.loading import LoadedFrame, frame_from_arrays, load_frame
 from server.errors import ServiceError
 
@@ -75,13 +76,17 @@ def _stage(directory: Path, field: str, data: bytes, max_pixels: int) -> Path:
 
 
 def decode_frame(
-    files: dict[str, bytes], spec: DepthSpec, depth_channel: str | None, max_pixels: int
+    files: dict[str, bytes],
+    spec: DepthSpec,
+    depth_channel: str | None,
+    max_pixels: int,
+    packed_halves: PackedHalves = "squeezed",
 ) -> LoadedFrame:
     """Decode ``color`` + ``depth`` or ``packed`` uploads into a frame (messages name the field)."""
     with tempfile.TemporaryDirectory(prefix="lentimux-") as scratch:
         directory = Path(scratch)
         try:
-            return _decode(directory, files, spec, depth_channel, max_pixels)
+            return _decode(directory, files, spec, depth_channel, max_pixels, packed_halves)
         except InputError as exc:  # name the form field, not the scratch file
             raise type(exc)(_field_names(str(exc), directory)) from None
 
@@ -97,6 +102,7 @@ def _decode(
     spec: DepthSpec,
     depth_channel: str | None,
     max_pixels: int,
+    packed_halves: PackedHalves,
 ) -> LoadedFrame:
     single = [name for name in ("packed", "declipse") if name in files]
     if single:
@@ -107,8 +113,8 @@ def _decode(
         path = _stage(directory, single[0], files[single[0]], max_pixels)
         # As from the command line, including a WOWvx header on the top line.
         if single[0] == "packed":
-            return load_frame(packed=path, spec=spec)
-        return load_frame(declipse=path, spec=spec)
+            return load_frame(packed=path, spec=spec, packed_halves=packed_halves)
+        return load_frame(declipse=path, spec=spec, packed_halves=packed_halves)
     if "color" in files and "depth" in files:
         rgb = io.read_color(_stage(directory, "color", files["color"], max_pixels))
         raw = io.read_depth(_stage(directory, "depth", files["depth"], max_pixels), depth_channel)

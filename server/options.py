@@ -42,6 +42,7 @@ class RenderOptions(BaseModel):
     color_encoding: Literal["auto", "srgb", "linear"] = "auto"
     depth_kind: Literal["nearness", "farness", "metric", "disparity"] | None = None
     depth_channel: str | None = Field(None, max_length=64)
+    packed_halves: Literal["squeezed", "full"] = "squeezed"  # renderer.io.split_packed
     near: float | None = Field(None, gt=0.0, allow_inf_nan=False)
     far: float | None = Field(None, gt=0.0, allow_inf_nan=False)
     depth_unknown: float | None = Field(None, ge=-3.4e38, le=3.4e38, allow_inf_nan=False)

@@ -29,10 +29,10 @@ DEFAULT_RATE = Fraction(24, 1)
 class PackedVideoReader:
     """Sequential access to the frames of a 2D+Z video: ask for increasing frame numbers."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, halves: io.PackedHalves = "squeezed") -> None:
         import av
 
-        self.path = path
+        self.path, self.halves = path, halves
         try:
             self._container = av.open(str(path))
             self._stream = self._container.streams.video[0]
@@ -64,16 +64,8 @@ class PackedVideoReader:
             self._position += 1
         assert picture is not None
         image = picture.to_ndarray(format="rgb24")
-        if image.shape[1] % 2:
-            raise InputError(
-                f"{self.path}: frame width {image.shape[1]} is odd; 2D+Z needs two halves"
-            )
-        half = image.shape[1] // 2
-        io.check_grey_depth(image[:, half:], f"{self.path}#{frame}")
-        depth = (
-            image[:, half:].astype(np.float32).mean(axis=2)
-        )  # coding makes R, G, B differ slightly
-        return np.ascontiguousarray(image[:, :half]), DepthImage(depth, 255, f"{self.path}#{frame}")
+        # As a --packed image frame is split (coding leaves R, G, B of the grey unequal).
+        return io.split_packed(image, f"{self.path}#{frame}", self.halves)
 
     def close(self) -> None:
         self._container.close()

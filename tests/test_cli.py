@@ -135,11 +135,13 @@ def test_bench_json_names_the_renderer_and_stages() -> None:
         for name in methods
         if name != "direct"
     }
+    # The JSON's milliseconds are rounded to 0.01: allow for that on sub-millisecond stages.
     for name, ms in as_quilt.items():
-        assert methods[name]["atlas_fps"] == pytest.approx(1000.0 / ms, rel=0.01)
+        assert methods[name]["atlas_fps"] == pytest.approx(1000.0 / ms, rel=0.01 + 0.006 / ms)
     for method in ("raymarch", "sweep"):
         ratio = report[f"{method}_over_mesh_passes"]["atlas_fps"]
-        assert ratio == pytest.approx(as_quilt["mesh-passes"] / as_quilt[method], rel=0.01)
+        expected = as_quilt["mesh-passes"] / as_quilt[method]
+        assert ratio == pytest.approx(expected, rel=0.01 + 0.006 / as_quilt[method])
     assert "text" not in report  # the figures only
     table = lentimux("bench", "--frames", 1, "--size", "192x108", "--views", 4)
     assert "raymarch / mesh-passes:" in table.stdout

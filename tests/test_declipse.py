@@ -38,7 +38,7 @@ def _declipse(path: Path, height: int = 24, width: int = 32) -> dict[str, np.nda
 
 def test_quadrants_are_read_in_the_specified_order(tmp_path: Path) -> None:
     expected = _declipse(tmp_path / "frame.png")
-    frame = load_frame(declipse=tmp_path / "frame.png").frame
+    frame = load_frame(declipse=tmp_path / "frame.png", packed_halves="full").frame
     assert frame.has_background
     np.testing.assert_array_equal(frame.color, expected["color"])
     np.testing.assert_array_equal(frame.background_color, expected["background_color"])
@@ -47,6 +47,10 @@ def test_quadrants_are_read_in_the_specified_order(tmp_path: Path) -> None:
     np.testing.assert_allclose(
         frame.background_nearness, expected["background_depth"] / 255.0, atol=1e-6
     )
+    # Squeezed halves (the default, as 2D+Z): each quadrant widened back to twice its width.
+    wide = load_frame(declipse=tmp_path / "frame.png").frame
+    assert wide.color.shape == (24, 64, 3) and wide.background_nearness is not None
+    np.testing.assert_allclose(wide.background_nearness[:, 1::2], frame.background_nearness)
 
 
 def test_a_declipse_frame_with_odd_height_is_refused(tmp_path: Path) -> None:

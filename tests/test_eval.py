@@ -378,15 +378,17 @@ def test_scene_options_need_a_scene(capsys: pytest.CaptureFixture[str], tmp_path
 def test_a_declipse_frame_is_scored_like_its_layers(
     sample: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """A Declipse frame whose background layer repeats the foreground scores as 2D+Z does."""
+    """A Declipse frame whose background layer repeats the foreground scores as 2D+Z does
+    (halves at full size: --packed-halves full)."""
     color = io.read_color(sample / "color_0001.png")
     grey = np.round(io.read_depth(sample / "depth_0001.png").values / 257.0).astype(np.uint8)
     half = np.concatenate([color, np.dstack([grey] * 3)], axis=1)
     declipse = io.write_image(tmp_path / "declipse.png", np.concatenate([half, half], axis=0))
     packed = io.write_image(tmp_path / "packed.png", half)
     view = f"{sample / 'view_0001_08.png'}@1"
-    from_declipse = _eval_json(capsys, "--declipse", declipse, "--view", view)
-    from_packed = _eval_json(capsys, "--packed", packed, "--view", view)
+    full = ("--packed-halves", "full")
+    from_declipse = _eval_json(capsys, "--declipse", declipse, "--view", view, *full)
+    from_packed = _eval_json(capsys, "--packed", packed, "--view", view, *full)
     assert from_declipse["mode"] == "views" and from_declipse["source"]["declipse"] == str(declipse)
     assert from_declipse["views"][0]["psnr_visible"] == pytest.approx(
         from_packed["views"][0]["psnr_visible"], abs=0.5

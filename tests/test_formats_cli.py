@@ -261,3 +261,41 @@ def test_2dz_carries_disparity_and_convergence_in_its_header(tmp_path: Path) -> 
     np.testing.assert_array_equal(
         io.read_color(tmp_path / "h.png"), io.read_color(tmp_path / "g.png")
     )
+
+
+def test_a_2dz_frame_renders_back_as_its_source(tmp_path: Path) -> None:
+    """--2dz writes each half squeezed to half width (WOWvx); --packed widens them back, so
+    the frame renders at its own size and aspect, with the same disparity: the quilt of
+    the halves each widened pixel for pixel, given as --color and --depth."""
+    from renderer.resources import configs_dir
+
+    text = (configs_dir() / "default.toml").read_text()
+    text = text.replace("width = 1920", "width = 320").replace("height = 1080", "height = 180")
+    profile = tmp_path / "small.toml"
+    profile.write_text(text.replace('name = "default"', 'name = "small"'))
+    assert lentimux("sample", tmp_path, "--size", "320x180").returncode == 0
+    source = ("--color", tmp_path / "color_0001.png", "--depth", tmp_path / "depth_0001.png")
+    packed = tmp_path / "z.png"
+    done = lentimux("render", *source, "--profile", profile, "--2dz", packed)
+    assert done.returncode == 0, done.stderr
+    again = lentimux(
+        "render", "--packed", packed, "--profile", profile, "--atlas", tmp_path / "b.png"
+    )
+    assert again.returncode == 0, again.stderr
+    # The oracle: the halves widened by hand (the header's top row replaced by the next).
+    image = io.read_color(packed)
+    image[0] = image[1]
+    color, depth = np.repeat(image[:, :160], 2, axis=1), np.repeat(image[:, 160:], 2, axis=1)
+    io.write_image(tmp_path / "c.png", color)
+    io.write_image(tmp_path / "d.png", depth[..., 0])
+    by_hand = ("--color", tmp_path / "c.png", "--depth", tmp_path / "d.png")
+    oracle = lentimux("render", *by_hand, "--profile", profile, "--atlas", tmp_path / "o.png")
+    assert oracle.returncode == 0, oracle.stderr
+    (got,), (expected,) = tmp_path.glob("b_qs*.png"), tmp_path.glob("o_qs*.png")
+    assert got.name == "b_qs3x3a1.7778.png" and expected.name == "o_qs3x3a1.7778.png"
+    np.testing.assert_array_equal(io.read_color(got), io.read_color(expected))
+    # Read as full-size halves instead, the frame is half as wide: another layout.
+    full = ("--packed-halves", "full", "--atlas", tmp_path / "f.png")
+    done = lentimux("render", "--packed", packed, "--profile", profile, *full)
+    assert done.returncode == 0, done.stderr
+    assert next(tmp_path.glob("f_qs*.png")).name == "f_qs5x2a0.8889.png"

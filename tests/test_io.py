@@ -260,7 +260,7 @@ def test_packed_split(tmp_path):
     tint = np.random.default_rng(3).integers(-6, 7, (6, 8, 3))
     depth = np.clip(np.dstack([rand_u8(6, 8)] * 3).astype(int) + tint, 0, 255).astype(np.uint8)
     path = io.write_image(tmp_path / "packed.png", np.concatenate([colour, depth], axis=1))
-    got_colour, got_depth = io.read_packed(path)
+    got_colour, got_depth = io.read_packed(path, "full")
     np.testing.assert_array_equal(got_colour, colour)
     assert got_colour.flags.c_contiguous
     assert got_depth.integer_max == 255
@@ -271,10 +271,24 @@ def test_packed_16bit_grey_depth_exact(tmp_path):
     colour = rand_u16(4, 4, 3)
     grey = rand_u16(4, 4)
     frame = np.concatenate([colour, np.dstack([grey] * 3)], axis=1)
-    got_colour, got_depth = io.read_packed(io.write_image(tmp_path / "p16.tif", frame))
+    got_colour, got_depth = io.read_packed(io.write_image(tmp_path / "p16.tif", frame), "full")
     np.testing.assert_array_equal(got_colour, colour)
     assert got_depth.integer_max == 65535
     np.testing.assert_array_equal(got_depth.values, grey.astype(np.float32))
+
+
+def test_squeezed_halves_are_widened_back(tmp_path):
+    """2D+Z as WOWvx defines it (the default): each half the picture at half its width,
+    widened back to the frame's full width pixel for pixel (a colour edge stays on its
+    depth edge), in the file's own bit depth."""
+    colour = np.array([[[0, 100, 200], [200, 40, 0]]], np.uint16).repeat(3, axis=0)
+    grey = np.array([[1000, 3000]], np.uint16).repeat(3, axis=0)
+    frame = np.concatenate([colour, np.dstack([grey] * 3)], axis=1)
+    wide, depth = io.read_packed(io.write_image(tmp_path / "z.tif", frame))
+    assert wide.shape == (3, 4, 3) and wide.dtype == np.uint16
+    np.testing.assert_array_equal(wide[1], colour[1, [0, 0, 1, 1]])
+    np.testing.assert_array_equal(depth.values[1], [1000, 1000, 3000, 3000])
+    assert depth.integer_max == 65535
 
 
 def test_a_stereo_pair_is_not_taken_for_2dz(tmp_path):
@@ -479,4 +493,5 @@ def test_a_packed_float_frame_with_infinite_depth_is_no_colour_half(tmp_path):
     frame = np.concatenate([np.full((4, 6, 3), 0.25, np.float32), np.dstack([depth] * 3)], axis=1)
     path = io.write_image(tmp_path / "inf.exr", frame, 32)
     colour, got = io.read_packed(path)  # no warning (the suite turns warnings into errors)
-    assert colour.shape == (4, 6, 3) and np.isinf(got.values[::2]).all()
+    assert colour.shape == (4, 12, 3) and np.isinf(got.values[::2]).all()
+    assert np.isfinite(got.values[1::2]).all()

@@ -119,6 +119,18 @@ def test_atlas_in_other_formats(
     assert atlas.shape == (180, 320, 3)
 
 
+def test_packed_halves_are_a_field(client: TestClient, frame_files: dict[str, bytes]) -> None:
+    """The packed upload holds two 160x90 halves: squeezed (the default) they are a picture
+    twice as wide; full, each half is the picture."""
+    upload = {"packed": frame_files["packed"]}
+    squeezed = _render(client, upload, output="atlas")
+    full = _render(client, upload, output="atlas", packed_halves="full")
+    assert squeezed.status_code == full.status_code == 200, (squeezed.text, full.text)
+    assert squeezed.headers["x-lentimux-quilt-suffix"].endswith("a3.5556")
+    assert full.headers["x-lentimux-quilt-suffix"].endswith("a1.7778")
+    _error(_render(client, upload, packed_halves="half"), 422, "invalid_option")
+
+
 def test_options_are_honoured(client: TestClient, frame_files: dict[str, bytes]) -> None:
     files = {"color": frame_files["color"], "depth": frame_files["depth_exr"]}
     response = _render(
