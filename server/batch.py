@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import os
 import re
 import sys
 import time
@@ -248,12 +249,22 @@ def _inputs(job: BatchJob) -> dict[str, str | None]:
     return inputs
 
 
-def _params_hash(job: BatchJob, profile: Profile) -> str:
+def _params_hash(job: BatchJob, profile: Profile, output_dir: Path) -> str:
+    """What decides the pixels of a frame, hashed. Paths count relative to the output
+    folder (where the manifest lives), so that the same job run from another folder, or
+    typed with absolute paths, or moved with its files, is the same job; the profile by
+    its contents, not by how it was named."""
+
+    def where(path: str | None) -> str | None:
+        return None if path is None else os.path.relpath(os.path.abspath(path), output_dir)
+
+    options = job.options.model_dump(mode="json")
+    del options["profile"]
     decided_by = {
-        "options": job.options.model_dump(mode="json"),
+        "options": options,
         "profile": profile.model_dump(mode="json"),
-        "outputs": {"panel": job.panel, "atlas": job.atlas},
-        "inputs": _inputs(job),
+        "outputs": {"panel": where(job.panel), "atlas": where(job.atlas)},
+        "inputs": {role: where(path) for role, path in _inputs(job).items()},
     }
     return hashlib.sha256(json.dumps(decided_by, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -292,8 +303,10 @@ class Manifest:
 
     def is_done(self, inputs: FrameInputs, outputs: list[Path]) -> bool:
         record = self.frames.get(str(inputs.frame))
+        if record is not None and record.get("status") != "done":
+            record = record.get("done_before")  # a later run failed without writing
         return (
-            record is not None
+            isinstance(record, dict)
             and record.get("status") == "done"
             and record.get("params") == self.params_hash
             and record.get("inputs") == inputs.signature()
@@ -303,6 +316,19 @@ class Manifest:
     def record(self, frame: int, status: str, **details: Any) -> None:
         self.frames[str(frame)] = {"status": status, "params": self.params_hash, **details}
         self.save()
+
+    def record_failure(self, frame: int, reason: str, outputs_untouched: bool) -> None:
+        """A failed frame. When it failed before anything was written, its outputs are
+        still those of the last run that made them: that run's record is kept with it
+        (``done_before``), so that a run that fails (a mistyped pattern, a corrupt
+        input) costs nothing when the job that made them is run again."""
+        previous = self.frames.get(str(frame))
+        details: dict[str, Any] = {"error": reason}
+        if outputs_untouched and previous is not None:
+            done = previous if previous.get("status") == "done" else previous.get("done_before")
+            if isinstance(done, dict) and done.get("status") == "done":
+                details["done_before"] = done
+        self.record(frame, "failed", **details)
 
     def save(self) -> None:
         body = {
@@ -420,12 +446,13 @@ def _run_locked(
     quiet: bool,
     log: Callable[[str], None],
 ) -> BatchSummary:
-    manifest = Manifest(output_dir / MANIFEST_NAME, _params_hash(job, profile), profile, job)
+    params_hash = _params_hash(job, profile, output_dir)
+    manifest = Manifest(output_dir / MANIFEST_NAME, params_hash, profile, job)
     summary = BatchSummary()
     for frame, reason in sorted(missing.items()):
         summary.failed[frame] = reason
         log(f"batch: frame {frame}: {reason}")
-        manifest.record(frame, "failed", error=reason)
+        manifest.record_failure(frame, reason, outputs_untouched=True)
     if missing and job.on_error == "stop":
         summary.stopped = f"frame {min(missing)}: {missing[min(missing)]}"
         return summary
@@ -545,10 +572,10 @@ def _pipeline(
     progress: Progress,
     log: Callable[[str], None],
 ) -> None:
-    def fail(frame: int, error: BaseException) -> None:
+    def fail(frame: int, error: BaseException, wrote: bool = False) -> None:
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
         summary.failed[frame] = reason
-        manifest.record(frame, "failed", error=reason)
+        manifest.record_failure(frame, reason, outputs_untouched=not wrote)
         log(f"batch: frame {frame} failed: {reason}")
         if job.on_error == "stop":
             raise StopBatch(f"frame {frame}: {reason}")
@@ -574,7 +601,7 @@ def _run(
     manifest: Manifest,
     summary: BatchSummary,
     progress: Progress,
-    fail: Callable[[int, BaseException], None],
+    fail: Callable[..., None],
     read: _Reader,
     write: _Writer,
     sequential: bool,
@@ -589,7 +616,7 @@ def _run(
             try:
                 outputs = future.result()
             except Exception as exc:
-                fail(inputs.frame, exc)
+                fail(inputs.frame, exc, wrote=True)  # some outputs may be new
                 continue
             manifest.record(inputs.frame, "done", outputs=outputs, inputs=inputs.signature())
             summary.done.append(inputs.frame)

@@ -118,6 +118,53 @@ def test_batch_renders_skips_and_redoes(shot: Path, tmp_path: Path) -> None:
     )
 
 
+def test_a_failed_run_costs_the_job_before_it_nothing(shot: Path, tmp_path: Path) -> None:
+    """A mistyped pattern fails every frame and writes nothing: the frames the right
+    job made are still there, and running it again skips them."""
+    assert _summary(_batch(shot, tmp_path, "--frames", "1-6")) == (6, 0, 0)
+    typo = lentimux(
+        "batch",
+        "--color",
+        shot / "colour_%04d.png",
+        "--depth",
+        shot / "depth_####.png",
+        "-o",
+        tmp_path / "panel_%04d.png",
+        "--profile",
+        shot / "small.toml",
+        "--frames",
+        "1-6",
+        "--on-error",
+        "skip",
+    )
+    assert typo.returncode == 2 and _summary(typo) == (0, 0, 6)
+    records = json.loads((tmp_path / "lentimux-manifest.json").read_text())["frames"]
+    assert {record["status"] for record in records.values()} == {"failed"}
+    assert _summary(_batch(shot, tmp_path, "--frames", "1-6")) == (0, 6, 0)
+
+
+def test_the_same_job_from_another_folder_resumes(shot: Path, tmp_path: Path) -> None:
+    """Paths count relative to the outputs' folder: run from elsewhere, or with relative
+    paths instead of absolute ones, the job is the same one."""
+    assert _summary(_batch(shot, tmp_path, "--frames", "1-3")) == (3, 0, 0)
+    relative = lentimux(
+        "batch",
+        "--color",
+        os.path.relpath(shot / "color_%04d.png", tmp_path),
+        "--depth",
+        os.path.relpath(shot / "depth_####.png", tmp_path),
+        "-o",
+        "panel_%04d.png",
+        "--profile",
+        os.path.relpath(shot / "small.toml", tmp_path),
+        "--frames",
+        "1-3",
+        cwd=tmp_path,
+    )
+    assert relative.returncode == 0, relative.stderr
+    assert _summary(relative) == (0, 3, 0)
+
+
 def test_batch_output_is_lentimux_render_output_byte_for_byte(shot: Path, tmp_path: Path) -> None:
     batch = _batch(shot, tmp_path, "--frames", "2-3", "--atlas", tmp_path / "atlas_%04d.png")
     assert batch.returncode == 0, batch.stderr
