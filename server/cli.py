@@ -133,9 +133,8 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
     views.add_argument(
         "--method",
         choices=("raymarch", "mesh", "mrt", "direct", "sweep"),
-        default="raymarch",
-        help="view synthesis method (direct: each panel subpixel synthesized at its own "
-        "view position, no atlas)",
+        help="view synthesis method (default raymarch; direct: each panel subpixel "
+        "synthesized at its own view position, no atlas)",
     )
     views.add_argument(
         "--holes",
@@ -385,6 +384,24 @@ def _weave_quilt(args: argparse.Namespace) -> int:
     columns, rows = args.quilt if args.quilt else (None, None)
     atlas, layout = read_quilt(args.from_quilt, columns, rows, args.views)
     profile = load_profile(args.profile, args.profiles_dir)
+    # The quilt's views are made: what would make them changes nothing here.
+    weave_options = {"profile", "views", "quilt", "color_encoding"}
+    for name in sorted(_options(args).model_fields_set - weave_options):
+        flag = "--" + name.replace("_", "-")
+        print(f"lentimux: note: {flag} has no effect with --from-quilt", file=sys.stderr)
+    tiles = layout.columns * layout.rows
+    if layout.views < tiles:
+        print(
+            f"lentimux: note: {layout.views} of the quilt's {tiles} tiles are woven "
+            f"(tiles {layout.views}..{tiles - 1} are left out)",
+            file=sys.stderr,
+        )
+    if profile.views.count != layout.views:
+        print(
+            f"lentimux: note: profile {profile.name} is for {profile.views.count} views; "
+            f"the quilt's {layout.views} are woven",
+            file=sys.stderr,
+        )
     profile = profile.model_copy(
         update={"views": profile.views.model_copy(update={"count": layout.views})}
     )

@@ -102,7 +102,32 @@ def test_quilt_in_and_2dz_out(tmp_path: Path) -> None:
     quilt = next(tmp_path.glob("q_qs3x3a*.png"))
     woven = lentimux("render", "--from-quilt", quilt, "-o", tmp_path / "panel.png")
     assert woven.returncode == 0, woven.stderr
+    assert "note:" not in woven.stderr
     assert io.read_color(tmp_path / "panel.png").shape == (1080, 1920, 3)
+    # Options that make views change nothing with a quilt, and a mismatch is said.
+    told = lentimux(
+        "render",
+        "--from-quilt",
+        quilt,
+        "-o",
+        tmp_path / "p5.png",
+        "--views",
+        5,
+        "--profile",
+        "alioscopy-8view",
+        "--disparity",
+        50,
+        "--method",
+        "mesh",
+    )
+    assert told.returncode == 0, told.stderr
+    for note in (
+        "--disparity has no effect with --from-quilt",
+        "--method has no effect with --from-quilt",
+        "5 of the quilt's 9 tiles are woven",
+        "profile alioscopy-8view is for 8 views; the quilt's 5 are woven",
+    ):
+        assert f"note: {note}" in told.stderr, told.stderr
     liar = tmp_path / "q_qs7x7a1.png"  # 1920 is no multiple of 7
     liar.write_bytes(quilt.read_bytes())
     lied = lentimux("render", "--from-quilt", liar, "-o", tmp_path / "p2.png")
