@@ -28,10 +28,20 @@ uniform float u_inv_columns;
 
 out vec4 f_color;
 
+// Texel `at` of view `view` in the atlas.
+ivec2 view_texel(int view, ivec2 at) {
 #if INTERLEAVED
-// View `view` sampled at the centre of subpixel column k in row y, from an
-// atlas of views side by side per pixel (common.glsl's side_by_side_texel).
-// Bilinear by hand: the texture's own filter would mix neighbouring views.
+    return side_by_side_texel(at, view, u_views);
+#else
+    return ivec2(tile_origin(view, u_layout, u_tile_size, u_inv_columns)) + at;
+#endif
+}
+
+// View `view` sampled at the centre of subpixel column k in row y, bilinear
+// by hand within the view (clamped at its edges, as GL LINEAR with
+// CLAMP_TO_EDGE samples a texture of its own): the same arithmetic for both
+// storages, so that the panel does not depend on which one the views are
+// in, and the texture's own filter cannot mix neighbouring views.
 vec4 sample_view(int view, float k, float y) {
     vec2 at = vec2(k + 0.5, y + 0.5) * u_tile_scale;
 #if MIRROR
@@ -42,24 +52,12 @@ vec4 sample_view(int view, float k, float y) {
     vec2 f = p - base;
     ivec2 lo = ivec2(base);
     ivec2 hi = min(lo + 1, ivec2(u_tile_size) - 1);
-    vec4 a = texelFetch(u_atlas, side_by_side_texel(lo, view, u_views), 0);
-    vec4 b = texelFetch(u_atlas, side_by_side_texel(ivec2(hi.x, lo.y), view, u_views), 0);
-    vec4 c = texelFetch(u_atlas, side_by_side_texel(ivec2(lo.x, hi.y), view, u_views), 0);
-    vec4 d = texelFetch(u_atlas, side_by_side_texel(hi, view, u_views), 0);
+    vec4 a = texelFetch(u_atlas, view_texel(view, lo), 0);
+    vec4 b = texelFetch(u_atlas, view_texel(view, ivec2(hi.x, lo.y)), 0);
+    vec4 c = texelFetch(u_atlas, view_texel(view, ivec2(lo.x, hi.y)), 0);
+    vec4 d = texelFetch(u_atlas, view_texel(view, hi), 0);
     return mix(mix(a, b, f.x), mix(c, d, f.x), f.y);
 }
-#else
-// View `view` sampled at the centre of subpixel column k in row y.
-vec4 sample_view(int view, float k, float y) {
-    vec2 at = vec2(k + 0.5, y + 0.5) * u_tile_scale;
-#if MIRROR
-    at = mix(at, u_tile_size - at, u_mirror);
-#endif
-    at = clamp(at, vec2(0.5), u_tile_size - 0.5);  // never bleed into the neighbouring tile
-    vec2 texel = tile_origin(view, u_layout, u_tile_size, u_inv_columns) + at;
-    return textureLod(u_atlas, texel * u_inv_atlas_size, 0.0);
-}
-#endif
 
 #if BLEND_LINEAR
 // Blend the two views whose centres bracket the position; hold the end views

@@ -106,8 +106,8 @@ def test_the_side_by_side_atlas_weaves_as_its_quilt_does(
     gpu: Renderer, method: str, lens: dict
 ) -> None:
     """Woven from the side-by-side views, and from the quilt read back and loaded (as
-    the CLI's --load-atlas and HTTP do): the same panel to the 8-bit filter weights
-    (the quilt is filtered with the texture unit's, the side-by-side views by hand)."""
+    --from-quilt and a render asking for the atlas weave it): the same panel, bit for bit
+    (weave.frag filters both storages by the same arithmetic)."""
     profile = _profile(25, **lens)
     frame = _frame(1920, 1080)
     settings = SynthesisSettings(views=25, method=method)  # type: ignore[arg-type]
@@ -116,12 +116,11 @@ def test_the_side_by_side_atlas_weaves_as_its_quilt_does(
     quilt = gpu.read("atlas")
     gpu.load_atlas(quilt, woven.layout)
     gpu.weave(profile, woven.layout)
-    from_quilt = gpu.read("panel")
     assert woven.panel is not None
-    difference = np.abs(woven.panel.astype(int) - from_quilt)
-    # Blended in linear light (linear), one code of filter rounding may come out as two.
-    assert difference.max() <= (2 if lens.get("blend") else 1), difference.max()
-    assert difference.mean() < 0.1, difference.mean()
+    np.testing.assert_array_equal(gpu.read("panel"), woven.panel)
+    with_atlas = gpu.render(frame, profile, settings, atlas=True)
+    assert with_atlas.panel is not None
+    np.testing.assert_array_equal(with_atlas.panel, woven.panel)
 
 
 @pytest.mark.parametrize("method", STORING_SIDE_BY_SIDE)
