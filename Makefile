@@ -12,7 +12,7 @@ EGL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri
 .PHONY: demo test lint bench gpu-bundle gpu-check egl venv clean
 
 demo: venv
-	$(BIN)/lentimux sample $(DEMO)
+	$(BIN)/lentimux sample --force $(DEMO)
 	$(BIN)/lentimux render --color $(DEMO)/color_0001.png --depth $(DEMO)/depth_0001.png \
 		-o $(DEMO)/panel.png --atlas $(DEMO)/quilt.png
 	@echo "demo: panel image and quilt atlas are in $(DEMO)/ (exact views: $(DEMO)/view_0001_*.png)"
@@ -65,4 +65,4 @@ gpu-check:
 	.ci/gpu-check $(or $(OUT),gpu-results)
 
 clean:
-	rm -rf $(VENV) $(DEMO) gpu-bundle gpu-results .pytest_cache
+	rm -rf $(VENV) $(DEMO) eval-demo gpu-bundle gpu-results .pytest_cache

@@ -481,6 +481,17 @@ def cmd_sample(args: argparse.Namespace) -> int:
     convergence = args.convergence if args.convergence is not None else profile.depth.convergence
     if args.frames < 1:
         raise InputError(f"frames: {args.frames} must be at least 1")
+    if args.directory.exists() and not args.directory.is_dir():
+        raise InputError(f"{args.directory}: is a file; sample writes into a directory")
+    if not args.force:
+        writes = ["color_*.png", "depth_*.png", "view_0001_*.png", "sample.json"]
+        there = sorted(p.name for w in writes for p in args.directory.glob(w))
+        if there:
+            raise InputError(
+                f"{args.directory}: already holds {there[0]}"
+                + (f" and {len(there) - 1} more sample files" if len(there) > 1 else "")
+                + "; give another directory, or --force to replace them"
+            )
     args.directory.mkdir(parents=True, exist_ok=True)
     if args.frames > 1:
         from server.batch import Progress, synthetic_frame_arrays
@@ -933,6 +944,10 @@ def _import_visual_json(args: argparse.Namespace) -> int:
     from renderer import io
 
     replaced = target.exists()
+    if replaced and not args.force:
+        raise InputError(
+            f"profiles import: {target} exists; choose another --name, or --force to replace it"
+        )
     io.write_text(target, profile_to_toml(profile))
     lens = profile.lens
     print(
@@ -1182,9 +1197,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="Write a generated V+D frame (color_0001.png, depth_0001.png) "
         "and the exact view for every camera position.",
     )
-    sample.add_argument("directory", type=Path)
+    sample.add_argument("directory", type=Path, help="where the files go (created if missing)")
     sample.add_argument(
-        "--scene", default="layers", help="ground-truth scene (layers, smooth, text)"
+        "--scene",
+        default="layers",
+        choices=("layers", "smooth", "text"),
+        help="ground-truth scene (default layers)",
     )
     sample.add_argument(
         "--size", type=_frame_size, default=(1920, 1080), help="WIDTHxHEIGHT (default 1920x1080)"
@@ -1192,10 +1210,17 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument(
         "--profile", default="default", help="profile giving views, disparity, convergence"
     )
-    sample.add_argument("--profiles-dir", type=Path)
-    sample.add_argument("--views", type=int)
-    sample.add_argument("--disparity", type=float)
-    sample.add_argument("--convergence", type=float)
+    sample.add_argument("--profiles-dir", type=Path, help="folder of your own profiles")
+    sample.add_argument("--views", type=int, help="exact views to write (default: the profile's)")
+    sample.add_argument(
+        "--disparity", type=float, help="D of the exact views, px (default: the profile's)"
+    )
+    sample.add_argument(
+        "--convergence", type=float, help="c of the exact views (default: the profile's)"
+    )
+    sample.add_argument(
+        "--force", action="store_true", help="replace sample files already in the directory"
+    )
     sample.add_argument(
         "--frames",
         type=int,
@@ -1259,7 +1284,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--name", dest="name_as", help="import: name of the new profile (default lkg-<serial>)"
     )
     profiles.add_argument("--views", type=int, help="import: number of views (default 45)")
-    profiles.add_argument("--profiles-dir", type=Path)
+    profiles.add_argument(
+        "--force", action="store_true", help="import: replace a profile of that name"
+    )
+    profiles.add_argument(
+        "--profiles-dir",
+        type=Path,
+        help="folder of your own profiles (default $LENTIMUX_PROFILES_DIR, else ./profiles)",
+    )
     profiles.set_defaults(run=cmd_profiles)
 
     batch = commands.add_parser(

@@ -32,6 +32,17 @@ def test_sample_writes_a_frame_and_its_exact_views(sample: Path) -> None:
     assert np.abs(centre.astype(int) - color.astype(int)).max() <= 1
 
 
+def test_sample_keeps_what_is_there_unless_forced(tmp_path: Path) -> None:
+    assert lentimux("sample", tmp_path, "--size", "64x36").returncode == 0
+    before = (tmp_path / "color_0001.png").read_bytes()
+    again = lentimux("sample", tmp_path, "--size", "96x54", "--scene", "text")
+    assert again.returncode == 2 and "already holds" in again.stderr and "--force" in again.stderr
+    assert (tmp_path / "color_0001.png").read_bytes() == before
+    forced = lentimux("sample", tmp_path, "--size", "96x54", "--force")
+    assert forced.returncode == 0, forced.stderr
+    assert io.read_color(tmp_path / "color_0001.png").shape == (54, 96, 3)
+
+
 def test_render_writes_panel_and_named_quilt(sample: Path, tmp_path: Path) -> None:
     done = lentimux(
         "render",

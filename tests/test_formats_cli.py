@@ -252,8 +252,14 @@ def test_import_checks_views_and_a_name_made_from_the_serial(tmp_path: Path) -> 
         and "--name" in named.stderr
     )
     assert lentimux(*args).returncode == 0
+    target = tmp_path / "p" / "lkg-test1.toml"
+    target.write_text(target.read_text() + "# edited by hand\n")
     again = lentimux(*args)
-    assert again.returncode == 0 and "(replaced)" in again.stdout
+    assert again.returncode == 2 and "exists" in again.stderr and "--force" in again.stderr
+    assert target.read_text().endswith("# edited by hand\n"), "the profile there is kept"
+    forced = lentimux(*args, "--force")
+    assert forced.returncode == 0 and "(replaced)" in forced.stdout
+    assert "edited by hand" not in target.read_text()
 
 
 def test_2dz_carries_disparity_and_convergence_in_its_header(tmp_path: Path) -> None:
