@@ -8,7 +8,6 @@ responses in ``server/errors.py`` only.
 from __future__ import annotations
 
 import asyncio
-import json
 import re
 import secrets
 import time
@@ -493,18 +492,32 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         summary="Create a user profile from a Looking Glass visual.json calibration",
         dependencies=[Depends(require_write)],
     )
-    def import_visual_json(
-        name: str, body: Annotated[dict[str, Any], Body()], views: int = 45
+    async def import_visual_json(
+        name: str, request: Request, views: int = 45, replace: bool = False
     ) -> dict[str, Any]:
+        """The body is the visual.json file as it is, whatever its content type says
+        (``curl --data-binary @visual.json`` sends it as a form). ``replace`` to
+        overwrite a user profile of that name."""
         checked_name(name)
         if is_shipped(name):
             raise ServiceError(
                 409, "shipped_profile", f"{name}: shipped profiles cannot be overwritten"
             )
-        calibration = parse_visual_json(json.dumps(body), "visual.json")
+        raw = await request.body()
+        if not raw.strip():
+            raise ServiceError(422, "invalid_request", "body: a JSON object is required")
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            raise ServiceError(422, "invalid_request", "body: not UTF-8 text") from None
+        calibration = parse_visual_json(text, "visual.json")
         profile = profile_from_calibration(calibration, name, views)
         target = settings.profiles_dir / f"{name}.toml"
-        _store(target, profile)
+        if target.exists() and not replace:
+            raise ServiceError(
+                409, "profile_exists", f"{name}: a user profile of that name exists; ?replace=true"
+            )
+        await run_in_threadpool(_store, target, profile)
         return describe(profile, target)
 
     @router.delete(

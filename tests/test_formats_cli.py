@@ -188,6 +188,18 @@ def test_http_import_and_patterns(tmp_path: Path) -> None:
         created = client.post("/v1/profiles/lkg/from-visual-json", json=VISUAL_JSON)
         assert created.status_code == 201, created.text
         assert created.json()["views"]["count"] == 45
+        # The file as it is, sent as curl --data-binary sends it (a form content type).
+        raw = json.dumps(VISUAL_JSON).encode()
+        form = {"content-type": "application/x-www-form-urlencoded"}
+        again = client.post("/v1/profiles/lkg/from-visual-json", content=raw, headers=form)
+        assert again.status_code == 409 and again.json()["error"] == "profile_exists"
+        replaced = client.post(
+            "/v1/profiles/lkg/from-visual-json",
+            params={"replace": "true"},
+            content=raw,
+            headers=form,
+        )
+        assert replaced.status_code == 201, replaced.text
         broken = {k: v for k, v in VISUAL_JSON.items() if k != "pitch"}
         refused = client.post("/v1/profiles/lkg2/from-visual-json", json=broken)
         assert refused.status_code == 422 and "pitch" in refused.json()["detail"]
