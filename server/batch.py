@@ -39,10 +39,11 @@ from renderer.loading import LoadedFrame, frame_from_arrays, load_frame
 from renderer.pipeline import Renderer, RenderResult
 from renderer.profiles import Profile, load_profile
 from server.options import RenderOptions
-from server.sequences import format_frame, has_placeholder, is_video, resolve
+from server.sequences import format_frame, format_ranges, has_placeholder, is_video, resolve
 from server.video import LosslessVideoWriter, PackedVideoReader
 
 MANIFEST_NAME = "lentimux-manifest.json"
+MISSING_SHOWN = 5  # missing frames named one per line; the rest as ranges
 LOCK_NAME = ".lentimux-batch.lock"
 
 
@@ -218,6 +219,9 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
         if not Path(source).is_dir() and not folder.is_dir():
             raise InputError(f"--{role} {source}: directory {folder} does not exist")
         files, absent = resolve(source, job.frames)
+        if not files:
+            asked = f" for --frames {format_ranges(job.frames)}" if job.frames else ""
+            raise InputError(f"--{role} {source}: no file matches{asked}")
         found[role] = files
         for frame in absent:
             where = (
@@ -449,10 +453,14 @@ def _run_locked(
     params_hash = _params_hash(job, profile, output_dir)
     manifest = Manifest(output_dir / MANIFEST_NAME, params_hash, profile, job)
     summary = BatchSummary()
-    for frame, reason in sorted(missing.items()):
+    for index, (frame, reason) in enumerate(sorted(missing.items())):
         summary.failed[frame] = reason
-        log(f"batch: frame {frame}: {reason}")
+        if index < MISSING_SHOWN:  # then one line for the rest
+            log(f"batch: frame {frame}: {reason}")
         manifest.record_failure(frame, reason, outputs_untouched=True)
+    if len(missing) > MISSING_SHOWN:
+        rest = sorted(missing)[MISSING_SHOWN:]
+        log(f"batch: {len(rest)} more frames missing: {format_ranges(rest)}")
     if missing and job.on_error == "stop":
         summary.stopped = f"frame {min(missing)}: {missing[min(missing)]}"
         return summary

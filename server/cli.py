@@ -1029,8 +1029,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     if summary.failed:
-        listed = ", ".join(str(frame) for frame in sorted(summary.failed))
-        print(f"batch: failed frames: {listed}", file=sys.stderr)
+        from server.sequences import format_ranges
+
+        print(f"batch: failed frames: {format_ranges(list(summary.failed))}", file=sys.stderr)
     if summary.interrupted:
         print("batch: interrupted; rerun the same command to continue", file=sys.stderr)
         return 130

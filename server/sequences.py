@@ -59,6 +59,27 @@ def parse_range(text: str) -> list[int]:
     return list(dict.fromkeys(frames))
 
 
+def format_ranges(frames: list[int]) -> str:
+    """``1, 3-7, 9-15:2``: sorted frame numbers as ranges, the way --frames takes them
+    (a run of three or more at one step is a range)."""
+    numbers = sorted(set(frames))
+    parts: list[str] = []
+    i = 0
+    while i < len(numbers):
+        j = i
+        if i + 1 < len(numbers):
+            step = numbers[i + 1] - numbers[i]
+            while j + 1 < len(numbers) and numbers[j + 1] - numbers[j] == step:
+                j += 1
+        if j - i >= 2:
+            parts.append(f"{numbers[i]}-{numbers[j]}" + (f":{step}" if step > 1 else ""))
+            i = j + 1
+        else:
+            parts.append(str(numbers[i]))
+            i += 1
+    return ", ".join(parts)
+
+
 def frames_on_disk(source: str) -> dict[int, Path]:
     """Frame number -> file for a pattern (every number that exists) or a directory."""
     path = Path(source)

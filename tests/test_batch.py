@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -16,7 +17,7 @@ from cli_process import lentimux
 
 from renderer import io
 from renderer.errors import InputError
-from server.sequences import format_frame, frames_on_disk, parse_range, resolve
+from server.sequences import format_frame, format_ranges, frames_on_disk, parse_range, resolve
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL_PROFILE = "[panel]\nwidth = 320\nheight = 180\n[views]\ncount = 4\n"
@@ -46,6 +47,14 @@ def test_patterns() -> None:
 )
 def test_ranges(text: str, frames: list[int]) -> None:
     assert parse_range(text) == frames
+
+
+@pytest.mark.parametrize(
+    "frames", [[1], [1, 2], [1, 2, 3, 7], [2, 4, 6, 8, 9, 13, 14, 15, 16], list(range(11, 241, 2))]
+)
+def test_frames_are_listed_as_the_ranges_frames_takes(frames: list[int]) -> None:
+    assert parse_range(format_ranges(frames).replace(" ", "")) == sorted(frames)
+    assert format_ranges(list(range(11, 241, 2))) == "11-239:2"
 
 
 @pytest.mark.parametrize("text", ["5-1", "a-b", "1-4:0", "", "1--3"])
@@ -119,28 +128,23 @@ def test_batch_renders_skips_and_redoes(shot: Path, tmp_path: Path) -> None:
 
 
 def test_a_failed_run_costs_the_job_before_it_nothing(shot: Path, tmp_path: Path) -> None:
-    """A mistyped pattern fails every frame and writes nothing: the frames the right
-    job made are still there, and running it again skips them."""
-    assert _summary(_batch(shot, tmp_path, "--frames", "1-6")) == (6, 0, 0)
-    typo = lentimux(
-        "batch",
-        "--color",
-        shot / "colour_%04d.png",
-        "--depth",
-        shot / "depth_####.png",
-        "-o",
-        tmp_path / "panel_%04d.png",
-        "--profile",
-        shot / "small.toml",
-        "--frames",
-        "1-6",
-        "--on-error",
-        "skip",
-    )
-    assert typo.returncode == 2 and _summary(typo) == (0, 0, 6)
-    records = json.loads((tmp_path / "lentimux-manifest.json").read_text())["frames"]
-    assert {record["status"] for record in records.values()} == {"failed"}
-    assert _summary(_batch(shot, tmp_path, "--frames", "1-6")) == (0, 6, 0)
+    """A frame that fails before anything is written (here a corrupt input, put back
+    as it was after) keeps its outputs and the record of the run that made them."""
+    own = tmp_path / "shot"
+    shutil.copytree(shot, own)
+    out = tmp_path / "out"
+    out.mkdir()
+    assert _summary(_batch(own, out)) == (6, 0, 0)
+    frame = own / "color_0003.png"
+    original, stat = frame.read_bytes(), frame.stat()
+    frame.write_bytes(b"not a png")
+    broken = _batch(own, out, "--on-error", "skip")
+    assert broken.returncode == 2 and _summary(broken) == (0, 5, 1)
+    record = json.loads((out / "lentimux-manifest.json").read_text())["frames"]["3"]
+    assert record["status"] == "failed" and record["done_before"]["status"] == "done"
+    frame.write_bytes(original)
+    os.utime(frame, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    assert _summary(_batch(own, out)) == (0, 6, 0)
 
 
 def test_the_same_job_from_another_folder_resumes(shot: Path, tmp_path: Path) -> None:
@@ -189,6 +193,31 @@ def test_batch_output_is_lentimux_render_output_byte_for_byte(shot: Path, tmp_pa
         for kind, alone in (("panel", single / "panel.png"), ("atlas", atlas)):
             pipelined = (tmp_path / f"{kind}_{frame:04d}.png").read_bytes()
             assert pipelined == alone.read_bytes(), f"{kind} {frame}"
+
+
+def test_a_pattern_that_matches_nothing_is_one_error(shot: Path, tmp_path: Path) -> None:
+    typo = lentimux(
+        "batch",
+        "--color",
+        shot / "colour_%04d.png",
+        "--depth",
+        shot / "depth_####.png",
+        "-o",
+        tmp_path / "panel_%04d.png",
+    )
+    assert typo.returncode == 2
+    assert typo.stderr.strip().splitlines() == [
+        f"lentimux: error: --color {shot / 'colour_%04d.png'}: no file matches"
+    ]
+    assert not list(tmp_path.iterdir()), "nothing written"
+
+
+def test_many_missing_frames_are_summed_up(shot: Path, tmp_path: Path) -> None:
+    done = _batch(shot, tmp_path, "--frames", "1-40", "--on-error", "skip")
+    assert done.returncode == 2 and _summary(done) == (6, 0, 34)
+    named = [line for line in done.stderr.splitlines() if "missing color file" in line]
+    assert len(named) == 5 and "batch: 29 more frames missing: 12-40" in done.stderr
+    assert "failed frames: 7-40" in done.stderr
 
 
 def test_ranges_and_missing_frames(shot: Path, tmp_path: Path) -> None:
