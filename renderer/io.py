@@ -236,7 +236,7 @@ def _default_depth_channel(path: str | os.PathLike[str], names: list[str]) -> in
     layered = [i for i, name in enumerate(names) if name.endswith(".Z")]
     if len(layered) > 1:
         listed = ", ".join(names[i] for i in layered)
-        raise InputError(f"{path}: several depth channels ({listed}); pass a channel")
+        raise InputError(f"{path}: several depth channels ({listed}); name one with --depth-channel")
     if layered:
         return layered[0]
     for name in ("Y", "R"):
@@ -275,7 +275,7 @@ def read_depth(path: str | os.PathLike[str], channel: str | None = None) -> Dept
             if index_or_none is None:
                 raise InputError(
                     f"{path}: no depth channel (Z, *.Z, Y or R); channels present:"
-                    f" {', '.join(names)}; pass a channel"
+                    f" {', '.join(names)}; name one with --depth-channel"
                 )
             values = _read_channels(inp, path, index_or_none, index_or_none + 1)[:, :, 0]
         elif len(names) in (1, 2):
@@ -288,12 +288,13 @@ def read_depth(path: str | os.PathLike[str], channel: str | None = None) -> Dept
             ):
                 raise InputError(
                     f"{path}: depth has 3 differing channels;"
-                    " expected a grey image or pass a channel"
+                    " expected a grey image, or name a channel with --depth-channel"
                 )
             values = rgb[:, :, 0]
         else:
             raise InputError(
-                f"{path}: depth has {len(names)} channels; expected a grey image or pass a channel"
+                f"{path}: depth has {len(names)} channels; expected a grey image, or name a "
+                "channel with --depth-channel"
             )
     finally:
         inp.close()

@@ -112,7 +112,7 @@ def load_frame(
         return replace(frame_from_arrays(rgb, raw, spec), header=header)
     else:
         if color is None or depth is None:
-            raise InputError("input: give both --color and --depth, or --packed")
+            raise InputError("input: give both --color and --depth, or --packed, or --declipse")
         rgb = io.read_color(color)
         raw = io.read_depth(depth, depth_channel)
     return frame_from_arrays(rgb, raw, spec)

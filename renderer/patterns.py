@@ -107,7 +107,7 @@ def _check(kind: str, views: int, width: int, height: int, view: int | None) -> 
     if width < 1 or height < 1:
         raise InputError(f"pattern: size {width}x{height} has no pixels")
     if kind == "single" and view is None:
-        raise InputError(f"pattern: single: give the view to light (--view 0..{views - 1})")
+        raise InputError(f"pattern: single: give the view to light (view 0..{views - 1})")
     if kind == "single" and view is not None and not 0 <= view < views:
         raise InputError(f"pattern: single: view must be 0..{views - 1}, got {view}")
 

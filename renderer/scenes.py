@@ -100,7 +100,7 @@ def check_shear(nearness: Nearness, shear: float) -> None:
     if fold >= 1.0:
         raise InputError(
             f"disparity: |s*D*dn/dx| = {fold:.3f} >= 1, the slanted layer would fold over; "
-            "lower max_disparity"
+            "lower the disparity (--disparity), or make the frame larger (--size)"
         )
 
 

@@ -183,16 +183,22 @@ def _options(args: argparse.Namespace):  # noqa: ANN202 - RenderOptions, importe
         return parse_options(
             {name: getattr(args, name) for name in names if getattr(args, name, None) is not None}
         )
-    except OptionsError as exc:  # on the command line a field is a flag: name it so
-        flagged = []
-        for problem in str(exc).split("; "):
-            field, colon, rest = problem.partition(":")
-            base, _, part = field.partition(".")  # grid.0: the first of a pair
-            which = {"0": " (columns)", "1": " (rows)"}.get(part, "")
-            flagged.append(
-                f"--{base.replace('_', '-')}{which}{colon}{rest}" if base in names else problem
-            )
-        raise OptionsError("; ".join(flagged)) from None
+    except OptionsError as exc:
+        raise OptionsError(_as_flags(str(exc))) from None
+
+
+def _as_flags(message: str) -> str:
+    """An options error as the command line says it: ``grid.0: ...`` -> ``--grid (columns): ...``."""
+    from server.options import RenderOptions
+
+    flagged = []
+    for problem in message.split("; "):
+        field, colon, rest = problem.partition(":")
+        base, _, part = field.partition(".")  # grid.0: the first of a pair
+        which = {"0": " (columns)", "1": " (rows)"}.get(part, "")
+        known = base in RenderOptions.model_fields
+        flagged.append(f"--{base.replace('_', '-')}{which}{colon}{rest}" if known else problem)
+    return "; ".join(flagged)
 
 
 def _note_unused(options, profile) -> None:  # noqa: ANN001 - RenderOptions, Profile
@@ -200,7 +206,7 @@ def _note_unused(options, profile) -> None:  # noqa: ANN001 - RenderOptions, Pro
         print(f"lentimux: note: {note}", file=sys.stderr)
 
 
-def _check_output(path: Path, what: str) -> None:
+def _check_output(path: Path, what: str, why_lossless: str = "the subpixel pattern") -> None:
     from renderer.io import LOSSLESS_EXTENSIONS
 
     if path.is_dir():
@@ -212,7 +218,7 @@ def _check_output(path: Path, what: str) -> None:
     if path.suffix.lower() not in LOSSLESS_EXTENSIONS:
         raise InputError(
             f"{path}: {what} must be lossless ({', '.join(LOSSLESS_EXTENSIONS)}); "
-            "lossy coding destroys the subpixel pattern"
+            f"lossy coding destroys {why_lossless}"
         )
     if not path.parent.exists():
         raise InputError(f"{path}: directory {path.parent} does not exist")
@@ -242,13 +248,13 @@ def cmd_render(args: argparse.Namespace) -> int:
 
     if args.output is None and args.atlas is None and args.two_dz is None:
         raise InputError("output: give -o PANEL, --atlas QUILT and/or --2dz FRAME")
-    for path, what in (
-        (args.output, "the panel image"),
-        (args.atlas, "the atlas"),
-        (args.two_dz, "2D+Z"),
+    for path, what, why in (
+        (args.output, "the panel image", "the subpixel pattern"),
+        (args.atlas, "the atlas", "the views' detail"),
+        (args.two_dz, "2D+Z", "the depth half and the header"),
     ):
         if path is not None:
-            _check_output(path, what)
+            _check_output(path, what, why)
     _check_outputs_apart(
         {"-o": args.output, "--atlas": args.atlas, "--2dz": args.two_dz},
         [args.color, args.depth, args.packed, args.declipse, args.from_quilt],
@@ -427,6 +433,8 @@ def cmd_pattern(args: argparse.Namespace) -> int:
     from renderer.profiles import load_profile
 
     _check_output(args.output, "the pattern")
+    if args.view is not None and args.kind != "single":
+        print(f"lentimux: note: --view has no effect with pattern {args.kind}", file=sys.stderr)
     profile = load_profile(args.profile, args.profiles_dir)
     views = profile.views.count
     layout = panel_layout(profile, views, profile.panel.width / profile.panel.height)
@@ -453,10 +461,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise InputError(f"view: {args.view} is outside 0..{geometry.views}")
     from renderer.color import is_srgb
 
+    if args.width is not None and args.kernel != "gaussian":
+        print("lentimux: note: --width has no effect with --kernel nearest", file=sys.stderr)
+    width = args.width if args.width is not None else 0.5
     panel = io.read_color(args.panel)
     srgb = is_srgb(args.color_encoding, panel.dtype)
     try:
-        seen = simulate_view(panel, geometry, args.view, args.kernel, args.width, srgb=srgb)
+        seen = simulate_view(panel, geometry, args.view, args.kernel, width, srgb=srgb)
     except InputError as exc:
         raise InputError(f"{args.panel}: {exc}") from None
     # The panel's own depth, as render keeps its input's: 8-bit in, 8-bit out; EXR in or
@@ -1253,9 +1264,15 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument(
         "--view", type=float, required=True, help="view position, 0..N (v + 0.5 = centre of view v)"
     )
-    simulate.add_argument("--kernel", choices=("nearest", "gaussian"), default="nearest")
     simulate.add_argument(
-        "--width", type=float, default=0.5, help="gaussian: crosstalk width in views"
+        "--kernel",
+        choices=("nearest", "gaussian"),
+        default="nearest",
+        help="nearest (default): the subpixels of the view at the position; gaussian: every "
+        "subpixel weighted by its distance in views (crosstalk)",
+    )
+    simulate.add_argument(
+        "--width", type=float, help="gaussian: crosstalk width in views (default 0.5)"
     )
     simulate.add_argument(
         "--color-encoding",
@@ -1417,7 +1434,11 @@ def _guarded(run: Callable[[argparse.Namespace], int], args: argparse.Namespace)
         print(f"lentimux: GPU error: {exc}", file=sys.stderr)
         return EXIT_GPU
     except InputError as exc:
-        print(f"lentimux: error: {exc}", file=sys.stderr)
+        from server.options import OptionsError
+
+        # An option's field name, as a flag (the HTTP API says the field).
+        message = _as_flags(str(exc)) if isinstance(exc, OptionsError) else str(exc)
+        print(f"lentimux: error: {message}", file=sys.stderr)
         return EXIT_INPUT
     except LentimuxError as exc:
         print(f"lentimux: error: {exc}", file=sys.stderr)
@@ -1425,6 +1446,14 @@ def _guarded(run: Callable[[argparse.Namespace], int], args: argparse.Namespace)
     except KeyboardInterrupt:
         print("lentimux: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader went away (`lentimux eval --json | head`): what it read was the
+        # output, the rest has no one to go to. Point stdout at nothing so that the
+        # interpreter's own flush at exit does not fail a second time.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
     except Exception as exc:  # a bug: still one line, and its own exit code
         print(f"lentimux: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_UNEXPECTED

@@ -145,7 +145,12 @@ class RenderOptions(BaseModel):
         if self.quilt is None:
             return None
         width, height = profile.panel.width, profile.panel.height
-        return layout_for(settings.views, width, height, frame.width / frame.height, *self.quilt)
+        try:
+            return layout_for(
+                settings.views, width, height, frame.width / frame.height, *self.quilt
+            )
+        except InputError as exc:  # the quilt was asked for: name the option
+            raise OptionsError(str(exc).replace("atlas:", "quilt:", 1)) from None
 
 
 def parse_options(values: Mapping[str, object]) -> RenderOptions:

@@ -284,6 +284,8 @@ def test_a_quilt_to_weave_takes_no_frame(tmp_path: Path, sample: Path) -> None:
 def test_quilt_flag_says_columns_and_rows(tmp_path: Path, sample: Path) -> None:
     done = lentimux(*_sample_render(sample, tmp_path / "p.png", "--quilt", "abc"))
     assert done.returncode == 2 and "COLUMNSxROWS, e.g. 5x5" in done.stderr
+    small = lentimux(*_sample_render(sample, tmp_path / "p.png", "--quilt", "2x2"))
+    assert small.returncode == 2 and "--quilt: 2x2 tiles cannot hold 9 views" in small.stderr
 
 
 def test_a_truncated_png_is_one_line_of_ours(tmp_path: Path, sample: Path) -> None:
@@ -368,3 +370,26 @@ def test_simulate_writes_float_exr(tmp_path: Path, sample: Path) -> None:
     assert done.returncode == 0, done.stderr
     seen = io.read_color(tmp_path / "seen.exr")
     assert seen.dtype == np.float32 and seen.shape == (1080, 1920, 3)
+
+
+def test_a_reader_that_goes_away_is_no_error() -> None:
+    """`lentimux profiles | head -1`: the pipe closed before lentimux writes."""
+    import os
+    import subprocess
+    import sys
+
+    from cli_process import REPO
+
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    process = subprocess.Popen(
+        [sys.executable, "-m", "server.cli", "profiles", "default"],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert process.stdout is not None
+    process.stdout.close()
+    _, errors = process.communicate(timeout=60)
+    assert process.returncode == 0 and "error" not in errors, errors

@@ -83,6 +83,24 @@ def test_patterns_simulate_back_to_their_view(tmp_path: Path) -> None:
     assert single.returncode == 0
     bad = lentimux("pattern", "single", "--view", 99, "-o", tmp_path / "x.png")
     assert bad.returncode == 2
+    ignored = lentimux("pattern", "ramp", "--view", 3, "-o", tmp_path / "ramp.png")
+    assert (
+        ignored.returncode == 0 and "note: --view has no effect with pattern ramp" in ignored.stderr
+    )
+    nearest = (
+        "simulate",
+        tmp_path / "views.png",
+        "--view",
+        1,
+        "--width",
+        2,
+        "-o",
+        tmp_path / "s.png",
+    )
+    told = lentimux(*nearest)
+    assert (
+        told.returncode == 0 and "note: --width has no effect with --kernel nearest" in told.stderr
+    )
 
 
 def test_quilt_in_and_2dz_out(tmp_path: Path) -> None:

@@ -208,7 +208,8 @@ def test_depth_exr_ambiguous_or_unknown_channels(tmp_path):
     ones = np.ones((2, 2), np.float32)
     path = exr_write(tmp_path / "two.exr", {"left.Z": ones, "right.Z": ones})
     with pytest.raises(
-        InputError, match=r"two\.exr: several depth channels \(left\.Z, right\.Z\); pass a channel"
+        InputError,
+        match=r"two\.exr: several depth channels \(left\.Z, right\.Z\); name one with --depth-channel",
     ):
         io.read_depth(path)
     path = exr_write(tmp_path / "odd.exr", {"foo": ones, "bar": ones})
@@ -239,7 +240,7 @@ def test_depth_differing_rgb_is_error(tmp_path):
     with pytest.raises(
         InputError,
         match=r"colour\.png: depth has 3 differing channels; expected a grey image"
-        r" or pass a channel$",
+        r", or name a channel with --depth-channel$",
     ):
         io.read_depth(path)
     np.testing.assert_array_equal(io.read_depth(path, channel="B").values, img[..., 2])

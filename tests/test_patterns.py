@@ -49,7 +49,7 @@ def test_single_lights_exactly_one_view() -> None:
 @pytest.mark.parametrize(
     ("view", "message"),
     [
-        (None, r"single: give the view to light \(--view 0..7\)"),
+        (None, r"single: give the view to light \(view 0..7\)"),
         (-1, "single: view must be 0..7"),
         (8, "single: view must be 0..7"),
     ],

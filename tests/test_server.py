@@ -455,7 +455,7 @@ def test_options_without_effect_are_noted_in_a_header(
     response = _render(client, {"packed": frame_files["packed"]}, grid="64x36")
     assert response.status_code == 200, response.text
     assert response.headers["x-lentimux-notes"] == (
-        "--grid has no effect with method raymarch (only with mesh, mrt)"
+        "grid has no effect with method raymarch (only with mesh, mrt)"
     )
     plain = _render(client, {"packed": frame_files["packed"]})
     assert "x-lentimux-notes" not in plain.headers

@@ -503,7 +503,7 @@ def test_unknown_profile_is_404(client: TestClient, blobs: dict[str, bytes]) -> 
         ("quilt", "0x5", 422, "invalid_option"),
         ("quilt", "5x0", 422, "invalid_option"),
         ("quilt", "129x1", 422, "invalid_option"),
-        ("quilt", "1x1", 400, "bad_input"),  # 1 tile cannot hold 4 views
+        ("quilt", "1x1", 422, "invalid_option"),  # 1 tile cannot hold 4 views
         ("grid", "1x1", 422, "invalid_option"),
         ("grid", "16385x2", 422, "invalid_option"),
         ("depth_unknown", "1e300", 422, "invalid_option"),  # overflowed float32 in hole_mask
