@@ -236,7 +236,9 @@ def _default_depth_channel(path: str | os.PathLike[str], names: list[str]) -> in
     layered = [i for i, name in enumerate(names) if name.endswith(".Z")]
     if len(layered) > 1:
         listed = ", ".join(names[i] for i in layered)
-        raise InputError(f"{path}: several depth channels ({listed}); name one with --depth-channel")
+        raise InputError(
+            f"{path}: several depth channels ({listed}); name one with --depth-channel"
+        )
     if layered:
         return layered[0]
     for name in ("Y", "R"):

@@ -199,12 +199,37 @@ def profile_to_toml(profile: Profile) -> str:
         f"description = {_toml_value(profile.description)}",
     ]
     for section in ("panel", "lens", "views", "atlas", "depth"):
+        model = getattr(profile, section)
+        values = {key: value for key, value in model.model_dump().items() if value is not None}
+        if not values:
+            continue  # e.g. [atlas] with nothing set: the defaults apply
         lines.append("")
         lines.append(f"[{section}]")
-        for key, value in getattr(profile, section).model_dump().items():
-            if value is not None:
-                lines.append(f"{key} = {_toml_value(value)}")
+        for key, value in values.items():
+            fraction = _as_fraction(value) if _takes_fraction(model, key) else None
+            lines.append(f"{key} = {_toml_value(fraction or value)}")
     return "\n".join(lines) + "\n"
+
+
+def _takes_fraction(model: BaseModel, key: str) -> bool:
+    return any(
+        isinstance(meta, BeforeValidator) and meta.func is _fraction
+        for meta in type(model).model_fields[key].metadata
+    )
+
+
+def _as_fraction(value: object) -> str | None:
+    """``"1/6"`` for a float that is exactly the double nearest 1/6 (a small fraction, as
+    written in a profile), None for any other value (written as the number it is)."""
+    if not isinstance(value, float) or value.is_integer():
+        return None
+    fraction = Fraction(value).limit_denominator(1000)
+    exact = fraction.denominator > 1 and float(fraction) == value
+    return (
+        f"{fraction.numerator}/{fraction.denominator}"
+        if exact and value != round(value, 4)
+        else None
+    )
 
 
 def _toml_value(value: object) -> str:

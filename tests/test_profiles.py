@@ -87,6 +87,13 @@ def test_toml_round_trip(tmp_path: Path) -> None:
         path = tmp_path / f"{name}.toml"
         path.write_text(profile_to_toml(profile))
         assert load_profile_file(path) == profile
+    # Written as it would be by hand: exact fractions as fractions, no empty sections.
+    text = profile_to_toml(load_profile("default"))
+    assert 'tan_slant = "1/6"' in text and "pitch = 4.5" in text and "[atlas]" not in text
+    odd = load_profile("default").model_copy(
+        update={"lens": load_profile("default").lens.model_copy(update={"tan_slant": 0.1329})}
+    )
+    assert "tan_slant = 0.1329" in profile_to_toml(odd)
 
 
 def test_a_file_that_is_not_utf8_is_named(tmp_path: Path) -> None:
