@@ -125,8 +125,14 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
         help="disparity: pixels per stored unit, a number or a fraction like 1/256 (default 1)",
     )
     views = parser.add_argument_group("views")
-    views.add_argument("--profile", default="default", help="display profile name or .toml file")
-    views.add_argument("--profiles-dir", type=Path, help="extra directory of user profiles")
+    views.add_argument(
+        "--profile", default="default", help="display profile name or .toml file (default default)"
+    )
+    views.add_argument(
+        "--profiles-dir",
+        type=Path,
+        help="folder of your own profiles (default $LENTIMUX_PROFILES_DIR, else ./profiles)",
+    )
     views.add_argument(
         "--views", type=int, help="number of views N, 1..128 (default: the profile's)"
     )
@@ -199,6 +205,11 @@ def _as_flags(message: str) -> str:
         known = base in RenderOptions.model_fields
         flagged.append(f"--{base.replace('_', '-')}{which}{colon}{rest}" if known else problem)
     return "; ".join(flagged)
+
+
+def _count(number: int, noun: str) -> str:
+    """``1 view``, ``9 views``."""
+    return f"{number} {noun}{'' if number == 1 else 's'}"
 
 
 def _note_unused(options, profile) -> None:  # noqa: ANN001 - RenderOptions, Profile
@@ -322,7 +333,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         f"of {result.layout.tile_width}x{result.layout.tile_height}"
     )
     print(
-        f"{settings.views} views ({settings.method}), {quilt}, profile {profile.name}, "
+        f"{_count(settings.views, 'view')} ({settings.method}), {quilt}, profile {profile.name}, "
         f"{total:.0f} ms on {gl}"
     )
     return EXIT_OK
@@ -421,7 +432,10 @@ def _weave_quilt(args: argparse.Namespace) -> int:
         renderer.weave(profile, layout, bits, srgb=srgb)
         panel = renderer.read("panel")
     print(f"panel: {io.write_image(args.output, panel)}")
-    print(f"{layout.views} views from quilt {layout.columns}x{layout.rows}, profile {profile.name}")
+    print(
+        f"{_count(layout.views, 'view')} from quilt {layout.columns}x{layout.rows}, "
+        f"profile {profile.name}"
+    )
     return EXIT_OK
 
 
@@ -1362,6 +1376,7 @@ def build_parser() -> argparse.ArgumentParser:
             option,
             type=template.type or str,
             choices=template.choices,
+            metavar=template.metavar,
             help=template.help,
             default=None,
         )
@@ -1402,19 +1417,24 @@ def build_parser() -> argparse.ArgumentParser:
         "--frames",
         type=_at_least_one,
         default=10,
-        help="timed frames per method (after one warm-up)",
+        help="timed frames per method, after one warm-up (default 10)",
     )
     bench.add_argument(
-        "--size", type=_frame_size, default=(1920, 1080), help="frame, atlas and panel size"
+        "--size",
+        type=_frame_size,
+        default=(1920, 1080),
+        help="frame, atlas and panel size (default 1920x1080)",
     )
     bench.add_argument(
         "--methods",
         nargs="+",
         default=["raymarch", "sweep", "mesh", "direct"],
         choices=("raymarch", "mesh", "mrt", "direct", "sweep"),
+        help="methods to time (default raymarch sweep mesh direct; mesh at one node per "
+        "source pixel takes a few seconds a frame on llvmpipe: the whole run about 2-3 minutes)",
     )
-    bench.add_argument("--profile", default="default")
-    bench.add_argument("--device", type=int)
+    bench.add_argument("--profile", default="default", help="lens profile (default default)")
+    bench.add_argument("--device", type=int, help="EGL device index")
     bench.add_argument("--json", action="store_true", help="print the figures as JSON")
     bench.add_argument(
         "--seed-table",
