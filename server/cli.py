@@ -317,6 +317,19 @@ def cmd_render(args: argparse.Namespace) -> int:
             "header ignored",
             file=sys.stderr,
         )
+    elif loaded.header is not None:
+        claimed = loaded.header.header
+        said = []
+        if claimed.factor_select and options.disparity is None:
+            said.append(f"depth gain {claimed.factor / 64:.0%} (D = {settings.max_disparity:g} px)")
+        if claimed.offset_select and options.convergence is None:
+            said.append(f"screen plane at {claimed.offset_cc} (c = {settings.convergence:.3g})")
+        if said:
+            print(
+                f"lentimux: note: {args.packed or args.declipse}: its WOWvx header sets "
+                + " and ".join(said),
+                file=sys.stderr,
+            )
     if result.panel is not None:
         written.append(("panel", io.write_image(args.output, result.panel)))
     if result.atlas is not None and atlas_path is not None:

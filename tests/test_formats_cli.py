@@ -199,6 +199,16 @@ def test_bad_crc_is_reported_and_ignored(tmp_path: Path) -> None:
     done = lentimux("render", "--packed", tmp_path / "bad.png", "-o", tmp_path / "p.png")
     assert done.returncode == 0, done.stderr
     assert "CRC does not match; header ignored" in done.stderr
+    good = pack_2dz(color, np.full((180, 320), 0.5), Header(factor=128, factor_select=True))
+    io.write_image(tmp_path / "good.png", good)
+    told = lentimux("render", "--packed", tmp_path / "good.png", "-o", tmp_path / "q.png")
+    assert told.returncode == 0, told.stderr
+    assert "its WOWvx header sets depth gain 200% (D = 48 px)" in told.stderr
+    flags = ("--disparity", 10, "--convergence", 0.5)
+    overridden = lentimux(
+        "render", "--packed", tmp_path / "good.png", *flags, "-o", tmp_path / "r.png"
+    )
+    assert overridden.returncode == 0 and "header sets" not in overridden.stderr
 
 
 def test_http_import_and_patterns(tmp_path: Path) -> None:
