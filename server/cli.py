@@ -1063,7 +1063,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if not args.quiet or summary.failed or summary.interrupted:
         print(
             f"batch: {len(summary.done)} done, {len(summary.skipped)} skipped, {len(summary.failed)} failed "
-            f"in {summary.seconds:.1f} s ({summary.fps:.2f} frames/s)",
+            f"in {summary.seconds:.1f} s"
+            + (f" ({summary.fps:.2f} frames/s)" if summary.done else ""),
             file=sys.stderr,
         )
     if summary.failed:
