@@ -187,8 +187,18 @@ def load_profile(
         return load_profile_file(candidate)
     profiles = available_profiles(user_dir)
     if str(name_or_path) not in profiles:
-        names = ", ".join(profiles) or "none"
-        raise UnknownProfileError(f"unknown profile {str(name_or_path)!r} (available: {names})")
+        usable, broken = [], 0
+        for name, path in profiles.items():
+            try:
+                load_profile_file(path)
+                usable.append(name)
+            except ProfileError:
+                broken += 1
+        names = ", ".join(usable) or "none"
+        also = f"; {broken} more do not load (see `lentimux profiles`)" if broken else ""
+        raise UnknownProfileError(
+            f"unknown profile {str(name_or_path)!r} (available: {names}{also})"
+        )
     return load_profile_file(profiles[str(name_or_path)])
 
 

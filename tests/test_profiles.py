@@ -62,9 +62,16 @@ def test_atlas_must_hold_the_views() -> None:
         parse_profile({"name": "p", "atlas": {"columns": 2, "rows": 2}}, "x")
 
 
-def test_unknown_profile_lists_the_known_ones() -> None:
+def test_unknown_profile_lists_the_known_ones(tmp_path: Path) -> None:
     with pytest.raises(ProfileError, match=r"unknown profile 'nope' \(available: .*default"):
         load_profile("nope")
+    (tmp_path / "mine.toml").write_text('name = "mine"\n')
+    (tmp_path / "broken.toml").write_text("[panel\n")
+    with pytest.raises(ProfileError) as refused:
+        load_profile("nope", tmp_path)
+    message = str(refused.value)
+    assert "mine" in message and "broken" not in message
+    assert "1 more do not load (see `lentimux profiles`)" in message
 
 
 def test_bad_toml_names_the_file(tmp_path: Path) -> None:
