@@ -61,6 +61,26 @@ def declipse_from_image(
     return replace(loaded, frame=frame)
 
 
+def packed_from_image(
+    image: np.ndarray,
+    spec: DepthSpec,
+    source: str,
+    halves: io.PackedHalves = "squeezed",
+    declipse: bool = False,
+) -> LoadedFrame:
+    """A frame from one decoded 2D+Z image (a file, or a frame of a 2D+Z video), or
+    Declipse image: its WOWvx header read from the top row and that row replaced by the
+    next (its bits are not picture), then the halves split (:func:`renderer.io.split_packed`)."""
+    header = read_header(image)
+    if header is not None and image.shape[0] > 1:
+        image = image.copy()
+        image[0] = image[1]
+    if declipse:
+        return replace(declipse_from_image(image, spec, source, halves), header=header)
+    rgb, raw = io.split_packed(image, source, halves)
+    return replace(frame_from_arrays(rgb, raw, spec), header=header)
+
+
 def frame_from_arrays(color: np.ndarray, depth: DepthImage, spec: DepthSpec) -> LoadedFrame:
     """Build a frame from decoded colour and raw depth; depth of another size is resampled."""
     converted = to_nearness(depth, spec)
@@ -100,16 +120,7 @@ def load_frame(
             raise InputError("input: give --packed or --declipse alone, or --color with --depth")
         path = packed if packed is not None else declipse
         image = io.read_color(path)  # type: ignore[arg-type]  # one of the two is set
-        header = read_header(image)
-        if header is not None and image.shape[0] > 1:
-            # The header's bits sit in the blue of the top row: not picture.
-            image = image.copy()
-            image[0] = image[1]
-        if declipse is not None:
-            loaded = declipse_from_image(image, spec, str(declipse), packed_halves)
-            return replace(loaded, header=header)
-        rgb, raw = io.split_packed(image, str(packed), packed_halves)
-        return replace(frame_from_arrays(rgb, raw, spec), header=header)
+        return packed_from_image(image, spec, str(path), packed_halves, declipse is not None)
     else:
         if color is None or depth is None:
             raise InputError("input: give both --color and --depth, or --packed, or --declipse")

@@ -51,7 +51,7 @@ from renderer.profiles import (
 from renderer.resources import configs_dir
 from server.errors import ServiceError, error_response, install_error_handlers, response_for
 from server.images import MEDIA_TYPES, decode_frame, encode
-from server.options import RenderOptions, parse_options
+from server.options import flags_as_fields, parse_options
 from server.settings import ServerSettings
 from server.worker import RenderWorker
 
@@ -341,26 +341,17 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
             "X-Lentimux-Queue-Ms": f"{(rendered - decoded - render_seconds) * 1000:.1f}",
             "X-Lentimux-Encode-Ms": f"{(finished - rendered) * 1000:.1f}",
         }
-        notes = options.unused(profile)
+        header_note = options.header_note(loaded, synthesis)
+        notes = [
+            *options.unused(profile),
+            *options.unused_layer(loaded),
+            *([header_note] if header_note else []),
+        ]
         if notes:  # what the CLI prints as `note:` lines, naming form fields, not flags
-            headers["X-Lentimux-Notes"] = "; ".join(_as_fields(note) for note in notes)
+            headers["X-Lentimux-Notes"] = "; ".join(flags_as_fields(note) for note in notes)
         return Response(body, media_type=MEDIA_TYPES[image_format], headers=headers)
 
     return router
-
-
-def _as_fields(note: str) -> str:
-    """``--views-per-pass has no effect ...`` -> ``views_per_pass has no effect ...``: over
-    HTTP an option is a form field."""
-    return re.sub(
-        r"--([a-z][a-z-]*)",
-        lambda m: (
-            m.group(1).replace("-", "_")
-            if m.group(1).replace("-", "_") in RenderOptions.model_fields
-            else m.group(0)
-        ),
-        note,
-    )
 
 
 def _check_render_size(

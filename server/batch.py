@@ -35,7 +35,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from renderer import __version__, io
 from renderer.errors import InputError, LentimuxError
 from renderer.io import LOSSLESS_EXTENSIONS
-from renderer.loading import LoadedFrame, frame_from_arrays, load_frame
+from renderer.loading import LoadedFrame, load_frame, packed_from_image
 from renderer.pipeline import Renderer, RenderResult
 from renderer.profiles import Profile, load_profile
 from server.options import RenderOptions
@@ -516,13 +516,14 @@ class _Reader:
     def __init__(self, job: BatchJob, profile: Profile) -> None:
         self.job, self.spec = job, job.options.depth_spec(profile)
         video = job.packed is not None and is_video(job.packed)
-        halves = job.options.packed_halves
-        self.video = PackedVideoReader(Path(str(job.packed)), halves) if video else None
+        self.video = PackedVideoReader(Path(str(job.packed))) if video else None
 
     def __call__(self, inputs: FrameInputs) -> LoadedFrame:
         if self.video is not None:
-            color, depth = self.video.read(inputs.frame)
-            return frame_from_arrays(color, depth, self.spec)
+            # Split as a --packed image is, its WOWvx header read and its row blanked.
+            image = self.video.read(inputs.frame)
+            source = f"{self.video.path}#{inputs.frame}"
+            return packed_from_image(image, self.spec, source, self.job.options.packed_halves)
         paths = inputs.paths
         return load_frame(
             paths.get("color"),
@@ -592,7 +593,7 @@ def _pipeline(
     write = _Writer(job, read.video.rate if read.video is not None else None)
     sequential = read.video is not None or bool(write.videos)
     try:
-        _run(job, profile, todo, manifest, summary, progress, fail, read, write, sequential)
+        _run(job, profile, todo, manifest, summary, progress, fail, read, write, sequential, log)
     except BaseException:
         write.close(complete=False)
         raise
@@ -613,10 +614,12 @@ def _run(
     read: _Reader,
     write: _Writer,
     sequential: bool,
+    log: Callable[[str], None],
 ) -> None:
     pending: Iterator[FrameInputs] = iter(todo)
     reads: deque[tuple[FrameInputs, Future[LoadedFrame]]] = deque()
     writes: dict[Future[list[str]], FrameInputs] = {}
+    said: set[str] = set()  # header notes already logged (once each, not once a frame)
 
     def finish(done: set[Future[list[str]]]) -> None:
         for future in done:
@@ -647,6 +650,10 @@ def _run(
                 try:
                     loaded = future.result()
                     settings = job.options.synthesis(profile, loaded)
+                    note = job.options.header_note(loaded, settings)
+                    if note is not None and note not in said:
+                        said.add(note)
+                        log(f"batch: note: frame {inputs.frame}: {note}")
                     layout = job.options.layout(profile, settings, loaded.frame)
                     result = renderer.render(
                         loaded.frame,

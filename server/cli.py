@@ -311,25 +311,10 @@ def cmd_render(args: argparse.Namespace) -> int:
     written = []  # every output once the render has succeeded: a failed run writes nothing
     if args.two_dz is not None:
         written.append(("2D+Z", io.write_image(args.two_dz, _two_dz(frame, profile, options))))
-    if loaded.header is not None and not loaded.header.crc_ok:
-        print(
-            f"lentimux: warning: {args.packed or args.declipse}: WOWvx header CRC does not match; "
-            "header ignored",
-            file=sys.stderr,
-        )
-    elif loaded.header is not None:
-        claimed = loaded.header.header
-        said = []
-        if claimed.factor_select and options.disparity is None:
-            said.append(f"depth gain {claimed.factor / 64:.0%} (D = {settings.max_disparity:g} px)")
-        if claimed.offset_select and options.convergence is None:
-            said.append(f"screen plane at {claimed.offset_cc} (c = {settings.convergence:.3g})")
-        if said:
-            print(
-                f"lentimux: note: {args.packed or args.declipse}: its WOWvx header sets "
-                + " and ".join(said),
-                file=sys.stderr,
-            )
+    header_note = options.header_note(loaded, settings)
+    if header_note is not None:
+        level = "note" if loaded.header is not None and loaded.header.crc_ok else "warning"
+        print(f"lentimux: {level}: {args.packed or args.declipse}: {header_note}", file=sys.stderr)
     if result.panel is not None:
         written.append(("panel", io.write_image(args.output, result.panel)))
     if result.atlas is not None and atlas_path is not None:
@@ -1375,6 +1360,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--depth-unknown",
         "--depth-edges",
         "--color-encoding",
+        "--packed-halves",
         "--disparity-scale",
         "--disparity",
         "--convergence",

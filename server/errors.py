@@ -11,7 +11,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from renderer.errors import GPUError, InputError, LentimuxError, ProfileError, UnknownProfileError
-from server.options import OptionsError
+from server.options import OptionsError, flags_as_fields
 from server.worker import QueueFull
 
 
@@ -63,7 +63,7 @@ def response_for(exc: BaseException) -> JSONResponse:
     for kind, status, code in ERROR_TABLE:
         if isinstance(exc, kind):
             detail = str(exc) or "the render queue is full; retry shortly"
-            return error_response(status, code, detail)
+            return error_response(status, code, flags_as_fields(detail))
     return error_response(500, "internal", "internal error")
 
 

@@ -7,6 +7,7 @@ the loaded frame, into the renderer's own settings.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from typing import Annotated, Literal
 
@@ -22,6 +23,18 @@ from renderer.views import SynthesisSettings
 
 BACKGROUND_LAYER_METHODS = ("raymarch", "direct", "mesh", "sweep")
 """The methods that fill holes from a Declipse background layer (with --holes background)."""
+
+
+def flags_as_fields(message: str) -> str:
+    """``--views-per-pass has no effect ...`` -> ``views_per_pass has no effect ...``: the
+    renderer's and the options' messages name command-line flags; over HTTP an option
+    is a form field."""
+
+    def field(match: re.Match[str]) -> str:
+        name = match.group(1).replace("-", "_")
+        return name if name in RenderOptions.model_fields else match.group(0)
+
+    return re.sub(r"(?<![\w-])--([a-z][a-z-]*)", field, message)
 
 
 class OptionsError(InputError):
@@ -97,6 +110,22 @@ class RenderOptions(BaseModel):
         if self.method not in BACKGROUND_LAYER_METHODS:
             return f"the background layer is not used by method {self.method}"
         return None
+
+    def header_note(self, loaded: LoadedFrame, settings: SynthesisSettings) -> str | None:
+        """What a packed frame's WOWvx header did to this render, when it did anything:
+        its depth gain and screen plane where no option overrode them, or that it was
+        ignored for a bad CRC."""
+        if loaded.header is None:
+            return None
+        if not loaded.header.crc_ok:
+            return "its WOWvx header's CRC does not match; header ignored"
+        claimed = loaded.header.header
+        said = []
+        if claimed.factor_select and self.disparity is None:
+            said.append(f"depth gain {claimed.factor / 64:.0%} (D = {settings.max_disparity:g} px)")
+        if claimed.offset_select and self.convergence is None:
+            said.append(f"screen plane at {claimed.offset_cc} (c = {settings.convergence:.3g})")
+        return "its WOWvx header sets " + " and ".join(said) if said else None
 
     def depth_spec(self, profile: Profile) -> DepthSpec:
         defaults = profile.depth

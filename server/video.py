@@ -19,8 +19,6 @@ from pathlib import Path
 
 import numpy as np
 
-from renderer import io
-from renderer.depth import DepthImage
 from renderer.errors import InputError
 
 DEFAULT_RATE = Fraction(24, 1)
@@ -29,10 +27,10 @@ DEFAULT_RATE = Fraction(24, 1)
 class PackedVideoReader:
     """Sequential access to the frames of a 2D+Z video: ask for increasing frame numbers."""
 
-    def __init__(self, path: Path, halves: io.PackedHalves = "squeezed") -> None:
+    def __init__(self, path: Path) -> None:
         import av
 
-        self.path, self.halves = path, halves
+        self.path = path
         try:
             self._container = av.open(str(path))
             self._stream = self._container.streams.video[0]
@@ -51,8 +49,8 @@ class PackedVideoReader:
         with av.open(str(self.path)) as probe:
             return sum(1 for packet in probe.demux(probe.streams.video[0]) if packet.size)
 
-    def read(self, frame: int) -> tuple[np.ndarray, DepthImage]:
-        """(colour, raw depth) of frame ``frame`` (1-based); frames must be asked in order."""
+    def read(self, frame: int) -> np.ndarray:
+        """The RGB image of frame ``frame`` (1-based); frames must be asked in order."""
         if frame <= self._position:
             raise InputError(f"{self.path}: frame {frame} asked after frame {self._position}")
         picture = None
@@ -63,9 +61,7 @@ class PackedVideoReader:
                 raise InputError(f"{self.path}: has no frame {frame}") from None
             self._position += 1
         assert picture is not None
-        image = picture.to_ndarray(format="rgb24")
-        # As a --packed image frame is split (coding leaves R, G, B of the grey unequal).
-        return io.split_packed(image, f"{self.path}#{frame}", self.halves)
+        return np.asarray(picture.to_ndarray(format="rgb24"))
 
     def close(self) -> None:
         self._container.close()

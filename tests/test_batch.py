@@ -354,7 +354,9 @@ def test_resume_after_sigkill_loses_nothing(tmp_path: Path) -> None:
 
 
 def test_video_round_trip(shot: Path, tmp_path: Path) -> None:
-    """2D+Z video in (FFV1, so exact), FFV1 video out: the same pixels as a numbered sequence."""
+    """2D+Z video in (FFV1, so exact), FFV1 video out: the same pixels as a numbered sequence,
+    the frames' WOWvx header read (and its row blanked) alike."""
+    from renderer.wowvx import Header, write_header
     from server.video import LosslessVideoWriter, read_video_frames
 
     packed_dir = tmp_path / "packed"
@@ -365,6 +367,9 @@ def test_video_round_trip(shot: Path, tmp_path: Path) -> None:
         depth = io.read_color(shot / f"depth_{number:04d}.png")
         depth8 = np.round(depth.astype(np.float64) / 257.0).astype(np.uint8)
         packed = np.concatenate([color, depth8], axis=1)
+        packed = write_header(
+            packed, Header(factor=128, factor_select=True)
+        )  # D twice the profile's
         writer.write(packed)
         io.write_image(packed_dir / f"sbs_{number:04d}.png", packed)
     writer.finish()
@@ -393,6 +398,8 @@ def test_video_round_trip(shot: Path, tmp_path: Path) -> None:
         "2-5",
     )
     assert from_images.returncode == 0, from_images.stderr
+    for done in (from_video, from_images):
+        assert done.stderr.count("its WOWvx header sets depth gain 200%") == 1, done.stderr
     frames = read_video_frames(tmp_path / "panel.mkv")
     assert len(frames) == 4
     for index, number in enumerate(range(2, 6)):

@@ -393,3 +393,16 @@ def test_a_reader_that_goes_away_is_no_error() -> None:
     process.stdout.close()
     _, errors = process.communicate(timeout=60)
     assert process.returncode == 0 and "error" not in errors, errors
+
+
+def test_every_render_option_is_a_batch_flag() -> None:
+    """The README says every render option works in batch the same way."""
+    from server.cli import build_parser
+    from server.options import RenderOptions
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if a.dest == "command")
+    batch = commands.choices["batch"]  # type: ignore[union-attr]
+    flags = {option for action in batch._actions for option in action.option_strings}
+    for name in RenderOptions.model_fields:
+        assert "--" + name.replace("_", "-") in flags, name

@@ -131,6 +131,16 @@ def test_packed_halves_are_a_field(client: TestClient, frame_files: dict[str, by
     _error(_render(client, upload, packed_halves="half"), 422, "invalid_option")
 
 
+def test_errors_name_form_fields_not_flags(
+    client: TestClient, frame_files: dict[str, bytes], tmp_path: Path
+) -> None:
+    colourful = np.random.default_rng(5).integers(0, 256, (90, 160, 3), dtype=np.uint8)
+    depth = io.write_image(tmp_path / "d.png", colourful).read_bytes()
+    response = _render(client, {"color": frame_files["color"], "depth": depth})
+    detail = _error(response, 400, "bad_input")
+    assert "name a channel with depth_channel" in detail and "--" not in detail
+
+
 def test_options_are_honoured(client: TestClient, frame_files: dict[str, bytes]) -> None:
     files = {"color": frame_files["color"], "depth": frame_files["depth_exr"]}
     response = _render(
