@@ -40,7 +40,10 @@ which is van Berkel's phase (lenticular.md §2) exactly. ``q`` is the column
 the project's weave calls the physical position of a channel; it equals the
 channel (an RGB profile) when flipImageX and flipSubp agree, and is mirrored
 (a BGR profile) when exactly one of them is set. ``invView`` is the profile's
-``invert_views`` (``floor((1 - z) N) = floor(N - zN)``).
+``invert_views``: the Looking Glass shader shows ``floor((1 - z) N)``, the
+weave ``ceil(N - zN) - 1`` (renderer.weave.nearest_views), the same view
+except where ``zN`` is a whole number, a boundary between two views that a
+measured calibration does not meet.
 
 flipImageX / flipImageY also mirror the *picture* (Looking Glass software
 shows the quilt mirrored on such panels): the profile's ``panel.mirror_x`` /

@@ -344,6 +344,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         header_note = options.header_note(loaded, synthesis)
         notes = [
             *options.unused(profile),
+            *options.input_notes("packed" in files or "declipse" in files),
             *options.unused_layer(loaded),
             *([header_note] if header_note else []),
         ]

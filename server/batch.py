@@ -99,6 +99,8 @@ class BatchSummary:
     interrupted: bool = False
     stopped: str | None = None
     """Why the run stopped early under ``--on-error stop``."""
+    whole_video: bool = False
+    """The job writes a video: rendered whole every run (a container cannot be resumed)."""
 
     @property
     def fps(self) -> float:
@@ -259,11 +261,21 @@ def _params_hash(job: BatchJob, profile: Profile, output_dir: Path) -> str:
     typed with absolute paths, or moved with its files, is the same job; the profile by
     its contents, not by how it was named."""
 
+    home = os.path.realpath(output_dir)
+
     def where(path: str | None) -> str | None:
-        return None if path is None else os.path.relpath(os.path.abspath(path), output_dir)
+        if path is None:
+            return None
+        real = os.path.realpath(path)  # symlinks resolved: one file, one name
+        try:
+            return os.path.relpath(real, home)
+        except ValueError:  # another drive (Windows): no relative path
+            return real
 
     options = job.options.model_dump(mode="json")
     del options["profile"]
+    if job.packed is None and job.declipse is None:
+        del options["packed_halves"]  # read by packed frames alone
     decided_by = {
         "options": options,
         "profile": profile.model_dump(mode="json"),
@@ -408,7 +420,8 @@ def run_batch(
     log = log or (lambda message: print(message, file=sys.stderr, flush=True))
     _check_job(job)
     profile = load_profile(job.options.profile, job.profiles_dir)
-    for note in job.options.unused(profile):
+    packed = job.packed is not None or job.declipse is not None
+    for note in [*job.options.unused(profile), *job.options.input_notes(packed)]:
         log(f"batch: note: {note}")
     layer_note = job.options.background_layer_note()
     if job.declipse is not None and layer_note:
@@ -467,6 +480,7 @@ def _run_locked(
     _remove_stale_temporaries(job)
     todo = []
     whole_video = bool(_video_outputs(job))  # a video is rewritten whole: nothing to skip
+    summary.whole_video = whole_video
     for inputs in frames:
         if not whole_video and manifest.is_done(inputs, list(_outputs(job, inputs.frame).values())):
             summary.skipped.append(inputs.frame)

@@ -275,6 +275,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     options = _options(args)
     profile = load_profile(options.profile, args.profiles_dir)
     _note_unused(options, profile)
+    for note in options.input_notes(args.packed is not None or args.declipse is not None):
+        print(f"lentimux: note: {note}", file=sys.stderr)
     loaded = load_frame(
         args.color,
         args.depth,
@@ -1057,7 +1059,14 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
         print(f"batch: failed frames: {format_ranges(list(summary.failed))}", file=sys.stderr)
     if summary.interrupted:
-        print("batch: interrupted; rerun the same command to continue", file=sys.stderr)
+        if summary.whole_video:
+            print(
+                "batch: interrupted; no video was written (a rerun renders it from its first "
+                "frame: a video cannot be resumed)",
+                file=sys.stderr,
+            )
+        else:
+            print("batch: interrupted; rerun the same command to continue", file=sys.stderr)
         return 130
     if summary.stopped:
         print(f"lentimux: error: {summary.stopped}", file=sys.stderr)

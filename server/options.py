@@ -111,6 +111,12 @@ class RenderOptions(BaseModel):
             return f"the background layer is not used by method {self.method}"
         return None
 
+    def input_notes(self, packed: bool) -> list[str]:
+        """A note for an input option that the kind of input given does not read."""
+        if "packed_halves" in self.model_fields_set and not packed:
+            return ["--packed-halves has no effect without --packed or --declipse"]
+        return []
+
     def header_note(self, loaded: LoadedFrame, settings: SynthesisSettings) -> str | None:
         """What a packed frame's WOWvx header did to this render, when it did anything:
         its depth gain and screen plane where no option overrode them, or that it was

@@ -54,7 +54,11 @@ def test_ranges(text: str, frames: list[int]) -> None:
 )
 def test_frames_are_listed_as_the_ranges_frames_takes(frames: list[int]) -> None:
     assert parse_range(format_ranges(frames).replace(" ", "")) == sorted(frames)
+
+
+def test_frame_ranges_are_short() -> None:
     assert format_ranges(list(range(11, 241, 2))) == "11-239:2"
+    assert format_ranges([1, 2, 3, 7, 9]) == "1-3, 7, 9"
 
 
 @pytest.mark.parametrize("text", ["5-1", "a-b", "1-4:0", "", "1--3"])

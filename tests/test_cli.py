@@ -406,3 +406,9 @@ def test_every_render_option_is_a_batch_flag() -> None:
     flags = {option for action in batch._actions for option in action.option_strings}
     for name in RenderOptions.model_fields:
         assert "--" + name.replace("_", "-") in flags, name
+
+
+def test_packed_halves_without_a_packed_frame_is_noted(tmp_path: Path, sample: Path) -> None:
+    done = lentimux(*_sample_render(sample, tmp_path / "p.png", "--packed-halves", "full"))
+    assert done.returncode == 0, done.stderr
+    assert "note: --packed-halves has no effect without --packed or --declipse" in done.stderr
