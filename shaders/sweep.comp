@@ -32,7 +32,9 @@
 //
 // The walk takes one step per u_step source pixels: a view pixel per step at
 // the quilt tile's own resolution (a panel-sized quilt: every 5th pixel of a
-// 1920-wide source), every pixel when the tiles are as wide as the source.
+// 1920-wide source), every pixel when the tiles are as wide as the source;
+// and it walks every pixel between two steps whose shifts differ by more than
+// u_hole_threshold (a depth step between them, see warp_row).
 //
 // Where the views go: with INTERLEAVED 0 into their quilt tiles; with
 // INTERLEAVED 1 side by side per pixel (common.glsl's side_by_side_texel),
@@ -70,84 +72,151 @@ uniform ivec2 u_source;
 uniform int u_step;
 uniform float u_hole_threshold;
 
-// Warp one row of a layer (`color`, `nearness`) into view `view`. `over`: a
-// layer drawn over another, which leaves its holes undrawn.
-void warp_row(sampler2D color, sampler2D nearness, int view, int row, bool over) {
-    float shift = camera_position(view, u_views) * u_max_disparity;  // source px per unit (n - c)
-    float scale = float(u_tile.x) / float(u_source.x);
-    float v = (float(row) + 0.5) / float(u_tile.y);
-    ivec2 origin = ivec2(tile_origin(view, u_layout, vec2(u_tile)));
-    int dir = shift >= 0.0 ? 1 : -1;
-    int points = (u_source.x + u_step - 1) / u_step;
-    float inv_width = 1.0 / float(u_source.x);
+// The walk along one row: where the sheet stands after the last point visited.
+struct Walk {
+    float t;          // view position of the last point (tile px)
+    float u;          // its source position (uv)
+    float n;          // its nearness
+    float nearest_u;  // no sample nearer than this (after a hole; see visit)
+    bool folded;      // the step to the last point folded back
+};
 
-    // The previous point: its view position, source position (uv) and nearness.
-    int first_x = dir > 0 ? 0 : u_source.x - 1;
-    float previous_u = (float(first_x) + 0.5) * inv_width;
-    int source_row = min(int(v * float(u_source.y)), u_source.y - 1);  // NEAREST, as sampled
-    float previous_n = texelFetch(nearness, ivec2(first_x, source_row), 0).r;
-    float previous_t = dir > 0 ? -1.0 : float(u_tile.x) + 1.0;  // the edge colour before it
+// One view row: what visit() needs besides the point.
+struct Row {
+    int view;
+    int row;          // the view row, in the tile
+    int source_row;   // the source row it samples (NEAREST, as sampled)
+    float v;          // its texture coordinate
+    float shift;      // source px per unit (n - c) for this view
+    int dir;          // the walk's direction: 1 from the left, -1 from the right
+    ivec2 origin;     // the tile's origin (quilt storage)
+    bool over;        // a layer drawn over another: its holes stay undrawn
+};
+
+float unset_nearest(int dir) {
+    return dir > 0 ? -1.0 : 2.0;
+}
+
+// Visit the point at view position t (source position u, nearness n; `behind`:
+// the source position one pixel past it, along the walk; `span`: source pixels
+// from the last point): draw the sheet from the last point to it, and make it the
+// last point. A hole is a tear of more than u_hole_threshold px per source pixel
+// spanned: a slope that stretches each pixel less is a sheet, however long.
+void visit(sampler2D color, Row r, inout Walk w, float t, float u, float n, float behind,
+           float span) {
+    float ahead = (t - w.t) * float(r.dir);  // > 0: the sheet goes on; <= 0: it folds
+#if HOLES == HOLES_BACKGROUND
+    bool hole = (w.n - n) * abs(r.shift) > u_hole_threshold * span;
+#else
+    bool hole = false;
+#endif
+    if (ahead > 0.0 && !(r.over && hole)) {
+        // The view pixels whose centres lie in (w.t, t] along dir, nearest first;
+        // from [w.t after a fold, where w.t is the first point of a nearer surface
+        // and its own pixel is that surface's.
+        int from_x, to_x;
+        if (r.dir > 0) {
+            from_x = w.folded ? int(ceil(w.t - 0.5)) : int(floor(w.t - 0.5)) + 1;
+            from_x = max(from_x, 0);
+            to_x = min(int(floor(t - 0.5)), u_tile.x - 1);
+        } else {
+            from_x = w.folded ? int(floor(w.t - 0.5)) : int(ceil(w.t - 0.5)) - 1;
+            from_x = min(from_x, u_tile.x - 1);
+            to_x = max(int(ceil(t - 0.5)), 0);
+        }
+        float per_px = 1.0 / (t - w.t);
+        for (int x = from_x; (to_x - x) * r.dir >= 0; x += r.dir) {
+            float along = (float(x) + 0.5 - w.t) * per_px;
+            float at = mix(w.u, u, clamp(along, 0.0, 1.0));
+            at = r.dir > 0 ? max(at, w.nearest_u) : min(at, w.nearest_u);
+#if HOLES == HOLES_BACKGROUND
+            at = hole ? behind : at;
+#endif
+            vec3 seen = textureLod(color, vec2(at, r.v), 0.0).rgb;
+#if INTERLEAVED
+            imageStore(u_atlas, side_by_side_texel(ivec2(x, r.row), r.view, u_views),
+                       vec4(seen, 1.0));
+#else
+            imageStore(u_atlas, r.origin + ivec2(x, r.row), vec4(seen, 1.0));
+#endif
+        }
+    }
     // After a hole, the far side's first pixel is an edge pixel that mixes both
     // surfaces (anti-aliasing in the source): the sheet beyond it samples no
     // nearer than the pixel past it, or the edge draws a halo in the view.
-    float nearest_u = dir > 0 ? -1.0 : 2.0;
-    bool folded = false;  // the step to the previous point folded back
+    w.nearest_u = hole ? behind : unset_nearest(r.dir);
+    w.folded = ahead <= 0.0;
+    w.t = t;
+    w.u = u;
+    w.n = n;
+}
 
-    for (int i = 0; i <= points; ++i) {
-        // Point i: the source pixel i steps along; one past the last continues the edge.
-        int sx = clamp(first_x + dir * i * u_step, 0, u_source.x - 1);
-        float u = (float(sx) + 0.5) * inv_width;
-        float n = texelFetch(nearness, ivec2(sx, source_row), 0).r;
-        float t = (float(sx) + 0.5 - shift * (n - u_convergence)) * scale;
-        if (i == points) {
-            t = dir > 0 ? float(u_tile.x) + 1.0 : -1.0;
-            n = previous_n;
+// Visit source pixel sx of the row (nearness n), `span` source pixels from the last.
+void visit_pixel(sampler2D color, Row r, inout Walk w, int sx, float n, int span) {
+    float inv_width = 1.0 / float(u_source.x);
+    float scale = float(u_tile.x) / float(u_source.x);
+    float u = (float(sx) + 0.5) * inv_width;
+    float t = (float(sx) + 0.5 - r.shift * (n - u_convergence)) * scale;
+    float behind = (float(clamp(sx + r.dir, 0, u_source.x - 1)) + 0.5) * inv_width;
+    visit(color, r, w, t, u, n, behind, float(span));
+}
+
+// Warp one row of a layer (`color`, `nearness`) into view `view`. `over`: a
+// layer drawn over another, which leaves its holes undrawn.
+void warp_row(sampler2D color, sampler2D nearness, int view, int row, bool over) {
+    Row r;
+    r.view = view;
+    r.row = row;
+    r.v = (float(row) + 0.5) / float(u_tile.y);
+    r.source_row = min(int(r.v * float(u_source.y)), u_source.y - 1);
+    r.shift = camera_position(view, u_views) * u_max_disparity;
+    r.dir = r.shift >= 0.0 ? 1 : -1;
+    r.origin = ivec2(tile_origin(view, u_layout, vec2(u_tile)));
+    r.over = over;
+    int points = (u_source.x + u_step - 1) / u_step;
+
+    // Before the first point, the edge colour (the first pixel's) continues.
+    int first_x = r.dir > 0 ? 0 : u_source.x - 1;
+    Walk w;
+    w.t = r.dir > 0 ? -1.0 : float(u_tile.x) + 1.0;
+    w.u = (float(first_x) + 0.5) / float(u_source.x);
+    w.n = texelFetch(nearness, ivec2(first_x, r.source_row), 0).r;
+    w.nearest_u = unset_nearest(r.dir);
+    w.folded = false;
+
+    // The walk visits every u_step-th pixel (the points), and every pixel between two
+    // points whose shifts differ by more than u_hole_threshold: a depth step lies
+    // between them, or a slope steep enough to matter, and visiting each pixel puts
+    // the step's two sides where they are (not up to a step away) and draws the slope
+    // as the sheet it is. One pixel per iteration, so that the views walked side by
+    // side take nearly the same number of iterations (1.04 times the points on the
+    // layers scene, 18.9 against 19.1 ms without, and 39.7 instead of 34.6 dB of
+    // agreement with raymarch in a panel-sized quilt).
+    int next_point = 0;
+    int target = -1;  // while walking pixel by pixel: the point it leads to
+    int previous_x = first_x;
+    for (int guard = 0; guard <= 2 * u_source.x && next_point < points; ++guard) {
+        // One read and one visit per iteration (llvmpipe runs both sides of a branch).
+        int point = clamp(first_x + r.dir * next_point * u_step, 0, u_source.x - 1);
+        int sx = target >= 0 ? previous_x + r.dir : point;
+        float n = texelFetch(nearness, ivec2(sx, r.source_row), 0).r;
+        int span = abs(sx - previous_x);
+        if (target < 0 && span > 1 && abs(w.n - n) * abs(r.shift) > u_hole_threshold) {
+            target = point;  // walk there pixel by pixel, from the next iteration
+            continue;
         }
-        float ahead = (t - previous_t) * float(dir);  // > 0: the sheet goes on; <= 0: it folds
-#if HOLES == HOLES_BACKGROUND
-        bool hole = (previous_n - n) * abs(shift) > u_hole_threshold;
-        float behind = (float(clamp(sx + dir, 0, u_source.x - 1)) + 0.5) * inv_width;
-#else
-        bool hole = false;
-#endif
-        if (ahead > 0.0 && !(over && hole)) {
-            // The view pixels whose centres lie in (previous_t, t] along dir, nearest
-            // first; from [previous_t after a fold, where previous_t is the first
-            // point of a nearer surface and its own pixel is that surface's.
-            int from_x, to_x;
-            if (dir > 0) {
-                from_x = folded ? int(ceil(previous_t - 0.5)) : int(floor(previous_t - 0.5)) + 1;
-                from_x = max(from_x, 0);
-                to_x = min(int(floor(t - 0.5)), u_tile.x - 1);
-            } else {
-                from_x = folded ? int(floor(previous_t - 0.5)) : int(ceil(previous_t - 0.5)) - 1;
-                from_x = min(from_x, u_tile.x - 1);
-                to_x = max(int(ceil(t - 0.5)), 0);
-            }
-            float per_px = 1.0 / (t - previous_t);
-            for (int x = from_x; (to_x - x) * dir >= 0; x += dir) {
-                float along = (float(x) + 0.5 - previous_t) * per_px;
-                float at = mix(previous_u, u, clamp(along, 0.0, 1.0));
-                at = dir > 0 ? max(at, nearest_u) : min(at, nearest_u);
-#if HOLES == HOLES_BACKGROUND
-                at = hole ? behind : at;
-#endif
-                vec3 seen = textureLod(color, vec2(at, v), 0.0).rgb;
-#if INTERLEAVED
-                imageStore(u_atlas, side_by_side_texel(ivec2(x, row), view, u_views), vec4(seen, 1.0));
-#else
-                imageStore(u_atlas, origin + ivec2(x, row), vec4(seen, 1.0));
-#endif
-            }
+        if (sx == point) {
+            target = -1;
+            next_point += 1;
         }
-#if HOLES == HOLES_BACKGROUND
-        nearest_u = hole ? behind : (dir > 0 ? -1.0 : 2.0);
-#endif
-        folded = ahead <= 0.0;
-        previous_t = t;
-        previous_u = u;
-        previous_n = n;
+        visit_pixel(color, r, w, sx, n, span);
+        previous_x = sx;
     }
+    // Past the last point, the sheet runs on to the row's last pixel, whose colour
+    // continues to the tile's edge (at the last point's depth).
+    float end = r.dir > 0 ? float(u_tile.x) + 1.0 : -1.0;
+    float last_u = (float(r.dir > 0 ? u_source.x - 1 : 0) + 0.5) / float(u_source.x);
+    visit(color, r, w, end, last_u, w.n, last_u, 1.0);
 }
 
 void main() {

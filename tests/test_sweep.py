@@ -44,7 +44,7 @@ def test_a_panel_sized_quilt_steps_at_the_tile_resolution(gpu: Renderer, holes: 
         for method in ("sweep", "raymarch")
     }
     agreement = psnr(quilts["sweep"] / 255.0, quilts["raymarch"] / 255.0)
-    assert agreement >= 33.0, agreement  # measured 34.3 (background) and 34.8 (stretch)
+    assert agreement >= 38.0, agreement  # measured 39.7 (background) and 38.9 (stretch)
 
 
 @pytest.mark.parametrize(("dtype", "bits"), [(np.uint16, 16), (np.float32, 32)])
@@ -110,3 +110,28 @@ def test_a_nearer_surface_keeps_its_first_pixel_after_a_fold(gpu: Renderer) -> N
     for view, shift in ((0, 8), (8, -8)):
         lit = np.flatnonzero(views[view][45, :, 0] > 0.5)
         np.testing.assert_array_equal(lit, np.arange(78, 83) + shift)
+
+
+@pytest.mark.parametrize("method", ["sweep", "raymarch"])
+def test_a_panel_sized_quilt_keeps_a_surface_to_its_edges(gpu: Renderer, method: str) -> None:
+    """The band of the fold test at five times the size, into views a fifth of the
+    source's width (one walk step every 5 source pixels): its depth steps fall between
+    the steps, and the walk visits every pixel there, so the band keeps all 5 pixels."""
+    from renderer.atlas import AtlasLayout, split
+
+    width, height = 800, 9
+    color = np.zeros((height, width, 3), np.float32)
+    color[:, 390:415] = 1.0
+    nearness = np.full((height, width), 0.5, np.float32)
+    nearness[:, 390:415] = 1.0
+    layout = AtlasLayout(3, 3, 160, 9, 9, 160 / 9)
+    profile = load_profile()
+    settings = SynthesisSettings(views=9, max_disparity=80.0, convergence=0.5, method=method)
+    atlas = gpu.render(
+        Frame(color, nearness), profile, settings, panel=False, atlas=True, layout=layout
+    ).atlas
+    assert atlas is not None
+    views = split(atlas, layout)
+    for view, shift in ((0, 8), (8, -8)):
+        lit = np.flatnonzero(views[view][4, :, 0] > 0.5)
+        np.testing.assert_array_equal(lit, np.arange(78, 83) + shift, err_msg=f"view {view}")
