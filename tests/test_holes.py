@@ -108,7 +108,7 @@ def test_a_background_layer_fills_holes_with_what_was_hidden(gpu: Renderer, meth
     known, _ = _scores(
         gpu, scene, Frame(color, nearness, behind_color, behind_nearness), method=method
     )
-    # measured: raymarch 2.7 dB, mesh 2.3 dB, sweep 2.5 dB
+    # measured: raymarch 2.7 dB, mesh 2.3 dB, sweep 2.6 dB
     assert known - guessed >= 2.0, (known, guessed)
 
 
