@@ -131,7 +131,7 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
     views.add_argument(
         "--profiles-dir",
         type=Path,
-        help="folder of your own profiles (default $LENTIMUX_PROFILES_DIR, else ./profiles)",
+        help=PROFILES_DIR_HELP,
     )
     views.add_argument(
         "--views", type=int, help="number of views N, 1..128 (default: the profile's)"
@@ -179,6 +179,9 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
     views.add_argument(
         "--device", type=int, help="EGL device index (default: $LENTIMUX_DEVICE or the first)"
     )
+
+
+PROFILES_DIR_HELP = "folder of your own profiles (default $LENTIMUX_PROFILES_DIR, else ./profiles)"
 
 
 def _options(args: argparse.Namespace):  # noqa: ANN202 - RenderOptions, imported late
@@ -1244,7 +1247,7 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument(
         "--profile", default="default", help="profile giving views, disparity, convergence"
     )
-    sample.add_argument("--profiles-dir", type=Path, help="folder of your own profiles")
+    sample.add_argument("--profiles-dir", type=Path, help=PROFILES_DIR_HELP)
     sample.add_argument("--views", type=int, help="exact views to write (default: the profile's)")
     sample.add_argument(
         "--disparity", type=float, help="D of the exact views, px (default: the profile's)"
@@ -1330,7 +1333,7 @@ def build_parser() -> argparse.ArgumentParser:
     profiles.add_argument(
         "--profiles-dir",
         type=Path,
-        help="folder of your own profiles (default $LENTIMUX_PROFILES_DIR, else ./profiles)",
+        help=PROFILES_DIR_HELP,
     )
     profiles.set_defaults(run=cmd_profiles)
 
