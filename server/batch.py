@@ -333,6 +333,13 @@ class Manifest:
         self.frames[str(frame)] = {"status": status, "params": self.params_hash, **details}
         self.save()
 
+    def mark_done(self, status: str) -> None:
+        """Every frame recorded as ``status`` is done (the video they went into is written)."""
+        for record in self.frames.values():
+            if record.get("status") == status:
+                record["status"] = "done"
+        self.save()
+
     def record_failure(self, frame: int, reason: str, outputs_untouched: bool) -> None:
         """A failed frame. When it failed before anything was written, its outputs are
         still those of the last run that made them: that run's record is kept with it
@@ -612,7 +619,10 @@ def _pipeline(
         write.close(complete=False)
         raise
     else:
-        write.close(complete=not summary.failed or job.on_error == "skip")
+        complete = not summary.failed or job.on_error == "skip"
+        write.close(complete=complete)
+        if complete and write.videos:
+            manifest.mark_done("encoded")
     finally:
         read.close()
 
@@ -643,7 +653,9 @@ def _run(
             except Exception as exc:
                 fail(inputs.frame, exc, wrote=True)  # some outputs may be new
                 continue
-            manifest.record(inputs.frame, "done", outputs=outputs, inputs=inputs.signature())
+            # Into a video, a frame is done once the video is (see _pipeline).
+            status = "encoded" if write.videos else "done"
+            manifest.record(inputs.frame, status, outputs=outputs, inputs=inputs.signature())
             summary.done.append(inputs.frame)
             progress.advance()
 

@@ -340,13 +340,13 @@ def test_resume_after_sigkill_loses_nothing(tmp_path: Path) -> None:
         if r["status"] == "done"
     }
     assert 3 <= len(recorded_done) < frames, "killed part-way"
-    assert (
-        not [p for p in resumed.iterdir() if p.name.startswith(".")] or True
-    )  # temp files may remain
     rerun = subprocess.run(
         args(resumed)[:-1], cwd=REPO, capture_output=True, text=True, timeout=300
     )
     assert rerun.returncode == 0, rerun.stderr
+    # What the killed run left half-written is gone (the lock file stays, unlocked).
+    leftovers = [p.name for p in resumed.iterdir() if p.name.startswith(".")]
+    assert leftovers in ([], [".lentimux-batch.lock"]), leftovers
     assert _summary(rerun) == (frames - len(recorded_done), len(recorded_done), 0), (
         "only unrecorded frames are redone"
     )
@@ -390,6 +390,11 @@ def test_video_round_trip(shot: Path, tmp_path: Path) -> None:
         "2-5",
     )
     assert from_video.returncode == 0, from_video.stderr
+    # A frame into a video is done once the video is written.
+    records = json.loads((tmp_path / "lentimux-manifest.json").read_text())["frames"]
+    assert {number: record["status"] for number, record in records.items()} == {
+        str(n): "done" for n in range(2, 6)
+    }
     from_images = lentimux(
         "batch",
         "--packed",
@@ -404,6 +409,7 @@ def test_video_round_trip(shot: Path, tmp_path: Path) -> None:
     assert from_images.returncode == 0, from_images.stderr
     for done in (from_video, from_images):
         assert done.stderr.count("its WOWvx header sets depth gain 200%") == 1, done.stderr
+
     frames = read_video_frames(tmp_path / "panel.mkv")
     assert len(frames) == 4
     for index, number in enumerate(range(2, 6)):
@@ -578,3 +584,47 @@ def test_an_input_folder_that_does_not_exist_is_named(shot: Path, tmp_path: Path
     assert f"--color {tmp_path}/nope/color_%04d.png: directory {tmp_path}/nope does not exist" in (
         done.stderr
     )
+
+
+def test_an_interrupted_video_job_claims_no_frame(tmp_path: Path) -> None:
+    """Ctrl-C part-way into a video: no video, no frame recorded as done, and a message
+    that says the rerun starts again (a container cannot be resumed)."""
+    from server.video import LosslessVideoWriter
+
+    video = tmp_path / "in.mkv"
+    writer = LosslessVideoWriter(video)
+    gradient = np.linspace(0, 255, 640).astype(np.uint8)
+    for number in range(40):
+        frame = np.zeros((360, 1280, 3), np.uint8)
+        frame[:, :640] = np.roll(gradient, 8 * number)[None, :, None]
+        frame[:, 640:] = gradient[None, :, None]
+        writer.write(frame)
+    writer.finish()
+    out = tmp_path / "out.mkv"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "server.cli", "batch", "--packed", video, "-o", out, "--quiet"],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    manifest = tmp_path / "lentimux-manifest.json"
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline and process.poll() is None:
+            try:
+                if len(json.loads(manifest.read_text())["frames"]) >= 2:
+                    break
+            except (OSError, ValueError, KeyError):
+                pass
+            time.sleep(0.02)
+        assert process.poll() is None, "the job ended before it could be interrupted"
+        process.send_signal(signal.SIGINT)
+        _, errors = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 130, errors
+    assert "no video was written" in errors and not out.exists()
+    statuses = {r["status"] for r in json.loads(manifest.read_text())["frames"].values()}
+    assert statuses and "done" not in statuses, statuses
