@@ -17,6 +17,7 @@ from renderer.atlas import AtlasLayout, layout_for
 from renderer.depth import DepthSpec
 from renderer.errors import InputError, describe_validation
 from renderer.frame import Frame
+from renderer.io import PackedHalves
 from renderer.loading import LoadedFrame
 from renderer.profiles import Profile
 from renderer.views import SynthesisSettings
@@ -55,7 +56,7 @@ class RenderOptions(BaseModel):
     color_encoding: Literal["auto", "srgb", "linear"] = "auto"
     depth_kind: Literal["nearness", "farness", "metric", "disparity"] | None = None
     depth_channel: str | None = Field(None, max_length=64)
-    packed_halves: Literal["squeezed", "full"] = "squeezed"  # renderer.io.split_packed
+    packed_halves: PackedHalves = "squeezed"  # renderer.io.split_packed
     near: float | None = Field(None, gt=0.0, allow_inf_nan=False)
     far: float | None = Field(None, gt=0.0, allow_inf_nan=False)
     depth_unknown: float | None = Field(None, ge=-3.4e38, le=3.4e38, allow_inf_nan=False)
