@@ -56,7 +56,9 @@ _NUMPY_DTYPE = {8: np.uint8, 16: np.uint16, 32: np.float32}
 # Pixels per block of the local nearness ranges the search starts from (synthesis.glsl).
 NEARNESS_BLOCK = 16
 # raymarch: coarse steps at the cone's edge above which a search starts from its
-# local range (at 4 or fewer, the ranges' code costs more than it saves).
+# local range (at 4 or fewer, the ranges' code costs more than it saves) and
+# loops for as long as it needs; at or below, every search takes that many
+# steps without a branch (synthesis.glsl, COARSE_STEPS).
 LOCAL_RANGE_STEPS = 4.0
 # GL_CLIP_DISTANCE0..3: the tile bounds of mesh_instanced.vert.
 _CLIP_PLANES = (0x3000, 0x3001, 0x3002, 0x3003)
@@ -483,10 +485,12 @@ class Renderer:
         scale = layout.tile_width / source_w * settings.steps_per_pixel
         # Long searches (large views) start from the local range of their ray,
         # short ones (a panel-sized quilt's small views) are cheaper without.
-        low, high = self._nearness_range
-        local = settings.max_disparity * (high - low) * scale > LOCAL_RANGE_STEPS
+        ranges = [self._nearness_range] + ([self._background_range] if background else [])
+        local, coarse_steps = _search_shape(settings.max_disparity * scale, ranges)
         uniforms = self._bind_synthesis_inputs(settings, source_w, scale, background, local)
-        defines = _synthesis_defines(settings, background, local, self._textures["color"].dtype)
+        defines = _synthesis_defines(
+            settings, background, local, self._textures["color"].dtype, coarse_steps
+        )
         defines["INTERLEAVED"] = int(storage.side_by_side)
         program = self._program("fullscreen.vert", "raymarch.frag", defines)
         self._framebuffer("synthesis", storage.texture).use()
@@ -1158,20 +1162,40 @@ def nearness_blocks(nearness: np.ndarray, block: int) -> np.ndarray:
     return ranges
 
 
+def _search_shape(steps_per_nearness: float, ranges: list[tuple[float, float]]) -> tuple[bool, int]:
+    """How raymarch searches: (from its local range, COARSE_STEPS) given the
+    coarse steps per unit of nearness at the cone's edge and the nearness
+    ranges searched. Long searches start from their local range and loop as
+    long as each needs (COARSE_STEPS 0); short ones all take the most steps
+    any of them takes, without a branch."""
+    low = min(r[0] for r in ranges)
+    high = max(r[1] for r in ranges)
+    # A hair over, so that float rounding in the shader never makes one
+    # fragment's count larger.
+    most_steps = math.ceil(steps_per_nearness * (high - low) * (1.0 + 1e-6))
+    if most_steps > LOCAL_RANGE_STEPS:
+        return True, 0
+    return False, max(most_steps, 1)
+
+
 def _synthesis_defines(
     settings: SynthesisSettings,
     background: bool,
     local_range: bool = False,
     color_dtype: str = "f1",
+    coarse_steps: int = 0,
 ) -> dict[str, object]:
     """The defines of ``synthesis.glsl`` for these settings (``local_range``: long
-    searches; ``color_dtype``: the colour texture's, for the encoding ``auto`` means)."""
+    searches; ``color_dtype``: the colour texture's, for the encoding ``auto`` means;
+    ``coarse_steps``: the most coarse steps of any search in the draw, to search
+    without branches, or 0 for a loop as long as each search)."""
     numpy_dtype = np.dtype(np.float32 if color_dtype == "f4" else np.uint8)
     return {
         "COLOR_SRGB": int(settings.prefilter and is_srgb(settings.color_encoding, numpy_dtype)),
         "NEARNESS_BLOCK": NEARNESS_BLOCK,
         "LOCAL_RANGE": int(local_range),
         "REFINE_STEPS": settings.refine_steps,
+        "COARSE_STEPS": coarse_steps,
         "HOLES": "HOLES_BACKGROUND" if settings.holes == "background" else "HOLES_STRETCH",
         "BACKGROUND_LAYER": int(background),
         "PREFILTER": int(settings.prefilter),

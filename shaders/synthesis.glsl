@@ -53,9 +53,10 @@
 //   with BACKGROUND_LAYER also u_background_color, u_background_nearness,
 //   u_background_blocks, u_background_range;
 //   u_prefilter_scale (source px of shift per view step and unit of nearness).
-// Defines: REFINE_STEPS, HOLES (HOLES_STRETCH or HOLES_BACKGROUND),
-//   BACKGROUND_LAYER (0 or 1), LOCAL_RANGE (0 or 1), NEARNESS_BLOCK (pixels
-//   per block), PREFILTER (0 or 1) with PREFILTER_TAPS, COLOR_SRGB (1: the
+// Defines: REFINE_STEPS, COARSE_STEPS (the most coarse steps of any search
+//   in the draw, for a search without branches; 0: a loop as long as each),
+//   HOLES (HOLES_STRETCH or HOLES_BACKGROUND), BACKGROUND_LAYER (0 or 1),
+//   LOCAL_RANGE (0 or 1), NEARNESS_BLOCK (pixels per block), PREFILTER (0 or 1) with PREFILTER_TAPS, COLOR_SRGB (1: the
 //   colour holds sRGB codes, averaged by the prefilter in linear light).
 #define HOLES_STRETCH 0
 #define HOLES_BACKGROUND 1
@@ -108,6 +109,12 @@ vec2 local_range(sampler2D blocks, vec2 uv, float shift, vec2 range) {
     return blocks_range(blocks, a, b, uv.y, range);
 }
 
+// Signed gap between the surface of `depth` and the ray of uv at nearness n
+// (>= 0: the ray is at or behind the surface, a hit).
+float gap_at(sampler2D depth, vec2 uv, float shift, float n) {
+    return textureLod(depth, vec2(uv.x + shift * (n - u_convergence), uv.y), 0.0).r - n;
+}
+
 // The first surface of `depth` along the ray of uv, for a shift of `shift`
 // uv units per unit of nearness, searched between the nearness span.x and
 // span.y (the layer's range, or with LOCAL_RANGE a local one).
@@ -125,16 +132,40 @@ Hit search_in(sampler2D depth, vec2 uv, float shift, vec2 span) {
     }
 #endif
     int steps = int(clamp(ceil((hi - lo) * steps_per_nearness), 1.0, 256.0));
+#if COARSE_STEPS
+    // The renderer's bound on steps, from the same formula at |s| = 1; min()
+    // only guards against float rounding.
+    steps = min(steps, COARSE_STEPS);
+#endif
     float above = hi;  // ray still in front of the surface here
     float below = lo;  // ray at or behind the surface here (every nearness is >= lo)
     float gap_above = -1.0;
     float gap_below = 0.0;
     bool first = true;
     float step = (hi - lo) / float(steps);
+#if COARSE_STEPS
+    // Short searches: COARSE_STEPS + 1 samples for every fragment, each
+    // taken into account while the fragment's own search runs; no branch.
+    // On llvmpipe a loop that lanes leave at different iterations cost more
+    // than the samples the lanes that are done take for nothing.
+    bool found = false;
+    for (int i = 0; i <= COARSE_STEPS; ++i) {
+        float n = hi - float(i) * step;
+        float g = gap_at(depth, uv, shift, n);
+        bool searching = !found && i <= steps;
+        bool hit_here = searching && g >= 0.0;
+        bool miss_here = searching && g < 0.0;
+        below = hit_here ? n : below;
+        gap_below = hit_here ? g : gap_below;
+        above = miss_here ? n : above;
+        gap_above = miss_here ? g : gap_above;
+        first = first && !miss_here;
+        found = found || hit_here;
+    }
+#else
     for (int i = 0; i <= steps; ++i) {
         float n = hi - float(i) * step;
-        // Signed gap between the surface and the ray at nearness n: >= 0 is a hit.
-        float g = textureLod(depth, vec2(uv.x + shift * (n - u_convergence), uv.y), 0.0).r - n;
+        float g = gap_at(depth, uv, shift, n);
         if (g >= 0.0) {
             below = n;
             gap_below = g;
@@ -144,16 +175,16 @@ Hit search_in(sampler2D depth, vec2 uv, float shift, vec2 span) {
         gap_above = g;
         first = false;
     }
+#endif
+    // Bisection, by selection rather than branches (a third faster on llvmpipe).
     for (int i = 0; i < REFINE_STEPS; ++i) {
         float n = 0.5 * (above + below);
-        float g = textureLod(depth, vec2(uv.x + shift * (n - u_convergence), uv.y), 0.0).r - n;
-        if (g >= 0.0) {
-            below = n;
-            gap_below = g;
-        } else {
-            above = n;
-            gap_above = g;
-        }
+        float g = gap_at(depth, uv, shift, n);
+        bool hit_here = g >= 0.0;
+        below = hit_here ? n : below;
+        gap_below = hit_here ? g : gap_below;
+        above = hit_here ? above : n;
+        gap_above = hit_here ? gap_above : g;
     }
     // Last step: where the gap, linear between the two ends, crosses zero.
     float t = gap_below / max(gap_below - gap_above, 1e-6);

@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from renderer.atlas import split
+from renderer import pipeline
+from renderer.atlas import split, tile_layout
 from renderer.depth import DepthImage, DepthSpec
 from renderer.errors import GPUError, InputError
 from renderer.frame import Frame
@@ -226,6 +227,44 @@ def test_default_search_is_as_good_as_a_fine_one_where_it_matters(gpu: Renderer)
     for view, s in enumerate(camera_positions(VIEWS)):
         _, visible = scene.view(float(s), DISPARITY, CONVERGENCE)
         assert psnr(default[view], fine[view], visible) >= 60.0
+
+
+@pytest.mark.parametrize(
+    "options",
+    [{}, {"holes": "stretch"}, {"refine_steps": 0}, {"background": True}],
+    ids=["default", "stretch", "no bisection", "background layer"],
+)
+def test_a_short_search_without_branches_finds_what_the_loop_finds(
+    gpu: Renderer, monkeypatch: pytest.MonkeyPatch, options: dict
+) -> None:
+    # Views a third of the source's width: few coarse steps, which every search
+    # then takes without a branch (COARSE_STEPS). The loop that stops at each
+    # search's own count gives the same views, bit for bit.
+    options = dict(options)
+    scene = make_scene("layers", WIDTH, HEIGHT)
+    layers = [*scene.frame()]
+    if options.pop("background", False):
+        layers += [*scene.behind_top_layer().frame()]
+    frame = Frame(*layers)
+    settings = SynthesisSettings(
+        views=VIEWS, max_disparity=DISPARITY, convergence=CONVERGENCE, **options
+    )
+    layout = tile_layout(VIEWS, WIDTH // 3, HEIGHT // 3)
+    shapes: list[tuple[bool, int]] = []
+    search_shape = pipeline._search_shape
+
+    def recorded(*args: object) -> tuple[bool, int]:
+        shapes.append(search_shape(*args))  # type: ignore[arg-type]
+        return shapes[-1]
+
+    monkeypatch.setattr(pipeline, "_search_shape", recorded)
+    gpu.upload(frame)
+    gpu.synthesize(settings, layout, 32, as_quilt=True)
+    branchless = gpu.read("atlas")
+    assert shapes == [(False, 4)]  # 24 px x 1/3 x 0.5 steps per pixel, over nearness 0..1
+    monkeypatch.setattr(pipeline, "_search_shape", lambda *args: (False, 0))
+    gpu.synthesize(settings, layout, 32, as_quilt=True)
+    np.testing.assert_array_equal(gpu.read("atlas"), branchless)
 
 
 def test_two_renderers_on_one_thread_keep_their_own_contexts(gpu: Renderer) -> None:
