@@ -584,6 +584,7 @@ class Renderer:
             "u_max_disparity": settings.max_disparity,
             "u_convergence": settings.convergence,
             "u_source_width": float(source_w),
+            "u_inv_source_width": 1.0 / source_w,
             "u_steps_per_pixel": steps_per_pixel,
             "u_nearness_range": self._nearness_range,
             "u_hole_threshold": settings.hole_threshold,
@@ -725,6 +726,7 @@ class Renderer:
                 "u_max_disparity": settings.max_disparity,
                 "u_convergence": settings.convergence,
                 "u_source_width": float(source_w),
+            "u_inv_source_width": 1.0 / source_w,
             },
         )
         # Views per draw, by triangles: moderngl holds the GIL through a call,

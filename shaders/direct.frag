@@ -44,7 +44,7 @@ void main() {
     // stretches their rays can sample (they lie within a few pixels of each
     // other), read once instead of three times.
     vec3 u = vec3(r.x, g.x, b.x);
-    vec3 shift = s * (u_max_disparity / u_source_width);
+    vec3 shift = s * (u_max_disparity * u_inv_source_width);
     vec3 near_end = (u + shift * (u_nearness_range.y - u_convergence)) * u_source_width;
     vec3 far_end = (u + shift * (u_nearness_range.x - u_convergence)) * u_source_width;
     vec3 low = min(near_end, far_end);

@@ -47,7 +47,8 @@
 // Uniforms: u_color (RGB), u_nearness (R32F, NEAREST, NaN holes already
 //   filled), u_nearness_blocks (RG32F, NEAREST: min and max of each block),
 //   u_max_disparity (D, source px), u_convergence (c),
-//   u_source_width (W px), u_nearness_range (lo, hi of u_nearness),
+//   u_source_width (W px) and u_inv_source_width (1 / W: llvmpipe pays for
+//   every division), u_nearness_range (lo, hi of u_nearness),
 //   u_steps_per_pixel (coarse steps per source pixel of search span),
 //   u_hole_threshold (px of stretch that make a hole);
 //   with BACKGROUND_LAYER also u_background_color, u_background_nearness,
@@ -67,6 +68,7 @@ uniform sampler2D u_nearness_blocks;
 uniform float u_max_disparity;
 uniform float u_convergence;
 uniform float u_source_width;
+uniform float u_inv_source_width;
 uniform float u_steps_per_pixel;
 uniform vec2 u_nearness_range;
 uniform float u_hole_threshold;
@@ -209,7 +211,7 @@ vec3 prefiltered(sampler2D color, float x, float y, float n) {
         vec3 sum = vec3(0.0);
         for (int i = 0; i < PREFILTER_TAPS; ++i) {
             float t = (float(i) + 0.5) / float(PREFILTER_TAPS) - 0.5;
-            vec3 tap = textureLod(color, vec2(x + t * width / u_source_width, y), 0.0).rgb;
+            vec3 tap = textureLod(color, vec2(x + t * width * u_inv_source_width, y), 0.0).rgb;
 #if COLOR_SRGB
             tap = srgb_to_linear(tap);  // a filter averages light, not sRGB codes
 #endif
@@ -245,12 +247,12 @@ vec3 layer_color(sampler2D color, sampler2D depth, vec2 span, vec2 uv, float s, 
     hole = hit.jump * stretch > u_hole_threshold;
     float edge = floor(hit.above_x * u_source_width);
     if (!hole) {
-        float next = textureLod(depth, vec2(hit_x - away / u_source_width, uv.y), 0.0).r;
+        float next = textureLod(depth, vec2(hit_x - away * u_inv_source_width, uv.y), 0.0).r;
         hole = (next - hit.n) * stretch > u_hole_threshold;
         edge = floor(hit_x * u_source_width);
     }
     if (hole) {
-        return textureLod(color, vec2((edge + away + 0.5) / u_source_width, uv.y), 0.0).rgb;
+        return textureLod(color, vec2((edge + away + 0.5) * u_inv_source_width, uv.y), 0.0).rgb;
     }
 #endif
     return prefiltered(color, hit_x, uv.y, hit.n);
@@ -259,7 +261,7 @@ vec3 layer_color(sampler2D color, sampler2D depth, vec2 span, vec2 uv, float s, 
 // The colour the camera at s sees at uv, its search of the frame's layer held
 // between the nearness span.x and span.y (see synthesize).
 vec3 synthesize_in(vec2 uv, float s, vec2 span) {
-    float shift = s * u_max_disparity / u_source_width;
+    float shift = s * u_max_disparity * u_inv_source_width;
     if (shift == 0.0) {  // the source view itself, filtered like its neighbours
 #if PREFILTER
         return prefiltered(u_color, uv.x, uv.y, textureLod(u_nearness, uv, 0.0).r);
@@ -288,7 +290,7 @@ vec3 synthesize_in(vec2 uv, float s, vec2 span) {
 
 vec3 synthesize(vec2 uv, float s) {
 #if LOCAL_RANGE
-    float shift = s * u_max_disparity / u_source_width;
+    float shift = s * u_max_disparity * u_inv_source_width;
     return synthesize_in(uv, s, local_range(u_nearness_blocks, uv, shift, u_nearness_range));
 #else
     return synthesize_in(uv, s, u_nearness_range);
