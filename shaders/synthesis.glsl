@@ -262,13 +262,10 @@ vec3 layer_color(sampler2D color, sampler2D depth, vec2 span, vec2 uv, float s, 
 // between the nearness span.x and span.y (see synthesize).
 vec3 synthesize_in(vec2 uv, float s, vec2 span) {
     float shift = s * u_max_disparity * u_inv_source_width;
-    if (shift == 0.0) {  // the source view itself, filtered like its neighbours
-#if PREFILTER
-        return prefiltered(u_color, uv.x, uv.y, textureLod(u_nearness, uv, 0.0).r);
-#else
-        return textureLod(u_color, uv, 0.0).rgb;
-#endif
-    }
+    // No case of its own for the source view (s = 0): its ray stays at uv and
+    // meets the pixel's own surface, with nothing stretched, so the search
+    // returns the source colour anyway. On llvmpipe an early return for it
+    // made every fragment pay for both paths: 10 % of raymarch's synthesis.
     bool hole;
     vec3 seen = layer_color(u_color, u_nearness, span, uv, s, shift, hole);
 #if BACKGROUND_LAYER

@@ -267,6 +267,40 @@ def test_a_short_search_without_branches_finds_what_the_loop_finds(
     np.testing.assert_array_equal(gpu.read("atlas"), branchless)
 
 
+@pytest.mark.parametrize(
+    ("method", "options"),
+    [
+        ("raymarch", {}),
+        ("raymarch", {"holes": "stretch"}),
+        ("raymarch", {"background": True}),
+        ("raymarch", {"max_disparity": 0.0}),
+        ("sweep", {}),
+    ],
+    ids=["raymarch", "stretch", "background layer", "no disparity", "sweep"],
+)
+def test_the_centre_camera_sees_the_source_itself(
+    gpu: Renderer, method: str, options: dict
+) -> None:
+    # s = 0 shifts nothing: the search meets each pixel's own surface, so the
+    # view is the source colour (with no disparity, every view is): exactly,
+    # in 8-bit codes (the texture filter at a pixel's centre leaves ~1e-6).
+    options = dict(options)
+    scene = make_scene("layers", WIDTH, HEIGHT)
+    color, nearness = scene.frame()
+    codes = np.round(color * 255).astype(np.uint8)
+    layers = [codes, nearness]
+    if options.pop("background", False):
+        behind_color, behind_nearness = scene.behind_top_layer().frame()
+        layers += [np.round(behind_color * 255).astype(np.uint8), behind_nearness]
+    frame = Frame(*layers)
+    options.setdefault("max_disparity", DISPARITY)
+    settings = SynthesisSettings(views=VIEWS, method=method, **options)  # type: ignore[arg-type]
+    views = gpu.render_views(frame, settings)
+    centre = [VIEWS // 2] if settings.max_disparity else range(VIEWS)
+    for view in centre:
+        np.testing.assert_array_equal(np.round(views[view] * 255).astype(np.uint8), codes)
+
+
 def test_two_renderers_on_one_thread_keep_their_own_contexts(gpu: Renderer) -> None:
     frame, _ = _frame("smooth")
     settings = SynthesisSettings(views=3)
