@@ -244,18 +244,18 @@ vec3 layer_color(sampler2D color, sampler2D depth, vec2 span, vec2 uv, float s, 
     // the bracket's front end; else the hit pixel itself if the next pixel
     // towards the foreground is a step up. Such an edge pixel's colour is
     // part foreground (anti-aliasing in the source), a halo in the view.
-    hole = hit.jump * stretch > u_hole_threshold;
-    float edge = floor(hit.above_x * u_source_width);
-    if (!hole) {
-        float next = textureLod(depth, vec2(hit_x - away * u_inv_source_width, uv.y), 0.0).r;
-        hole = (next - hit.n) * stretch > u_hole_threshold;
-        edge = floor(hit_x * u_source_width);
-    }
-    if (hole) {
-        return textureLod(color, vec2((edge + away + 0.5) * u_inv_source_width, uv.y), 0.0).rgb;
-    }
-#endif
+    bool wall = hit.jump * stretch > u_hole_threshold;
+    float next = textureLod(depth, vec2(hit_x - away * u_inv_source_width, uv.y), 0.0).r;
+    hole = wall || (next - hit.n) * stretch > u_hole_threshold;
+    float edge = floor((wall ? hit.above_x : hit_x) * u_source_width);
+    // Both colours read, one kept: llvmpipe runs both sides of a branch that
+    // its lanes disagree on, and a return inside one cost it ~1 ms more.
+    vec3 behind = textureLod(color, vec2((edge + away + 0.5) * u_inv_source_width, uv.y), 0.0).rgb;
+    vec3 front = prefiltered(color, hit_x, uv.y, hit.n);
+    return hole ? behind : front;
+#else
     return prefiltered(color, hit_x, uv.y, hit.n);
+#endif
 }
 
 // The colour the camera at s sees at uv, its search of the frame's layer held
