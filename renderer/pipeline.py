@@ -726,7 +726,6 @@ class Renderer:
                 "u_max_disparity": settings.max_disparity,
                 "u_convergence": settings.convergence,
                 "u_source_width": float(source_w),
-            "u_inv_source_width": 1.0 / source_w,
             },
         )
         # Views per draw, by triangles: moderngl holds the GIL through a call,
