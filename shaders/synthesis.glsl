@@ -8,7 +8,7 @@
 // so the view pixel at u sees the first surface met along
 //     u_src(n) = u + s * D * (n - c) / W,  n from near to far:
 // the first n with nearness(u_src(n)) >= n. Coarse steps find the bracket,
-// bisection refines it, a secant step ends it; stopping at the first hit
+// bisection refines it, a secant step ends it; keeping the first hit
 // gives occlusion for free. The search spans only the layer's own nearness
 // range [lo, hi]: above hi nothing can be hit, and at lo the ray is sure to
 // be at or behind the surface, so a narrower span costs fewer steps.
