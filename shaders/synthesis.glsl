@@ -57,8 +57,9 @@
 // Defines: REFINE_STEPS, COARSE_STEPS (the most coarse steps of any search
 //   in the draw, for a search without branches; 0: a loop as long as each),
 //   HOLES (HOLES_STRETCH or HOLES_BACKGROUND), BACKGROUND_LAYER (0 or 1),
-//   LOCAL_RANGE (0 or 1), NEARNESS_BLOCK (pixels per block), PREFILTER (0 or 1) with PREFILTER_TAPS, COLOR_SRGB (1: the
-//   colour holds sRGB codes, averaged by the prefilter in linear light).
+//   LOCAL_RANGE (0 or 1), NEARNESS_BLOCK (pixels per block), PREFILTER (0 or
+//   1) with PREFILTER_TAPS, COLOR_SRGB (1: the colour holds sRGB codes,
+//   averaged by the prefilter in linear light).
 #define HOLES_STRETCH 0
 #define HOLES_BACKGROUND 1
 
