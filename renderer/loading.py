@@ -39,7 +39,10 @@ def declipse_from_image(
     frame's depth kind. The two layers are converted as one depth image, so
     a disparity map's D and any remapping are shared and both layers shift
     alike. The WOWvx header, if any, sits in the colour quadrant's top row.
-    ``halves``: as for a 2D+Z frame (:func:`renderer.io.split_packed`).
+    ``halves``: ``squeezed`` (default) takes each quadrant for the whole
+    picture at half its width and height, and scales it back to the frame's
+    size pixel for pixel; ``full``: each quadrant is the picture at its own
+    size (as for a 2D+Z frame, :func:`renderer.io.split_packed`).
     """
     height = image.shape[0]
     if height % 2:
@@ -49,14 +52,26 @@ def declipse_from_image(
     half = height // 2
     color, depth = io.split_packed(image[:half], source, halves)
     background_color, background_depth = io.split_packed(image[half:], source, halves)
+    if halves == "squeezed":
+        # A quadrant is the whole picture at half its width and half its height:
+        # split_packed doubled its columns, the rows are doubled likewise, so
+        # that a 1920x1080 Declipse frame is a 1920x1080 picture (its aspect
+        # chooses the quilt and names it) and disparities count its pixels.
+        color = np.repeat(color, 2, axis=0)
+        background_color = np.repeat(background_color, 2, axis=0)
+        depth = replace(depth, values=np.repeat(depth.values, 2, axis=0))
+        background_depth = replace(
+            background_depth, values=np.repeat(background_depth.values, 2, axis=0)
+        )
     stacked = replace(depth, values=np.concatenate([depth.values, background_depth.values], axis=0))
     loaded = frame_from_arrays(np.concatenate([color, background_color], axis=0), stacked, spec)
     both = loaded.frame
+    rows = color.shape[0]  # of the picture, either layer
     frame = Frame(
-        np.ascontiguousarray(both.color[:half]),
-        np.ascontiguousarray(both.nearness[:half]),
-        np.ascontiguousarray(both.color[half:]),
-        np.ascontiguousarray(both.nearness[half:]),
+        np.ascontiguousarray(both.color[:rows]),
+        np.ascontiguousarray(both.nearness[:rows]),
+        np.ascontiguousarray(both.color[rows:]),
+        np.ascontiguousarray(both.nearness[rows:]),
     )
     return replace(loaded, frame=frame)
 

@@ -93,9 +93,9 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
     source.add_argument(
         "--packed-halves",
         choices=("squeezed", "full"),
-        help="--packed, --declipse: squeezed (default; 2D+Z as WOWvx defines it): each half "
-        "is the picture at half width, widened back on reading; full: each half is the "
-        "picture at its own size",
+        help="--packed, --declipse: squeezed (default; as WOWvx defines them): each 2D+Z "
+        "half is the picture at half width, each Declipse quadrant at half width and height, "
+        "scaled back on reading; full: each half or quadrant is the picture at its own size",
     )
     depth = parser.add_argument_group("depth")
     depth.add_argument(

@@ -47,10 +47,16 @@ def test_quadrants_are_read_in_the_specified_order(tmp_path: Path) -> None:
     np.testing.assert_allclose(
         frame.background_nearness, expected["background_depth"] / 255.0, atol=1e-6
     )
-    # Squeezed halves (the default, as 2D+Z): each quadrant widened back to twice its width.
-    wide = load_frame(declipse=tmp_path / "frame.png").frame
-    assert wide.color.shape == (24, 64, 3) and wide.background_nearness is not None
-    np.testing.assert_allclose(wide.background_nearness[:, 1::2], frame.background_nearness)
+    # Squeezed (the default): each quadrant is the whole picture at half its width
+    # and half its height, scaled back to the frame's size pixel for pixel.
+    whole = load_frame(declipse=tmp_path / "frame.png").frame
+    assert whole.color.shape == (48, 64, 3) and whole.background_nearness is not None
+    for rows in (slice(0, None, 2), slice(1, None, 2)):
+        for columns in (slice(0, None, 2), slice(1, None, 2)):
+            np.testing.assert_array_equal(whole.color[rows, columns], frame.color)
+            np.testing.assert_allclose(
+                whole.background_nearness[rows, columns], frame.background_nearness
+            )
 
 
 def test_a_declipse_frame_with_odd_height_is_refused(tmp_path: Path) -> None:
@@ -80,6 +86,8 @@ def test_render_a_declipse_frame_from_the_command_line(tmp_path: Path) -> None:
     written = list(tmp_path.glob("quilt_qs*.png"))
     assert len(written) == 1
     assert io.read_color(written[0]).std() > 0
+    # The 64x48 frame is a 64x48 picture: its views keep that aspect (4:3).
+    assert written[0].name.endswith("a1.3333.png"), written[0].name
 
 
 def test_http_takes_a_declipse_field(tmp_path: Path) -> None:
