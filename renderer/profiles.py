@@ -60,7 +60,8 @@ class Lens(_Model):
     pitch: FractionFloat = Field(4.5, gt=1.0, le=1000.0)
     """Lens pitch measured horizontally, in subpixel widths (van Berkel's X)."""
     tan_slant: FractionFloat = Field(1 / 6, ge=-2.0, le=2.0)
-    """tan(alpha), the lens slant from vertical; positive: the lens moves left going down."""
+    """tan(alpha), the lens slant from vertical; positive: the lens moves right going
+    down, by one subpixel every 1 / (3 tan) rows."""
     offset: float = Field(0.0, ge=-1000.0, le=1000.0)
     """Lens offset at row 0, in subpixel widths (k_off)."""
     invert_views: bool = False
