@@ -124,13 +124,15 @@ def test_van_berkel_terms_match_the_table(name: str, pitch: float, tan_slant: fl
 
 
 def test_the_oracle_is_the_formula_of_lenticular_md() -> None:
-    # An independent scalar evaluation at a few subpixels, straight from §3.
+    # An independent scalar evaluation at a few subpixels, straight from §3,
+    # with flipImageX negating tilt alone, as LookingGlassConfig.ts does (§3
+    # also negates subp; the source it cites does not).
     cal = _calibration("8.9in-flipX-invView0", (64, 40))
     views = looking_glass_views(cal, 45)
     sign = -1.0
     tilt = sign * 40 / (64 * cal.slope)
     lenses = cal.pitch * 64 / cal.dpi * math.cos(math.atan(1 / cal.slope))
-    subp = sign / (3 * 64)
+    subp = 1 / (3 * 64)
     for x, y, i in [(0, 0, 0), (63, 39, 2), (17, 5, 1), (40, 22, 0), (8, 31, 2)]:
         u, v = (x + 0.5) / 64, 1 - (y + 0.5) / 40
         z = ((u + i * subp + v * tilt) * lenses - cal.center) % 1.0  # invView 0: no 1 - z
@@ -188,8 +190,9 @@ def test_profile_fields() -> None:
     ("name", "order", "inverted", "mirror"),
     [
         ("15.6in-flipSubp", "BGR", True, False),
-        ("8.9in-flipX-invView0", "BGR", False, True),
-        ("15.6in-flipX-flipSubp-positive-slope", "RGB", True, True),
+        # flipImageX mirrors the picture and the slant, not the subpixel order.
+        ("8.9in-flipX-invView0", "RGB", False, True),
+        ("15.6in-flipX-flipSubp-positive-slope", "BGR", True, True),
     ],
 )
 def test_switches_map_to_the_profile(name: str, order: str, inverted: bool, mirror: bool) -> None:
