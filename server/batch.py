@@ -255,6 +255,30 @@ def _inputs(job: BatchJob) -> dict[str, str | None]:
     return inputs
 
 
+def _canonical_options(job: BatchJob, profile: Profile) -> dict[str, Any]:
+    """The job's options as they decide pixels: one given at the value it takes when
+    left out is left out (``--disparity 24`` with a profile of D = 24 is the same job).
+
+    D and c count only where nothing but the profile sets them: a packed frame's
+    WOWvx header can set both, a disparity map its own D and c = 0.
+    """
+    options = job.options.model_dump(mode="json")
+    depth = profile.depth
+    unset_means = {
+        "views": profile.views.count,
+        "depth_kind": depth.kind,
+        "near": depth.near,
+        "far": depth.far,
+    }
+    kind = job.options.depth_kind or depth.kind
+    if kind != "disparity" and job.packed is None and job.declipse is None:
+        unset_means |= {"disparity": depth.max_disparity, "convergence": depth.convergence}
+    for name, value in unset_means.items():
+        if options[name] is not None and options[name] == value:
+            options[name] = None
+    return options
+
+
 def _params_hash(job: BatchJob, profile: Profile, output_dir: Path) -> str:
     """What decides the pixels of a frame, hashed. Paths count relative to the output
     folder (where the manifest lives), so that the same job run from another folder, or
@@ -272,7 +296,7 @@ def _params_hash(job: BatchJob, profile: Profile, output_dir: Path) -> str:
         except ValueError:  # another drive (Windows): no relative path
             return real
 
-    options = job.options.model_dump(mode="json")
+    options = _canonical_options(job, profile)
     del options["profile"]
     if job.packed is None and job.declipse is None:
         del options["packed_halves"]  # read by packed frames alone

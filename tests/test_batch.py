@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,7 @@ from cli_process import lentimux
 
 from renderer import io
 from renderer.errors import InputError
+from renderer.profiles import parse_profile
 from server.sequences import format_frame, format_ranges, frames_on_disk, parse_range, resolve
 
 REPO = Path(__file__).resolve().parents[1]
@@ -122,6 +124,9 @@ def test_batch_renders_skips_and_redoes(shot: Path, tmp_path: Path) -> None:
     assert manifest["profile"]["views"]["count"] == 4
     assert {record["status"] for record in manifest["frames"].values()} == {"done"}
     assert _summary(_batch(shot, tmp_path)) == (0, 6, 0), "same job: nothing to do"
+    small = parse_profile({"name": "small", **tomllib.loads(SMALL_PROFILE)}, "small.toml")
+    spelt_out = ("--views", 4, "--disparity", small.depth.max_disparity, "--depth-kind", "nearness")
+    assert _summary(_batch(shot, tmp_path, *spelt_out)) == (0, 6, 0), "the profile's own values"
     panels[2].unlink()
     assert _summary(_batch(shot, tmp_path)) == (1, 5, 0), "a lost output is redone"
     changed = _batch(shot, tmp_path, "--disparity", 8)
