@@ -511,15 +511,22 @@ def cmd_sample(args: argparse.Namespace) -> int:
         raise InputError(f"frames: {args.frames} must be at least 1")
     if args.directory.exists() and not args.directory.is_dir():
         raise InputError(f"{args.directory}: is a file; sample writes into a directory")
-    if not args.force:
-        writes = ["color_*.png", "depth_*.png", "view_0001_*.png", "sample.json"]
-        there = sorted(p.name for w in writes for p in args.directory.glob(w))
-        if there:
-            raise InputError(
-                f"{args.directory}: already holds {there[0]}"
-                + (f" and {len(there) - 1} more sample files" if len(there) > 1 else "")
-                + "; give another directory, or --force to replace them"
-            )
+    # What a sample writes; with --force, an earlier sample's files go first, so
+    # that none of a longer or larger one is left beside the new one.
+    written = re.compile(r"(color|depth)_\d{4}\.png|view_0001_\d{2}\.png|sample\.json")
+    there = (
+        sorted(p for p in args.directory.iterdir() if written.fullmatch(p.name))
+        if args.directory.is_dir()
+        else []
+    )
+    if there and not args.force:
+        raise InputError(
+            f"{args.directory}: already holds {there[0].name}"
+            + (f" and {len(there) - 1} more sample files" if len(there) > 1 else "")
+            + "; give another directory, or --force to replace them"
+        )
+    for old in there:
+        old.unlink()
     args.directory.mkdir(parents=True, exist_ok=True)
     if args.frames > 1:
         from server.batch import Progress, synthetic_frame_arrays
@@ -1256,7 +1263,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--convergence", type=float, help="c of the exact views (default: the profile's)"
     )
     sample.add_argument(
-        "--force", action="store_true", help="replace sample files already in the directory"
+        "--force",
+        action="store_true",
+        help="replace a sample already in the directory (its files are removed first)",
     )
     sample.add_argument(
         "--frames",

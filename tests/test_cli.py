@@ -38,9 +38,23 @@ def test_sample_keeps_what_is_there_unless_forced(tmp_path: Path) -> None:
     again = lentimux("sample", tmp_path, "--size", "96x54", "--scene", "text")
     assert again.returncode == 2 and "already holds" in again.stderr and "--force" in again.stderr
     assert (tmp_path / "color_0001.png").read_bytes() == before
-    forced = lentimux("sample", tmp_path, "--size", "96x54", "--force")
+    forced = lentimux("sample", tmp_path, "--size", "96x54", "--force", "--views", 3)
     assert forced.returncode == 0, forced.stderr
     assert io.read_color(tmp_path / "color_0001.png").shape == (54, 96, 3)
+    # The 9-view sample's other views are gone, not left beside the 3-view one.
+    assert sorted(p.name for p in tmp_path.glob("view_*")) == [
+        f"view_0001_{v:02d}.png" for v in range(3)
+    ]
+    (tmp_path / "notes.txt").write_text("mine")
+    shot = lentimux("sample", tmp_path, "--frames", 2, "--size", "64x36", "--force")
+    assert shot.returncode == 0, shot.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "color_0001.png",
+        "color_0002.png",
+        "depth_0001.png",
+        "depth_0002.png",
+        "notes.txt",
+    ]
 
 
 def test_render_writes_panel_and_named_quilt(sample: Path, tmp_path: Path) -> None:
