@@ -257,7 +257,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     from renderer import io
     from renderer.atlas import quilt_path
     from renderer.loading import load_frame
-    from renderer.pipeline import Renderer
+    from renderer.pipeline import Renderer, panel_layout
     from renderer.profiles import load_profile
 
     if args.output is None and args.atlas is None and args.two_dz is None:
@@ -269,8 +269,9 @@ def cmd_render(args: argparse.Namespace) -> int:
     ):
         if path is not None:
             _check_output(path, what, why)
+    # The atlas is checked once its name is known (the quilt's suffix comes from its layout).
     _check_outputs_apart(
-        {"-o": args.output, "--atlas": args.atlas, "--2dz": args.two_dz},
+        {"-o": args.output, "--2dz": args.two_dz},
         [args.color, args.depth, args.packed, args.declipse, args.from_quilt],
     )
     if args.from_quilt is not None:
@@ -296,7 +297,15 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.output is None and args.atlas is None:  # only the 2D+Z image: nothing to render
         print(f"2D+Z: {io.write_image(args.two_dz, _two_dz(frame, profile, options))}")
         return EXIT_OK
-    layout = options.layout(profile, settings, frame)
+    layout = options.layout(profile, settings, frame) or panel_layout(
+        profile, settings.views, frame.width / frame.height
+    )
+    atlas_path = quilt_path(args.atlas, layout) if args.atlas is not None else None
+    if atlas_path is not None:  # the name the quilt really gets, checked before the render
+        _check_outputs_apart(
+            {"-o": args.output, "--2dz": args.two_dz, "--atlas": atlas_path},
+            [args.color, args.depth, args.packed, args.declipse],
+        )
     with Renderer(args.device) as renderer:
         result = renderer.render(
             frame,
@@ -307,12 +316,6 @@ def cmd_render(args: argparse.Namespace) -> int:
             layout=layout,
         )
         gl = renderer.gl_renderer
-    atlas_path = quilt_path(args.atlas, result.layout) if args.atlas is not None else None
-    if atlas_path is not None:  # the name the quilt really gets, checked before any write
-        _check_outputs_apart(
-            {"-o": args.output, "--2dz": args.two_dz, "--atlas": atlas_path},
-            [args.color, args.depth, args.packed, args.declipse],
-        )
     written = []  # every output once the render has succeeded: a failed run writes nothing
     if args.two_dz is not None:
         written.append(("2D+Z", io.write_image(args.two_dz, _two_dz(frame, profile, options))))

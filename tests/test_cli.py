@@ -332,6 +332,10 @@ def test_outputs_never_land_on_inputs_or_on_each_other(tmp_path: Path, sample: P
         expect="names the same file as -o",
     )
     assert color.read_bytes() == (sample / "color_0001.png").read_bytes()
+    # ... and one whose suffix sets it apart from -o is no clash.
+    same_stem = lentimux(*_render(color, depth, tmp_path / "e.png", "--atlas", tmp_path / "e.png"))
+    assert same_stem.returncode == 0, same_stem.stderr
+    assert (tmp_path / "e.png").is_file() and (tmp_path / "e_qs3x3a1.7778.png").is_file()
 
 
 @pytest.mark.parametrize(
