@@ -475,6 +475,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from renderer.weave import LensGeometry
 
     _check_output(args.output, "the simulated view")
+    _check_outputs_apart({"-o": args.output}, [args.panel])
     profile = load_profile(args.profile, args.profiles_dir)
     geometry = LensGeometry.from_profile(profile)
     if not 0.0 <= args.view <= geometry.views:
@@ -750,6 +751,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
             )
         targets.append((str(view.path), view.s, real, None))
     error_paths = _error_image_paths(args.error_image, len(targets))
+    read = [args.color, args.depth, args.packed, args.declipse, args.left, args.right]
+    read += [args.disparity_map, *(view.path for view in views)]
+    for error_path in error_paths:
+        _check_outputs_apart({"--error-image": error_path}, read)
 
     with Renderer(args.device) as renderer:
         if scene is not None:

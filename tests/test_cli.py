@@ -390,6 +390,15 @@ def test_simulate_writes_float_exr(tmp_path: Path, sample: Path) -> None:
     assert seen.dtype == np.float32 and seen.shape == (1080, 1920, 3)
 
 
+def test_simulate_never_writes_over_its_panel(tmp_path: Path, sample: Path) -> None:
+    panel = tmp_path / "p.png"
+    assert lentimux(*_sample_render(sample, panel)).returncode == 0
+    before = panel.read_bytes()
+    done = lentimux("simulate", panel, "--view", 4, "-o", panel)
+    assert done.returncode == 2 and f"-o {panel}: would overwrite the input" in done.stderr
+    assert panel.read_bytes() == before
+
+
 def test_a_reader_that_goes_away_is_no_error() -> None:
     """`lentimux profiles | head -1`: the pipe closed before lentimux writes."""
     import os

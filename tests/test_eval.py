@@ -9,6 +9,7 @@ against a pair made from a scene.
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -214,6 +215,17 @@ def test_human_output_and_error_images_from_a_real_process(sample: Path, tmp_pat
         assert image[..., 0][hidden].mean() > 4 * image[..., 0][~hidden].mean()
         assert (image[..., 2][hidden] >= 76).all()
         assert str(path) in done.stdout
+
+
+def test_an_error_image_never_lands_on_an_input(sample: Path, tmp_path: Path) -> None:
+    view = tmp_path / "view.png"
+    shutil.copyfile(sample / "view_0001_00.png", view)
+    before = view.read_bytes()
+    args = ["--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png"]
+    done = lentimux("eval", *args, "--view", f"{view}@-1", "--error-image", view)
+    assert done.returncode == 2
+    assert f"--error-image {view}: would overwrite the input" in done.stderr
+    assert view.read_bytes() == before
 
 
 def test_error_image_is_the_amplified_difference() -> None:
