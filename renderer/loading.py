@@ -141,4 +141,7 @@ def load_frame(
             raise InputError("input: give both --color and --depth, or --packed, or --declipse")
         rgb = io.read_color(color)
         raw = io.read_depth(depth, depth_channel)
+        if raw.values.shape != rgb.shape[:2]:
+            # Either file may be the stray one: the message names both.
+            raw = replace(raw, source=f"{raw.source} (for colour {color})")
     return frame_from_arrays(rgb, raw, spec)

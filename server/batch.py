@@ -226,12 +226,7 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
             raise InputError(f"--{role} {source}: no file matches{asked}")
         found[role] = files
         for frame in absent:
-            where = (
-                f"frame {frame} in {source}"
-                if Path(source).is_dir()
-                else format_frame(source, frame)
-            )
-            missing.setdefault(frame, f"missing {role} file {where}")
+            missing.setdefault(frame, f"missing {role} file {_expected(source, frame)}")
     numbers = sorted(set().union(*(files.keys() for files in found.values())) | missing.keys())
     if not numbers:
         raise InputError(f"input: no frames found for {', '.join(str(s) for s in roles.values())}")
@@ -239,13 +234,22 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
     for number in numbers:
         paths = {role: files[number] for role, files in found.items() if number in files}
         if len(paths) < len(roles):
-            absent_roles = [role for role in roles if role not in paths]
-            missing.setdefault(
-                number, f"missing {' and '.join(absent_roles)} file for frame {number}"
-            )
+            absent = [
+                f"{role} file {_expected(str(roles[role]), number)}"
+                for role in roles
+                if role not in paths
+            ]
+            missing.setdefault(number, f"missing {' and '.join(absent)}")
             continue
         frames.append(FrameInputs(number, paths))
     return frames, missing
+
+
+def _expected(source: str, frame: int) -> str:
+    """Where frame ``frame`` of the input ``source`` (a pattern or a folder) was looked for."""
+    return (
+        f"frame {frame} in {source}" if Path(source).is_dir() else str(format_frame(source, frame))
+    )
 
 
 def _inputs(job: BatchJob) -> dict[str, str | None]:

@@ -242,6 +242,16 @@ def test_ranges_and_missing_frames(shot: Path, tmp_path: Path) -> None:
     assert stopped.returncode == 2 and "missing" in stopped.stderr
 
 
+def test_a_frame_missing_from_one_input_names_the_file(shot: Path, tmp_path: Path) -> None:
+    frames = tmp_path / "shot"
+    shutil.copytree(shot, frames)
+    (frames / "depth_0004.png").unlink()
+    (tmp_path / "out").mkdir()
+    done = _batch(frames, tmp_path / "out", "--on-error", "skip")
+    assert done.returncode == 2 and _summary(done) == (5, 0, 1)
+    assert f"frame 4: missing depth file {frames / 'depth_0004.png'}" in done.stderr
+
+
 def test_bad_frames_stop_or_skip(shot: Path, tmp_path: Path) -> None:
     broken = tmp_path / "in"
     broken.mkdir()

@@ -214,7 +214,9 @@ def test_corrupt_and_truncated_files(tmp_path: Path, sample: Path) -> None:
 def test_mismatched_aspect(tmp_path: Path, sample: Path) -> None:
     io.write_image(tmp_path / "square.png", np.zeros((100, 100), np.uint8))
     args = _render(sample / "color_0001.png", tmp_path / "square.png", tmp_path / "p.png")
-    _bad(tmp_path, *args, expect="aspect")
+    # Either file may be the stray one: both are named.
+    expect = f"square.png (for colour {sample / 'color_0001.png'}): depth is 100x100, aspect 1 "
+    _bad(tmp_path, *args, expect=expect)
 
 
 def test_all_hole_depth(tmp_path: Path, sample: Path) -> None:
