@@ -234,12 +234,12 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
     for number in numbers:
         paths = {role: files[number] for role, files in found.items() if number in files}
         if len(paths) < len(roles):
-            absent = [
+            lacking = [
                 f"{role} file {_expected(str(roles[role]), number)}"
                 for role in roles
                 if role not in paths
             ]
-            missing.setdefault(number, f"missing {' and '.join(absent)}")
+            missing.setdefault(number, f"missing {' and '.join(lacking)}")
             continue
         frames.append(FrameInputs(number, paths))
     return frames, missing

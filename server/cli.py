@@ -1212,8 +1212,31 @@ def _check_can_listen(host: str, port: int) -> None:
             ) from None
 
 
+class _Parser(argparse.ArgumentParser):
+    """Refuses arguments it does not know itself, with its own usage and the flag
+    closest to a misspelt one. (argparse leaves them to the top-level parser,
+    whose usage says nothing of the command's flags.)"""
+
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
+    ) -> tuple[argparse.Namespace, list[str]]:
+        parsed, unknown = super().parse_known_args(args, namespace)
+        if unknown:
+            import difflib
+
+            flags = [flag for action in self._actions for flag in action.option_strings]
+            message = f"unrecognized arguments: {' '.join(unknown)}"
+            for word in unknown:
+                close = difflib.get_close_matches(word.split("=")[0], flags, n=1)
+                if word.startswith("--") and close:
+                    message += f" (did you mean {close[0]}?)"
+                    break
+            self.error(message)
+        return parsed, unknown
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="lentimux",
         description="Lenticular multiplexing: V+D frames to N views, a quilt atlas and a woven panel image.",
     )

@@ -392,6 +392,17 @@ def test_simulate_writes_float_exr(tmp_path: Path, sample: Path) -> None:
     assert seen.dtype == np.float32 and seen.shape == (1080, 1920, 3)
 
 
+def test_a_misspelt_flag_gets_its_commands_usage_and_a_suggestion(tmp_path: Path) -> None:
+    done = lentimux("render", "--color", tmp_path / "c.png", "--veiws", 5)
+    assert done.returncode == 2
+    assert done.stderr.startswith("usage: lentimux render ")
+    assert "unrecognized arguments: --veiws 5 (did you mean --views?)" in done.stderr
+    job = lentimux("batch", "--veiws", 3)  # its value would be taken for the job file
+    assert job.returncode == 2 and "lentimux batch: error: unrecognized arguments: --veiws" in (
+        job.stderr
+    )
+
+
 def test_simulate_never_writes_over_its_panel(tmp_path: Path, sample: Path) -> None:
     panel = tmp_path / "p.png"
     assert lentimux(*_sample_render(sample, panel)).returncode == 0
