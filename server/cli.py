@@ -1062,6 +1062,13 @@ def cmd_batch(args: argparse.Namespace) -> int:
         readers=keys.readers,
         writers=keys.writers,
     )
+    if "profile" in settings and args.profile is None:  # the job file's: errors name it
+        from renderer.profiles import load_profile
+
+        try:
+            load_profile(options.profile, job.profiles_dir)
+        except InputError as exc:
+            raise type(exc)(f"{args.job}: profile: {exc}") from None
     # SIGTERM stops like Ctrl-C: finish the frames being written, save the manifest.
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     summary = run_batch(job, quiet=args.quiet)
@@ -1127,6 +1134,13 @@ def _read_job_file(path: Path) -> dict[str, object]:
     _validated(RenderOptions, render, f"{path}: ", strict=True)
     job = {key: settings[key] for key in JobSettings.model_fields if key in settings}
     _validated(JobSettings, job, f"{path}: ", strict=True)
+    if "frames" in settings:
+        from server.sequences import parse_range
+
+        try:
+            parse_range(str(settings["frames"]))
+        except InputError as exc:
+            raise InputError(f"{path}: {exc}") from None
     base = path.parent
     for key in (*JOB_PATH_KEYS, "profile"):
         value = settings.get(key)

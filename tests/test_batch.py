@@ -524,6 +524,8 @@ def test_only_this_jobs_leftovers_are_removed(shot: Path, tmp_path: Path) -> Non
         ("output = true", "output: Input should be a valid string"),
         ("device = -1", "device: Input should be greater than or equal to 0"),
         ('frames = "1-99999999999"', "spans more than"),
+        ('frames = "5-2"', "frames: '5-2' is an empty range"),
+        ('profile = "nope"', "profile: unknown profile 'nope'"),
     ],
 )
 def test_job_file_values_are_checked_strictly(
@@ -541,8 +543,7 @@ def test_job_file_values_are_checked_strictly(
     done = lentimux("batch", job)
     assert done.returncode == 2, done.stderr
     assert expect in done.stderr
-    if key != "frames":  # a range is checked as it is read, wherever it came from
-        assert f"{job}: " in done.stderr
+    assert f"{job}: " in done.stderr, "the error names the job file"
     assert not list(tmp_path.glob("panel_*"))
 
 
