@@ -40,6 +40,12 @@ def describe_validation(error: Any, whole: str) -> str:
     """``field: problem; ...`` for every problem of a pydantic ValidationError
     (``whole`` names a problem of the model as a whole, which has no field)."""
     return "; ".join(
-        f"{'.'.join(str(part) for part in item['loc']) or whole}: {item['msg']}"
+        f"{'.'.join(str(part) for part in item['loc']) or whole}: {validation_message(item)}"
         for item in error.errors()
     )
+
+
+def validation_message(item: Any) -> str:
+    """One pydantic problem's message, without the "Value error, " that pydantic puts
+    before the messages of the project's own validators."""
+    return str(item["msg"]).removeprefix("Value error, ")

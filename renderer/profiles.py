@@ -154,12 +154,12 @@ def load_profile_file(path: Path) -> Profile:
     return parse_profile(data, str(path))
 
 
-def profile_dirs(user_dir: Path | None = None) -> list[Path]:
+def profile_dirs(user_dir: str | Path | None = None) -> list[Path]:
     """Directories searched for profiles, user directory first so it can add panels."""
-    return [d for d in (user_dir, configs_dir()) if d is not None]
+    return [Path(d) for d in (user_dir, configs_dir()) if d is not None]
 
 
-def available_profiles(user_dir: Path | None = None) -> dict[str, Path]:
+def available_profiles(user_dir: str | Path | None = None) -> dict[str, Path]:
     """Profile name -> file; a shipped profile's name cannot be shadowed by a user file."""
     found: dict[str, Path] = {}
     for directory in reversed(profile_dirs(user_dir)):  # shipped first: they win
@@ -178,7 +178,7 @@ def is_shipped(name: str) -> bool:
 
 
 def load_profile(
-    name_or_path: str | Path = DEFAULT_PROFILE, user_dir: Path | None = None
+    name_or_path: str | Path = DEFAULT_PROFILE, user_dir: str | Path | None = None
 ) -> Profile:
     """Load a profile by name (shipped or in ``user_dir``) or from a ``.toml`` path."""
     candidate = Path(name_or_path)

@@ -1165,6 +1165,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
     from pydantic import ValidationError
 
+    from renderer.errors import validation_message
     from server.app import create_app
     from server.settings import ServerSettings
 
@@ -1189,7 +1190,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
             where = (
                 f"--{name.replace('_', '-')}" if name in overrides else f"LENTIMUX_{name.upper()}"
             )
-            problems.append(f"{where}: {item['msg']}")
+            problems.append(f"{where}: {validation_message(item)}")
         raise InputError("; ".join(problems)) from None
     if not settings.bind_is_loopback() and settings.token is None and not settings.allow_open_bind:
         raise InputError(

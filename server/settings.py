@@ -5,7 +5,7 @@ from __future__ import annotations
 import ipaddress
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -35,6 +35,14 @@ class ServerSettings(BaseSettings):
     """Largest image (width x height) accepted, read from the header before decoding."""
     max_panel_pixels: int = Field(8192 * 8192, ge=1)
     """Largest panel (and so quilt) a profile may ask for, and largest mesh grid (nodes)."""
+
+    @field_validator("profiles_dir")
+    @classmethod
+    def _not_a_file(cls, path: Path) -> Path:
+        # Missing is fine (the first PUT creates it); a file in its place never will be.
+        if path.exists() and not path.is_dir():
+            raise ValueError(f"{path} is a file, not a folder of profiles")
+        return path
 
     def bind_is_loopback(self) -> bool:
         if self.host == "localhost":

@@ -85,6 +85,7 @@ def test_user_directory_adds_profiles_but_cannot_shadow_shipped_ones(tmp_path: P
     (tmp_path / "mine.toml").write_text("[views]\ncount = 5\n")
     (tmp_path / "default.toml").write_text("[views]\ncount = 2\n")
     assert load_profile("mine", tmp_path).views.count == 5
+    assert load_profile("mine", str(tmp_path)).views.count == 5  # a folder as text too
     assert load_profile("default", tmp_path).views.count == 9
 
 

@@ -8,7 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_process import lentimux
 from fastapi.testclient import TestClient
+from pydantic import ValidationError
 
 from renderer import io
 from renderer.scenes import make_scene
@@ -325,6 +327,15 @@ def test_serve_refuses_an_open_bind_without_a_token() -> None:
     assert "without a token" in done.stderr
 
 
+def test_serve_refuses_a_file_for_its_profiles_folder(tmp_path: Path) -> None:
+    taken = tmp_path / "keep.png"
+    taken.write_bytes(b"not a folder")
+    done = lentimux("serve", "--profiles-dir", taken, "--port", 0)
+    assert done.returncode == 2
+    assert f"--profiles-dir: {taken} is a file, not a folder of profiles" in done.stderr
+    assert taken.read_bytes() == b"not a folder"
+
+
 def test_patterns_take_a_profile_name_and_the_render_token(
     tmp_path: Path, frame_files: dict[str, bytes]
 ) -> None:
@@ -407,9 +418,11 @@ def test_profile_folder_problems_are_the_servers(tmp_path: Path) -> None:
         (folder / "taken.toml").mkdir()
         _error(server.put("/v1/profiles/taken", json=SMALL), 500, "profile_storage")
     plain = tmp_path / "not-a-folder"
-    plain.write_text("x")
     with TestClient(create_app(ServerSettings(profiles_dir=plain))) as server:
+        plain.write_text("x")  # a file where the folder would go, after the start
         _error(server.put("/v1/profiles/small", json=SMALL), 500, "profile_storage")
+    with pytest.raises(ValidationError, match="is a file, not a folder of profiles"):
+        ServerSettings(profiles_dir=plain)  # ... and refused at the start
 
 
 def test_concurrent_deletes_answer_204_or_404(client: TestClient) -> None:
