@@ -99,8 +99,9 @@ def check_shear(nearness: Nearness, shear: float) -> None:
     fold = abs(shear) * nearness.max_abs_slope_x
     if fold >= 1.0:
         raise InputError(
-            f"disparity: |s*D*dn/dx| = {fold:.3f} >= 1, the slanted layer would fold over; "
-            "lower the disparity (--disparity), or make the frame larger (--size)"
+            f"disparity: too large for this frame size: the scene's slanted layer would "
+            f"fold over in the view (its shift changes by {fold:.3g} px per pixel; under 1 "
+            "keeps it whole); lower the disparity (--disparity), or make the frame larger (--size)"
         )
 
 

@@ -423,7 +423,8 @@ def _pair(name: str, raw: str) -> tuple[int, int]:
     try:
         first, second = (int(part) for part in raw.lower().split("x"))
     except ValueError:
-        raise ServiceError(422, "invalid_option", f"{name}: {raw!r} is not AxB, e.g. 5x5") from None
+        form = "COLUMNSxROWS, e.g. 5x5" if name == "quilt" else "WIDTHxHEIGHT, e.g. 480x270"
+        raise ServiceError(422, "invalid_option", f"{name}: {raw!r} is not {form}") from None
     return first, second
 
 

@@ -185,6 +185,14 @@ def test_bad_options(
     _error(_render(client, {"packed": frame_files["packed"]}, **fields), status, code)
 
 
+def test_a_bad_quilt_is_told_in_the_clis_words(
+    client: TestClient, frame_files: dict[str, bytes]
+) -> None:
+    response = _render(client, {"packed": frame_files["packed"]}, quilt="5by5")
+    detail = _error(response, 422, "invalid_option")
+    assert detail == "quilt: '5by5' is not COLUMNSxROWS, e.g. 5x5"
+
+
 def test_bad_uploads(client: TestClient, frame_files: dict[str, bytes]) -> None:
     half = frame_files["color"][: len(frame_files["color"]) // 2]
     _error(
