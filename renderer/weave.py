@@ -19,6 +19,8 @@ blending across the lens wrap (view N-1 beside view 0 is the pseudoscopic edge).
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -174,18 +176,44 @@ def weave_defines(
     }
 
 
-def _high_bits(value: float, bits: int = 9) -> float:
-    """``value`` rounded to ``bits`` significant bits, so that n * it is exact in float32 for n < 2**14."""
+FLOAT32_BITS = 24
+"""Significant bits of a float32."""
+
+
+def _high_bits(value: float, bits: int) -> float:
+    """``value`` rounded to ``bits`` significant bits: m * it is exact in float32 for
+    every m of at most ``24 - bits`` significant bits (lens.glsl's split terms)."""
     if value == 0.0:
         return 0.0
     scale = 2.0 ** (bits - 1 - np.floor(np.log2(abs(value))))
     return float(np.round(value * scale) / scale)
 
 
+def split_bits(geometry: LensGeometry) -> tuple[int, int]:
+    """Significant bits of the high parts of the pitch and of tan(slant) (lens.glsl),
+    as many as this panel allows: n * pitch_hi must be exact for every whole
+    number of lenses n that ``reduce`` meets (up to the row's subpixels, or the
+    slant's shift over the panel's rows, over the pitch), and rows * tan_hi for
+    every rows = 3 (y + 0.5) (a multiple of 1.5, up to 3H). More bits in the
+    high part leave less to the low part, whose product rounds."""
+    lenses = (
+        math.ceil(
+            3.0 * max(geometry.width, geometry.height * abs(geometry.tan_slant)) / geometry.pitch
+        )
+        + 2
+    )
+    # rows = 1.5 (2y + 1): the bits of 2y + 1, and one for the factor 1.5.
+    row_bits = (2 * geometry.height).bit_length() + 1
+    pitch_bits = max(1, FLOAT32_BITS - lenses.bit_length())
+    tan_bits = max(1, FLOAT32_BITS - row_bits)
+    return pitch_bits, tan_bits
+
+
 def weave_uniforms(geometry: LensGeometry, layout: AtlasLayout) -> dict[str, object]:
     """The one place a profile and an atlas layout become ``weave.frag`` uniforms."""
-    pitch_hi = _high_bits(geometry.pitch)
-    tan_hi = _high_bits(geometry.tan_slant)
+    pitch_bits, tan_bits = split_bits(geometry)
+    pitch_hi = _high_bits(geometry.pitch, pitch_bits)
+    tan_hi = _high_bits(geometry.tan_slant, tan_bits)
     return {
         "u_views": geometry.views,
         "u_pitch_hi": pitch_hi,

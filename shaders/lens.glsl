@@ -23,8 +23,9 @@ uniform vec2 u_mirror;
 
 // x - X floor(x / X): the reduction modulo the pitch that keeps float32 precise.
 // X is split as X_hi + X_lo with X_hi holding few enough bits that n X_hi is
-// exact for any lens count n on a panel (Cody and Waite): a plain float32 X
-// times n ~ 700 lenses drifts by 1e-3 of a view across a 4K panel.
+// exact for any lens count n on the panel (Cody and Waite; the bits per panel
+// from renderer.weave.split_bits): a plain float32 X times n ~ 700 lenses
+// drifts by 1e-3 of a view across a 4K panel.
 vec3 reduce(vec3 x) {
     vec3 n = floor(x * u_inv_pitch);
     precise vec3 r = (x - n * u_pitch_hi) - n * u_pitch_lo;

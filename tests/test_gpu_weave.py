@@ -77,6 +77,22 @@ def test_nearest_weave_equals_the_oracle_exactly(gpu: Renderer, name: str, lens:
     assert counts.min() == counts.max(), counts
 
 
+@pytest.mark.parametrize(("width", "height", "pitch"), [(4, 16384, 4.7321), (16384, 4, 1.0731)])
+def test_the_largest_panels_keep_float64s_view_positions(
+    gpu: Renderer, width: int, height: int, pitch: float
+) -> None:
+    # The tallest panel a profile allows, and the widest with a fine pitch: the
+    # lens terms' split still keeps every product exact, so float32 only ever
+    # differs from the oracle on a tie at a view boundary.
+    profile = _profile("default", width, height, pitch=pitch, tan_slant=0.13713)
+    geometry = LensGeometry.from_profile(profile)
+    atlas, layout = _solid_view_atlas(geometry.views, width, height)
+    shown_on_gpu = (_weave_on_gpu(gpu, atlas, profile, layout).astype(int) - 10) // 20
+    positions = view_positions(geometry)
+    differ = shown_on_gpu != nearest_views(positions, geometry.views)
+    assert np.abs(positions - np.round(positions))[differ].max(initial=0.0) < 1e-5
+
+
 def test_full_1080p_default_panel_is_exact(gpu: Renderer) -> None:
     profile = load_profile("default")
     geometry = LensGeometry.from_profile(profile)
