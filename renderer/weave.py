@@ -20,7 +20,6 @@ blending across the lens wrap (view N-1 beside view 0 is the pseudoscopic edge).
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass
 
 import numpy as np
