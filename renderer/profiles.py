@@ -8,12 +8,21 @@ strings (``tan_slant = "1/6"``), since panel specifications quote them so.
 
 from __future__ import annotations
 
+import re
 import tomllib
 from fractions import Fraction
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from .errors import ProfileError, UnknownProfileError, describe_validation
 from .resources import configs_dir
@@ -34,7 +43,15 @@ def _fraction(value: object) -> object:
 FractionFloat = Annotated[float, BeforeValidator(_fraction)]
 
 PROFILE_NAME = r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}"
-"""Letters, digits, '.', '_', '-', not starting with '.': a safe file name, no paths."""
+"""Letters, digits, '.', '_', '-', not starting with '.': a safe file name, no paths
+(and, by :func:`is_profile_name`, not ending in ``.toml``)."""
+PROFILE_NAME_RULE = "letters, digits, '.', '_', '-'; not starting with '.', not ending in .toml"
+
+
+def is_profile_name(text: str) -> bool:
+    """A name a profile may have. One ending in ``.toml`` is refused: :func:`load_profile`
+    reads such a name as a file, so over HTTP it would name a file on the server."""
+    return re.fullmatch(PROFILE_NAME, text) is not None and not text.endswith(".toml")
 
 
 class _Model(BaseModel):
@@ -108,14 +125,21 @@ class DepthDefaults(_Model):
 
 
 class Profile(_Model):
-    name: str = Field(pattern=rf"^{PROFILE_NAME}$")
-    """Profile name: letters, digits, '.', '_', '-'."""
+    name: str
+    """Profile name: letters, digits, '.', '_', '-' (:func:`is_profile_name`)."""
     description: str = ""
     panel: Panel = Panel()
     lens: Lens = Lens()
     views: Views = Views()
     atlas: Atlas = Atlas()
     depth: DepthDefaults = DepthDefaults()
+
+    @field_validator("name")
+    @classmethod
+    def _is_a_name(cls, name: str) -> str:
+        if not is_profile_name(name):
+            raise ValueError(f"{name!r} is not a profile name ({PROFILE_NAME_RULE})")
+        return name
 
     @model_validator(mode="after")
     def _atlas_holds_views(self) -> Profile:

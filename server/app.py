@@ -8,7 +8,6 @@ responses in ``server/errors.py`` only.
 from __future__ import annotations
 
 import asyncio
-import re
 import secrets
 import time
 from collections.abc import AsyncIterator
@@ -40,9 +39,10 @@ from renderer.lookingglass import parse_visual_json, profile_from_calibration
 from renderer.patterns import PATTERNS, pattern_views
 from renderer.pipeline import Renderer, panel_layout
 from renderer.profiles import (
-    PROFILE_NAME,
+    PROFILE_NAME_RULE,
     Profile,
     available_profiles,
+    is_profile_name,
     is_shipped,
     load_profile,
     parse_profile,
@@ -56,7 +56,6 @@ from server.settings import ServerSettings
 from server.worker import RenderWorker
 
 OUTPUTS = ("panel", "atlas")
-PROFILE_NAME_RE = re.compile(PROFILE_NAME)
 FORMATS = ("png", "tiff", "exr")
 LOSSY_FORMATS = ("jpeg", "jpg", "webp")
 _FILE_FIELDS = ("color", "depth", "packed", "declipse")
@@ -379,8 +378,11 @@ def _check_render_size(
 
 
 def _profile_name(name: str) -> str:
-    if not PROFILE_NAME_RE.fullmatch(name):
-        raise ServiceError(400, "bad_name", f"profile: {name!r} is not a profile name")
+    """A profile named by a client: a name, never a path on the server."""
+    if not is_profile_name(name):
+        raise ServiceError(
+            400, "bad_name", f"profile: {name!r} is not a profile name ({PROFILE_NAME_RULE})"
+        )
     return name
 
 
@@ -436,18 +438,6 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         source = "shipped" if path.parent.resolve() == shipped.resolve() else "user"
         return {"source": source, **profile.model_dump()}
 
-    def checked_name(name: str) -> str:
-        try:
-            Profile.model_validate({"name": name})
-        except Exception:
-            raise ServiceError(
-                400,
-                "bad_name",
-                f"{name!r} is not a profile name "
-                "(letters, digits, '.', '_', '-'; not starting with '.')",
-            ) from None
-        return name
-
     def require_write(request: Request) -> None:
         _require_token(settings, request)
 
@@ -466,7 +456,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
 
     @router.get("/{name}", summary="One profile")
     def get_profile(name: str) -> dict[str, Any]:
-        checked_name(name)
+        _profile_name(name)
         path = available_profiles(settings.profiles_dir).get(name)
         return describe(load_profile(name, settings.profiles_dir), path or Path())
 
@@ -476,7 +466,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
     def put_profile(
         name: str, response: Response, body: Annotated[dict[str, Any], Body()]
     ) -> dict[str, Any]:
-        checked_name(name)
+        _profile_name(name)
         if is_shipped(name):
             raise ServiceError(
                 409, "shipped_profile", f"{name}: shipped profiles cannot be overwritten"
@@ -505,7 +495,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         """The body is the visual.json file as it is, whatever its content type says
         (``curl --data-binary @visual.json`` sends it as a form). ``replace`` to
         overwrite a user profile of that name."""
-        checked_name(name)
+        _profile_name(name)
         if is_shipped(name):
             raise ServiceError(
                 409, "shipped_profile", f"{name}: shipped profiles cannot be overwritten"
@@ -534,7 +524,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         dependencies=[Depends(require_write)],
     )
     def delete_profile(name: str) -> Response:
-        checked_name(name)
+        _profile_name(name)
         if is_shipped(name):
             raise ServiceError(
                 409, "shipped_profile", f"{name}: shipped profiles cannot be deleted"

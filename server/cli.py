@@ -967,15 +967,15 @@ def _import_visual_json(args: argparse.Namespace) -> int:
 
     if args.file is None:
         raise InputError("profiles import: give the visual.json file")
-    from renderer.profiles import PROFILE_NAME
+    from renderer.profiles import PROFILE_NAME_RULE, is_profile_name
 
     calibration = load_visual_json(args.file)
     serial = (calibration.serial or args.file.stem).lower()
     name = args.name_as or (serial if serial.startswith("lkg") else f"lkg-{serial}")
-    if args.name_as is None and not re.fullmatch(PROFILE_NAME, name):
+    if args.name_as is None and not is_profile_name(name):
         raise InputError(
             f"profiles import: the name made from the serial, {name!r}, is not a profile name "
-            "(letters, digits, '.', '_', '-'); give one with --name"
+            f"({PROFILE_NAME_RULE}); give one with --name"
         )
     views = args.views if args.views is not None else 45
     profile: Profile = profile_from_calibration(calibration, name, views)

@@ -255,6 +255,23 @@ def test_profile_names_are_checked(client: TestClient, name: str) -> None:
     assert response.json()["error"] in ("bad_name", "not_found")
 
 
+def test_a_name_ending_in_toml_never_reads_a_file_of_the_server(
+    tmp_path: Path, frame_files: dict[str, bytes], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # load_profile reads "x.toml" as a path: relative to the server's working
+    # folder, such a name would serve (or quote) any TOML file there.
+    (tmp_path / "planted.toml").write_text("[views]\ncount = 4\n")
+    (tmp_path / "pyproject.toml").write_text("[project]\nname = 'secret'\n")
+    monkeypatch.chdir(tmp_path)
+    with TestClient(create_app(ServerSettings(profiles_dir=tmp_path / "p"))) as server:
+        for name in ("planted.toml", "pyproject.toml"):
+            _error(server.get(f"/v1/profiles/{name}"), 400, "bad_name")
+            _error(server.get("/v1/patterns/views", params={"profile": name}), 400, "bad_name")
+            response = _render(server, {"packed": frame_files["packed"]}, profile=name)
+            assert "not ending in .toml" in _error(response, 400, "bad_name")
+        _error(server.put("/v1/profiles/new.toml", json=SMALL), 400, "bad_name")
+
+
 def test_tokens_guard_writes(tmp_path: Path, frame_files: dict[str, bytes]) -> None:
     settings = ServerSettings(profiles_dir=tmp_path, token="s3cret", token_for_render=True)
     with TestClient(create_app(settings)) as guarded:
