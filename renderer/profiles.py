@@ -271,5 +271,17 @@ def _toml_value(value: object) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        # A TOML basic string: backslash, quote and every control character escaped
+        # (a raw newline or tab in a description would make the file unreadable).
+        escaped = "".join(
+            "\\\\"
+            if char == "\\"
+            else '\\"'
+            if char == '"'
+            else f"\\u{ord(char):04X}"
+            if ord(char) < 0x20 or ord(char) == 0x7F
+            else char
+            for char in value
+        )
+        return f'"{escaped}"'
     return repr(value)

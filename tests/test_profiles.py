@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from renderer.errors import ProfileError
 from renderer.profiles import (
@@ -87,6 +90,15 @@ def test_user_directory_adds_profiles_but_cannot_shadow_shipped_ones(tmp_path: P
     assert load_profile("mine", tmp_path).views.count == 5
     assert load_profile("mine", str(tmp_path)).views.count == 5  # a folder as text too
     assert load_profile("default", tmp_path).views.count == 9
+
+
+@given(st.text(max_size=40))
+def test_any_description_survives_toml(description: str) -> None:
+    # Newlines, tabs, quotes, backslashes, control characters: a profile saved
+    # (PUT, profiles import) must load again.
+    profile = load_profile("default").model_copy(update={"description": description})
+    again = parse_profile(tomllib.loads(profile_to_toml(profile)), "again.toml")
+    assert again.description == description
 
 
 def test_toml_round_trip(tmp_path: Path) -> None:
