@@ -39,6 +39,14 @@ def to_float(image: np.ndarray) -> np.ndarray:
     raise InputError(f"image: dtype {image.dtype} is not uint8, uint16 or float")
 
 
+def to_uint8(image: np.ndarray) -> np.ndarray:
+    """The image as 8-bit codes: ``round(v * 255)`` of :func:`to_float`'s value, clipped
+    to [0, 1] (as ``renderer.io.write_image`` writes float to 8 bits)."""
+    if image.dtype == np.uint8:
+        return image
+    return np.rint(np.clip(to_float(image).astype(np.float64), 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
 def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None, peak: float = 1.0) -> float:
     """Peak signal-to-noise ratio in dB, ``10 log10(peak^2 / MSE)``.
 

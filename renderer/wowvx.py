@@ -40,7 +40,7 @@ import numpy as np
 
 from .errors import InputError
 from .io import split_packed
-from .metrics import to_float
+from .metrics import to_float, to_uint8
 
 HEADER_ID = 0xF1
 HEADER_BYTES = 10
@@ -207,10 +207,6 @@ def read_header(image: np.ndarray) -> HeaderRead | None:
 # --------------------------------------------------------------------------- frames
 
 
-def _to_uint8(image: np.ndarray) -> np.ndarray:
-    return np.rint(np.clip(to_float(image).astype(np.float64), 0.0, 1.0) * 255.0).astype(np.uint8)
-
-
 def _squeeze(image: np.ndarray) -> np.ndarray:
     """Half width by averaging each horizontal pair of pixels (a box filter against aliasing)."""
     return 0.5 * (image[:, 0::2] + image[:, 1::2])
@@ -242,7 +238,7 @@ def pack_2dz(
         raise InputError("2D+Z depth: holes (NaN/inf) cannot be coded; fill them first")
     left = _squeeze(to_float(color).astype(np.float64))
     right = _squeeze(np.clip(near, 0.0, 1.0))
-    frame = np.concatenate([_to_uint8(left), _to_uint8(np.repeat(right[:, :, None], 3, 2))], 1)
+    frame = np.concatenate([to_uint8(left), to_uint8(np.repeat(right[:, :, None], 3, 2))], 1)
     return frame if header is None else write_header(frame, header)
 
 

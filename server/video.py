@@ -84,10 +84,9 @@ class LosslessVideoWriter:
     def write(self, image: np.ndarray) -> None:
         import av
 
-        if image.dtype != np.uint8:
-            image = np.round(
-                np.clip(image.astype(np.float64) / np.iinfo(image.dtype).max, 0, 1) * 255
-            ).astype(np.uint8)
+        from renderer.metrics import to_uint8
+
+        image = to_uint8(image)  # 16-bit and float panels as an 8-bit picture would hold them
         if not self._opened:
             self._stream.width, self._stream.height = image.shape[1], image.shape[0]
             self._opened = True

@@ -372,6 +372,32 @@ def test_resume_after_sigkill_loses_nothing(tmp_path: Path) -> None:
         )
 
 
+def test_float_and_16_bit_frames_into_a_video(shot: Path, tmp_path: Path) -> None:
+    """EXR (float) and 16-bit frames into FFV1: each frame as its 8-bit PNG would be."""
+    from renderer.metrics import to_float
+    from server.video import read_video_frames
+
+    for number in (1, 2):
+        color = to_float(io.read_color(shot / f"color_{number:04d}.png"))
+        io.write_image(tmp_path / f"c_{number:04d}.exr", color, 32)
+        io.write_image(tmp_path / f"c16_{number:04d}.png", color, 16)
+    runs = {"exr": "c_%04d.exr", "16": "c16_%04d.png"}
+    for label, colour in runs.items():
+        common = ["--color", tmp_path / colour, "--depth", shot / "depth_%04d.png"]
+        common += ["--profile", shot / "small.toml", "--frames", "1-2", "--color-encoding", "srgb"]
+        (tmp_path / label).mkdir()
+        video = lentimux("batch", *common, "-o", tmp_path / label / "panel.mkv")
+        assert video.returncode == 0, video.stderr
+        images = lentimux("batch", *common, "-o", tmp_path / label / "p_%04d.png")
+        assert images.returncode == 0, images.stderr
+        frames = read_video_frames(tmp_path / label / "panel.mkv")
+        for index, number in enumerate((1, 2)):
+            png = io.read_color(tmp_path / label / f"p_{number:04d}.png")  # 16-bit
+            expected = png.astype(np.float64) / 65535.0 * 255.0
+            # One code at most: the 16-bit PNG rounded once before this rounding.
+            assert np.abs(frames[index] - expected).max() <= 0.51
+
+
 def test_video_round_trip(shot: Path, tmp_path: Path) -> None:
     """2D+Z video in (FFV1, so exact), FFV1 video out: the same pixels as a numbered sequence,
     the frames' WOWvx header read (and its row blanked) alike."""
