@@ -19,7 +19,7 @@ from renderer.errors import InputError, describe_validation
 from renderer.frame import Frame
 from renderer.io import PackedHalves
 from renderer.loading import LoadedFrame
-from renderer.profiles import Profile
+from renderer.profiles import FractionFloat, Profile
 from renderer.views import SynthesisSettings
 
 BACKGROUND_LAYER_METHODS = ("raymarch", "direct", "mesh", "sweep")
@@ -60,7 +60,8 @@ class RenderOptions(BaseModel):
     near: float | None = Field(None, gt=0.0, allow_inf_nan=False)
     far: float | None = Field(None, gt=0.0, allow_inf_nan=False)
     depth_unknown: float | None = Field(None, ge=-3.4e38, le=3.4e38, allow_inf_nan=False)
-    disparity_scale: float = Field(1.0, gt=0.0, allow_inf_nan=False)
+    # A number or an exact fraction ("1/256"), as the CLI flag takes it.
+    disparity_scale: FractionFloat = Field(1.0, gt=0.0, allow_inf_nan=False)
     disparity: float | None = Field(None, ge=0.0, le=2048.0, allow_inf_nan=False)
     convergence: float | None = Field(None, ge=0.0, le=1.0, allow_inf_nan=False)
     grid: (

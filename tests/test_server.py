@@ -185,6 +185,18 @@ def test_bad_options(
     _error(_render(client, {"packed": frame_files["packed"]}, **fields), status, code)
 
 
+def test_a_disparity_scale_may_be_a_fraction(
+    client: TestClient, frame_files: dict[str, bytes]
+) -> None:
+    files = {"color": frame_files["color"], "depth": frame_files["depth"]}
+    answers = [
+        _render(client, files, depth_kind="disparity", disparity_scale=scale)
+        for scale in ("1/256", "0.00390625")
+    ]
+    assert [answer.status_code for answer in answers] == [200, 200], answers[0].text
+    assert answers[0].content == answers[1].content
+
+
 def test_a_bad_quilt_is_told_in_the_clis_words(
     client: TestClient, frame_files: dict[str, bytes]
 ) -> None:
