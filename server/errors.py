@@ -80,8 +80,9 @@ def install_error_handlers(app: FastAPI) -> None:
                 reason = (item.get("ctx") or {}).get("error", "")
                 problems.append(f"body: not valid JSON{f' ({reason})' if reason else ''}")
                 continue
-            if location == ("body",) and item.get("type") == "missing":
-                problems.append("body: a JSON object is required")
+            if location == ("body",) and item.get("type") in ("missing", "dict_type"):
+                # Nothing, a JSON array or number, or a TOML or form body.
+                problems.append("body: a JSON object is required (Content-Type: application/json)")
                 continue
             field = ".".join(str(part) for part in location if part != "body") or "request"
             problems.append(f"{field}: {item.get('msg', 'invalid')}")

@@ -507,6 +507,14 @@ def test_bodies_that_are_not_json_are_told_so(client: TestClient) -> None:
     assert _error(response, 422, "invalid_request").startswith("body: not valid JSON")
     empty = client.post("/v1/profiles/lkg/from-visual-json")
     assert _error(empty, 422, "invalid_request") == "body: a JSON object is required"
+    for content, kind in [
+        (b"[views]\ncount = 4\n", "application/toml"),
+        (b"[1, 2]", "application/json"),
+        (b"views=4", "application/x-www-form-urlencoded"),
+    ]:
+        response = client.put("/v1/profiles/x", content=content, headers={"content-type": kind})
+        detail = _error(response, 422, "invalid_request")
+        assert detail == "body: a JSON object is required (Content-Type: application/json)"
 
 
 def test_options_without_effect_are_noted_in_a_header(
