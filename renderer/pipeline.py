@@ -46,6 +46,7 @@ from .views import (
     SynthesisSettings,
     camera_positions,
     grid_indices,
+    grid_nodes,
     shear_matrix,
 )
 from .weave import LensGeometry, weave_defines, weave_uniforms
@@ -614,13 +615,7 @@ class Renderer:
     def _mesh(
         self, settings: SynthesisSettings, layout: AtlasLayout, source_w: int, source_h: int
     ) -> None:
-        columns, rows = settings.grid or (source_w, source_h)
-        if columns > 2 * source_w or rows > 2 * source_h:
-            # Finer than the depth map adds nothing but time (and memory).
-            raise InputError(
-                f"grid: {columns}x{rows} nodes for a {source_w}x{source_h} frame; "
-                f"at most {2 * source_w}x{2 * source_h}"
-            )
+        columns, rows = grid_nodes(settings, source_w, source_h)
         tear = settings.holes == "background"
         defines = {"HOLES": "HOLES_BACKGROUND" if tear else "HOLES_STRETCH"}
         vertex = "mesh.vert" if settings.mesh_draw == "passes" else "mesh_instanced.vert"
@@ -818,12 +813,7 @@ class Renderer:
         source_h: int,
         dtype: str,
     ) -> None:
-        columns, rows = settings.grid or (source_w, source_h)
-        if columns > 2 * source_w or rows > 2 * source_h:
-            raise InputError(
-                f"grid: {columns}x{rows} nodes for a {source_w}x{source_h} frame; "
-                f"at most {2 * source_w}x{2 * source_h}"
-            )
+        columns, rows = grid_nodes(settings, source_w, source_h)
         view_w, view_h = settings.view_size or (layout.tile_width, layout.tile_height)
         per_pass = mrt.effective_views_per_pass(
             settings.views_per_pass, self.info["max_draw_buffers"]

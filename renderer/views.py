@@ -184,6 +184,20 @@ def seed_view_matrix(
     return orthographic_matrix(-1.0, 1.0, -1.0, 1.0, -1.0, 0.0) @ shear
 
 
+def grid_nodes(settings: SynthesisSettings, source_w: int, source_h: int) -> tuple[int, int]:
+    """The (columns, rows) of the mesh and mrt grid for a frame of that size: the
+    settings' grid, or one node per source pixel. A grid over twice the frame's
+    pixels each way is refused: finer than the depth map adds nothing but time
+    (and memory)."""
+    columns, rows = settings.grid or (source_w, source_h)
+    if columns > 2 * source_w or rows > 2 * source_h:
+        raise InputError(
+            f"grid: {columns}x{rows} nodes for a {source_w}x{source_h} frame; "
+            f"at most {2 * source_w}x{2 * source_h}"
+        )
+    return columns, rows
+
+
 def grid_indices(columns: int, rows: int) -> np.ndarray:
     """Triangle list (uint32) over a row-major grid of nodes, two triangles per cell."""
     node = np.arange(columns * rows, dtype=np.uint32).reshape(rows, columns)

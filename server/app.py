@@ -16,7 +16,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Depends, FastAPI, Request, Response
+from fastapi import APIRouter, Body, Depends, FastAPI, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 from prometheus_client import (
@@ -51,7 +51,7 @@ from renderer.profiles import (
 from renderer.resources import configs_dir
 from server.errors import ServiceError, error_response, install_error_handlers, response_for
 from server.images import MEDIA_TYPES, decode_frame, encode
-from server.options import flags_as_fields, parse_options
+from server.options import OptionsError, flags_as_fields, parse_options
 from server.settings import ServerSettings
 from server.worker import RenderWorker
 
@@ -290,7 +290,9 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
                 fields[name] = _pair(name, fields[name])  # type: ignore[assignment]
         options = parse_options(fields)
         # Over HTTP a profile is a name, never a path on the server.
-        profile = load_profile(_profile_name(options.profile), settings.profiles_dir)
+        profile = await run_in_threadpool(
+            load_profile, _profile_name(options.profile), settings.profiles_dir
+        )
         _check_render_size(profile, settings.max_panel_pixels, options.grid)
         loaded = await run_in_threadpool(
             decode_frame,
@@ -301,6 +303,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
             options.packed_halves,
         )
         synthesis = options.synthesis(profile, loaded)
+        options.check_render(synthesis, loaded.frame, atlas=output == "atlas")
         layout = options.layout(profile, synthesis, loaded.frame)
         decoded = time.perf_counter()
 
@@ -490,7 +493,10 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         dependencies=[Depends(require_write)],
     )
     async def import_visual_json(
-        name: str, request: Request, views: int = 45, replace: bool = False
+        name: str,
+        request: Request,
+        views: Annotated[int, Query(ge=1, le=128)] = 45,
+        replace: bool = False,
     ) -> dict[str, Any]:
         """The body is the visual.json file as it is, whatever its content type says
         (``curl --data-binary @visual.json`` sends it as a form). ``replace`` to
@@ -577,10 +583,17 @@ def _patterns_router(settings: ServerSettings, worker: RenderWorker) -> APIRoute
                 404, "not_found", f"no pattern {kind!r} (one of {', '.join(PATTERNS)})"
             )
         # A profile name, never a path on the server.
-        chosen = load_profile(_profile_name(profile), settings.profiles_dir)
+        chosen = await run_in_threadpool(
+            load_profile, _profile_name(profile), settings.profiles_dir
+        )
         _check_render_size(chosen, settings.max_panel_pixels)
         layout = panel_layout(chosen, chosen.views.count, chosen.panel.width / chosen.panel.height)
-        tiles = pattern_views(kind, chosen.views.count, layout.tile_width, layout.tile_height, view)
+        try:  # off the event loop: a large panel's views take a while to draw
+            tiles = await run_in_threadpool(
+                pattern_views, kind, chosen.views.count, layout.tile_width, layout.tile_height, view
+            )
+        except InputError as exc:  # the view asked for: a query parameter
+            raise OptionsError(str(exc)) from None
 
         def job(renderer: Renderer) -> Any:
             renderer.load_atlas(compose(tiles, layout), layout)

@@ -20,7 +20,7 @@ from renderer.frame import Frame
 from renderer.io import PackedHalves
 from renderer.loading import LoadedFrame
 from renderer.profiles import FractionFloat, Profile
-from renderer.views import SynthesisSettings
+from renderer.views import PANEL_ONLY_METHODS, SynthesisSettings, grid_nodes
 
 BACKGROUND_LAYER_METHODS = ("raymarch", "direct", "mesh", "sweep")
 """The methods that fill holes from a Declipse background layer (with --holes background)."""
@@ -174,6 +174,20 @@ class RenderOptions(BaseModel):
             views_per_pass=self.views_per_pass,
             mesh_draw=self.mesh_draw,
         )
+
+    def check_render(self, settings: SynthesisSettings, frame: Frame, atlas: bool) -> None:
+        """Refuse, before any render is queued, what the renderer would refuse of these
+        settings for this frame: an atlas from a method that makes none, a grid finer
+        than the frame (OptionsError, naming the option)."""
+        if atlas and settings.method in PANEL_ONLY_METHODS:
+            raise OptionsError(
+                f"output: method {settings.method} makes the panel image only, no atlas"
+            )
+        if settings.method in ("mesh", "mrt"):
+            try:
+                grid_nodes(settings, frame.width, frame.height)
+            except InputError as exc:
+                raise OptionsError(str(exc)) from None
 
     def layout(
         self, profile: Profile, settings: SynthesisSettings, frame: Frame

@@ -197,6 +197,26 @@ def test_a_disparity_scale_may_be_a_fraction(
     assert answers[0].content == answers[1].content
 
 
+def test_option_combinations_are_422_before_any_render(
+    tmp_path: Path, frame_files: dict[str, bytes]
+) -> None:
+    (tmp_path / "small.toml").write_text("[panel]\nwidth = 320\nheight = 180\n")
+    # One place in the queue: a request refused in the worker would hold it.
+    with TestClient(create_app(ServerSettings(profiles_dir=tmp_path, queue_size=1))) as server:
+        packed = {"packed": frame_files["packed"]}
+        detail = _error(
+            _render(server, packed, method="direct", output="atlas"), 422, "invalid_option"
+        )
+        assert detail == "output: method direct makes the panel image only, no atlas"
+        fine = _render(server, packed, method="mesh", grid="4000x4000")
+        assert "grid: 4000x4000 nodes for a " in _error(fine, 422, "invalid_option")
+        single = server.get("/v1/patterns/single", params={"profile": "small"})
+        assert "give the view" in _error(single, 422, "invalid_option")
+        bad_views = server.post("/v1/profiles/lkg/from-visual-json?views=0", content=b"{}")
+        _error(bad_views, 422, "invalid_request")
+        assert server.get("/metrics").text.count("lentimux_render_seconds_count 0.0") == 1
+
+
 def test_a_bad_quilt_is_told_in_the_clis_words(
     client: TestClient, frame_files: dict[str, bytes]
 ) -> None:
