@@ -27,8 +27,8 @@ _SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "lavapipe")
 def device_from_env(device: int | None = None) -> int | None:
     """The EGL device index to use: the argument, else ``$LENTIMUX_DEVICE``, else the default."""
     if device is not None:
-        if device < 0:
-            raise InputError(f"device: {device} is not an EGL device index (0, 1, ...)")
+        if isinstance(device, bool) or not isinstance(device, int) or device < 0:
+            raise InputError(f"device: {device!r} is not an EGL device index (0, 1, ...)")
         return device
     raw = os.environ.get(DEVICE_ENV, "").strip()
     if not raw:

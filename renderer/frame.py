@@ -18,8 +18,10 @@ def bit_depth_of(image: np.ndarray) -> int:
 class Frame:
     """A colour image and its nearness map, both with row 0 at the top.
 
-    ``color`` is (H, W, 3) uint8, uint16 or float32 (float in [0, 1], as
-    encoded in the source file: sRGB for PNG/JPEG/TIFF, linear for EXR).
+    ``color`` is (H, W, 3) uint8, uint16 or float32 (float nominally in [0, 1],
+    as encoded in the source file: sRGB for PNG/JPEG/TIFF, linear for EXR,
+    whose highlights may exceed 1: kept through the views, clipped only where
+    an image is written as integers).
     ``nearness`` is (H, W) float32 in [0, 1], 1 = nearest; NaN marks a hole
     (unknown depth).
 
@@ -35,8 +37,15 @@ class Frame:
     background_nearness: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        for name, array in (("colour", self.color), ("depth", self.nearness)):
-            if not isinstance(array, np.ndarray):
+        for name, array in (
+            ("colour", self.color),
+            ("depth", self.nearness),
+            ("background colour", self.background_color),
+            ("background depth", self.background_nearness),
+        ):
+            if not isinstance(array, np.ndarray) and (
+                array is not None or name in ("colour", "depth")
+            ):
                 raise InputError(f"{name}: expected a numpy array, got {type(array).__name__}")
         if self.color.ndim != 3 or self.color.shape[2] != 3:
             raise InputError(f"colour: expected an (H, W, 3) array, got shape {self.color.shape}")

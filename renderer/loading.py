@@ -130,6 +130,17 @@ def load_frame(
     or one Declipse image (2D+Z with a background layer). ``packed_halves``: how a
     packed or Declipse image's halves hold the picture (:func:`renderer.io.split_packed`)."""
     spec = spec or DepthSpec()
+    for role, given in (
+        ("color", color),
+        ("depth", depth),
+        ("packed", packed),
+        ("declipse", declipse),
+    ):
+        if given is not None and not isinstance(given, (str, Path)):
+            raise InputError(
+                f"{role}: expected a file path, got {type(given).__name__} "
+                "(for arrays, build a Frame(color, nearness))"
+            )
     if packed is not None or declipse is not None:
         if color is not None or depth is not None or (packed is not None and declipse is not None):
             raise InputError("input: give --packed or --declipse alone, or --color with --depth")

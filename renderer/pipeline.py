@@ -1058,9 +1058,10 @@ class Renderer:
         ``timed`` waits for the GPU after each stage to fill ``timings_ms``;
         ``timed=False`` lets the stages overlap (faster, no per-stage figures).
         """
+        _check_arguments(frame, settings, profile)
         bits = bit_depth if bit_depth is not None else frame.bit_depth
-        if bits not in _GL_DTYPE:
-            raise InputError(f"bit depth: {bits} is not 8, 16 or 32")
+        if isinstance(bits, bool) or bits not in _GL_DTYPE:
+            raise InputError(f"bit depth: {bits!r} is not 8, 16 or 32")
         if profile.views.count != settings.views:
             profile = profile.model_copy(
                 update={"views": profile.views.model_copy(update={"count": settings.views})}
@@ -1109,10 +1110,29 @@ class Renderer:
         """Every view at the source resolution, (N, H, W, 3): for measuring against ground truth."""
         from .atlas import split, tile_layout
 
+        _check_arguments(frame, settings)
         layout = tile_layout(settings.views, frame.width, frame.height)
         self.upload(frame, align_edges=settings.depth_edges == "align")
         self.synthesize(settings, layout, 32, as_quilt=True)
         return split(self.read("atlas"), layout)
+
+
+def _check_arguments(frame: object, settings: object, *profile: object) -> None:
+    """The render methods' arguments (and ``render``'s profile) of the types they need, or
+    an InputError that says what to pass (a LoadedFrame or a profile name is an easy slip)."""
+    from .loading import LoadedFrame
+
+    if isinstance(frame, LoadedFrame):
+        raise InputError("frame: got a LoadedFrame; pass its .frame")
+    if not isinstance(frame, Frame):
+        raise InputError(f"frame: expected a Frame(color, nearness), got {type(frame).__name__}")
+    if not isinstance(settings, SynthesisSettings):
+        raise InputError(f"settings: expected a SynthesisSettings, got {type(settings).__name__}")
+    for given in profile:
+        if not isinstance(given, Profile):
+            raise InputError(
+                f"profile: expected a Profile (load_profile(name)), got {type(given).__name__}"
+            )
 
 
 def _prepared_nearness(nearness: np.ndarray, what: str) -> tuple[np.ndarray, tuple[float, float]]:

@@ -205,6 +205,10 @@ def load_profile(
     name_or_path: str | Path = DEFAULT_PROFILE, user_dir: str | Path | None = None
 ) -> Profile:
     """Load a profile by name (shipped or in ``user_dir``) or from a ``.toml`` path."""
+    if not isinstance(name_or_path, (str, Path)):
+        raise ProfileError(
+            f"profile: expected a name or a .toml path, got {type(name_or_path).__name__}"
+        )
     candidate = Path(name_or_path)
     if candidate.suffix == ".toml":
         if not candidate.is_file():

@@ -73,6 +73,7 @@ class SynthesisSettings:
     """mesh: every view in one instanced draw, or one render pass per view as the seed ran it."""
 
     def __post_init__(self) -> None:
+        self._check_types()
         if not 1 <= self.views <= MAX_VIEWS:
             raise InputError(f"views: {self.views} is out of range 1..{MAX_VIEWS}")
         if not (0.0 <= self.max_disparity <= 2048.0) or not np.isfinite(self.max_disparity):
@@ -111,6 +112,29 @@ class SynthesisSettings:
             raise InputError(f"mesh_draw: {self.mesh_draw!r} is not one of {', '.join(MESH_DRAWS)}")
         if self.view_size is not None and (min(self.view_size) < 1 or max(self.view_size) > 16384):
             raise InputError(f"view_size: {self.view_size} must be 1..16384 pixels per side")
+
+    def _check_types(self) -> None:
+        """Each field of the type it is used as, before any comparison: from Python a
+        string, a bool or None where a number goes is an InputError naming the field."""
+        for name in ("views", "refine_steps", "views_per_pass"):
+            if not _is_whole(getattr(self, name)):
+                raise InputError(f"{name}: {getattr(self, name)!r} is not a whole number")
+        for name in ("max_disparity", "convergence", "steps_per_pixel", "hole_threshold"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+                raise InputError(f"{name}: {value!r} is not a number")
+        if not isinstance(self.prefilter, (bool, np.bool_)):
+            raise InputError(f"prefilter: {self.prefilter!r} is not true or false")
+        for name in ("grid", "view_size"):
+            pair = getattr(self, name)
+            if pair is not None and not (
+                isinstance(pair, (tuple, list)) and len(pair) == 2 and all(map(_is_whole, pair))
+            ):
+                raise InputError(f"{name}: {pair!r} is not a pair of whole numbers (columns, rows)")
+
+
+def _is_whole(value: object) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
 def camera_positions(views: int) -> np.ndarray:

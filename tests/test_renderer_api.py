@@ -151,3 +151,49 @@ def test_a_renderer_dropped_open_warns() -> None:
 def test_a_bit_depth_of_zero_is_refused(gpu: Renderer, frame: Frame, small_profile) -> None:
     with pytest.raises(InputError, match="bit depth: 0"):
         gpu.render(frame, small_profile, SETTINGS, bit_depth=0)
+
+
+@pytest.mark.parametrize(
+    ("fields", "expect"),
+    [
+        ({"views": "9"}, "views: '9' is not a whole number"),
+        ({"views": 9.5}, "views: 9.5 is not a whole number"),
+        ({"views": True}, "views: True is not a whole number"),
+        ({"max_disparity": None}, "max_disparity: None is not a number"),
+        ({"max_disparity": "24"}, "max_disparity: '24' is not a number"),
+        ({"grid": 5}, "grid: 5 is not a pair of whole numbers"),
+        ({"grid": (5,)}, r"grid: \(5,\) is not a pair of whole numbers"),
+        ({"prefilter": "yes"}, "prefilter: 'yes' is not true or false"),
+    ],
+)
+def test_settings_of_the_wrong_type_name_the_field(fields: dict, expect: str) -> None:
+    with pytest.raises(InputError, match=f"^{expect}"):
+        SynthesisSettings(**fields)
+
+
+def test_arguments_of_the_wrong_kind_say_what_to_pass(
+    gpu: Renderer, frame: Frame, small_profile
+) -> None:
+    from renderer.loading import LoadedFrame, load_frame
+
+    wrong = [
+        ((frame.color, small_profile, SETTINGS), "frame: expected a Frame"),
+        ((LoadedFrame(frame), small_profile, SETTINGS), "pass its .frame"),
+        ((frame, "default", SETTINGS), r"profile: expected a Profile \(load_profile"),
+        ((frame, small_profile, {"views": 4}), "settings: expected a SynthesisSettings, got dict"),
+    ]
+    for args, expect in wrong:
+        with pytest.raises(InputError, match=expect):
+            gpu.render(*args)
+    with pytest.raises(InputError, match="settings: expected a SynthesisSettings, got Profile"):
+        gpu.render_views(frame, small_profile)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="bit depth: '8' is not"):
+        gpu.render(frame, small_profile, SETTINGS, bit_depth="8")  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="background colour: expected a numpy array, got list"):
+        Frame(frame.color, frame.nearness, [1], [2])  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="color: expected a file path, got ndarray"):
+        load_frame(color=frame.color, depth="depth.png")  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="profile: expected a name or a .toml path"):
+        load_profile(None)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="device: '0' is not an EGL device index"):
+        Renderer(device="0")  # type: ignore[arg-type]
