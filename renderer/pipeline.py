@@ -248,6 +248,9 @@ class Renderer:
         if texture is not None:
             texture.release()
             del self._textures[name]
+        stale_depth = self._renderbuffers.pop(name, None)  # sized for the old texture
+        if stale_depth is not None:
+            stale_depth.release()
         texture = self.ctx.texture(size, components, dtype=dtype, alignment=1)
         texture.repeat_x = texture.repeat_y = False
         # Always explicit: moderngl's default differs by format (NEAREST for
@@ -467,8 +470,10 @@ class Renderer:
             else (layout.width, layout.height)
         )
         with self._stage(timings, "synthesis"):
+            # No views until this synthesis has made them: a refused one leaves none
+            # behind for a weave or a read to take for its own.
+            self._atlas_storage = None
             self._texture(storage.texture, size, 4, _GL_DTYPE[bit_depth])
-            self._atlas_storage = storage
             if settings.method == "raymarch":
                 self._raymarch(settings, storage, source_w)
             elif settings.method == "sweep":
@@ -477,6 +482,7 @@ class Renderer:
                 self._mrt(settings, layout, source_w, source_h, _GL_DTYPE[bit_depth])
             else:
                 self._mesh(settings, layout, source_w, source_h)
+            self._atlas_storage = storage
 
     def _raymarch(self, settings: SynthesisSettings, storage: AtlasStorage, source_w: int) -> None:
         layout = storage.layout
@@ -838,8 +844,12 @@ class Renderer:
                 framebuffer = self._framebuffers.get(key)
                 if framebuffer is None:
                     framebuffer = self.ctx.framebuffer([array] * len(step.views))
+                    try:
+                        mrt.attach_layers(framebuffer, array.glo, step.layers, depth.glo)
+                    except BaseException:  # incomplete: never kept for the next call
+                        framebuffer.release()
+                        raise
                     self._framebuffers[key] = framebuffer
-                    mrt.attach_layers(framebuffer, array.glo, step.layers, depth.glo)
                 program = self._program("mesh.vert", "mrt.frag", {"MRT_VIEWS": len(step.views)})
                 _, grid = self._grid(columns, rows, program)
                 shear = shear_matrix(

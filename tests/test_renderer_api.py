@@ -197,3 +197,19 @@ def test_arguments_of_the_wrong_kind_say_what_to_pass(
         load_profile(None)  # type: ignore[arg-type]
     with pytest.raises(InputError, match="device: '0' is not an EGL device index"):
         Renderer(device="0")  # type: ignore[arg-type]
+
+
+def test_a_refused_synthesis_leaves_no_views_to_weave(
+    gpu: Renderer, frame: Frame, small_profile
+) -> None:
+    layout = panel_layout(small_profile, 4, frame.width / frame.height)
+    gpu.render(frame, small_profile, SETTINGS, layout=layout)
+    too_fine = SynthesisSettings(views=4, method="mesh", grid=(1000, 1000))
+    with pytest.raises(InputError, match="grid: 1000x1000 nodes"):
+        gpu.synthesize(too_fine, layout)
+    with pytest.raises(GPUError, match="no atlas yet"):
+        gpu.weave(small_profile, layout)
+    with pytest.raises(GPUError, match="no atlas rendered yet"):
+        gpu.read("atlas")
+    # ... and the next frame renders as ever.
+    assert gpu.render(frame, small_profile, SETTINGS, layout=layout).panel is not None
