@@ -290,9 +290,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
                 fields[name] = _pair(name, fields[name])  # type: ignore[assignment]
         options = parse_options(fields)
         # Over HTTP a profile is a name, never a path on the server.
-        profile = await run_in_threadpool(
-            load_profile, _profile_name(options.profile), settings.profiles_dir
-        )
+        profile = await run_in_threadpool(_named_profile, settings, options.profile)
         _check_render_size(profile, settings.max_panel_pixels, options.grid)
         loaded = await run_in_threadpool(
             decode_frame,
@@ -380,6 +378,17 @@ def _check_render_size(
         )
 
 
+def _named_profile(settings: ServerSettings, name: str) -> Profile:
+    """The profile a client named: by name only, never a path on the server, its
+    errors naming the file but not the folder the server keeps it in."""
+    _profile_name(name)
+    try:
+        return load_profile(name, settings.profiles_dir)
+    except ProfileError as exc:
+        kept = str(settings.profiles_dir / f"{name}.toml")
+        raise type(exc)(str(exc).replace(kept, f"{name}.toml")) from None
+
+
 def _profile_name(name: str) -> str:
     """A profile named by a client: a name, never a path on the server."""
     if not is_profile_name(name):
@@ -459,9 +468,9 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
 
     @router.get("/{name}", summary="One profile")
     def get_profile(name: str) -> dict[str, Any]:
-        _profile_name(name)
+        profile = _named_profile(settings, name)
         path = available_profiles(settings.profiles_dir).get(name)
-        return describe(load_profile(name, settings.profiles_dir), path or Path())
+        return describe(profile, path or Path())
 
     @router.put(
         "/{name}", summary="Create or replace a user profile", dependencies=[Depends(require_write)]
@@ -583,9 +592,7 @@ def _patterns_router(settings: ServerSettings, worker: RenderWorker) -> APIRoute
                 404, "not_found", f"no pattern {kind!r} (one of {', '.join(PATTERNS)})"
             )
         # A profile name, never a path on the server.
-        chosen = await run_in_threadpool(
-            load_profile, _profile_name(profile), settings.profiles_dir
-        )
+        chosen = await run_in_threadpool(_named_profile, settings, profile)
         _check_render_size(chosen, settings.max_panel_pixels)
         layout = panel_layout(chosen, chosen.views.count, chosen.panel.width / chosen.panel.height)
         try:  # off the event loop: a large panel's views take a while to draw

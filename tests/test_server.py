@@ -472,6 +472,12 @@ def test_profile_folder_problems_are_the_servers(tmp_path: Path) -> None:
         assert "default" in listed and "odd" not in listed
         assert listed["broken"]["error"].startswith("broken.toml: lens.pitch")
         assert str(folder) not in listed["broken"]["error"]
+        for answer in (
+            server.get("/v1/profiles/broken"),
+            server.get("/v1/patterns/views", params={"profile": "broken"}),
+        ):
+            detail = _error(answer, 422, "invalid_profile")
+            assert detail.startswith("broken.toml: lens.pitch") and str(folder) not in detail
         (folder / "taken.toml").mkdir()
         _error(server.put("/v1/profiles/taken", json=SMALL), 500, "profile_storage")
     plain = tmp_path / "not-a-folder"
