@@ -62,8 +62,7 @@ def response_for(exc: BaseException) -> JSONResponse:
         return error_response(exc.status, exc.code, exc.detail, exc.headers)
     for kind, status, code in ERROR_TABLE:
         if isinstance(exc, kind):
-            detail = str(exc) or "the render queue is full; retry shortly"
-            return error_response(status, code, flags_as_fields(detail))
+            return error_response(status, code, flags_as_fields(str(exc) or code))
     return error_response(500, "internal", "internal error")
 
 

@@ -70,7 +70,7 @@ class RenderWorker:
         try:
             self._jobs.put_nowait((job, future))
         except queue.Full:
-            raise QueueFull() from None
+            raise QueueFull("the render queue is full; retry shortly") from None
         return future
 
     @property

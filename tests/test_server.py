@@ -358,7 +358,7 @@ def test_a_full_queue_answers_503_and_the_worker_survives(
         running.wait(10)
         queued = worker.submit(fail)  # fills the one queue slot
         response = _render(busy, {"packed": frame_files["packed"]})
-        _error(response, 503, "queue_full")
+        assert _error(response, 503, "queue_full") == "the render queue is full; retry shortly"
         assert response.headers["retry-after"]
         _error(busy.get("/readyz"), 503, "queue_full")
         release.set()
