@@ -469,10 +469,12 @@ def _oiio_write(tmp: Path, final: Path, pixels: np.ndarray, sample: str) -> None
         # ~63 ms instead of ~115 ms, the same size; photos: half the time, ~3 %
         # larger. Filters only change the bytes, never a pixel.
         spec.attribute("png:filter", PNG_FILTER_UP)
-    opened = out.open(str(tmp), spec)
-    written = opened and out.write_image(np.ascontiguousarray(pixels))
-    error = _error_text(out)
-    closed = out.close()
+    try:
+        opened = out.open(str(tmp), spec)
+        written = opened and out.write_image(np.ascontiguousarray(pixels))
+        error = _error_text(out)
+    finally:  # closed whatever happens, so that the temporary can be removed
+        closed = out.close()
     if not (opened and written and closed) or error:
         detail = _first_line(error or _error_text(out) or _error_text(oiio)) or "unknown OIIO error"
         raise InputError(f"{final}: cannot write image ({detail})")

@@ -40,7 +40,7 @@ from renderer.pipeline import Renderer, RenderResult
 from renderer.profiles import Profile, load_profile
 from server.options import RenderOptions
 from server.sequences import format_frame, format_ranges, has_placeholder, is_video, resolve
-from server.video import LosslessVideoWriter, PackedVideoReader
+from server.video import DEFAULT_RATE, LosslessVideoWriter, PackedVideoReader
 
 MANIFEST_NAME = "lentimux-manifest.json"
 MISSING_SHOWN = 5  # missing frames named one per line; the rest as ranges
@@ -594,10 +594,13 @@ class _Writer:
 
     def __init__(self, job: BatchJob, rate: Any) -> None:
         self.job = job
-        self.videos = {
-            role: LosslessVideoWriter(path, rate) if rate else LosslessVideoWriter(path)
-            for role, path in _video_outputs(job).items()
-        }
+        self.videos: dict[str, LosslessVideoWriter] = {}
+        try:
+            for role, path in _video_outputs(job).items():
+                self.videos[role] = LosslessVideoWriter(path, rate or DEFAULT_RATE)
+        except BaseException:  # a second that cannot open: the first leaves no temporary
+            self.close(complete=False)
+            raise
 
     def __call__(self, frame: int, result: RenderResult) -> list[str]:
         written = []
@@ -639,7 +642,11 @@ def _pipeline(
             raise StopBatch(f"frame {frame}: {reason}")
 
     read = _Reader(job, profile)
-    write = _Writer(job, read.video.rate if read.video is not None else None)
+    try:
+        write = _Writer(job, read.video.rate if read.video is not None else None)
+    except BaseException:
+        read.close()
+        raise
     sequential = read.video is not None or bool(write.videos)
     try:
         _run(job, profile, todo, manifest, summary, progress, fail, read, write, sequential, log)

@@ -28,7 +28,8 @@ class ServerSettings(BaseSettings):
     queue_size: int = Field(8, ge=1, le=1024)
     """Render jobs waiting at most; beyond that requests get 503 with Retry-After."""
     request_timeout_s: float = Field(60.0, gt=0.0, le=3600.0)
-    """A render still unfinished after this long is abandoned with 503."""
+    """After this long a render's client gets 503; its job is dropped if it has not begun
+    (one already on the GL thread runs to its end: a draw cannot be interrupted)."""
     max_upload_bytes: int = Field(256 * 1024 * 1024, ge=1024)
     """Largest request body."""
     max_pixels: int = Field(64 * 1024 * 1024, ge=1)

@@ -33,9 +33,12 @@ class PackedVideoReader:
         self.path = path
         try:
             self._container = av.open(str(path))
-            self._stream = self._container.streams.video[0]
-        except (av.FFmpegError, IndexError, OSError) as exc:
+        except (av.FFmpegError, OSError) as exc:
             raise InputError(f"{path}: cannot read video ({exc})") from None
+        if not self._container.streams.video:
+            self._container.close()
+            raise InputError(f"{path}: cannot read video (it holds no video stream)")
+        self._stream = self._container.streams.video[0]
         self.rate = self._stream.average_rate or DEFAULT_RATE
         self._frames = self._container.decode(self._stream)
         self._position = 0

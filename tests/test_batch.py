@@ -595,6 +595,25 @@ def test_a_job_file_that_is_not_utf8_is_named(tmp_path: Path) -> None:
     assert done.returncode == 2 and f"{job}: not UTF-8 text" in done.stderr
 
 
+def test_a_file_without_a_video_stream_is_named(tmp_path: Path) -> None:
+    import av
+
+    sound = tmp_path / "sound.mkv"
+    with av.open(str(sound), "w", format="matroska") as container:
+        stream = container.add_stream("pcm_s16le", rate=8000)
+        stream.layout = "mono"
+        silence = av.AudioFrame.from_ndarray(
+            np.zeros((1, 800), np.int16), format="s16", layout="mono"
+        )
+        silence.sample_rate = 8000
+        for packet in [*stream.encode(silence), *stream.encode()]:
+            container.mux(packet)
+    (tmp_path / "out").mkdir()
+    done = lentimux("batch", "--packed", sound, "-o", tmp_path / "out/p_%04d.png")
+    assert done.returncode == 2
+    assert f"{sound}: cannot read video (it holds no video stream)" in done.stderr
+
+
 def test_a_video_with_no_frame_rendered_is_not_written(shot: Path, tmp_path: Path) -> None:
     from server.video import LosslessVideoWriter
 
