@@ -254,9 +254,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         if settings.token_for_render:
             _require_token(settings, request)
         if request.query_params:
-            raise ServiceError(
-                422,
-                "invalid_option",
+            raise OptionsError(
                 f"unknown query parameter(s) {', '.join(sorted(request.query_params))}: "
                 "render options are form fields",
             )
@@ -266,9 +264,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         image_format = fields.pop("format", "png").lower()
         bit_depth = _bit_depth(fields.pop("bit_depth", None))
         if output not in OUTPUTS:
-            raise ServiceError(
-                422, "invalid_option", f"output: {output!r} is not one of panel, atlas"
-            )
+            raise OptionsError(f"output: {output!r} is not one of panel, atlas")
         if image_format in LOSSY_FORMATS:
             raise ServiceError(
                 400,
@@ -278,13 +274,9 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
                 "use png, tiff or exr",
             )
         if image_format not in FORMATS:
-            raise ServiceError(
-                422, "invalid_option", f"format: {image_format!r} is not one of png, tiff, exr"
-            )
+            raise OptionsError(f"format: {image_format!r} is not one of png, tiff, exr")
         if image_format == "exr" and bit_depth == 8:
-            raise ServiceError(
-                422, "invalid_option", "bit_depth: EXR is written as 16-bit half or float, not 8"
-            )
+            raise OptionsError("bit_depth: EXR is written as 16-bit half or float, not 8")
         for name in ("quilt", "grid"):
             if name in fields:
                 fields[name] = _pair(name, fields[name])  # type: ignore[assignment]
@@ -414,10 +406,10 @@ async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]
                 raise ServiceError(400, "bad_request", f"{name}: given more than once")
             if isinstance(value, UploadFile):
                 if name not in _FILE_FIELDS:
-                    raise ServiceError(422, "invalid_option", f"{name}: unexpected file field")
+                    raise OptionsError(f"{name}: unexpected file field")
                 files[name] = await value.read()
             elif name in _FILE_FIELDS:
-                raise ServiceError(400, "bad_input", f"{name}: expected a file upload")
+                raise InputError(f"{name}: expected a file upload")
             else:
                 fields[name] = value
     finally:
@@ -429,7 +421,7 @@ def _bit_depth(raw: str | None) -> int | None:
     if raw is None or raw == "":
         return None
     if raw not in ("8", "16"):
-        raise ServiceError(422, "invalid_option", f"bit_depth: {raw!r} is not 8 or 16")
+        raise OptionsError(f"bit_depth: {raw!r} is not 8 or 16")
     return int(raw)
 
 
@@ -438,7 +430,7 @@ def _pair(name: str, raw: str) -> tuple[int, int]:
         first, second = (int(part) for part in raw.lower().split("x"))
     except ValueError:
         form = "COLUMNSxROWS, e.g. 5x5" if name == "quilt" else "WIDTHxHEIGHT, e.g. 480x270"
-        raise ServiceError(422, "invalid_option", f"{name}: {raw!r} is not {form}") from None
+        raise OptionsError(f"{name}: {raw!r} is not {form}") from None
     return first, second
 
 

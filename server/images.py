@@ -50,7 +50,7 @@ def _png_size(data: bytes) -> tuple[int, int] | None:
 
 def _stage(directory: Path, field: str, data: bytes, max_pixels: int) -> Path:
     if not data:
-        raise ServiceError(400, "bad_input", f"{field}: empty upload")
+        raise InputError(f"{field}: empty upload")
     extension = sniff(data, field)
     declared = _png_size(data) if extension == ".png" else None
     if declared is not None and declared[0] * declared[1] > max_pixels:
@@ -65,9 +65,7 @@ def _stage(directory: Path, field: str, data: bytes, max_pixels: int) -> Path:
         width, height = io.image_size(path)
     except Exception as exc:  # an unreadable header is bad input, whatever raised it
         detail = str(exc).replace(f"{directory}/", "")
-        raise ServiceError(
-            400, "bad_input", f"{field}: cannot read image header ({detail})"
-        ) from None
+        raise InputError(f"{field}: cannot read image header ({detail})") from None
     if width * height > max_pixels:
         raise ServiceError(
             413, "too_large", f"{field}: {width}x{height} exceeds the limit of {max_pixels} pixels"
@@ -107,9 +105,7 @@ def _decode(
     single = [name for name in ("packed", "declipse") if name in files]
     if single:
         if len(single) > 1 or "color" in files or "depth" in files:
-            raise ServiceError(
-                400, "bad_input", "send one of packed, declipse, or color with depth"
-            )
+            raise InputError("send one of packed, declipse, or color with depth")
         path = _stage(directory, single[0], files[single[0]], max_pixels)
         # As from the command line, including a WOWvx header on the top line.
         if single[0] == "packed":
@@ -119,9 +115,7 @@ def _decode(
         rgb = io.read_color(_stage(directory, "color", files["color"], max_pixels))
         raw = io.read_depth(_stage(directory, "depth", files["depth"], max_pixels), depth_channel)
     else:
-        raise ServiceError(
-            400, "bad_input", "send the fields color and depth, or packed, or declipse"
-        )
+        raise InputError("send the fields color and depth, or packed, or declipse")
     raw = DepthImage(raw.values, raw.integer_max, _field_names(raw.source, directory))
     return frame_from_arrays(rgb, raw, spec)
 
