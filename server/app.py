@@ -51,14 +51,13 @@ from renderer.profiles import (
 from renderer.resources import configs_dir
 from server.errors import ServiceError, error_response, install_error_handlers, response_for
 from server.images import MEDIA_TYPES, decode_frame, encode
-from server.options import OptionsError, flags_as_fields, parse_options
+from server.options import INPUT_FIELDS, OptionsError, flags_as_fields, parse_options
 from server.settings import ServerSettings
 from server.worker import RenderWorker
 
 OUTPUTS = ("panel", "atlas")
 FORMATS = ("png", "tiff", "exr")
 LOSSY_FORMATS = ("jpeg", "jpg", "webp")
-_FILE_FIELDS = ("color", "depth", "packed", "declipse")
 
 
 class Metrics:
@@ -395,7 +394,7 @@ async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]
     if not content_type.startswith("multipart/form-data"):
         raise ServiceError(415, "unsupported_media_type", "send multipart/form-data")
     try:
-        form = await request.form(max_files=len(_FILE_FIELDS), max_fields=64)
+        form = await request.form(max_files=len(INPUT_FIELDS), max_fields=64)
     except MultiPartException as exc:
         raise ServiceError(400, "bad_request", f"malformed multipart body: {exc.message}") from None
     files: dict[str, bytes] = {}
@@ -405,10 +404,10 @@ async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]
             if name in files or name in fields:
                 raise ServiceError(400, "bad_request", f"{name}: given more than once")
             if isinstance(value, UploadFile):
-                if name not in _FILE_FIELDS:
+                if name not in INPUT_FIELDS:
                     raise OptionsError(f"{name}: unexpected file field")
                 files[name] = await value.read()
-            elif name in _FILE_FIELDS:
+            elif name in INPUT_FIELDS:
                 raise InputError(f"{name}: expected a file upload")
             else:
                 fields[name] = value

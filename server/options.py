@@ -26,6 +26,10 @@ BACKGROUND_LAYER_METHODS = ("raymarch", "direct", "mesh", "sweep")
 """The methods that fill holes from a Declipse background layer (with --holes background)."""
 
 
+INPUT_FIELDS = ("color", "depth", "packed", "declipse")
+"""The inputs, as flags (``--packed``) and as the HTTP service's file fields."""
+
+
 def flags_as_fields(message: str) -> str:
     """``--views-per-pass has no effect ...`` -> ``views_per_pass has no effect ...``: the
     renderer's and the options' messages name command-line flags; over HTTP an option
@@ -33,7 +37,8 @@ def flags_as_fields(message: str) -> str:
 
     def field(match: re.Match[str]) -> str:
         name = match.group(1).replace("-", "_")
-        return name if name in RenderOptions.model_fields else match.group(0)
+        known = name in RenderOptions.model_fields or name in INPUT_FIELDS
+        return name if known else match.group(0)
 
     return re.sub(r"(?<![\w-])--([a-z][a-z-]*)", field, message)
 

@@ -553,6 +553,11 @@ def test_options_without_effect_are_noted_in_a_header(
     )
     plain = _render(client, {"packed": frame_files["packed"]})
     assert "x-lentimux-notes" not in plain.headers
+    files = {"color": frame_files["color"], "depth": frame_files["depth"]}
+    halves = _render(client, files, packed_halves="full")
+    assert halves.headers["x-lentimux-notes"] == (
+        "packed_halves has no effect without packed or declipse"
+    )
 
 
 def test_sweep_renders_over_http(
