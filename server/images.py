@@ -64,7 +64,8 @@ def _stage(directory: Path, field: str, data: bytes, max_pixels: int) -> Path:
     try:
         width, height = io.image_size(path)
     except Exception as exc:  # an unreadable header is bad input, whatever raised it
-        detail = str(exc).replace(f"{directory}/", "")
+        # Without the scratch file's name: the field names the upload.
+        detail = str(exc).replace(f"{directory}/", "").removeprefix(f"{path.name}: ")
         raise InputError(f"{field}: cannot read image header ({detail})") from None
     if width * height > max_pixels:
         raise ServiceError(

@@ -456,10 +456,11 @@ def test_unknown_query_parameters_are_refused(
 
 def test_messages_name_the_form_field(client: TestClient, frame_files: dict[str, bytes]) -> None:
     half = frame_files["color"][: len(frame_files["color"]) // 2]
-    detail = _error(
-        _render(client, {"color": half, "depth": frame_files["depth"]}), 400, "bad_input"
-    )
-    assert detail.startswith("color: ") and "color.png" not in detail
+    for cut in (half, frame_files["color"][:30]):  # the pixels, or the header itself, cut short
+        detail = _error(
+            _render(client, {"color": cut, "depth": frame_files["depth"]}), 400, "bad_input"
+        )
+        assert detail.startswith("color: ") and "color.png" not in detail
 
 
 def test_profile_folder_problems_are_the_servers(tmp_path: Path) -> None:
