@@ -582,6 +582,11 @@ def _patterns_router(settings: ServerSettings, worker: RenderWorker) -> APIRoute
             raise ServiceError(
                 404, "not_found", f"no pattern {kind!r} (one of {', '.join(PATTERNS)})"
             )
+        unknown = sorted(set(request.query_params) - {"profile", "view"})
+        if unknown:  # a typo'd parameter would otherwise go unseen, as a render refuses it
+            raise OptionsError(f"unknown query parameter(s) {', '.join(unknown)}")
+        if view is not None and kind != "single":
+            raise OptionsError(f"view: only the single pattern lights one view, not {kind}")
         # A profile name, never a path on the server.
         chosen = await run_in_threadpool(_named_profile, settings, profile)
         _check_render_size(chosen, settings.max_panel_pixels)

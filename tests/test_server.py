@@ -212,6 +212,10 @@ def test_option_combinations_are_422_before_any_render(
         assert "grid: 4000x4000 nodes for a " in _error(fine, 422, "invalid_option")
         single = server.get("/v1/patterns/single", params={"profile": "small"})
         assert "give the view" in _error(single, 422, "invalid_option")
+        lit = server.get("/v1/patterns/views", params={"profile": "small", "view": 3})
+        assert "only the single pattern" in _error(lit, 422, "invalid_option")
+        typo = server.get("/v1/patterns/views", params={"profile": "small", "veiw": 3})
+        assert "unknown query parameter(s) veiw" in _error(typo, 422, "invalid_option")
         bad_views = server.post("/v1/profiles/lkg/from-visual-json?views=0", content=b"{}")
         _error(bad_views, 422, "invalid_request")
         assert server.get("/metrics").text.count("lentimux_render_seconds_count 0.0") == 1
