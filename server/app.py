@@ -116,7 +116,11 @@ class CountRequests:
             status = response.status_code
             await response(scope, receive, send)
         finally:
-            path = getattr(scope.get("route"), "path", "unmatched")
+            # FastAPI's routes leave themselves in the scope; Starlette's own (the docs,
+            # /openapi.json) only their endpoint, on paths without parameters.
+            route = scope.get("route")
+            matched = scope.get("path") if "endpoint" in scope else "unmatched"
+            path = getattr(route, "path", matched)
             self.metrics.requests.labels(path, scope.get("method", ""), str(status)).inc()
 
 

@@ -339,6 +339,10 @@ def test_ops_endpoints(client: TestClient, frame_files: dict[str, bytes]) -> Non
     assert client.get("/docs").status_code == 200
     assert "/v1/render" in client.get("/openapi.json").json()["paths"]
     _error(client.get("/nowhere"), 404, "not_found")
+    counted = client.get("/metrics").text
+    for route, status in (("/docs", 200), ("/openapi.json", 200), ("unmatched", 404)):
+        label = f'lentimux_http_requests_total{{method="GET",route="{route}",status="{status}"}}'
+        assert label in counted
 
 
 def test_a_full_queue_answers_503_and_the_worker_survives(
