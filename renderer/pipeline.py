@@ -517,7 +517,7 @@ class Renderer:
         image_format = {"f1": "rgba8", "nu2": "rgba16", "f4": "rgba32f"}[dtype]
         background = self._has_background and settings.holes == "background"
         defines = {
-            "HOLES": "HOLES_BACKGROUND" if settings.holes == "background" else "HOLES_STRETCH",
+            "HOLES": _holes_define(settings.holes == "background"),
             "BACKGROUND_LAYER": int(background),
             "IMAGE_FORMAT": image_format,
             "INTERLEAVED": int(storage.side_by_side),
@@ -623,7 +623,7 @@ class Renderer:
     ) -> None:
         columns, rows = grid_nodes(settings, source_w, source_h)
         tear = settings.holes == "background"
-        defines = {"HOLES": "HOLES_BACKGROUND" if tear else "HOLES_STRETCH"}
+        defines = {"HOLES": _holes_define(tear)}
         vertex = "mesh.vert" if settings.mesh_draw == "passes" else "mesh_instanced.vert"
         program = self._program(vertex, "mesh.frag", defines)
         _, array = self._grid(columns, rows, program)
@@ -1217,11 +1217,16 @@ def _synthesis_defines(
         "LOCAL_RANGE": int(local_range),
         "REFINE_STEPS": settings.refine_steps,
         "COARSE_STEPS": coarse_steps,
-        "HOLES": "HOLES_BACKGROUND" if settings.holes == "background" else "HOLES_STRETCH",
+        "HOLES": _holes_define(settings.holes == "background"),
         "BACKGROUND_LAYER": int(background),
         "PREFILTER": int(settings.prefilter),
         "PREFILTER_TAPS": 4,
     }
+
+
+def _holes_define(background: bool) -> str:
+    """The shaders' HOLES define: fill behind a depth step with the background, or stretch."""
+    return "HOLES_BACKGROUND" if background else "HOLES_STRETCH"
 
 
 def _quilt_uniforms(layout: AtlasLayout) -> dict[str, object]:

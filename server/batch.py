@@ -39,7 +39,14 @@ from renderer.loading import LoadedFrame, load_frame, packed_from_image
 from renderer.pipeline import Renderer, RenderResult
 from renderer.profiles import Profile, load_profile
 from server.options import RenderOptions
-from server.sequences import format_frame, format_ranges, has_placeholder, is_video, resolve
+from server.sequences import (
+    format_frame,
+    format_ranges,
+    has_placeholder,
+    is_video,
+    names_regex,
+    resolve,
+)
 from server.video import DEFAULT_RATE, LosslessVideoWriter, PackedVideoReader
 
 MANIFEST_NAME = "lentimux-manifest.json"
@@ -545,11 +552,7 @@ def _remove_stale_temporaries(job: BatchJob) -> None:
         path = Path(pattern)
         suffix = path.suffix
         stem = path.name[: -len(suffix)] if suffix else path.name
-        placeholder = r"%0?\d*d|#+"
-        stem_pattern = "".join(
-            r"\d+" if re.fullmatch(placeholder, part) and not is_video(pattern) else re.escape(part)
-            for part in re.split(f"({placeholder})", stem)
-        )
+        stem_pattern = re.escape(stem) if is_video(pattern) else names_regex(stem)
         temporary = re.compile(rf"\.{stem_pattern}\.[0-9a-f]{{12}}{re.escape(suffix)}")
         for leftover in path.parent.glob(f".*{suffix}"):
             if temporary.fullmatch(leftover.name):

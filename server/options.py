@@ -20,7 +20,7 @@ from renderer.frame import Frame
 from renderer.io import PackedHalves
 from renderer.loading import LoadedFrame
 from renderer.profiles import FractionFloat, Profile
-from renderer.views import PANEL_ONLY_METHODS, SynthesisSettings, grid_nodes
+from renderer.views import PANEL_ONLY_METHODS, Method, SynthesisSettings, grid_nodes
 
 BACKGROUND_LAYER_METHODS = ("raymarch", "direct", "mesh", "sweep")
 """The methods that fill holes from a Declipse background layer (with --holes background)."""
@@ -54,7 +54,7 @@ class RenderOptions(BaseModel):
 
     profile: str = "default"
     views: int | None = Field(None, ge=1, le=128)
-    method: Literal["raymarch", "mesh", "mrt", "direct", "sweep"] = "raymarch"
+    method: Method = "raymarch"
     holes: Literal["background", "stretch"] = "background"
     depth_edges: Literal["keep", "align"] = "keep"
     prefilter: bool = False
@@ -88,7 +88,7 @@ class RenderOptions(BaseModel):
             "views_per_pass": (("mrt",), "method"),
             "mesh_draw": (("mesh",), "method"),
             "prefilter": (("raymarch", "direct"), "method"),
-            "holes": (("raymarch", "direct", "mesh", "sweep"), "method"),
+            "holes": (BACKGROUND_LAYER_METHODS, "method"),
             "near": (("metric",), "depth kind"),
             "far": (("metric",), "depth kind"),
             "disparity_scale": (("disparity",), "depth kind"),

@@ -17,6 +17,7 @@ from renderer.io import READ_EXTENSIONS
 
 _PRINTF = re.compile(r"%(0?)(\d*)d")
 _HASHES = re.compile(r"#+")
+_PLACEHOLDER = re.compile(r"(%0?\d*d|#+)")  # either kind, one group: split keeps it
 _LAST_NUMBER = re.compile(r"(\d+)(?!.*\d)")
 VIDEO_EXTENSIONS = (".mp4", ".mkv", ".mov", ".avi", ".webm")
 MAX_FRAMES = 10_000_000
@@ -25,6 +26,15 @@ MAX_FRAMES = 10_000_000
 
 def has_placeholder(pattern: str) -> bool:
     return bool(_PRINTF.search(pattern) or _HASHES.search(pattern))
+
+
+def names_regex(name: str) -> str:
+    """A regular expression for the names that ``name`` (a pattern's file name) gives its
+    frames: each placeholder as digits, the rest as it is."""
+    return "".join(
+        r"\d+" if _PLACEHOLDER.fullmatch(part) else re.escape(part)
+        for part in _PLACEHOLDER.split(name)
+    )
 
 
 def format_frame(pattern: str, frame: int) -> Path:

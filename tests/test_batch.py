@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -19,13 +20,27 @@ from cli_process import lentimux
 from renderer import io
 from renderer.errors import InputError
 from renderer.profiles import parse_profile
-from server.sequences import format_frame, format_ranges, frames_on_disk, parse_range, resolve
+from server.sequences import (
+    format_frame,
+    format_ranges,
+    frames_on_disk,
+    names_regex,
+    parse_range,
+    resolve,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL_PROFILE = "[panel]\nwidth = 320\nheight = 180\n[views]\ncount = 4\n"
 
 
 # -- patterns and ranges --------------------------------------------------------------------------
+
+
+def test_names_regex_matches_the_names_a_pattern_gives() -> None:
+    for name, frame in (("panel_%04d.png", "panel_0012.png"), ("d.####.exr", "d.0003.exr")):
+        assert re.fullmatch(names_regex(name), frame)
+        assert not re.fullmatch(names_regex(name), frame.replace("0", "x"))
+    assert names_regex("a+b_%d") == r"a\+b_\d+"
 
 
 def test_patterns() -> None:
