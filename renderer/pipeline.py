@@ -54,6 +54,9 @@ from .weave import LensGeometry, weave_defines, weave_uniforms
 # Texture formats by bits per channel: 8 -> RGBA8, 16 -> RGBA16 (normalised), 32 -> RGBA32F.
 _GL_DTYPE = {8: "f1", 16: "nu2", 32: "f4"}
 _NUMPY_DTYPE = {8: np.uint8, 16: np.uint16, 32: np.float32}
+_NUMPY_OF_GL = {gl: _NUMPY_DTYPE[bits] for bits, gl in _GL_DTYPE.items()}
+# The same formats as image units see them (sweep.comp's imageStore).
+_IMAGE_FORMAT = {"f1": "rgba8", "nu2": "rgba16", "f4": "rgba32f"}
 # Pixels per block of the local nearness ranges the search starts from (synthesis.glsl).
 NEARNESS_BLOCK = 16
 # raymarch: coarse steps at the cone's edge above which a search starts from its
@@ -514,7 +517,7 @@ class Renderer:
     ) -> None:
         """Method ``sweep`` (``shaders/sweep.comp``): every view row warped forward."""
         layout = storage.layout
-        image_format = {"f1": "rgba8", "nu2": "rgba16", "f4": "rgba32f"}[dtype]
+        image_format = _IMAGE_FORMAT[dtype]
         background = self._has_background and settings.holes == "background"
         defines = {
             "HOLES": _holes_define(settings.holes == "background"),
@@ -1029,7 +1032,7 @@ class Renderer:
             data = self._framebuffer("readback", name).read(
                 viewport=(0, 0, width, height), components=3, alignment=1, dtype=texture.dtype
             )
-            numpy_dtype = {"f1": np.uint8, "nu2": np.uint16, "f4": np.float32}[texture.dtype]
+            numpy_dtype = _NUMPY_OF_GL[texture.dtype]
             return np.frombuffer(data, dtype=numpy_dtype).reshape(height, width, 3)
 
     def _draw_quilt(self, storage: AtlasStorage) -> None:
@@ -1073,9 +1076,7 @@ class Renderer:
         if isinstance(bits, bool) or bits not in _GL_DTYPE:
             raise InputError(f"bit depth: {bits!r} is not 8, 16 or 32")
         if profile.views.count != settings.views:
-            profile = profile.model_copy(
-                update={"views": profile.views.model_copy(update={"count": settings.views})}
-            )
+            profile = profile.with_views(settings.views)
         if settings.method in PANEL_ONLY_METHODS:
             return self._render_direct(frame, profile, settings, panel, atlas, bits, timed)
         layout = layout or panel_layout(profile, settings.views, frame.width / frame.height)

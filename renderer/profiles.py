@@ -134,6 +134,15 @@ class Profile(_Model):
     atlas: Atlas = Atlas()
     depth: DepthDefaults = DepthDefaults()
 
+    def with_views(self, count: int) -> Profile:
+        """This profile for ``count`` views (a render's own view count wins over the profile's)."""
+        return self.model_copy(update={"views": self.views.model_copy(update={"count": count})})
+
+    def with_panel_size(self, width: int, height: int) -> Profile:
+        """This profile's lens on a panel of another size (benchmarks, small test panels)."""
+        panel = self.panel.model_copy(update={"width": width, "height": height})
+        return self.model_copy(update={"panel": panel})
+
     @field_validator("name")
     @classmethod
     def _is_a_name(cls, name: str) -> str:

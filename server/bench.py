@@ -34,10 +34,7 @@ def run_bench(
     from renderer.views import SynthesisSettings
 
     width, height = size
-    profile = load_profile(profile_name)
-    profile = profile.model_copy(
-        update={"panel": profile.panel.model_copy(update={"width": width, "height": height})}
-    )
+    profile = load_profile(profile_name).with_panel_size(width, height)
     color, nearness = make_scene("layers", width, height).frame()
     frame = Frame(np.round(color * 255).astype(np.uint8), nearness.astype(np.float32))
     layout = panel_layout(profile, views, width / height)
@@ -268,10 +265,7 @@ def run_seed_table(
     from renderer.views import SynthesisSettings
 
     width, height = size
-    profile = load_profile("default")
-    profile = profile.model_copy(
-        update={"panel": profile.panel.model_copy(update={"width": width, "height": height})}
-    )
+    profile = load_profile("default").with_panel_size(width, height)
     color, nearness = make_scene("layers", width, height).frame()
     frame = Frame(np.round(color * 255).astype(np.uint8), nearness.astype(np.float32))
     layout = panel_layout(profile, views, width / height)
@@ -283,9 +277,7 @@ def run_seed_table(
         gl = renderer.gl_renderer
         # First: on llvmpipe raymarch measured up to 45 % slower after the
         # large mrt render targets had been allocated in the same process.
-        woven = profile.model_copy(
-            update={"views": profile.views.model_copy(update={"count": views})}
-        )
+        woven = profile.with_views(views)
         for method in SEED_TABLE_OTHER_METHODS:
             others[method] = _synthesis_fps(
                 renderer,

@@ -425,9 +425,7 @@ def _weave_quilt(args: argparse.Namespace) -> int:
             f"the quilt's {layout.views} are woven",
             file=sys.stderr,
         )
-    profile = profile.model_copy(
-        update={"views": profile.views.model_copy(update={"count": layout.views})}
-    )
+    profile = profile.with_views(layout.views)
     from renderer.color import is_srgb
     from renderer.frame import bit_depth_of
 

@@ -52,10 +52,7 @@ def main() -> None:
     parser.add_argument("--scenes", default="layers,text,smooth")
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.split("x"))
-    profile = load_profile("default")
-    profile = profile.model_copy(
-        update={"panel": profile.panel.model_copy(update={"width": width, "height": height})}
-    )
+    profile = load_profile("default").with_panel_size(width, height)
     geometry = LensGeometry.from_profile(profile)
     positions = [(v, float(s)) for v, s in enumerate(camera_positions(VIEWS)) if s != 0.0]
     with Renderer() as renderer:
