@@ -99,13 +99,20 @@ def gil_free_finish(ctx: moderngl.Context) -> Callable[[], None]:
     moderngl call that would have waited finds the work done. Falls back to
     ``ctx.finish`` where EGL does not hand out the core entry point.
     """
+    address = gl_entry_point("glFinish")
+    if address is None:
+        return ctx.finish
+    return ctypes.CFUNCTYPE(None)(address)
+
+
+def gl_entry_point(name: str) -> int | None:
+    """The address of GL function ``name`` from EGL (for calls moderngl does not
+    offer), or None where there is no EGL library or it does not know the name."""
     library = ctypes.util.find_library("EGL")
     if library is None:
-        return ctx.finish
+        return None
     egl = ctypes.CDLL(library)
     egl.eglGetProcAddress.restype = ctypes.c_void_p
     egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
-    address = egl.eglGetProcAddress(b"glFinish")
-    if not address:
-        return ctx.finish
-    return ctypes.CFUNCTYPE(None)(address)
+    address: int | None = egl.eglGetProcAddress(name.encode())
+    return address or None

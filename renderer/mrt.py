@@ -39,6 +39,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from .context import gl_entry_point
 from .errors import GPUError, InputError
 
 Side = Literal["left", "right"]
@@ -169,12 +170,6 @@ _gl: dict[str, Any] = {}
 
 def _entry_points() -> dict[str, Any]:
     if not _gl:
-        try:
-            egl = ctypes.CDLL("libEGL.so.1")
-        except OSError as exc:
-            raise GPUError(f"mrt: cannot load libEGL.so.1: {exc}") from None
-        egl.eglGetProcAddress.restype = ctypes.c_void_p
-        egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
         uint, sint = ctypes.c_uint, ctypes.c_int
         prototypes = {
             "glFramebufferTextureLayer": ctypes.CFUNCTYPE(None, uint, uint, uint, sint, sint),
@@ -182,9 +177,9 @@ def _entry_points() -> dict[str, Any]:
             "glCheckFramebufferStatus": ctypes.CFUNCTYPE(uint, uint),
         }
         for name, prototype in prototypes.items():
-            address = egl.eglGetProcAddress(name.encode())
-            if not address:
-                raise GPUError(f"mrt: the GL driver has no {name}")
+            address = gl_entry_point(name)
+            if address is None:
+                raise GPUError(f"mrt: the GL driver has no {name} (through EGL)")
             _gl[name] = prototype(address)
     return _gl
 
