@@ -236,7 +236,7 @@ def test_http_import_and_patterns(tmp_path: Path) -> None:
         (tmp_path / "pattern.png").write_bytes(pattern.content)
         assert io.read_color(tmp_path / "pattern.png").shape == (270, 480, 3)
         assert client.get("/v1/patterns/nope").status_code == 404
-        assert client.get("/v1/patterns/single", params={"view": 99}).status_code == 400
+        assert client.get("/v1/patterns/single", params={"view": 99}).status_code == 422
 
 
 def test_an_imported_profile_is_found_where_import_put_it(tmp_path: Path) -> None:
