@@ -93,8 +93,18 @@ def settings_at(settings: SynthesisSettings, s: float) -> tuple[SynthesisSetting
     ``s`` and D only through the product ``s * D``, so the view at ``s`` with
     D is the view at ``sign(s)`` of two views with ``|s| * D``. Every other
     setting (method, grid, search steps, anything added later) is kept.
+
+    Two settings make a view depend on N as well: the prefilter (its width is
+    the shift between neighbouring views) and ``mrt`` (its views per pass).
+    With those, a position that is one of the N views' is rendered among all
+    N, as ``render`` renders it; one between them as the two-view case.
     """
     s = check_position(s, "view")
+    if settings.prefilter or settings.method == "mrt":
+        positions = camera_positions(settings.views)
+        index = int(np.argmin(np.abs(positions - s)))
+        if abs(float(positions[index]) - s) <= 1e-9:
+            return settings, index
     if s == 0.0:
         return replace(settings, views=1), 0
     scaled = replace(settings, views=2, max_disparity=abs(s) * settings.max_disparity)

@@ -103,6 +103,20 @@ def test_a_view_at_any_position_is_the_renderers_view_there(gpu: Renderer) -> No
         assert psnr(again, views[index]) > 90.0, (index, s)
 
 
+@pytest.mark.parametrize(
+    "changes", [{"prefilter": True}, {"method": "mrt", "views_per_pass": 4}]
+)
+def test_views_that_depend_on_n_are_rendered_among_all_n(gpu: Renderer, changes: dict) -> None:
+    # The prefilter's width and mrt's passes depend on the view count: a position
+    # of one of the N views is that view of an N-view render, exactly.
+    frame = Frame(*make_scene("layers", 96, 54).frame())
+    settings = SynthesisSettings(views=9, max_disparity=20.0, convergence=0.4, **changes)
+    views = gpu.render_views(frame, settings)
+    for index, s in ((8, 1.0), (6, 0.5), (1, -0.75)):
+        at, view = settings_at(settings, s)
+        np.testing.assert_array_equal(gpu.render_views(frame, at)[view], views[index])
+
+
 def test_scene_mode_scores_against_the_exact_views(
     gpu: Renderer, capsys: pytest.CaptureFixture[str]
 ) -> None:
