@@ -103,9 +103,7 @@ def test_a_view_at_any_position_is_the_renderers_view_there(gpu: Renderer) -> No
         assert psnr(again, views[index]) > 90.0, (index, s)
 
 
-@pytest.mark.parametrize(
-    "changes", [{"prefilter": True}, {"method": "mrt", "views_per_pass": 4}]
-)
+@pytest.mark.parametrize("changes", [{"prefilter": True}, {"method": "mrt", "views_per_pass": 4}])
 def test_views_that_depend_on_n_are_rendered_among_all_n(gpu: Renderer, changes: dict) -> None:
     # The prefilter's width and mrt's passes depend on the view count: a position
     # of one of the N views is that view of an N-view render, exactly.
