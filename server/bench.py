@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from pathlib import Path
 from typing import Any, cast
 
 from renderer.views import PANEL_ONLY_METHODS, SIDE_BY_SIDE_METHODS, MeshDraw, Method
@@ -24,6 +25,7 @@ def run_bench(
     methods: list[str] | None = None,
     profile_name: str = "default",
     device: int | None = None,
+    profiles_dir: Path | None = None,
 ) -> dict[str, Any]:
     import numpy as np
 
@@ -34,7 +36,7 @@ def run_bench(
     from renderer.views import SynthesisSettings
 
     width, height = size
-    profile = load_profile(profile_name).with_panel_size(width, height)
+    profile = load_profile(profile_name, profiles_dir).with_panel_size(width, height)
     color, nearness = make_scene("layers", width, height).frame()
     frame = Frame(np.round(color * 255).astype(np.uint8), nearness.astype(np.float32))
     layout = panel_layout(profile, views, width / height)

@@ -1015,6 +1015,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         methods=args.methods,
         profile_name=args.profile,
         device=args.device,
+        profiles_dir=args.profiles_dir,
     )
     print(_bench_json(report) if args.json else report["text"])
     return EXIT_OK
@@ -1499,6 +1500,7 @@ def build_parser() -> argparse.ArgumentParser:
         "source pixel takes a few seconds a frame on llvmpipe: the whole run about 2-3 minutes)",
     )
     bench.add_argument("--profile", default="default", help="lens profile (default default)")
+    bench.add_argument("--profiles-dir", type=Path, help=PROFILES_DIR_HELP)
     bench.add_argument("--device", type=int, help="EGL device index")
     bench.add_argument("--json", action="store_true", help="print the figures as JSON")
     bench.add_argument(

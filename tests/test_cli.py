@@ -130,6 +130,14 @@ def test_help_everywhere() -> None:
         assert done.returncode == 0 and "usage: lentimux" in done.stdout
 
 
+def test_bench_finds_a_users_profile_as_every_command_does(tmp_path: Path) -> None:
+    (tmp_path / "mine.toml").write_text("[lens]\npitch = 6.0\n[views]\ncount = 4\n")
+    args = ["bench", "--frames", 1, "--size", "96x54", "--methods", "raymarch", "--json"]
+    done = lentimux(*args, "--profile", "mine", "--profiles-dir", tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["methods"]["raymarch"]["frames"] == 1
+
+
 def test_bench_json_names_the_renderer_and_stages() -> None:
     done = lentimux("bench", "--frames", 1, "--size", "192x108", "--views", 4, "--json")
     assert done.returncode == 0, done.stderr
