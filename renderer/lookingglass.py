@@ -106,7 +106,7 @@ class Calibration:
     view_cone: float = 40.0
     """Horizontal viewing cone in degrees (``viewCone``); not needed by the weave."""
     flip_image_x: bool = False
-    """Mirror horizontally (``flipImageX``): reverses tilt and subpixel step."""
+    """Mirror horizontally (``flipImageX``): reverses the tilt; the subpixel step stays."""
     flip_image_y: bool = False
     """Mirror vertically (``flipImageY``): the picture only, not the lens phase."""
     flip_subp: bool = False

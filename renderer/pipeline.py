@@ -5,7 +5,8 @@ programs once, keeps textures and framebuffers between frames (re-creating
 one only when its size or format changes) and releases everything, in
 reverse order of creation, in :meth:`Renderer.close`. A GL context belongs
 to the thread that made it: use a ``Renderer`` from one thread only (the
-server and the batch runner give it a worker thread of its own).
+server gives it a worker thread of its own; the batch runner renders on its
+main thread, with readers and writers beside it).
 
 Data flow of :meth:`Renderer.render`::
 
@@ -490,8 +491,8 @@ class Renderer:
     def _raymarch(self, settings: SynthesisSettings, storage: AtlasStorage, source_w: int) -> None:
         layout = storage.layout
         background = self._has_background and settings.holes == "background"
-        # One coarse step per pixel of the view being drawn: finer steps only
-        # find features the view is too small to show.
+        # Coarse steps counted in pixels of the view being drawn (steps_per_pixel,
+        # 0.5 by default): finer ones only find features the view is too small to show.
         scale = layout.tile_width / source_w * settings.steps_per_pixel
         # Long searches (large views) start from the local range of their ray,
         # short ones (a panel-sized quilt's small views) are cheaper without.
@@ -717,7 +718,8 @@ class Renderer:
         clear: tuple[float, float, float, float],
         layers: list[tuple[str, str]],
     ) -> None:
-        """Every view in one draw per layer: instance v is view v, clipped to its tile."""
+        """Every view, per layer, in as few draws as _TRIANGLES_PER_DRAW allows: instance v
+        is view v, clipped to its tile."""
         framebuffer.use()
         framebuffer.clear(*clear, depth=1.0)
         _set_uniforms(
@@ -1178,7 +1180,7 @@ def nearness_blocks(nearness: np.ndarray, block: int) -> np.ndarray:
     ranges = np.empty((height, runs, 2), dtype=np.float32)
     low, high = ranges[:, :, 0], ranges[:, :, 1]
     low[...] = high[...] = padded[:, 0::block]
-    for offset in range(1, block):  # strided slices: far faster than a reduction over 8
+    for offset in range(1, block):  # strided slices: far faster than a reduction over the block
         np.minimum(low, padded[:, offset::block], out=low)
         np.maximum(high, padded[:, offset::block], out=high)
     return ranges

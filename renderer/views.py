@@ -1,9 +1,9 @@
 """View synthesis settings and the pure math behind the GPU methods.
 
 Every method implements the disparity model of lenticular.md §1,
-``x_v = x_src - s_v * D * (n - c)``; see ``shaders/raymarch.frag``,
-``shaders/sweep.comp`` and ``shaders/mesh.vert`` for how each one evaluates it
-(``mrt``: ``renderer/mrt.py``; ``direct``: ``shaders/direct.frag``).
+``x_v = x_src - s_v * D * (n - c)``; see ``shaders/synthesis.glsl`` (the
+backward search of ``raymarch`` and ``direct``), ``shaders/sweep.comp`` and
+``shaders/mesh.vert`` for how each one evaluates it (``mrt``: ``renderer/mrt.py``).
 """
 
 from __future__ import annotations
@@ -48,9 +48,9 @@ class SynthesisSettings:
     grid: tuple[int, int] | None = None
     """mesh, mrt: grid nodes (columns, rows); None = one node per source pixel."""
     steps_per_pixel: float = 0.5
-    """raymarch: coarse search steps per view pixel of search span."""
+    """raymarch, direct: coarse search steps per view pixel of search span."""
     refine_steps: int = 2
-    """raymarch: bisection steps after the coarse search (a secant step follows)."""
+    """raymarch, direct: bisection steps after the coarse search (a secant step follows)."""
     holes: HoleMode = "background"
     """What a view shows behind a foreground edge: the background continued
     (from the frame's background layer where it has one) or the edge stretched."""

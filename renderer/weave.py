@@ -134,8 +134,8 @@ def weave(views: np.ndarray, geometry: LensGeometry, srgb: bool = False) -> np.n
     Each subpixel samples its view bilinearly at the subpixel's centre, like
     the shader does; a float64 image is returned. ``srgb``: the views hold
     sRGB codes, so ``linear`` blending decodes the two samples, blends the
-    light and encodes the result (sampling itself works on the codes, as the
-    GPU's texture filter does).
+    light and encodes the result (sampling itself works on the codes, as
+    weave.frag's own bilinear reads do).
     """
     if views.shape[0] != geometry.views:
         raise ValueError(f"{views.shape[0]} views given, the geometry has {geometry.views}")
@@ -227,7 +227,6 @@ def weave_uniforms(geometry: LensGeometry, layout: AtlasLayout) -> dict[str, obj
         "u_layout": (layout.columns, layout.rows),
         "u_inv_columns": 1.0 / layout.columns,
         "u_tile_size": (float(layout.tile_width), float(layout.tile_height)),
-        "u_inv_atlas_size": (1.0 / layout.width, 1.0 / layout.height),
         # tile pixels per subpixel column and per panel row
         "u_tile_scale": (
             layout.tile_width / (3.0 * geometry.width),

@@ -253,7 +253,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         ``depth_kind``, ``disparity``, ``convergence``, ``near``, ``far``, ``depth_unknown``,
         ``disparity_scale``, ``depth_channel``, ``quilt`` as ``CxR``, ``grid`` as ``WxH``,
         ``views_per_pass``, ``mesh_draw``, ``holes``, ``depth_edges``, ``prefilter``,
-        ``color_encoding``)."""
+        ``color_encoding``, ``packed_halves``)."""
         if settings.token_for_render:
             _require_token(settings, request)
         if request.query_params:

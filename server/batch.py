@@ -6,8 +6,8 @@ every queue between them is bounded, so memory stays flat on long shots.
 
 Resume: every output is written atomically (temporary file, then rename) and
 a manifest beside the outputs records, per frame, the hash of everything
-that decides its pixels (render options, the profile's content, output
-names and bit depth) and the size and mtime of its input files. It is saved
+that decides its pixels (render options, the profile's content, input and
+output names) and the size and mtime of its input files. It is saved
 after every finished frame, so a run killed at any moment leaves only frames
 that were in flight to redo. A rerun skips frames recorded as done with the
 same hash whose outputs exist, and renders the rest.

@@ -104,7 +104,8 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
         help="how depth is coded (default: the profile's, usually nearness = white near)",
     )
     depth.add_argument(
-        "--depth-channel", help="EXR/TIFF channel holding depth (default: Z, *.Z, Y, R)"
+        "--depth-channel",
+        help="EXR/TIFF channel holding depth (default: in an EXR Z, *.Z, Y, R; a TIFF grey)",
     )
     depth.add_argument(
         "--near", type=float, help="metric: distance of the nearest plane (nearness 1)"

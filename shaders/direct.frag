@@ -3,8 +3,8 @@
 // view position its lens shows (lens.glsl) and synthesizes its own colour
 // straight from the V+D textures by the backward search of synthesis.glsl,
 // at the camera position of that view and at the subpixel's own centre.
-//   nearest (BLEND_LINEAR 0): the camera of view floor(p), as the atlas path
-//     with nearest views shows it;
+//   nearest (BLEND_LINEAR 0): the camera of the view lens.glsl's nearest_view
+//     gives (floor(p), inverted ceil(p) - 1), as the atlas path shows it;
 //   linear (BLEND_LINEAR 1): the continuous camera s(p) = 2 (p - 1/2) / (N - 1) - 1,
 //     held at the end views like the atlas path's blend, so each subpixel
 //     sees its own position in the cone instead of a mix of two views.

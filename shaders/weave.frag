@@ -5,8 +5,8 @@
 //
 // Uniforms: those of lens.glsl, plus u_atlas (the views: a quilt, or side by
 //   side per pixel with INTERLEAVED), u_layout, u_tile_size
-//   (px), u_inv_atlas_size (1/px), u_tile_scale (tile px per subpixel column
-//   and per panel row), u_inv_columns (1 / quilt columns). Reciprocals come
+//   (px), u_tile_scale (tile px per subpixel column and per panel row),
+//   u_inv_columns (1 / quilt columns). Reciprocals come
 //   from Python: on llvmpipe every division here showed in the frame time.
 // Defines: BLEND_LINEAR (1: blend adjacent views, 0: nearest view). A define,
 //   not a uniform: llvmpipe runs both sides of a uniform branch, which
@@ -22,7 +22,6 @@
 uniform sampler2D u_atlas;
 uniform ivec2 u_layout;
 uniform vec2 u_tile_size;
-uniform vec2 u_inv_atlas_size;
 uniform vec2 u_tile_scale;
 uniform float u_inv_columns;
 
