@@ -1,6 +1,6 @@
 """Depth conversion: every depth kind a user meets, normalised to nearness.
 
-Nearness ``n`` is in [0, 1] with 1 = nearest (lenticular.md section 1); NaN
+Nearness ``n`` is in [0, 1] with 1 = nearest (README, Conventions); NaN
 marks a hole (unknown depth). Pure numpy, no GPU.
 
 Kinds and their formulas:

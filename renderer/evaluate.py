@@ -1,7 +1,7 @@
 """Judging a depth map or a setting: synthesised views scored against real ones.
 
 A user has a colour image, its depth, and real images of the same scene from
-other camera positions ``s`` (lenticular.md §1: ``s`` in [-1, 1], view 0 the
+other camera positions ``s`` (README, Conventions: ``s`` in [-1, 1], view 0 the
 leftmost camera). The renderer synthesises each of those views from colour +
 depth; PSNR and SSIM say how close they come, over all pixels and over the
 pixels the source can show at all (:func:`visible_mask`). Everything here is

@@ -328,7 +328,7 @@ def split_packed(
 ) -> tuple[np.ndarray, DepthImage]:
     """The colour (left half) and depth (right half) of a decoded 2D+Z frame; see read_packed.
 
-    ``halves``: ``squeezed`` (2D+Z as WOWvx defines it, lenticular.md §4: each half
+    ``halves``: ``squeezed`` (2D+Z as WOWvx defines it: each half
     the whole picture at half its width) widens both back to the frame's width,
     so that pixels are square and disparities count pixels of the picture shown:
     each pixel twice, so that a colour edge stays on its depth edge, a depth edge

@@ -28,7 +28,7 @@ class LoadedFrame:
 def declipse_from_image(
     image: np.ndarray, spec: DepthSpec, source: str, halves: io.PackedHalves = "squeezed"
 ) -> LoadedFrame:
-    """A Declipse frame: four quadrants of W/2 x H/2 (lenticular.md §4).
+    """A Declipse frame: four quadrants of W/2 x H/2 (Philips 3D Interface Specifications).
 
     ============================ ================================
     top-left: colour             top-right: depth

@@ -6,7 +6,7 @@ This module
 
 - parses it (:func:`parse_visual_json`, :class:`Calibration`),
 - evaluates the Looking Glass view assignment directly
-  (:func:`looking_glass_views`, lenticular.md §3): the oracle,
+  (:func:`looking_glass_views`, as ``LookingGlassConfig.ts`` computes it): the oracle,
 - converts it to the project's van Berkel profile
   (:func:`profile_from_calibration`), which reproduces that oracle subpixel for
   subpixel through :mod:`renderer.weave` and the GPU weave,
@@ -36,12 +36,12 @@ lens along a row, ``u + i*subp = (3x + 1.5 + i) / (3W)`` and
     offset    = 1 + s * 3 H / slope - center * X              (reduced into [0, X))
     k         = 3x + i
 
-which is van Berkel's phase (lenticular.md §2) exactly. ``i`` is the column
+which is van Berkel's phase (README, Weave) exactly. ``i`` is the column
 the project's weave calls the physical position of a channel: the channel
 itself (an RGB profile), or with flipSubp its mirror (a BGR profile).
 
-flipImageX negates ``tilt`` only. lenticular.md §3 has it negate ``subp``
-too, but the sources it cites do not: ``LookingGlassConfig.ts`` of
+flipImageX negates ``tilt`` only. Some write the conversion with ``subp``
+negated too, but the Looking Glass sources do not: ``LookingGlassConfig.ts`` of
 looking-glass-webxr (``get subp()`` is ``1 / (screenW * 3)`` whatever the
 flags) and LKG-Toolkit's ``Calibration.ProcessSlope`` (the flag enters the
 slope alone). The picture's mirroring is the sampling's affair (below), not

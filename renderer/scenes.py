@@ -2,10 +2,10 @@
 
 A scene is a stack of layers defined over *continuous* source coordinates, so
 the view at any camera position can be rendered exactly from the disparity
-model of lenticular.md §1 instead of being synthesised from pixels. Synthesis
+model (README, Conventions) instead of being synthesised from pixels. Synthesis
 methods are judged against these views.
 
-Conventions (the project's, lenticular.md §1):
+Conventions (the project's, README, Conventions):
 
 - Source coordinates ``(x, y)`` in source pixels; pixel ``(i, j)`` covers
   ``[i, i+1) x [j, j+1)`` and its centre is ``(i + 0.5, j + 0.5)``; row 0 is
@@ -960,7 +960,7 @@ def blurred_depth(nearness: np.ndarray, sigma: float) -> np.ndarray:
 def camera_positions(views: int) -> np.ndarray:
     """Camera positions ``s_v = 2v/(N-1) - 1`` for ``v = 0..N-1`` (float64; ``[0.0]`` for N = 1).
 
-    View 0 is the leftmost camera (s = -1), lenticular.md §1.
+    View 0 is the leftmost camera (s = -1), as everywhere in the project.
     """
     if int(views) != views or views < 1:
         raise InputError(f"views: {views} must be a positive integer")

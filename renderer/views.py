@@ -1,6 +1,6 @@
 """View synthesis settings and the pure math behind the GPU methods.
 
-Every method implements the disparity model of lenticular.md §1,
+Every method implements the disparity model (README, Conventions),
 ``x_v = x_src - s_v * D * (n - c)``; see ``shaders/synthesis.glsl`` (the
 backward search of ``raymarch`` and ``direct``), ``shaders/sweep.comp`` and
 ``shaders/mesh.vert`` for how each one evaluates it (``mrt``: ``renderer/mrt.py``).

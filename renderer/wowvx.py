@@ -1,4 +1,4 @@
-"""Philips WOWvx 2D-plus-Depth (2D+Z) frames and their header (lenticular.md §4).
+"""Philips WOWvx 2D-plus-Depth (2D+Z) frames and their header (Philips 3D Interface Specifications, 2008).
 
 Layout: one frame holds the colour image in the left half and the depth map
 (grey, white = near: *nearness*) in the right half, each squeezed to half

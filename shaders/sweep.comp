@@ -2,7 +2,7 @@
 // Method "sweep": forward warping, one row of one view per invocation.
 //
 // A point at source x with nearness n lands in view s at
-//     t = (x + 0.5 - s D (n - c)) * tile_w / W          (lenticular.md §1)
+//     t = (x + 0.5 - s D (n - c)) * tile_w / W          (README, Conventions)
 // Along a row, the order of the points settles occlusion by itself
 // (McMillan's occlusion-compatible order, for a horizontal shift): when s D > 0
 // nearer points move left of farther ones, so a point can only ever cover

@@ -4,7 +4,7 @@
 // (every subpixel of the panel, at its own camera position).
 //
 // A source point at u_src with nearness n lands in view s at
-//     u = u_src - s * D * (n - c) / W            (lenticular.md §1)
+//     u = u_src - s * D * (n - c) / W            (README, Conventions)
 // so the view pixel at u sees the first surface met along
 //     u_src(n) = u + s * D * (n - c) / W,  n from near to far:
 // the first n with nearness(u_src(n)) >= n. Coarse steps find the bracket,

@@ -1,4 +1,4 @@
-"""Depth kinds to nearness (lenticular.md section 1) and nearness resampling."""
+"""Depth kinds to nearness (README, Depth) and nearness resampling."""
 
 from __future__ import annotations
 

@@ -28,7 +28,7 @@ from renderer.pipeline import Renderer
 from renderer.profiles import parse_profile, profile_to_toml
 from renderer.weave import LensGeometry, nearest_views, view_positions, weave
 
-# The 15.6-inch example of lenticular.md §3 (published in sgumhold/cgv), verbatim.
+# A 15.6-inch calibration as published in sgumhold/cgv, verbatim.
 VISUAL_15_6 = (
     '{"configVersion":"1.0","serial":"LKG-APW92011","pitch":{"value":50.0693473815918},'
     '"slope":{"value":-7.521984100341797},"center":{"value":0.07635253667831421},'
@@ -47,7 +47,7 @@ def _visual(**fields: float | str) -> str:
     return json.dumps(data)
 
 
-# The 8.9-inch numbers of lenticular.md §6, and variants for every switch.
+# The 8.9-inch panel's published numbers, and variants for every switch.
 VISUAL_8_9 = _visual(
     pitch=47.564, slope=-5.48, center=0.374, DPI=338.0, screenW=2560.0, screenH=1600.0
 )
@@ -123,10 +123,9 @@ def test_van_berkel_terms_match_the_table(name: str, pitch: float, tan_slant: fl
     assert order == "RGB"
 
 
-def test_the_oracle_is_the_formula_of_lenticular_md() -> None:
-    # An independent scalar evaluation at a few subpixels, straight from §3,
-    # with flipImageX negating tilt alone, as LookingGlassConfig.ts does (§3
-    # also negates subp; the source it cites does not).
+def test_the_oracle_is_the_looking_glass_formula() -> None:
+    # An independent scalar evaluation at a few subpixels, straight from the formula,
+    # with flipImageX negating tilt alone, as LookingGlassConfig.ts does.
     cal = _calibration("8.9in-flipX-invView0", (64, 40))
     views = looking_glass_views(cal, 45)
     sign = -1.0

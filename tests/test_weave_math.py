@@ -1,4 +1,4 @@
-"""The numpy weave (the oracle) against the closed forms of lenticular.md §2."""
+"""The numpy weave (the oracle) against the closed forms of the integer panels (README, Weave)."""
 
 from __future__ import annotations
 

@@ -22,7 +22,7 @@ from renderer.wowvx import (
 
 
 def _reference_crc(data: bytes) -> int:
-    """The CRC of lenticular.md §4 one bit at a time, as the definition reads.
+    """The header's CRC one bit at a time, as the definition reads.
 
     Polynomial 0x04C11DB7, register starts at 0, each message bit MSB first
     enters at the top; no reflection, no final XOR.
