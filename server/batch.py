@@ -287,6 +287,8 @@ def _canonical_options(job: BatchJob, profile: Profile) -> dict[str, Any]:
     for name, value in unset_means.items():
         if options[name] is not None and options[name] == value:
             options[name] = None
+    for name in job.options.without_effect(profile):  # whatever it says, it decides nothing
+        options.pop(name, None)
     return options
 
 
@@ -311,9 +313,11 @@ def _params_hash(job: BatchJob, profile: Profile, output_dir: Path) -> str:
     del options["profile"]
     if job.packed is None and job.declipse is None:
         del options["packed_halves"]  # read by packed frames alone
+    # The profile by what it holds: its name and description decide no pixel.
+    lens_and_panel = profile.model_dump(mode="json", exclude={"name", "description"})
     decided_by = {
         "options": options,
-        "profile": profile.model_dump(mode="json"),
+        "profile": lens_and_panel,
         "outputs": {"panel": where(job.panel), "atlas": where(job.atlas)},
         "inputs": {role: where(path) for role, path in _inputs(job).items()},
     }
@@ -396,6 +400,34 @@ class Manifest:
         io.write_text(self.path, json.dumps(body, indent=1))
 
 
+class Manifests:
+    """The manifests of every folder a job writes into (panels and quilts may go to two).
+
+    A frame is done only where each of them says so, and each records what this
+    job did: a job that writes into another job's folder leaves that job's
+    record of its frames there replaced, so the other job, run again, renders
+    them again rather than skip files it no longer made.
+    """
+
+    def __init__(self, manifests: list[Manifest]) -> None:
+        self.manifests = manifests
+
+    def is_done(self, inputs: FrameInputs, outputs: list[Path]) -> bool:
+        return all(manifest.is_done(inputs, outputs) for manifest in self.manifests)
+
+    def record(self, frame: int, status: str, **details: Any) -> None:
+        for manifest in self.manifests:
+            manifest.record(frame, status, **details)
+
+    def mark_done(self, status: str) -> None:
+        for manifest in self.manifests:
+            manifest.mark_done(status)
+
+    def record_failure(self, frame: int, reason: str, outputs_untouched: bool) -> None:
+        for manifest in self.manifests:
+            manifest.record_failure(frame, reason, outputs_untouched)
+
+
 # -- progress -----------------------------------------------------------------------------------
 
 
@@ -470,9 +502,22 @@ def run_batch(
         log(f"batch: note: {layer_note}")
     frames, missing = gather_inputs(job)
     _check_outputs_spare_inputs(job, frames)
-    output_dir = Path(job.panel or job.atlas or ".").parent
-    with _output_lock(output_dir):
-        return _run_locked(job, profile, frames, missing, output_dir, quiet, log)
+    folders = _output_folders(job)
+    with contextlib.ExitStack() as held:
+        for folder in folders:  # every folder written into: no other job writes there meanwhile
+            held.enter_context(_output_lock(folder))
+        return _run_locked(job, profile, frames, missing, folders, quiet, log)
+
+
+def _output_folders(job: BatchJob) -> list[Path]:
+    """The folders the job writes into, the panels' first: each holds a manifest."""
+    folders: list[Path] = []
+    for pattern in (job.panel, job.atlas):
+        if pattern is not None:
+            folder = Path(pattern).parent
+            if all(folder.resolve() != seen.resolve() for seen in folders):  # links resolved
+                folders.append(folder)
+    return folders or [Path(".")]
 
 
 @contextlib.contextmanager
@@ -501,12 +546,14 @@ def _run_locked(
     profile: Profile,
     frames: list[FrameInputs],
     missing: dict[int, str],
-    output_dir: Path,
+    folders: list[Path],
     quiet: bool,
     log: Callable[[str], None],
 ) -> BatchSummary:
-    params_hash = _params_hash(job, profile, output_dir)
-    manifest = Manifest(output_dir / MANIFEST_NAME, params_hash, profile, job)
+    params_hash = _params_hash(job, profile, folders[0])
+    manifest = Manifests(
+        [Manifest(folder / MANIFEST_NAME, params_hash, profile, job) for folder in folders]
+    )
     summary = BatchSummary()
     for index, (frame, reason) in enumerate(sorted(missing.items())):
         summary.failed[frame] = reason
@@ -557,9 +604,9 @@ def _remove_stale_temporaries(job: BatchJob) -> None:
         for leftover in path.parent.glob(f".*{suffix}"):
             if temporary.fullmatch(leftover.name):
                 leftover.unlink(missing_ok=True)
-    manifest_dir = Path(job.panel or job.atlas or ".").parent
-    for leftover in manifest_dir.glob(".lentimux-manifest.*"):
-        leftover.unlink(missing_ok=True)
+    for folder in _output_folders(job):
+        for leftover in folder.glob(".lentimux-manifest.*"):
+            leftover.unlink(missing_ok=True)
 
 
 class _Reader:
@@ -631,7 +678,7 @@ def _pipeline(
     job: BatchJob,
     profile: Profile,
     todo: list[FrameInputs],
-    manifest: Manifest,
+    manifest: Manifests,
     summary: BatchSummary,
     progress: Progress,
     log: Callable[[str], None],
@@ -669,7 +716,7 @@ def _run(
     job: BatchJob,
     profile: Profile,
     todo: list[FrameInputs],
-    manifest: Manifest,
+    manifest: Manifests,
     summary: BatchSummary,
     progress: Progress,
     fail: Callable[..., None],

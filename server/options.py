@@ -26,6 +26,18 @@ BACKGROUND_LAYER_METHODS = ("raymarch", "direct", "mesh", "sweep")
 """The methods that fill holes from a Declipse background layer (with --holes background)."""
 
 
+ONLY_WITH: dict[str, tuple[tuple[str, ...], str]] = {
+    "grid": (("mesh", "mrt"), "method"),
+    "views_per_pass": (("mrt",), "method"),
+    "mesh_draw": (("mesh",), "method"),
+    "prefilter": (("raymarch", "direct"), "method"),
+    "holes": (BACKGROUND_LAYER_METHODS, "method"),
+    "near": (("metric",), "depth kind"),
+    "far": (("metric",), "depth kind"),
+    "disparity_scale": (("disparity",), "depth kind"),
+}
+"""Options read only by some methods or depth kinds: (those, which of the two it is)."""
+
 INPUT_FIELDS = ("color", "depth", "packed", "declipse")
 """The inputs, as flags (``--packed``) and as the HTTP service's file fields."""
 
@@ -78,32 +90,25 @@ class RenderOptions(BaseModel):
     views_per_pass: int = Field(4, ge=1, le=8)  # mrt: views per pass (capped by the GL)
     mesh_draw: Literal["instanced", "passes"] = "instanced"  # mesh: one draw, or a pass per view
 
+    def without_effect(self, profile: Profile) -> dict[str, str]:
+        """The options that change nothing for this method and depth kind, each with
+        why (given or not: a default changes nothing either)."""
+        kind = self.depth_kind or profile.depth.kind
+        found = {}
+        for name, (where, what) in ONLY_WITH.items():
+            current = self.method if what == "method" else kind
+            if current not in where:
+                found[name] = f"with {what} {current} (only with {', '.join(where)})"
+        return found
+
     def unused(self, profile: Profile) -> list[str]:
         """Options given that change nothing for this method and depth kind, to be told
         (a `--grid` with raymarch is a misunderstanding worth a line, not an error)."""
-        given = self.model_fields_set
-        kind = self.depth_kind or profile.depth.kind
-        only = {
-            "grid": (("mesh", "mrt"), "method"),
-            "views_per_pass": (("mrt",), "method"),
-            "mesh_draw": (("mesh",), "method"),
-            "prefilter": (("raymarch", "direct"), "method"),
-            "holes": (BACKGROUND_LAYER_METHODS, "method"),
-            "near": (("metric",), "depth kind"),
-            "far": (("metric",), "depth kind"),
-            "disparity_scale": (("disparity",), "depth kind"),
-        }
-        notes = []
-        for name, (where, what) in only.items():
-            if name not in given:
-                continue
-            current = self.method if what == "method" else kind
-            if current not in where:
-                flag = "--" + name.replace("_", "-")
-                notes.append(
-                    f"{flag} has no effect with {what} {current} (only with {', '.join(where)})"
-                )
-        return notes
+        return [
+            f"--{name.replace('_', '-')} has no effect {why}"
+            for name, why in self.without_effect(profile).items()
+            if name in self.model_fields_set
+        ]
 
     def unused_layer(self, loaded: LoadedFrame) -> list[str]:
         """A note when the frame brings a background layer that this render will not read."""

@@ -545,6 +545,54 @@ def test_a_second_run_into_the_same_folder_is_refused(shot: Path, tmp_path: Path
     assert not list(tmp_path.glob("panel_*"))
 
 
+def test_quilts_in_a_folder_of_their_own_are_held_and_tracked_there(
+    shot: Path, tmp_path: Path
+) -> None:
+    import fcntl
+
+    panels, quilts = tmp_path / "panels", tmp_path / "quilts"
+    panels.mkdir()
+    quilts.mkdir()
+    both = ("--atlas", quilts / "q_%04d.png", "--frames", "1-3")
+    with open(quilts / ".lentimux-batch.lock", "a") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)  # a job writing quilts there
+        refused = _batch(shot, panels, *both)
+    assert refused.returncode == 2 and f"{quilts}: another lentimux batch" in refused.stderr
+    assert not list(panels.glob("panel_*"))
+    # A quilt-only job, then one that also writes panels elsewhere and quilts over its
+    # quilts: run again, the first renders its quilts again rather than keep the others'.
+    quilts_only = ["batch", "--color", shot / "color_%04d.png", "--depth", shot / "depth_####.png"]
+    quilts_only += ["--profile", shot / "small.toml", *both]
+    assert _summary(lentimux(*quilts_only)) == (3, 0, 0)
+    mine = (quilts / "q_0001.png").read_bytes()
+    assert _summary(_batch(shot, panels, *both, "--disparity", 11)) == (3, 0, 0)
+    assert (quilts / "q_0001.png").read_bytes() != mine
+    assert _summary(lentimux(*quilts_only)) == (3, 0, 0)
+    assert (quilts / "q_0001.png").read_bytes() == mine
+    assert _summary(lentimux(*quilts_only)) == (0, 3, 0)
+
+
+def test_what_decides_no_pixel_renders_nothing_again(shot: Path, tmp_path: Path) -> None:
+    assert _summary(_batch(shot, tmp_path, "--frames", "1-2")) == (2, 0, 0)
+    # The profile renamed and described anew, the same lens: the same job.
+    renamed = tmp_path / "other.toml"
+    renamed.write_text('name = "other"\ndescription = "a new text"\n' + SMALL_PROFILE)
+    same = ["--frames", "1-2", "--views-per-pass", 2, "--mesh-draw", "passes"]
+    done = lentimux(
+        "batch",
+        "--color",
+        shot / "color_%04d.png",
+        "--depth",
+        shot / "depth_####.png",
+        "-o",
+        tmp_path / "panel_%04d.png",
+        "--profile",
+        renamed,
+        *same,
+    )
+    assert _summary(done) == (0, 2, 0), done.stderr
+
+
 def test_only_this_jobs_leftovers_are_removed(shot: Path, tmp_path: Path) -> None:
     mine = tmp_path / ".panel_0003.0123456789ab.png"  # what a killed run of this job leaves
     theirs = tmp_path / ".panel_mine.0123456789ab.png"  # not a name this job writes
