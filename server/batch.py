@@ -184,11 +184,23 @@ def _first_file(pattern: str) -> Path:
 
 
 def _check_outputs_spare_inputs(job: BatchJob, frames: list[FrameInputs]) -> None:
-    """Refuse a job that would write any output over any of its inputs."""
+    """Refuse a job that would write any output over any of its inputs, or into a folder
+    it reads as an input (its numbered outputs would be taken for frames next run)."""
     inputs = {path.resolve(): path for inputs in frames for path in inputs.paths.values()}
+    folders = {
+        Path(source).resolve(): (role, source)
+        for role, source in _inputs(job).items()
+        if source is not None and Path(source).is_dir()
+    }
     for flag, pattern in (("-o", job.panel), ("--atlas", job.atlas)):
         if pattern is None:
             continue
+        read = folders.get(Path(pattern).parent.resolve())
+        if read is not None:
+            raise InputError(
+                f"{flag} {pattern}: writes into {read[1]}, which --{read[0]} reads frames from; "
+                "give the outputs another folder"
+            )
         if is_video(pattern):
             targets = [Path(pattern)]
         else:

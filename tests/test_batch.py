@@ -517,6 +517,20 @@ def test_an_output_over_an_input_is_refused(tmp_path: Path, output: str) -> None
     assert _digests(shot) == before
 
 
+def test_outputs_never_go_into_a_folder_read_for_frames(shot: Path, tmp_path: Path) -> None:
+    colours = tmp_path / "colours"
+    colours.mkdir()
+    for path in sorted(shot.glob("color_*.png"))[:2]:
+        shutil.copyfile(path, colours / path.name)
+    before = _digests(colours)
+    done = lentimux(
+        "batch", "--color", colours, "--depth", shot / "depth_%04d.png", "-o", colours / "p_%d.png"
+    )
+    assert done.returncode == 2
+    assert f"writes into {colours}, which --color reads frames from" in done.stderr
+    assert _digests(colours) == before
+
+
 def test_panel_and_atlas_cannot_share_files(shot: Path, tmp_path: Path) -> None:
     done = _batch(shot, tmp_path, "--atlas", tmp_path / "panel_####.png")
     assert done.returncode == 2 and "names the same files as -o" in done.stderr
