@@ -573,4 +573,7 @@ def write_text(path: str | os.PathLike[str], text: str) -> Path:
     except OSError as exc:
         temporary.unlink(missing_ok=True)
         raise InputError(f"{final}: cannot write: {exc.strerror}") from None
+    except BaseException:  # Ctrl-C in the middle: no temporary left behind
+        temporary.unlink(missing_ok=True)
+        raise
     return final

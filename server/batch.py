@@ -741,6 +741,7 @@ def _run(
     reads: deque[tuple[FrameInputs, Future[LoadedFrame]]] = deque()
     writes: dict[Future[list[str]], FrameInputs] = {}
     said: set[str] = set()  # header notes already logged (once each, not once a frame)
+    sizes: dict[tuple[int, int], int] = {}  # frame size -> the first frame of that size
 
     def finish(done: set[Future[list[str]]]) -> None:
         for future in done:
@@ -772,6 +773,15 @@ def _run(
                 inputs, future = reads.popleft()
                 try:
                     loaded = future.result()
+                    size = (loaded.frame.width, loaded.frame.height)
+                    if size not in sizes:
+                        if sizes:  # each frame still fills the views; a stray one, likely
+                            width, height = next(iter(sizes))
+                            log(
+                                f"batch: note: frame {inputs.frame} is {size[0]}x{size[1]}, "
+                                f"frame {sizes[width, height]} {width}x{height}"
+                            )
+                        sizes[size] = inputs.frame
                     settings = job.options.synthesis(profile, loaded)
                     note = job.options.header_note(loaded, settings)
                     if note is not None and note not in said:

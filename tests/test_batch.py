@@ -267,6 +267,22 @@ def test_a_frame_missing_from_one_input_names_the_file(shot: Path, tmp_path: Pat
     assert f"frame 4: missing depth file {frames / 'depth_0004.png'}" in done.stderr
 
 
+def test_a_frame_of_another_size_is_noted(shot: Path, tmp_path: Path) -> None:
+    frames = tmp_path / "shot"
+    shutil.copytree(shot, frames)
+    for name in ("color_0003.png", "depth_0003.png"):
+        image = io.read_color(frames / name) if name.startswith("color") else None
+        if image is not None:
+            io.write_image(frames / name, image[:, : image.shape[1] // 2].copy())
+        else:
+            depth = io.read_depth(frames / name).values
+            io.write_image(frames / name, depth[:, : depth.shape[1] // 2].astype(np.uint16), 16)
+    (tmp_path / "out").mkdir()
+    done = _batch(frames, tmp_path / "out", "--frames", "1-4")
+    assert done.returncode == 0 and _summary(done) == (4, 0, 0), done.stderr
+    assert "batch: note: frame 3 is 80x90, frame 1 160x90" in done.stderr
+
+
 def test_bad_frames_stop_or_skip(shot: Path, tmp_path: Path) -> None:
     broken = tmp_path / "in"
     broken.mkdir()
