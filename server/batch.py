@@ -7,10 +7,10 @@ every queue between them is bounded, so memory stays flat on long shots.
 Resume: every output is written atomically (temporary file, then rename) and
 a manifest beside the outputs records, per frame, the hash of everything
 that decides its pixels (render options, the profile's content, input and
-output names) and the size and mtime of its input files. It is saved
-after every finished frame, so a run killed at any moment leaves only frames
-that were in flight to redo. A rerun skips frames recorded as done with the
-same hash whose outputs exist, and renders the rest.
+output names) and the size and mtime of its input and output files. It is
+saved after every finished frame, so a run killed at any moment leaves only
+frames that were in flight to redo. A rerun skips frames recorded as done
+with the same hash whose outputs are as they were written, and renders the rest.
 """
 
 from __future__ import annotations
@@ -126,13 +126,18 @@ class FrameInputs:
     frame: int
     paths: dict[str, Path]
 
-    def signature(self) -> dict[str, list[int]]:
+    def signature(self) -> dict[str, list[int] | None]:
         """Size and mtime of each input: a changed file is rendered again."""
-        result = {}
-        for role, path in self.paths.items():
-            stat = path.stat()
-            result[role] = [stat.st_size, stat.st_mtime_ns]
-        return result
+        return {role: _file_signature(path) for role, path in self.paths.items()}
+
+
+def _file_signature(path: Path) -> list[int] | None:
+    """[size, mtime in ns] of a file, None where there is none."""
+    try:
+        stat = path.stat()
+    except OSError:
+        return None
+    return [stat.st_size, stat.st_mtime_ns]
 
 
 def _check_job(job: BatchJob) -> None:
@@ -378,6 +383,11 @@ class Manifest:
             and record.get("params") == self.params_hash
             and record.get("inputs") == inputs.signature()
             and all(path.is_file() for path in outputs)
+            # As written: an output cut short or replaced since is made again.
+            and all(
+                _file_signature(Path(path)) == signature
+                for path, signature in record.get("written", {}).items()
+            )
         )
 
     def record(self, frame: int, status: str, **details: Any) -> None:
@@ -753,7 +763,10 @@ def _run(
                 continue
             # Into a video, a frame is done once the video is (see _pipeline).
             status = "encoded" if write.videos else "done"
-            manifest.record(inputs.frame, status, outputs=outputs, inputs=inputs.signature())
+            written = {path: _file_signature(Path(path)) for path in outputs if "#" not in path}
+            manifest.record(
+                inputs.frame, status, outputs=outputs, inputs=inputs.signature(), written=written
+            )
             summary.done.append(inputs.frame)
             progress.advance()
 

@@ -144,6 +144,9 @@ def test_batch_renders_skips_and_redoes(shot: Path, tmp_path: Path) -> None:
     assert _summary(_batch(shot, tmp_path, *spelt_out)) == (0, 6, 0), "the profile's own values"
     panels[2].unlink()
     assert _summary(_batch(shot, tmp_path)) == (1, 5, 0), "a lost output is redone"
+    panels[3].write_bytes(panels[3].read_bytes()[:100])
+    assert _summary(_batch(shot, tmp_path)) == (1, 5, 0), "an output cut short is redone"
+    assert io.read_color(panels[3]).shape == (180, 320, 3)
     changed = _batch(shot, tmp_path, "--disparity", 8)
     assert _summary(changed) == (6, 0, 0), "changed parameters redo every frame"
     assert (
