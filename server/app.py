@@ -571,17 +571,21 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
 def _patterns_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
     router = APIRouter(tags=["patterns"])
 
+    def render_token(request: Request) -> None:
+        # A dependency, so that it runs before the query is validated: no 422 to a stranger.
+        if settings.token_for_render:  # it renders, like /v1/render
+            _require_token(settings, request)
+
     @router.get(
         "/v1/patterns/{kind}",
         summary="A woven calibration pattern (views, single, sweep, ramp) for a profile, as PNG",
         response_class=Response,
         responses={200: {"content": {"image/png": {}}}},
+        dependencies=[Depends(render_token)],
     )
     async def pattern(
         request: Request, kind: str, profile: str = "default", view: int | None = None
     ) -> Response:
-        if settings.token_for_render:  # it renders, like /v1/render
-            _require_token(settings, request)
         if kind not in PATTERNS:
             raise ServiceError(
                 404, "not_found", f"no pattern {kind!r} (one of {', '.join(PATTERNS)})"

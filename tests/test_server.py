@@ -409,6 +409,8 @@ def test_patterns_take_a_profile_name_and_the_render_token(
     with TestClient(create_app(settings)) as guarded:
         bearer = {"Authorization": "Bearer s3cret"}
         _error(guarded.get("/v1/patterns/views?profile=small"), 401, "unauthorized")
+        # The token first: a stranger's bad query is told nothing about it.
+        _error(guarded.get("/v1/patterns/single?view=abc"), 401, "unauthorized")
         shown = guarded.get("/v1/patterns/views?profile=small", headers=bearer)
         assert shown.status_code == 200 and shown.headers["x-lentimux-profile"] == "small"
         for path in (str(tmp_path / "small.toml"), "/etc/nothing.toml"):
