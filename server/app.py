@@ -8,6 +8,7 @@ responses in ``server/errors.py`` only.
 from __future__ import annotations
 
 import asyncio
+import json
 import secrets
 import time
 from collections.abc import AsyncIterator
@@ -16,7 +17,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Depends, FastAPI, Query, Request, Response
+from fastapi import APIRouter, Depends, FastAPI, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 from prometheus_client import (
@@ -384,6 +385,21 @@ def _named_profile(settings: ServerSettings, name: str) -> Profile:
         raise type(exc)(str(exc).replace(kept, f"{name}.toml")) from None
 
 
+def _json_object(raw: bytes, content_type: str) -> dict[str, Any]:
+    """A request body that must be one JSON object."""
+    required = "body: a JSON object is required (Content-Type: application/json)"
+    if not content_type.split(";")[0].strip().endswith("json"):
+        raise ServiceError(422, "invalid_request", required)
+    try:
+        body = json.loads(raw)
+    except (ValueError, RecursionError) as exc:  # UnicodeDecodeError is a ValueError
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ServiceError(422, "invalid_request", f"body: not valid JSON ({reason})") from None
+    if not isinstance(body, dict):
+        raise ServiceError(422, "invalid_request", required)
+    return body
+
+
 def _profile_name(name: str) -> str:
     """A profile named by a client: a name, never a path on the server."""
     if not is_profile_name(name):
@@ -468,11 +484,19 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         return describe(profile, path or Path())
 
     @router.put(
-        "/{name}", summary="Create or replace a user profile", dependencies=[Depends(require_write)]
+        "/{name}",
+        summary="Create or replace a user profile",
+        dependencies=[Depends(require_write)],
+        # The body is read here, after the token: FastAPI would decode it before.
+        openapi_extra={
+            "requestBody": {
+                "required": True,
+                "content": {"application/json": {"schema": {"type": "object"}}},
+            }
+        },
     )
-    def put_profile(
-        name: str, response: Response, body: Annotated[dict[str, Any], Body()]
-    ) -> dict[str, Any]:
+    async def put_profile(name: str, request: Request, response: Response) -> dict[str, Any]:
+        body = _json_object(await request.body(), request.headers.get("content-type", ""))
         _profile_name(name)
         if is_shipped(name):
             raise ServiceError(
@@ -486,7 +510,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         profile = parse_profile({**body, "name": name}, f"profile {name}")
         target = settings.profiles_dir / f"{name}.toml"
         existed = target.exists()
-        _store(target, profile)
+        await run_in_threadpool(_store, target, profile)
         response.status_code = 200 if existed else 201
         return describe(profile, target)
 

@@ -323,6 +323,9 @@ def test_tokens_guard_writes(tmp_path: Path, frame_files: dict[str, bytes]) -> N
         assert ok.status_code == 201
         _error(_render(guarded, {"packed": frame_files["packed"]}), 401, "unauthorized")
         assert guarded.get("/v1/profiles").status_code == 200, "reads stay open"
+        # The token before the body: a stranger's malformed JSON is told nothing about it.
+        json_type = {"content-type": "application/json"}
+        _error(guarded.put("/v1/profiles/x", content=b"{", headers=json_type), 401, "unauthorized")
 
 
 def test_ops_endpoints(client: TestClient, frame_files: dict[str, bytes]) -> None:
