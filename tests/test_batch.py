@@ -562,6 +562,7 @@ def test_a_damaged_manifest_costs_rerendering_only(shot: Path, tmp_path: Path) -
         manifest.write_text(body)
         done = _batch(shot, tmp_path, "--frames", "1-2")
         assert done.returncode == 0, done.stderr
+        assert _summary(done) == (2, 0, 0), f"{body}: both frames rendered again, none skipped"
     manifest.unlink()
     manifest.mkdir()
     refused = _batch(shot, tmp_path / "", "--frames", "1")

@@ -70,7 +70,8 @@ def test_render_writes_panel_and_named_quilt(sample: Path, tmp_path: Path) -> No
         tmp_path / "quilt.png",
     )
     assert done.returncode == 0, done.stderr
-    assert "llvmpipe" in done.stdout or "renderer" in done.stdout.lower() or " on " in done.stdout
+    renderer = json.loads(lentimux("info", "--json").stdout)["renderer"]
+    assert f" on {renderer}" in done.stdout  # the GL renderer named beside the timing
     panel = io.read_color(tmp_path / "panel.png")
     assert panel.shape == (1080, 1920, 3)
     quilts = list(tmp_path.glob("quilt_qs3x3a*.png"))
@@ -83,28 +84,23 @@ def test_render_packed_frame_with_options(sample: Path, tmp_path: Path) -> None:
     depth = io.read_color(sample / "depth_0001.png")  # 16-bit grey as RGB
     packed = np.concatenate([color.astype(np.uint16) * 257, depth], axis=1)
     io.write_image(tmp_path / "packed.png", packed, 16)
-    done = lentimux(
-        "render",
-        "--packed",
-        tmp_path / "packed.png",
-        "--views",
-        8,
-        "--profile",
-        "alioscopy-8view",
-        "--method",
-        "mesh",
-        "--disparity",
-        12,
-        "--convergence",
-        0.4,
-        "--quilt",
-        "4x2",
-        "--atlas",
-        tmp_path / "q.tif",
-    )
+    options = ["--views", 8, "--profile", "alioscopy-8view", "--method", "mesh"]
+    options += ["--disparity", 12, "--convergence", 0.4, "--quilt", "4x2"]
+    halves = ["--packed-halves", "full"]  # each half the picture at its own size
+    packed_args = ["--packed", tmp_path / "packed.png", *halves]
+    done = lentimux("render", *packed_args, *options, "--atlas", tmp_path / "q.tif")
     assert done.returncode == 0, done.stderr
     quilt = io.read_color(next(tmp_path.glob("q_qs4x2a*.tif")))
     assert quilt.dtype == np.uint16 and quilt.shape == (1080, 1920, 3)  # 16-bit in, 16-bit out
+    # The same frame as two files, the same options: the same quilt; and the options
+    # count (the profile's D and c give another one).
+    io.write_image(tmp_path / "c16.png", color.astype(np.uint16) * 257, 16)
+    apart = ["--color", tmp_path / "c16.png", "--depth", sample / "depth_0001.png"]
+    assert lentimux("render", *apart, *options, "--atlas", tmp_path / "s.tif").returncode == 0
+    np.testing.assert_array_equal(io.read_color(next(tmp_path.glob("s_qs4x2a*.tif"))), quilt)
+    plain = [*options[:6], "--quilt", "4x2"]
+    assert lentimux("render", *apart, *plain, "--atlas", tmp_path / "d.tif").returncode == 0
+    assert not np.array_equal(io.read_color(next(tmp_path.glob("d_qs4x2a*.tif"))), quilt)
 
 
 def test_info_names_the_renderer() -> None:

@@ -203,7 +203,7 @@ def test_a_refused_synthesis_leaves_no_views_to_weave(
     gpu: Renderer, frame: Frame, small_profile
 ) -> None:
     layout = panel_layout(small_profile, 4, frame.width / frame.height)
-    gpu.render(frame, small_profile, SETTINGS, layout=layout)
+    before = gpu.render(frame, small_profile, SETTINGS, layout=layout).panel
     too_fine = SynthesisSettings(views=4, method="mesh", grid=(1000, 1000))
     with pytest.raises(InputError, match="grid: 1000x1000 nodes"):
         gpu.synthesize(too_fine, layout)
@@ -212,4 +212,6 @@ def test_a_refused_synthesis_leaves_no_views_to_weave(
     with pytest.raises(GPUError, match="no atlas rendered yet"):
         gpu.read("atlas")
     # ... and the next frame renders as ever.
-    assert gpu.render(frame, small_profile, SETTINGS, layout=layout).panel is not None
+    after = gpu.render(frame, small_profile, SETTINGS, layout=layout).panel
+    assert before is not None and after is not None
+    np.testing.assert_array_equal(after, before)

@@ -81,9 +81,10 @@ def test_render_panel_png(
     assert panel.shape == (180, 320, 3) and panel.dtype == np.uint8
 
 
-def test_the_service_renders_what_the_library_renders(
-    client: TestClient, frame_files: dict[str, bytes], tmp_path: Path
-) -> None:
+def _library_render(
+    frame_files: dict[str, bytes], tmp_path: Path, **settings: object
+) -> dict[str, np.ndarray]:
+    """What the library renders of the colour + 16-bit depth upload: panel and atlas."""
     from renderer.loading import load_frame
     from renderer.pipeline import Renderer
     from renderer.profiles import parse_profile
@@ -92,12 +93,31 @@ def test_the_service_renders_what_the_library_renders(
     (tmp_path / "c.png").write_bytes(frame_files["color"])
     (tmp_path / "d.png").write_bytes(frame_files["depth"])
     loaded = load_frame(tmp_path / "c.png", tmp_path / "d.png")
+    profile = parse_profile({"name": "small", **SMALL}, "x")
     with Renderer() as gpu:
-        expected = gpu.render(
-            loaded.frame, parse_profile({"name": "small", **SMALL}, "x"), SynthesisSettings(views=4)
+        result = gpu.render(
+            loaded.frame,
+            profile,
+            SynthesisSettings(views=4, **settings),
+            atlas=True,  # type: ignore[arg-type]
         )
+    assert result.panel is not None and result.atlas is not None
+    return {"panel": result.panel, "atlas": result.atlas}
+
+
+def test_the_service_renders_what_the_library_renders(
+    client: TestClient, frame_files: dict[str, bytes], tmp_path: Path
+) -> None:
+    expected = _library_render(frame_files, tmp_path)
     response = _render(client, {"color": frame_files["color"], "depth": frame_files["depth"]})
-    np.testing.assert_array_equal(_decode(response.content, ".png", tmp_path), expected.panel)
+    np.testing.assert_array_equal(_decode(response.content, ".png", tmp_path), expected["panel"])
+    # The depth fields decide the pixels as they do in the library, and are no default.
+    files = {"color": frame_files["color"], "depth": frame_files["depth"]}
+    moved = _render(client, files, disparity=10, convergence=0.3)
+    panel = _decode(moved.content, ".png", tmp_path)
+    shifted = _library_render(frame_files, tmp_path, max_disparity=10.0, convergence=0.3)
+    np.testing.assert_array_equal(panel, shifted["panel"])
+    assert np.abs(panel.astype(int) - expected["panel"]).max() > 0
 
 
 @pytest.mark.parametrize(
@@ -119,6 +139,16 @@ def test_atlas_in_other_formats(
     assert response.headers["content-type"] == media
     atlas = _decode(response.content, suffix, tmp_path)
     assert atlas.shape == (180, 320, 3)
+    # 16 bits asked for and kept: from 16-bit colour, TIFF's codes and EXR's half floats
+    # lie between the 8-bit codes (half a code off them, on average), not on them.
+    color, _ = make_scene("layers", 160, 90).frame()
+    deep = io.write_image(tmp_path / "c16.png", color, 16).read_bytes()
+    files = {"color": deep, "depth": frame_files["depth"]}
+    fine = _render(client, files, output="atlas", format=image_format, bit_depth=16)
+    views = _decode(fine.content, suffix, tmp_path)
+    assert views.dtype == (np.uint16 if image_format == "tiff" else np.float32)
+    codes = views / (65535.0 if image_format == "tiff" else 1.0) * 255.0
+    assert (np.abs(codes - np.round(codes)) > 0.25).mean() > 0.3
 
 
 def test_packed_halves_are_a_field(client: TestClient, frame_files: dict[str, bytes]) -> None:
@@ -261,7 +291,7 @@ def test_limits(tmp_path: Path, frame_files: dict[str, bytes]) -> None:
             413,
             "too_large",
         )
-        assert "160x90" not in detail or "pixels" in detail
+        assert detail == "color: 160x90 exceeds the limit of 10000 pixels"
         big = {"color": frame_files["color"] + b"\0" * (80 * 1024), "depth": frame_files["depth"]}
         _error(_render(small, big), 413, "too_large")
 
@@ -323,6 +353,11 @@ def test_tokens_guard_writes(tmp_path: Path, frame_files: dict[str, bytes]) -> N
         assert ok.status_code == 201
         _error(_render(guarded, {"packed": frame_files["packed"]}), 401, "unauthorized")
         assert guarded.get("/v1/profiles").status_code == 200, "reads stay open"
+        # Every write: delete and import too.
+        _error(guarded.delete("/v1/profiles/small"), 401, "unauthorized")
+        imported = guarded.post("/v1/profiles/lkg/from-visual-json", content=b"{}")
+        _error(imported, 401, "unauthorized")
+        assert guarded.get("/v1/profiles/small").status_code == 200, "still there"
         # The token before the body: a stranger's malformed JSON is told nothing about it.
         json_type = {"content-type": "application/json"}
         _error(guarded.put("/v1/profiles/x", content=b"{", headers=json_type), 401, "unauthorized")

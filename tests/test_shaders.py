@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import pytest
@@ -136,12 +137,22 @@ def _shipped_programs() -> list[tuple[str, str, dict[str, object]]]:
 
 
 def test_every_shipped_program_compiles(gpu: Renderer) -> None:
+    # Each compiles and links, or _program / _compute raise ShaderError naming the line.
     programs = _shipped_programs()
     for vertex, fragment, defines in programs:
-        assert gpu._program(vertex, fragment, defines) is not None, (fragment, defines)
+        gpu._program(vertex, fragment, defines)
+    for holes in ("HOLES_STRETCH", "HOLES_BACKGROUND"):
+        for layer, image_format, interleaved in itertools.product(
+            (0, 1), ("rgba8", "rgba16", "rgba32f"), (0, 1)
+        ):
+            defines = {"HOLES": holes, "BACKGROUND_LAYER": layer}
+            defines |= {"IMAGE_FORMAT": image_format, "INTERLEAVED": interleaved}
+            gpu._compute("sweep.comp", defines)
     # Every shader file in shaders/ is part of one of them (none is left untested).
     used = {name for vertex, fragment, _ in programs for name in (vertex, fragment)}
-    shipped = {path.name for path in shaders_dir().glob("*") if path.suffix in (".vert", ".frag")}
+    used.add("sweep.comp")
+    stages = (".vert", ".frag", ".comp")
+    shipped = {path.name for path in shaders_dir().glob("*") if path.suffix in stages}
     assert shipped == used
 
 
