@@ -383,6 +383,37 @@ def test_ops_endpoints(client: TestClient, frame_files: dict[str, bytes]) -> Non
         assert label in counted
 
 
+def test_a_render_past_its_time_is_503_and_dropped_unrun(
+    tmp_path: Path, frame_files: dict[str, bytes]
+) -> None:
+    settings = ServerSettings(profiles_dir=tmp_path, request_timeout_s=0.5)
+    with TestClient(create_app(settings)) as slow:
+        slow.put("/v1/profiles/small", json=SMALL)
+        worker = slow.app.state.worker
+        release, running = threading.Event(), threading.Event()
+
+        def hold(_renderer: object) -> None:
+            running.set()
+            release.wait(30)
+
+        held = worker.submit(hold)
+        running.wait(10)
+        response = _render(slow, {"packed": frame_files["packed"]})  # queued behind the hold
+        detail = _error(response, 503, "timeout")
+        assert detail == "the render took longer than 0.5 s" and response.headers["retry-after"]
+        release.set()
+        held.result(10)
+        metrics = slow.get("/metrics").text
+        assert "lentimux_render_seconds_count 0.0" in metrics, "the dropped job never ran"
+
+
+def test_importing_over_a_shipped_profile_or_not_text_is_refused(client: TestClient) -> None:
+    shipped = client.post("/v1/profiles/default/from-visual-json", content=b"{}")
+    assert "shipped profiles cannot be overwritten" in _error(shipped, 409, "shipped_profile")
+    binary = client.post("/v1/profiles/lkg/from-visual-json", content=b"\xff\xfe{}")
+    assert _error(binary, 422, "invalid_request") == "body: not UTF-8 text"
+
+
 def test_a_full_queue_answers_503_and_the_worker_survives(
     tmp_path: Path, frame_files: dict[str, bytes]
 ) -> None:
