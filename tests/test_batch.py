@@ -612,19 +612,10 @@ def test_what_decides_no_pixel_renders_nothing_again(shot: Path, tmp_path: Path)
     renamed = tmp_path / "other.toml"
     renamed.write_text('name = "other"\ndescription = "a new text"\n' + SMALL_PROFILE)
     same = ["--frames", "1-2", "--views-per-pass", 2, "--mesh-draw", "passes"]
-    done = lentimux(
-        "batch",
-        "--color",
-        shot / "color_%04d.png",
-        "--depth",
-        shot / "depth_####.png",
-        "-o",
-        tmp_path / "panel_%04d.png",
-        "--profile",
-        renamed,
-        *same,
-    )
+    done = _batch(shot, tmp_path, "--profile", renamed, *same)  # the last --profile counts
     assert _summary(done) == (0, 2, 0), done.stderr
+    manifest = json.loads((tmp_path / "lentimux-manifest.json").read_text())
+    assert manifest["profile"]["name"] == "other", "the renamed profile was the one read"
 
 
 def test_only_this_jobs_leftovers_are_removed(shot: Path, tmp_path: Path) -> None:
