@@ -614,8 +614,9 @@ def test_what_decides_no_pixel_renders_nothing_again(shot: Path, tmp_path: Path)
     same = ["--frames", "1-2", "--views-per-pass", 2, "--mesh-draw", "passes"]
     done = _batch(shot, tmp_path, "--profile", renamed, *same)  # the last --profile counts
     assert _summary(done) == (0, 2, 0), done.stderr
-    manifest = json.loads((tmp_path / "lentimux-manifest.json").read_text())
-    assert manifest["profile"]["name"] == "other", "the renamed profile was the one read"
+    # ... read indeed: the same file with another lens is another job.
+    renamed.write_text(renamed.read_text() + "[lens]\npitch = 6.0\n")
+    assert _summary(_batch(shot, tmp_path, "--profile", renamed, *same)) == (2, 0, 0)
 
 
 def test_only_this_jobs_leftovers_are_removed(shot: Path, tmp_path: Path) -> None:
