@@ -6,8 +6,9 @@ every queue between them is bounded, so memory stays flat on long shots.
 
 Resume: every output is written atomically (temporary file, then rename) and
 a manifest beside the outputs records, per frame, the hash of everything
-that decides its pixels (render options, the profile's content, input and
-output names) and the size and mtime of its input and output files. It is
+that decides its pixels (the render options that have an effect, the profile
+but for its name and description, input and output names) and the size and
+mtime of its input and output files, in each folder it writes into. It is
 saved after every finished frame, so a run killed at any moment leaves only
 frames that were in flight to redo. A rerun skips frames recorded as done
 with the same hash whose outputs are as they were written, and renders the rest.
