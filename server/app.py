@@ -496,8 +496,8 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         },
     )
     async def put_profile(name: str, request: Request, response: Response) -> dict[str, Any]:
-        body = _json_object(await request.body(), request.headers.get("content-type", ""))
         _profile_name(name)
+        body = _json_object(await request.body(), request.headers.get("content-type", ""))
         if is_shipped(name):
             raise ServiceError(
                 409, "shipped_profile", f"{name}: shipped profiles cannot be overwritten"
