@@ -123,19 +123,24 @@ def test_van_berkel_terms_match_the_table(name: str, pitch: float, tan_slant: fl
     assert order == "RGB"
 
 
-def test_the_oracle_is_the_looking_glass_formula() -> None:
-    # An independent scalar evaluation at a few subpixels, straight from the formula,
-    # with flipImageX negating tilt alone, as LookingGlassConfig.ts does.
-    cal = _calibration("8.9in-flipX-invView0", (64, 40))
+@pytest.mark.parametrize("name", sorted(CALIBRATIONS))
+def test_the_oracle_is_the_looking_glass_formula(name: str) -> None:
+    # An independent scalar evaluation at a few subpixels, straight from the formula
+    # and every switch: flipImageX negates tilt alone (as LookingGlassConfig.ts does),
+    # invView takes 1 - z, flipSubp puts step i's view on channel 2 - i.
+    cal = _calibration(name, (64, 40))
     views = looking_glass_views(cal, 45)
-    sign = -1.0
+    sign = -1.0 if cal.flip_image_x else 1.0
     tilt = sign * 40 / (64 * cal.slope)
     lenses = cal.pitch * 64 / cal.dpi * math.cos(math.atan(1 / cal.slope))
     subp = 1 / (3 * 64)
     for x, y, i in [(0, 0, 0), (63, 39, 2), (17, 5, 1), (40, 22, 0), (8, 31, 2)]:
         u, v = (x + 0.5) / 64, 1 - (y + 0.5) / 40
-        z = ((u + i * subp + v * tilt) * lenses - cal.center) % 1.0  # invView 0: no 1 - z
-        assert views[y, x, i] == math.floor(z * 45)
+        z = ((u + i * subp + v * tilt) * lenses - cal.center) % 1.0
+        if cal.inv_view:
+            z = 1.0 - z
+        channel = 2 - i if cal.flip_subp else i
+        assert views[y, x, channel] == min(math.floor(z * 45), 44), (x, y, i)
 
 
 def test_flip_subp_swaps_red_and_blue() -> None:
@@ -331,6 +336,11 @@ def test_read_quilt_takes_the_layout_from_the_name(tmp_path: Path) -> None:
     assert (layout.tile_width, layout.tile_height, layout.aspect) == (10, 8, 0.75)
     # view 0 is the bottom-left tile
     assert image[layout.height - 1, 0, 0] == 1
+    # Fewer views than tiles (the last tiles unused), and never more than there are.
+    assert read_quilt(path, views=40)[1].views == 40
+    for views in (0, 46):
+        with pytest.raises(InputError, match=f"{views} views do not fit a 5x9 quilt"):
+            read_quilt(path, views=views)
 
 
 def test_read_quilt_with_an_explicit_layout(tmp_path: Path) -> None:
