@@ -30,7 +30,7 @@ from prometheus_client import (
     generate_latest,
 )
 from starlette.datastructures import UploadFile
-from starlette.formparsers import MultiPartException
+from starlette.formparsers import MultiPartException, parse_options_header
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from renderer import __version__, io
@@ -409,14 +409,37 @@ def _profile_name(name: str) -> str:
     return name
 
 
+TAIL_KEPT = 256
+"""Bytes of a multipart body kept to see its closing boundary."""
+
+
 async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]]:
     content_type = request.headers.get("content-type", "")
     if not content_type.startswith("multipart/form-data"):
         raise ServiceError(415, "unsupported_media_type", "send multipart/form-data")
+    # The body's last bytes, kept as it streams by: the parser takes a body that
+    # stops before its closing boundary for one with fewer fields.
+    tail = bytearray()
+
+    async def receive() -> Message:
+        message = await request.receive()
+        tail.extend(message.get("body", b""))
+        del tail[:-TAIL_KEPT]
+        return message
+
     try:
-        form = await request.form(max_files=len(INPUT_FIELDS), max_fields=64)
+        form = await Request(request.scope, receive).form(
+            max_files=len(INPUT_FIELDS), max_fields=64
+        )
     except MultiPartException as exc:
         raise ServiceError(400, "bad_request", f"malformed multipart body: {exc.message}") from None
+    _, params = parse_options_header(content_type)
+    closing = b"--" + params.get(b"boundary", b"") + b"--"
+    if not bytes(tail).rstrip(b"\r\n").endswith(closing):
+        await form.close()
+        raise ServiceError(
+            400, "bad_request", "malformed multipart body: cut short (no closing boundary)"
+        )
     files: dict[str, bytes] = {}
     fields: dict[str, str] = {}
     try:

@@ -697,7 +697,8 @@ def test_body_cut_inside_a_file_part_is_400(client: TestClient, blobs: dict[str,
     response = post(
         client, content=body, headers={"content-type": "multipart/form-data; boundary=abc"}
     )
-    error_of(response, 400, "bad_input")
+    detail = error_of(response, 400, "bad_request")
+    assert detail == "malformed multipart body: cut short (no closing boundary)"
 
 
 def test_rejected_form_closes_its_upload_files(client: TestClient, blobs: dict[str, bytes]):
