@@ -479,6 +479,9 @@ def _pair(name: str, raw: str) -> tuple[int, int]:
 def _profiles_router(settings: ServerSettings) -> APIRouter:
     router = APIRouter(prefix="/v1/profiles", tags=["profiles"])
     shipped = configs_dir()
+    # Looking whether a profile is there and storing it are one step: two writes of
+    # one name at once would both answer 201, or both pass an import's 409.
+    storing = asyncio.Lock()
 
     def describe(profile: Profile, path: Path) -> dict[str, Any]:
         source = "shipped" if path.parent.resolve() == shipped.resolve() else "user"
@@ -532,8 +535,9 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         body.pop("source", None)
         profile = parse_profile({**body, "name": name}, f"profile {name}")
         target = settings.profiles_dir / f"{name}.toml"
-        existed = target.exists()
-        await run_in_threadpool(_store, target, profile)
+        async with storing:
+            existed = target.exists()
+            await run_in_threadpool(_store, target, profile)
         response.status_code = 200 if existed else 201
         return describe(profile, target)
 
@@ -567,11 +571,14 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         calibration = parse_visual_json(text, "visual.json")
         profile = profile_from_calibration(calibration, name, views)
         target = settings.profiles_dir / f"{name}.toml"
-        if target.exists() and not replace:
-            raise ServiceError(
-                409, "profile_exists", f"{name}: a user profile of that name exists; ?replace=true"
-            )
-        await run_in_threadpool(_store, target, profile)
+        async with storing:
+            if target.exists() and not replace:
+                raise ServiceError(
+                    409,
+                    "profile_exists",
+                    f"{name}: a user profile of that name exists; ?replace=true",
+                )
+            await run_in_threadpool(_store, target, profile)
         return describe(profile, target)
 
     @router.delete(

@@ -585,6 +585,20 @@ def test_concurrent_deletes_answer_204_or_404(client: TestClient) -> None:
     assert set(statuses) <= {204, 404} and statuses.count(204) == 5
 
 
+def test_concurrent_writes_of_a_new_profile_create_it_once(client: TestClient) -> None:
+    def put(name: str, statuses: list[int]) -> None:
+        statuses.append(client.put(f"/v1/profiles/{name}", json=SMALL).status_code)
+
+    for attempt in range(3):
+        statuses: list[int] = []
+        threads = [threading.Thread(target=put, args=(f"new{attempt}", statuses)) for _ in range(4)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+        assert sorted(statuses) == [200, 200, 200, 201], statuses
+
+
 def test_serve_names_the_flag_or_variable_at_fault() -> None:
     import socket
 
