@@ -191,16 +191,12 @@ def _high_bits(value: float, bits: int) -> float:
 def split_bits(geometry: LensGeometry) -> tuple[int, int]:
     """Significant bits of the high parts of the pitch and of tan(slant) (lens.glsl),
     as many as this panel allows: n * pitch_hi must be exact for every whole
-    number of lenses n that ``reduce`` meets (up to the row's subpixels, or the
-    slant's shift over the panel's rows, over the pitch), and rows * tan_hi for
-    every rows = 3 (y + 0.5) (a multiple of 1.5, up to 3H). More bits in the
-    high part leave less to the low part, whose product rounds."""
-    lenses = (
-        math.ceil(
-            3.0 * max(geometry.width, geometry.height * abs(geometry.tan_slant)) / geometry.pitch
-        )
-        + 2
-    )
+    number of lenses n that ``reduce`` meets (the row's subpixels, the slant's
+    shift over the panel's rows, or the offset, over the pitch), and rows *
+    tan_hi for every rows = 3 (y + 0.5) (a multiple of 1.5, up to 3H). More
+    bits in the high part leave less to the low part, whose product rounds."""
+    span = 3.0 * max(geometry.width, geometry.height * abs(geometry.tan_slant))
+    lenses = math.ceil((span + abs(geometry.offset) + 1.0) / geometry.pitch) + 2
     # rows = 1.5 (2y + 1): the bits of 2y + 1, and one for the factor 1.5.
     row_bits = (2 * geometry.height).bit_length() + 1
     pitch_bits = max(1, FLOAT32_BITS - lenses.bit_length())

@@ -77,14 +77,17 @@ def test_nearest_weave_equals_the_oracle_exactly(gpu: Renderer, name: str, lens:
     assert counts.min() == counts.max(), counts
 
 
-@pytest.mark.parametrize(("width", "height", "pitch"), [(4, 16384, 4.7321), (16384, 4, 1.0731)])
+@pytest.mark.parametrize(
+    ("width", "height", "pitch", "offset"),
+    [(4, 16384, 4.7321, 0.0), (16384, 4, 1.0731, 0.0), (4, 64, 1.0731, 999.37)],
+)
 def test_the_largest_panels_keep_float64s_view_positions(
-    gpu: Renderer, width: int, height: int, pitch: float
+    gpu: Renderer, width: int, height: int, pitch: float, offset: float
 ) -> None:
-    # The tallest panel a profile allows, and the widest with a fine pitch: the
-    # lens terms' split still keeps every product exact, so float32 only ever
-    # differs from the oracle on a tie at a view boundary.
-    profile = _profile("default", width, height, pitch=pitch, tan_slant=0.13713)
+    # The tallest panel a profile allows, the widest with a fine pitch, and the
+    # largest offset: the lens terms' split still keeps every product exact, so
+    # float32 only ever differs from the oracle on a tie at a view boundary.
+    profile = _profile("default", width, height, pitch=pitch, tan_slant=0.13713, offset=offset)
     geometry = LensGeometry.from_profile(profile)
     atlas, layout = _solid_view_atlas(geometry.views, width, height)
     shown_on_gpu = (_weave_on_gpu(gpu, atlas, profile, layout).astype(int) - 10) // 20
