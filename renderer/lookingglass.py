@@ -20,7 +20,7 @@ screenW, screenH)::
     s     = -1 if flipImageX else 1
     tilt  = s * screenH / (screenW * slope)
     P     = pitch * screenW / DPI * cos(atan(1 / slope))    # lenses across the width
-    subp  = 1 / (3 * screenW)        # flipImageX leaves it (see below)
+    subp  = s / (3 * screenW)
     z_i   = fract((u + i * subp + v * tilt) * P - center)
     z_i   = 1 - z_i                  if invView
     view  = floor(z_i * N)           (clamped to N - 1: z = 0 with invView gives N)
@@ -28,24 +28,24 @@ screenW, screenH)::
 
 Conversion (derived here, checked by the tests to the last subpixel). With
 ``X = 3 * DPI / (pitch * cos(atan(1 / slope)))`` = ``3W / P`` subpixels per
-lens along a row, ``u + i*subp = (3x + 1.5 + i) / (3W)`` and
+lens along a row, ``u + i*subp = (3x + 1.5 + s*i) / (3W)`` and
 ``v * tilt * P = s * (3H - 3 (y + 0.5)) / (X * slope)``, so::
 
     z * X = k + 0.5 + offset - 3 (y + 0.5) * tan_slant        (mod X)
     tan_slant = s / slope
-    offset    = 1 + s * 3 H / slope - center * X              (reduced into [0, X))
-    k         = 3x + i
+    offset    = s * (1 + 3 H / slope) - center * X            (reduced into [0, X))
+    k         = 3x + q,   q = i without flipImageX, 2 - i with it
 
-which is van Berkel's phase (README, Weave) exactly. ``i`` is the column
-the project's weave calls the physical position of a channel: the channel
-itself (an RGB profile), or with flipSubp its mirror (a BGR profile).
+which is van Berkel's phase (README, Weave) exactly. ``q`` is the column
+the project's weave calls the physical position of a channel; it equals the
+channel (an RGB profile) when flipImageX and flipSubp agree, and is mirrored
+(a BGR profile) when exactly one of them is set.
 
-flipImageX negates ``tilt`` only. Some write the conversion with ``subp``
-negated too, but the Looking Glass sources do not: ``LookingGlassConfig.ts`` of
-looking-glass-webxr (``get subp()`` is ``1 / (screenW * 3)`` whatever the
-flags) and LKG-Toolkit's ``Calibration.ProcessSlope`` (the flag enters the
-slope alone). The picture's mirroring is the sampling's affair (below), not
-the lens phase's. ``invView`` is the profile's
+flipImageX negates both ``tilt`` and ``subp``, as the current
+``LookingGlassConfig.ts`` of looking-glass-webxr does (``get subp()`` is
+``1 / (screenW * 3) * (flipImageX ? -1 : 1)``; its earliest published form
+negated ``tilt`` alone, and some later ones also shift ``center`` by half a
+lens, which this module does not). ``invView`` is the profile's
 ``invert_views``: the Looking Glass shader shows ``floor((1 - z) N)``, the
 weave ``ceil(N - zN) - 1`` (renderer.weave.nearest_views), the same view
 except where ``zN`` is a whole number, a boundary between two views that a
@@ -106,7 +106,7 @@ class Calibration:
     view_cone: float = 40.0
     """Horizontal viewing cone in degrees (``viewCone``); not needed by the weave."""
     flip_image_x: bool = False
-    """Mirror horizontally (``flipImageX``): reverses the tilt; the subpixel step stays."""
+    """Mirror horizontally (``flipImageX``): reverses tilt and subpixel step."""
     flip_image_y: bool = False
     """Mirror vertically (``flipImageY``): the picture only, not the lens phase."""
     flip_subp: bool = False
@@ -266,7 +266,7 @@ def lens_terms(cal: Calibration) -> tuple[float, float, float]:
     sign = -1.0 if cal.flip_image_x else 1.0
     tilt = sign * cal.screen_h / (cal.screen_w * cal.slope)
     lenses = cal.pitch * cal.screen_w / cal.dpi * math.cos(math.atan(1.0 / cal.slope))
-    subp = 1.0 / (3.0 * cal.screen_w)  # not mirrored by flipImageX (module docstring)
+    subp = sign / (3.0 * cal.screen_w)
     return tilt, lenses, subp
 
 
@@ -314,9 +314,11 @@ def van_berkel_terms(cal: Calibration) -> tuple[float, float, float, str]:
     cosine = math.cos(math.atan(1.0 / cal.slope))
     pitch = 3.0 * cal.dpi / (cal.pitch * cosine)
     tan_slant = sign / cal.slope
-    offset = 1.0 + sign * 3.0 * cal.screen_h / cal.slope - cal.center * pitch
+    offset = sign * (1.0 + 3.0 * cal.screen_h / cal.slope) - cal.center * pitch
     offset = offset % pitch
-    order = "BGR" if cal.flip_subp else "RGB"
+    # flipImageX reverses the subpixel step, flipSubp the channel order: two
+    # reversals cancel.
+    order = "BGR" if cal.flip_image_x != cal.flip_subp else "RGB"
     return pitch, tan_slant, offset, order
 
 

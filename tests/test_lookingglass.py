@@ -126,14 +126,14 @@ def test_van_berkel_terms_match_the_table(name: str, pitch: float, tan_slant: fl
 @pytest.mark.parametrize("name", sorted(CALIBRATIONS))
 def test_the_oracle_is_the_looking_glass_formula(name: str) -> None:
     # An independent scalar evaluation at a few subpixels, straight from the formula
-    # and every switch: flipImageX negates tilt alone (as LookingGlassConfig.ts does),
-    # invView takes 1 - z, flipSubp puts step i's view on channel 2 - i.
+    # and every switch: flipImageX negates tilt and subp (as LookingGlassConfig.ts
+    # does), invView takes 1 - z, flipSubp puts step i's view on channel 2 - i.
     cal = _calibration(name, (64, 40))
     views = looking_glass_views(cal, 45)
     sign = -1.0 if cal.flip_image_x else 1.0
     tilt = sign * 40 / (64 * cal.slope)
     lenses = cal.pitch * 64 / cal.dpi * math.cos(math.atan(1 / cal.slope))
-    subp = 1 / (3 * 64)
+    subp = sign / (3 * 64)
     for x, y, i in [(0, 0, 0), (63, 39, 2), (17, 5, 1), (40, 22, 0), (8, 31, 2)]:
         u, v = (x + 0.5) / 64, 1 - (y + 0.5) / 40
         z = ((u + i * subp + v * tilt) * lenses - cal.center) % 1.0
@@ -194,9 +194,8 @@ def test_profile_fields() -> None:
     ("name", "order", "inverted", "mirror"),
     [
         ("15.6in-flipSubp", "BGR", True, False),
-        # flipImageX mirrors the picture and the slant, not the subpixel order.
-        ("8.9in-flipX-invView0", "RGB", False, True),
-        ("15.6in-flipX-flipSubp-positive-slope", "BGR", True, True),
+        ("8.9in-flipX-invView0", "BGR", False, True),
+        ("15.6in-flipX-flipSubp-positive-slope", "RGB", True, True),
     ],
 )
 def test_switches_map_to_the_profile(name: str, order: str, inverted: bool, mirror: bool) -> None:
