@@ -197,8 +197,8 @@ def split_bits(geometry: LensGeometry) -> tuple[int, int]:
     bits in the high part leave less to the low part, whose product rounds."""
     span = 3.0 * max(geometry.width, geometry.height * abs(geometry.tan_slant))
     lenses = math.ceil((span + abs(geometry.offset) + 1.0) / geometry.pitch) + 2
-    # rows = 1.5 (2y + 1): the bits of 2y + 1, and one for the factor 1.5.
-    row_bits = (2 * geometry.height).bit_length() + 1
+    # rows = 3 (2y + 1) / 2: as many significant bits as the odd 3 (2y + 1), at most 6H - 3.
+    row_bits = (6 * geometry.height - 3).bit_length()
     pitch_bits = max(1, FLOAT32_BITS - lenses.bit_length())
     tan_bits = max(1, FLOAT32_BITS - row_bits)
     return pitch_bits, tan_bits

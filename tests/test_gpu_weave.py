@@ -79,21 +79,30 @@ def test_nearest_weave_equals_the_oracle_exactly(gpu: Renderer, name: str, lens:
 
 @pytest.mark.parametrize(
     ("width", "height", "pitch", "offset"),
-    [(4, 16384, 4.7321, 0.0), (16384, 4, 1.0731, 0.0), (4, 64, 1.0731, 999.37)],
+    [
+        (4, 16384, 4.7321, 0.0),
+        (8, 16383, 1.5371, 0.0),
+        (16384, 4, 1.0731, 0.0),
+        (4, 64, 1.0731, 999.37),
+    ],
 )
 def test_the_largest_panels_keep_float64s_view_positions(
     gpu: Renderer, width: int, height: int, pitch: float, offset: float
 ) -> None:
-    # The tallest panel a profile allows, the widest with a fine pitch, and the
-    # largest offset: the lens terms' split still keeps every product exact, so
-    # float32 only ever differs from the oracle on a tie at a view boundary.
-    profile = _profile("default", width, height, pitch=pitch, tan_slant=0.13713, offset=offset)
+    # The tallest panels a profile allows (16384 rows, and 16383, whose 3 (2y + 1)
+    # needs the most bits), the widest with a fine pitch, and a large offset: the
+    # lens terms' split keeps every product exact, so float32 differs from the
+    # oracle only next to a view boundary.
+    # A steep slant: the slant term's products are the largest.
+    profile = _profile("default", width, height, pitch=pitch, tan_slant=1.91737, offset=offset)
     geometry = LensGeometry.from_profile(profile)
     atlas, layout = _solid_view_atlas(geometry.views, width, height)
     shown_on_gpu = (_weave_on_gpu(gpu, atlas, profile, layout).astype(int) - 10) // 20
     positions = view_positions(geometry)
     differ = shown_on_gpu != nearest_views(positions, geometry.views)
-    assert np.abs(positions - np.round(positions))[differ].max(initial=0.0) < 1e-5
+    # Float32's last bits of the remainders (the pitch's and slant's low parts, an
+    # offset's own rounding) move a position by up to ~1e-4 of a view here.
+    assert np.abs(positions - np.round(positions))[differ].max(initial=0.0) < 2e-4
 
 
 def test_full_1080p_default_panel_is_exact(gpu: Renderer) -> None:
