@@ -374,20 +374,24 @@ class Manifest:
             "outputs": {"panel": job.panel, "atlas": job.atlas},
         }
 
-    def is_done(self, inputs: FrameInputs, outputs: list[Path]) -> bool:
+    def is_done(self, inputs: FrameInputs, outputs: dict[str, Path]) -> bool:
+        """Done with this job's hash, from these inputs, its outputs (by role) as written:
+        one cut short or replaced since is made again."""
         record = self.frames.get(str(inputs.frame))
         if record is not None and record.get("status") != "done":
             record = record.get("done_before")  # a later run failed without writing
+        if not isinstance(record, dict):
+            return False
+        written = record.get("written", {})
         return (
-            isinstance(record, dict)
-            and record.get("status") == "done"
+            record.get("status") == "done"
             and record.get("params") == self.params_hash
             and record.get("inputs") == inputs.signature()
-            and all(path.is_file() for path in outputs)
-            # As written: an output cut short or replaced since is made again.
+            and all(path.is_file() for path in outputs.values())
+            and isinstance(written, dict)
             and all(
-                _file_signature(Path(path)) == signature
-                for path, signature in record.get("written", {}).items()
+                written.get(role, _file_signature(path)) == _file_signature(path)
+                for role, path in outputs.items()
             )
         )
 
@@ -435,7 +439,7 @@ class Manifests:
     def __init__(self, manifests: list[Manifest]) -> None:
         self.manifests = manifests
 
-    def is_done(self, inputs: FrameInputs, outputs: list[Path]) -> bool:
+    def is_done(self, inputs: FrameInputs, outputs: dict[str, Path]) -> bool:
         return all(manifest.is_done(inputs, outputs) for manifest in self.manifests)
 
     def record(self, frame: int, status: str, **details: Any) -> None:
@@ -594,7 +598,7 @@ def _run_locked(
     whole_video = bool(_video_outputs(job))  # a video is rewritten whole: nothing to skip
     summary.whole_video = whole_video
     for inputs in frames:
-        if not whole_video and manifest.is_done(inputs, list(_outputs(job, inputs.frame).values())):
+        if not whole_video and manifest.is_done(inputs, _outputs(job, inputs.frame)):
             summary.skipped.append(inputs.frame)
         else:
             todo.append(inputs)
@@ -764,7 +768,9 @@ def _run(
                 continue
             # Into a video, a frame is done once the video is (see _pipeline).
             status = "encoded" if write.videos else "done"
-            written = {path: _file_signature(Path(path)) for path in outputs if "#" not in path}
+            # By role, not by name: the names are relative to where the job was run from.
+            files = _outputs(job, inputs.frame).items()
+            written = {role: _file_signature(path) for role, path in files}
             manifest.record(
                 inputs.frame, status, outputs=outputs, inputs=inputs.signature(), written=written
             )

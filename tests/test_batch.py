@@ -177,23 +177,29 @@ def test_a_failed_run_costs_the_job_before_it_nothing(shot: Path, tmp_path: Path
 def test_the_same_job_from_another_folder_resumes(shot: Path, tmp_path: Path) -> None:
     """Paths count relative to the outputs' folder: run from elsewhere, or with relative
     paths instead of absolute ones, the job is the same one."""
-    assert _summary(_batch(shot, tmp_path, "--frames", "1-3")) == (3, 0, 0)
-    relative = lentimux(
-        "batch",
-        "--color",
-        os.path.relpath(shot / "color_%04d.png", tmp_path),
-        "--depth",
-        os.path.relpath(shot / "depth_####.png", tmp_path),
-        "-o",
-        "panel_%04d.png",
-        "--profile",
-        os.path.relpath(shot / "small.toml", tmp_path),
-        "--frames",
-        "1-3",
-        cwd=tmp_path,
-    )
-    assert relative.returncode == 0, relative.stderr
-    assert _summary(relative) == (0, 3, 0)
+
+    def run_from(folder: Path) -> subprocess.CompletedProcess[str]:
+        def there(path: Path) -> str:
+            return os.path.relpath(path, folder)
+
+        return lentimux(
+            "batch",
+            "--color",
+            there(shot / "color_%04d.png"),
+            "--depth",
+            there(shot / "depth_####.png"),
+            "-o",
+            there(tmp_path / "panel_%04d.png"),
+            "--profile",
+            there(shot / "small.toml"),
+            "--frames",
+            "1-3",
+            cwd=folder,
+        )
+
+    assert _summary(run_from(tmp_path)) == (3, 0, 0)
+    assert _summary(run_from(tmp_path.parent)) == (0, 3, 0)
+    assert _summary(_batch(shot, tmp_path, "--frames", "1-3")) == (0, 3, 0)  # absolute paths
 
 
 def test_batch_output_is_lentimux_render_output_byte_for_byte(shot: Path, tmp_path: Path) -> None:
