@@ -30,7 +30,7 @@ from .errors import InputError
 from .frame import Frame
 from .holes import fill_holes
 from .metrics import psnr, ssim, to_float
-from .views import SynthesisSettings, camera_positions
+from .views import SynthesisSettings, camera_positions, prefilter_step
 
 if TYPE_CHECKING:
     from .pipeline import Renderer
@@ -94,28 +94,44 @@ def settings_at(settings: SynthesisSettings, s: float) -> tuple[SynthesisSetting
     D is the view at ``sign(s)`` of two views with ``|s| * D``. Every other
     setting (method, grid, search steps, anything added later) is kept.
 
-    Two settings make a view depend on N as well: the prefilter (its width is
-    the shift between neighbouring views) and ``mrt`` (its views per pass).
-    With those, a position that is one of the N views' is rendered among all
-    N, as ``render`` renders it; one between them as the two-view case.
+    The prefilter's width depends on N too (the shift between neighbouring
+    views): the one or two views carry the N views' step. ``mrt`` depends on
+    N through its views per pass: a position of one of the N views is
+    rendered among all N, as ``render`` renders it (see :func:`synthesize_at`
+    for frames too large for that); one between them as the two-view case.
     """
     s = check_position(s, "view")
-    if settings.prefilter or settings.method == "mrt":
+    if settings.method == "mrt":
         positions = camera_positions(settings.views)
         index = int(np.argmin(np.abs(positions - s)))
         if abs(float(positions[index]) - s) <= 1e-9:
             return settings, index
+    return _one_of_two(settings, s)
+
+
+def _one_of_two(settings: SynthesisSettings, s: float) -> tuple[SynthesisSettings, int]:
+    """The view at ``s`` as the view at ``sign(s)`` of two with ``|s| D`` (one at s = 0)."""
+    fixed = replace(settings, prefilter_step=prefilter_step(settings))
     if s == 0.0:
-        return replace(settings, views=1), 0
-    scaled = replace(settings, views=2, max_disparity=abs(s) * settings.max_disparity)
+        return replace(fixed, views=1), 0
+    scaled = replace(fixed, views=2, max_disparity=abs(s) * settings.max_disparity)
     return scaled, 1 if s > 0.0 else 0
 
 
 def synthesize_at(
     renderer: Renderer, frame: Frame, settings: SynthesisSettings, s: float
 ) -> np.ndarray:
-    """The view of ``frame`` at camera position ``s``, (H, W, 3) float32, by the real renderer."""
+    """The view of ``frame`` at camera position ``s``, (H, W, 3) float32, by the real renderer.
+
+    Where the N views at the frame's size would not fit a texture (``mrt``
+    with many views of a large frame), the view is rendered as one of two.
+    """
+    from .atlas import tile_layout
+
     at, index = settings_at(settings, s)
+    layout = tile_layout(at.views, frame.width, frame.height)
+    if max(layout.width, layout.height) > renderer.info["max_texture_size"]:
+        at, index = _one_of_two(settings, s)
     return np.asarray(renderer.render_views(frame, at)[index])
 
 

@@ -48,6 +48,7 @@ from .views import (
     camera_positions,
     grid_indices,
     grid_nodes,
+    prefilter_step,
     shear_matrix,
 )
 from .weave import LensGeometry, weave_defines, weave_uniforms
@@ -599,9 +600,7 @@ class Renderer:
             "u_steps_per_pixel": steps_per_pixel,
             "u_nearness_range": self._nearness_range,
             "u_hole_threshold": settings.hole_threshold,
-            # Neighbouring cameras are 2 / (N - 1) apart: content at nearness n
-            # moves that times D |n - c| pixels between them.
-            "u_prefilter_scale": 2.0 / max(settings.views - 1, 1) * settings.max_disparity,
+            "u_prefilter_scale": prefilter_step(settings),
         }
         if background:
             self._textures["background_color"].use(2)

@@ -59,6 +59,10 @@ class SynthesisSettings:
     prefilter: bool = False
     """Low-pass content along x where it shifts more than a pixel between
     neighbouring views (anti-aliasing between views, raymarch and direct)."""
+    prefilter_step: float | None = None
+    """The shift between neighbouring views, in source pixels per unit of nearness,
+    that the prefilter smooths over; None: these views' own, 2 D / (N - 1). (Given
+    to render one view of a larger set alone, as ``renderer.evaluate`` does.)"""
     depth_edges: DepthEdges = "keep"
     """``align``: snap soft depth edges to the colour edges first (renderer.edges)."""
     color_encoding: ColorEncoding = "auto"
@@ -123,6 +127,13 @@ class SynthesisSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
                 raise InputError(f"{name}: {value!r} is not a number")
+        step = self.prefilter_step
+        if step is not None and (
+            isinstance(step, bool)
+            or not isinstance(step, (int, float, np.number))
+            or not 0.0 <= step <= 4096.0
+        ):
+            raise InputError(f"prefilter_step: {step!r} is not a number of pixels in 0..4096")
         if not isinstance(self.prefilter, (bool, np.bool_)):
             raise InputError(f"prefilter: {self.prefilter!r} is not true or false")
         for name in ("grid", "view_size"):
@@ -206,6 +217,14 @@ def seed_view_matrix(
         ]
     )
     return orthographic_matrix(-1.0, 1.0, -1.0, 1.0, -1.0, 0.0) @ shear
+
+
+def prefilter_step(settings: SynthesisSettings) -> float:
+    """Source pixels that content at unit |n - c| moves between neighbouring views:
+    neighbouring cameras are 2 / (N - 1) apart, so 2 D / (N - 1), unless given."""
+    if settings.prefilter_step is not None:
+        return float(settings.prefilter_step)
+    return 2.0 / max(settings.views - 1, 1) * settings.max_disparity
 
 
 def grid_nodes(settings: SynthesisSettings, source_w: int, source_h: int) -> tuple[int, int]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -104,7 +105,7 @@ def test_a_view_at_any_position_is_the_renderers_view_there(gpu: Renderer) -> No
 
 
 @pytest.mark.parametrize("changes", [{"prefilter": True}, {"method": "mrt", "views_per_pass": 4}])
-def test_views_that_depend_on_n_are_rendered_among_all_n(gpu: Renderer, changes: dict) -> None:
+def test_views_that_depend_on_n_are_those_of_an_n_view_render(gpu: Renderer, changes: dict) -> None:
     # The prefilter's width and mrt's passes depend on the view count: a position
     # of one of the N views is that view of an N-view render, exactly.
     frame = Frame(*make_scene("layers", 96, 54).frame())
@@ -113,6 +114,19 @@ def test_views_that_depend_on_n_are_rendered_among_all_n(gpu: Renderer, changes:
     for index, s in ((8, 1.0), (6, 0.5), (1, -0.75)):
         at, view = settings_at(settings, s)
         np.testing.assert_array_equal(gpu.render_views(frame, at)[view], views[index])
+
+
+def test_n_views_too_large_for_a_texture_fall_back_to_two(
+    gpu: Renderer, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from renderer.evaluate import synthesize_at
+
+    frame = Frame(*make_scene("layers", 96, 54).frame())
+    settings = SynthesisSettings(views=9, max_disparity=20.0, method="mrt")
+    two = gpu.render_views(frame, replace(settings, views=2, max_disparity=10.0))[1]
+    # 9 views of 96x54 make a 288x162 quilt: over a limit of 200, two views are drawn.
+    monkeypatch.setitem(gpu.info, "max_texture_size", 200)
+    np.testing.assert_array_equal(synthesize_at(gpu, frame, settings, 0.5), two)
 
 
 def test_scene_mode_scores_against_the_exact_views(
