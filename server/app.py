@@ -409,22 +409,26 @@ def _profile_name(name: str) -> str:
     return name
 
 
-TAIL_KEPT = 256
-"""Bytes of a multipart body kept to see its closing boundary."""
-
-
 async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]]:
     content_type = request.headers.get("content-type", "")
     if not content_type.startswith("multipart/form-data"):
         raise ServiceError(415, "unsupported_media_type", "send multipart/form-data")
-    # The body's last bytes, kept as it streams by: the parser takes a body that
-    # stops before its closing boundary for one with fewer fields.
-    tail = bytearray()
+    # The parser takes a body that stops before its closing delimiter for one with
+    # fewer fields: watch for the delimiter as the body streams by (an epilogue
+    # may follow it; it cannot occur inside a part).
+    _, params = parse_options_header(content_type)
+    closing = b"\r\n--" + params.get(b"boundary", b"") + b"--"
+    # The last bytes, for a delimiter split between two chunks; a line break to begin
+    # with, for a body that is the closing delimiter alone (a form without parts).
+    seen = bytearray(b"\r\n")
+    closed = False
 
     async def receive() -> Message:
+        nonlocal closed
         message = await request.receive()
-        tail.extend(message.get("body", b""))
-        del tail[:-TAIL_KEPT]
+        seen.extend(message.get("body", b""))
+        closed = closed or closing in seen
+        del seen[: -len(closing)]
         return message
 
     try:
@@ -433,9 +437,7 @@ async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]
         )
     except MultiPartException as exc:
         raise ServiceError(400, "bad_request", f"malformed multipart body: {exc.message}") from None
-    _, params = parse_options_header(content_type)
-    closing = b"--" + params.get(b"boundary", b"") + b"--"
-    if not bytes(tail).rstrip(b"\r\n").endswith(closing):
+    if not closed:
         await form.close()
         raise ServiceError(
             400, "bad_request", "malformed multipart body: cut short (no closing boundary)"

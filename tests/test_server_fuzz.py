@@ -701,6 +701,20 @@ def test_body_cut_inside_a_file_part_is_400(client: TestClient, blobs: dict[str,
     assert detail == "malformed multipart body: cut short (no closing boundary)"
 
 
+def test_a_multipart_epilogue_is_no_cut(client: TestClient, blobs: dict[str, bytes]) -> None:
+    # RFC 2046 allows text after the closing delimiter; the body is whole.
+    boundary = "lentimux-epilogue"
+    parts = b""
+    for name, (filename, data, kind) in good_files(blobs).items():
+        parts += f'--{boundary}\r\nContent-Disposition: form-data; name="{name}"; '.encode()
+        parts += f'filename="{filename}"\r\nContent-Type: {kind}\r\n\r\n'.encode()
+        parts += data + b"\r\n"
+    body = parts + f"--{boundary}--\r\nan epilogue, which readers ignore\r\n".encode()
+    kind = f"multipart/form-data; boundary={boundary}"
+    response = post(client, content=body, headers={"content-type": kind})
+    assert response.status_code == 200, response.text
+
+
 def test_rejected_form_closes_its_upload_files(client: TestClient, blobs: dict[str, bytes]):
     # A form refused in _read_form (a field twice, a stray file field) used to
     # leave its UploadFiles to the garbage collector.
