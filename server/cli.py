@@ -516,7 +516,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
         raise InputError(f"{args.directory}: is a file; sample writes into a directory")
     # What a sample writes; with --force, an earlier sample's files go first, so
     # that none of a longer or larger one is left beside the new one.
-    written = re.compile(r"(color|depth)_\d{4}\.png|view_0001_\d{2}\.png|sample\.json")
+    written = re.compile(r"(color|depth)_\d{4,}\.png|view_0001_\d{2,}\.png|sample\.json")
     there = (
         sorted(p for p in args.directory.iterdir() if written.fullmatch(p.name))
         if args.directory.is_dir()
