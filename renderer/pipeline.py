@@ -1072,7 +1072,11 @@ class Renderer:
         ``timed`` waits for the GPU after each stage to fill ``timings_ms``;
         ``timed=False`` lets the stages overlap (faster, no per-stage figures).
         """
-        _check_arguments(frame, settings, profile)
+        _check_arguments(frame, settings)
+        if not isinstance(profile, Profile):  # a profile's name is an easy slip too
+            raise InputError(
+                f"profile: expected a Profile (load_profile(name)), got {type(profile).__name__}"
+            )
         bits = bit_depth if bit_depth is not None else frame.bit_depth
         if isinstance(bits, bool) or bits not in _GL_DTYPE:
             raise InputError(f"bit depth: {bits!r} is not 8, 16 or 32")
@@ -1129,9 +1133,9 @@ class Renderer:
         return split(self.read("atlas"), layout)
 
 
-def _check_arguments(frame: object, settings: object, *profile: object) -> None:
-    """The render methods' arguments (and ``render``'s profile) of the types they need, or
-    an InputError that says what to pass (a LoadedFrame or a profile name is an easy slip)."""
+def _check_arguments(frame: object, settings: object) -> None:
+    """The render methods' frame and settings of the types they need, or an InputError
+    that says what to pass (a LoadedFrame for its frame is an easy slip)."""
     from .loading import LoadedFrame
 
     if isinstance(frame, LoadedFrame):
@@ -1140,11 +1144,6 @@ def _check_arguments(frame: object, settings: object, *profile: object) -> None:
         raise InputError(f"frame: expected a Frame(color, nearness), got {type(frame).__name__}")
     if not isinstance(settings, SynthesisSettings):
         raise InputError(f"settings: expected a SynthesisSettings, got {type(settings).__name__}")
-    for given in profile:
-        if not isinstance(given, Profile):
-            raise InputError(
-                f"profile: expected a Profile (load_profile(name)), got {type(given).__name__}"
-            )
 
 
 def _prepared_nearness(nearness: np.ndarray, what: str) -> tuple[np.ndarray, tuple[float, float]]:

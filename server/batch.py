@@ -28,6 +28,7 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
+from stat import S_ISREG
 from typing import Any, Literal
 
 import numpy as np
@@ -133,12 +134,12 @@ class FrameInputs:
 
 
 def _file_signature(path: Path) -> list[int] | None:
-    """[size, mtime in ns] of a file, None where there is none."""
+    """[size, mtime in ns] of a file, None where there is none (or something else is)."""
     try:
         stat = path.stat()
     except OSError:
         return None
-    return [stat.st_size, stat.st_mtime_ns]
+    return [stat.st_size, stat.st_mtime_ns] if S_ISREG(stat.st_mode) else None
 
 
 def _check_job(job: BatchJob) -> None:
@@ -383,16 +384,14 @@ class Manifest:
         if not isinstance(record, dict):
             return False
         written = record.get("written", {})
+        now = {role: _file_signature(path) for role, path in outputs.items()}
         return (
             record.get("status") == "done"
             and record.get("params") == self.params_hash
             and record.get("inputs") == inputs.signature()
-            and all(path.is_file() for path in outputs.values())
             and isinstance(written, dict)
-            and all(
-                written.get(role, _file_signature(path)) == _file_signature(path)
-                for role, path in outputs.items()
-            )
+            # Each output there (a signature at all), and as written where recorded.
+            and all(sig is not None and written.get(role, sig) == sig for role, sig in now.items())
         )
 
     def record(self, frame: int, status: str, **details: Any) -> None:
