@@ -129,6 +129,8 @@ class Renderer:
         self._textures: dict[str, moderngl.Texture] = {}
         self._texture_arrays: dict[str, moderngl.TextureArray] = {}  # mrt: views per side
         self._renderbuffers: dict[str, moderngl.Renderbuffer] = {}
+        # NEAREST samplers for whole-texel reads of a LINEAR texture, by texture name.
+        self._texel_samplers: dict[str, moderngl.Sampler] = {}
         self._framebuffers: dict[str, moderngl.Framebuffer] = {}
         self._grid_indices: dict[tuple[int, int], moderngl.Buffer] = {}
         self._grids: dict[tuple[int, int, int], tuple[moderngl.Buffer, moderngl.VertexArray]] = {}
@@ -167,6 +169,8 @@ class Renderer:
             array.release()
         for renderbuffer in self._renderbuffers.values():
             renderbuffer.release()
+        for sampler in self._texel_samplers.values():
+            sampler.release()
         for texture in self._textures.values():
             texture.release()
         for texture_array in self._texture_arrays.values():
@@ -181,6 +185,7 @@ class Renderer:
         self._grid_indices.clear()
         self._arrays.clear()
         self._renderbuffers.clear()
+        self._texel_samplers.clear()
         self._textures.clear()
         self._texture_arrays.clear()
         self._programs.clear()
@@ -582,15 +587,17 @@ class Renderer:
         background: bool,
         local_range: bool = False,
     ) -> dict[str, object]:
-        """Bind the source textures to units 0-5; the uniforms of ``synthesis.glsl``."""
+        """Bind the source textures to units 0-7; the uniforms of ``synthesis.glsl``."""
         if local_range:
             for prefix in ("", "background_") if background else ("",):
                 self._reduce_blocks(prefix)
             self._textures["nearness_blocks"].use(4)
         self._textures["color"].use(0)
         self._textures["nearness"].use(1)
+        self._texel_sampler("color").use(6)
         uniforms: dict[str, object] = {
             "u_color": 0,
+            "u_color_texels": 6,
             "u_nearness": 1,
             "u_nearness_blocks": 4,
             "u_max_disparity": settings.max_disparity,
@@ -607,15 +614,30 @@ class Renderer:
             self._textures["background_nearness"].use(3)
             if local_range:
                 self._textures["background_nearness_blocks"].use(5)
+            self._texel_sampler("background_color").use(7)
             uniforms.update(
                 {
                     "u_background_color": 2,
+                    "u_background_color_texels": 7,
                     "u_background_nearness": 3,
                     "u_background_blocks": 5,
                     "u_background_range": self._background_range,
                 }
             )
         return uniforms
+
+    def _texel_sampler(self, name: str) -> moderngl.Sampler:
+        """A NEAREST sampler of texture ``name``: whole texels of a LINEAR
+        texture without the bilinear read's four texels and weights (on
+        llvmpipe 1.5 ms of raymarch's 26 for the hole fill's one read)."""
+        sampler = self._texel_samplers.get(name)
+        if sampler is None:
+            sampler = self.ctx.sampler(
+                repeat_x=False, repeat_y=False, filter=(moderngl.NEAREST, moderngl.NEAREST)
+            )
+            self._texel_samplers[name] = sampler
+        sampler.texture = self._textures[name]  # re-created when the frame's size changes
+        return sampler
 
     # -- method "mesh": the displacement grid, per pass or instanced -------
     # Shaders mesh_grid.glsl (the grid), mesh.vert (one view per draw),

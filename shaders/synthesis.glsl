@@ -44,14 +44,16 @@
 // short searches of a panel-sized quilt's small views the extra code alone
 // cost raymarch 15 %, so the renderer turns it on per draw.
 //
-// Uniforms: u_color (RGB), u_nearness (R32F, NEAREST, NaN holes already
+// Uniforms: u_color (RGB, LINEAR), u_color_texels (the same texture through a
+//   NEAREST sampler: whole texels, one read instead of four), u_nearness (R32F, NEAREST, NaN holes already
 //   filled), u_nearness_blocks (RG32F, NEAREST: min and max of each block),
 //   u_max_disparity (D, source px), u_convergence (c),
 //   u_source_width (W px) and u_inv_source_width (1 / W: llvmpipe pays for
 //   every division), u_nearness_range (lo, hi of u_nearness),
 //   u_steps_per_pixel (coarse steps per source pixel of search span),
 //   u_hole_threshold (px of stretch that make a hole);
-//   with BACKGROUND_LAYER also u_background_color, u_background_nearness,
+//   with BACKGROUND_LAYER also u_background_color, u_background_color_texels,
+//   u_background_nearness,
 //   u_background_blocks, u_background_range;
 //   u_prefilter_scale (source px of shift per view step and unit of nearness).
 // Defines: REFINE_STEPS, COARSE_STEPS (the most coarse steps of any search
@@ -64,6 +66,7 @@
 #define HOLES_BACKGROUND 1
 
 uniform sampler2D u_color;
+uniform sampler2D u_color_texels;
 uniform sampler2D u_nearness;
 uniform sampler2D u_nearness_blocks;
 uniform float u_max_disparity;
@@ -76,6 +79,7 @@ uniform float u_hole_threshold;
 uniform float u_prefilter_scale;
 #if BACKGROUND_LAYER
 uniform sampler2D u_background_color;
+uniform sampler2D u_background_color_texels;
 uniform sampler2D u_background_nearness;
 uniform sampler2D u_background_blocks;
 uniform vec2 u_background_range;
@@ -228,12 +232,12 @@ vec3 prefiltered(sampler2D color, float x, float y, float n) {
     return textureLod(color, vec2(x, y), 0.0).rgb;
 }
 
-// Colour of the layer (`color`, `depth`, searched between the nearness `span`)
-// along the ray of uv; `hole` tells that the ray met the side of a depth step there, and the
-// colour returned is then the background continued (see above), or with
-// HOLES_STRETCH, the step's side.
-vec3 layer_color(sampler2D color, sampler2D depth, vec2 span, vec2 uv, float s, float shift,
-                 out bool hole) {
+// Colour of the layer (`color`, the same through `texels`, `depth`, searched
+// between the nearness `span`) along the ray of uv; `hole` tells that the ray
+// met the side of a depth step there, and the colour returned is then the
+// background continued (see above), or with HOLES_STRETCH, the step's side.
+vec3 layer_color(sampler2D color, sampler2D texels, sampler2D depth, vec2 span, vec2 uv, float s,
+                 float shift, out bool hole) {
     Hit hit = search_in(depth, uv, shift, span);
     float hit_x = uv.x + shift * (hit.n - u_convergence);
     hole = false;
@@ -251,7 +255,9 @@ vec3 layer_color(sampler2D color, sampler2D depth, vec2 span, vec2 uv, float s, 
     float edge = floor((wall ? hit.above_x : hit_x) * u_source_width);
     // Both colours read, one kept: llvmpipe runs both sides of a branch that
     // its lanes disagree on, and a return inside one cost it ~1 ms more.
-    vec3 behind = textureLod(color, vec2((edge + away + 0.5) * u_inv_source_width, uv.y), 0.0).rgb;
+    // A whole texel, so read through the NEAREST sampler (the same colour as
+    // a bilinear read at its centre, for a quarter of the texels).
+    vec3 behind = textureLod(texels, vec2((edge + away + 0.5) * u_inv_source_width, uv.y), 0.0).rgb;
     vec3 front = prefiltered(color, hit_x, uv.y, hit.n);
     return hole ? behind : front;
 #else
@@ -268,7 +274,7 @@ vec3 synthesize_in(vec2 uv, float s, vec2 span) {
     // returns the source colour anyway. On llvmpipe an early return for it
     // made every fragment pay for both paths: 10 % of raymarch's synthesis.
     bool hole;
-    vec3 seen = layer_color(u_color, u_nearness, span, uv, s, shift, hole);
+    vec3 seen = layer_color(u_color, u_color_texels, u_nearness, span, uv, s, shift, hole);
 #if BACKGROUND_LAYER
     // Behind the foreground: what the background layer shows along the same
     // ray (continued in its turn where it has a step of its own).
@@ -279,8 +285,8 @@ vec3 synthesize_in(vec2 uv, float s, vec2 span) {
 #else
         vec2 behind = u_background_range;
 #endif
-        seen = layer_color(u_background_color, u_background_nearness, behind, uv, s, shift,
-                           behind_hole);
+        seen = layer_color(u_background_color, u_background_color_texels, u_background_nearness,
+                           behind, uv, s, shift, behind_hole);
     }
 #endif
     return seen;

@@ -215,6 +215,7 @@ def test_close_is_idempotent_and_final() -> None:
     renderer.close()
     renderer.close()
     assert not renderer._textures and not renderer._programs and not renderer._framebuffers
+    assert not renderer._texel_samplers
 
 
 def test_default_search_is_as_good_as_a_fine_one_where_it_matters(gpu: Renderer) -> None:
