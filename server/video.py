@@ -12,6 +12,7 @@ cannot be appended to frame by frame the way a numbered sequence can).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import secrets
 from fractions import Fraction
@@ -53,7 +54,14 @@ class PackedVideoReader:
             return sum(1 for packet in probe.demux(probe.streams.video[0]) if packet.size)
 
     def read(self, frame: int) -> np.ndarray:
-        """The RGB image of frame ``frame`` (1-based); frames must be asked in order."""
+        """The RGB image of frame ``frame`` (1-based); frames must be asked in order.
+
+        A frame that does not decode raises InputError, and reading goes on
+        with the next (a frame skipped on the way that does not decode is
+        passed over: only the frames asked for count).
+        """
+        import av
+
         if frame <= self._position:
             raise InputError(f"{self.path}: frame {frame} asked after frame {self._position}")
         picture = None
@@ -62,6 +70,16 @@ class PackedVideoReader:
                 picture = next(self._frames)
             except StopIteration:
                 raise InputError(f"{self.path}: has no frame {frame}") from None
+            except av.FFmpegError as exc:
+                # The decoder gave up on one packet, one frame; a new decode
+                # goes on from the packet after it.
+                self._frames = self._container.decode(self._stream)
+                picture = None
+                if self._position + 1 == frame:
+                    self._position = frame
+                    raise InputError(
+                        f"{self.path}: frame {frame} does not decode ({exc})"
+                    ) from None
             self._position += 1
         assert picture is not None
         return np.asarray(picture.to_ndarray(format="rgb24"))
@@ -78,9 +96,16 @@ class LosslessVideoWriter:
 
         self.path = path
         self._temporary = path.with_name(f".{path.stem}.{secrets.token_hex(6)}{path.suffix}")
-        self._container = av.open(str(self._temporary), "w", format="matroska")
-        self._stream = self._container.add_stream("ffv1", rate=rate)
-        self._stream.pix_fmt = "bgr0"
+        try:
+            self._container = av.open(str(self._temporary), "w", format="matroska")
+        except (av.FFmpegError, OSError) as exc:  # nothing is on disk before the first packet
+            raise InputError(f"{path}: cannot write video ({exc})") from None
+        try:
+            self._stream = self._container.add_stream("ffv1", rate=rate)
+            self._stream.pix_fmt = "bgr0"
+        except (av.FFmpegError, ValueError) as exc:
+            self.abandon()
+            raise InputError(f"{path}: cannot write video ({exc})") from None
         self._opened = False
         self.frames = 0
 
@@ -94,20 +119,33 @@ class LosslessVideoWriter:
             self._stream.width, self._stream.height = image.shape[1], image.shape[0]
             self._opened = True
         picture = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
-        for packet in self._stream.encode(picture):
-            self._container.mux(packet)
+        try:  # the file itself is opened by the first packet
+            for packet in self._stream.encode(picture):
+                self._container.mux(packet)
+        except (av.FFmpegError, OSError) as exc:
+            raise InputError(f"{self.path}: cannot write video ({exc})") from None
         self.frames += 1
 
     def finish(self) -> Path:
-        for packet in self._stream.encode():
-            self._container.mux(packet)
-        self._container.close()
-        os.replace(self._temporary, self.path)
+        import av
+
+        try:
+            for packet in self._stream.encode():
+                self._container.mux(packet)
+            self._container.close()
+            os.replace(self._temporary, self.path)
+        except (av.FFmpegError, OSError) as exc:
+            self.abandon()
+            raise InputError(f"{self.path}: cannot write video ({exc})") from None
         return self.path
 
     def abandon(self) -> None:
-        self._container.close()
-        self._temporary.unlink(missing_ok=True)
+        import av
+
+        with contextlib.suppress(av.FFmpegError, OSError):  # the error that led here matters more
+            self._container.close()
+        with contextlib.suppress(OSError):
+            self._temporary.unlink(missing_ok=True)
 
 
 def read_video_frames(path: Path) -> list[np.ndarray]:

@@ -709,6 +709,54 @@ def test_a_file_without_a_video_stream_is_named(tmp_path: Path) -> None:
     assert f"{sound}: cannot read video (it holds no video stream)" in done.stderr
 
 
+def test_a_frame_that_does_not_decode_fails_alone(tmp_path: Path) -> None:
+    import av
+
+    # PNG pictures in a MOV: each frame one packet, so damaging the third
+    # one's bytes makes the decoder refuse that frame alone.
+    video = tmp_path / "damaged.mov"
+    with av.open(str(video), "w", format="mov") as container:
+        stream = container.add_stream("png", rate=24)
+        stream.width, stream.height, stream.pix_fmt = 64, 18, "rgb24"
+        for number in range(1, 6):
+            packed = np.zeros((18, 64, 3), np.uint8)
+            packed[:, :32] = 40 * number
+            packed[:, 32:] = 128
+            picture = av.VideoFrame.from_ndarray(packed, format="rgb24")
+            for packet in stream.encode(picture):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    data = bytearray(video.read_bytes())
+    third = [m.start() for m in re.finditer(re.escape(b"\x89PNG"), bytes(data))][2]
+    data[third + 20 : third + 60] = bytes(b ^ 0x5A for b in data[third + 20 : third + 60])
+    video.write_bytes(bytes(data))
+    (tmp_path / "out").mkdir()
+    common = ("batch", "--packed", video, "--profile", "default", "--views", "2", "--quiet")
+    skipped = lentimux(*common, "-o", tmp_path / "out/p_%04d.png", "--on-error", "skip")
+    assert skipped.returncode == 2, skipped.stderr
+    assert "internal error" not in skipped.stderr
+    assert f"{video}: frame 3 does not decode" in skipped.stderr
+    assert sorted(p.name for p in (tmp_path / "out").iterdir() if p.suffix == ".png") == [
+        f"p_{n:04d}.png" for n in (1, 2, 4, 5)
+    ]
+    (tmp_path / "stop").mkdir()
+    stopped = lentimux(*common, "-o", tmp_path / "stop/p_%04d.png", "--on-error", "stop")
+    assert stopped.returncode == 2 and f"{video}: frame 3 does not decode" in stopped.stderr
+    assert not (tmp_path / "stop/p_0004.png").exists()
+
+
+def test_a_video_that_cannot_be_opened_for_writing_is_named(tmp_path: Path) -> None:
+    from server.video import LosslessVideoWriter
+
+    (tmp_path / "file").write_text("not a folder")
+    writer = LosslessVideoWriter(tmp_path / "file" / "out.mkv")
+    with pytest.raises(InputError, match=re.escape(f"{tmp_path}/file/out.mkv: cannot write video")):
+        writer.write(np.zeros((18, 64, 3), np.uint8))  # the file is opened by the first frame
+    writer.abandon()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
 def test_a_video_with_no_frame_rendered_is_not_written(shot: Path, tmp_path: Path) -> None:
     from server.video import LosslessVideoWriter
 
