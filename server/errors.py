@@ -10,7 +10,14 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from renderer.errors import GPUError, InputError, LentimuxError, ProfileError, UnknownProfileError
+from renderer.errors import (
+    GPUError,
+    InputError,
+    LentimuxError,
+    ProfileError,
+    ShaderError,
+    UnknownProfileError,
+)
 from server.options import OptionsError, flags_as_fields
 from server.worker import QueueFull
 
@@ -30,6 +37,8 @@ ERROR_TABLE: list[tuple[type[BaseException], int, str]] = [
     (ProfileError, 422, "invalid_profile"),
     (InputError, 400, "bad_input"),
     (QueueFull, 503, "queue_full"),
+    # A shader that does not compile stays broken: no Retry-After, unlike GPU trouble.
+    (ShaderError, 500, "shader_failed"),
     (GPUError, 503, "gpu_unavailable"),
     (LentimuxError, 500, "render_failed"),
 ]

@@ -414,6 +414,30 @@ def test_importing_over_a_shipped_profile_or_not_text_is_refused(client: TestCli
     assert _error(binary, 422, "invalid_request") == "body: not UTF-8 text"
 
 
+def test_a_shader_that_does_not_compile_is_500_without_retry(
+    tmp_path: Path, frame_files: dict[str, bytes], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # An installation with a broken weave shader: no retry will mend it.
+    import shutil
+
+    from renderer import shaders
+    from renderer.resources import shaders_dir
+
+    broken = tmp_path / "shaders"
+    shutil.copytree(shaders_dir(), broken)
+    weave = broken / "weave.frag"
+    weave.write_text(weave.read_text().replace("void main() {", "void main() {\n    no_such;", 1))
+    monkeypatch.setattr(shaders, "shaders_dir", lambda: broken)
+    settings = ServerSettings(profiles_dir=tmp_path / "profiles")
+    with TestClient(create_app(settings)) as broken_client:
+        assert broken_client.put("/v1/profiles/small", json=SMALL).status_code == 201
+        files = {"color": frame_files["color"], "depth": frame_files["depth"]}
+        response = _render(broken_client, files)
+        assert "weave.frag:" in _error(response, 500, "shader_failed")
+        assert "retry-after" not in response.headers
+        assert broken_client.get("/healthz").status_code == 200  # the worker goes on
+
+
 def test_a_full_queue_answers_503_and_the_worker_survives(
     tmp_path: Path, frame_files: dict[str, bytes]
 ) -> None:
