@@ -70,6 +70,9 @@ LOCAL_RANGE_STEPS = 4.0
 _CLIP_PLANES = (0x3000, 0x3001, 0x3002, 0x3003)
 # mesh, instanced: triangles per draw call (see Renderer._mesh_instanced).
 _TRIANGLES_PER_DRAW = 2_000_000
+# Texture units of synthesis.glsl's NEAREST samplers (colour, background colour):
+# units 0-5 hold the textures themselves.
+_TEXEL_UNITS = (6, 7)
 _SOURCE_DTYPE = {np.dtype(np.uint8): "f1", np.dtype(np.uint16): "nu2", np.dtype(np.float32): "f4"}
 
 
@@ -512,7 +515,7 @@ class Renderer:
         program = self._program("fullscreen.vert", "raymarch.frag", defines)
         self._framebuffer("synthesis", storage.texture).use()
         _set_uniforms(program, {**uniforms, **_quilt_uniforms(layout)})
-        self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
+        self._draw_synthesis(program)
 
     def _sweep(
         self,
@@ -587,17 +590,20 @@ class Renderer:
         background: bool,
         local_range: bool = False,
     ) -> dict[str, object]:
-        """Bind the source textures to units 0-7; the uniforms of ``synthesis.glsl``."""
+        """Bind the source textures to units 0-7; the uniforms of ``synthesis.glsl``.
+
+        Draw with :meth:`_draw_synthesis`, which unbinds the texel samplers again.
+        """
         if local_range:
             for prefix in ("", "background_") if background else ("",):
                 self._reduce_blocks(prefix)
             self._textures["nearness_blocks"].use(4)
         self._textures["color"].use(0)
         self._textures["nearness"].use(1)
-        self._texel_sampler("color").use(6)
+        self._texel_sampler("color").use(_TEXEL_UNITS[0])
         uniforms: dict[str, object] = {
             "u_color": 0,
-            "u_color_texels": 6,
+            "u_color_texels": _TEXEL_UNITS[0],
             "u_nearness": 1,
             "u_nearness_blocks": 4,
             "u_max_disparity": settings.max_disparity,
@@ -614,17 +620,23 @@ class Renderer:
             self._textures["background_nearness"].use(3)
             if local_range:
                 self._textures["background_nearness_blocks"].use(5)
-            self._texel_sampler("background_color").use(7)
+            self._texel_sampler("background_color").use(_TEXEL_UNITS[1])
             uniforms.update(
                 {
                     "u_background_color": 2,
-                    "u_background_color_texels": 7,
+                    "u_background_color_texels": _TEXEL_UNITS[1],
                     "u_background_nearness": 3,
                     "u_background_blocks": 5,
                     "u_background_range": self._background_range,
                 }
             )
         return uniforms
+
+    def _draw_synthesis(self, program: moderngl.Program) -> None:
+        """One full-screen draw of a program that includes synthesis.glsl."""
+        self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
+        # A sampler bound to a unit overrides the filter of any texture used there after.
+        self.ctx.clear_samplers(_TEXEL_UNITS[0], _TEXEL_UNITS[-1] + 1)
 
     def _texel_sampler(self, name: str) -> moderngl.Sampler:
         """A NEAREST sampler of texture ``name``: whole texels of a LINEAR
@@ -784,7 +796,7 @@ class Renderer:
         _set_uniforms(
             program,
             {
-                "u_views": 0,
+                "u_mesh_views": 0,
                 "u_tile_width": float(layout.tile_width),
                 "u_inv_tile_width": 1.0 / layout.tile_width,
                 "u_max_search": widest,
@@ -964,7 +976,7 @@ class Renderer:
                     "u_panel_size": (float(geometry.width), float(geometry.height)),
                 },
             )
-            self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
+            self._draw_synthesis(program)
 
     def load_atlas(self, atlas: np.ndarray, layout: AtlasLayout) -> None:
         """Upload an existing quilt image (H, W, 3) so it can be woven without synthesis."""
@@ -982,9 +994,10 @@ class Renderer:
             [atlas, np.full(atlas.shape[:2] + (1,), _opaque(atlas.dtype), atlas.dtype)], axis=2
         )
         bits = bit_depth_of(atlas)
-        texture = self._texture("atlas", (layout.width, layout.height), 4, _GL_DTYPE[bits])
-        self._atlas_storage = AtlasStorage(layout, False)
-        texture.write(np.ascontiguousarray(rgba.astype(_NUMPY_DTYPE[bits])))
+        with self._stage(None, "load_atlas"):
+            texture = self._texture("atlas", (layout.width, layout.height), 4, _GL_DTYPE[bits])
+            self._atlas_storage = AtlasStorage(layout, False)
+            texture.write(np.ascontiguousarray(rgba.astype(_NUMPY_DTYPE[bits])))
 
     def weave(
         self,

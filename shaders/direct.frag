@@ -11,7 +11,7 @@
 // The three subpixels of a pixel share one local depth range (synthesis.glsl).
 //
 // Uniforms: those of lens.glsl and synthesis.glsl, plus u_panel_size (px).
-// Defines: BLEND_LINEAR, and those of synthesis.glsl.
+// Defines: BLEND_LINEAR, MIRROR (lens.glsl), and those of synthesis.glsl.
 // Output: f_color, one fragment per panel pixel.
 #include "common.glsl"
 #include "lens.glsl"

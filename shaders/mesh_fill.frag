@@ -9,10 +9,10 @@
 // so fills agree between views. Pixels with no neighbour within
 // u_max_search keep black.
 //
-// Uniforms: u_views (RGBA float: colour, nearness in alpha, < 0 = hole),
+// Uniforms: u_mesh_views (RGBA float: colour, nearness in alpha, < 0 = hole),
 //   u_tile_width (px), u_inv_tile_width, u_max_search (px).
 // Output: f_color (opaque).
-uniform sampler2D u_views;
+uniform sampler2D u_mesh_views;
 uniform float u_tile_width;
 uniform float u_inv_tile_width;
 uniform int u_max_search;
@@ -26,7 +26,7 @@ int border(int x, int y, int step, int first, int last) {
         if (at < first || at > last) {
             break;
         }
-        if (texelFetch(u_views, ivec2(at, y), 0).a >= 0.0) {
+        if (texelFetch(u_mesh_views, ivec2(at, y), 0).a >= 0.0) {
             return at;
         }
     }
@@ -35,7 +35,7 @@ int border(int x, int y, int step, int first, int last) {
 
 void main() {
     ivec2 pixel = ivec2(gl_FragCoord.xy);
-    vec4 here = texelFetch(u_views, pixel, 0);
+    vec4 here = texelFetch(u_mesh_views, pixel, 0);
     // Holes may not reach into the neighbouring quilt tile.
     int first = int(floor(float(pixel.x) * u_inv_tile_width) * u_tile_width);
     int last = first + int(u_tile_width) - 1;
@@ -49,13 +49,13 @@ void main() {
         f_color = vec4(0.0, 0.0, 0.0, 1.0);
         return;
     }
-    float left_n = left < 0 ? 2.0 : texelFetch(u_views, ivec2(left, pixel.y), 0).a;
-    float right_n = right < 0 ? 2.0 : texelFetch(u_views, ivec2(right, pixel.y), 0).a;
+    float left_n = left < 0 ? 2.0 : texelFetch(u_mesh_views, ivec2(left, pixel.y), 0).a;
+    float right_n = right < 0 ? 2.0 : texelFetch(u_mesh_views, ivec2(right, pixel.y), 0).a;
     // Within a surface (a crack, not a step) either side will do; take the
     // left one so that interpolation noise in the last bits cannot decide.
     bool from_left = left_n <= right_n + 1e-3;
     int near_side = from_left ? left : right;
     int beyond = clamp(near_side + (from_left ? -1 : 1), first, last);
-    vec4 fill = texelFetch(u_views, ivec2(beyond, pixel.y), 0);
-    f_color = vec4(fill.a >= 0.0 ? fill.rgb : texelFetch(u_views, ivec2(near_side, pixel.y), 0).rgb, 1.0);
+    vec4 fill = texelFetch(u_mesh_views, ivec2(beyond, pixel.y), 0);
+    f_color = vec4(fill.a >= 0.0 ? fill.rgb : texelFetch(u_mesh_views, ivec2(near_side, pixel.y), 0).rgb, 1.0);
 }

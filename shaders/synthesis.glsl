@@ -44,9 +44,9 @@
 // short searches of a panel-sized quilt's small views the extra code alone
 // cost raymarch 15 %, so the renderer turns it on per draw.
 //
-// Uniforms: u_color (RGB, LINEAR), u_color_texels (the same texture through a
-//   NEAREST sampler: whole texels, one read instead of four), u_nearness (R32F, NEAREST, NaN holes already
-//   filled), u_nearness_blocks (RG32F, NEAREST: min and max of each block),
+// Uniforms: u_color (RGB, LINEAR), u_color_texels (the same texture through
+//   a NEAREST sampler: whole texels, one read instead of four), u_nearness
+//   (R32F, NEAREST, NaN holes already filled), u_nearness_blocks (RG32F, NEAREST: min and max of each block),
 //   u_max_disparity (D, source px), u_convergence (c),
 //   u_source_width (W px) and u_inv_source_width (1 / W: llvmpipe pays for
 //   every division), u_nearness_range (lo, hi of u_nearness),
@@ -255,8 +255,9 @@ vec3 layer_color(sampler2D color, sampler2D texels, sampler2D depth, vec2 span, 
     float edge = floor((wall ? hit.above_x : hit_x) * u_source_width);
     // Both colours read, one kept: llvmpipe runs both sides of a branch that
     // its lanes disagree on, and a return inside one cost it ~1 ms more.
-    // A whole texel, so read through the NEAREST sampler (the same colour as
-    // a bilinear read at its centre, for a quarter of the texels).
+    // One source pixel, of the row the search read its depth in (NEAREST
+    // too): through the NEAREST sampler, one texel instead of four. Where a
+    // view row falls between source rows, a bilinear read mixed in the next.
     vec3 behind = textureLod(texels, vec2((edge + away + 0.5) * u_inv_source_width, uv.y), 0.0).rgb;
     vec3 front = prefiltered(color, hit_x, uv.y, hit.n);
     return hole ? behind : front;

@@ -218,6 +218,40 @@ def test_close_is_idempotent_and_final() -> None:
     assert not renderer._texel_samplers
 
 
+@pytest.mark.parametrize("method", ["raymarch", "direct"])
+def test_texel_samplers_are_unbound_after_the_draw(gpu: Renderer, method: str) -> None:
+    # synthesis.glsl reads whole texels through NEAREST samplers on units 6
+    # and 7; left bound, they would override the filter of whatever texture a
+    # later draw puts there. After a render, a LINEAR texture on those units
+    # must read as LINEAR: halfway between a black and a white texel, grey.
+    import moderngl
+
+    frame, _ = _frame("layers")
+    gpu.render(frame, load_profile(), SynthesisSettings(views=VIEWS, method=method))
+    ctx = gpu.ctx
+    texture = ctx.texture((2, 1), 1, np.array([0, 255], np.uint8).tobytes())
+    texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
+    program = ctx.program(
+        vertex_shader="#version 330\nvoid main() { gl_Position = vec4(vec2[](vec2(-1, -1),"
+        " vec2(3, -1), vec2(-1, 3))[gl_VertexID], 0, 1); }",
+        fragment_shader="#version 330\nuniform sampler2D t; out vec4 f;\n"
+        "void main() { f = vec4(texture(t, vec2(0.5, 0.5)).r); }",
+    )
+    target = ctx.texture((1, 1), 4)
+    framebuffer = ctx.framebuffer([target])
+    array = ctx.vertex_array(program, [])
+    try:
+        for unit in (6, 7):
+            program["t"] = unit
+            texture.use(unit)
+            framebuffer.use()
+            array.render(moderngl.TRIANGLES, vertices=3)
+            assert 120 <= framebuffer.read(components=1)[0] <= 135, unit
+    finally:
+        for thing in (array, framebuffer, target, program, texture):
+            thing.release()
+
+
 def test_default_search_is_as_good_as_a_fine_one_where_it_matters(gpu: Renderer) -> None:
     # The default search (a coarse step per two view pixels, two bisections and a
     # secant step) against a 16x finer one: equal where the source can know the
