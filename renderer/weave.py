@@ -188,6 +188,13 @@ def _high_bits(value: float, bits: int) -> float:
     return float(np.round(value * scale) / scale)
 
 
+def _reduced_offset(geometry: LensGeometry) -> float:
+    """The lens offset modulo the pitch, in [0, pitch): the same lens, reduced in
+    float64 so that the shader's float32 holds it to 1e-7 of a subpixel instead of
+    an offset of 1000's 6e-5 (two profiles of the same lens weave alike)."""
+    return geometry.offset % geometry.pitch
+
+
 def split_bits(geometry: LensGeometry) -> tuple[int, int]:
     """Significant bits of the high parts of the pitch and of tan(slant) (lens.glsl),
     as many as this panel allows: n * pitch_hi must be exact for every whole
@@ -196,7 +203,7 @@ def split_bits(geometry: LensGeometry) -> tuple[int, int]:
     tan_hi for every rows = 3 (y + 0.5) (a multiple of 1.5, up to 3H). More
     bits in the high part leave less to the low part, whose product rounds."""
     span = 3.0 * max(geometry.width, geometry.height * abs(geometry.tan_slant))
-    lenses = math.ceil((span + abs(geometry.offset) + 1.0) / geometry.pitch) + 2
+    lenses = math.ceil((span + _reduced_offset(geometry) + 1.0) / geometry.pitch) + 2
     # rows = 3 (2y + 1) / 2: as many significant bits as the odd 3 (2y + 1), at most 6H - 3.
     row_bits = (6 * geometry.height - 3).bit_length()
     pitch_bits = max(1, FLOAT32_BITS - lenses.bit_length())
@@ -216,7 +223,7 @@ def weave_uniforms(geometry: LensGeometry, layout: AtlasLayout) -> dict[str, obj
         "u_inv_pitch": 1.0 / geometry.pitch,
         "u_tan_hi": tan_hi,
         "u_tan_lo": geometry.tan_slant - tan_hi,
-        "u_offset": geometry.offset,
+        "u_offset": _reduced_offset(geometry),
         "u_bgr": int(geometry.bgr),
         "u_invert": int(geometry.invert),
         "u_mirror": (float(geometry.mirror_x), float(geometry.mirror_y)),

@@ -105,6 +105,19 @@ def test_the_largest_panels_keep_float64s_view_positions(
     assert np.abs(positions - np.round(positions))[differ].max(initial=0.0) < 2e-4
 
 
+def test_offsets_a_whole_number_of_lenses_apart_weave_alike(gpu: Renderer) -> None:
+    # The same lens written three ways: the panels are the same, bit for bit.
+    pitch = 1.9838
+    panels = []
+    for offset in (-853.05, -853.05 % pitch, -853.05 + 1000 * pitch):
+        profile = _profile("default", 960, 64, pitch=pitch, tan_slant=-0.3796, offset=offset)
+        geometry = LensGeometry.from_profile(profile)
+        atlas, layout = _solid_view_atlas(geometry.views, 960, 64)
+        panels.append(_weave_on_gpu(gpu, atlas, profile, layout))
+    np.testing.assert_array_equal(panels[0], panels[1])
+    np.testing.assert_array_equal(panels[2], panels[1])
+
+
 def test_full_1080p_default_panel_is_exact(gpu: Renderer) -> None:
     profile = load_profile("default")
     geometry = LensGeometry.from_profile(profile)
