@@ -1035,7 +1035,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
     from server.sequences import parse_range
 
     settings = _read_job_file(args.job) if args.job is not None else {}
-    flags = {key: value for key, value in vars(args).items() if value is not None}
+    # Paths as the job file holds them, as text (argparse gives --profiles-dir a Path).
+    flags = {
+        key: str(value) if isinstance(value, Path) else value
+        for key, value in vars(args).items()
+        if value is not None
+    }
     merged = {**settings, **flags}  # flags override the job file
     options = parse_options(
         {key: merged[key] for key in RenderOptions.model_fields if key in merged}

@@ -123,6 +123,43 @@ def _batch(shot: Path, out: Path, *extra: object) -> subprocess.CompletedProcess
     )
 
 
+def test_a_profile_from_profiles_dir(shot: Path, tmp_path: Path) -> None:
+    mine = tmp_path / "my profiles"
+    mine.mkdir()
+    (mine / "tiny.toml").write_text(SMALL_PROFILE.replace("320", "192").replace("180", "108"))
+    (tmp_path / "out").mkdir()
+    done = lentimux(
+        "batch",
+        "--color",
+        shot / "color_%04d.png",
+        "--depth",
+        shot / "depth_%04d.png",
+        "-o",
+        tmp_path / "out/panel_%04d.png",
+        "--frames",
+        "1-2",
+        "--profiles-dir",
+        mine,
+        "--profile",
+        "tiny",
+    )
+    assert done.returncode == 0, done.stderr
+    assert io.read_color(tmp_path / "out/panel_0002.png").shape == (108, 192, 3)
+    job = tmp_path / "job.toml"
+    job.write_text(f'profiles_dir = "{mine}"\nprofile = "nope"\n')
+    refused = lentimux(
+        "batch",
+        job,
+        "--color",
+        shot / "color_%04d.png",
+        "--depth",
+        shot / "depth_%04d.png",
+        "-o",
+        tmp_path / "out/panel_%04d.png",
+    )
+    assert refused.returncode == 2 and "nope" in refused.stderr
+
+
 def _summary(done: subprocess.CompletedProcess[str]) -> tuple[int, int, int]:
     line = next(line for line in done.stderr.splitlines() if " done, " in line)
     numbers = [int(word) for word in line.replace(",", "").split() if word.isdigit()]
