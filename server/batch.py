@@ -178,21 +178,20 @@ def _check_job(job: BatchJob) -> None:
             )
         if not Path(pattern).parent.exists():
             raise InputError(f"{name} {pattern}: directory {Path(pattern).parent} does not exist")
-    both = job.panel is not None and job.atlas is not None
-    if both and _first_file(str(job.panel)).resolve() == _first_file(str(job.atlas)).resolve():
-        raise InputError(
-            f"--atlas {job.atlas}: names the same files as -o {job.panel}; one would overwrite the other"
-        )
 
 
-def _first_file(pattern: str) -> Path:
-    """The file an output pattern names for frame 1 (a video: the video itself)."""
-    return Path(pattern) if is_video(pattern) else format_frame(pattern, 1)
+def _targets(pattern: str, frames: list[FrameInputs]) -> list[Path]:
+    """The files an output pattern names for these frames (a video: the video itself), resolved."""
+    if is_video(pattern):
+        return [Path(pattern).resolve()]
+    folder = Path(pattern).parent.resolve()  # once: the placeholder is in the file name
+    return [folder / format_frame(pattern, inputs.frame).name for inputs in frames]
 
 
-def _check_outputs_spare_inputs(job: BatchJob, frames: list[FrameInputs]) -> None:
-    """Refuse a job that would write any output over any of its inputs, or into a folder
-    it reads as an input (its numbered outputs would be taken for frames next run)."""
+def _check_outputs(job: BatchJob, frames: list[FrameInputs]) -> None:
+    """Refuse a job that would write any output over any of its inputs or over another
+    of its outputs, or into a folder it reads as an input (its numbered outputs would
+    be taken for frames next run)."""
     inputs = {path.resolve(): path for inputs in frames for path in inputs.paths.values()}
     folders = {
         Path(source).resolve(): (role, source)
@@ -208,14 +207,19 @@ def _check_outputs_spare_inputs(job: BatchJob, frames: list[FrameInputs]) -> Non
                 f"{flag} {pattern}: writes into {read[1]}, which --{read[0]} reads frames from; "
                 "give the outputs another folder"
             )
-        if is_video(pattern):
-            targets = [Path(pattern)]
-        else:
-            targets = [format_frame(pattern, inputs.frame) for inputs in frames]
-        for target in targets:
-            source = inputs.get(target.resolve())
+        for target in _targets(pattern, frames):
+            source = inputs.get(target)
             if source is not None:
                 raise InputError(f"{flag} {pattern}: would overwrite the input {source}")
+    if job.panel is not None and job.atlas is not None:
+        # Over every frame: p_%04d and p_%d part at frame 1 and meet at 1000.
+        panels = set(_targets(job.panel, frames))
+        for target in _targets(job.atlas, frames):
+            if target in panels:
+                raise InputError(
+                    f"--atlas {job.atlas}: names {target}, as -o {job.panel} does; "
+                    "one would overwrite the other"
+                )
 
 
 def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
@@ -229,7 +233,8 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
             count = reader.count()
         finally:
             reader.close()
-        wanted = job.frames if job.frames is not None else list(range(1, count + 1))
+        # In decoding order, however --frames lists them: a video is read forwards.
+        wanted = sorted(job.frames) if job.frames is not None else list(range(1, count + 1))
         present = [FrameInputs(n, {"packed": video}) for n in wanted if 1 <= n <= count]
         return present, {
             n: f"{video} has no frame {n} (it has {count})" for n in wanted if not 1 <= n <= count
@@ -527,7 +532,7 @@ def run_batch(
     if job.declipse is not None and layer_note:
         log(f"batch: note: {layer_note}")
     frames, missing = gather_inputs(job)
-    _check_outputs_spare_inputs(job, frames)
+    _check_outputs(job, frames)
     folders = _output_folders(job)
     with contextlib.ExitStack() as held:
         for folder in folders:  # every folder written into: no other job writes there meanwhile

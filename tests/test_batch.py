@@ -595,8 +595,34 @@ def test_outputs_never_go_into_a_folder_read_for_frames(shot: Path, tmp_path: Pa
 
 def test_panel_and_atlas_cannot_share_files(shot: Path, tmp_path: Path) -> None:
     done = _batch(shot, tmp_path, "--atlas", tmp_path / "panel_####.png")
-    assert done.returncode == 2 and "names the same files as -o" in done.stderr
+    assert done.returncode == 2
+    assert f"names {tmp_path.resolve()}/panel_0001.png, as -o" in done.stderr
     assert not list(tmp_path.glob("panel_*"))
+    # Patterns that name other files at frame 1 and the same ones from frame 1000.
+    late = tmp_path / "late"
+    late.mkdir()
+    for role in ("color", "depth"):
+        for number in (1, 2):
+            shutil.copyfile(shot / f"{role}_{number:04d}.png", late / f"{role}_{999 + number}.png")
+    (tmp_path / "out").mkdir()
+    late_done = lentimux(
+        "batch",
+        "--color",
+        late / "color_%04d.png",
+        "--depth",
+        late / "depth_%04d.png",
+        "-o",
+        tmp_path / "out/p_%04d.png",
+        "--atlas",
+        tmp_path / "out/p_%d.png",
+        "--profile",
+        shot / "small.toml",
+    )
+    assert late_done.returncode == 2
+    assert f"--atlas {tmp_path}/out/p_%d.png: names {tmp_path.resolve()}/out/p_1000.png" in (
+        late_done.stderr
+    )
+    assert not list((tmp_path / "out").glob("p_*"))
 
 
 def test_a_damaged_manifest_costs_rerendering_only(shot: Path, tmp_path: Path) -> None:
@@ -781,6 +807,31 @@ def test_a_frame_that_does_not_decode_fails_alone(tmp_path: Path) -> None:
     stopped = lentimux(*common, "-o", tmp_path / "stop/p_%04d.png", "--on-error", "stop")
     assert stopped.returncode == 2 and f"{video}: frame 3 does not decode" in stopped.stderr
     assert not (tmp_path / "stop/p_0004.png").exists()
+
+
+def test_video_frames_listed_out_of_order_are_read_in_order(tmp_path: Path) -> None:
+    from server.video import LosslessVideoWriter
+
+    video = tmp_path / "in.mkv"
+    writer = LosslessVideoWriter(video)
+    for number in range(1, 5):
+        packed = np.zeros((18, 64, 3), np.uint8)
+        packed[:, :32] = 50 * number  # each frame its own colour
+        packed[:, 32:] = 128
+        writer.write(packed)
+    writer.finish()
+    for name, frames in (("listed", "4,1-2"), ("sorted", "1-2,4")):
+        (tmp_path / name).mkdir()
+        done = lentimux(
+            "batch", "--packed", video, "-o", tmp_path / name / "p_%04d.png", "--frames", frames
+        )
+        assert done.returncode == 0, done.stderr
+    for number in (1, 2, 4):
+        listed = io.read_color(tmp_path / "listed" / f"p_{number:04d}.png")
+        np.testing.assert_array_equal(
+            listed, io.read_color(tmp_path / "sorted" / f"p_{number:04d}.png")
+        )
+        assert listed[0, 0, 0] == 50 * number
 
 
 def test_a_video_that_cannot_be_opened_for_writing_is_named(tmp_path: Path) -> None:
