@@ -763,12 +763,18 @@ def _run(
     sizes: dict[tuple[int, int], int] = {}  # frame size -> the first frame of that size
 
     def finish(done: set[Future[list[str]]]) -> None:
-        for future in done:
+        """Record these finished writes, every one of them (in frame order), even when one
+        failed under --on-error stop: that stop is raised once all are recorded."""
+        stop: StopBatch | None = None
+        for future in sorted(done, key=lambda future: writes[future].frame):
             inputs = writes.pop(future)
             try:
                 outputs = future.result()
             except Exception as exc:
-                fail(inputs.frame, exc, wrote=True)  # some outputs may be new
+                try:
+                    fail(inputs.frame, exc, wrote=True)  # some outputs may be new
+                except StopBatch as raised:
+                    stop = stop or raised
                 continue
             # Into a video, a frame is done once the video is (see _pipeline).
             status = "encoded" if write.videos else "done"
@@ -780,6 +786,17 @@ def _run(
             )
             summary.done.append(inputs.frame)
             progress.advance()
+        if stop is not None:
+            raise stop
+
+    def drain(stopping: bool) -> None:
+        """Stop reading ahead; let frames already being written land (atomically)."""
+        for _, future in reads:
+            future.cancel()
+        if writes:
+            done, _ = wait(list(writes))
+            with contextlib.suppress(StopBatch) if stopping else contextlib.nullcontext():
+                finish(done)
 
     # A video is decoded and encoded in order: one thread each.
     reader_threads, writer_threads = (1, 1) if sequential else (job.readers, job.writers)
@@ -829,14 +846,11 @@ def _run(
                     finish(done)
                 writes[writers.submit(write, inputs.frame, result)] = inputs
                 finish({f for f in writes if f.done()})
-        finally:
-            # Stop reading ahead; let frames already being written land (atomically).
-            for _, future in reads:
-                future.cancel()
-            if writes:
-                done, _ = wait(list(writes))
-                with contextlib.suppress(StopBatch):  # already stopping
-                    finish(done)
+        except BaseException:
+            drain(stopping=True)
+            raise
+        else:
+            drain(stopping=False)  # a write that fails here still stops the run
 
 
 def synthetic_frame_arrays(

@@ -593,6 +593,25 @@ def test_outputs_never_go_into_a_folder_read_for_frames(shot: Path, tmp_path: Pa
     assert _digests(colours) == before
 
 
+@pytest.mark.parametrize("attempt", range(3))
+def test_a_write_that_fails_under_stop_loses_no_record(
+    shot: Path, tmp_path: Path, attempt: int
+) -> None:
+    # Frame 2's output cannot be written (a folder has its name). Frame 1's
+    # write often finishes at the same moment, as the run drains: it is still
+    # recorded, and the stop still reported, so what is on disk is what the
+    # manifest and the summary say. (The timing varies: a few runs.)
+    (tmp_path / "panel_0002.png").mkdir()
+    done = _batch(shot, tmp_path, "--writers", 2, "--frames", "1-2")
+    assert done.returncode == 2
+    assert "frame 2 failed" in done.stderr and "lentimux: error: frame 2" in done.stderr
+    on_disk = {int(p.stem[-4:]) for p in tmp_path.glob("panel_*.png") if p.is_file()}
+    records = json.loads((tmp_path / "lentimux-manifest.json").read_text())["frames"]
+    recorded = {int(n) for n, record in records.items() if record["status"] == "done"}
+    assert on_disk == recorded
+    assert _summary(done)[0] == len(recorded)
+
+
 def test_panel_and_atlas_cannot_share_files(shot: Path, tmp_path: Path) -> None:
     done = _batch(shot, tmp_path, "--atlas", tmp_path / "panel_####.png")
     assert done.returncode == 2
