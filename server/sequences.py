@@ -1,7 +1,9 @@
 """Frame sequences: numbered file patterns, directories and frame ranges (pure functions).
 
-A pattern names frame ``n`` with one placeholder: printf style (``color_%04d.png``,
-``%d``) or hashes (``depth_####.exr``: zero-padded to as many digits as hashes).
+A pattern names frame ``n`` with one placeholder in its file name: printf style
+(``color_%04d.png``, ``%d``) or hashes (``depth_####.exr``: zero-padded to as
+many digits as hashes). Folders are taken as they are: ``take#2/color_%04d.png``
+is frame n of ``take#2``.
 A directory stands for the image files in it that carry a frame number (the
 last group of digits in the name). Ranges: ``1-240``, ``1-240:2`` (every
 second frame), ``7``, and lists of those (``1-10,20-30``).
@@ -25,7 +27,9 @@ MAX_FRAMES = 10_000_000
 
 
 def has_placeholder(pattern: str) -> bool:
-    return bool(_PRINTF.search(pattern) or _HASHES.search(pattern))
+    """Whether the file name of ``pattern`` holds a frame placeholder."""
+    name = Path(pattern).name
+    return bool(_PRINTF.search(name) or _HASHES.search(name))
 
 
 def names_regex(name: str) -> str:
@@ -38,15 +42,18 @@ def names_regex(name: str) -> str:
 
 
 def format_frame(pattern: str, frame: int) -> Path:
-    """The path of ``frame`` under ``pattern`` (exactly one placeholder)."""
-    printf, hashes = _PRINTF.findall(pattern), _HASHES.findall(pattern)
+    """The path of ``frame`` under ``pattern`` (exactly one placeholder, in the file name)."""
+    path = Path(pattern)
+    name = path.name
+    printf, hashes = _PRINTF.findall(name), _HASHES.findall(name)
     if len(printf) + len(hashes) != 1:
         raise InputError(
-            f"{pattern}: a frame pattern needs exactly one %d / %04d / #### placeholder"
+            f"{pattern}: a frame pattern needs exactly one %d / %04d / #### placeholder "
+            "in its file name"
         )
     if printf:
-        return Path(_PRINTF.sub(lambda m: f"{frame:0{m.group(2) or 0}d}", pattern))
-    return Path(_HASHES.sub(lambda m: f"{frame:0{len(m.group(0))}d}", pattern))
+        return path.with_name(_PRINTF.sub(lambda m: f"{frame:0{m.group(2) or 0}d}", name))
+    return path.with_name(_HASHES.sub(lambda m: f"{frame:0{len(m.group(0))}d}", name))
 
 
 def parse_range(text: str) -> list[int]:
@@ -105,13 +112,15 @@ def frames_on_disk(source: str) -> dict[int, Path]:
                     )
                 found[number] = item
         return found
-    if not has_placeholder(source):
-        raise InputError(f"{source}: neither a directory nor a pattern with %04d or ####")
     directory = Path(source).parent
     name = Path(source).name
     marker = _PRINTF.search(name) or _HASHES.search(name)
     if marker is None:
-        raise InputError(f"{source}: the frame number must be in the file name, not the directory")
+        if _PRINTF.search(str(directory)):
+            raise InputError(
+                f"{source}: the frame number must be in the file name, not the directory"
+            )
+        raise InputError(f"{source}: neither a directory nor a pattern with %04d or ####")
     prefix, suffix = name[: marker.start()], name[marker.end() :]
     numbered = re.compile(re.escape(prefix) + r"(\d+)" + re.escape(suffix) + r"$")
     found = {}

@@ -24,6 +24,7 @@ from server.sequences import (
     format_frame,
     format_ranges,
     frames_on_disk,
+    has_placeholder,
     names_regex,
     parse_range,
     resolve,
@@ -51,6 +52,15 @@ def test_patterns() -> None:
         format_frame("no_number.png", 1)
     with pytest.raises(InputError, match="exactly one"):
         format_frame("%04d_%04d.png", 1)
+    # Folders are names, placeholders or not: only the file name is numbered.
+    assert format_frame("take#2/color_%04d.png", 7) == Path("take#2/color_0007.png")
+    assert format_frame("take #2/c_####.png", 3) == Path("take #2/c_0003.png")
+    assert format_frame("100%/c.%d.png", 3) == Path("100%/c.3.png")
+    assert not has_placeholder("take#2/color.png") and has_placeholder("take#2/c_#.png")
+    with pytest.raises(InputError, match="in its file name"):
+        format_frame("shot_%04d/color.png", 1)
+    with pytest.raises(InputError, match="must be in the file name, not the directory"):
+        frames_on_disk("shot_%04d/color.png")
 
 
 @pytest.mark.parametrize(
