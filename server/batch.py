@@ -8,9 +8,10 @@ Resume: every output is written atomically (temporary file, then rename) and
 a manifest beside the outputs records, per frame, the hash of everything
 that decides its pixels (the render options that have an effect, the profile
 but for its name and description, input and output names) and the size and
-mtime of its input and output files, in each folder it writes into. It is
-saved after every finished frame, so a run killed at any moment leaves only
-frames that were in flight to redo. A rerun skips frames recorded as done
+mtime of its input and output files, in each folder it writes into. Each
+finished frame's record is appended to a journal beside it at once (see
+:class:`Manifest`), so a run killed at any moment leaves only frames that
+were in flight to redo. A rerun skips frames recorded as done
 with the same hash whose outputs are as they were written, and renders the rest.
 """
 
@@ -52,6 +53,10 @@ from server.sequences import (
 from server.video import DEFAULT_RATE, LosslessVideoWriter, PackedVideoReader
 
 MANIFEST_NAME = "lentimux-manifest.json"
+JOURNAL_NAME = "lentimux-manifest.journal"
+"""Each frame's record, a JSON line appended as it is made: rewriting a shot's whole
+manifest for every frame costs more than rendering it by the ten-thousandth."""
+JOURNAL_FOLD_MIN = 1000  # records a journal takes before it is folded in, at least
 MISSING_SHOWN = 5  # missing frames named one per line; the rest as ranges
 LOCK_NAME = ".lentimux-batch.lock"
 
@@ -352,10 +357,20 @@ def _params_hash(job: BatchJob, profile: Profile, output_dir: Path) -> str:
 
 
 class Manifest:
-    """Per-frame status beside the outputs, saved atomically after every change."""
+    """Per-frame status beside the outputs.
+
+    Every record is appended (and fsync'ed) to the journal beside the manifest as
+    it is made; the journal is folded into the manifest, rewritten atomically,
+    when it has grown as long as the manifest (so each record is rewritten a
+    bounded number of times), on :meth:`save` and at the end of the run. A
+    killed run's journal is read back, and folded in, by the next.
+    """
 
     def __init__(self, path: Path, params_hash: str, profile: Profile, job: BatchJob) -> None:
         self.path, self.params_hash = path, params_hash
+        self.journal_path = path.with_name(JOURNAL_NAME)
+        self._journal: Any = None  # the open journal, appended to
+        self._journaled = 0  # records in the journal, not yet in the manifest
         self.frames: dict[str, dict[str, Any]] = {}
         if path.exists() and not path.is_file():
             raise InputError(f"{path}: is not a file; the batch manifest is kept there")
@@ -371,6 +386,7 @@ class Manifest:
                     for number, record in frames.items()
                     if number.isdigit() and isinstance(record, dict)
                 }
+        replayed = self._replay_journal()
         self.header = {
             "lentimux": __version__,
             "params_hash": params_hash,
@@ -379,6 +395,28 @@ class Manifest:
             "inputs": _inputs(job),
             "outputs": {"panel": job.panel, "atlas": job.atlas},
         }
+        if replayed:  # a killed run's records: into the manifest, the journal started afresh
+            self.save()
+
+    def _replay_journal(self) -> bool:
+        """Apply a journal left by a run that did not end; whether there was one."""
+        if self.journal_path.is_dir():
+            raise InputError(f"{self.journal_path}: is not a file; the batch journal is kept there")
+        try:
+            lines = self.journal_path.read_bytes().splitlines()
+        except FileNotFoundError:
+            return False
+        except OSError as exc:
+            raise InputError(f"{self.journal_path}: cannot read: {exc.strerror}") from None
+        for line in lines:
+            try:
+                entry = json.loads(line)
+                number, record = entry["frame"], entry["record"]
+            except (ValueError, KeyError, TypeError):
+                continue  # a line cut short by the kill: that frame is rendered again
+            if isinstance(number, str) and number.isdigit() and isinstance(record, dict):
+                self.frames[number] = record
+        return True
 
     def is_done(self, inputs: FrameInputs, outputs: dict[str, Path]) -> bool:
         """Done with this job's hash, from these inputs, its outputs (by role) as written:
@@ -399,9 +437,29 @@ class Manifest:
             and all(sig is not None and written.get(role, sig) == sig for role, sig in now.items())
         )
 
-    def record(self, frame: int, status: str, **details: Any) -> None:
-        self.frames[str(frame)] = {"status": status, "params": self.params_hash, **details}
-        self.save()
+    def record(self, frame: int, status: str, *, journal: bool = True, **details: Any) -> None:
+        """Record a frame: appended to the journal at once (``journal=False``: kept for
+        the next :meth:`save`, for many records made at once)."""
+        record = {"status": status, "params": self.params_hash, **details}
+        self.frames[str(frame)] = record
+        if not journal:
+            return
+        # Folded in once it holds as many records as the manifest does: the manifest
+        # doubles between rewrites, so each record is rewritten a few times, not once
+        # a frame.
+        if self._journaled >= max(JOURNAL_FOLD_MIN, len(self.frames) - self._journaled):
+            self.save()  # this record with them
+            return
+        try:
+            if self._journal is None:
+                self._journal = open(self.journal_path, "ab")  # noqa: SIM115 - held for the run
+            line = json.dumps({"frame": str(frame), "record": record}) + "\n"
+            self._journal.write(line.encode())
+            self._journal.flush()
+            os.fsync(self._journal.fileno())
+        except OSError as exc:
+            raise InputError(f"{self.journal_path}: cannot write: {exc.strerror}") from None
+        self._journaled += 1
 
     def mark_done(self, status: str) -> None:
         """Every frame recorded as ``status`` is done (the video they went into is written)."""
@@ -410,7 +468,9 @@ class Manifest:
                 record["status"] = "done"
         self.save()
 
-    def record_failure(self, frame: int, reason: str, outputs_untouched: bool) -> None:
+    def record_failure(
+        self, frame: int, reason: str, outputs_untouched: bool, journal: bool = True
+    ) -> None:
         """A failed frame. When it failed before anything was written, its outputs are
         still those of the last run that made them: that run's record is kept with it
         (``done_before``), so that a run that fails (a mistyped pattern, a corrupt
@@ -421,14 +481,29 @@ class Manifest:
             done = previous if previous.get("status") == "done" else previous.get("done_before")
             if isinstance(done, dict) and done.get("status") == "done":
                 details["done_before"] = done
-        self.record(frame, "failed", **details)
+        self.record(frame, "failed", journal=journal, **details)
 
     def save(self) -> None:
+        """Rewrite the manifest with every record, then drop the journal it now holds."""
         body = {
             **self.header,
             "frames": dict(sorted(self.frames.items(), key=lambda kv: int(kv[0]))),
         }
         io.write_text(self.path, json.dumps(body, indent=1))
+        # After the manifest is in place: killed in between, the journal is read back
+        # over the manifest that already holds it, which changes nothing.
+        self.close()
+        try:
+            self.journal_path.unlink(missing_ok=True)
+        except OSError as exc:
+            raise InputError(f"{self.journal_path}: cannot remove: {exc.strerror}") from None
+        self._journaled = 0
+
+    def close(self) -> None:
+        """Close the journal (kept on disk until :meth:`save` folds it in)."""
+        if self._journal is not None:
+            self._journal.close()
+            self._journal = None
 
 
 class Manifests:
@@ -454,9 +529,19 @@ class Manifests:
         for manifest in self.manifests:
             manifest.mark_done(status)
 
-    def record_failure(self, frame: int, reason: str, outputs_untouched: bool) -> None:
+    def record_failure(
+        self, frame: int, reason: str, outputs_untouched: bool, journal: bool = True
+    ) -> None:
         for manifest in self.manifests:
-            manifest.record_failure(frame, reason, outputs_untouched)
+            manifest.record_failure(frame, reason, outputs_untouched, journal)
+
+    def save(self) -> None:
+        for manifest in self.manifests:
+            manifest.save()
+
+    def close(self) -> None:
+        for manifest in self.manifests:
+            manifest.close()
 
 
 # -- progress -----------------------------------------------------------------------------------
@@ -590,7 +675,9 @@ def _run_locked(
         summary.failed[frame] = reason
         if index < MISSING_SHOWN:  # then one line for the rest
             log(f"batch: frame {frame}: {reason}")
-        manifest.record_failure(frame, reason, outputs_untouched=True)
+        manifest.record_failure(frame, reason, outputs_untouched=True, journal=False)
+    if missing:
+        manifest.save()  # all at once: a range typed too long may miss a million frames
     if len(missing) > MISSING_SHOWN:
         rest = sorted(missing)[MISSING_SHOWN:]
         log(f"batch: {len(rest)} more frames missing: {format_ranges(rest)}")
@@ -617,6 +704,8 @@ def _run_locked(
     finally:
         progress.close()
         summary.seconds = time.monotonic() - started
+        manifest.close()  # on an error as well: its journal is kept for the next run
+    manifest.save()  # the journal folded into the manifest
     return summary
 
 

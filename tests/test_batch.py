@@ -394,6 +394,51 @@ def test_lossy_or_unnumbered_outputs_are_refused(shot: Path, tmp_path: Path) -> 
     assert flat.returncode == 2 and "placeholder" in flat.stderr
 
 
+def _manifest(folder: Path) -> object:
+    from server.batch import BatchJob, Manifest
+
+    profile = parse_profile({"name": "small", **tomllib.loads(SMALL_PROFILE)}, "small.toml")
+    return Manifest(
+        folder / "lentimux-manifest.json", "hash", profile, BatchJob(panel="p_%04d.png")
+    )
+
+
+def test_the_journal_is_folded_in_before_it_outgrows_the_manifest(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from server import batch
+
+    monkeypatch.setattr(batch, "JOURNAL_FOLD_MIN", 8)
+    manifest = _manifest(tmp_path)
+    journal = tmp_path / "lentimux-manifest.journal"
+    lengths = []
+    try:
+        for frame in range(1, 201):
+            manifest.record(frame, "done")  # type: ignore[attr-defined]
+            lengths.append(journal.read_bytes().count(b"\n") if journal.exists() else 0)
+    finally:
+        manifest.close()  # type: ignore[attr-defined]
+    # Folded in whenever it holds as many records as the manifest (8 at least): the
+    # manifest doubles between rewrites, so each record is rewritten a few times.
+    folds = [frame for frame, length in enumerate(lengths, 1) if length == 0]
+    assert 4 <= len(folds) <= 6, folds
+    assert all(length <= max(8, frame // 2 + 1) for frame, length in enumerate(lengths, 1))
+    again = _manifest(tmp_path)  # as a killed run's successor reads it back
+    assert sorted(map(int, again.frames)) == list(range(1, 201))  # type: ignore[attr-defined]
+    assert not journal.exists(), "read back and folded in"
+
+
+def test_a_journal_line_cut_short_by_a_kill_is_passed_over(tmp_path: Path) -> None:
+    record = {"status": "done", "params": "hash"}
+    journal = tmp_path / "lentimux-manifest.journal"
+    whole = json.dumps({"frame": "4", "record": record})
+    journal.write_text(whole + "\n" + whole.replace('"4"', '"5"')[:-9])
+    manifest = _manifest(tmp_path)
+    assert manifest.frames == {"4": record}  # type: ignore[attr-defined]
+    assert json.loads((tmp_path / "lentimux-manifest.json").read_text())["frames"] == {"4": record}
+    assert not journal.exists()
+
+
 def test_resume_after_sigkill_loses_nothing(tmp_path: Path) -> None:
     frames = 16
     source = tmp_path / "src"
@@ -421,26 +466,18 @@ def test_resume_after_sigkill_loses_nothing(tmp_path: Path) -> None:
     process = subprocess.Popen(
         args(resumed), cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
-    manifest = resumed / "lentimux-manifest.json"
+    journal = resumed / "lentimux-manifest.journal"  # a record a line, as each frame is done
     deadline = time.monotonic() + 120
     try:
         while time.monotonic() < deadline and process.poll() is None:
-            if manifest.exists():
-                try:
-                    recorded = json.loads(manifest.read_text())["frames"]
-                except ValueError:
-                    recorded = {}
-                if len(recorded) >= 3:
-                    break
+            if journal.exists() and journal.read_bytes().count(b"\n") >= 3:
+                break
             time.sleep(0.02)
         process.send_signal(signal.SIGKILL)
     finally:
         process.wait(30)
-    recorded_done = {
-        int(f)
-        for f, r in json.loads(manifest.read_text())["frames"].items()
-        if r["status"] == "done"
-    }
+    records = [json.loads(line) for line in journal.read_bytes().splitlines()]
+    recorded_done = {int(r["frame"]) for r in records if r["record"]["status"] == "done"}
     assert 3 <= len(recorded_done) < frames, "killed part-way"
     rerun = subprocess.run(
         args(resumed)[:-1], cwd=REPO, capture_output=True, text=True, timeout=300
@@ -452,6 +489,10 @@ def test_resume_after_sigkill_loses_nothing(tmp_path: Path) -> None:
     assert _summary(rerun) == (frames - len(recorded_done), len(recorded_done), 0), (
         "only unrecorded frames are redone"
     )
+    assert not journal.exists(), "folded into the manifest"
+    manifest = json.loads((resumed / "lentimux-manifest.json").read_text())
+    assert {r["status"] for r in manifest["frames"].values()} == {"done"}
+    assert len(manifest["frames"]) == frames
     for number in range(1, frames + 1):
         name = f"panel_{number:04d}.png"
         np.testing.assert_array_equal(
@@ -930,14 +971,12 @@ def test_an_interrupted_video_job_claims_no_frame(tmp_path: Path) -> None:
         text=True,
     )
     manifest = tmp_path / "lentimux-manifest.json"
+    journal = tmp_path / "lentimux-manifest.journal"  # a record a line, as each frame is done
     deadline = time.monotonic() + 120
     try:
         while time.monotonic() < deadline and process.poll() is None:
-            try:
-                if len(json.loads(manifest.read_text())["frames"]) >= 2:
-                    break
-            except (OSError, ValueError, KeyError):
-                pass
+            if journal.exists() and journal.read_bytes().count(b"\n") >= 2:
+                break
             time.sleep(0.02)
         assert process.poll() is None, "the job ended before it could be interrupted"
         process.send_signal(signal.SIGINT)
