@@ -41,6 +41,7 @@ from renderer.io import LOSSLESS_EXTENSIONS
 from renderer.loading import LoadedFrame, load_frame, packed_from_image
 from renderer.pipeline import Renderer, RenderResult
 from renderer.profiles import Profile, load_profile
+from renderer.views import PANEL_ONLY_METHODS
 from server.options import RenderOptions
 from server.sequences import (
     format_frame,
@@ -161,6 +162,10 @@ def _check_job(job: BatchJob) -> None:
         )
     if job.panel is None and job.atlas is None:
         raise InputError("output: give -o PANEL_PATTERN and/or --atlas ATLAS_PATTERN")
+    if job.atlas is not None and job.options.method in PANEL_ONLY_METHODS:
+        raise InputError(
+            f"--atlas {job.atlas}: method {job.options.method} makes the panel image only, no atlas"
+        )
     for name, pattern in (("-o", job.panel), ("--atlas", job.atlas)):
         if pattern is None:
             continue
@@ -618,6 +623,14 @@ def run_batch(
         log(f"batch: note: {layer_note}")
     frames, missing = gather_inputs(job)
     _check_outputs(job, frames)
+    if job.frames is None and not (job.packed is not None and is_video(job.packed)):
+        numbers = {inputs.frame for inputs in frames}
+        gaps = sorted(set(range(min(numbers), max(numbers) + 1)) - numbers) if numbers else []
+        if gaps:  # every frame found is the job; a hole in the shot may still be a mistake
+            log(
+                f"batch: note: no frame {format_ranges(gaps)} between {min(numbers)} and "
+                f"{max(numbers)}; --frames {min(numbers)}-{max(numbers)} makes such gaps failures"
+            )
     folders = _output_folders(job)
     with contextlib.ExitStack() as held:
         for folder in folders:  # every folder written into: no other job writes there meanwhile

@@ -663,6 +663,27 @@ def test_a_write_that_fails_under_stop_loses_no_record(
     assert _summary(done)[0] == len(recorded)
 
 
+def test_direct_with_an_atlas_is_refused_before_anything_starts(shot: Path, tmp_path: Path) -> None:
+    done = _batch(shot, tmp_path, "--method", "direct", "--atlas", tmp_path / "q_%04d.png")
+    assert done.returncode == 2
+    assert "makes the panel image only, no atlas" in done.stderr and "frame 1" not in done.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_gap_in_the_frames_found_is_noted(shot: Path, tmp_path: Path) -> None:
+    gappy = tmp_path / "gappy"
+    gappy.mkdir()
+    for number in (1, 2, 5, 6):
+        for role in ("color", "depth"):
+            shutil.copyfile(shot / f"{role}_{number:04d}.png", gappy / f"{role}_{number:04d}.png")
+    (tmp_path / "out").mkdir()
+    done = _batch(gappy, tmp_path / "out", "--profile", shot / "small.toml")
+    assert done.returncode == 0, done.stderr
+    assert "note: no frame 3, 4 between 1 and 6; --frames 1-6 makes such gaps failures" in (
+        done.stderr
+    )
+
+
 def test_panel_and_atlas_cannot_share_files(shot: Path, tmp_path: Path) -> None:
     done = _batch(shot, tmp_path, "--atlas", tmp_path / "panel_####.png")
     assert done.returncode == 2
