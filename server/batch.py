@@ -172,6 +172,11 @@ def _check_job(job: BatchJob) -> None:
         if is_video(pattern):
             if Path(pattern).suffix.lower() != ".mkv":
                 raise InputError(f"{name} {pattern}: video output is lossless FFV1 in .mkv only")
+            if has_placeholder(pattern):
+                raise InputError(
+                    f"{name} {pattern}: a video is one file, its frames unnumbered; "
+                    "for numbered frames give an image extension (.png, .tif, .exr)"
+                )
             if not Path(pattern).parent.exists():
                 raise InputError(
                     f"{name} {pattern}: directory {Path(pattern).parent} does not exist"

@@ -392,6 +392,9 @@ def test_lossy_or_unnumbered_outputs_are_refused(shot: Path, tmp_path: Path) -> 
     assert lossy.returncode == 2 and "lossless" in lossy.stderr
     flat = lentimux("batch", "--packed", shot, "-o", tmp_path / "p.png")
     assert flat.returncode == 2 and "placeholder" in flat.stderr
+    numbered_video = lentimux("batch", "--packed", shot, "-o", tmp_path / "p_%04d.mkv")
+    assert numbered_video.returncode == 2 and "a video is one file" in numbered_video.stderr
+    assert list(tmp_path.iterdir()) == []
 
 
 def _manifest(folder: Path) -> object:
