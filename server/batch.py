@@ -261,6 +261,7 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
         roles = {"declipse": job.declipse}
     found: dict[str, dict[int, Path]] = {}
     missing: dict[int, str] = {}
+    asked_for: set[int] = set()  # frames of --frames that some input lacks
     for role, source in roles.items():
         assert source is not None
         folder = Path(source).parent
@@ -271,9 +272,8 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
             asked = f" for --frames {format_ranges(job.frames)}" if job.frames else ""
             raise InputError(f"--{role} {source}: no file matches{asked}")
         found[role] = files
-        for frame in absent:
-            missing.setdefault(frame, f"missing {role} file {_expected(source, frame)}")
-    numbers = sorted(set().union(*(files.keys() for files in found.values())) | missing.keys())
+        asked_for.update(absent)
+    numbers = sorted(set().union(*(files.keys() for files in found.values())) | asked_for)
     if not numbers:
         raise InputError(f"input: no frames found for {', '.join(str(s) for s in roles.values())}")
     frames = []
@@ -285,7 +285,7 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
                 for role in roles
                 if role not in paths
             ]
-            missing.setdefault(number, f"missing {' and '.join(lacking)}")
+            missing[number] = f"missing {' and '.join(lacking)}"
             continue
         frames.append(FrameInputs(number, paths))
     return frames, missing

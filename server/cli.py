@@ -1027,6 +1027,10 @@ def _bench_json(report: dict[str, Any]) -> str:
     return json.dumps({key: value for key, value in report.items() if key != "text"}, indent=2)
 
 
+BATCH_INPUT_KEYS = ("color", "depth", "packed", "declipse")
+"""One kind of input a job: given as flags, they replace all of a job file's."""
+
+
 def cmd_batch(args: argparse.Namespace) -> int:
     import signal
 
@@ -1041,6 +1045,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
         for key, value in vars(args).items()
         if value is not None
     }
+    if any(key in flags for key in BATCH_INPUT_KEYS):  # other inputs: the job file's go
+        settings = {key: value for key, value in settings.items() if key not in BATCH_INPUT_KEYS}
     merged = {**settings, **flags}  # flags override the job file
     options = parse_options(
         {key: merged[key] for key in RenderOptions.model_fields if key in merged}

@@ -304,7 +304,8 @@ def test_ranges_and_missing_frames(shot: Path, tmp_path: Path) -> None:
     done = _batch(shot, tmp_path, "--frames", "2-8:2", "--on-error", "skip")
     assert done.returncode == 2, "a missing frame is a failure, not silence"
     assert _summary(done) == (3, 0, 1)
-    assert "frame 8: missing color file" in done.stderr and "failed frames: 8" in done.stderr
+    missing = f"frame 8: missing color file {shot / 'color_0008.png'} and depth file"
+    assert missing in done.stderr and "failed frames: 8" in done.stderr
     assert sorted(p.name for p in tmp_path.glob("panel_*.png")) == [
         f"panel_{n:04d}.png" for n in (2, 4, 6)
     ]
@@ -382,6 +383,18 @@ def test_job_file(shot: Path, tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     assert _summary(done) == (3, 0, 0)
     assert json.loads((tmp_path / "lentimux-manifest.json").read_text())["options"]["views"] == 3
+    # Another kind of input on the command line replaces the job file's inputs.
+    packed = tmp_path / "packed"
+    packed.mkdir()
+    for number in (1, 2, 3):
+        color = io.read_color(shot / f"color_{number:04d}.png")
+        depth = np.round(io.read_color(shot / f"depth_{number:04d}.png") / 257.0)
+        side_by_side = np.concatenate([color, depth.astype(np.uint8)], axis=1)
+        io.write_image(packed / f"sbs_{number:04d}.png", side_by_side)
+    (tmp_path / "from_packed").mkdir()
+    instead = lentimux("batch", job, "--packed", packed, "-o", tmp_path / "from_packed/p_%04d.png")
+    assert instead.returncode == 0, instead.stderr
+    assert len(list((tmp_path / "from_packed").glob("p_*.png"))) == 3
     (tmp_path / "bad.toml").write_text('colour = "x"\n')
     refused = lentimux("batch", tmp_path / "bad.toml")
     assert refused.returncode == 2 and "unknown setting(s) colour" in refused.stderr
