@@ -143,9 +143,13 @@ def _number(data: dict[str, object], field: str, source: str) -> float:
     # bool is an int in Python, but true/false is no measurement.
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ProfileError(f"{source}: {field}: expected a number, got {value!r}")
-    if not math.isfinite(value):
+    try:
+        number = float(value)  # a JSON integer may lie beyond any float
+    except OverflowError:
+        raise ProfileError(f"{source}: {field}: expected a finite number, got {value}") from None
+    if not math.isfinite(number):
         raise ProfileError(f"{source}: {field}: expected a finite number, got {value!r}")
-    return float(value)
+    return number
 
 
 def _flag(data: dict[str, object], field: str, source: str) -> bool:
@@ -200,6 +204,10 @@ def parse_visual_json(text: str, source: str) -> Calibration:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ProfileError(f"{source}: not valid JSON: {exc}") from None
+    except RecursionError:
+        raise ProfileError(f"{source}: not a calibration: nested too deeply") from None
+    except ValueError as exc:  # an integer of thousands of digits
+        raise ProfileError(f"{source}: not valid JSON: {exc}") from None
     if not isinstance(data, dict):
         raise ProfileError(f"{source}: expected a JSON object, got {type(data).__name__}")
     for field in _REQUIRED:
@@ -209,6 +217,8 @@ def parse_visual_json(text: str, source: str) -> Calibration:
     if slope == 0.0:
         raise ProfileError(f"{source}: slope: must not be 0")
     mode = _optional_number(data, "CellPatternMode", source, 0.0)
+    if mode != int(mode):
+        raise ProfileError(f"{source}: CellPatternMode: expected a whole number, got {mode!r}")
     return Calibration(
         pitch=_positive(data, "pitch", source),
         slope=slope,

@@ -12,7 +12,7 @@ import re
 import tomllib
 from fractions import Fraction
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -24,7 +24,7 @@ from pydantic import (
     model_validator,
 )
 
-from .errors import ProfileError, UnknownProfileError, describe_validation
+from .errors import InputError, ProfileError, UnknownProfileError, describe_validation
 from .resources import configs_dir
 
 
@@ -168,17 +168,25 @@ def parse_profile(data: dict[str, object], source: str) -> Profile:
         raise ProfileError(f"{source}: {describe_validation(exc, 'profile')}") from None
 
 
-def load_profile_file(path: Path) -> Profile:
+def read_toml(path: Path, what: str, error: type[InputError] = InputError) -> dict[str, Any]:
+    """The TOML file ``path`` (a ``what``: profile, job file) as a mapping, or ``error``
+    naming the file for anything that is not readable UTF-8 TOML."""
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ProfileError(f"{path}: cannot read profile: {exc.strerror}") from None
+        raise error(f"{path}: cannot read {what}: {exc.strerror}") from None
     except UnicodeDecodeError as exc:
-        raise ProfileError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+        raise error(f"{path}: not UTF-8 text (byte {exc.start})") from None
     try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ProfileError(f"{path}: not valid TOML: {exc}") from None
+        return tomllib.loads(text)
+    except RecursionError:
+        raise error(f"{path}: not valid TOML: nested too deeply") from None
+    except ValueError as exc:  # TOMLDecodeError, or an integer of thousands of digits
+        raise error(f"{path}: not valid TOML: {exc}") from None
+
+
+def load_profile_file(path: Path) -> Profile:
+    data = read_toml(path, "profile", ProfileError)
     # A profile is known by its file's name: one that says otherwise inside
     # would be listed under one name and render (and report itself) as another.
     name = data.setdefault("name", path.stem)

@@ -1113,19 +1113,11 @@ def cmd_batch(args: argparse.Namespace) -> int:
 def _read_job_file(path: Path) -> dict[str, object]:
     """A batch job file's settings, checked on their own (so errors name the file), with
     relative paths made relative to the file, the way a shot's job lives beside its frames."""
-    import tomllib
-
+    from renderer.profiles import read_toml
     from server.batch import JOB_PATH_KEYS, JobSettings
     from server.options import RenderOptions
 
-    try:
-        settings: dict[str, object] = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read job file: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    settings: dict[str, object] = read_toml(path, "job file")
     unknown = sorted(
         set(settings) - set(RenderOptions.model_fields) - set(JobSettings.model_fields)
     )

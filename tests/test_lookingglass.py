@@ -295,6 +295,13 @@ def test_a_missing_required_field_is_named(field: str) -> None:
         (_visual(flipSubp=2.0), r"flipSubp: expected 0 or 1"),
         (VISUAL_15_6[:-5], r"broken\.json: not valid JSON"),
         ("[1, 2]", r"broken\.json: expected a JSON object"),
+        ("[" * 100_000 + "]" * 100_000, r"broken\.json: not a calibration: nested too deeply"),
+        (VISUAL_15_6.replace("50.0693473815918", "9" * 5000), r"broken\.json: not valid JSON"),
+        (
+            VISUAL_15_6.replace("50.0693473815918", "9" * 400),
+            r"broken\.json: pitch: expected a finite number",
+        ),
+        (_visual(CellPatternMode=2.5), r"CellPatternMode: expected a whole number, got 2\.5"),
     ],
 )
 def test_malformed_calibrations_are_refused(text: str, message: str) -> None:

@@ -77,11 +77,19 @@ def test_unknown_profile_lists_the_known_ones(tmp_path: Path) -> None:
     assert "1 more do not load (see `lentimux profiles`)" in message
 
 
-def test_bad_toml_names_the_file(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    "text",
+    ["[lens\npitch = 4\n", "a = " + "[" * 5000 + "]" * 5000 + "\n", f"a = {'9' * 5000}\n"],
+    ids=["syntax", "nested too deeply", "an integer of 5000 digits"],
+)
+def test_bad_toml_names_the_file(tmp_path: Path, text: str) -> None:
     path = tmp_path / "broken.toml"
-    path.write_text("[lens\npitch = 4\n")
+    path.write_text(text)
     with pytest.raises(ProfileError, match="broken.toml: not valid TOML"):
         load_profile(path)
+    # Listed with its error, and the other profiles still load around it.
+    listed = available_profiles(tmp_path)
+    assert "broken" in listed and load_profile("default", tmp_path).views.count == 9
 
 
 def test_user_directory_adds_profiles_but_cannot_shadow_shipped_ones(tmp_path: Path) -> None:

@@ -571,9 +571,14 @@ def test_profile_folder_problems_are_the_servers(tmp_path: Path) -> None:
     folder.mkdir()
     (folder / "broken.toml").write_text("[lens]\npitch = -1\n")
     (folder / "odd.toml").mkdir()  # a directory with a profile's name
+    (folder / "deep.toml").write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
     with TestClient(create_app(ServerSettings(profiles_dir=folder))) as server:
         listed = {item["name"]: item for item in server.get("/v1/profiles").json()}
         assert "default" in listed and "odd" not in listed
+        assert listed["deep"]["error"] == "deep.toml: not valid TOML: nested too deeply"
+        _error(server.get("/v1/profiles/deep"), 422, "invalid_profile")
+        unknown = server.get("/v1/patterns/views", params={"profile": "nope"})
+        assert "available: " in _error(unknown, 404, "profile_not_found")
         assert listed["broken"]["error"].startswith("broken.toml: lens.pitch")
         assert str(folder) not in listed["broken"]["error"]
         for answer in (
