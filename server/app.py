@@ -31,6 +31,7 @@ from prometheus_client import (
 )
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, parse_options_header
+from starlette.requests import ClientDisconnect
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from renderer import __version__, io
@@ -110,6 +111,8 @@ class CountRequests:
 
         try:
             await self.app(scope, receive, observed)
+        except ClientDisconnect:  # gone while sending its body: no one to answer
+            status = 499
         except Exception as exc:  # mapped like every other error; never a bare 500 page
             if started:
                 raise

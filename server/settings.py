@@ -37,6 +37,14 @@ class ServerSettings(BaseSettings):
     max_panel_pixels: int = Field(8192 * 8192, ge=1)
     """Largest panel (and so quilt) a profile may ask for, and largest mesh grid (nodes)."""
 
+    @field_validator("token")
+    @classmethod
+    def _not_empty(cls, token: str | None) -> str | None:
+        # An empty LENTIMUX_TOKEN= reads as a token that an empty header matches.
+        if token is not None and not token.strip():
+            raise ValueError("is empty; give a token, or unset it to serve without one")
+        return token
+
     @field_validator("profiles_dir")
     @classmethod
     def _not_a_file(cls, path: Path) -> Path:

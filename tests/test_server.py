@@ -483,6 +483,19 @@ def test_serve_refuses_an_open_bind_without_a_token() -> None:
     )
     assert done.returncode == 2
     assert "without a token" in done.stderr
+    # An empty token is no token: refused, not matched by an empty header.
+    empty = subprocess.run(
+        [sys.executable, "-m", "server.cli", "serve", "--host", "0.0.0.0", "--port", "0"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=Path(__file__).resolve().parents[1],
+        env={**__import__("os").environ, "LENTIMUX_TOKEN": " "},
+    )
+    assert empty.returncode == 2
+    assert "LENTIMUX_TOKEN: is empty; give a token, or unset it" in empty.stderr
+    with pytest.raises(ValidationError, match="is empty"):
+        ServerSettings(token="")
 
 
 def test_serve_refuses_a_file_for_its_profiles_folder(tmp_path: Path) -> None:

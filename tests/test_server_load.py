@@ -282,3 +282,25 @@ def test_a_client_that_gives_up_leaves_no_work_behind(server: Server, tmp_path: 
     )
     assert float(rendered.split()[-1]) == 1.0, "only the blocker was rendered"
     assert 'status="499"' in metrics, "the abandoned request was answered as client-gone"
+
+
+def test_a_client_gone_mid_upload_is_counted_as_gone(server: Server) -> None:
+    """Half a body, then the connection closed: counted 499 (client gone), not 500."""
+    port = int(server.url.rsplit(":", 1)[1])
+    body = b'--XYZ\r\nContent-Disposition: form-data; name="color"; filename="c.png"\r\n\r\n'
+    head = (
+        "POST /v1/render HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+        "Content-Type: multipart/form-data; boundary=XYZ\r\n"
+        f"Content-Length: {len(body) + 10_000}\r\n\r\n"
+    ).encode()
+    for _ in range(3):
+        with socket.create_connection(("127.0.0.1", port), timeout=5) as connection:
+            connection.sendall(head + body)
+            time.sleep(0.2)  # the app is reading the body when the client leaves
+    time.sleep(0.5)
+    with httpx.Client(base_url=server.url, timeout=10.0) as client:
+        metrics = client.get("/metrics").text
+        assert client.get("/readyz").status_code == 200
+    counted = [line for line in metrics.splitlines() if 'route="/v1/render"' in line]
+    assert any('status="499"' in line and line.endswith(" 3.0") for line in counted), counted
+    assert not any('status="500"' in line for line in counted), counted
