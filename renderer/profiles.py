@@ -45,7 +45,9 @@ FractionFloat = Annotated[float, BeforeValidator(_fraction)]
 PROFILE_NAME = r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}"
 """Letters, digits, '.', '_', '-', not starting with '.': a safe file name, no paths
 (and, by :func:`is_profile_name`, not ending in ``.toml``)."""
-PROFILE_NAME_RULE = "letters, digits, '.', '_', '-'; not starting with '.', not ending in .toml"
+PROFILE_NAME_RULE = (
+    "1-64 letters, digits, '.', '_', '-', the first a letter or digit; not ending in .toml"
+)
 
 
 def is_profile_name(text: str) -> bool:

@@ -391,7 +391,7 @@ def _named_profile(settings: ServerSettings, name: str) -> Profile:
 def _json_object(raw: bytes, content_type: str) -> dict[str, Any]:
     """A request body that must be one JSON object."""
     required = "body: a JSON object is required (Content-Type: application/json)"
-    if not content_type.split(";")[0].strip().endswith("json"):
+    if not content_type.split(";")[0].strip().lower().endswith("json"):
         raise ServiceError(422, "invalid_request", required)
     try:
         body = json.loads(raw)
@@ -414,7 +414,7 @@ def _profile_name(name: str) -> str:
 
 async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]]:
     content_type = request.headers.get("content-type", "")
-    if not content_type.startswith("multipart/form-data"):
+    if content_type.split(";")[0].strip().lower() != "multipart/form-data":  # any case (RFC 9110)
         raise ServiceError(415, "unsupported_media_type", "send multipart/form-data")
     # The parser takes a body that stops before its closing delimiter for one with
     # fewer fields: watch for the delimiter as the body streams by (an epilogue

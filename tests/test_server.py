@@ -570,6 +570,31 @@ def test_unknown_query_parameters_are_refused(
     assert "views" in _error(response, 422, "invalid_option")
 
 
+def test_media_types_in_any_case(client: TestClient, frame_files: dict[str, bytes]) -> None:
+    parts = b"".join(
+        b'--XYZ\r\nContent-Disposition: form-data; name="%s"; filename="%s.png"\r\n\r\n%s\r\n'
+        % (name.encode(), name.encode(), frame_files[name])
+        for name in ("color", "depth")
+    )
+    body = parts + b'--XYZ\r\nContent-Disposition: form-data; name="profile"\r\n\r\nsmall\r\n'
+    body += b"--XYZ--\r\n"
+    response = client.post(
+        "/v1/render",
+        content=body,
+        headers={"content-type": "Multipart/Form-Data; boundary=XYZ"},
+    )
+    assert response.status_code == 200, response.text
+    put = client.put(
+        "/v1/profiles/cased", content=b"{}", headers={"content-type": "Application/JSON"}
+    )
+    assert put.status_code == 201, put.text
+
+
+def test_a_long_profile_name_is_told_the_limit(client: TestClient) -> None:
+    detail = _error(client.put("/v1/profiles/" + "a" * 65, json=SMALL), 400, "bad_name")
+    assert "1-64 letters" in detail
+
+
 def test_messages_name_the_form_field(client: TestClient, frame_files: dict[str, bytes]) -> None:
     half = frame_files["color"][: len(frame_files["color"]) // 2]
     for cut in (half, frame_files["color"][:30]):  # the pixels, or the header itself, cut short
