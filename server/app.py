@@ -290,7 +290,8 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         options = parse_options(fields)
         # Over HTTP a profile is a name, never a path on the server.
         profile = await run_in_threadpool(_named_profile, settings, options.profile)
-        _check_render_size(profile, settings.max_panel_pixels, options.grid)
+        grid = None if "grid" in options.without_effect(profile) else options.grid
+        _check_render_size(profile, settings.max_panel_pixels, grid)  # a grid unused costs nothing
         loaded = await run_in_threadpool(
             decode_frame,
             files,
@@ -401,6 +402,19 @@ def _json_object(raw: bytes, content_type: str) -> dict[str, Any]:
     if not isinstance(body, dict):
         raise ServiceError(422, "invalid_request", required)
     return body
+
+
+def _check_query(request: Request, allowed: set[str]) -> None:
+    """Refuse query parameters the route does not read (a typo such as ``view`` for
+    ``views`` would go unseen) or that are given twice (which one counts?), as a
+    render refuses its form fields."""
+    names = [key for key, _ in request.query_params.multi_items()]
+    unknown = sorted(set(names) - allowed)
+    if unknown:
+        raise OptionsError(f"unknown query parameter(s) {', '.join(unknown)}")
+    twice = sorted({key for key in names if names.count(key) > 1})
+    if twice:
+        raise OptionsError(f"query parameter(s) given twice: {', '.join(twice)}")
 
 
 def _profile_name(name: str) -> str:
@@ -561,6 +575,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         """The body is the visual.json file as it is, whatever its content type says
         (``curl --data-binary @visual.json`` sends it as a form). ``replace`` to
         overwrite a user profile of that name."""
+        _check_query(request, {"views", "replace"})
         _profile_name(name)
         if is_shipped(name):
             raise ServiceError(
@@ -649,9 +664,7 @@ def _patterns_router(settings: ServerSettings, worker: RenderWorker) -> APIRoute
             raise ServiceError(
                 404, "not_found", f"no pattern {kind!r} (one of {', '.join(PATTERNS)})"
             )
-        unknown = sorted(set(request.query_params) - {"profile", "view"})
-        if unknown:  # a typo'd parameter would otherwise go unseen, as a render refuses it
-            raise OptionsError(f"unknown query parameter(s) {', '.join(unknown)}")
+        _check_query(request, {"profile", "view"})
         if view is not None and kind != "single":
             raise OptionsError(f"view: only the single pattern lights one view, not {kind}")
         # A profile name, never a path on the server.

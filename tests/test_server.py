@@ -248,6 +248,11 @@ def test_option_combinations_are_422_before_any_render(
         assert "unknown query parameter(s) veiw" in _error(typo, 422, "invalid_option")
         bad_views = server.post("/v1/profiles/lkg/from-visual-json?views=0", content=b"{}")
         _error(bad_views, 422, "invalid_request")
+        typo_views = server.post("/v1/profiles/lkg/from-visual-json?view=4", content=b"{}")
+        assert "unknown query parameter(s) view" in _error(typo_views, 422, "invalid_option")
+        twice = server.get("/v1/patterns/views?profile=small&profile=default")
+        assert "given twice: profile" in _error(twice, 422, "invalid_option")
+        assert not (tmp_path / "lkg.toml").exists()
         assert server.get("/metrics").text.count("lentimux_render_seconds_count 0.0") == 1
 
 
@@ -541,6 +546,9 @@ def test_work_over_the_pixel_limit_is_refused_before_it_starts(
         assert small.put("/v1/profiles/small", json=SMALL).status_code == 201
         detail = _error(_render(small, files, method="mesh", grid="4000x4000"), 413, "too_large")
         assert detail.startswith("grid:")
+        unused = _render(small, files, method="raymarch", grid="4000x4000")  # read by no one
+        assert unused.status_code == 200, unused.text
+        assert "grid has no effect" in unused.headers["x-lentimux-notes"]
 
 
 def test_a_streamed_body_over_the_limit_is_413_for_profiles_too(tmp_path: Path) -> None:
