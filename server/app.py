@@ -51,7 +51,13 @@ from renderer.profiles import (
     profile_to_toml,
 )
 from renderer.resources import configs_dir
-from server.errors import ServiceError, error_response, install_error_handlers, response_for
+from server.errors import (
+    ERROR_RESPONSES,
+    ServiceError,
+    error_response,
+    install_error_handlers,
+    response_for,
+)
 from server.images import MEDIA_TYPES, decode_frame, encode
 from server.options import INPUT_FIELDS, OptionsError, flags_as_fields, parse_options
 from server.settings import ServerSettings
@@ -198,6 +204,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         version=__version__,
         lifespan=lifespan,
         description="V+D frames to quilt atlases and woven lenticular panel images.",
+        responses=ERROR_RESPONSES,
     )
     app.state.settings, app.state.worker, app.state.metrics = settings, worker, metrics
     install_error_handlers(app)

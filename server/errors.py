@@ -5,9 +5,12 @@ Bodies are always JSON ``{"error": code, "detail": message}``.
 
 from __future__ import annotations
 
+from typing import Any
+
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from renderer.errors import (
@@ -20,6 +23,22 @@ from renderer.errors import (
 )
 from server.options import OptionsError, flags_as_fields
 from server.worker import QueueFull
+
+
+class ErrorBody(BaseModel):
+    """The body of every error answer."""
+
+    error: str = Field(description="a stable code: bad_input, invalid_option, queue_full, …")
+    detail: str = Field(description="what went wrong, naming the field or file")
+
+
+ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    422: {"model": ErrorBody, "description": "An invalid option, profile value or parameter"},
+    "4XX": {"model": ErrorBody, "description": "The request cannot be served as it is"},
+    "5XX": {"model": ErrorBody, "description": "The server cannot serve it now (503: retry)"},
+}
+"""The error answers of every route, for the OpenAPI description (FastAPI's own 422
+shape, ``{"detail": [...]}``, is never sent: install_error_handlers answers instead)."""
 
 
 class ServiceError(Exception):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -380,7 +381,15 @@ def test_ops_endpoints(client: TestClient, frame_files: dict[str, bytes]) -> Non
     assert "lentimux_render_seconds_count 1.0" in metrics
     assert "lentimux_queue_depth" in metrics and "lentimux_gl_info{" in metrics
     assert client.get("/docs").status_code == 200
-    assert "/v1/render" in client.get("/openapi.json").json()["paths"]
+    spec = client.get("/openapi.json").json()
+    assert "/v1/render" in spec["paths"]
+    # The errors it describes are the ones sent: {"error", "detail"}, never FastAPI's own.
+    assert "HTTPValidationError" not in json.dumps(spec)
+    for path, operations in spec["paths"].items():
+        for method, operation in operations.items():
+            error_schema = operation["responses"]["4XX"]["content"]["application/json"]["schema"]
+            assert error_schema == {"$ref": "#/components/schemas/ErrorBody"}, (path, method)
+    assert set(spec["components"]["schemas"]["ErrorBody"]["required"]) == {"error", "detail"}
     _error(client.get("/nowhere"), 404, "not_found")
     counted = client.get("/metrics").text
     for route, status in (("/docs", 200), ("/openapi.json", 200), ("unmatched", 404)):
