@@ -521,37 +521,64 @@ def write_image(
     file is removed, an existing file at ``path`` is left untouched, and
     InputError names ``path``. Returns ``Path(path)``.
     """
-    final = Path(path)
+    return write_images([(path, image, bit_depth)])[0]
+
+
+def write_images(
+    images: list[tuple[str | os.PathLike[str], np.ndarray, int | None]],
+) -> list[Path]:
+    """Write several images (path, image, bit depth, as :func:`write_image` takes them)
+    all or none: each to its temporary file first, and only when every one is
+    written are they all renamed into place. A failure to write any of them
+    leaves every path as it was."""
+    temporaries: list[tuple[Path, Path]] = []
+    try:
+        for path, image, bit_depth in images:
+            temporaries.append(_write_temporary(Path(path), image, bit_depth))
+        for temporary, final in temporaries:
+            try:
+                os.replace(temporary, final)
+            except OSError as exc:
+                raise InputError(f"{final}: cannot write image ({exc.strerror or exc})") from None
+    finally:
+        for temporary, _ in temporaries:  # gone when renamed; what is left failed
+            _remove_quietly(temporary)
+    for directory in {final.parent for _, final in temporaries}:
+        _fsync_dir(directory)
+    return [final for _, final in temporaries]
+
+
+def _write_temporary(final: Path, image: np.ndarray, bit_depth: int | None) -> tuple[Path, Path]:
+    """``image`` checked, converted and written, fsynced, to a temporary file beside
+    ``final``: (the temporary, final). Nothing is left behind on failure."""
     ext = final.suffix.lower()
     if ext not in WRITE_EXTENSIONS:
         raise InputError(
-            f"{path}: unknown image extension {final.suffix or '(none)'!r};"
+            f"{final}: unknown image extension {final.suffix or '(none)'!r};"
             f" expected one of {', '.join(WRITE_EXTENSIONS)}"
         )
     pixels = _check_image(final, image)
     sample = _target(final, ext, pixels, bit_depth)
     if ext in (".jpg", ".jpeg") and pixels.shape[2] not in (1, 3):
-        raise InputError(f"{path}: JPEG stores 1 or 3 channels, got {pixels.shape[2]}")
+        raise InputError(f"{final}: JPEG stores 1 or 3 channels, got {pixels.shape[2]}")
     pixels = _convert(pixels, sample)
 
     directory = final.parent
     if not directory.is_dir():
-        raise InputError(f"{path}: directory {directory} does not exist")
+        raise InputError(f"{final}: directory {directory} does not exist")
     if final.is_dir():
-        raise InputError(f"{path}: is a directory")
+        raise InputError(f"{final}: is a directory")
     tmp = directory / f".{final.stem}.{secrets.token_hex(6)}{final.suffix}"
     try:
         _oiio_write(tmp, final, pixels, sample)
         _fsync(tmp)
-        os.replace(tmp, final)
     except OSError as exc:
         _remove_quietly(tmp)
-        raise InputError(f"{path}: cannot write image ({exc.strerror or exc})") from None
+        raise InputError(f"{final}: cannot write image ({exc.strerror or exc})") from None
     except BaseException:
         _remove_quietly(tmp)
         raise
-    _fsync_dir(directory)
-    return final
+    return tmp, final
 
 
 def _remove_quietly(path: Path) -> None:

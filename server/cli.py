@@ -317,18 +317,20 @@ def cmd_render(args: argparse.Namespace) -> int:
             layout=layout,
         )
         gl = renderer.gl_renderer
-    written = []  # every output once the render has succeeded: a failed run writes nothing
+    outputs: list[tuple[str, Path, Any]] = []  # (what, where, image)
     if args.two_dz is not None:
-        written.append(("2D+Z", io.write_image(args.two_dz, _two_dz(frame, profile, options))))
+        outputs.append(("2D+Z", args.two_dz, _two_dz(frame, profile, options)))
+    if result.panel is not None:
+        outputs.append(("panel", args.output, result.panel))
+    if result.atlas is not None and atlas_path is not None:
+        outputs.append(("atlas", atlas_path, result.atlas))
+    # All or none, once the render has succeeded: a failed run writes nothing.
+    written = io.write_images([(path, image, None) for _, path, image in outputs])
     header_note = options.header_note(loaded, settings)
     if header_note is not None:
         level = "note" if loaded.header is not None and loaded.header.crc_ok else "warning"
         print(f"lentimux: {level}: {args.packed or args.declipse}: {header_note}", file=sys.stderr)
-    if result.panel is not None:
-        written.append(("panel", io.write_image(args.output, result.panel)))
-    if result.atlas is not None and atlas_path is not None:
-        written.append(("atlas", io.write_image(atlas_path, result.atlas)))
-    for what, path in written:
+    for (what, _, _), path in zip(outputs, written, strict=True):
         print(f"{what}: {path}")
     total = sum(result.timings_ms.values())
     from renderer.views import PANEL_ONLY_METHODS

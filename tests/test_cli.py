@@ -283,6 +283,15 @@ def test_existing_output_survives_a_failed_run(tmp_path: Path, sample: Path) -> 
     keep.write_bytes(b"precious")
     done = lentimux(*_sample_render(sample, keep, "--views", 0))
     assert done.returncode == 2 and keep.read_bytes() == b"precious"
+    # One output that cannot be written after the render: none of them is.
+    (tmp_path / "q_qs3x3a1.7778.png").mkdir()  # where the quilt would go
+    two_dz = tmp_path / "f.png"
+    two_dz.write_bytes(b"precious too")
+    args = (*_sample_render(sample, keep), "--atlas", tmp_path / "q.png", "--2dz", two_dz)
+    failed = lentimux(*args)
+    assert failed.returncode == 2 and "q_qs3x3a1.7778.png: is a directory" in failed.stderr
+    assert keep.read_bytes() == b"precious" and two_dz.read_bytes() == b"precious too"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.png", "p.png", "q_qs3x3a1.7778.png"]
 
 
 def test_outputs_that_are_no_image_file_are_told_apart(tmp_path: Path, sample: Path) -> None:
