@@ -960,18 +960,23 @@ def _run(
             drain(stopping=False)  # a write that fails here still stops the run
 
 
+SAMPLE_SWAY = 0.6  # the sample sequence's camera sways between s = -0.6 and +0.6
+
+
 def synthetic_frame_arrays(
     count: int, width: int, height: int
 ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """A generated V+D sequence with motion: the ``layers`` scene seen by a camera that sways.
 
-    Frame t is the exact view at camera position 0.6 sin(2 pi t / count): its
+    Frame t is the exact view at camera position SAMPLE_SWAY sin(2 pi t / count): its
     colour and nearness, so the sequence has true parallax motion.
     """
-    from renderer.scenes import make_scene
+    from renderer.scenes import check_shear, make_scene
 
     scene = make_scene("layers", width, height)
+    for layer in scene.layers:  # the sway's widest shear: refused now, not frames later
+        check_shear(layer.nearness, SAMPLE_SWAY * 24.0)
     for index in range(count):
-        s = 0.6 * float(np.sin(2.0 * np.pi * index / max(count, 1)))
+        s = SAMPLE_SWAY * float(np.sin(2.0 * np.pi * index / max(count, 1)))
         sample = scene.view_sample(s, 24.0, 0.5)
         yield sample.color, sample.nearness

@@ -7,6 +7,7 @@ driver failure; 1 anything unexpected. Errors print one line to stderr.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import re
@@ -530,16 +531,32 @@ def cmd_sample(args: argparse.Namespace) -> int:
             + (f" and {len(there) - 1} more sample files" if len(there) > 1 else "")
             + "; give another directory, or --force to replace them"
         )
-    for old in there:
-        old.unlink()
-    args.directory.mkdir(parents=True, exist_ok=True)
+
+    def make_room() -> None:
+        """Called once everything is computed: a refused option removes nothing."""
+        for old in there:
+            old.unlink()
+        try:
+            args.directory.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"{args.directory}: cannot make the folder: {exc.strerror}") from None
+
     if args.frames > 1:
         from server.batch import Progress, synthetic_frame_arrays
 
-        progress = Progress(args.frames, quiet=False, label="sample")
-        for number, (color, nearness) in enumerate(
-            synthetic_frame_arrays(args.frames, width, height), 1
+        for flag, value in (
+            ("--views", args.views),
+            ("--disparity", args.disparity),
+            ("--convergence", args.convergence),
+            ("--scene", None if args.scene == "layers" else args.scene),
         ):
+            if value is not None:  # a sequence is the layers scene, without exact views
+                print(f"lentimux: note: {flag} has no effect with --frames", file=sys.stderr)
+        sequence = synthetic_frame_arrays(args.frames, width, height)
+        first = next(sequence)  # a size the scene refuses is refused before anything goes
+        make_room()
+        progress = Progress(args.frames, quiet=False, label="sample")
+        for number, (color, nearness) in enumerate(itertools.chain([first], sequence), 1):
             io.write_image(args.directory / f"color_{number:04d}.png", color, 8)
             io.write_image(args.directory / f"depth_{number:04d}.png", nearness, 16)
             progress.advance()
@@ -553,14 +570,15 @@ def cmd_sample(args: argparse.Namespace) -> int:
         return EXIT_OK
     scene = make_scene(args.scene, width, height)
     color, nearness = scene.frame()
+    positions = camera_positions(views)  # refused counts refused here, before any file
+    views_seen = [scene.view(float(s), disparity, convergence)[0] for s in positions]
+    make_room()
     color_path = io.write_image(args.directory / "color_0001.png", color, 8)
     depth_path = io.write_image(args.directory / "depth_0001.png", nearness, 16)
-    exact = []
-    for view, s in enumerate(camera_positions(views)):
-        image, _ = scene.view(float(s), disparity, convergence)
-        exact.append(
-            str(io.write_image(args.directory / f"view_0001_{view:02d}.png", image, 8).name)
-        )
+    exact = [
+        str(io.write_image(args.directory / f"view_0001_{view:02d}.png", image, 8).name)
+        for view, image in enumerate(views_seen)
+    ]
     meta = {
         "scene": args.scene,
         "width": width,
@@ -569,7 +587,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
         "max_disparity": disparity,
         "convergence": convergence,
         "depth_kind": "nearness",
-        "camera_positions": [float(s) for s in camera_positions(views)],
+        "camera_positions": [float(s) for s in positions],
         "exact_views": exact,
     }
     (args.directory / "sample.json").write_text(json.dumps(meta, indent=2) + "\n")

@@ -57,6 +57,29 @@ def test_sample_keeps_what_is_there_unless_forced(tmp_path: Path) -> None:
     ]
 
 
+def test_sample_checks_everything_before_it_writes(tmp_path: Path) -> None:
+    for options, message in (
+        (("--views", 0), "views: 0 must be a positive integer"),
+        (("--size", "10x10"), "disparity: too large for this frame size"),
+        (("--size", "10x10", "--frames", 3), "disparity: too large for this frame size"),
+    ):
+        done = lentimux("sample", tmp_path / "new", "--size", "64x36", *options)
+        assert done.returncode == 2 and message in done.stderr, done.stderr
+        assert not (tmp_path / "new").exists()
+    lentimux("sample", tmp_path / "old", "--size", "64x36")
+    before = (tmp_path / "old" / "color_0001.png").read_bytes()
+    refused = lentimux("sample", tmp_path / "old", "--force", "--views", 0)
+    assert refused.returncode == 2  # and the sample there is kept whole
+    assert (tmp_path / "old" / "color_0001.png").read_bytes() == before
+    assert len(list((tmp_path / "old").glob("view_0001_*.png"))) == 9
+    (tmp_path / "file").write_text("x")
+    inside_a_file = lentimux("sample", tmp_path / "file" / "sub")
+    assert inside_a_file.returncode == 2
+    assert f"{tmp_path}/file/sub: cannot make the folder: Not a directory" in inside_a_file.stderr
+    noted = lentimux("sample", tmp_path / "seq", "--frames", 2, "--size", "64x36", "--views", 3)
+    assert noted.returncode == 0 and "note: --views has no effect with --frames" in noted.stderr
+
+
 def test_render_writes_panel_and_named_quilt(sample: Path, tmp_path: Path) -> None:
     done = lentimux(
         "render",
