@@ -89,6 +89,8 @@ struct Hit {
     float n;          // nearness of the hit along the ray
     float jump;       // surface jump across the final bracket (nearness)
     float above_x;    // source x (uv units) of the bracket's front end
+    float below_x;    // source x (uv units) of the bracket's back end
+    float above_n;    // nearness of the surface under the front end
 };
 
 // The (farthest, nearest) nearness of the blocks that source pixels a..b
@@ -135,6 +137,8 @@ Hit search_in(sampler2D depth, vec2 uv, float shift, vec2 span) {
         level.n = lo;
         level.jump = 0.0;
         level.above_x = uv.x + shift * (lo - u_convergence);
+        level.below_x = level.above_x;
+        level.above_n = lo;
         return level;
     }
 #endif
@@ -200,6 +204,8 @@ Hit search_in(sampler2D depth, vec2 uv, float shift, vec2 span) {
     // A hit on the very first sample has no front end: nothing jumped.
     hit.jump = first ? 0.0 : (gap_below + below) - (gap_above + above);
     hit.above_x = uv.x + shift * (above - u_convergence);
+    hit.below_x = uv.x + shift * (below - u_convergence);
+    hit.above_n = gap_above + above;
     return hit;
 }
 
@@ -262,7 +268,24 @@ vec3 layer_color(sampler2D color, sampler2D texels, sampler2D depth, vec2 span, 
     vec3 front = prefiltered(color, hit_x, uv.y, hit.n);
     return hole ? behind : front;
 #else
-    return prefiltered(color, hit_x, uv.y, hit.n);
+    // On the side of a depth step (a wall), the rubber sheet a mesh stretches
+    // between the pixel under the bracket's front end (far side) and the one
+    // under its back end (near side): the view pixel takes the sheet's colour
+    // where the view sees it, linear between the two pixels' colours by where
+    // it lies between their places in the view. (The hit itself lands on
+    // either pixel as the bracket happens to fall: a sawtooth across the hole.)
+    // One bilinear read between their centres gives that for neighbours.
+    bool wall = hit.jump * abs(s) * u_max_disparity > u_hole_threshold;
+    float far_x = floor(hit.above_x * u_source_width) + 0.5;  // pixel centres, source px
+    float near_x = floor(hit.below_x * u_source_width) + 0.5;
+    float px_per_nearness = shift * u_source_width;
+    float far_in_view = far_x - px_per_nearness * (hit.above_n - u_convergence);
+    float near_in_view = near_x - px_per_nearness * (hit.above_n + hit.jump - u_convergence);
+    float across = near_in_view - far_in_view;
+    float t = clamp((uv.x * u_source_width - far_in_view) / (abs(across) > 1e-6 ? across : 1e-6),
+                    0.0, 1.0);
+    float sheet_x = (far_x + t * (near_x - far_x)) * u_inv_source_width;
+    return prefiltered(color, wall ? sheet_x : hit_x, uv.y, hit.n);
 #endif
 }
 

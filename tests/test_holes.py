@@ -122,6 +122,35 @@ def test_stretch_ignores_a_background_layer(gpu: Renderer) -> None:
     np.testing.assert_array_equal(alone, layered)
 
 
+@pytest.mark.parametrize("method", ["raymarch", "sweep"])
+def test_stretch_is_the_rubber_sheet_a_mesh_draws(gpu: Renderer, method: str) -> None:
+    # A red card (x 40..59) before a far grey ramp: with --holes stretch, each
+    # hole beside the card shows the sheet from the ramp's edge pixel to the
+    # card, a colour rising steadily across it, as the mesh (the oracle of
+    # "stretch") draws it; the search's hit alone fell on either pixel as its
+    # bracket happened to, a sawtooth.
+    color = np.zeros((40, 100, 3), np.uint8)
+    color[..., 0] = np.round(np.linspace(0, 255, 100))[None, :]
+    color[:, 40:60] = (255, 0, 0)
+    nearness = np.full((40, 100), 0.2, np.float32)
+    nearness[:, 40:60] = 0.9
+    frame = Frame(color, nearness)
+
+    def views(name: str) -> np.ndarray:
+        settings = SynthesisSettings(
+            views=3, max_disparity=20.0, convergence=0.5, method=name, holes="stretch"
+        )  # type: ignore[arg-type]
+        return gpu.render_views(frame, settings)[..., 0]
+
+    made, mesh = views(method), views("mesh")
+    left_hole = made[0, 20, 33:48]  # view 0 sees behind the card's left edge
+    assert np.all(np.diff(left_hole) >= -1e-3), np.round(left_hole * 255)
+    right_hole = made[2, 20, 52:66]  # view 2 behind its right edge, falling
+    assert np.all(np.diff(right_hole) <= 1e-3), np.round(right_hole * 255)
+    np.testing.assert_allclose(left_hole, mesh[0, 20, 33:48], atol=2.5 / 255)
+    np.testing.assert_allclose(right_hole, mesh[2, 20, 52:66], atol=2.5 / 255)
+
+
 def test_hole_settings_are_checked() -> None:
     with pytest.raises(InputError, match="holes"):
         SynthesisSettings(holes="smear")  # type: ignore[arg-type]
