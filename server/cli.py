@@ -271,6 +271,11 @@ def cmd_render(args: argparse.Namespace) -> int:
     ):
         if path is not None:
             _check_output(path, what, why)
+    if args.two_dz is not None and args.two_dz.suffix.lower() == ".exr":
+        raise InputError(
+            f"{args.two_dz}: 2D+Z is an 8-bit image (its header lives in the blue "
+            "channel's bits): give .png or .tif"
+        )
     # The atlas is checked once its name is known (the quilt's suffix comes from its layout).
     _check_outputs_apart(
         {"-o": args.output, "--2dz": args.two_dz},
@@ -973,7 +978,7 @@ def cmd_profiles(args: argparse.Namespace) -> int:
         for path in sorted(args.profiles_dir.glob("*.toml")):
             if is_shipped(path.stem):
                 print(
-                    f"note: {path} is not used: {path.stem} is a shipped profile "
+                    f"lentimux: note: {path} is not used: {path.stem} is a shipped profile "
                     "(rename the file to use it)",
                     file=sys.stderr,
                 )

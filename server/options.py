@@ -20,7 +20,7 @@ from renderer.frame import Frame
 from renderer.io import PackedHalves
 from renderer.loading import LoadedFrame
 from renderer.profiles import FractionFloat, Profile
-from renderer.views import PANEL_ONLY_METHODS, Method, SynthesisSettings, grid_nodes
+from renderer.views import METHODS, PANEL_ONLY_METHODS, Method, SynthesisSettings, grid_nodes
 
 BACKGROUND_LAYER_METHODS = ("raymarch", "direct", "mesh", "sweep")
 """The methods that fill holes from a Declipse background layer (with --holes background)."""
@@ -35,6 +35,7 @@ ONLY_WITH: dict[str, tuple[tuple[str, ...], str]] = {
     "near": (("metric",), "depth kind"),
     "far": (("metric",), "depth kind"),
     "disparity_scale": (("disparity",), "depth kind"),
+    "quilt": (tuple(m for m in METHODS if m not in PANEL_ONLY_METHODS), "method"),
 }
 """Options read only by some methods or depth kinds: (those, which of the two it is)."""
 

@@ -418,6 +418,12 @@ def test_options_without_effect_are_noted(tmp_path: Path, sample: Path) -> None:
         *_sample_render(sample, tmp_path / "q.png", "--method", "mesh", "--grid", "64x36")
     )
     assert quiet.returncode == 0 and "note:" not in quiet.stderr
+    direct = lentimux(
+        *_sample_render(sample, tmp_path / "d.png", "--method", "direct", "--quilt", "3x3")
+    )
+    assert direct.returncode == 0 and "note: --quilt has no effect with method direct" in (
+        direct.stderr
+    )
 
 
 def test_simulate_writes_float_exr(tmp_path: Path, sample: Path) -> None:

@@ -270,6 +270,7 @@ def test_profiles_dir_problems_are_told(tmp_path: Path) -> None:
     (folder / "bad.toml").write_text("[lens]\npitch = -1\n")
     listed = lentimux("profiles", "--profiles-dir", folder)
     assert listed.returncode == 0, listed.stderr
+    assert "lentimux: note: " in listed.stderr
     assert "is not used: default is a shipped profile" in listed.stderr
     assert (
         "bad" in listed.stdout
@@ -310,6 +311,8 @@ def test_2dz_carries_disparity_and_convergence_in_its_header(tmp_path: Path) -> 
         "render", *frame, "--2dz", tmp_path / "f.png", "--disparity", 48, "--convergence", 0.25
     )
     assert done.returncode == 0, done.stderr
+    as_exr = lentimux("render", *frame, "--2dz", tmp_path / "f.exr")
+    assert as_exr.returncode == 2 and "2D+Z is an 8-bit image" in as_exr.stderr
     header = read_header(io.read_color(tmp_path / "f.png"))
     assert header is not None and header.crc_ok
     assert (header.header.factor, header.header.factor_select) == (128, True)  # 48 px = 2 x 24
