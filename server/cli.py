@@ -627,6 +627,7 @@ def _eval_mode(args: argparse.Namespace) -> str:
             )
         return "scene"
     for flag, value in (
+        ("--size", args.size),
         ("--blur-depth", args.blur_depth),
         ("--with-background", args.with_background),
     ):
@@ -709,8 +710,12 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from renderer.scenes import blurred_depth, camera_positions, make_scene
 
     mode = _eval_mode(args)
-    if not (math.isfinite(args.error_gain) and args.error_gain > 0.0):
-        raise InputError(f"--error-gain: {args.error_gain} must be a positive number")
+    gain = EVAL_ERROR_GAIN if args.error_gain is None else args.error_gain
+    if not (math.isfinite(gain) and gain > 0.0):
+        raise InputError(f"--error-gain: {gain} must be a positive number")
+    for note in _eval_notes(args, mode):
+        print(f"lentimux: note: {note}", file=sys.stderr)
+    args.size, args.error_gain = args.size or EVAL_SIZE, gain
     if mode == "stereo":
         args.depth_kind = "disparity"
     # The same options, profile defaults and loading as `render`: whatever
@@ -756,6 +761,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
             ("declipse", args.declipse),
         )
         source = {key: str(value) for key, value in inputs if value is not None}
+    for note in options.unused_layer(loaded):
+        print(f"lentimux: note: {note}", file=sys.stderr)
     settings = options.synthesis(profile, loaded)
     frame = loaded.frame
 
@@ -858,6 +865,27 @@ def _db(value: float) -> str:
     return f"{value:6.2f} dB" if math.isfinite(value) else f"{'inf':>6} dB"
 
 
+EVAL_SIZE = (384, 216)
+EVAL_ERROR_GAIN = 8.0
+
+
+def _eval_notes(args: argparse.Namespace, mode: str) -> list[str]:
+    """What eval was given that changes nothing in this mode: a line each."""
+    notes = []
+    # (--size, --blur-depth and --with-background are refused without --scene.)
+    n_matters = args.prefilter or args.method == "mrt"  # the views depend on N
+    if mode != "scene" and args.views is not None and not n_matters:
+        notes.append(
+            "--views has no effect here: the views scored are at their own positions "
+            "(it matters for --scene, --prefilter and --method mrt)"
+        )
+    if args.error_gain is not None and args.error_image is None:
+        notes.append("--error-gain has no effect without --error-image")
+    if args.quilt is not None:
+        notes.append("--quilt has no effect in eval: views are scored, no quilt is made")
+    return notes
+
+
 def _add_eval_command(commands: argparse._SubParsersAction) -> None:
     evaluate = commands.add_parser(
         "eval",
@@ -894,9 +922,7 @@ def _add_eval_command(commands: argparse._SubParsersAction) -> None:
     ground.add_argument(
         "--scene", help="built-in scene (layers, smooth, text): every view is scored"
     )
-    ground.add_argument(
-        "--size", type=_frame_size, default=(384, 216), help="scene WIDTHxHEIGHT (default 384x216)"
-    )
+    ground.add_argument("--size", type=_frame_size, help="scene WIDTHxHEIGHT (default 384x216)")
     ground.add_argument(
         "--blur-depth",
         type=float,
@@ -918,7 +944,6 @@ def _add_eval_command(commands: argparse._SubParsersAction) -> None:
     out.add_argument(
         "--error-gain",
         type=float,
-        default=8.0,
         help="error image amplification (default 8: 8 codes of 255 show as 25%% grey)",
     )
     out.add_argument("--json", action="store_true", help="print the scores as JSON")

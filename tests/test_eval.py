@@ -411,6 +411,26 @@ def test_scene_options_need_a_scene(capsys: pytest.CaptureFixture[str], tmp_path
         == 2
     )
     assert "--blur-depth changes a ground-truth --scene" in capsys.readouterr().err
+    frame = ["eval", "--color", "c.png", "--depth", "d.png", "--view", "v.png@1"]
+    assert main([*frame, "--size", "64x36"]) == 2
+    assert "--size changes a ground-truth --scene" in capsys.readouterr().err
+
+
+def test_eval_options_without_effect_are_noted(sample: Path, tmp_path: Path) -> None:
+    frame = ["--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png"]
+    view = ["--view", f"{sample / 'view_0001_00.png'}@-1"]
+    done = lentimux("eval", *frame, *view, "--views", 5, "--error-gain", 4, "--quilt", "3x3")
+    assert done.returncode == 0, done.stderr
+    for said in (
+        "note: --views has no effect here",
+        "note: --error-gain has no effect without --error-image",
+        "note: --quilt has no effect in eval",
+    ):
+        assert said in done.stderr
+    layered = lentimux("eval", "--scene", "layers", "--with-background", "--method", "mrt")
+    assert "note: the background layer is not used by method mrt" in layered.stderr
+    plain = lentimux("eval", *frame, *view)
+    assert "note:" not in plain.stderr
 
 
 def test_a_declipse_frame_is_scored_like_its_layers(
