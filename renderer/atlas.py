@@ -1,8 +1,9 @@
 """Quilt (atlas) layout: where each view lives in the atlas image.
 
 Tile ``t`` sits in column ``t mod cols`` and row ``t div cols`` counted from
-the *bottom*: view 0 is the bottom-left tile, the last view the top-right
-(the seed thesis's order, and the Looking Glass quilt order). Images in this
+the *bottom*: view 0 is the bottom-left tile, then rightwards and upwards, so
+the last view is top-right when the views fill every tile (the seed thesis's
+order, and the Looking Glass quilt order); tiles past the last view are unused. Images in this
 project have row 0 at the top, so tile row ``r`` (from the bottom) starts at
 image row ``(rows - 1 - r) * tile_height``.
 """

@@ -10,9 +10,19 @@ nearness and the view's distance from the base (``texcoord + vec2(mod * i,
 0)``, ``shaders/mrt.frag``). A combiner pass then copies the views from the
 two per-side texture arrays into the quilt atlas (``shaders/combine.frag``).
 
+A choice where the thesis is terse: it shears each pass by "adding up the
+view_disparity multiplied by the number of views for each pass", which read
+literally leaves the first pass of each side unsheared, exact at the
+original view (which odd N copies from the source anyway). Here each pass is
+sheared for its own innermost view, one view step out from the previous
+pass's outermost: every pass then has one exact view, and the largest pull
+is the pass size minus one, not the pass size.
+
 How the seed's ``Init()`` parameters map onto lentimux:
 
 - ``grid_size``: ``SynthesisSettings.grid`` (default: one node per source pixel).
+  It counts nodes, where the seed counts cells: a grid of 384x216 here has
+  383x215 cells, 0.5 % fewer triangles than the seed's grid of that size.
 - ``input_size`` (the render-target size): ``SynthesisSettings.view_size``
   (default: the atlas tile, so the combiner copies pixel for pixel).
 - ``output_size``: the atlas layout's size.

@@ -3,7 +3,9 @@
 Every method implements the disparity model (README, Conventions),
 ``x_v = x_src - s_v * D * (n - c)``; see ``shaders/synthesis.glsl`` (the
 backward search of ``raymarch`` and ``direct``), ``shaders/sweep.comp`` and
-``shaders/mesh.vert`` for how each one evaluates it (``mrt``: ``renderer/mrt.py``).
+``shaders/mesh_grid.glsl`` (the grid ``mesh`` and ``mrt`` displace, drawn by
+``mesh_instanced.vert`` or ``mesh.vert``) for how each one evaluates it
+(``mrt``: also ``renderer/mrt.py``).
 """
 
 from __future__ import annotations
@@ -177,7 +179,8 @@ def shear_matrix(
 def orthographic_matrix(
     left: float, right: float, bottom: float, top: float, near: float, far: float
 ) -> np.ndarray:
-    """The orthographic projection of ``glOrtho``, as the seed built its projection."""
+    """The orthographic projection of ``glOrtho`` (the seed built its projection with
+    it, one side pulled in; see :func:`seed_view_matrix` for why this one is whole)."""
     return np.array(
         [
             [2.0 / (right - left), 0.0, 0.0, -(right + left) / (right - left)],

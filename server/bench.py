@@ -16,6 +16,8 @@ from typing import Any, cast
 from renderer.views import PANEL_ONLY_METHODS, SIDE_BY_SIDE_METHODS, MeshDraw, Method
 
 CHAIN = ("prepare", "upload", "synthesis", "weave", "readback_panel")
+SEED_STYLE_MESHES = ("mesh-passes", "mesh-instanced")
+"""The meshes at the seed's grid, drawn as the seed drew them (holes stretched)."""
 
 
 def run_bench(
@@ -69,6 +71,9 @@ def run_bench(
                     method=cast(Method, method),
                     grid=grid,
                     mesh_draw=draw,
+                    # The seed-style meshes as the seed drew them: stretched across
+                    # holes, no tear and fill pass; the others with their defaults.
+                    holes="stretch" if label in SEED_STYLE_MESHES else "background",
                     max_disparity=profile.depth.max_disparity,
                     convergence=profile.depth.convergence,
                 )
@@ -183,7 +188,10 @@ def _format(report: dict[str, Any]) -> str:
     lines.append(
         "mesh-passes: one render pass per view, as the seed's brute force; mesh-instanced: the"
     )
-    lines.append("views as instances of one draw (the default); both at a grid of the tile's size.")
+    lines.append(
+        "views as instances of one draw (the default); both at a grid of the tile's size, holes"
+    )
+    lines.append("stretched as the seed drew them (mesh-full-grid: the default fill).")
     lines.append(
         "direct: no quilt; its synthesis is the whole panel (so its quilt fps is panel synthesis)."
     )
@@ -291,8 +299,9 @@ def run_seed_table(
         for grid_part in (5, 2):
             grid = (width // grid_part, height // grid_part)
             # The seed's brute force is one render pass per view through its own
-            # shear: mesh drawn as passes, at the quilt's tile size; beside it
-            # the same views in one instanced draw.
+            # shear: mesh drawn as passes, at the quilt's tile size, stretched
+            # across holes as the seed drew it (no tear, no fill pass); beside
+            # it the same views in one instanced draw.
             mesh = {
                 draw: _synthesis_fps(
                     renderer,
@@ -301,6 +310,7 @@ def run_seed_table(
                         method="mesh",
                         grid=grid,
                         mesh_draw=draw,
+                        holes="stretch",
                         **depth,  # type: ignore[arg-type]
                     ),
                     layout,

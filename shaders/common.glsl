@@ -9,7 +9,8 @@ float camera_position(int view, int views) {
 }
 
 // Top-left pixel of a quilt tile. Tiles fill columns left to right and rows
-// from the *bottom* of the image up: view 0 bottom-left, last view top-right.
+// from the *bottom* of the image up: view 0 bottom-left, then rightwards and
+// upwards (the last view top-right when the views fill every tile).
 // Float arithmetic on purpose: integer division has no vector instruction on
 // CPUs, and llvmpipe spent a third of the weave in `view / columns`. Given
 // 1 / columns (`inv_columns`), a multiplication replaces the float division

@@ -1,7 +1,8 @@
 #version 430 core
 // Method "mesh": colour of the displaced grid at its interpolated source coordinate.
 // With HOLES_BACKGROUND, cells that stretch more than u_hole_threshold source
-// pixels (mesh.vert) are dropped, and alpha carries the nearness so that
+// pixels (mesh_grid.glsl's grid_stretch, passed on by mesh_instanced.vert or
+// mesh.vert) are dropped, and alpha carries the nearness so that
 // mesh_fill.frag can fill what they leave from the background side.
 // Uniforms: u_color, u_hole_threshold. Inputs: v_uv, v_nearness, v_stretch.
 // Defines: HOLES (HOLES_STRETCH 0, HOLES_BACKGROUND 1). Output: f_color.

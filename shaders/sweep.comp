@@ -44,7 +44,8 @@
 //   with BACKGROUND_LAYER u_background_color and u_background_nearness alike,
 //   u_layout (quilt columns, rows), u_tile (tile px), u_views (N),
 //   u_max_disparity (D, source px), u_convergence (c), u_source (W, H px),
-//   u_step (source px per step), u_hole_threshold (px of shift).
+//   u_step (source px per step), u_hole_threshold (px of shift), u_atlas
+//   (the image written, image unit 0).
 // Defines: HOLES (HOLES_STRETCH or HOLES_BACKGROUND), BACKGROUND_LAYER (0 or
 //   1, only with HOLES_BACKGROUND), IMAGE_FORMAT (the atlas's image format:
 //   rgba8, rgba16 or rgba32f), INTERLEAVED (0 or 1).
