@@ -337,3 +337,24 @@ def test_cli_bench_seed_table_runs_and_prints_the_thesis_ranges() -> None:
     text = _format_seed_table(report)
     assert f"GL renderer: {report['gl_renderer']}" in text
     assert "32-40 (graph 1)" in text and "7-8.4 (graph 4)" in text and "0-60 (graph 5)" in text
+
+
+def test_the_seed_table_draws_its_brute_force_as_the_seed_did(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # The seed filled no holes: its brute force (and mrt) stretch across them, so
+    # the table times mesh with holes stretched, not with the tear and fill pass.
+    from server import bench
+
+    timed: list[SynthesisSettings] = []
+    real = bench._synthesis_fps
+
+    def recorded(renderer: object, settings: SynthesisSettings, *rest: object) -> float:
+        timed.append(settings)
+        return real(renderer, settings, *rest)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(bench, "_synthesis_fps", recorded)
+    bench.run_seed_table(frames=1, size=(160, 90), views=5)
+    meshes = [settings for settings in timed if settings.method == "mesh"]
+    assert {settings.mesh_draw for settings in meshes} == {"passes", "instanced"}
+    assert all(settings.holes == "stretch" for settings in meshes)
