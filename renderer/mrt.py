@@ -23,8 +23,8 @@ How the seed's ``Init()`` parameters map onto lentimux:
 - ``grid_size``: ``SynthesisSettings.grid`` (default: one node per source pixel).
   It counts nodes, where the seed counts cells: a grid of 384x216 here has
   383x215 cells, 0.5 % fewer triangles than the seed's grid of that size.
-- ``input_size`` (the render-target size): ``SynthesisSettings.view_size``
-  (default: the atlas tile, so the combiner copies pixel for pixel).
+- ``input_size`` (the render-target size): ``SynthesisSettings.view_size``,
+  ``--view-size`` (default: the atlas tile, so the combiner copies pixel for pixel).
 - ``output_size``: the atlas layout's size.
 - ``num_views``: ``SynthesisSettings.views``.
 - ``view_disparity``: derived from the project's disparity model instead of

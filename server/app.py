@@ -263,7 +263,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         and the render options of ``lentimux render`` (``profile``, ``views``, ``method``,
         ``depth_kind``, ``disparity``, ``convergence``, ``near``, ``far``, ``depth_unknown``,
         ``disparity_scale``, ``depth_channel``, ``quilt`` as ``CxR``, ``grid`` as ``WxH``,
-        ``views_per_pass``, ``mesh_draw``, ``holes``, ``depth_edges``, ``prefilter``,
+        ``views_per_pass``, ``view_size`` as ``WxH``, ``mesh_draw``, ``holes``, ``depth_edges``, ``prefilter``,
         ``color_encoding``, ``packed_halves``)."""
         if settings.token_for_render:
             _require_token(settings, request)
@@ -291,14 +291,20 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
             raise OptionsError(f"format: {image_format!r} is not one of png, tiff, exr")
         if image_format == "exr" and bit_depth == 8:
             raise OptionsError("bit_depth: EXR is written as 16-bit half or float, not 8")
-        for name in ("quilt", "grid"):
+        for name in ("quilt", "grid", "view_size"):
             if name in fields:
                 fields[name] = _pair(name, fields[name])  # type: ignore[assignment]
         options = parse_options(fields)
         # Over HTTP a profile is a name, never a path on the server.
         profile = await run_in_threadpool(_named_profile, settings, options.profile)
-        grid = None if "grid" in options.without_effect(profile) else options.grid
-        _check_render_size(profile, settings.max_panel_pixels, grid)  # a grid unused costs nothing
+        unused = options.without_effect(profile)  # what no method reads costs nothing
+        _check_render_size(
+            profile,
+            settings.max_panel_pixels,
+            None if "grid" in unused else options.grid,
+            None if "view_size" in unused else options.view_size,
+            options.views or profile.views.count,
+        )
         loaded = await run_in_threadpool(
             decode_frame,
             files,
@@ -363,9 +369,14 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
 
 
 def _check_render_size(
-    profile: Profile, max_pixels: int, grid: tuple[int, int] | None = None
+    profile: Profile,
+    max_pixels: int,
+    grid: tuple[int, int] | None = None,
+    view_size: tuple[int, int] | None = None,
+    views: int = 1,
 ) -> None:
-    """413 for work the panel limit rules out: a panel (and so its quilt), or a mesh grid.
+    """413 for work the panel limit rules out: a panel (and so its quilt), a mesh grid,
+    or mrt's render targets (every view at ``view_size``).
 
     Checked before the job is queued: a client-made 16384x16384 profile would
     otherwise hold the worker for a minute and end in GL_OUT_OF_MEMORY."""
@@ -382,6 +393,13 @@ def _check_render_size(
             413,
             "too_large",
             f"grid: {grid[0]}x{grid[1]} exceeds the limit of {max_pixels} nodes",
+        )
+    if view_size is not None and views * view_size[0] * view_size[1] > max_pixels:
+        raise ServiceError(
+            413,
+            "too_large",
+            f"view_size: {views} views of {view_size[0]}x{view_size[1]} exceed the limit of "
+            f"{max_pixels} pixels",
         )
 
 

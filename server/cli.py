@@ -170,6 +170,12 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
         help="mrt: views per pass through multiple render targets, 1..8 (default 4)",
     )
     views.add_argument(
+        "--view-size",
+        type=_size,
+        help="mrt: render-target size WIDTHxHEIGHT, the seed's input_size (default: the quilt "
+        "tile; other sizes are resampled into it)",
+    )
+    views.add_argument(
         "--mesh-draw",
         choices=("instanced", "passes"),
         help="mesh: the views as instances of one draw (default), or one render pass per view "
@@ -1173,7 +1179,7 @@ def _read_job_file(path: Path) -> dict[str, object]:
     )
     if unknown:
         raise InputError(f"{path}: unknown setting(s) {', '.join(unknown)}")
-    for key in ("grid", "quilt"):
+    for key in ("grid", "quilt", "view_size"):
         value = settings.get(key)
         if isinstance(value, str):
             try:
@@ -1486,6 +1492,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--convergence",
         "--grid",
         "--views-per-pass",
+        "--view-size",
         "--mesh-draw",
         "--quilt",
         "--device",

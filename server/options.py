@@ -28,6 +28,7 @@ BACKGROUND_LAYER_METHODS = ("raymarch", "direct", "mesh", "sweep")
 
 ONLY_WITH: dict[str, tuple[tuple[str, ...], str]] = {
     "grid": (("mesh", "mrt"), "method"),
+    "view_size": (("mrt",), "method"),
     "views_per_pass": (("mrt",), "method"),
     "mesh_draw": (("mesh",), "method"),
     "prefilter": (("raymarch", "direct"), "method"),
@@ -87,6 +88,10 @@ class RenderOptions(BaseModel):
     ) = None
     quilt: (
         tuple[Annotated[int, Field(ge=1, le=128)], Annotated[int, Field(ge=1, le=128)]] | None
+    ) = None
+    # mrt: the render targets' size (the seed's input_size); None = the quilt tile
+    view_size: (
+        tuple[Annotated[int, Field(ge=1, le=16384)], Annotated[int, Field(ge=1, le=16384)]] | None
     ) = None
     views_per_pass: int = Field(4, ge=1, le=8)  # mrt: views per pass (capped by the GL)
     mesh_draw: Literal["instanced", "passes"] = "instanced"  # mesh: one draw, or a pass per view
@@ -178,6 +183,7 @@ class RenderOptions(BaseModel):
             convergence=self.convergence if self.convergence is not None else convergence,
             method=self.method,
             grid=self.grid,
+            view_size=self.view_size,
             holes=self.holes,
             depth_edges=self.depth_edges,
             prefilter=self.prefilter,

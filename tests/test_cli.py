@@ -477,6 +477,35 @@ def test_a_reader_that_goes_away_is_no_error() -> None:
     assert process.returncode == 0 and "error" not in errors, errors
 
 
+def test_view_size_sets_mrts_render_targets(tmp_path: Path, sample: Path) -> None:
+    # The seed's input_size from the command line: the same quilt as the Python API's.
+    from renderer.frame import Frame
+    from renderer.pipeline import Renderer
+    from renderer.profiles import load_profile
+    from renderer.views import SynthesisSettings
+
+    atlas = tmp_path / "q.png"
+    args = ("--method", "mrt", "--views", 5, "--view-size", "96x54", "--atlas", atlas)
+    done = lentimux(*_sample_render(sample, tmp_path / "p.png", *args))
+    assert done.returncode == 0, done.stderr
+    written = io.read_color(next(tmp_path.glob("q_qs*.png")))
+    color = io.read_color(sample / "color_0001.png")
+    depth = io.read_color(sample / "depth_0001.png")[..., 0].astype(np.float32) / 65535.0
+    profile = load_profile()
+    settings = SynthesisSettings(
+        views=5,
+        method="mrt",
+        view_size=(96, 54),
+        max_disparity=profile.depth.max_disparity,
+        convergence=profile.depth.convergence,
+    )
+    with Renderer() as renderer:
+        result = renderer.render(Frame(color, depth), profile, settings, atlas=True)
+    np.testing.assert_array_equal(written, result.atlas)
+    noted = lentimux(*_sample_render(sample, tmp_path / "r.png", "--view-size", "96x54"))
+    assert "note: --view-size has no effect with method raymarch" in noted.stderr
+
+
 def test_every_render_option_is_a_batch_flag() -> None:
     """The README says every render option works in batch the same way."""
     from server.cli import build_parser

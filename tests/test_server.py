@@ -558,6 +558,12 @@ def test_work_over_the_pixel_limit_is_refused_before_it_starts(
         unused = _render(small, files, method="raymarch", grid="4000x4000")  # read by no one
         assert unused.status_code == 200, unused.text
         assert "grid has no effect" in unused.headers["x-lentimux-notes"]
+        targets = _render(small, files, method="mrt", view_size="320x180")  # 4 views of them
+        assert _error(targets, 413, "too_large").startswith("view_size: 4 views of 320x180")
+        fits = _render(small, files, method="mrt", view_size="80x45", output="atlas")
+        assert fits.status_code == 200, fits.text
+        bad = _render(small, files, method="mrt", view_size="80")
+        assert "view_size: '80' is not WIDTHxHEIGHT" in _error(bad, 422, "invalid_option")
 
 
 def test_a_streamed_body_over_the_limit_is_413_for_profiles_too(tmp_path: Path) -> None:
