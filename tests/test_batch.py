@@ -138,20 +138,8 @@ def test_a_profile_from_profiles_dir(shot: Path, tmp_path: Path) -> None:
     mine.mkdir()
     (mine / "tiny.toml").write_text(SMALL_PROFILE.replace("320", "192").replace("180", "108"))
     (tmp_path / "out").mkdir()
-    done = lentimux(
-        "batch",
-        "--color",
-        shot / "color_%04d.png",
-        "--depth",
-        shot / "depth_%04d.png",
-        "-o",
-        tmp_path / "out/panel_%04d.png",
-        "--frames",
-        "1-2",
-        "--profiles-dir",
-        mine,
-        "--profile",
-        "tiny",
+    done = _batch(
+        shot, tmp_path / "out", "--frames", "1-2", "--profiles-dir", mine, "--profile", "tiny"
     )
     assert done.returncode == 0, done.stderr
     assert io.read_color(tmp_path / "out/panel_0002.png").shape == (108, 192, 3)
@@ -712,24 +700,11 @@ def test_panel_and_atlas_cannot_share_files(shot: Path, tmp_path: Path) -> None:
         for number in (1, 2):
             shutil.copyfile(shot / f"{role}_{number:04d}.png", late / f"{role}_{999 + number}.png")
     (tmp_path / "out").mkdir()
-    late_done = lentimux(
-        "batch",
-        "--color",
-        late / "color_%04d.png",
-        "--depth",
-        late / "depth_%04d.png",
-        "-o",
-        tmp_path / "out/p_%04d.png",
-        "--atlas",
-        tmp_path / "out/p_%d.png",
-        "--profile",
-        shot / "small.toml",
-    )
+    atlas = tmp_path / "out/panel_%d.png"  # beside _batch's panel_%04d.png
+    late_done = _batch(late, tmp_path / "out", "--atlas", atlas, "--profile", shot / "small.toml")
     assert late_done.returncode == 2
-    assert f"--atlas {tmp_path}/out/p_%d.png: names {tmp_path.resolve()}/out/p_1000.png" in (
-        late_done.stderr
-    )
-    assert not list((tmp_path / "out").glob("p_*"))
+    assert f"--atlas {atlas}: names {tmp_path.resolve()}/out/panel_1000.png" in late_done.stderr
+    assert not list((tmp_path / "out").glob("panel_*"))
 
 
 def test_a_damaged_manifest_costs_rerendering_only(shot: Path, tmp_path: Path) -> None:

@@ -484,28 +484,28 @@ def test_a_full_queue_answers_503_and_the_worker_survives(
 
 
 def test_serve_refuses_an_open_bind_without_a_token() -> None:
+    import os
     import subprocess
     import sys
 
-    done = subprocess.run(
-        [sys.executable, "-m", "server.cli", "serve", "--host", "0.0.0.0", "--port", "0"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        cwd=Path(__file__).resolve().parents[1],
-        env={k: v for k, v in __import__("os").environ.items() if k != "LENTIMUX_TOKEN"},
-    )
+    def serve_on_every_address(token: str | None) -> subprocess.CompletedProcess[str]:
+        env = {k: v for k, v in os.environ.items() if k != "LENTIMUX_TOKEN"}
+        if token is not None:
+            env["LENTIMUX_TOKEN"] = token
+        return subprocess.run(
+            [sys.executable, "-m", "server.cli", "serve", "--host", "0.0.0.0", "--port", "0"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            cwd=Path(__file__).resolve().parents[1],
+            env=env,
+        )
+
+    done = serve_on_every_address(None)
     assert done.returncode == 2
     assert "without a token" in done.stderr
     # An empty token is no token: refused, not matched by an empty header.
-    empty = subprocess.run(
-        [sys.executable, "-m", "server.cli", "serve", "--host", "0.0.0.0", "--port", "0"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        cwd=Path(__file__).resolve().parents[1],
-        env={**__import__("os").environ, "LENTIMUX_TOKEN": " "},
-    )
+    empty = serve_on_every_address(" ")
     assert empty.returncode == 2
     assert "LENTIMUX_TOKEN: is empty; give a token, or unset it" in empty.stderr
     with pytest.raises(ValidationError, match="is empty"):
