@@ -43,6 +43,9 @@ class PackedVideoReader:
         self.rate = self._stream.average_rate or DEFAULT_RATE
         self._frames = self._container.decode(self._stream)
         self._position = 0
+        # After a frame that did not decode, the frames that depend on it (every one
+        # up to the next key frame) decode without an error, but wrong.
+        self._damaged = False
 
     def count(self) -> int:
         """Number of frames (from the container, or by counting packets when it does not say)."""
@@ -58,7 +61,9 @@ class PackedVideoReader:
 
         A frame that does not decode raises InputError, and reading goes on
         with the next (a frame skipped on the way that does not decode is
-        passed over: only the frames asked for count).
+        passed over: only the frames asked for count). The frames after it
+        that are predicted from it, up to the next key frame, raise
+        InputError too: decoded, they would be wrong without a word.
         """
         import av
 
@@ -74,6 +79,7 @@ class PackedVideoReader:
                 # The decoder gave up on one packet, one frame; a new decode
                 # goes on from the packet after it.
                 self._frames = self._container.decode(self._stream)
+                self._damaged = True
                 picture = None
                 if self._position + 1 == frame:
                     self._position = frame
@@ -81,7 +87,14 @@ class PackedVideoReader:
                         f"{self.path}: frame {frame} does not decode ({exc})"
                     ) from None
             self._position += 1
+            if picture is not None and picture.key_frame:
+                self._damaged = False
         assert picture is not None
+        if self._damaged:
+            raise InputError(
+                f"{self.path}: frame {frame} follows a frame that does not decode, and is "
+                "predicted from it (the video has no key frame between them)"
+            )
         return np.asarray(picture.to_ndarray(format="rgb24"))
 
     def close(self) -> None:

@@ -916,6 +916,41 @@ def test_video_frames_listed_out_of_order_are_read_in_order(tmp_path: Path) -> N
         assert listed[0, 0, 0] == 50 * number
 
 
+def test_frames_predicted_from_an_undecodable_one_are_refused_too(tmp_path: Path) -> None:
+    import av
+
+    from server.video import LosslessVideoWriter, PackedVideoReader
+
+    # FFV1 as lentimux writes it: key frames 1 and 13, the others predicted.
+    video = tmp_path / "in.mkv"
+    writer = LosslessVideoWriter(video)
+    texture = np.random.default_rng(0).integers(0, 20, (18, 32, 1), dtype=np.uint8)
+    for number in range(1, 15):
+        packed = np.full((18, 64, 3), 128, np.uint8)
+        packed[:, :32] = 15 * number + texture
+        writer.write(packed)
+    writer.finish()
+    with av.open(str(video)) as container:
+        packets = [(p.pos, p.size, p.is_keyframe) for p in container.demux(video=0) if p.size]
+    assert [number + 1 for number, p in enumerate(packets) if p[2]] == [1, 13]
+    data = bytearray(video.read_bytes())
+    position, size, _ = packets[2]  # frame 3, damaged past decoding
+    data[position + size // 4 : position + size] = bytes(
+        b ^ 0xA5 for b in data[position + size // 4 : position + size]
+    )
+    video.write_bytes(bytes(data))
+    reader = PackedVideoReader(video)
+    outcome = []
+    for number in range(1, 15):
+        try:
+            image = reader.read(number)
+            outcome.append("ok" if image[0, 0, 0] == 15 * number + texture[0, 0, 0] else "wrong")
+        except InputError as exc:
+            outcome.append("predicted" if "follows a frame" in str(exc) else "does not decode")
+    reader.close()
+    assert outcome == ["ok", "ok", "does not decode", *["predicted"] * 9, "ok", "ok"]
+
+
 def test_a_video_that_cannot_be_opened_for_writing_is_named(tmp_path: Path) -> None:
     from server.video import LosslessVideoWriter
 
