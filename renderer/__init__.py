@@ -13,6 +13,12 @@ The public API, for scripts and notebooks (numpy in, numpy out)::
 
 __version__ = "0.1.0"
 
+PIXELS_REVISION = 2
+"""Raised whenever the same frame and settings render other pixels than before (a
+method, a hole fill, the weave): ``lentimux batch`` counts it among what decides a
+frame, so a shot rendered by an earlier revision is rendered again, never mixed.
+2: the hole fill reads its one texel NEAREST; stretch draws the rubber sheet."""
+
 from .atlas import AtlasLayout, layout_for, quilt_path  # noqa: E402
 from .depth import DepthSpec  # noqa: E402
 from .errors import GPUError, InputError, LentimuxError, ProfileError, ShaderError  # noqa: E402

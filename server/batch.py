@@ -35,7 +35,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from renderer import __version__, io
+from renderer import PIXELS_REVISION, __version__, io
 from renderer.errors import InputError, LentimuxError
 from renderer.io import LOSSLESS_EXTENSIONS
 from renderer.loading import LoadedFrame, load_frame, packed_from_image
@@ -47,6 +47,7 @@ from server.sequences import (
     format_frame,
     format_ranges,
     has_placeholder,
+    has_printf_placeholder,
     is_video,
     names_regex,
     resolve,
@@ -172,7 +173,7 @@ def _check_job(job: BatchJob) -> None:
         if is_video(pattern):
             if Path(pattern).suffix.lower() != ".mkv":
                 raise InputError(f"{name} {pattern}: video output is lossless FFV1 in .mkv only")
-            if has_placeholder(pattern):
+            if has_printf_placeholder(pattern):  # (a '#' may well be part of its name)
                 raise InputError(
                     f"{name} {pattern}: a video is one file, its frames unnumbered; "
                     "for numbered frames give an image extension (.png, .tif, .exr)"
@@ -355,6 +356,7 @@ def _params_hash(job: BatchJob, profile: Profile, output_dir: Path) -> str:
     # The profile by what it holds: its name and description decide no pixel.
     lens_and_panel = profile.model_dump(mode="json", exclude={"name", "description"})
     decided_by = {
+        "pixels_revision": PIXELS_REVISION,
         "options": options,
         "profile": lens_and_panel,
         "outputs": {"panel": where(job.panel), "atlas": where(job.atlas)},
@@ -629,12 +631,21 @@ def run_batch(
     frames, missing = gather_inputs(job)
     _check_outputs(job, frames)
     if job.frames is None and not (job.packed is not None and is_video(job.packed)):
-        numbers = {inputs.frame for inputs in frames}
-        gaps = sorted(set(range(min(numbers), max(numbers) + 1)) - numbers) if numbers else []
-        if gaps:  # every frame found is the job; a hole in the shot may still be a mistake
+        # Every frame found is the job; a hole in the shot may still be a mistake.
+        # (Frames missing one input are failures already, and named as such.)
+        numbers = sorted({inputs.frame for inputs in frames} | missing.keys())
+        gaps = [  # from neighbours: a stray frame 20240101 costs nothing
+            f"{a + 1}" if b == a + 2 else f"{a + 1}-{b - 1}"
+            for a, b in zip(numbers, numbers[1:], strict=False)
+            if b > a + 1
+        ]
+        if gaps:
+            shown = ", ".join(gaps[:MISSING_SHOWN]) + (
+                f" and {len(gaps) - MISSING_SHOWN} more gaps" if len(gaps) > MISSING_SHOWN else ""
+            )
             log(
-                f"batch: note: no frame {format_ranges(gaps)} between {min(numbers)} and "
-                f"{max(numbers)}; --frames {min(numbers)}-{max(numbers)} makes such gaps failures"
+                f"batch: note: no frame {shown} between {numbers[0]} and {numbers[-1]}; "
+                f"--frames {numbers[0]}-{numbers[-1]} makes such gaps failures"
             )
     folders = _output_folders(job)
     with contextlib.ExitStack() as held:

@@ -209,8 +209,9 @@ class RenderOptions(BaseModel):
     def layout(
         self, profile: Profile, settings: SynthesisSettings, frame: Frame
     ) -> AtlasLayout | None:
-        """An explicit quilt layout when one was asked for (None: the panel's default)."""
-        if self.quilt is None:
+        """An explicit quilt layout when one was asked for (None: the panel's default,
+        and for a method that makes no quilt, whose --quilt changes nothing)."""
+        if self.quilt is None or settings.method in PANEL_ONLY_METHODS:
             return None
         width, height = profile.panel.width, profile.panel.height
         try:

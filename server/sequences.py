@@ -32,6 +32,12 @@ def has_placeholder(pattern: str) -> bool:
     return bool(_PRINTF.search(name) or _HASHES.search(name))
 
 
+def has_printf_placeholder(pattern: str) -> bool:
+    """Whether the file name of ``pattern`` holds a ``%d``-style placeholder (a ``#``
+    alone may be part of a name: ``take#2.mkv``)."""
+    return bool(_PRINTF.search(Path(pattern).name))
+
+
 def names_regex(name: str) -> str:
     """A regular expression for the names that ``name`` (a pattern's file name) gives its
     frames: each placeholder as digits, the rest as it is."""

@@ -43,6 +43,9 @@ class ServerSettings(BaseSettings):
         # An empty LENTIMUX_TOKEN= reads as a token that an empty header matches.
         if token is not None and not token.strip():
             raise ValueError("is empty; give a token, or unset it to serve without one")
+        if token is not None and token != token.strip():
+            # HTTP trims a header's value: such a token could never be matched.
+            raise ValueError("begins or ends with white space, which no request can send")
         return token
 
     @field_validator("profiles_dir")

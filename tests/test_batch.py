@@ -25,6 +25,7 @@ from server.sequences import (
     format_ranges,
     frames_on_disk,
     has_placeholder,
+    has_printf_placeholder,
     names_regex,
     parse_range,
     resolve,
@@ -131,6 +132,25 @@ def _batch(shot: Path, out: Path, *extra: object) -> subprocess.CompletedProcess
         shot / "small.toml",
         *extra,
     )
+
+
+def test_a_new_pixels_revision_is_another_job(
+    shot: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Frames a renderer of other pixels made are rendered again, not mixed in.
+    from renderer.profiles import load_profile
+    from server import batch
+
+    job = batch.BatchJob(
+        color=str(shot / "color_%04d.png"),
+        depth=str(shot / "depth_%04d.png"),
+        panel=str(tmp_path / "p_%04d.png"),
+    )
+    profile = load_profile()
+    before = batch._params_hash(job, profile, tmp_path)
+    assert batch._params_hash(job, profile, tmp_path) == before
+    monkeypatch.setattr(batch, "PIXELS_REVISION", batch.PIXELS_REVISION + 1)
+    assert batch._params_hash(job, profile, tmp_path) != before
 
 
 def test_a_profile_from_profiles_dir(shot: Path, tmp_path: Path) -> None:
@@ -396,6 +416,7 @@ def test_lossy_or_unnumbered_outputs_are_refused(shot: Path, tmp_path: Path) -> 
     numbered_video = lentimux("batch", "--packed", shot, "-o", tmp_path / "p_%04d.mkv")
     assert numbered_video.returncode == 2 and "a video is one file" in numbered_video.stderr
     assert list(tmp_path.iterdir()) == []
+    assert has_placeholder("take#2.mkv") and not has_printf_placeholder("take#2.mkv")
 
 
 def _manifest(folder: Path) -> object:
@@ -683,9 +704,14 @@ def test_a_gap_in_the_frames_found_is_noted(shot: Path, tmp_path: Path) -> None:
     (tmp_path / "out").mkdir()
     done = _batch(gappy, tmp_path / "out", "--profile", shot / "small.toml")
     assert done.returncode == 0, done.stderr
-    assert "note: no frame 3, 4 between 1 and 6; --frames 1-6 makes such gaps failures" in (
+    assert "note: no frame 3-4 between 1 and 6; --frames 1-6 makes such gaps failures" in (
         done.stderr
     )
+    # A stray file with a date for a number: one gap, told as one range.
+    for role in ("color", "depth"):
+        shutil.copyfile(shot / f"{role}_0001.png", gappy / f"{role}_20240101.png")
+    stray = _batch(gappy, tmp_path / "out", "--profile", shot / "small.toml", "--quiet")
+    assert "note: no frame 3-4, 7-20240100 between 1 and 20240101" in stray.stderr
 
 
 def test_panel_and_atlas_cannot_share_files(shot: Path, tmp_path: Path) -> None:

@@ -424,6 +424,11 @@ def test_options_without_effect_are_noted(tmp_path: Path, sample: Path) -> None:
     assert direct.returncode == 0 and "note: --quilt has no effect with method direct" in (
         direct.stderr
     )
+    # No effect, so no error either: 1x1 tiles could not hold the views of a quilt.
+    tiny = lentimux(
+        *_sample_render(sample, tmp_path / "t.png", "--method", "direct", "--quilt", "1x1")
+    )
+    assert tiny.returncode == 0, tiny.stderr
 
 
 def test_simulate_writes_float_exr(tmp_path: Path, sample: Path) -> None:

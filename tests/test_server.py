@@ -510,6 +510,9 @@ def test_serve_refuses_an_open_bind_without_a_token() -> None:
     assert "LENTIMUX_TOKEN: is empty; give a token, or unset it" in empty.stderr
     with pytest.raises(ValidationError, match="is empty"):
         ServerSettings(token="")
+    with pytest.raises(ValidationError, match="white space"):
+        ServerSettings(token=" secret ")  # HTTP trims headers: it could never match
+    assert ServerSettings(token="secret").token == "secret"
 
 
 def test_serve_refuses_a_file_for_its_profiles_folder(tmp_path: Path) -> None:
