@@ -814,6 +814,11 @@ class _Writer:
             written.append(f"{video.path}#{frame}")
         return written
 
+    def hold(self, frame: int) -> None:
+        """Frame ``frame`` failed: each video keeps its place (see LosslessVideoWriter.hold)."""
+        for video in self.videos.values():
+            video.hold()
+
     def close(self, complete: bool) -> None:
         for video in self.videos.values():
             # A video with no frame is no video: whatever was at its path stays.
@@ -918,6 +923,8 @@ def _run(
 
     # A video is decoded and encoded in order: one thread each.
     reader_threads, writer_threads = (1, 1) if sequential else (job.readers, job.writers)
+    # Frames of the range missing before the run: a video keeps their places too.
+    missing_places = sorted(summary.failed) if write.videos else []
     with (
         Renderer(job.device) as renderer,
         ThreadPoolExecutor(reader_threads, thread_name_prefix="lentimux-read") as readers,
@@ -930,6 +937,8 @@ def _run(
                 if not reads:
                     break
                 inputs, future = reads.popleft()
+                while missing_places and missing_places[0] < inputs.frame:
+                    writers.submit(write.hold, missing_places.pop(0))
                 try:
                     loaded = future.result()
                     size = (loaded.frame.width, loaded.frame.height)
@@ -958,12 +967,16 @@ def _run(
                     )
                 except LentimuxError as exc:
                     fail(inputs.frame, exc)
+                    if write.videos:  # in order, on the one writer thread a video has
+                        writers.submit(write.hold, inputs.frame)
                     continue
                 while len(writes) >= job.queue:
                     done, _ = wait(writes, return_when=FIRST_COMPLETED)
                     finish(done)
                 writes[writers.submit(write, inputs.frame, result)] = inputs
                 finish({f for f in writes if f.done()})
+            for frame in missing_places:  # after the last frame found
+                writers.submit(write.hold, frame)
         except BaseException:
             drain(stopping=True)
             raise

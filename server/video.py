@@ -121,13 +121,29 @@ class LosslessVideoWriter:
             raise InputError(f"{path}: cannot write video ({exc})") from None
         self._opened = False
         self.frames = 0
+        self._last: np.ndarray | None = None  # the picture last written, for hold()
+        self._owed = 0  # places held before any picture came
+
+    def hold(self) -> None:
+        """Keep the place of a frame that failed: the picture before it again (or, at the
+        start, the first that comes), so that the video keeps its length and timing."""
+        if self._last is None:
+            self._owed += 1
+        else:
+            self.write(self._last)
 
     def write(self, image: np.ndarray) -> None:
-        import av
-
         from renderer.metrics import to_uint8
 
         image = to_uint8(image)  # 16-bit and float panels as an 8-bit picture would hold them
+        for _ in range(self._owed + 1):
+            self._encode(image)
+        self._owed = 0
+        self._last = image
+
+    def _encode(self, image: np.ndarray) -> None:
+        import av
+
         if not self._opened:
             self._stream.width, self._stream.height = image.shape[1], image.shape[0]
             self._opened = True

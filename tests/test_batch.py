@@ -915,6 +915,17 @@ def test_a_frame_that_does_not_decode_fails_alone(tmp_path: Path) -> None:
     stopped = lentimux(*common, "-o", tmp_path / "stop/p_%04d.png", "--on-error", "stop")
     assert stopped.returncode == 2 and f"{video}: frame 3 does not decode" in stopped.stderr
     assert not (tmp_path / "stop/p_0004.png").exists()
+    # Into a video the failed frame keeps its place, showing the frame before it:
+    # the video keeps its length, and every frame its time.
+    from server.video import read_video_frames
+
+    held = lentimux(*common, "-o", tmp_path / "held.mkv", "--on-error", "skip")
+    assert held.returncode == 2, held.stderr
+    frames = read_video_frames(tmp_path / "held.mkv")
+    panels = [io.read_color(tmp_path / f"out/p_{n:04d}.png") for n in (1, 2, 4, 5)]
+    expected = [panels[0], panels[1], panels[1], panels[2], panels[3]]
+    for got, want in zip(frames, expected, strict=True):
+        np.testing.assert_array_equal(got, want)
 
 
 def test_video_frames_listed_out_of_order_are_read_in_order(tmp_path: Path) -> None:
@@ -975,6 +986,29 @@ def test_frames_predicted_from_an_undecodable_one_are_refused_too(tmp_path: Path
             outcome.append("predicted" if "follows a frame" in str(exc) else "does not decode")
     reader.close()
     assert outcome == ["ok", "ok", "does not decode", *["predicted"] * 9, "ok", "ok"]
+
+
+def test_frames_missing_from_a_range_keep_their_places_in_a_video(
+    shot: Path, tmp_path: Path
+) -> None:
+    from server.video import read_video_frames
+
+    holey = tmp_path / "holey"
+    holey.mkdir()
+    shutil.copyfile(shot / "small.toml", holey / "small.toml")
+    for number in (2, 4):  # 1 and 3 missing: one before any frame, one between
+        for role in ("color", "depth"):
+            name = f"{role}_{number:04d}.png"
+            shutil.copyfile(shot / name, holey / name)
+    (tmp_path / "images").mkdir()
+    for out in (tmp_path / "v.mkv", tmp_path / "images/p_%04d.png"):
+        done = _batch(holey, tmp_path, "-o", out, "--frames", "1-4", "--on-error", "skip")
+        assert done.returncode == 2 and "failed frames: 1, 3" in done.stderr, done.stderr
+    two, four = (io.read_color(tmp_path / f"images/p_{n:04d}.png") for n in (2, 4))
+    frames = read_video_frames(tmp_path / "v.mkv")
+    assert len(frames) == 4
+    for got, want in zip(frames, [two, two, two, four], strict=True):
+        np.testing.assert_array_equal(got, want)
 
 
 def test_a_video_that_cannot_be_opened_for_writing_is_named(tmp_path: Path) -> None:
