@@ -730,6 +730,18 @@ def _ops_router(worker: RenderWorker, metrics: Metrics) -> APIRouter:
             return error_response(503, "queue_full", "the render queue is full")
         return JSONResponse({"status": "ready", "gl_renderer": worker.gl_renderer})
 
+    # HEAD as well (load balancers and probes often ask with it): the same status,
+    # no body. Kept out of the schema, where it would repeat the GET.
+    @router.head("/healthz", include_in_schema=False)
+    def healthz_head() -> Response:
+        return Response()
+
+    @router.head("/readyz", include_in_schema=False)
+    def readyz_head() -> Response:
+        answer = readyz()
+        headers = {k: v for k, v in answer.headers.items() if k.lower() == "retry-after"}
+        return Response(status_code=answer.status_code, headers=headers)
+
     @router.get("/metrics", summary="Prometheus metrics")
     def prometheus() -> Response:
         return Response(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)

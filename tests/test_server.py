@@ -381,6 +381,8 @@ def test_ops_endpoints(client: TestClient, frame_files: dict[str, bytes]) -> Non
     assert "lentimux_render_seconds_count 1.0" in metrics
     assert "lentimux_queue_depth" in metrics and "lentimux_gl_info{" in metrics
     assert client.get("/docs").status_code == 200
+    for probe in ("/healthz", "/readyz"):
+        assert client.head(probe).status_code == 200, probe
     spec = client.get("/openapi.json").json()
     assert "/v1/render" in spec["paths"]
     # The errors it describes are the ones sent: {"error", "detail"}, never FastAPI's own.
@@ -476,6 +478,8 @@ def test_a_full_queue_answers_503_and_the_worker_survives(
         assert _error(response, 503, "queue_full") == "the render queue is full; retry shortly"
         assert response.headers["retry-after"]
         _error(busy.get("/readyz"), 503, "queue_full")
+        probed = busy.head("/readyz")
+        assert probed.status_code == 503 and probed.headers["retry-after"] == "1"
         release.set()
         held.result(10)
         with pytest.raises(RuntimeError):
