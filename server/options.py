@@ -210,8 +210,8 @@ class RenderOptions(BaseModel):
         self, profile: Profile, settings: SynthesisSettings, frame: Frame
     ) -> AtlasLayout | None:
         """An explicit quilt layout when one was asked for (None: the panel's default,
-        and for a method that makes no quilt, whose --quilt changes nothing)."""
-        if self.quilt is None or settings.method in PANEL_ONLY_METHODS:
+        and where --quilt changes nothing, for a method that makes no quilt)."""
+        if self.quilt is None or "quilt" in self.without_effect(profile):
             return None
         width, height = profile.panel.width, profile.panel.height
         try:
