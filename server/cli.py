@@ -1326,8 +1326,15 @@ def _guarded(run: Callable[[argparse.Namespace], int], args: argparse.Namespace)
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
-    except Exception as exc:  # a bug: still one line, and its own exit code
-        print(f"lentimux: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+    except Exception as exc:  # a bug: its traceback, for the report, and its own exit code
+        import traceback
+
+        traceback.print_exc(file=sys.stderr)
+        print(
+            f"lentimux: internal error: {type(exc).__name__}: {exc} "
+            "(a bug in lentimux: the traceback above says where)",
+            file=sys.stderr,
+        )
         return EXIT_UNEXPECTED
 
 

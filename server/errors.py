@@ -5,6 +5,7 @@ Bodies are always JSON ``{"error": code, "detail": message}``.
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -23,6 +24,10 @@ from renderer.errors import (
 )
 from server.options import OptionsError, flags_as_fields
 from server.worker import QueueFull
+
+# uvicorn's channel for everything but access lines, so that a failure is logged beside
+# the server's own messages, in their format.
+log = logging.getLogger("uvicorn.error")
 
 
 class ErrorBody(BaseModel):
@@ -90,7 +95,11 @@ def response_for(exc: BaseException) -> JSONResponse:
         return error_response(exc.status, exc.code, exc.detail, exc.headers)
     for kind, status, code in ERROR_TABLE:
         if isinstance(exc, kind):
+            if status == 500:  # a fault of the installation or the renderer, not the request's
+                log.error("%s: %s", code, exc, exc_info=exc)
             return error_response(status, code, flags_as_fields(str(exc) or code))
+    # A bug: the client learns only that; the traceback goes to the server's log.
+    log.error("internal error answering a request", exc_info=exc)
     return error_response(500, "internal", "internal error")
 
 

@@ -595,3 +595,21 @@ def test_depth_settings_are_named_as_they_were_given(sample: Path, tmp_path: Pat
     mixed = lentimux("render", *frame, "-o", tmp_path / "b.png", "--profile", profile, "--far", 1)
     assert mixed.returncode == 2, mixed.stderr
     assert "profile metric's depth.near: must be less than far" in mixed.stderr
+
+
+def test_a_bug_prints_its_traceback_and_exits_1(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import server.cli
+
+    def broken(_args: object) -> int:
+        raise ZeroDivisionError("division by zero in the sampler")
+
+    monkeypatch.setattr(server.cli, "cmd_sample", broken)
+    assert server.cli.main(["sample", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback (most recent call last)" in err and "in broken" in err
+    assert err.rstrip().splitlines()[-1].startswith(
+        "lentimux: internal error: ZeroDivisionError: division by zero in the sampler"
+    )
+    assert not (tmp_path / "out").exists()

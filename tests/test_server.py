@@ -474,6 +474,27 @@ def test_a_shader_that_does_not_compile_is_500_without_retry(
         assert broken_client.get("/healthz").status_code == 200  # the worker goes on
 
 
+def test_an_unexpected_error_is_a_bare_500_and_its_traceback_is_logged(
+    client: TestClient,
+    frame_files: dict[str, bytes],
+    monkeypatch: pytest.MonkeyPatch,
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    import server.app
+
+    def broken_encode(*_: object, **__: object) -> bytes:
+        raise RuntimeError("encoder exploded")
+
+    monkeypatch.setattr(server.app, "encode", broken_encode)
+    with caplog.at_level("ERROR", logger="uvicorn.error"):
+        response = _render(client, {"color": frame_files["color"], "depth": frame_files["depth"]})
+    assert _error(response, 500, "internal") == "internal error"  # nothing of the bug leaks
+    logged = [record for record in caplog.records if record.exc_info]
+    assert logged, "the failure left no trace in the server's log"
+    assert "encoder exploded" in caplog.text and "broken_encode" in caplog.text
+    assert client.get("/healthz").status_code == 200
+
+
 def test_a_full_queue_answers_503_and_the_worker_survives(
     tmp_path: Path, frame_files: dict[str, bytes]
 ) -> None:
