@@ -609,7 +609,9 @@ def test_a_bug_prints_its_traceback_and_exits_1(
     assert server.cli.main(["sample", str(tmp_path / "out")]) == 1
     err = capsys.readouterr().err
     assert "Traceback (most recent call last)" in err and "in broken" in err
-    assert err.rstrip().splitlines()[-1].startswith(
-        "lentimux: internal error: ZeroDivisionError: division by zero in the sampler"
+    assert (
+        err.rstrip()
+        .splitlines()[-1]
+        .startswith("lentimux: internal error: ZeroDivisionError: division by zero in the sampler")
     )
     assert not (tmp_path / "out").exists()
