@@ -1,9 +1,11 @@
 """The renderer: one GL context and every GL object of the pipeline.
 
-``Renderer`` is the single owner of a headless context. It compiles the
-programs once, keeps textures and framebuffers between frames (re-creating
-one only when its size or format changes) and releases everything, in
-reverse order of creation, in :meth:`Renderer.close`. A GL context belongs
+``Renderer`` is the single owner of a headless context. It compiles each
+program variant when first needed and keeps the most recently used
+(``KEPT_PROGRAMS``, dropping a program with the vertex arrays made for it),
+keeps textures and framebuffers between frames (re-creating one only when
+its size or format changes) and releases every object it holds, kind by
+kind (framebuffers before what they attach), in :meth:`Renderer.close`. A GL context belongs
 to the thread that made it: use a ``Renderer`` from one thread only (the
 server gives it a worker thread of its own; the batch runner renders on its
 main thread, with readers and writers beside it).
@@ -314,14 +316,14 @@ class Renderer:
             return framebuffer
         depth_attachment = None
         if depth:
-            old = self._renderbuffers.get(color)
-            if old is not None and old.size != texture.size:
-                old.release()
-                old = None
-            if old is None:
-                old = self.ctx.depth_renderbuffer(texture.size)
-                self._renderbuffers[color] = old
-            depth_attachment = old
+            renderbuffer = self._renderbuffers.get(color)
+            if renderbuffer is not None and renderbuffer.size != texture.size:
+                renderbuffer.release()
+                renderbuffer = None
+            if renderbuffer is None:
+                renderbuffer = self.ctx.depth_renderbuffer(texture.size)
+                self._renderbuffers[color] = renderbuffer
+            depth_attachment = renderbuffer
         framebuffer = self.ctx.framebuffer(
             color_attachments=[texture], depth_attachment=depth_attachment
         )

@@ -1110,9 +1110,9 @@ def synthetic_frame_arrays(
     eases from one end to the other, so no two frames are alike (a sway there and
     back would show every position twice).
     """
-    from renderer.scenes import check_shear, make_scene
+    from renderer.scenes import DEFAULT_SCENE, check_shear, make_scene
 
-    scene = make_scene("layers", width, height)
+    scene = make_scene(DEFAULT_SCENE, width, height)
     for layer in scene.layers:  # the widest shear, at either end: refused now, not frames later
         check_shear(layer.nearness, SAMPLE_CAMERA_REACH * 24.0)
     for index in range(count):

@@ -34,12 +34,12 @@ def run_bench(
     from renderer.frame import Frame
     from renderer.pipeline import Renderer, panel_layout
     from renderer.profiles import load_profile
-    from renderer.scenes import make_scene
+    from renderer.scenes import DEFAULT_SCENE, make_scene
     from renderer.views import SynthesisSettings
 
     width, height = size
     profile = load_profile(profile_name, profiles_dir).with_panel_size(width, height)
-    color, nearness = make_scene("layers", width, height).frame()
+    color, nearness = make_scene(DEFAULT_SCENE, width, height).frame()
     frame = Frame(np.round(color * 255).astype(np.uint8), nearness.astype(np.float32))
     layout = panel_layout(profile, views, width / height)
     report: dict[str, Any] = {
@@ -125,7 +125,7 @@ def run_bench(
     figures = report["methods"]
     for method in ("raymarch", "sweep"):
         if method in figures and "mesh-passes" in figures:
-            # The yardstick: a method against the seed-style per-pass mesh, same
+            # The speed target: a method against the seed-style per-pass mesh, same
             # quilt. From the milliseconds: the fps figures are rounded to 0.1.
             passes, ours = figures["mesh-passes"], figures[method]
             report[f"{method}_over_mesh_passes"] = {
@@ -271,12 +271,12 @@ def run_seed_table(
     from renderer.frame import Frame
     from renderer.pipeline import Renderer, panel_layout
     from renderer.profiles import load_profile
-    from renderer.scenes import make_scene
+    from renderer.scenes import DEFAULT_SCENE, make_scene
     from renderer.views import SynthesisSettings
 
     width, height = size
     profile = load_profile("default").with_panel_size(width, height)
-    color, nearness = make_scene("layers", width, height).frame()
+    color, nearness = make_scene(DEFAULT_SCENE, width, height).frame()
     frame = Frame(np.round(color * 255).astype(np.uint8), nearness.astype(np.float32))
     layout = panel_layout(profile, views, width / height)
     depth = {"max_disparity": profile.depth.max_disparity, "convergence": profile.depth.convergence}

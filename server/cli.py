@@ -538,7 +538,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_sample(args: argparse.Namespace) -> int:
     from renderer import io
     from renderer.profiles import load_profile
-    from renderer.scenes import camera_positions, make_scene
+    from renderer.scenes import DEFAULT_SCENE, camera_positions, make_scene
 
     profile = load_profile(args.profile, args.profiles_dir)
     views = args.views if args.views is not None else profile.views.count
@@ -580,7 +580,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
             ("--views", args.views),
             ("--disparity", args.disparity),
             ("--convergence", args.convergence),
-            ("--scene", None if args.scene == "layers" else args.scene),
+            ("--scene", None if args.scene == DEFAULT_SCENE else args.scene),
         ):
             if value is not None:  # a sequence is the layers scene, without exact views
                 print(f"lentimux: note: {flag} has no effect with --frames", file=sys.stderr)
@@ -602,7 +602,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
         return EXIT_OK
     scene = make_scene(args.scene, width, height)
     color, nearness = scene.frame()
-    positions = camera_positions(views)  # refused counts refused here, before any file
+    positions = camera_positions(views)  # a view count it refuses is refused before any file
     views_seen = [scene.view(float(s), disparity, convergence)[0] for s in positions]
     make_room()
     color_path = io.write_image(args.directory / "color_0001.png", color, 8)
@@ -1066,7 +1066,7 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("directory", type=Path, help="where the files go (created if missing)")
     sample.add_argument(
         "--scene",
-        default="layers",
+        default="layers",  # renderer.scenes.DEFAULT_SCENE; literal, as --help imports no numpy
         choices=("layers", "smooth", "text"),
         help="ground-truth scene (default layers)",
     )

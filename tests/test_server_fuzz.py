@@ -661,8 +661,8 @@ def test_details_do_not_leak_scratch_paths(
 def test_a_profile_is_a_name_never_a_server_path(
     client: TestClient, blobs: dict[str, bytes], tmp_path: Path, content: bytes | None
 ) -> None:
-    # A ``*.toml`` path used to be read from the server's disk: an undecodable or
-    # too deeply nested file was a 500, any other an oracle of what is there.
+    # A ``*.toml`` path is taken as a name, never read from the server's disk: else an
+    # undecodable or too deeply nested file would be a 500, any other an oracle of what is there.
     if content is None:
         path = Path(__file__).resolve().parents[1] / "configs" / "default.toml"
     else:
@@ -716,8 +716,8 @@ def test_a_multipart_epilogue_is_no_cut(client: TestClient, blobs: dict[str, byt
 
 
 def test_rejected_form_closes_its_upload_files(client: TestClient, blobs: dict[str, bytes]):
-    # A form refused in _read_form (a field twice, a stray file field) used to
-    # leave its UploadFiles to the garbage collector.
+    # A form refused in _read_form (a field twice, a stray file field) closes its
+    # UploadFiles itself, not leaving them to the garbage collector.
     twice = list(good_files(blobs).items()) + [("views", (None, b"4")), ("views", (None, b"5"))]
     stray = list(good_files(blobs).items()) + [("extra", ("x.png", blobs["color_png"]))]
     with warnings.catch_warnings(record=True) as caught:
