@@ -19,12 +19,17 @@ method, a hole fill, the weave): ``lentimux batch`` counts it among what decides
 frame, so a shot rendered by an earlier revision is rendered again, never mixed.
 2: the hole fill reads its one texel NEAREST; stretch draws the rubber sheet."""
 
-from .atlas import AtlasLayout, layout_for, quilt_path  # noqa: E402
+from .atlas import (  # noqa: E402
+    AtlasLayout,
+    layout_for,
+    panel_layout,  # noqa: E402
+    quilt_path,
+)
 from .depth import DepthSpec  # noqa: E402
 from .errors import GPUError, InputError, LentimuxError, ProfileError, ShaderError  # noqa: E402
 from .frame import Frame  # noqa: E402
 from .loading import LoadedFrame, frame_from_arrays, load_frame  # noqa: E402
-from .pipeline import Renderer, RenderResult, panel_layout  # noqa: E402
+from .pipeline import Renderer, RenderResult  # noqa: E402
 from .profiles import Profile, load_profile  # noqa: E402
 from .views import SynthesisSettings  # noqa: E402
 

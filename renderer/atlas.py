@@ -14,10 +14,14 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import InputError
+
+if TYPE_CHECKING:
+    from .profiles import Profile
 
 _QUILT_SUFFIX = re.compile(r"_qs(\d+)x(\d+)a(\d+(?:\.\d+)?)$")
 
@@ -165,3 +169,15 @@ def parse_quilt_name(path: Path) -> tuple[int, int, float] | None:
     if not match:
         return None
     return int(match.group(1)), int(match.group(2)), float(match.group(3))
+
+
+def panel_layout(profile: Profile, views: int, view_aspect: float) -> AtlasLayout:
+    """The quilt for weaving onto ``profile``'s panel: panel-sized, as the seed sizes its atlas."""
+    columns, rows = profile.atlas.columns, profile.atlas.rows
+    if columns is not None and rows is not None and columns * rows < views:
+        columns = rows = None  # the profile's quilt is for fewer views than asked for
+    width, height = profile.panel.width, profile.panel.height
+    try:
+        return layout_for(views, width, height, view_aspect, columns, rows)
+    except InputError as exc:  # a panel too small for its views: named with its profile
+        raise InputError(f"profile {profile.name}: panel {width}x{height}: {exc}") from None

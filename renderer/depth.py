@@ -289,3 +289,18 @@ def _taps(src_size: int, dst_size: int) -> tuple[np.ndarray, np.ndarray, np.ndar
     upper = np.minimum(lower + 1, src_size - 1)
     frac = (coord - lower).astype(np.float32)
     return lower, upper, frac
+
+
+def nearness_blocks(nearness: np.ndarray, block: int) -> np.ndarray:
+    """(H, ceil(W / block), 2) float32: the smallest and largest nearness of each
+    run of ``block`` pixels in each row (the last run takes the row's last pixels)."""
+    height, width = nearness.shape
+    runs = -(-width // block)
+    padded = np.pad(nearness, ((0, 0), (0, runs * block - width)), mode="edge")
+    ranges = np.empty((height, runs, 2), dtype=np.float32)
+    low, high = ranges[:, :, 0], ranges[:, :, 1]
+    low[...] = high[...] = padded[:, 0::block]
+    for offset in range(1, block):  # strided slices: far faster than a reduction over the block
+        np.minimum(low, padded[:, offset::block], out=low)
+        np.maximum(high, padded[:, offset::block], out=high)
+    return ranges

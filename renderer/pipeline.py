@@ -33,7 +33,7 @@ import moderngl
 import numpy as np
 
 from . import mrt, shaders
-from .atlas import AtlasLayout, layout_for
+from .atlas import AtlasLayout, layout_for, panel_layout
 from .color import is_srgb
 from .context import create_context, gil_free_finish, gl_info
 from .depth import UNIT_RANGE_SLACK, check_unit_range
@@ -86,18 +86,6 @@ class RenderResult:
     panel: np.ndarray | None = None
     atlas: np.ndarray | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)
-
-
-def panel_layout(profile: Profile, views: int, view_aspect: float) -> AtlasLayout:
-    """The quilt for weaving onto ``profile``'s panel: panel-sized, as the seed sizes its atlas."""
-    columns, rows = profile.atlas.columns, profile.atlas.rows
-    if columns is not None and rows is not None and columns * rows < views:
-        columns = rows = None  # the profile's quilt is for fewer views than asked for
-    width, height = profile.panel.width, profile.panel.height
-    try:
-        return layout_for(views, width, height, view_aspect, columns, rows)
-    except InputError as exc:  # a panel too small for its views: named with its profile
-        raise InputError(f"profile {profile.name}: panel {width}x{height}: {exc}") from None
 
 
 KEPT_GRIDS = 4
@@ -1252,21 +1240,6 @@ def _prepared_nearness(nearness: np.ndarray, what: str) -> tuple[np.ndarray, tup
         nearness = np.clip(nearness, 0.0, 1.0)
         low, high = max(low, 0.0), min(high, 1.0)
     return nearness, (low, high)
-
-
-def nearness_blocks(nearness: np.ndarray, block: int) -> np.ndarray:
-    """(H, ceil(W / block), 2) float32: the smallest and largest nearness of each
-    run of ``block`` pixels in each row (the last run takes the row's last pixels)."""
-    height, width = nearness.shape
-    runs = -(-width // block)
-    padded = np.pad(nearness, ((0, 0), (0, runs * block - width)), mode="edge")
-    ranges = np.empty((height, runs, 2), dtype=np.float32)
-    low, high = ranges[:, :, 0], ranges[:, :, 1]
-    low[...] = high[...] = padded[:, 0::block]
-    for offset in range(1, block):  # strided slices: far faster than a reduction over the block
-        np.minimum(low, padded[:, offset::block], out=low)
-        np.maximum(high, padded[:, offset::block], out=high)
-    return ranges
 
 
 def _search_shape(steps_per_nearness: float, ranges: list[tuple[float, float]]) -> tuple[bool, int]:

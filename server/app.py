@@ -35,11 +35,11 @@ from starlette.requests import ClientDisconnect
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from renderer import __version__, io
-from renderer.atlas import compose
+from renderer.atlas import compose, panel_layout
 from renderer.errors import InputError, ProfileError
 from renderer.lookingglass import parse_visual_json, profile_from_calibration
 from renderer.patterns import PATTERNS, pattern_views
-from renderer.pipeline import Renderer, panel_layout
+from renderer.pipeline import Renderer
 from renderer.profiles import (
     PROFILE_NAME_RULE,
     Profile,

@@ -31,8 +31,9 @@ def run_bench(
 ) -> dict[str, Any]:
     import numpy as np
 
+    from renderer.atlas import panel_layout
     from renderer.frame import Frame
-    from renderer.pipeline import Renderer, panel_layout
+    from renderer.pipeline import Renderer
     from renderer.profiles import load_profile
     from renderer.scenes import DEFAULT_SCENE, make_scene
     from renderer.views import SynthesisSettings
@@ -268,8 +269,9 @@ def run_seed_table(
     """
     import numpy as np
 
+    from renderer.atlas import panel_layout
     from renderer.frame import Frame
-    from renderer.pipeline import Renderer, panel_layout
+    from renderer.pipeline import Renderer
     from renderer.profiles import load_profile
     from renderer.scenes import DEFAULT_SCENE, make_scene
     from renderer.views import SynthesisSettings

@@ -262,9 +262,9 @@ def _check_outputs_apart(outputs: dict[str, Path | None], inputs: list[Path | No
 
 def cmd_render(args: argparse.Namespace) -> int:
     from renderer import io
-    from renderer.atlas import quilt_path
+    from renderer.atlas import panel_layout, quilt_path
     from renderer.loading import load_frame
-    from renderer.pipeline import Renderer, panel_layout
+    from renderer.pipeline import Renderer
     from renderer.profiles import load_profile
 
     if args.output is None and args.atlas is None and args.two_dz is None:
@@ -481,9 +481,9 @@ def _weave_quilt(args: argparse.Namespace) -> int:
 
 def cmd_pattern(args: argparse.Namespace) -> int:
     from renderer import io
-    from renderer.atlas import compose
+    from renderer.atlas import compose, panel_layout
     from renderer.patterns import pattern_views
-    from renderer.pipeline import Renderer, panel_layout
+    from renderer.pipeline import Renderer
     from renderer.profiles import load_profile
 
     _check_output(args.output, "the pattern")

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from renderer import AtlasLayout, Frame, GPUError, InputError, Renderer, SynthesisSettings
-from renderer.pipeline import KEPT_GRIDS, panel_layout
+from renderer.atlas import panel_layout
+from renderer.pipeline import KEPT_GRIDS
 from renderer.profiles import load_profile
 from renderer.scenes import make_scene
 

@@ -377,7 +377,8 @@ def test_a_mesh_grid_far_finer_than_the_frame_is_refused(gpu: Renderer) -> None:
 def test_the_local_nearness_ranges_match_their_numpy_reference(
     gpu: Renderer, rng: np.random.Generator
 ) -> None:
-    from renderer.pipeline import NEARNESS_BLOCK, nearness_blocks
+    from renderer.depth import nearness_blocks
+    from renderer.pipeline import NEARNESS_BLOCK
 
     nearness = rng.random((7, 100)).astype(np.float32)  # 100 = 6 blocks of 16 and 4 pixels
     gpu.upload(Frame(np.zeros((7, 100, 3), np.float32), nearness))
