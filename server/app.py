@@ -119,6 +119,15 @@ class CountRequests:
             await self.app(scope, receive, observed)
         except ClientDisconnect:  # gone while sending its body: no one to answer
             status = 499
+        except asyncio.CancelledError:
+            # uvicorn cancels the requests still open when the shutdown grace
+            # (LENTIMUX_SHUTDOWN_GRACE_S) runs out; their clients hear so, not a bare 500.
+            # The request ends here, answered: nothing above it waits for its result.
+            if started:
+                raise
+            response = error_response(503, "shutting_down", "the server is shutting down")
+            status = response.status_code
+            await response(scope, receive, send)
         except Exception as exc:  # mapped like every other error; never a bare 500 page
             if started:
                 raise

@@ -962,7 +962,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
     except ValidationError as exc:
         problems = []
         for item in exc.errors():
-            name = str(item["loc"][0]) if item["loc"] else "settings"
+            if not item["loc"]:  # a rule across settings: its message names them
+                problems.append(validation_message(item))
+                continue
+            name = str(item["loc"][0])
             where = (
                 f"--{name.replace('_', '-')}" if name in overrides else f"LENTIMUX_{name.upper()}"
             )
@@ -974,12 +977,16 @@ def cmd_serve(args: argparse.Namespace) -> int:
             "or pass --allow-open-bind to accept anyone on the network"
         )
     _check_can_listen(settings.host, settings.port)
+    app = create_app(settings)
+    # The GL context first: a device that is not there is one line (exit 3), not the
+    # traceback of a failed startup. The app's startup then finds the worker running.
+    app.state.worker.start()
     uvicorn.run(
-        create_app(settings),
+        app,
         host=settings.host,
         port=settings.port,
         log_level="info",
-        timeout_graceful_shutdown=10,
+        timeout_graceful_shutdown=settings.shutdown_grace_s,
     )
     return EXIT_OK
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import ipaddress
 from pathlib import Path
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -30,6 +30,9 @@ class ServerSettings(BaseSettings):
     request_timeout_s: float = Field(60.0, gt=0.0, le=3600.0)
     """After this long a render's client gets 503; its job is dropped if it has not begun
     (one already on the GL thread runs to its end: a draw cannot be interrupted)."""
+    shutdown_grace_s: float = Field(10.0, ge=0.0, le=3600.0)
+    """On SIGTERM, how long requests in flight may go on; those still open then are
+    answered 503 ``shutting_down`` (a render already on the GL thread runs to its end)."""
     max_upload_bytes: int = Field(256 * 1024 * 1024, ge=1024)
     """Largest request body."""
     max_pixels: int = Field(64 * 1024 * 1024, ge=1)
@@ -61,6 +64,16 @@ class ServerSettings(BaseSettings):
         if path.exists() and not path.is_dir():
             raise ValueError(f"{path} is a file, not a folder of profiles")
         return path
+
+    @model_validator(mode="after")
+    def _render_token_needs_a_token(self) -> ServerSettings:
+        # Asked to guard renders with no token to guard them with: they would be open.
+        if self.token_for_render and self.token is None:
+            raise ValueError(
+                "LENTIMUX_TOKEN_FOR_RENDER asks renders for a token, but LENTIMUX_TOKEN "
+                "sets none: renders would be open to anyone"
+            )
+        return self
 
     def bind_is_loopback(self) -> bool:
         if self.host == "localhost":

@@ -2,8 +2,9 @@
 
 Requests submit a job (a function of the :class:`Renderer`) and await its
 future. A full queue refuses at once (:class:`QueueFull`) instead of piling
-up; a job whose future was cancelled (timeout, client gone) is skipped; a job
-that raises hands the exception to its caller and the worker goes on.
+up; a job whose future was cancelled (timeout, client gone) is skipped, and
+gives its place in the queue back at once; a job that raises hands the
+exception to its caller and the worker goes on.
 """
 
 from __future__ import annotations
@@ -26,7 +27,12 @@ class QueueFull(Exception):
 
 class RenderWorker:
     def __init__(self, queue_size: int, device: int | None = None) -> None:
-        self._jobs: queue.Queue[tuple[Job, Future[Any]] | None] = queue.Queue(maxsize=queue_size)
+        # The bound is kept on the jobs still wanted (``_waiting``), not on the queue's
+        # items: a job cancelled while queued stays an item until the worker skips it,
+        # but holds no place that a new request could have.
+        self._jobs: queue.Queue[tuple[Job, Future[Any]] | None] = queue.Queue()
+        self._queue_size = queue_size
+        self._waiting: set[Future[Any]] = set()
         self._device = device
         self._started = threading.Event()
         self._startup_error: BaseException | None = None
@@ -34,11 +40,15 @@ class RenderWorker:
         self.gl_info: dict[str, Any] = {}
         self._thread = threading.Thread(target=self._run, name="lentimux-render", daemon=True)
         self._stopping = False
-        self._door = threading.Lock()  # submit's check and put, against stop's drain
+        # submit's check and put, against stop's drain; re-entrant, as a job that stop()
+        # cancels forgets itself (_forget) under the same lock.
+        self._door = threading.RLock()
 
     def start(self) -> None:
-        """Start the thread and wait until its GL context exists (or failed)."""
-        self._thread.start()
+        """Start the thread and wait until its GL context exists (or failed); once started,
+        another call only reports how that went."""
+        if not self._started.is_set() and not self._thread.is_alive():
+            self._thread.start()
         self._started.wait()
         if self._startup_error is not None:
             raise self._startup_error
@@ -56,6 +66,7 @@ class RenderWorker:
         try:
             while (item := self._jobs.get()) is not None:
                 job, future = item
+                self._forget(future)
                 if not future.set_running_or_notify_cancel():
                     continue  # abandoned while waiting
                 try:
@@ -70,11 +81,16 @@ class RenderWorker:
         with self._door:
             if self._stopping or not self.alive:
                 raise GPUError("the render worker is not running")
-            try:
-                self._jobs.put_nowait((job, future))
-            except queue.Full:
-                raise QueueFull("the render queue is full; retry shortly") from None
+            if len(self._waiting) >= self._queue_size:
+                raise QueueFull("the render queue is full; retry shortly")
+            self._waiting.add(future)
+            self._jobs.put_nowait((job, future))
+        future.add_done_callback(self._forget)  # cancelled while queued: its place is free
         return future
+
+    def _forget(self, future: Future[Any]) -> None:
+        with self._door:
+            self._waiting.discard(future)
 
     @property
     def alive(self) -> bool:
@@ -82,11 +98,12 @@ class RenderWorker:
 
     @property
     def depth(self) -> int:
-        return self._jobs.qsize()
+        """Jobs queued and still wanted (not yet running, not cancelled)."""
+        return len(self._waiting)
 
     @property
     def saturated(self) -> bool:
-        return self._jobs.full()
+        return len(self._waiting) >= self._queue_size
 
     def stop(self, running_for: float = 30.0) -> None:
         """Cancel the jobs still queued (their callers are answered as cancelled, and

@@ -563,6 +563,31 @@ def test_stopping_the_worker_cancels_what_is_queued_and_closes_the_renderer() ->
         worker.submit(job(9))
 
 
+def test_a_job_cancelled_while_queued_gives_its_place_back_at_once() -> None:
+    # A client that left frees its place in the queue then, not when the worker
+    # reaches its job: until then a full queue of jobs no one waits for refused others.
+    from server.worker import QueueFull
+
+    worker = RenderWorker(queue_size=2)
+    worker.start()
+    rendered: list[str] = []
+    try:
+        with _worker_held(worker):
+            left = worker.submit(lambda _renderer: rendered.append("left"))
+            worker.submit(lambda _renderer: rendered.append("stayed"))
+            assert worker.saturated and worker.depth == 2
+            with pytest.raises(QueueFull):
+                worker.submit(lambda _renderer: rendered.append("refused"))
+            assert left.cancel()
+            assert worker.depth == 1 and not worker.saturated
+            late = worker.submit(lambda _renderer: rendered.append("late"))
+            assert worker.saturated
+        late.result(10)
+        assert rendered == ["stayed", "late"] and worker.depth == 0
+    finally:
+        worker.stop()
+
+
 def test_a_request_whose_job_the_stopping_worker_cancels_is_told(
     tmp_path: Path, frame_files: dict[str, bytes]
 ) -> None:
@@ -821,6 +846,18 @@ def test_serve_names_the_flag_or_variable_at_fault() -> None:
         busy = lentimux("serve", "--port", taken.getsockname()[1])
     assert busy.returncode == 2 and "cannot listen on 127.0.0.1" in busy.stderr
     assert len(busy.stderr.strip().splitlines()) == 1, busy.stderr
+    open_renders = lentimux("serve", env={"LENTIMUX_TOKEN_FOR_RENDER": "1"})
+    assert open_renders.returncode == 2 and open_renders.stderr.strip() == (
+        "lentimux: error: LENTIMUX_TOKEN_FOR_RENDER asks renders for a token, "
+        "but LENTIMUX_TOKEN sets none: renders would be open to anyone"
+    )
+    grace = lentimux("serve", env={"LENTIMUX_SHUTDOWN_GRACE_S": "-1"})
+    assert grace.returncode == 2 and "LENTIMUX_SHUTDOWN_GRACE_S: Input should be greater" in (
+        grace.stderr
+    )
+    device = lentimux("serve", "--device", "7", "--port", "0")
+    assert device.returncode == 2 and len(device.stderr.strip().splitlines()) == 1, device.stderr
+    assert "there is no EGL device 7" in device.stderr
 
 
 def test_bodies_that_are_not_json_are_told_so(client: TestClient) -> None:

@@ -23,6 +23,7 @@ import time
 from collections import Counter
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -77,11 +78,19 @@ def stop(process: subprocess.Popen[bytes]) -> None:
 
 @pytest.fixture
 def server(tmp_path: Path) -> Iterator[Server]:
+    with running_server(tmp_path) as started:
+        yield started
+
+
+@contextmanager
+def running_server(tmp_path: Path, **settings: str) -> Iterator[Server]:
+    """A ``lentimux serve`` process, ready; ``settings`` are LENTIMUX_* variables."""
     port = free_port()
     log = tmp_path / "server.log"
     env = {
         **os.environ,
         "LENTIMUX_QUEUE_SIZE": str(QUEUE_SIZE),
+        **{f"LENTIMUX_{name.upper()}": value for name, value in settings.items()},
         "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
     }
     command = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1"]
@@ -304,3 +313,56 @@ def test_a_client_gone_mid_upload_is_counted_as_gone(server: Server) -> None:
     counted = [line for line in metrics.splitlines() if 'route="/v1/render"' in line]
     assert any('status="499"' in line and line.endswith(" 3.0") for line in counted), counted
     assert not any('status="500"' in line for line in counted), counted
+
+
+def test_requests_open_when_the_shutdown_grace_ends_are_answered_503(tmp_path: Path) -> None:
+    """SIGTERM with a long render running and a request queued behind it: when the grace
+    (LENTIMUX_SHUTDOWN_GRACE_S) ends, both clients get a JSON 503 with Retry-After, not
+    uvicorn's bare 500, and the server exits once the render on the GL thread is done."""
+    with tempfile.TemporaryDirectory(prefix="lentimux-grace-") as scratch:
+        directory = Path(scratch)
+        big = encode_png(directory, "big.png", np.full((540, 960, 3), 120, np.uint8), 8)
+        small = encode_png(directory, "small.png", np.full((H, W, 3), 60, np.uint8), 8)
+        depth_big = encode_png(directory, "db.png", np.full((540, 960), 0.5, np.float32), 16)
+        depth_small = encode_png(directory, "ds.png", np.full((H, W), 0.5, np.float32), 16)
+    answers: dict[str, httpx.Response] = {}
+
+    def post(name: str, files: dict[str, tuple[str, bytes]], fields: dict[str, str]) -> None:
+        with httpx.Client(base_url=server.url, timeout=httpx.Timeout(120.0)) as client:
+            answers[name] = client.post("/v1/render", files=files, data=fields)
+
+    with running_server(tmp_path, shutdown_grace_s="1") as server:
+        # The blocker keeps the one render worker busy for seconds: 32 views, a mesh per view.
+        blocker = threading.Thread(
+            target=post,
+            args=("blocker", {"color": ("b.png", big), "depth": ("d.png", depth_big)}),
+            kwargs={"fields": {"method": "mesh", "views": "32"}},
+        )
+        blocker.start()
+        time.sleep(1.0)  # the blocker is decoded and rendering by now
+        queued = threading.Thread(
+            target=post,
+            args=("queued", {"color": ("s.png", small), "depth": ("d.png", depth_small)}, {}),
+        )
+        queued.start()
+        time.sleep(0.5)
+        server.process.send_signal(signal.SIGTERM)
+        blocker.join(120)
+        queued.join(120)
+        server.process.wait(timeout=120)
+        log = server.log_text()
+    if answers["blocker"].status_code == 200:
+        # On llvmpipe (CI) the blocker takes seconds; a fast GPU can finish it
+        # within the grace, and then there is nothing to check.
+        pytest.skip("the renderer finished the blocking job within the shutdown grace")
+    for name in ("blocker", "queued"):
+        response = answers[name]
+        assert response.status_code == 503, (name, response.status_code, response.text)
+        assert response.json() == {
+            "error": "shutting_down",
+            "detail": "the server is shutting down",
+        }, name
+        assert response.headers["retry-after"] == "5", name
+    # uvicorn ends by raising the signal it was stopped with again: killed by SIGTERM.
+    assert server.process.returncode in (0, -signal.SIGTERM), log[-3000:]
+    assert "Traceback" not in log and "Application shutdown complete" in log, log[-3000:]
