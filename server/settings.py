@@ -30,8 +30,8 @@ class ServerSettings(BaseSettings):
     request_timeout_s: float = Field(60.0, gt=0.0, le=3600.0)
     """After this long a render's client gets 503; its job is dropped if it has not begun
     (one already on the GL thread runs to its end: a draw cannot be interrupted)."""
-    shutdown_grace_s: float = Field(10.0, ge=0.0, le=3600.0)
-    """On SIGTERM, how long requests in flight may go on; those still open then are
+    shutdown_grace_s: int = Field(10, ge=0, le=3600)
+    """On SIGTERM, how many seconds requests in flight may go on; those still open then are
     answered 503 ``shutting_down`` (a render already on the GL thread runs to its end)."""
     max_upload_bytes: int = Field(256 * 1024 * 1024, ge=1024)
     """Largest request body."""
