@@ -140,7 +140,14 @@ class CountRequests:
             route = scope.get("route")
             matched = scope.get("path") if "endpoint" in scope else "unmatched"
             path = getattr(route, "path", matched)
-            self.metrics.requests.labels(path, scope.get("method", ""), str(status)).inc()
+            method = scope.get("method", "")
+            # A client may send any word as a method: each would be a series of its own.
+            method = method if method in HTTP_METHODS else "other"
+            self.metrics.requests.labels(path, method, str(status)).inc()
+
+
+HTTP_METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "DELETE", "OPTIONS", "PATCH"})
+"""The methods counted by name in the request metrics; any other is ``other``."""
 
 
 class BodyLimit:
@@ -461,6 +468,12 @@ def _check_query(request: Request, allowed: set[str]) -> None:
         raise OptionsError(f"query parameter(s) given twice: {', '.join(twice)}")
 
 
+def _no_query(request: Request) -> None:
+    """For the profile routes that read no query parameter: ``DELETE ...?replace=1``
+    or a typo must not pass unseen (a delete would be done by then)."""
+    _check_query(request, set())
+
+
 def _profile_name(name: str) -> str:
     """A profile named by a client: a name, never a path on the server."""
     if not is_profile_name(name):
@@ -541,6 +554,7 @@ def _pair(name: str, raw: str) -> tuple[int, int]:
 
 def _profiles_router(settings: ServerSettings) -> APIRouter:
     router = APIRouter(prefix="/v1/profiles", tags=["profiles"])
+    reads_no_query = [Depends(_no_query)]
     shipped = configs_dir()
     # Looking whether a profile is there and storing it are one step: two writes of
     # one name at once would both answer 201, or both pass an import's 409.
@@ -553,7 +567,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
     def require_write(request: Request) -> None:
         _require_token(settings, request)
 
-    @router.get("", summary="List shipped and user profiles")
+    @router.get("", summary="List shipped and user profiles", dependencies=reads_no_query)
     def list_profiles() -> list[dict[str, Any]]:
         """Every profile; a user file that does not load is listed with its error, not
         served, so that one bad file neither hides the others nor fails the list."""
@@ -566,7 +580,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
                 listed.append({"name": name, "source": "user", "error": reason})
         return listed
 
-    @router.get("/{name}", summary="One profile")
+    @router.get("/{name}", summary="One profile", dependencies=reads_no_query)
     def get_profile(name: str) -> dict[str, Any]:
         profile = _named_profile(settings, name)
         path = available_profiles(settings.profiles_dir).get(name)
@@ -575,7 +589,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
     @router.put(
         "/{name}",
         summary="Create or replace a user profile",
-        dependencies=[Depends(require_write)],
+        dependencies=[Depends(require_write), *reads_no_query],
         responses={201: {"description": "Created (200: replaced)"}},
         # The body is read here, after the token: FastAPI would decode it before.
         openapi_extra={
@@ -664,7 +678,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         "/{name}",
         status_code=204,
         summary="Delete a user profile",
-        dependencies=[Depends(require_write)],
+        dependencies=[Depends(require_write), *reads_no_query],
     )
     def delete_profile(name: str) -> Response:
         _profile_name(name)
@@ -776,7 +790,12 @@ def _ops_router(worker: RenderWorker, metrics: Metrics) -> APIRouter:
         headers = {k: v for k, v in answer.headers.items() if k.lower() == "retry-after"}
         return Response(status_code=answer.status_code, headers=headers)
 
-    @router.get("/metrics", summary="Prometheus metrics")
+    @router.get(
+        "/metrics",
+        summary="Prometheus metrics",
+        response_class=Response,
+        responses={200: {"content": {"text/plain": {}}, "description": "Prometheus text format"}},
+    )
     def prometheus() -> Response:
         return Response(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)
 

@@ -421,11 +421,19 @@ def test_ops_endpoints(client: TestClient, frame_files: dict[str, bytes]) -> Non
         ("/v1/profiles/{name}/from-visual-json", "post"),
     ):
         assert {"200", "201"} <= set(spec["paths"][path][method]["responses"]), (path, method)
+    metrics_media = spec["paths"]["/metrics"]["get"]["responses"]["200"]["content"]
+    assert list(metrics_media) == ["text/plain"]
+    assert client.get("/metrics").headers["content-type"].startswith("text/plain")
     _error(client.get("/nowhere"), 404, "not_found")
+    for invented in ("XYZZY1", "XYZZY2"):
+        client.request(invented, "/nowhere")
     counted = client.get("/metrics").text
     for route, status in (("/docs", 200), ("/openapi.json", 200), ("unmatched", 404)):
         label = f'lentimux_http_requests_total{{method="GET",route="{route}",status="{status}"}}'
         assert label in counted
+    # Methods a client invents are one series, not one each.
+    assert "XYZZY" not in counted
+    assert 'lentimux_http_requests_total{method="other",route="unmatched"' in counted
 
 
 def test_a_render_past_its_time_is_503_and_dropped_unrun(
@@ -729,6 +737,17 @@ def test_unknown_query_parameters_are_refused(
     upload = {"packed": ("p.png", frame_files["packed"])}
     response = client.post("/v1/render?views=3", files=upload, data={"profile": "small"})
     assert "views" in _error(response, 422, "invalid_option")
+    for method, path in [
+        ("GET", "/v1/profiles"),
+        ("GET", "/v1/profiles/small"),
+        ("PUT", "/v1/profiles/small"),
+        ("DELETE", "/v1/profiles/small"),
+    ]:
+        refused = client.request(method, f"{path}?replace=1", json=SMALL)
+        detail = _error(refused, 422, "invalid_option")
+        assert detail == "unknown query parameter(s) replace", (method, path)
+    assert client.get("/v1/profiles/small").status_code == 200, "the refused DELETE kept it"
+    assert client.get("/healthz?probe=1").status_code == 200  # probes may add what they like
 
 
 def test_media_types_in_any_case(client: TestClient, frame_files: dict[str, bytes]) -> None:
