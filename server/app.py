@@ -61,7 +61,7 @@ from server.errors import (
 from server.images import MEDIA_TYPES, decode_frame, encode
 from server.options import INPUT_FIELDS, OptionsError, flags_as_fields, parse_options
 from server.settings import ServerSettings
-from server.worker import RenderWorker
+from server.worker import QueueFull, RenderWorker
 
 OUTPUTS = ("panel", "atlas")
 FORMATS = ("png", "tiff", "exr")
@@ -294,6 +294,8 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
                 f"unknown query parameter(s) {', '.join(sorted(request.query_params))}: "
                 "render options are form fields",
             )
+        if worker.saturated:  # said before the upload is read and decoded, not after
+            raise QueueFull("the render queue is full; retry shortly")
         started = time.perf_counter()
         files, fields = await _read_form(request)
         output = fields.pop("output", "panel")
@@ -468,6 +470,22 @@ def _check_query(request: Request, allowed: set[str]) -> None:
         raise OptionsError(f"query parameter(s) given twice: {', '.join(twice)}")
 
 
+PROFILE_BODY_LIMIT = 1024 * 1024
+"""Largest profile or visual.json body: a profile is a few hundred bytes, and every
+profile stored is sent whole by each listing."""
+
+
+async def _profile_body(request: Request) -> bytes:
+    body = bytearray()
+    async for chunk in request.stream():
+        body += chunk
+        if len(body) > PROFILE_BODY_LIMIT:
+            raise ServiceError(
+                413, "too_large", f"body: a profile is at most {PROFILE_BODY_LIMIT} bytes"
+            )
+    return bytes(body)
+
+
 def _no_query(request: Request) -> None:
     """For the profile routes that read no query parameter: ``DELETE ...?replace=1``
     or a typo must not pass unseen (a delete would be done by then)."""
@@ -601,7 +619,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
     )
     async def put_profile(name: str, request: Request, response: Response) -> dict[str, Any]:
         _profile_name(name)
-        body = _json_object(await request.body(), request.headers.get("content-type", ""))
+        body = _json_object(await _profile_body(request), request.headers.get("content-type", ""))
         if is_shipped(name):
             raise ServiceError(
                 409, "shipped_profile", f"{name}: shipped profiles cannot be overwritten"
@@ -643,7 +661,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
             raise ServiceError(
                 409, "shipped_profile", f"{name}: shipped profiles cannot be overwritten"
             )
-        raw = await request.body()
+        raw = await _profile_body(request)
         if not raw.strip():
             raise ServiceError(422, "invalid_request", "body: a JSON object is required")
         content_type = request.headers.get("content-type", "").lower()

@@ -526,6 +526,9 @@ def test_a_full_queue_answers_503_and_the_worker_survives(
         response = _render(busy, {"packed": frame_files["packed"]})
         assert _error(response, 503, "queue_full") == "the render queue is full; retry shortly"
         assert response.headers["retry-after"]
+        # Told before the upload is read: not even a body that is no form is looked at.
+        unread = busy.post("/v1/render", content=b"no form", headers={"content-type": "text/plain"})
+        _error(unread, 503, "queue_full")
         _error(busy.get("/readyz"), 503, "queue_full")
         probed = busy.head("/readyz")
         assert probed.status_code == 503 and probed.headers["retry-after"] == "1"
@@ -768,6 +771,18 @@ def test_media_types_in_any_case(client: TestClient, frame_files: dict[str, byte
         "/v1/profiles/cased", content=b"{}", headers={"content-type": "Application/JSON"}
     )
     assert put.status_code == 201, put.text
+
+
+def test_a_profile_body_over_a_mebibyte_is_refused_and_nothing_stored(client: TestClient) -> None:
+    # Every listing sends every stored profile whole: one huge profile would weigh on all.
+    huge = {**SMALL, "description": "x" * (1024 * 1024)}
+    detail = _error(client.put("/v1/profiles/huge", json=huge), 413, "too_large")
+    assert detail == "body: a profile is at most 1048576 bytes"
+    _error(client.get("/v1/profiles/huge"), 404, "profile_not_found")
+    padded = b'{"serial": "' + b"x" * (1024 * 1024) + b'"}'
+    imported = client.post("/v1/profiles/huge/from-visual-json", content=padded)
+    _error(imported, 413, "too_large")
+    assert client.put("/v1/profiles/huge", json={**SMALL, "description": "fits"}).status_code == 201
 
 
 def test_a_long_profile_name_is_told_the_limit(client: TestClient) -> None:
