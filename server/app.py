@@ -151,15 +151,16 @@ HTTP_METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "DELETE", "OPTIONS", "PA
 
 
 class BodyLimit:
-    """Refuses request bodies over ``limit`` bytes with 413, declared or streamed.
+    """Refuses request bodies over ``limit`` bytes with 413, declared or streamed, and
+    bodies that stop arriving (no byte for ``idle_s`` seconds) with 408.
 
-    A streamed body that crosses the limit ends the request's input; whatever
-    the app then raises (it may arrive wrapped by other middleware), the
-    answer is this 413, unless a response had already begun.
+    Either ends the request's input; whatever the app then raises (it may arrive
+    wrapped by other middleware), the answer is this 413 or 408, unless a
+    response had already begun.
     """
 
-    def __init__(self, app: ASGIApp, limit: int) -> None:
-        self.app, self.limit = app, limit
+    def __init__(self, app: ASGIApp, limit: int, idle_s: float) -> None:
+        self.app, self.limit, self.idle_s = app, limit, idle_s
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -170,33 +171,44 @@ class BodyLimit:
         if declared is not None and declared.isdigit() and int(declared) > self.limit:
             await too_large(scope, receive, send)
             return
-        seen, exceeded, started = 0, False, False
+        stalled = error_response(
+            408, "upload_stalled", f"no part of the request body came for {self.idle_s:g} s"
+        )
+        seen, refusal, body_done, started = 0, None, False, False
 
         async def counted() -> Message:
-            nonlocal seen, exceeded
-            message = await receive()
+            nonlocal seen, refusal, body_done
+            if body_done:  # after the body only a disconnect comes, whenever it does
+                return await receive()
+            try:
+                async with asyncio.timeout(self.idle_s):
+                    message = await receive()
+            except TimeoutError:
+                refusal = stalled
+                raise ServiceError(408, "upload_stalled", "the request body stopped") from None
+            body_done = message["type"] != "http.request" or not message.get("more_body")
             seen += len(message.get("body", b""))
             if seen > self.limit:
-                exceeded = True
+                refusal = too_large
                 raise ServiceError(413, "too_large", f"request body exceeds {self.limit} bytes")
             return message
 
         async def tracked(message: Message) -> None:
             nonlocal started
-            if exceeded and not started:
-                return  # the app's answer to a body it could not read (FastAPI: 400): 413 instead
+            if refusal is not None and not started:
+                return  # the app's answer to a body it could not read (FastAPI: 400): ours instead
             started = started or message["type"] == "http.response.start"
             await send(message)
 
         try:
             await self.app(scope, counted, tracked)
         except BaseException:
-            if not exceeded or started:
+            if refusal is None or started:
                 raise
-            await too_large(scope, receive, send)
+            await refusal(scope, receive, send)
             return
-        if exceeded and not started:
-            await too_large(scope, receive, send)
+        if refusal is not None and not started:
+            await refusal(scope, receive, send)
 
 
 def create_app(settings: ServerSettings | None = None) -> FastAPI:
@@ -226,7 +238,9 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     install_error_handlers(app)
 
     app.add_middleware(CountRequests, metrics=metrics)
-    app.add_middleware(BodyLimit, limit=settings.max_upload_bytes)
+    app.add_middleware(
+        BodyLimit, limit=settings.max_upload_bytes, idle_s=settings.upload_idle_timeout_s
+    )
     app.include_router(_render_router(settings, worker, metrics))
     app.include_router(_profiles_router(settings))
     app.include_router(_patterns_router(settings, worker))

@@ -33,6 +33,9 @@ class ServerSettings(BaseSettings):
     shutdown_grace_s: int = Field(10, ge=0, le=3600)
     """On SIGTERM, how many seconds requests in flight may go on; those still open then are
     answered 503 ``shutting_down`` (a render already on the GL thread runs to its end)."""
+    upload_idle_timeout_s: float = Field(30.0, gt=0.0, le=3600.0)
+    """A request body of which no byte came for this long is answered 408 and dropped:
+    a client stalled mid-upload holds no connection for ever."""
     max_upload_bytes: int = Field(256 * 1024 * 1024, ge=1024)
     """Largest request body."""
     max_pixels: int = Field(64 * 1024 * 1024, ge=1)

@@ -366,3 +366,32 @@ def test_requests_open_when_the_shutdown_grace_ends_are_answered_503(tmp_path: P
     # uvicorn ends by raising the signal it was stopped with again: killed by SIGTERM.
     assert server.process.returncode in (0, -signal.SIGTERM), log[-3000:]
     assert "Traceback" not in log and "Application shutdown complete" in log, log[-3000:]
+
+
+def test_an_upload_that_stops_arriving_is_answered_408_and_let_go(tmp_path: Path) -> None:
+    """Half a body, then nothing (the client still connected): after
+    LENTIMUX_UPLOAD_IDLE_TIMEOUT_S the server answers 408 and closes the connection,
+    instead of holding it for ever; it stays ready for the next client."""
+    body = b'--XYZ\r\nContent-Disposition: form-data; name="color"; filename="c.png"\r\n\r\n'
+    head = (
+        "POST /v1/render HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+        "Content-Type: multipart/form-data; boundary=XYZ\r\n"
+        f"Content-Length: {len(body) + 10_000}\r\n\r\n"
+    ).encode()
+    with running_server(tmp_path, upload_idle_timeout_s="1") as server:
+        port = int(server.url.rsplit(":", 1)[1])
+        with socket.create_connection(("127.0.0.1", port), timeout=15) as connection:
+            connection.sendall(head + body)
+            answer = b""
+            while chunk := connection.recv(65536):  # to the end: the server closes it
+                answer += chunk
+        status_line, _, rest = answer.partition(b"\r\n")
+        assert status_line == b"HTTP/1.1 408 Request Timeout", answer[:300]
+        assert rest.endswith(
+            b'{"error":"upload_stalled","detail":"no part of the request body came for 1 s"}'
+        ), rest[-300:]
+        with httpx.Client(base_url=server.url, timeout=10.0) as client:
+            assert client.get("/readyz").status_code == 200
+            metrics = client.get("/metrics").text
+        assert 'route="/v1/render",status="408"} 1.0' in metrics, metrics
+        assert "Traceback" not in server.log_text(), server.log_text()[-3000:]
