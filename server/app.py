@@ -56,6 +56,7 @@ from server.errors import (
     ServiceError,
     error_response,
     install_error_handlers,
+    log,
     response_for,
 )
 from server.images import MEDIA_TYPES, decode_frame, encode
@@ -144,6 +145,8 @@ class CountRequests:
             # A client may send any word as a method: each would be a series of its own.
             method = method if method in HTTP_METHODS else "other"
             self.metrics.requests.labels(path, method, str(status)).inc()
+            if status == 499:  # no answer went out, so no access line: one of ours instead
+                log.info("%s %s: the client left before its answer (499)", method, path)
 
 
 HTTP_METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "DELETE", "OPTIONS", "PATCH"})
@@ -219,6 +222,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:
         await run_in_threadpool(worker.start)
+        version = worker.gl_info.get("version", "")
+        log.info("rendering on %s (OpenGL %s)", worker.gl_renderer, version)
         metrics.gl.info(
             {"renderer": worker.gl_renderer, "version": str(worker.gl_info.get("version", ""))}
         )

@@ -313,6 +313,9 @@ def test_a_client_gone_mid_upload_is_counted_as_gone(server: Server) -> None:
     counted = [line for line in metrics.splitlines() if 'route="/v1/render"' in line]
     assert any('status="499"' in line and line.endswith(" 3.0") for line in counted), counted
     assert not any('status="500"' in line for line in counted), counted
+    left = "POST /v1/render: the client left before its answer (499)"
+    assert server.log_text().count(left) == 3, server.log_text()[-3000:]
+    assert "rendering on " in server.log_text()  # the GL renderer, named at startup
 
 
 def test_requests_open_when_the_shutdown_grace_ends_are_answered_503(tmp_path: Path) -> None:
