@@ -60,7 +60,13 @@ from server.errors import (
     response_for,
 )
 from server.images import MEDIA_TYPES, decode_frame, encode
-from server.options import INPUT_FIELDS, OptionsError, flags_as_fields, parse_options
+from server.options import (
+    INPUT_FIELDS,
+    OptionsError,
+    RenderOptions,
+    flags_as_fields,
+    parse_options,
+)
 from server.settings import ServerSettings
 from server.worker import QueueFull, RenderWorker
 
@@ -288,6 +294,65 @@ async def _await_job(request: Request, future: Future[Any], timeout: float) -> A
         raise
 
 
+RENDER_HEADERS: dict[str, dict[str, Any]] = {
+    f"X-Lentimux-{name}": {"description": what, "schema": {"type": "string"}}
+    for name, what in (
+        ("Profile", "the profile rendered for"),
+        ("Views", "views rendered"),
+        ("Method", "the synthesis method"),
+        ("Quilt", "the quilt's columns x rows"),
+        ("Tile", "a quilt tile's width x height (px)"),
+        ("Quilt-Suffix", "the quilt's file-name suffix (_qsCxRaA)"),
+        ("GL-Renderer", "the GL renderer that drew it"),
+        ("Decode-Ms", "time decoding the upload"),
+        ("Queue-Ms", "time waiting for the render worker"),
+        ("Render-Ms", "time rendering"),
+        ("Encode-Ms", "time encoding the answer"),
+        ("Notes", "options that changed nothing, and other notes (only when there are some)"),
+    )
+}
+"""The headers of a render's answer, for the OpenAPI description."""
+
+
+PAIRS = {
+    "quilt": "columns x rows, as 5x9",
+    "grid": "mesh grid nodes, width x height, as 480x270",
+    "view_size": "mrt render target, width x height px, as 960x540",
+}
+"""The render options that are pairs of numbers, sent as text."""
+
+
+def _render_form_schema() -> dict[str, Any]:
+    """The render form as JSON schema: the input files, the answer's form and every
+    render option (sent as text; pairs such as ``quilt`` as ``CxR``)."""
+    properties: dict[str, Any] = {
+        name: {"type": "string", "format": "binary", "description": what}
+        for name, what in zip(
+            INPUT_FIELDS,
+            (
+                "colour image (with depth)",
+                "depth map (with color)",
+                "2D+Z: colour and depth side by side, instead of color and depth",
+                "Declipse: 2D+Z over a background 2D+Z, instead of color and depth",
+            ),
+            strict=True,
+        )
+    }
+    properties["output"] = {"type": "string", "enum": list(OUTPUTS), "default": "panel"}
+    properties["format"] = {"type": "string", "enum": list(MEDIA_TYPES), "default": "png"}
+    properties["bit_depth"] = {"type": "integer", "enum": [8, 16]}
+    for name, option in RenderOptions.model_json_schema()["properties"].items():
+        # Unset (null) is leaving the field out of the form.
+        kinds = [kind for kind in option.get("anyOf", [option]) if kind.get("type") != "null"]
+        kind = {key: value for key, value in kinds[0].items() if key != "title"}
+        if kind.get("type") == "array":
+            kind = {"type": "string", "pattern": r"^\d+x\d+$", "description": PAIRS[name]}
+        if option.get("default") is not None:
+            kind["default"] = option["default"]
+        properties[name] = kind
+    return {"type": "object", "properties": properties}
+
+
 def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metrics) -> APIRouter:
     router = APIRouter(tags=["render"])
 
@@ -295,7 +360,21 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         "/v1/render",
         summary="Render a V+D frame into a woven panel image or a quilt atlas",
         response_class=Response,
-        responses={200: {"content": {t: {} for t in MEDIA_TYPES.values()}}},
+        responses={
+            200: {
+                "content": {t: {} for t in MEDIA_TYPES.values()},
+                "description": "The panel image or the quilt",
+                "headers": RENDER_HEADERS,
+            }
+        },
+        # The form is read by _read_form (limits, fields twice, files closed), so
+        # FastAPI does not see it: described here, for /docs and generated clients.
+        openapi_extra={
+            "requestBody": {
+                "required": True,
+                "content": {"multipart/form-data": {"schema": _render_form_schema()}},
+            }
+        },
     )
     async def render(request: Request) -> Response:
         """Multipart fields: files ``color`` + ``depth``, ``packed`` (2D+Z side by side) or

@@ -421,6 +421,19 @@ def test_ops_endpoints(client: TestClient, frame_files: dict[str, bytes]) -> Non
         ("/v1/profiles/{name}/from-visual-json", "post"),
     ):
         assert {"200", "201"} <= set(spec["paths"][path][method]["responses"]), (path, method)
+    # The render form, which the app reads itself, is described all the same.
+    from server.options import RenderOptions
+
+    render = spec["paths"]["/v1/render"]["post"]
+    form = render["requestBody"]["content"]["multipart/form-data"]["schema"]["properties"]
+    assert {"color", "depth", "packed", "declipse", "output", "format", "bit_depth"} <= set(form)
+    assert set(RenderOptions.model_fields) <= set(form)
+    assert form["method"]["enum"] == ["raymarch", "mesh", "mrt", "direct", "sweep"]
+    assert form["color"]["format"] == "binary" and form["quilt"]["type"] == "string"
+    declared = set(render["responses"]["200"]["headers"])
+    rendered = _render(client, {"packed": frame_files["packed"]})
+    sent = {name for name in rendered.headers if name.lower().startswith("x-lentimux-")}
+    assert {name.lower() for name in declared} >= sent, "every header sent is declared"
     metrics_media = spec["paths"]["/metrics"]["get"]["responses"]["200"]["content"]
     assert list(metrics_media) == ["text/plain"]
     assert client.get("/metrics").headers["content-type"].startswith("text/plain")
