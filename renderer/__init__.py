@@ -13,11 +13,13 @@ The public API, for scripts and notebooks (numpy in, numpy out)::
 
 __version__ = "0.1.0"
 
-PIXELS_REVISION = 2
+PIXELS_REVISION = 3
 """Raised whenever the same frame and settings render other pixels than before (a
 method, a hole fill, the weave): ``lentimux batch`` counts it among what decides a
 frame, so a shot rendered by an earlier revision is rendered again, never mixed.
-2: the hole fill reads its one texel NEAREST; stretch draws the rubber sheet."""
+2: the hole fill reads its one texel NEAREST; stretch draws the rubber sheet.
+3: outputs are written in their format's encoding (a linear EXR frame into a PNG
+as sRGB, an sRGB frame into an EXR as linear light), not in the input's."""
 
 from .atlas import (  # noqa: E402
     AtlasLayout,

@@ -27,6 +27,18 @@ def linear_to_srgb(linear: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.0031308, c * 12.92, 1.055 * c ** (1.0 / 2.4) - 0.055)
 
 
+def recoded(image: np.ndarray, from_srgb: bool, to_srgb: bool) -> np.ndarray:
+    """``image`` (uint8, uint16, or float32 on [0, 1]) in the other encoding, as float32
+    on [0, 1]; the image itself where the encodings agree (integers stay exact)."""
+    if from_srgb == to_srgb:
+        return image
+    values = np.asarray(image)
+    if values.dtype.kind in "ui":
+        values = values / float(np.iinfo(values.dtype).max)
+    converted = linear_to_srgb(values) if to_srgb else srgb_to_linear(values)
+    return converted.astype(np.float32)
+
+
 def is_srgb(encoding: ColorEncoding, dtype: np.dtype) -> bool:
     """Whether values of ``dtype`` under ``encoding`` are sRGB codes (``auto``: integer images are)."""
     if encoding == "auto":

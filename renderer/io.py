@@ -19,6 +19,7 @@ from typing import Literal
 import numpy as np
 import OpenImageIO as oiio
 
+from .color import recoded
 from .depth import DepthImage
 from .errors import InputError
 
@@ -503,7 +504,11 @@ def _fsync_dir(directory: Path) -> None:
 
 
 def write_image(
-    path: str | os.PathLike[str], image: np.ndarray, bit_depth: int | None = None
+    path: str | os.PathLike[str],
+    image: np.ndarray,
+    bit_depth: int | None = None,
+    *,
+    srgb: bool | None = None,
 ) -> Path:
     """Write ``image`` atomically; the format follows the extension.
 
@@ -514,6 +519,10 @@ def write_image(
     ``round(v * 255)`` / ``round(v * 65535)``. JPEG: 8 only, 1 or 3 channels.
     EXR: half float unless ``bit_depth=32`` (float); integer input is written
     as code / max.
+    ``srgb``: the encoding of ``image``'s colour values (True: sRGB codes, False:
+    linear light), to store them in the one the format holds (:func:`stores_srgb`):
+    a linear float image into a PNG is written as sRGB, an sRGB one into an EXR as
+    linear. None: the values as they are (depth, data).
 
     The image is written to a hidden temporary file in the same directory
     (``.<name>.<random><ext>``, so OIIO sees the extension), fsynced, then
@@ -521,19 +530,28 @@ def write_image(
     file is removed, an existing file at ``path`` is left untouched, and
     InputError names ``path``. Returns ``Path(path)``.
     """
-    return write_images([(path, image, bit_depth)])[0]
+    return write_images([(path, image, bit_depth, srgb)])[0]
+
+
+def stores_srgb(path: str | os.PathLike[str], bit_depth: int | None = None) -> bool:
+    """Whether a colour image written to ``path`` holds sRGB codes (PNG, JPEG, integer
+    TIFF) or linear light (EXR, 32-bit float TIFF), as readers of each take it."""
+    ext = Path(path).suffix.lower()
+    return not (ext == ".exr" or (ext in (".tif", ".tiff") and bit_depth == 32))
 
 
 def write_images(
-    images: list[tuple[str | os.PathLike[str], np.ndarray, int | None]],
+    images: list[tuple[str | os.PathLike[str], np.ndarray, int | None, bool | None]],
 ) -> list[Path]:
-    """Write several images (path, image, bit depth, as :func:`write_image` takes them)
-    all or none: each to its temporary file first, and only when every one is
+    """Write several images (path, image, bit depth, srgb, as :func:`write_image` takes
+    them) all or none: each to its temporary file first, and only when every one is
     written are they all renamed into place. A failure to write any of them
     leaves every path as it was."""
     temporaries: list[tuple[Path, Path]] = []
     try:
-        for path, image, bit_depth in images:
+        for path, image, bit_depth, srgb in images:
+            if srgb is not None:
+                image = recoded(image, srgb, stores_srgb(path, bit_depth))
             temporaries.append(_write_temporary(Path(path), image, bit_depth))
         for temporary, final in temporaries:
             try:

@@ -80,12 +80,18 @@ _SOURCE_DTYPE = {np.dtype(np.uint8): "f1", np.dtype(np.uint16): "nu2", np.dtype(
 
 @dataclass
 class RenderResult:
-    """What :meth:`Renderer.render` made; ``timings_ms`` holds one entry per stage run."""
+    """What :meth:`Renderer.render` made; ``timings_ms`` holds one entry per stage run.
+
+    ``srgb``: the encoding of the panel's and atlas's colour values, the colour
+    image's (``SynthesisSettings.color_encoding``): write them with
+    ``io.write_image(..., srgb=result.srgb)`` to store each format's own.
+    """
 
     layout: AtlasLayout
     panel: np.ndarray | None = None
     atlas: np.ndarray | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)
+    srgb: bool = True
 
 
 KEPT_GRIDS = 4
@@ -1158,13 +1164,13 @@ class Renderer:
         if settings.method in PANEL_ONLY_METHODS:
             return self._render_direct(frame, profile, settings, panel, atlas, bits, timed)
         layout = layout or panel_layout(profile, settings.views, frame.width / frame.height)
-        result = RenderResult(layout=layout)
+        srgb = is_srgb(settings.color_encoding, frame.color.dtype)
+        result = RenderResult(layout=layout, srgb=srgb)
         timings = result.timings_ms if timed else None
         self.upload(frame, timings, align_edges=settings.depth_edges == "align")
         # Read back, the atlas is cheaper as a quilt; woven only, interleaved.
         self.synthesize(settings, layout, bits, timings, as_quilt=atlas)
         if panel:
-            srgb = is_srgb(settings.color_encoding, frame.color.dtype)
             self.weave(profile, layout, bits, timings, srgb=srgb)
             result.panel = self.read("panel", timings)
         if atlas:
@@ -1187,7 +1193,8 @@ class Renderer:
             raise InputError(f"method: {settings.method} makes the panel image; ask for it")
         # No atlas: the layout reported is the one a view-based method would use.
         result = RenderResult(
-            layout=panel_layout(profile, settings.views, frame.width / frame.height)
+            layout=panel_layout(profile, settings.views, frame.width / frame.height),
+            srgb=is_srgb(settings.color_encoding, frame.color.dtype),
         )
         timings = result.timings_ms if timed else None
         self.upload(frame, timings, align_edges=settings.depth_edges == "align")

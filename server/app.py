@@ -460,7 +460,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         metrics.render_seconds.observe(render_seconds)
         rendered = time.perf_counter()
         image = result.panel if output == "panel" else result.atlas
-        body = await run_in_threadpool(encode, image, image_format, bit_depth)
+        body = await run_in_threadpool(encode, image, image_format, bit_depth, result.srgb)
         finished = time.perf_counter()
         quilt = result.layout
         headers = {

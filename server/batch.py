@@ -37,6 +37,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from renderer import PIXELS_REVISION, __version__, io
+from renderer.color import recoded
 from renderer.errors import InputError, LentimuxError
 from renderer.io import LOSSLESS_EXTENSIONS
 from renderer.loading import LoadedFrame, load_frame, packed_from_image
@@ -907,11 +908,11 @@ class _Writer:
         for role, path in _outputs(self.job, frame).items():
             image = result.panel if role == "panel" else result.atlas
             assert image is not None
-            written.append(str(io.write_image(path, image)))
+            written.append(str(io.write_image(path, image, srgb=result.srgb)))
         for role, video in self.videos.items():
             image = result.panel if role == "panel" else result.atlas
             assert image is not None
-            video.write(image)
+            video.write(recoded(image, result.srgb, True))  # FFV1 RGB holds sRGB codes
             written.append(f"{video.path}#{frame}")
         return written
 

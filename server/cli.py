@@ -331,20 +331,22 @@ def cmd_render(args: argparse.Namespace) -> int:
             layout=layout,
         )
         gl = renderer.gl_renderer
-    outputs: list[tuple[str, Path, Any]] = []  # (what, where, image)
+    # (what, where, image, its encoding: the render's, so that each file is written in
+    # its format's own, PNG sRGB, EXR linear; None for 2D+Z, coded as a display takes it)
+    outputs: list[tuple[str, Path, Any, bool | None]] = []
     if args.two_dz is not None:
-        outputs.append(("2D+Z", args.two_dz, _two_dz(frame, profile, options)))
+        outputs.append(("2D+Z", args.two_dz, _two_dz(frame, profile, options), None))
     if result.panel is not None:
-        outputs.append(("panel", args.output, result.panel))
+        outputs.append(("panel", args.output, result.panel, result.srgb))
     if result.atlas is not None and atlas_path is not None:
-        outputs.append(("atlas", atlas_path, result.atlas))
+        outputs.append(("atlas", atlas_path, result.atlas, result.srgb))
     # All or none, once the render has succeeded: a failed run writes nothing.
-    written = io.write_images([(path, image, None) for _, path, image in outputs])
+    written = io.write_images([(path, image, None, srgb) for _, path, image, srgb in outputs])
     header_note = options.header_note(loaded, settings)
     if header_note is not None:
         level = "note" if loaded.header is not None and loaded.header.crc_ok else "warning"
         print(f"lentimux: {level}: {args.packed or args.declipse}: {header_note}", file=sys.stderr)
-    for (what, _, _), path in zip(outputs, written, strict=True):
+    for (what, _, _, _), path in zip(outputs, written, strict=True):
         print(f"{what}: {path}")
     total = sum(result.timings_ms.values())
     from renderer.views import PANEL_ONLY_METHODS
@@ -371,6 +373,7 @@ def _two_dz(frame, profile, options=None):  # noqa: ANN001, ANN202 - Frame, Prof
     """
     import numpy as np
 
+    from renderer.color import is_srgb, linear_to_srgb
     from renderer.depth import ASPECT_TOLERANCE, resample_nearness
     from renderer.holes import fill_holes
     from renderer.metrics import to_float
@@ -410,6 +413,9 @@ def _two_dz(frame, profile, options=None):  # noqa: ANN001, ANN202 - Frame, Prof
             "a 2D+Z image is made at the panel's size, from a frame of its aspect"
         )
     color = to_float(frame.color)
+    encoding = options.color_encoding if options is not None else "auto"
+    if not is_srgb(encoding or "auto", frame.color.dtype):  # a display takes sRGB codes
+        color = linear_to_srgb(color).astype(np.float32)
     nearness = fill_holes(frame.nearness)
     if (frame.height, frame.width) != (height, width):
         color = np.stack(
@@ -471,7 +477,7 @@ def _weave_quilt(args: argparse.Namespace) -> int:
         renderer.load_atlas(atlas, layout)
         renderer.weave(profile, layout, bits, srgb=srgb)
         panel = renderer.read("panel")
-    print(f"panel: {io.write_image(args.output, panel)}")
+    print(f"panel: {io.write_image(args.output, panel, srgb=srgb)}")
     print(
         f"{_count(layout.views, 'view')} from quilt {layout.columns}x{layout.rows}, "
         f"profile {profile.name}"
@@ -530,7 +536,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     bits = 32 if args.output.suffix.lower() == ".exr" else bit_depth_of(panel)
     if bits == 32 and args.output.suffix.lower() != ".exr":
         bits = 16
-    seen_path = io.write_image(args.output, seen.astype("float32"), bits)
+    seen_path = io.write_image(args.output, seen.astype("float32"), bits, srgb=srgb)
     print(f"view {args.view:g} of {args.panel}: {seen_path}")
     return EXIT_OK
 

@@ -121,11 +121,15 @@ def _decode(
     return frame_from_arrays(rgb, raw, spec)
 
 
-def encode(image: np.ndarray, image_format: str, bit_depth: int | None) -> bytes:
+def encode(
+    image: np.ndarray, image_format: str, bit_depth: int | None, srgb: bool | None = None
+) -> bytes:
+    """``image`` as a file of ``image_format``; ``srgb``: the encoding of its colour
+    values, written in the format's own (see ``io.write_image``)."""
     with tempfile.TemporaryDirectory(prefix="lentimux-") as scratch:
         path = Path(scratch) / f"output{EXTENSIONS[image_format]}"
         try:
-            io.write_image(path, image, bit_depth)
+            io.write_image(path, image, bit_depth, srgb=srgb)
         except InputError as exc:  # name the output, not the scratch file
             raise type(exc)(str(exc).replace(f"{scratch}/", "")) from None
         return path.read_bytes()

@@ -615,3 +615,76 @@ def test_a_bug_prints_its_traceback_and_exits_1(
         .startswith("lentimux: internal error: ZeroDivisionError: division by zero in the sampler")
     )
     assert not (tmp_path / "out").exists()
+
+
+def test_each_output_is_written_in_its_formats_encoding(tmp_path: Path) -> None:
+    """PNG, TIFF and FFV1 hold sRGB codes, EXR linear light: a linear EXR frame into a
+    PNG is written as sRGB, an sRGB PNG frame into an EXR as linear (the oracle: the
+    curves of IEC 61966-2-1). A flat frame at the screen plane makes every view, and
+    so the panel, its own colour."""
+    from renderer.color import linear_to_srgb, srgb_to_linear
+    from server.video import read_video_frames
+
+    (tmp_path / "small.toml").write_text("[panel]\nwidth = 320\nheight = 180\n[views]\ncount = 4\n")
+    linear_value, srgb_code = 0.2, 128
+    io.write_image(tmp_path / "linear_0001.exr", np.full((36, 64, 3), linear_value, np.float32), 32)
+    io.write_image(tmp_path / "srgb.png", np.full((36, 64, 3), srgb_code, np.uint8))
+    io.write_image(tmp_path / "depth_0001.png", np.full((36, 64), 0.5, np.float32), 16)
+    common = ("--depth", tmp_path / "depth_0001.png", "--profile", "small")
+    common += ("--profiles-dir", tmp_path)
+
+    from_linear = lentimux(
+        "render",
+        "--color",
+        tmp_path / "linear_0001.exr",
+        *common,
+        "-o",
+        tmp_path / "p.png",
+        "--atlas",
+        tmp_path / "q.exr",
+    )
+    assert from_linear.returncode == 0, from_linear.stderr
+    panel = io.read_color(tmp_path / "p.png")
+    assert panel.dtype == np.uint16
+    expected_code = round(float(linear_to_srgb(linear_value)) * 65535)
+    assert np.abs(panel.astype(int) - expected_code).max() <= 1
+    quilt = io.read_color(next(tmp_path.glob("q_qs*.exr")))  # linear stays linear
+    assert np.abs(quilt - linear_value).max() < 1e-3
+
+    from_srgb = lentimux(
+        "render",
+        "--color",
+        tmp_path / "srgb.png",
+        *common,
+        "-o",
+        tmp_path / "p.exr",
+        "--atlas",
+        tmp_path / "q.png",
+    )
+    assert from_srgb.returncode == 0, from_srgb.stderr
+    linear = io.read_color(tmp_path / "p.exr")
+    assert linear.dtype == np.float32
+    assert np.abs(linear - float(srgb_to_linear(srgb_code / 255))).max() < 1e-3
+    assert np.all(io.read_color(next(tmp_path.glob("q_qs*.png"))) == srgb_code)  # untouched
+
+    shot = lentimux(
+        "batch",
+        "--color",
+        tmp_path / "linear_%04d.exr",
+        "--depth",
+        tmp_path / "depth_%04d.png",
+        *common[2:],
+        "-o",
+        tmp_path / "shot.mkv",
+        "--atlas",
+        tmp_path / "atlas_%04d.png",
+        "--frames",
+        "1",
+        "--quiet",
+    )
+    assert shot.returncode == 0, shot.stderr
+    (video_frame,) = read_video_frames(tmp_path / "shot.mkv")
+    expected_8bit = round(float(linear_to_srgb(linear_value)) * 255)
+    assert np.abs(video_frame.astype(int) - expected_8bit).max() <= 1
+    atlas = io.read_color(tmp_path / "atlas_0001.png")
+    assert np.abs(atlas.astype(int) - expected_code).max() <= 1

@@ -507,3 +507,24 @@ def test_profiles_listing_keeps_one_line_each_and_notes_import_flags(tmp_path: P
     shown = lentimux("profiles", "default", "--views", 5, "--force")
     assert shown.returncode == 0 and 'name = "default"' in shown.stdout
     assert "--views and --force only matter to `profiles import`" in shown.stderr
+
+
+def test_2dz_from_a_linear_frame_holds_srgb_codes(tmp_path: Path) -> None:
+    # A 2D+Z frame goes to a display, which takes sRGB codes: a linear EXR's colour is
+    # coded so (IEC 61966-2-1), not stored as its linear values.
+    from renderer.color import linear_to_srgb
+    from renderer.resources import configs_dir
+    from renderer.wowvx import unpack_2dz
+
+    text = (configs_dir() / "default.toml").read_text()
+    text = text.replace("width = 1920", "width = 640").replace("height = 1080", "height = 360")
+    profile = tmp_path / "small.toml"
+    profile.write_text(text.replace('name = "default"', 'name = "small"'))
+    io.write_image(tmp_path / "c.exr", np.full((36, 64, 3), 0.2, np.float32), 32)
+    io.write_image(tmp_path / "d.png", np.full((36, 64), 0.5, np.float32), 16)
+    frame = ("--color", tmp_path / "c.exr", "--depth", tmp_path / "d.png")
+    done = lentimux("render", *frame, "--profile", profile, "--2dz", tmp_path / "z.png")
+    assert done.returncode == 0, done.stderr
+    color, _, _ = unpack_2dz(io.read_color(tmp_path / "z.png"), full_width=False)
+    below_header = color[1:]
+    assert np.all(below_header == round(float(linear_to_srgb(0.2)) * 255))

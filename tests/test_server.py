@@ -966,3 +966,19 @@ def test_sweep_renders_over_http(
     raymarch = _decode(_render(client, files, output="atlas").content, ".png", tmp_path)
     assert quilt.shape == raymarch.shape
     assert np.abs(quilt.astype(int) - raymarch).mean() < 3.0  # the same views, as a quilt
+
+
+def test_an_exr_answer_holds_linear_light_of_an_srgb_frame(
+    client: TestClient, frame_files: dict[str, bytes], tmp_path: Path
+) -> None:
+    # PNG answers hold the frame's sRGB codes; EXR ones the light they stand for.
+    from renderer.color import srgb_to_linear
+
+    files = {"color": frame_files["color"], "depth": frame_files["depth"]}
+    as_png = _render(client, files)
+    as_exr = _render(client, files, format="exr")
+    assert as_png.status_code == 200 and as_exr.status_code == 200, as_exr.text
+    codes = _decode(as_png.content, ".png", tmp_path)
+    assert codes.dtype == np.uint8
+    light = _decode(as_exr.content, ".exr", tmp_path)
+    np.testing.assert_allclose(light, srgb_to_linear(codes / 255.0), atol=2e-3)
