@@ -167,3 +167,63 @@ def test_a_background_layer_must_match_the_frame() -> None:
         Frame(color, nearness, np.zeros((4, 5, 3), np.float32), nearness)
     with pytest.raises(InputError, match="background depth: shape"):
         Frame(color, nearness, color, np.zeros((3, 6), np.float32))
+
+
+# --------------------------------------------------------------------------- depth holes
+
+
+def test_a_depth_hole_takes_the_farther_of_its_row_neighbours() -> None:
+    # The rule of renderer/holes.py, row by row: the farther (smaller nearness) of the
+    # nearest known values left and right; at a row's end the one known side; a row
+    # with nothing known the frame's farthest value.
+    from renderer.holes import fill_holes
+
+    nan = np.nan
+    nearness = np.array(
+        [
+            [0.2, nan, nan, 0.9],  # between far and near: far
+            [0.9, nan, 0.2, 0.7],  # the same, the other way round
+            [nan, nan, 0.6, 0.8],  # at the left end: its one side
+            [0.3, 0.5, nan, nan],  # at the right end: its one side
+            [nan, nan, nan, nan],  # nothing known: the frame's farthest, 0.2
+        ],
+        np.float32,
+    )
+    expected = np.array(
+        [
+            [0.2, 0.2, 0.2, 0.9],
+            [0.9, 0.2, 0.2, 0.7],
+            [0.6, 0.6, 0.6, 0.8],
+            [0.3, 0.5, 0.5, 0.5],
+            [0.2, 0.2, 0.2, 0.2],
+        ],
+        np.float32,
+    )
+    filled = fill_holes(nearness)
+    assert filled.dtype == np.float32
+    np.testing.assert_array_equal(filled, expected)
+    np.testing.assert_array_equal(fill_holes(np.full((2, 3), nan, np.float32)), 0.0)
+
+
+def test_a_depth_hole_beside_an_edge_renders_as_the_background_beside_it() -> None:
+    # End to end: a hole between a far green wall (left) and a near red card (right)
+    # takes the wall's depth, so in the source view it shows its own colour where the
+    # frame has it, and nothing of it moves with the card. Filled from the card's side
+    # instead, the hole's pixels would shift with the card in the side views.
+    width, height = 96, 54
+    color = np.zeros((height, width, 3), np.float32)
+    color[:, :40] = (0.0, 1.0, 0.0)
+    color[:, 40:56] = (0.0, 0.0, 1.0)  # the hole's own pixels: blue
+    color[:, 56:] = (1.0, 0.0, 0.0)
+    nearness = np.full((height, width), 0.5, np.float32)  # the wall at the screen plane
+    nearness[:, 40:56] = np.nan
+    nearness[:, 56:] = 0.9
+    settings = SynthesisSettings(views=3, max_disparity=8.0, convergence=0.5)
+    with Renderer() as gpu:
+        views = gpu.render_views(Frame(color, nearness), settings)
+    # The wall and the hole are at the screen plane: in every view the hole's blue stays
+    # where it is, from 40 to at least 52 (the card, 3.2 px of shift each way, may
+    # cover 53..55). Filled from the card, the hole would move with it: to 37 or to 43.
+    for view in views:
+        blue = view[height // 2, :, 2] > 0.5
+        assert blue[40:53].all() and not blue[:40].any(), np.flatnonzero(blue)
