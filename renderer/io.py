@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import os
 import secrets
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
@@ -533,6 +534,27 @@ def write_image(
     return write_images([(path, image, bit_depth, srgb)])[0]
 
 
+TEMPORARY_NAME_EXTRA = 14
+"""Bytes a temporary file's name adds to its final one: ``.<stem>.<12 hex><suffix>``."""
+
+
+def check_name_fits(path: str | os.PathLike[str]) -> None:
+    """Refuse, before any work, an output name too long for its file system, counting
+    the temporary name it is first written under (longer by TEMPORARY_NAME_EXTRA)."""
+    final = Path(path)
+    try:
+        limit = os.pathconf(final.parent if str(final.parent) else ".", "PC_NAME_MAX")
+    except (OSError, ValueError):
+        limit = 255  # the folder is checked elsewhere; most file systems allow this
+    length = len(os.fsencode(final.name))
+    if length + TEMPORARY_NAME_EXTRA > limit:
+        raise InputError(
+            f"{final}: the file name is {length} bytes; this file system takes {limit}, and "
+            f"it is first written under a temporary name {TEMPORARY_NAME_EXTRA} bytes "
+            f"longer: give a name of at most {limit - TEMPORARY_NAME_EXTRA} bytes"
+        )
+
+
 def stores_srgb(path: str | os.PathLike[str], bit_depth: int | None = None) -> bool:
     """Whether a colour image written to ``path`` holds sRGB codes (PNG, JPEG, integer
     TIFF) or linear light (EXR, 32-bit float TIFF), as readers of each take it."""
@@ -541,7 +563,7 @@ def stores_srgb(path: str | os.PathLike[str], bit_depth: int | None = None) -> b
 
 
 def write_images(
-    images: list[tuple[str | os.PathLike[str], np.ndarray, int | None, bool | None]],
+    images: Sequence[tuple[str | os.PathLike[str], np.ndarray, int | None, bool | None]],
 ) -> list[Path]:
     """Write several images (path, image, bit depth, srgb, as :func:`write_image` takes
     them) all or none: each to its temporary file first, and only when every one is

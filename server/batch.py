@@ -62,6 +62,9 @@ JOURNAL_NAME = "lentimux-manifest.journal"
 manifest for every frame costs more than rendering it by the ten-thousandth."""
 JOURNAL_FOLD_MIN = 1000  # records a journal takes before it is folded in, at least
 MISSING_SHOWN = 5  # missing frames named one per line; the rest as ranges
+RANGE_TYPO_MISSING = 1000
+"""Frames of a --frames range that may be missing before the range is taken for a typo
+(when, too, more are missing than found)."""
 LOCK_NAME = ".lentimux-batch.lock"
 DEEP_COLOR_KINDS = {np.dtype(np.uint16): "16-bit", np.dtype(np.float32): "float"}
 """Colour of more than 8 bits a channel, by name, for the note a video output gives it."""
@@ -243,10 +246,17 @@ def _check_outputs(job: BatchJob, frames: list[FrameInputs]) -> None:
                 f"{flag} {pattern}: writes into {read[1]}, which --{read[0]} reads frames from; "
                 "give the outputs another folder"
             )
-        for target in _targets(pattern, frames):
+        targets = _targets(pattern, frames)
+        for target in targets:
             source = inputs.get(target)
             if source is not None:
                 raise InputError(f"{flag} {pattern}: would overwrite the input {source}")
+        if targets:  # told now, not after each frame is rendered
+            longest = max(targets, key=lambda target: len(os.fsencode(target.name)))
+            try:
+                io.check_name_fits(longest)
+            except InputError as exc:
+                raise InputError(f"{flag} {pattern}: {exc}") from None
     if job.panel is not None and job.atlas is not None:
         # Over every frame: p_%04d and p_%d part at frame 1 and meet at 1000.
         panels = set(_targets(job.panel, frames))
@@ -258,8 +268,22 @@ def _check_outputs(job: BatchJob, frames: list[FrameInputs]) -> None:
                 )
 
 
+def _check_range(job: BatchJob, present: list[int], missing: int) -> None:
+    """A --frames range most of whose frames, and more than RANGE_TYPO_MISSING, have no
+    input is a typo (1-5000000 for 1-500): told before anything else, where each frame
+    would otherwise be reported, and recorded, as missing."""
+    if job.frames is None or missing <= max(RANGE_TYPO_MISSING, len(present)):
+        return
+    found = format_ranges(present) or "none"
+    raise InputError(
+        f"--frames {format_ranges(job.frames)}: {missing} of its {len(job.frames)} "
+        f"frames have no input (the inputs have frames {found}); give the frames to render"
+    )
+
+
 def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
-    """The frames to consider, and those that are missing (frame -> reason)."""
+    """The frames to consider, and those that are missing (frame -> reason); a range
+    that names far more frames than the inputs have is refused (see _check_range)."""
     if job.packed is not None and is_video(job.packed):
         video = Path(job.packed)
         if not video.is_file():
@@ -272,6 +296,7 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
         # In decoding order, however --frames lists them: a video is read forwards.
         wanted = sorted(job.frames) if job.frames is not None else list(range(1, count + 1))
         present = [FrameInputs(n, {"packed": video}) for n in wanted if 1 <= n <= count]
+        _check_range(job, [inputs.frame for inputs in present], len(wanted) - len(present))
         return present, {
             n: f"{video} has no frame {n} (it has {count})" for n in wanted if not 1 <= n <= count
         }
@@ -297,6 +322,8 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
     numbers = sorted(set().union(*(files.keys() for files in found.values())) | asked_for)
     if not numbers:
         raise InputError(f"input: no frames found for {', '.join(str(s) for s in roles.values())}")
+    complete = [n for n in numbers if all(n in files for files in found.values())]
+    _check_range(job, complete, len(numbers) - len(complete))
     frames = []
     for number in numbers:
         paths = {role: files[number] for role, files in found.items() if number in files}
@@ -890,6 +917,11 @@ class _Reader:
             self.video.close()
 
 
+class OutputsUnwritten(InputError):
+    """A frame's files could not be written, and none of them changed: the outputs there
+    are still those of the run that made them."""
+
+
 class _Writer:
     """Writes one frame's outputs: numbered files (atomically), or appended to videos."""
 
@@ -904,11 +936,15 @@ class _Writer:
             raise
 
     def __call__(self, frame: int, result: RenderResult) -> list[str]:
-        written = []
+        files = []
         for role, path in _outputs(self.job, frame).items():
             image = result.panel if role == "panel" else result.atlas
             assert image is not None
-            written.append(str(io.write_image(path, image, srgb=result.srgb)))
+            files.append((path, image, None, result.srgb))
+        try:  # all or none, and before any video takes the frame
+            written = [str(path) for path in io.write_images(files)]
+        except InputError as exc:
+            raise OutputsUnwritten(str(exc)) from None
         for role, video in self.videos.items():
             image = result.panel if role == "panel" else result.atlas
             assert image is not None
@@ -1001,7 +1037,8 @@ def _run(
                 outputs = future.result()
             except Exception as exc:
                 try:
-                    fail(inputs.frame, exc, wrote=True)  # some outputs may be new
+                    # Unless none changed, some outputs may be new.
+                    fail(inputs.frame, exc, wrote=not isinstance(exc, OutputsUnwritten))
                 except StopBatch as raised:
                     stop = stop or raised
                 continue

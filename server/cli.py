@@ -243,6 +243,9 @@ def _check_output(path: Path, what: str, why_lossless: str = "the subpixel patte
         )
     if not path.parent.exists():
         raise InputError(f"{path}: directory {path.parent} does not exist")
+    from renderer.io import check_name_fits
+
+    check_name_fits(path)
 
 
 def _check_outputs_apart(outputs: dict[str, Path | None], inputs: list[Path | None]) -> None:
@@ -317,6 +320,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     )
     atlas_path = quilt_path(args.atlas, layout) if args.atlas is not None else None
     if atlas_path is not None:  # the name the quilt really gets, checked before the render
+        io.check_name_fits(atlas_path)
         _check_outputs_apart(
             {"-o": args.output, "--2dz": args.two_dz, "--atlas": atlas_path},
             [args.color, args.depth, args.packed, args.declipse],

@@ -147,10 +147,10 @@ def resolve(source: str, frames: list[int] | None) -> tuple[dict[int, Path], lis
         return {f: on_disk[f] for f in frames if f in on_disk}, [
             f for f in frames if f not in on_disk
         ]
-    present = {f: format_frame(source, f) for f in frames}
-    return {f: p for f, p in present.items() if p.is_file()}, [
-        f for f, p in present.items() if not p.is_file()
-    ]
+    format_frame(source, frames[0] if frames else 1)  # a pattern with one placeholder
+    # One listing of the folder, not a look-up per frame: a range may be long.
+    on_disk = frames_on_disk(source)
+    return {f: on_disk[f] for f in frames if f in on_disk}, [f for f in frames if f not in on_disk]
 
 
 def is_video(source: str | Path) -> bool:

@@ -327,7 +327,10 @@ def test_outputs_png_at_fast_settings_tiff_and_exr(shot: Path, tmp_path: Path) -
     np.testing.assert_array_equal(io.read_color(tmp_path / "p_0001.tif"), png)
     exr = io.read_color(tmp_path / "p_0001.exr")
     assert exr.dtype == np.float32
-    np.testing.assert_allclose(exr, png / 255.0, atol=1e-3)  # half floats
+    # EXR holds linear light: the sRGB codes decoded (IEC 61966-2-1), in half floats.
+    from renderer.color import srgb_to_linear
+
+    np.testing.assert_allclose(exr, srgb_to_linear(png / 255.0), atol=1e-3)
 
 
 def test_progress_lines_a_bar_on_a_terminal_and_quiet(shot: Path, tmp_path: Path) -> None:
@@ -570,6 +573,8 @@ def test_ranges_and_missing_frames(shot: Path, tmp_path: Path) -> None:
     (tmp_path / "stop").mkdir()
     stopped = _batch(shot, tmp_path / "stop", "--frames", "5-9")
     assert stopped.returncode == 2 and "missing" in stopped.stderr
+    # Told before anything is rendered: frames 5 and 6 exist, and are not written.
+    assert not list((tmp_path / "stop").glob("panel_*"))
 
 
 def test_a_frame_missing_from_one_input_names_the_file(shot: Path, tmp_path: Path) -> None:
@@ -1443,3 +1448,82 @@ def test_an_interrupted_video_job_claims_no_frame(tmp_path: Path) -> None:
     assert "no video was written" in errors and not out.exists()
     statuses = {r["status"] for r in json.loads(manifest.read_text())["frames"].values()}
     assert statuses and "done" not in statuses, statuses
+
+
+def test_a_range_far_past_the_inputs_is_refused_at_once(shot: Path, tmp_path: Path) -> None:
+    # 1-5000000 for a shot of 6 frames: a typo, told before anything is done, not five
+    # million frames reported, and recorded, as missing.
+    began = time.monotonic()
+    done = _batch(shot, tmp_path, "--frames", "1-5000000", "--on-error", "skip")
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip() == (
+        "lentimux: error: --frames 1-5000000: 4999994 of its 5000000 frames have no input "
+        "(the inputs have frames 1-6); give the frames to render"
+    )
+    assert time.monotonic() - began < 60, "told before any long work"
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    # A range a little past the shot's end is a shot's missing frames, as before.
+    past = _batch(shot, tmp_path, "--frames", "1-10", "--on-error", "skip")
+    assert past.returncode == 2 and _summary(past) == (6, 0, 4)
+
+
+def test_an_output_name_too_long_for_the_file_system_is_told_before_rendering(
+    shot: Path, tmp_path: Path
+) -> None:
+    # Legal as a final name (254 bytes) but not its temporary one (14 more).
+    stem = "b" * 241
+    done = lentimux(
+        "batch",
+        "--color",
+        shot / "color_%04d.png",
+        "--depth",
+        shot / "depth_####.png",
+        "-o",
+        tmp_path / f"{stem}_%04d.png",
+        "--profile",
+        shot / "small.toml",
+    )
+    assert done.returncode == 2, done.stderr
+    assert "the file name is 250 bytes; this file system takes 255" in done.stderr
+    assert "give a name of at most 241 bytes" in done.stderr
+    assert not list(tmp_path.iterdir()), "nothing rendered, nothing written"
+    render = lentimux(
+        "render",
+        "--color",
+        shot / "color_0001.png",
+        "--depth",
+        shot / "depth_0001.png",
+        "-o",
+        tmp_path / ("c" * 250 + ".png"),
+        "--profile",
+        shot / "small.toml",
+    )
+    assert render.returncode == 2 and "the file name is 254 bytes" in render.stderr
+
+
+def test_a_frame_whose_files_failed_to_write_keeps_the_record_of_what_is_there(
+    shot: Path, tmp_path: Path
+) -> None:
+    # Another job's frame 2 cannot be written (a folder is in its way) and changes no
+    # file: the panel frame 2 of the first job is still the one that job wrote, and
+    # that job, run again, skips it (the other frames' records are the other job's).
+    first = _batch(shot, tmp_path)
+    assert first.returncode == 0, first.stderr
+    (tmp_path / "other_0002.png").mkdir()
+    other = lentimux(
+        "batch",
+        "--color",
+        shot / "color_%04d.png",
+        "--depth",
+        shot / "depth_####.png",
+        "-o",
+        tmp_path / "other_%04d.png",
+        "--profile",
+        shot / "small.toml",
+        "--on-error",
+        "skip",
+    )
+    assert other.returncode == 2 and _summary(other) == (5, 0, 1), other.stderr
+    again = _batch(shot, tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert _summary(again) == (5, 1, 0)

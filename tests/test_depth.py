@@ -402,3 +402,22 @@ def test_map_without_holes_converts_like_the_masked_path(kind: str) -> None:
     assert whole.nearness.dtype == np.float32 and whole.nearness.shape == codes.shape
     assert whole.nearness[keep].tobytes() == masked.nearness[keep].tobytes()
     assert whole.max_disparity == masked.max_disparity
+
+
+def test_a_depth_map_of_another_size_is_resampled_onto_the_colour(tmp_path) -> None:  # noqa: ANN001
+    # load_frame end to end: a half-size depth PNG comes out as resample_nearness makes
+    # it of the same map, row 0 still the top (an asymmetric ramp shows a flip).
+    from renderer import io
+    from renderer.depth import DepthSpec, resample_nearness
+    from renderer.loading import load_frame
+
+    small = np.add.outer(np.linspace(0.1, 0.4, 18), np.linspace(0.0, 0.5, 32)).astype(np.float32)
+    io.write_image(tmp_path / "d.png", small, 16)
+    io.write_image(tmp_path / "c.png", np.zeros((36, 64, 3), np.uint8))
+    loaded = load_frame(tmp_path / "c.png", tmp_path / "d.png", spec=DepthSpec())
+    codes = io.read_depth(tmp_path / "d.png").values.astype(np.float32) / 65535
+    expected = resample_nearness(codes, 36, 64, "depth")
+    assert loaded.frame.nearness.shape == (36, 64)
+    np.testing.assert_allclose(loaded.frame.nearness, expected, atol=1e-6)
+    assert loaded.frame.nearness[0, 0] < loaded.frame.nearness[-1, 0]  # top row is the top
+    assert loaded.frame.nearness[0, 0] < loaded.frame.nearness[0, -1]
