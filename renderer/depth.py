@@ -11,14 +11,18 @@ Kinds and their formulas:
 - ``metric``: distance ``z`` (same unit as the file; integer codes are used as
   plain numbers). Mapped through inverse depth between a near and a far
   plane, ``n = (1/z - 1/far) / (1/near - 1/far)``, clipped to [0, 1],
-  because disparity is linear in ``1/z``. ``z <= 0`` is a hole.
+  because disparity is linear in ``1/z``. ``z <= 0`` is a hole; ``z = +inf``
+  (the sky of a CG render) is infinitely far, ``1/z = 0``: at the far plane
+  (nearness 0), not a hole. Planes left unset are the nearest and farthest
+  finite distance of the map.
 - ``disparity``: ``d = raw * disparity_scale`` pixels. ``D`` = the largest
   finite ``|d|``, ``n = d / D`` and the renderer uses convergence 0, so the
   view at ``s = +1`` reproduces the given disparity exactly. A map with
   negative disparities gives ``n`` in [-1, 1]; the shear is linear in ``n``,
   so that is still exact.
 
-For every kind NaN, +-inf and the declared ``unknown`` raw value are holes.
+For every kind NaN, +-inf (metric: -inf) and the declared ``unknown`` raw value
+are holes.
 """
 
 from __future__ import annotations
@@ -122,10 +126,12 @@ def hole_mask(depth: DepthImage, spec: DepthSpec) -> np.ndarray:
     """(H, W) bool, True where the raw value is a hole for ``spec``.
 
     Holes: NaN, +-inf, the raw ``spec.unknown`` value, and for ``metric`` also
-    ``z <= 0`` (a distance must be positive).
+    ``z <= 0`` (a distance must be positive), but not ``z = +inf`` (infinitely far).
     """
     raw = np.asarray(depth.values, dtype=np.float32)
     holes = ~np.isfinite(raw)
+    if spec.kind == "metric":
+        holes &= ~(raw == np.inf)
     if spec.unknown is not None:
         # Compare in float32, the precision the raw values are stored in.
         holes |= raw == np.float32(spec.unknown)
@@ -202,9 +208,15 @@ UNIT_RANGE_SLACK = 0.01
 
 
 def _metric_to_nearness(z: np.ndarray, spec: DepthSpec, source: str) -> np.ndarray:
-    """Inverse-depth mapping of positive distances ``z`` to nearness in [0, 1]."""
-    near = float(z.min()) if spec.near is None else float(spec.near)
-    far = float(z.max()) if spec.far is None else float(spec.far)
+    """Inverse-depth mapping of positive distances ``z`` (+inf: infinitely far) to
+    nearness in [0, 1]."""
+    finite = z[np.isfinite(z)]
+    if finite.size == 0 and (spec.near is None or spec.far is None):
+        raise InputError(
+            f"{source}: metric depth is infinitely far everywhere; set depth.near and depth.far"
+        )
+    near = float(finite.min()) if spec.near is None else float(spec.near)
+    far = float(finite.max()) if spec.far is None else float(spec.far)
     if spec.near is None and spec.far is None and near == far:
         raise InputError(
             f"{source}: metric depth is constant ({near:g}); set depth.near and depth.far"

@@ -754,6 +754,15 @@ def run_batch(
     notes = [*job.options.unused(profile), *job.options.input_notes(packed)]
     for note in notes + job.options.layout_notes(profile, panel=job.panel is not None):
         log(f"batch: note: {note}")
+    spec = job.options.depth_spec(profile)
+    if spec.kind == "metric" and (spec.near is None or spec.far is None):
+        # One frame's planes are its own data's range: across a shot they move.
+        log(
+            "batch: note: metric depth without both --near and --far: each frame takes "
+            "its own nearest and farthest distance as the planes, so the depth of the "
+            "whole picture shifts when something comes near; give --near and --far "
+            "(or the profile's depth.near and depth.far) for a shot"
+        )
     layer_note = job.options.background_layer_note()
     if job.declipse is not None and layer_note:
         log(f"batch: note: {layer_note}")

@@ -1527,3 +1527,21 @@ def test_a_frame_whose_files_failed_to_write_keeps_the_record_of_what_is_there(
     again = _batch(shot, tmp_path)
     assert again.returncode == 0, again.stderr
     assert _summary(again) == (5, 1, 0)
+
+
+def test_metric_depth_without_planes_is_noted_for_a_shot(shot: Path, tmp_path: Path) -> None:
+    # Each frame's own range as its planes: the depth of a shot would pump. Said once.
+    for frame in (1, 2):
+        z = np.full((36, 64), 4.0, np.float32)
+        z[:, 20:40] = 2.0 if frame == 1 else 0.5  # something comes near in frame 2
+        io.write_image(tmp_path / f"z_{frame:04d}.exr", z, 32)
+    (tmp_path / "out").mkdir()
+    common = ["--color", shot / "color_%04d.png", "--depth", tmp_path / "z_%04d.exr"]
+    common += ["--depth-kind", "metric", "--profile", shot / "small.toml", "--frames", "1-2"]
+    loose = lentimux("batch", *common, "-o", tmp_path / "out" / "p_%04d.png")
+    assert loose.returncode == 0, loose.stderr
+    assert loose.stderr.count("metric depth without both --near and --far") == 1
+    planes = lentimux(
+        "batch", *common, "--near", "0.5", "--far", "4", "-o", tmp_path / "out" / "q_%04d.png"
+    )
+    assert planes.returncode == 0 and "--near and --far" not in planes.stderr, planes.stderr

@@ -144,10 +144,24 @@ def test_disparity_all_zero_is_error():
 
 @pytest.mark.parametrize("kind", DEPTH_KINDS)
 def test_nan_inf_and_unknown_are_holes_for_every_kind(kind):
-    values = [[np.nan, np.inf, -np.inf, 7.0, 0.25, 0.5]]  # fits every kind, nearness too
+    values = [[np.nan, -np.inf, 7.0, np.inf, 0.25, 0.5]]  # fits every kind, nearness too
     out = convert(values, kind=kind, unknown=7.0)
-    assert np.isnan(out.nearness[0, :4]).all()
+    assert np.isnan(out.nearness[0, :3]).all()
     assert np.isfinite(out.nearness[0, 4:]).all()
+    # +inf is a hole, except as a distance: infinitely far, at the far plane.
+    assert np.isnan(out.nearness[0, 3]) == (kind != "metric")
+
+
+def test_an_infinite_distance_is_at_the_far_plane_not_a_hole():
+    # A CG render's sky: z = +inf. The planes come from the finite distances (2 and 8),
+    # and the sky, 1/z = 0, lies beyond the far plane: nearness 0 (clipped).
+    out = convert([[2.0, 4.0, 8.0, np.inf]], kind="metric")
+    expected_4 = (1 / 4 - 1 / 8) / (1 / 2 - 1 / 8)
+    np.testing.assert_allclose(out.nearness[0], [1.0, expected_4, 0.0, 0.0], atol=1e-6)
+    given = convert([[2.0, np.inf]], kind="metric", near=1.0, far=100.0)
+    np.testing.assert_allclose(given.nearness[0, 1], 0.0)
+    with pytest.raises(InputError, match="infinitely far everywhere; set depth.near"):
+        convert([[np.inf, np.inf]], kind="metric")
 
 
 def test_unknown_compared_on_raw_values_before_scaling():
@@ -177,7 +191,7 @@ def test_all_holes_is_error(kind):
     with pytest.raises(
         InputError, match=r"^depth\.exr: depth map has no valid pixels \(all holes\)$"
     ):
-        convert([[np.nan, np.inf], [5.0, 5.0]], kind=kind, unknown=5.0)
+        convert([[np.nan, -np.inf], [5.0, 5.0]], kind=kind, unknown=5.0)
 
 
 def test_metric_all_nonpositive_is_all_holes():
