@@ -46,6 +46,7 @@ from renderer.profiles import FractionFloat, Profile, load_profile
 from renderer.views import PANEL_ONLY_METHODS
 from server.options import RenderOptions
 from server.sequences import (
+    canonical_pattern,
     format_frame,
     format_ranges,
     has_placeholder,
@@ -380,17 +381,24 @@ def _canonical_options(job: BatchJob, profile: Profile) -> dict[str, Any]:
 
 
 def _params_hash(job: BatchJob, profile: Profile, output_dir: Path) -> str:
-    """What decides the pixels of a frame, hashed. Paths count relative to the output
-    folder (where the manifest lives), so that the same job run from another folder, or
-    typed with absolute paths, or moved with its files, is the same job; the profile by
-    its contents, not by how it was named."""
+    """What decides the pixels of a frame (:func:`_decided_by`), hashed."""
+    decided_by = _decided_by(job, profile, output_dir)
+    return hashlib.sha256(json.dumps(decided_by, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _decided_by(job: BatchJob, profile: Profile, output_dir: Path) -> dict[str, Any]:
+    """What decides the pixels of a frame. Paths count relative to the output folder
+    (where the manifest lives), so that the same job run from another folder, or typed
+    with absolute paths, or moved with its files, is the same job, and patterns by the
+    names they give (``####`` is ``%04d``); the profile by its contents, not by how it
+    was named."""
 
     home = os.path.realpath(output_dir)
 
     def where(path: str | None) -> str | None:
         if path is None:
             return None
-        real = os.path.realpath(path)  # symlinks resolved: one file, one name
+        real = os.path.realpath(canonical_pattern(path))  # links resolved: one file, one name
         try:
             return os.path.relpath(real, home)
         except ValueError:  # another drive (Windows): no relative path
@@ -409,7 +417,46 @@ def _params_hash(job: BatchJob, profile: Profile, output_dir: Path) -> str:
         "outputs": {"panel": where(job.panel), "atlas": where(job.atlas)},
         "inputs": {role: where(path) for role, path in _inputs(job).items()},
     }
-    return hashlib.sha256(json.dumps(decided_by, sort_keys=True).encode()).hexdigest()[:16]
+    return decided_by
+
+
+def _note_other_settings(
+    manifest: Manifest, decided_by: dict[str, Any], log: Callable[[str], None]
+) -> None:
+    """Say why frames done before are rendered again: made with other settings (which,
+    where the manifest kept them)."""
+    other = [
+        number
+        for number, record in manifest.frames.items()
+        if record.get("status") == "done" and record.get("params") != manifest.params_hash
+    ]
+    if not other:
+        return
+    changes = _changed(manifest.previous_decided_by, decided_by)
+    what = (
+        f"changed: {', '.join(changes)}"
+        if isinstance(manifest.previous_decided_by, dict) and changes
+        else "or by another version of lentimux"
+    )
+    log(
+        f"batch: note: {_frames_count(len(other))} recorded in {manifest.path} were made "
+        f"by another job ({what}): they are rendered again"
+    )
+
+
+def _frames_count(count: int) -> str:
+    return f"{count} frame{'' if count == 1 else 's'}"
+
+
+def _changed(before: Any, now: Any, prefix: str = "") -> list[str]:
+    """The keys (dotted) at which two of _decided_by's answers differ."""
+    if isinstance(before, dict) and isinstance(now, dict):
+        return [
+            change
+            for key in sorted(before.keys() | now.keys())
+            for change in _changed(before.get(key), now.get(key), f"{prefix}{key}.")
+        ]
+    return [] if before == now else [prefix.rstrip(".")]
 
 
 # -- the manifest -------------------------------------------------------------------------------
@@ -425,8 +472,16 @@ class Manifest:
     killed run's journal is read back, and folded in, by the next.
     """
 
-    def __init__(self, path: Path, params_hash: str, profile: Profile, job: BatchJob) -> None:
+    def __init__(
+        self,
+        path: Path,
+        params_hash: str,
+        profile: Profile,
+        job: BatchJob,
+        decided_by: dict[str, Any] | None = None,
+    ) -> None:
         self.path, self.params_hash = path, params_hash
+        self.previous_decided_by: Any = None  # what decided the frames of the manifest there
         self.journal_path = path.with_name(JOURNAL_NAME)
         self._journal: Any = None  # the open journal, appended to
         self._journaled = 0  # records in the journal, not yet in the manifest
@@ -441,6 +496,7 @@ class Manifest:
                 body = json.loads(path.read_text(encoding="utf-8"))
                 frames, runs = body["frames"], body.get("runs", [])
                 legacy = body.get("versions")  # before runs: one set for the whole manifest
+                self.previous_decided_by = body.get("decided_by")
             except (ValueError, KeyError, TypeError):
                 frames, runs, legacy = {}, [], None
             # A damaged manifest (or damaged entries) costs re-rendering, never a wrong skip.
@@ -469,6 +525,7 @@ class Manifest:
         self.header: dict[str, Any] = {
             "lentimux": __version__,
             "params_hash": params_hash,
+            "decided_by": decided_by,
             "profile": profile.model_dump(mode="json"),
             "options": job.options.model_dump(mode="json"),
             "inputs": _inputs(job),
@@ -834,9 +891,15 @@ def _run_locked(
     log: Callable[[str], None],
 ) -> BatchSummary:
     params_hash = _params_hash(job, profile, folders[0])
+    decided_by = _decided_by(job, profile, folders[0])
     manifest = Manifests(
-        [Manifest(folder / MANIFEST_NAME, params_hash, profile, job) for folder in folders]
+        [
+            Manifest(folder / MANIFEST_NAME, params_hash, profile, job, decided_by)
+            for folder in folders
+        ]
     )
+    if not _video_outputs(job):  # a video is rendered whole each run anyway
+        _note_other_settings(manifest.manifests[0], decided_by, log)
     summary = BatchSummary()
     for index, (frame, reason) in enumerate(sorted(missing.items())):
         summary.failed[frame] = reason

@@ -47,6 +47,22 @@ def names_regex(name: str) -> str:
     )
 
 
+def canonical_pattern(pattern: str) -> str:
+    """``pattern`` with its placeholder written one way for the names it gives:
+    ``####`` as ``%04d``, ``%01d`` and ``#`` as ``%d`` (other paths as they are)."""
+    path = Path(pattern)
+    name = path.name
+    if not has_placeholder(pattern) or len(_PLACEHOLDER.findall(name)) != 1:
+        return pattern
+
+    def printf(match: re.Match[str]) -> str:
+        text = match.group(0)
+        width = len(text) if text.startswith("#") else int(text[1:-1] or 0)
+        return f"%0{width}d" if width > 1 else "%d"
+
+    return str(path.with_name(_PLACEHOLDER.sub(printf, name)))
+
+
 def format_frame(pattern: str, frame: int) -> Path:
     """The path of ``frame`` under ``pattern`` (exactly one placeholder, in the file name)."""
     path = Path(pattern)

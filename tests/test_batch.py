@@ -1545,3 +1545,48 @@ def test_metric_depth_without_planes_is_noted_for_a_shot(shot: Path, tmp_path: P
         "batch", *common, "--near", "0.5", "--far", "4", "-o", tmp_path / "out" / "q_%04d.png"
     )
     assert planes.returncode == 0 and "--near and --far" not in planes.stderr, planes.stderr
+
+
+def test_frames_rendered_again_for_other_settings_say_which(shot: Path, tmp_path: Path) -> None:
+    first = _batch(shot, tmp_path)
+    assert first.returncode == 0 and "rendered again" not in first.stderr, first.stderr
+    other = _batch(shot, tmp_path, "--disparity", "10")
+    assert other.returncode == 0 and _summary(other) == (6, 0, 0), other.stderr
+    manifest = tmp_path / "lentimux-manifest.json"
+    assert (
+        f"batch: note: 6 frames recorded in {manifest} were made by another job "
+        "(changed: options.disparity): they are rendered again"
+    ) in other.stderr
+    # The same names spelled another way are the same job: #### is %04d.
+    spelled = lentimux(
+        "batch",
+        "--color",
+        shot / "color_####.png",
+        "--depth",
+        shot / "depth_%04d.png",
+        "-o",
+        tmp_path / "panel_####.png",
+        "--profile",
+        shot / "small.toml",
+        "--disparity",
+        "10",
+    )
+    assert spelled.returncode == 0 and _summary(spelled) == (0, 6, 0), spelled.stderr
+    assert "rendered again" not in spelled.stderr
+
+
+def test_a_pattern_is_written_one_way_for_the_names_it_gives() -> None:
+    from server.sequences import canonical_pattern
+
+    for pattern, canonical in [
+        ("out/p_####.png", "out/p_%04d.png"),
+        ("out/p_%04d.png", "out/p_%04d.png"),
+        ("out/p_%4d.png", "out/p_%04d.png"),
+        ("out/p_#.png", "out/p_%d.png"),
+        ("out/p_%01d.png", "out/p_%d.png"),
+        ("take#2/p_##.png", "take#2/p_%02d.png"),
+    ]:
+        assert canonical_pattern(pattern) == canonical, pattern
+        for frame in (1, 42, 12345):  # the same names, frame for frame
+            assert format_frame(canonical, frame) == format_frame(pattern, frame)
+    assert canonical_pattern("out/plain.mkv") == "out/plain.mkv"  # a video: as it is
