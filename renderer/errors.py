@@ -6,6 +6,7 @@ place each; nothing below them formats messages for a particular front end.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 
@@ -36,13 +37,17 @@ class ShaderError(GPUError):
     """A shader failed to compile or link; the message names file and line."""
 
 
-def describe_validation(error: Any, whole: str) -> str:
+def describe_validation(error: Any, whole: str, named: Callable[[str], str] | None = None) -> str:
     """``field: problem; ...`` for every problem of a pydantic ValidationError
-    (``whole`` names a problem of the model as a whole, which has no field)."""
-    return "; ".join(
-        f"{'.'.join(str(part) for part in item['loc']) or whole}: {validation_message(item)}"
-        for item in error.errors()
-    )
+    (``whole`` names a problem of the model as a whole, which has no field;
+    ``named`` gives a field the name its caller knows it by, a flag say)."""
+    problems = []
+    for item in error.errors():
+        field = ".".join(str(part) for part in item["loc"])
+        if field and named is not None:
+            field = named(field)
+        problems.append(f"{field or whole}: {validation_message(item)}")
+    return "; ".join(problems)
 
 
 def validation_message(item: Any) -> str:

@@ -184,7 +184,15 @@ def read_toml(path: Path, what: str, error: type[InputError] = InputError) -> di
     except RecursionError:
         raise error(f"{path}: not valid TOML: nested too deeply") from None
     except ValueError as exc:  # TOMLDecodeError, or an integer of thousands of digits
-        raise error(f"{path}: not valid TOML: {exc}") from None
+        # tomllib names the place, not the key ("Cannot overwrite a value (at line 5,
+        # column 9)"): the line itself says which.
+        where = re.search(r"at line (\d+)", str(exc))
+        lines = text.splitlines()
+        shown = ""
+        if where and 1 <= int(where.group(1)) <= len(lines):
+            line = lines[int(where.group(1)) - 1].strip()
+            shown = f": {line[:80]!r}" if line else ""
+        raise error(f"{path}: not valid TOML: {exc}{shown}") from None
 
 
 def load_profile_file(path: Path) -> Profile:

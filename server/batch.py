@@ -177,6 +177,12 @@ def _check_job(job: BatchJob) -> None:
     single = [
         flag for flag, value in (("--packed", job.packed), ("--declipse", job.declipse)) if value
     ]
+    if not single and (job.color is None) != (job.depth is None):
+        given, lacking = ("--color", "--depth") if job.depth is None else ("--depth", "--color")
+        raise InputError(
+            f"input: {given} is given, but no {lacking} pattern (in a job file: "
+            f"{lacking.removeprefix('--')} = ...)"
+        )
     if not single and (job.color is None or job.depth is None):
         raise InputError("input: give --color and --depth patterns, --packed or --declipse")
     if len(single) > 1 or (single and (job.color is not None or job.depth is not None)):
@@ -210,6 +216,11 @@ def _check_job(job: BatchJob) -> None:
         if not has_placeholder(pattern):
             raise InputError(
                 f"{name} {pattern}: an output pattern needs a %04d or #### placeholder"
+            )
+        if not Path(pattern).suffix:
+            raise InputError(
+                f"{name} {pattern}: no file extension; give one of "
+                f"{', '.join(LOSSLESS_EXTENSIONS)}, or .mkv for a video"
             )
         if Path(pattern).suffix.lower() not in LOSSLESS_EXTENSIONS:
             raise InputError(
@@ -299,7 +310,9 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
         present = [FrameInputs(n, {"packed": video}) for n in wanted if 1 <= n <= count]
         _check_range(job, [inputs.frame for inputs in present], len(wanted) - len(present))
         return present, {
-            n: f"{video} has no frame {n} (it has {count})" for n in wanted if not 1 <= n <= count
+            n: f"{video} has no frame {n} (its frames are 1 to {count})"
+            for n in wanted
+            if not 1 <= n <= count
         }
     roles: dict[str, str | None] = {"color": job.color, "depth": job.depth}
     if job.packed:

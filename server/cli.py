@@ -811,8 +811,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
     options = parse_options(
         {key: merged[key] for key in RenderOptions.model_fields if key in merged}
     )
+    # The job file's own values were checked as it was read: what fails here is a flag's.
     keys = _validated(
-        JobSettings, {key: merged[key] for key in JobSettings.model_fields if key in merged}, ""
+        JobSettings,
+        {key: merged[key] for key in JobSettings.model_fields if key in merged},
+        "",
+        named=_batch_flag,
     )
     if keys.profiles_dir is not None and not Path(keys.profiles_dir).is_dir():
         raise InputError(f"profiles_dir: {keys.profiles_dir} is no directory")
@@ -905,7 +909,14 @@ def _read_job_file(path: Path) -> dict[str, object]:
         set(settings) - set(RenderOptions.model_fields) - set(JobSettings.model_fields)
     )
     if unknown:
-        raise InputError(f"{path}: unknown setting(s) {', '.join(unknown)}")
+        import difflib
+
+        known = [*RenderOptions.model_fields, *JobSettings.model_fields]
+        told = []
+        for key in unknown:
+            close = difflib.get_close_matches(key.replace("-", "_"), known, n=1)
+            told.append(f"{key} (did you mean {close[0]}?)" if close else key)
+        raise InputError(f"{path}: unknown setting(s) {', '.join(told)}")
     for key in ("grid", "quilt", "view_size"):
         value = settings.get(key)
         if isinstance(value, str):
@@ -937,14 +948,26 @@ def _read_job_file(path: Path) -> dict[str, object]:
     return settings
 
 
-def _validated(model: Any, values: dict[str, object], source: str, strict: bool = False) -> Any:
-    """``model`` validated from ``values``; an InputError naming ``source`` and every bad field."""
+def _validated(
+    model: Any,
+    values: dict[str, object],
+    source: str,
+    strict: bool = False,
+    named: Callable[[str], str] | None = None,
+) -> Any:
+    """``model`` validated from ``values``; an InputError naming ``source`` and every bad
+    field (``named``: as the caller knows it)."""
     from pydantic import ValidationError
 
     try:
         return model.model_validate(values, strict=strict)
     except ValidationError as exc:
-        raise InputError(source + describe_validation(exc, "settings")) from None
+        raise InputError(source + describe_validation(exc, "settings", named)) from None
+
+
+def _batch_flag(key: str) -> str:
+    """A job key as the flag of ``lentimux batch`` that sets it."""
+    return "-o" if key == "output" else f"--{key.replace('_', '-')}"
 
 
 def cmd_serve(args: argparse.Namespace) -> int:

@@ -88,8 +88,12 @@ def parse_range(text: str) -> list[int]:
         first = int(match.group(1))
         last = int(match.group(2)) if match.group(2) else first
         step = int(match.group(3)) if match.group(3) else 1
-        if last < first or step < 1:
-            raise InputError(f"frames: {part!r} is an empty range")
+        if step < 1:
+            raise InputError(f"frames: {part!r}: the step must be 1 or more")
+        if last < first:
+            raise InputError(
+                f"frames: {part!r} ends before it begins (frames go forwards: {last}-{first})"
+            )
         if (last - first) // step + 1 > MAX_FRAMES:
             raise InputError(f"frames: {part!r} spans more than {MAX_FRAMES} frames")
         frames.extend(range(first, last + 1, step))

@@ -90,10 +90,20 @@ def test_frame_ranges_are_short() -> None:
     assert format_ranges([1, 2, 3, 7, 9]) == "1-3, 7, 9"
 
 
-@pytest.mark.parametrize("text", ["5-1", "a-b", "1-4:0", "", "1--3"])
-def test_bad_ranges(text: str) -> None:
-    with pytest.raises(InputError, match="frames"):
+@pytest.mark.parametrize(
+    ("text", "told"),
+    [
+        ("5-1", "frames: '5-1' ends before it begins (frames go forwards: 1-5)"),
+        ("1-4:0", "frames: '1-4:0': the step must be 1 or more"),
+        ("a-b", "frames: 'a-b' is not N, A-B or A-B:STEP"),
+        ("", "frames: '' is not N, A-B or A-B:STEP"),
+        ("1--3", "frames: '1--3' is not N, A-B or A-B:STEP"),
+    ],
+)
+def test_bad_ranges(text: str, told: str) -> None:
+    with pytest.raises(InputError) as raised:
         parse_range(text)
+    assert str(raised.value) == told
 
 
 def test_frames_on_disk_and_missing(tmp_path: Path) -> None:
@@ -1183,7 +1193,7 @@ def test_only_this_jobs_leftovers_are_removed(shot: Path, tmp_path: Path) -> Non
         ("output = true", "output: Input should be a valid string"),
         ("device = -1", "device: Input should be greater than or equal to 0"),
         ('frames = "1-99999999999"', "spans more than"),
-        ('frames = "5-2"', "frames: '5-2' is an empty range"),
+        ('frames = "5-2"', "frames: '5-2' ends before it begins (frames go forwards: 2-5)"),
         ('profile = "nope"', "profile: unknown profile 'nope'"),
     ],
 )
@@ -1590,3 +1600,29 @@ def test_a_pattern_is_written_one_way_for_the_names_it_gives() -> None:
         for frame in (1, 42, 12345):  # the same names, frame for frame
             assert format_frame(canonical, frame) == format_frame(pattern, frame)
     assert canonical_pattern("out/plain.mkv") == "out/plain.mkv"  # a video: as it is
+
+
+def test_job_files_and_flags_are_told_in_their_own_terms(shot: Path, tmp_path: Path) -> None:
+    inputs = ["--color", shot / "color_%04d.png", "--depth", shot / "depth_%04d.png"]
+    out = ["-o", tmp_path / "p_%04d.png", "--profile", shot / "small.toml"]
+    for flag, told in (
+        (["--fps", "0"], "lentimux: error: --fps: 0 frames/s is not a rate"),
+        (["--readers", "0"], "lentimux: error: --readers: Input should be greater"),
+    ):
+        done = lentimux("batch", *inputs, *out, *flag)
+        assert done.returncode == 2 and done.stderr.startswith(told), done.stderr
+    bare = lentimux("batch", *inputs, "-o", tmp_path / "p_%04d")
+    assert bare.returncode == 2 and "-o" in bare.stderr and "no file extension" in bare.stderr
+    job = tmp_path / "job.toml"
+    job.write_text(f'color = "{shot}/color_%04d.png"\noutput = "p_%04d.png"\ndisparty = 3\n')
+    typo = lentimux("batch", job)
+    assert typo.stderr.strip() == (
+        f"lentimux: error: {job}: unknown setting(s) disparty (did you mean disparity?)"
+    )
+    job.write_text(f'color = "{shot}/color_%04d.png"\noutput = "p_%04d.png"\n')
+    half = lentimux("batch", job)
+    assert half.returncode == 2 and "--color is given, but no --depth pattern" in half.stderr
+    job.write_text("views = 3\nviews = 4\n")
+    twice = lentimux("batch", job)
+    assert twice.returncode == 2 and twice.stderr.strip().endswith(": 'views = 4'"), twice.stderr
+    assert not list(tmp_path.glob("p_*"))
