@@ -38,8 +38,16 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(1234)
 
 
+RENDERS = ("Renderer", "lentimux", "create_app", "RenderWorker")
+"""Names a test module imports to render: a Renderer of its own, a real ``lentimux``
+process, the HTTP app or its worker."""
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    # Tests that use the GL context carry the `gpu` marker, so a GPU host can run `pytest -m gpu`.
+    # Tests that may render carry the `gpu` marker, so a GPU host can run `pytest -m gpu`:
+    # those that take the shared context, and every test of a module that renders.
     for item in items:
-        if "gpu" in getattr(item, "fixturenames", ()) or "cli" in item.nodeid:
+        module = getattr(item, "module", None)
+        renders = any(hasattr(module, name) for name in RENDERS)
+        if "gpu" in getattr(item, "fixturenames", ()) or renders:
             item.add_marker(pytest.mark.gpu)
