@@ -96,6 +96,15 @@ class Metrics:
             "lentimux_queue_depth", "Render jobs waiting", registry=self.registry
         )
         self.queue_depth.set_function(lambda: worker.depth)
+        self.jobs = Counter(
+            "lentimux_render_jobs",
+            "Render jobs by outcome: done, failed, or skipped (cancelled before they ran)",
+            ["outcome"],
+            registry=self.registry,
+        )
+        for outcome in ("done", "failed", "skipped"):
+            self.jobs.labels(outcome)  # listed at 0 from the start
+        worker.on_outcome = lambda outcome: self.jobs.labels(outcome).inc()
         self.gl = Info("lentimux_gl", "GL renderer of the render worker", registry=self.registry)
 
 

@@ -40,6 +40,9 @@ class RenderWorker:
         self.gl_info: dict[str, Any] = {}
         self._thread = threading.Thread(target=self._run, name="lentimux-render", daemon=True)
         self._stopping = False
+        # Told each job's outcome on the worker's thread: "done", "failed", or "skipped"
+        # (cancelled before it ran). The app counts them for /metrics.
+        self.on_outcome: Callable[[str], None] = lambda _outcome: None
         # submit's check and put, against stop's drain; re-entrant, as a job that stop()
         # cancels forgets itself (_forget) under the same lock.
         self._door = threading.RLock()
@@ -68,11 +71,16 @@ class RenderWorker:
                 job, future = item
                 self._forget(future)
                 if not future.set_running_or_notify_cancel():
-                    continue  # abandoned while waiting
+                    self.on_outcome("skipped")  # abandoned while waiting
+                    continue
                 try:
-                    future.set_result(job(renderer))
+                    result = job(renderer)
                 except BaseException as exc:  # the caller maps it; the worker goes on
+                    self.on_outcome("failed")
                     future.set_exception(exc)
+                else:
+                    self.on_outcome("done")
+                    future.set_result(result)
         finally:
             renderer.close()
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import threading
 import time
 from collections.abc import Iterator
@@ -80,6 +81,12 @@ def _worker_held(worker: RenderWorker) -> Iterator[None]:
     finally:
         release.set()
         held.result(10)
+
+
+def _job_counts(metrics: str) -> dict[str, int]:
+    """The render worker's jobs by outcome, from /metrics."""
+    found = re.findall(r'^lentimux_render_jobs_total\{outcome="(\w+)"\} (\S+)$', metrics, re.M)
+    return {outcome: int(float(value)) for outcome, value in found}
 
 
 def _error(response, status: int, code: str) -> str:  # noqa: ANN001
@@ -277,7 +284,7 @@ def test_option_combinations_are_422_before_any_render(
         twice = server.get("/v1/patterns/views?profile=small&profile=default")
         assert "given twice: profile" in _error(twice, 422, "invalid_option")
         assert not (tmp_path / "lkg.toml").exists()
-        assert server.get("/metrics").text.count("lentimux_render_seconds_count 0.0") == 1
+        assert _job_counts(server.get("/metrics").text) == {"done": 0, "failed": 0, "skipped": 0}
 
 
 def test_a_bad_quilt_is_told_in_the_clis_words(
@@ -460,8 +467,12 @@ def test_a_render_past_its_time_is_503_and_dropped_unrun(
             detail = _error(response, 503, "timeout")
             assert detail == "the render took longer than 0.5 s"
             assert response.headers["retry-after"]
-        metrics = slow.get("/metrics").text
-        assert "lentimux_render_seconds_count 0.0" in metrics, "the dropped job never ran"
+        # The worker's own count: the held job ran, the dropped one was passed over.
+        deadline = time.monotonic() + 10
+        while _job_counts(slow.get("/metrics").text)["skipped"] == 0:
+            assert time.monotonic() < deadline, "the dropped job was never passed over"
+            time.sleep(0.05)
+        assert _job_counts(slow.get("/metrics").text) == {"done": 1, "failed": 0, "skipped": 1}
 
 
 def test_importing_over_a_shipped_profile_or_not_text_is_refused(client: TestClient) -> None:

@@ -282,14 +282,15 @@ def test_a_client_that_gives_up_leaves_no_work_behind(server: Server, tmp_path: 
         # On llvmpipe (CI) the blocker takes seconds; a fast GPU can finish it
         # before the other client has even given up, and then there is nothing to check.
         pytest.skip("the renderer finished the blocking job before the client gave up")
-    time.sleep(0.5)  # let the worker pass over the abandoned job
+    # The worker's own count of what it did: the blocker ran, the abandoned job did not.
+    skipped = 'lentimux_render_jobs_total{outcome="skipped"} 1.0'
     with httpx.Client(base_url=server.url, timeout=10.0) as client:
-        metrics = client.get("/metrics").text
+        deadline = time.monotonic() + 10
+        while skipped not in (metrics := client.get("/metrics").text):
+            assert time.monotonic() < deadline, metrics
+            time.sleep(0.1)
         assert client.get("/readyz").status_code == 200
-    rendered = next(
-        line for line in metrics.splitlines() if line.startswith("lentimux_render_seconds_count")
-    )
-    assert float(rendered.split()[-1]) == 1.0, "only the blocker was rendered"
+    assert 'lentimux_render_jobs_total{outcome="done"} 1.0' in metrics, "only the blocker ran"
     assert 'status="499"' in metrics, "the abandoned request was answered as client-gone"
 
 
