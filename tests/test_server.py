@@ -966,7 +966,7 @@ def test_options_without_effect_are_noted_in_a_header(
     assert quilt.status_code == 200 and "x-lentimux-notes" not in quilt.headers
 
 
-def test_sweep_renders_over_http(
+def test_the_method_asked_for_is_the_one_rendered_over_http(
     client: TestClient, frame_files: dict[str, bytes], tmp_path: Path
 ) -> None:
     files = {"color": frame_files["color"], "depth": frame_files["depth"]}
@@ -977,6 +977,40 @@ def test_sweep_renders_over_http(
     raymarch = _decode(_render(client, files, output="atlas").content, ".png", tmp_path)
     assert quilt.shape == raymarch.shape
     assert np.abs(quilt.astype(int) - raymarch).mean() < 3.0  # the same views, as a quilt
+    assert not np.array_equal(quilt, raymarch), "sweep's own views, not raymarch's"
+    # Exactly what the command line's sweep makes of the same frame and profile.
+    np.testing.assert_array_equal(quilt, _cli_render(tmp_path, files, "--method", "sweep"))
+    mesh = _render(client, files, method="mesh", grid="80x45", output="atlas")
+    assert mesh.status_code == 200, mesh.text
+    np.testing.assert_array_equal(
+        _decode(mesh.content, ".png", tmp_path),
+        _cli_render(tmp_path, files, "--method", "mesh", "--grid", "80x45"),
+    )
+
+
+def _cli_render(tmp_path: Path, files: dict[str, bytes], *options: object) -> np.ndarray:
+    """The quilt `lentimux render` makes of these files for the client's profile small."""
+    for name, data in files.items():
+        (tmp_path / f"cli_{name}.png").write_bytes(data)
+    done = lentimux(
+        "render",
+        "--color",
+        tmp_path / "cli_color.png",
+        "--depth",
+        tmp_path / "cli_depth.png",
+        "--profile",
+        "small",
+        "--profiles-dir",
+        tmp_path / "profiles",
+        "--atlas",
+        tmp_path / "cli_quilt.png",
+        *options,
+    )
+    assert done.returncode == 0, done.stderr
+    (quilt,) = tmp_path.glob("cli_quilt_qs*.png")
+    image = io.read_color(quilt)
+    quilt.unlink()
+    return image
 
 
 def test_an_exr_answer_holds_linear_light_of_an_srgb_frame(
