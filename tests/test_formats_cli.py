@@ -116,13 +116,19 @@ def test_quilt_in_and_2dz_out(tmp_path: Path) -> None:
         tmp_path / "q.png",
         "--2dz",
         tmp_path / "f2dz.png",
+        "-o",
+        tmp_path / "rendered.png",
     )
     assert done.returncode == 0, done.stderr
     quilt = next(tmp_path.glob("q_qs3x3a*.png"))
     woven = lentimux("render", "--from-quilt", quilt, "-o", tmp_path / "panel.png")
     assert woven.returncode == 0, woven.stderr
     assert "note:" not in woven.stderr
-    assert io.read_color(tmp_path / "panel.png").shape == (1080, 1920, 3)
+    # The quilt woven again is the panel the render wove from it, pixel for pixel (a
+    # quilt read upside down, or its views in another order, would not be).
+    np.testing.assert_array_equal(
+        io.read_color(tmp_path / "panel.png"), io.read_color(tmp_path / "rendered.png")
+    )
     # Options that make views change nothing with a quilt, and a mismatch is said.
     told = lentimux(
         "render",
