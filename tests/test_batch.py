@@ -885,6 +885,32 @@ def test_a_videos_frame_rate_and_a_quiet_job(shot: Path, tmp_path: Path) -> None
     assert quiet.returncode == 0 and quiet.stderr == "", quiet.stderr
     with av.open(str(tmp_path / "j.mkv")) as container:
         assert container.streams.video[0].average_rate == 12
+    # Unless told: an image sequence becomes 24 frames/s, a video keeps its input's rate.
+    plain = lentimux("batch", *common, "-o", tmp_path / "plain.mkv", "--quiet")
+    assert plain.returncode == 0, plain.stderr
+    with av.open(str(tmp_path / "plain.mkv")) as container:
+        assert container.streams.video[0].average_rate == 24
+    from server.video import LosslessVideoWriter
+
+    source = LosslessVideoWriter(tmp_path / "sbs.mkv", Fraction(30000, 1001))
+    colour = io.read_color(shot / "color_0001.png")
+    grey = np.repeat(np.round(io.read_depth(shot / "depth_0001.png").values / 257)[..., None], 3, 2)
+    for _ in range(2):
+        source.write(np.concatenate([colour, grey.astype(np.uint8)], axis=1))
+    source.finish()
+    kept = lentimux(
+        "batch",
+        "--packed",
+        tmp_path / "sbs.mkv",
+        "--profile",
+        shot / "small.toml",
+        "-o",
+        tmp_path / "kept.mkv",
+        "--quiet",
+    )
+    assert kept.returncode == 0, kept.stderr
+    with av.open(str(tmp_path / "kept.mkv")) as container:
+        assert container.streams.video[0].average_rate == Fraction(30000, 1001)
 
 
 def test_an_h264_mp4_2dz_video_renders_as_its_decoded_frames(shot: Path, tmp_path: Path) -> None:
