@@ -559,6 +559,12 @@ def cmd_sample(args: argparse.Namespace) -> int:
         raise InputError(f"frames: {args.frames} must be at least 1")
     if args.directory.exists() and not args.directory.is_dir():
         raise InputError(f"{args.directory}: is a file; sample writes into a directory")
+    # A folder that could never be made is told now, before a 1080p scene is computed.
+    ancestor = args.directory.absolute().parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise InputError(f"{args.directory}: cannot make the folder: {ancestor} is a file")
     # What a sample writes; with --force, an earlier sample's files go first, so
     # that none of a longer or larger one is left beside the new one.
     written = re.compile(r"(color|depth)_\d{4,}\.png|view_0001_\d{2,}\.png|sample\.json")

@@ -75,7 +75,9 @@ def test_sample_checks_everything_before_it_writes(tmp_path: Path) -> None:
     (tmp_path / "file").write_text("x")
     inside_a_file = lentimux("sample", tmp_path / "file" / "sub")
     assert inside_a_file.returncode == 2
-    assert f"{tmp_path}/file/sub: cannot make the folder: Not a directory" in inside_a_file.stderr
+    assert f"{tmp_path}/file/sub: cannot make the folder: {tmp_path}/file is a file" in (
+        inside_a_file.stderr
+    )
     noted = lentimux("sample", tmp_path / "seq", "--frames", 2, "--size", "64x36", "--views", 3)
     assert noted.returncode == 0 and "note: --views has no effect with --frames" in noted.stderr
 
