@@ -646,7 +646,9 @@ async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]
     try:
         for name, value in form.multi_items():
             if name in files or name in fields:
-                raise ServiceError(400, "bad_request", f"{name}: given more than once")
+                # As a query parameter twice: which one counts? An input twice is bad input.
+                twice = InputError if name in INPUT_FIELDS else OptionsError
+                raise twice(f"{name}: given more than once")
             if isinstance(value, UploadFile):
                 if name not in INPUT_FIELDS:
                     raise OptionsError(f"{name}: unexpected file field")

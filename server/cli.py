@@ -204,16 +204,18 @@ def _options(args: argparse.Namespace):  # noqa: ANN202 - RenderOptions, importe
 
 
 def _as_flags(message: str) -> str:
-    """An options error as the command line says it: ``grid.0: ...`` -> ``--grid (columns): ...``."""
+    """An options error as the command line says it: ``grid (width): ...`` ->
+    ``--grid (width): ...``."""
     from server.options import RenderOptions
 
     flagged = []
     for problem in message.split("; "):
         field, colon, rest = problem.partition(":")
-        base, _, part = field.partition(".")  # grid.0: the first of a pair
-        which = {"0": " (columns)", "1": " (rows)"}.get(part, "")
+        base, space, part = field.partition(" ")  # grid (width): a part of a pair
         known = base in RenderOptions.model_fields
-        flagged.append(f"--{base.replace('_', '-')}{which}{colon}{rest}" if known else problem)
+        flagged.append(
+            f"--{base.replace('_', '-')}{space}{part}{colon}{rest}" if known else problem
+        )
     return "; ".join(flagged)
 
 
@@ -908,7 +910,7 @@ def _read_job_file(path: Path) -> dict[str, object]:
     relative paths made relative to the file, the way a shot's job lives beside its frames."""
     from renderer.profiles import read_toml
     from server.batch import JOB_PATH_KEYS, JobSettings
-    from server.options import RenderOptions
+    from server.options import RenderOptions, option_named
 
     settings: dict[str, object] = read_toml(path, "job file")
     unknown = sorted(
@@ -934,7 +936,7 @@ def _read_job_file(path: Path) -> dict[str, object]:
             settings[key] = tuple(value)
     # Strict: in a file, `views = true` or `readers = "two"` is a mistake, not a value.
     render = {key: settings[key] for key in RenderOptions.model_fields if key in settings}
-    _validated(RenderOptions, render, f"{path}: ", strict=True)
+    _validated(RenderOptions, render, f"{path}: ", strict=True, named=option_named)
     job = {key: settings[key] for key in JobSettings.model_fields if key in settings}
     _validated(JobSettings, job, f"{path}: ", strict=True)
     if "frames" in settings:

@@ -287,9 +287,21 @@ class RenderOptions(BaseModel):
             raise OptionsError(str(exc).replace("atlas:", "quilt:", 1)) from None
 
 
+PAIR_PARTS = {"quilt": ("columns", "rows"), "grid": ("width", "height")}
+PAIR_PARTS["view_size"] = PAIR_PARTS["grid"]
+
+
+def option_named(field: str) -> str:
+    """A field as a user knows it: ``quilt.0`` is ``quilt (columns)``."""
+    name, _, part = field.partition(".")
+    if name in PAIR_PARTS and part in ("0", "1"):
+        return f"{name} ({PAIR_PARTS[name][int(part)]})"
+    return field
+
+
 def parse_options(values: Mapping[str, object]) -> RenderOptions:
     """Validate options from flags or form fields; errors name every bad field."""
     try:
         return RenderOptions.model_validate(dict(values))
     except ValidationError as exc:
-        raise OptionsError(describe_validation(exc, "options")) from None
+        raise OptionsError(describe_validation(exc, "options", option_named)) from None

@@ -1221,6 +1221,7 @@ def test_only_this_jobs_leftovers_are_removed(shot: Path, tmp_path: Path) -> Non
         ('frames = "1-99999999999"', "spans more than"),
         ('frames = "5-2"', "frames: '5-2' ends before it begins (frames go forwards: 2-5)"),
         ('profile = "nope"', "profile: unknown profile 'nope'"),
+        ("quilt = [0, 3]", "quilt (columns): Input should be greater than or equal to 1"),
     ],
 )
 def test_job_file_values_are_checked_strictly(

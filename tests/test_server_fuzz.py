@@ -612,7 +612,13 @@ def test_field_given_twice_and_file_where_text_belongs(
     client: TestClient, blobs: dict[str, bytes]
 ) -> None:
     files = list(good_files(blobs).items()) + [("views", (None, b"4")), ("views", (None, b"5"))]
-    assert "more than once" in error_of(post(client, files), 400, "bad_request")
+    assert error_of(post(client, files), 422, "invalid_option") == "views: given more than once"
+    files = list(good_files(blobs).items()) + [("quilt", (None, b"0x3"))]
+    assert error_of(post(client, files), 422, "invalid_option") == (
+        "quilt (columns): Input should be greater than or equal to 1"
+    )
+    files = list(good_files(blobs).items()) + [("color", ("c.png", blobs["color_png"]))]
+    assert error_of(post(client, files), 400, "bad_input") == "color: given more than once"
     files = list(good_files(blobs).items()) + [("extra", ("x.png", blobs["color_png"]))]
     assert "extra" in error_of(post(client, files), 422, "invalid_option")
     as_text = [("color", (None, b"abc")), ("depth", (None, b"abc"))]
@@ -722,7 +728,7 @@ def test_rejected_form_closes_its_upload_files(client: TestClient, blobs: dict[s
     stray = list(good_files(blobs).items()) + [("extra", ("x.png", blobs["color_png"]))]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ResourceWarning)
-        error_of(post(client, twice), 400, "bad_request")
+        error_of(post(client, twice), 422, "invalid_option")
         error_of(post(client, stray), 422, "invalid_option")
         gc.collect()
     leaked = [str(w.message) for w in caught if "SpooledTemporaryFile" in str(w.message)]
