@@ -20,6 +20,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, FastAPI, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
+from fastapi.security import HTTPBearer
 from prometheus_client import (
     CONTENT_TYPE_LATEST,
     CollectorRegistry,
@@ -268,6 +269,13 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     return app
 
 
+BEARER = HTTPBearer(
+    auto_error=False,  # _require_token decides, and only when the server has a token
+    description="LENTIMUX_TOKEN, where the server is given one",
+)
+"""The bearer token, as the OpenAPI document describes it (on the routes that need it)."""
+
+
 def _require_token(settings: ServerSettings, request: Request) -> None:
     if settings.token is None:
         return
@@ -369,6 +377,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         "/v1/render",
         summary="Render a V+D frame into a woven panel image or a quilt atlas",
         response_class=Response,
+        dependencies=[Depends(BEARER)] if settings.token_for_render else [],
         responses={
             200: {
                 "content": {t: {} for t in MEDIA_TYPES.values()},
@@ -694,6 +703,8 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
     def require_write(request: Request) -> None:
         _require_token(settings, request)
 
+    guarded = [Depends(require_write), Depends(BEARER)]
+
     @router.get("", summary="List shipped and user profiles", dependencies=reads_no_query)
     def list_profiles() -> list[dict[str, Any]]:
         """Every profile; a user file that does not load is listed with its error, not
@@ -716,7 +727,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
     @router.put(
         "/{name}",
         summary="Create or replace a user profile",
-        dependencies=[Depends(require_write), *reads_no_query],
+        dependencies=[*guarded, *reads_no_query],
         responses={201: {"description": "Created (200: replaced)"}},
         # The body is read here, after the token: FastAPI would decode it before.
         openapi_extra={
@@ -751,7 +762,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         "/{name}/from-visual-json",
         status_code=201,
         summary="Create a user profile from a Looking Glass visual.json calibration",
-        dependencies=[Depends(require_write)],
+        dependencies=guarded,
         responses={200: {"description": "Replaced (with replace=true)"}},
     )
     async def import_visual_json(
@@ -805,7 +816,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         "/{name}",
         status_code=204,
         summary="Delete a user profile",
-        dependencies=[Depends(require_write), *reads_no_query],
+        dependencies=[*guarded, *reads_no_query],
     )
     def delete_profile(name: str) -> Response:
         _profile_name(name)

@@ -441,6 +441,16 @@ def test_ops_endpoints(client: TestClient, frame_files: dict[str, bytes]) -> Non
     rendered = _render(client, {"packed": frame_files["packed"]})
     sent = {name for name in rendered.headers if name.lower().startswith("x-lentimux-")}
     assert {name.lower() for name in declared} >= sent, "every header sent is declared"
+    # The token, where a route needs one: bearer, on the profile writes.
+    (scheme,) = spec["components"]["securitySchemes"].values()
+    assert scheme["scheme"] == "bearer"
+    for path, method in (
+        ("/v1/profiles/{name}", "put"),
+        ("/v1/profiles/{name}", "delete"),
+        ("/v1/profiles/{name}/from-visual-json", "post"),
+    ):
+        assert spec["paths"][path][method]["security"], (path, method)
+    assert "security" not in render, "renders need no token unless LENTIMUX_TOKEN_FOR_RENDER"
     metrics_media = spec["paths"]["/metrics"]["get"]["responses"]["200"]["content"]
     assert list(metrics_media) == ["text/plain"]
     assert client.get("/metrics").headers["content-type"].startswith("text/plain")
