@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -254,22 +256,38 @@ def test_non_2d_values_rejected():
 
 # --------------------------------------------------------------------------- properties
 
-raw_arrays = hnp.arrays(
-    np.float32,
-    hnp.array_shapes(min_dims=2, max_dims=2, min_side=1, max_side=6),
-    elements=st.floats(width=32, allow_nan=True, allow_infinity=True),
-)
+SHAPES = hnp.array_shapes(min_dims=2, max_dims=2, min_side=1, max_side=6)
+FINITE = {  # values each kind holds: its own range (a nearness map is refused outside 0..1)
+    "nearness": st.floats(-0.00390625, 1.00390625, width=32),
+    "farness": st.floats(-0.00390625, 1.00390625, width=32),
+    "metric": st.floats(0.0009765625, 1048576.0, width=32),
+    "disparity": st.floats(-8192.0, 8192.0, width=32),
+}
+HOLES = st.sampled_from([np.nan, np.inf, -np.inf])
+METRIC_HOLES = st.sampled_from([np.nan, -np.inf, 0.0, -1.0])  # +inf: infinitely far, no hole
+REFUSALS = r"no valid pixels|metric depth is constant|infinitely far everywhere|all zero"
+
+
+def depth_maps(kind: str) -> st.SearchStrategy[np.ndarray]:
+    """Maps of ``kind``'s own values with holes mixed in (one element in four)."""
+    finite = FINITE[kind]
+    holes = st.one_of(METRIC_HOLES, st.just(np.inf)) if kind == "metric" else HOLES
+    return hnp.arrays(np.float32, SHAPES, elements=st.one_of(finite, finite, finite, holes))
 
 
 @settings(max_examples=150, deadline=None)
-@given(values=raw_arrays, kind=st.sampled_from(["nearness", "farness", "metric"]))
-def test_property_output_in_unit_range_or_nan(values, kind):
+@given(data=st.data(), kind=st.sampled_from(["nearness", "farness", "metric"]))
+def test_property_output_in_unit_range_or_nan(data, kind):
+    values = data.draw(depth_maps(kind))
     depth = image(values)
     spec = DepthSpec(kind=kind)
     try:
         out = to_nearness(depth, spec).nearness
-    except InputError:
-        return  # all holes, or a constant metric map: refused, never garbage
+    except InputError as exc:  # all holes, a constant metric map: refused, never garbage
+        assert re.search(REFUSALS, str(exc)), exc
+        event("refused")
+        return
+    event("converted")
     assert out.shape == values.shape and out.dtype == np.float32
     finite = ~np.isnan(out)
     assert ((out[finite] >= 0) & (out[finite] <= 1)).all()
@@ -277,12 +295,15 @@ def test_property_output_in_unit_range_or_nan(values, kind):
 
 
 @settings(max_examples=100, deadline=None)
-@given(values=raw_arrays)
+@given(values=depth_maps("disparity"))
 def test_property_disparity_within_unit_magnitude(values):
     try:
         out = to_nearness(image(values), DepthSpec(kind="disparity"))
-    except InputError:
+    except InputError as exc:
+        assert re.search(REFUSALS, str(exc)), exc
+        event("refused")
         return
+    event("converted")
     finite = out.nearness[~np.isnan(out.nearness)]
     assert np.abs(finite).max() == pytest.approx(1.0)
     assert out.max_disparity is not None and out.max_disparity > 0
