@@ -766,7 +766,10 @@ def test_resume_after_sigkill_loses_nothing(tmp_path: Path) -> None:
         process.send_signal(signal.SIGKILL)
     finally:
         process.wait(30)
-    lines = [json.loads(line) for line in journal.read_bytes().splitlines()]
+    raw_lines = journal.read_bytes().splitlines()
+    if raw_lines and not journal.read_bytes().endswith(b"\n"):
+        raw_lines = raw_lines[:-1]  # the kill may cut the last record short (README)
+    lines = [json.loads(line) for line in raw_lines]
     assert "run" in lines[0], "the run's own line first"
     records = [line for line in lines if "record" in line]
     recorded_done = {int(r["frame"]) for r in records if r["record"]["status"] == "done"}

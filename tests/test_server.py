@@ -596,7 +596,10 @@ def test_stopping_the_worker_cancels_what_is_queued_and_closes_the_renderer() ->
     queued = [worker.submit(job(number)) for number in range(4)]  # the queue is full
     stopper = threading.Thread(target=worker.stop)
     stopper.start()
-    time.sleep(0.2)
+    deadline = time.monotonic() + 10
+    while not worker._stopping:  # stop() has begun: it took the queue before the release
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
     release.set()
     stopper.join(10)
     assert not stopper.is_alive() and not worker.alive, "stopped promptly"
