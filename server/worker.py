@@ -27,12 +27,13 @@ class QueueFull(Exception):
 
 class RenderWorker:
     def __init__(self, queue_size: int, device: int | None = None) -> None:
-        # The bound is kept on the jobs still wanted (``_waiting``), not on the queue's
-        # items: a job cancelled while queued stays an item until the worker skips it,
-        # but holds no place that a new request could have.
-        self._jobs: queue.Queue[tuple[Job, Future[Any]] | None] = queue.Queue()
+        # The queue holds futures; their jobs (and the frames those hold) are in
+        # ``_waiting`` until they run. A job cancelled while queued is dropped from it at
+        # once: its place is free for a new request and its frame's memory let go,
+        # while its future waits in the queue, a few bytes, for the worker to pass over.
+        self._jobs: queue.Queue[Future[Any] | None] = queue.Queue()
         self._queue_size = queue_size
-        self._waiting: set[Future[Any]] = set()
+        self._waiting: dict[Future[Any], Job] = {}
         self._device = device
         self._started = threading.Event()
         self._startup_error: BaseException | None = None
@@ -43,8 +44,8 @@ class RenderWorker:
         # Told each job's outcome on the worker's thread: "done", "failed", or "skipped"
         # (cancelled before it ran). The app counts them for /metrics.
         self.on_outcome: Callable[[str], None] = lambda _outcome: None
-        # submit's check and put, against stop's drain; re-entrant, as a job that stop()
-        # cancels forgets itself (_forget) under the same lock.
+        # submit's check and put, against stop's drain, and the waiting jobs; re-entrant,
+        # as a job that stop() cancels forgets itself (_forget) under the same lock.
         self._door = threading.RLock()
 
     def start(self) -> None:
@@ -67,10 +68,9 @@ class RenderWorker:
         self.gl_info = dict(renderer.info)
         self._started.set()
         try:
-            while (item := self._jobs.get()) is not None:
-                job, future = item
-                self._forget(future)
-                if not future.set_running_or_notify_cancel():
+            while (future := self._jobs.get()) is not None:
+                job = self._forget(future)
+                if job is None or not future.set_running_or_notify_cancel():
                     self.on_outcome("skipped")  # abandoned while waiting
                     continue
                 try:
@@ -91,14 +91,16 @@ class RenderWorker:
                 raise GPUError("the render worker is not running")
             if len(self._waiting) >= self._queue_size:
                 raise QueueFull("the render queue is full; retry shortly")
-            self._waiting.add(future)
-            self._jobs.put_nowait((job, future))
-        future.add_done_callback(self._forget)  # cancelled while queued: its place is free
+            self._waiting[future] = job
+            self._jobs.put_nowait(future)
+        future.add_done_callback(self._forget)  # cancelled while queued: let go at once
         return future
 
-    def _forget(self, future: Future[Any]) -> None:
+    def _forget(self, future: Future[Any]) -> Job | None:
+        """Take ``future``'s job out of the waiting ones: the job, or None if it was
+        let go already (cancelled)."""
         with self._door:
-            self._waiting.discard(future)
+            return self._waiting.pop(future, None)
 
     @property
     def alive(self) -> bool:
@@ -126,7 +128,7 @@ class RenderWorker:
                 except queue.Empty:
                     break
                 if item is not None:
-                    item[1].cancel()
+                    item.cancel()
         if self._thread.is_alive():
             self._jobs.put(None)  # room now
             self._thread.join(timeout=running_for)

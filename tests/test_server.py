@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import gc
 import json
 import re
 import threading
 import time
+import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -621,13 +623,19 @@ def test_a_job_cancelled_while_queued_gives_its_place_back_at_once() -> None:
     rendered: list[str] = []
     try:
         with _worker_held(worker):
-            left = worker.submit(lambda _renderer: rendered.append("left"))
+            frame = np.zeros((1080, 1920, 3), np.uint8)  # what a queued job holds on to
+            held_frame = weakref.ref(frame)
+            left = worker.submit(lambda _renderer, frame=frame: rendered.append(str(frame.size)))
+            del frame
             worker.submit(lambda _renderer: rendered.append("stayed"))
             assert worker.saturated and worker.depth == 2
             with pytest.raises(QueueFull):
                 worker.submit(lambda _renderer: rendered.append("refused"))
             assert left.cancel()
             assert worker.depth == 1 and not worker.saturated
+            # ... and its job, with the frame it holds, is let go then too.
+            gc.collect()
+            assert held_frame() is None, "a cancelled job's frame is still held"
             late = worker.submit(lambda _renderer: rendered.append("late"))
             assert worker.saturated
         late.result(10)
