@@ -37,7 +37,9 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from renderer import __version__, io
 from renderer.atlas import compose, panel_layout
+from renderer.color import is_srgb
 from renderer.errors import InputError, ProfileError
+from renderer.io import stores_srgb
 from renderer.lookingglass import parse_visual_json, profile_from_calibration
 from renderer.patterns import PATTERNS, pattern_views
 from renderer.pipeline import Renderer
@@ -60,7 +62,7 @@ from server.errors import (
     log,
     response_for,
 )
-from server.images import MEDIA_TYPES, decode_frame, encode
+from server.images import EXTENSIONS, MEDIA_TYPES, decode_frame, encode
 from server.options import (
     INPUT_FIELDS,
     OptionsError,
@@ -456,6 +458,12 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         synthesis = options.synthesis(profile, loaded)
         options.check_render(synthesis, loaded.frame, atlas=output == "atlas")
         layout = options.layout(profile, synthesis, loaded.frame)
+        # Into a format of the other encoding, rendered in float and quantised only once
+        # recoded: 8-bit codes of linear light band in the shadows once made sRGB.
+        recoding = is_srgb(synthesis.color_encoding, loaded.frame.color.dtype) != stores_srgb(
+            f"x{EXTENSIONS[image_format]}", bit_depth
+        )
+        render_bits = 32 if recoding else bit_depth
         decoded = time.perf_counter()
 
         def job(renderer: Renderer) -> tuple[Any, float]:
@@ -467,7 +475,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
                 panel=output == "panel",
                 atlas=output == "atlas",
                 layout=layout,
-                bit_depth=bit_depth,
+                bit_depth=render_bits,
                 timed=False,
             )
             return result, time.perf_counter() - begin

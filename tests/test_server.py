@@ -1048,3 +1048,20 @@ def test_an_exr_answer_holds_linear_light_of_an_srgb_frame(
     assert codes.dtype == np.uint8
     light = _decode(as_exr.content, ".exr", tmp_path)
     np.testing.assert_allclose(light, srgb_to_linear(codes / 255.0), atol=2e-3)
+
+
+def test_an_8_bit_answer_of_a_linear_frame_is_quantised_once_coded(
+    client: TestClient, tmp_path: Path
+) -> None:
+    # A deep shadow, 0.002 of linear light: as an 8-bit sRGB code it is 7 (IEC
+    # 61966-2-1); quantised to 8-bit linear first (code 1, 0.0039) it would come out 13.
+    from renderer.color import linear_to_srgb
+
+    color = io.write_image(tmp_path / "c.exr", np.full((18, 32, 3), 0.002, np.float32), 32)
+    depth = io.write_image(tmp_path / "d.png", np.full((18, 32), 0.5, np.float32), 16)
+    files = {"color": color.read_bytes(), "depth": depth.read_bytes()}
+    response = _render(client, files, bit_depth=8)
+    assert response.status_code == 200, response.text
+    panel = _decode(response.content, ".png", tmp_path)
+    assert panel.dtype == np.uint8
+    assert np.all(panel == round(float(linear_to_srgb(0.002)) * 255))
