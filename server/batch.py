@@ -1029,6 +1029,7 @@ class _Writer:
         try:  # all or none, and before any video takes the frame
             written = [str(path) for path in io.write_images(files)]
         except InputError as exc:
+            self.hold(frame)  # the frame failed: each video keeps its place all the same
             raise OutputsUnwritten(str(exc)) from None
         for role, video in self.videos.items():
             image = result.panel if role == "panel" else result.atlas

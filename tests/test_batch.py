@@ -1656,3 +1656,22 @@ def test_job_files_and_flags_are_told_in_their_own_terms(shot: Path, tmp_path: P
     twice = lentimux("batch", job)
     assert twice.returncode == 2 and twice.stderr.strip().endswith(": 'views = 4'"), twice.stderr
     assert not list(tmp_path.glob("p_*"))
+
+
+def test_a_frame_whose_files_fail_keeps_its_place_in_the_video(shot: Path, tmp_path: Path) -> None:
+    # -o a video and --atlas numbered quilts: quilt 2 cannot be written (a folder is in
+    # its way), so frame 2 fails; the video still holds 3 frames, the second repeating
+    # the first, so frame 3 keeps its time.
+    from server.video import read_video_frames
+
+    (tmp_path / "a_0002.png").mkdir()
+    common = ["--color", shot / "color_%04d.png", "--depth", shot / "depth_%04d.png"]
+    common += ["--profile", shot / "small.toml", "--frames", "1-3", "--on-error", "skip"]
+    done = lentimux(
+        "batch", *common, "-o", tmp_path / "shot.mkv", "--atlas", tmp_path / "a_%04d.png"
+    )
+    assert done.returncode == 2 and _summary(done) == (2, 0, 1), done.stderr
+    frames = read_video_frames(tmp_path / "shot.mkv")
+    assert len(frames) == 3
+    np.testing.assert_array_equal(frames[1], frames[0])
+    assert not np.array_equal(frames[2], frames[1])
