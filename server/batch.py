@@ -434,26 +434,38 @@ def _decided_by(job: BatchJob, profile: Profile, output_dir: Path) -> dict[str, 
 
 
 def _note_other_settings(
-    manifest: Manifest, decided_by: dict[str, Any], log: Callable[[str], None]
+    manifest: Manifest,
+    todo: list[FrameInputs],
+    decided_by: dict[str, Any],
+    log: Callable[[str], None],
 ) -> None:
-    """Say why frames done before are rendered again: made with other settings (which,
-    where the manifest kept them)."""
-    other = [
-        number
-        for number, record in manifest.frames.items()
-        if record.get("status") == "done" and record.get("params") != manifest.params_hash
-    ]
-    if not other:
+    """Say why frames to render were done before: by a job of other settings (which, from
+    what decided each frame's run, where the manifest kept it)."""
+    changes: set[str] = set()
+    unknown = again = 0
+    for inputs in todo:
+        record = manifest.frames.get(str(inputs.frame))
+        if record is not None and record.get("status") != "done":
+            record = record.get("done_before")  # a later run failed without writing
+        if not isinstance(record, dict) or record.get("status") != "done":
+            continue
+        if record.get("params") == manifest.params_hash:
+            continue  # the same job: its outputs changed or went, said otherwise
+        again += 1
+        number = _run_number(record)
+        made_by = manifest.runs.get(number, {}).get("decided_by") if number is not None else None
+        if isinstance(made_by, dict):
+            changes.update(_changed(made_by, decided_by))
+        else:
+            unknown += 1
+    if not again:
         return
-    changes = _changed(manifest.previous_decided_by, decided_by)
-    what = (
-        f"changed: {', '.join(changes)}"
-        if isinstance(manifest.previous_decided_by, dict) and changes
-        else "or by another version of lentimux"
-    )
+    told = [f"changed: {', '.join(sorted(changes))}"] if changes else []
+    if unknown:
+        told.append("or made by a lentimux that kept no record of its settings")
     log(
-        f"batch: note: {_frames_count(len(other))} recorded in {manifest.path} were made "
-        f"by another job ({what}): they are rendered again"
+        f"batch: note: {_frames_count(again)} of this run were done by another job "
+        f"({'; '.join(told)}): they are rendered again"
     )
 
 
@@ -494,7 +506,6 @@ class Manifest:
         decided_by: dict[str, Any] | None = None,
     ) -> None:
         self.path, self.params_hash = path, params_hash
-        self.previous_decided_by: Any = None  # what decided the frames of the manifest there
         self.journal_path = path.with_name(JOURNAL_NAME)
         self._journal: Any = None  # the open journal, appended to
         self._journaled = 0  # records in the journal, not yet in the manifest
@@ -509,7 +520,6 @@ class Manifest:
                 body = json.loads(path.read_text(encoding="utf-8"))
                 frames, runs = body["frames"], body.get("runs", [])
                 legacy = body.get("versions")  # before runs: one set for the whole manifest
-                self.previous_decided_by = body.get("decided_by")
             except (ValueError, KeyError, TypeError):
                 frames, runs, legacy = {}, [], None
             # A damaged manifest (or damaged entries) costs re-rendering, never a wrong skip.
@@ -532,13 +542,14 @@ class Manifest:
             "run": max(self.runs.keys() | self._runs_named(), default=0) + 1,
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "versions": _versions(),  # the GL renderer's joins once it is open
+            # What decided its frames: a later run of other settings says what changed.
+            "decided_by": decided_by,
         }
         self.runs[self.run["run"]] = self.run
         self._run_journaled = False
         self.header: dict[str, Any] = {
             "lentimux": __version__,
             "params_hash": params_hash,
-            "decided_by": decided_by,
             "profile": profile.model_dump(mode="json"),
             "options": job.options.model_dump(mode="json"),
             "inputs": _inputs(job),
@@ -911,8 +922,6 @@ def _run_locked(
             for folder in folders
         ]
     )
-    if not _video_outputs(job):  # a video is rendered whole each run anyway
-        _note_other_settings(manifest.manifests[0], decided_by, log)
     summary = BatchSummary()
     for index, (frame, reason) in enumerate(sorted(missing.items())):
         summary.failed[frame] = reason
@@ -936,6 +945,8 @@ def _run_locked(
             summary.skipped.append(inputs.frame)
         else:
             todo.append(inputs)
+    if not whole_video:  # a video is rendered whole each run anyway
+        _note_other_settings(manifest.manifests[0], todo, decided_by, log)
     progress = Progress(len(todo), quiet)
     started = time.monotonic()
     try:

@@ -1592,9 +1592,8 @@ def test_frames_rendered_again_for_other_settings_say_which(shot: Path, tmp_path
     assert first.returncode == 0 and "rendered again" not in first.stderr, first.stderr
     other = _batch(shot, tmp_path, "--disparity", "10")
     assert other.returncode == 0 and _summary(other) == (6, 0, 0), other.stderr
-    manifest = tmp_path / "lentimux-manifest.json"
     assert (
-        f"batch: note: 6 frames recorded in {manifest} were made by another job "
+        "batch: note: 6 frames of this run were done by another job "
         "(changed: options.disparity): they are rendered again"
     ) in other.stderr
     # The same names spelled another way are the same job: #### is %04d.
@@ -1613,6 +1612,11 @@ def test_frames_rendered_again_for_other_settings_say_which(shot: Path, tmp_path
     )
     assert spelled.returncode == 0 and _summary(spelled) == (0, 6, 0), spelled.stderr
     assert "rendered again" not in spelled.stderr
+    # Counted over the frames this run renders, each against the run that made it.
+    back = _batch(shot, tmp_path, "--frames", "1-2")
+    assert _summary(back) == (2, 0, 0), back.stderr
+    assert "batch: note: 2 frames of this run were done by another job" in back.stderr
+    assert "(changed: options.disparity)" in back.stderr
 
 
 def test_a_pattern_is_written_one_way_for_the_names_it_gives() -> None:
