@@ -12,9 +12,9 @@ Kinds and their formulas:
   plain numbers). Mapped through inverse depth between a near and a far
   plane, ``n = (1/z - 1/far) / (1/near - 1/far)``, clipped to [0, 1],
   because disparity is linear in ``1/z``. ``z <= 0`` is a hole; ``z = +inf``
-  (the sky of a CG render) is infinitely far, ``1/z = 0``: at the far plane
-  (nearness 0), not a hole. Planes left unset are the nearest and farthest
-  finite distance of the map.
+  (the sky of a CG render) is infinitely far, ``1/z = 0``: nearness 0, not a
+  hole. Planes left unset are the nearest finite distance of the map and its
+  farthest, which is infinity where the map has a sky (then ``n = near / z``).
 - ``disparity``: ``d = raw * disparity_scale`` pixels. ``D`` = the largest
   finite ``|d|``, ``n = d / D`` and the renderer uses convergence 0, so the
   view at ``s = +1`` reproduces the given disparity exactly. A map with
@@ -211,12 +211,15 @@ def _metric_to_nearness(z: np.ndarray, spec: DepthSpec, source: str) -> np.ndarr
     """Inverse-depth mapping of positive distances ``z`` (+inf: infinitely far) to
     nearness in [0, 1]."""
     finite = z[np.isfinite(z)]
-    if finite.size == 0 and (spec.near is None or spec.far is None):
+    if finite.size == 0 and spec.near is None:
         raise InputError(
             f"{source}: metric depth is infinitely far everywhere; set depth.near and depth.far"
         )
     near = float(finite.min()) if spec.near is None else float(spec.near)
-    far = float(finite.max()) if spec.far is None else float(spec.far)
+    if spec.far is not None:
+        far = float(spec.far)
+    else:  # with a sky at infinity, the far plane is there: 1/far = 0, n = near / z
+        far = math.inf if finite.size < z.size else float(finite.max())
     if spec.near is None and spec.far is None and near == far:
         raise InputError(
             f"{source}: metric depth is constant ({near:g}); set depth.near and depth.far"

@@ -567,8 +567,9 @@ def write_images(
 ) -> list[Path]:
     """Write several images (path, image, bit depth, srgb, as :func:`write_image` takes
     them) all or none: each to its temporary file first, and only when every one is
-    written are they all renamed into place. A failure to write any of them
-    leaves every path as it was."""
+    written are they all renamed into place. A failure to write any of them leaves
+    every path as it was; a rename that fails (after its file was written: a
+    vanished folder, say) leaves those renamed before it in place."""
     temporaries: list[tuple[Path, Path]] = []
     try:
         for path, image, bit_depth, srgb in images:

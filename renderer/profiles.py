@@ -187,7 +187,7 @@ def read_toml(path: Path, what: str, error: type[InputError] = InputError) -> di
         # tomllib names the place, not the key ("Cannot overwrite a value (at line 5,
         # column 9)"): the line itself says which.
         where = re.search(r"at line (\d+)", str(exc))
-        lines = text.splitlines()
+        lines = text.split("\n")  # as tomllib counts lines: not at U+2028 and the like
         shown = ""
         if where and 1 <= int(where.group(1)) <= len(lines):
             line = lines[int(where.group(1)) - 1].strip()

@@ -187,13 +187,20 @@ class BodyLimit:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        too_large = error_response(413, "too_large", f"request body exceeds {self.limit} bytes")
+        # The body is left unread: the connection cannot carry another request.
+        closing = {"Connection": "close"}
+        too_large = error_response(
+            413, "too_large", f"request body exceeds {self.limit} bytes", closing
+        )
         declared = dict(scope.get("headers") or []).get(b"content-length")
         if declared is not None and declared.isdigit() and int(declared) > self.limit:
             await too_large(scope, receive, send)
             return
         stalled = error_response(
-            408, "upload_stalled", f"no part of the request body came for {self.idle_s:g} s"
+            408,
+            "upload_stalled",
+            f"no part of the request body came for {self.idle_s:g} s",
+            closing,
         )
         seen, refusal, body_done, started = 0, None, False, False
 

@@ -52,8 +52,8 @@ def canonical_pattern(pattern: str) -> str:
     ``####`` as ``%04d``, ``%01d`` and ``#`` as ``%d`` (other paths as they are)."""
     path = Path(pattern)
     name = path.name
-    if not has_placeholder(pattern) or len(_PLACEHOLDER.findall(name)) != 1:
-        return pattern
+    if is_video(pattern) or path.is_dir() or len(_PLACEHOLDER.findall(name)) != 1:
+        return pattern  # a video or a folder is a name: `take#2` is no placeholder
 
     def printf(match: re.Match[str]) -> str:
         text = match.group(0)
@@ -123,12 +123,20 @@ def format_ranges(frames: list[int]) -> str:
     return ", ".join(parts)
 
 
+def _listing(source: str, directory: Path) -> list[Path]:
+    """The entries of ``directory``, sorted, or an InputError naming ``source``."""
+    try:
+        return sorted(directory.iterdir())
+    except OSError as exc:
+        raise InputError(f"{source}: cannot list {directory}: {exc.strerror}") from None
+
+
 def frames_on_disk(source: str) -> dict[int, Path]:
     """Frame number -> file for a pattern (every number that exists) or a directory."""
     path = Path(source)
     if path.is_dir():
         found: dict[int, Path] = {}
-        for item in sorted(path.iterdir()):
+        for item in _listing(source, path):
             match = _LAST_NUMBER.search(item.stem)
             if item.is_file() and item.suffix.lower() in READ_EXTENSIONS and match:
                 number = int(match.group(1))
@@ -151,7 +159,7 @@ def frames_on_disk(source: str) -> dict[int, Path]:
     numbered = re.compile(re.escape(prefix) + r"(\d+)" + re.escape(suffix) + r"$")
     found = {}
     if directory.is_dir():
-        for item in sorted(directory.iterdir()):
+        for item in _listing(source, directory):
             match = numbered.match(item.name)
             if match and format_frame(source, int(match.group(1))) == item:
                 found[int(match.group(1))] = item

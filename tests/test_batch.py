@@ -1619,6 +1619,13 @@ def test_frames_rendered_again_for_other_settings_say_which(shot: Path, tmp_path
     assert "(changed: options.disparity)" in back.stderr
 
 
+def test_a_folder_named_with_a_hash_is_no_pattern(tmp_path: Path) -> None:
+    from server.sequences import canonical_pattern
+
+    (tmp_path / "take#2").mkdir()
+    assert canonical_pattern(str(tmp_path / "take#2")) == str(tmp_path / "take#2")
+
+
 def test_a_pattern_is_written_one_way_for_the_names_it_gives() -> None:
     from server.sequences import canonical_pattern
 
@@ -1634,6 +1641,7 @@ def test_a_pattern_is_written_one_way_for_the_names_it_gives() -> None:
         for frame in (1, 42, 12345):  # the same names, frame for frame
             assert format_frame(canonical, frame) == format_frame(pattern, frame)
     assert canonical_pattern("out/plain.mkv") == "out/plain.mkv"  # a video: as it is
+    assert canonical_pattern("out/take#2.mkv") == "out/take#2.mkv"  # its # is a name
 
 
 def test_job_files_and_flags_are_told_in_their_own_terms(shot: Path, tmp_path: Path) -> None:

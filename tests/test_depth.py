@@ -155,15 +155,21 @@ def test_nan_inf_and_unknown_are_holes_for_every_kind(kind):
 
 
 def test_an_infinite_distance_is_at_the_far_plane_not_a_hole():
-    # A CG render's sky: z = +inf. The planes come from the finite distances (2 and 8),
-    # and the sky, 1/z = 0, lies beyond the far plane: nearness 0 (clipped).
+    # A CG render's sky: z = +inf. The near plane is the nearest distance (2), the far
+    # plane the sky's: n = (1/z - 0) / (1/2 - 0) = 2 / z, the sky at 0.
     out = convert([[2.0, 4.0, 8.0, np.inf]], kind="metric")
-    expected_4 = (1 / 4 - 1 / 8) / (1 / 2 - 1 / 8)
-    np.testing.assert_allclose(out.nearness[0], [1.0, expected_4, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(out.nearness[0], [1.0, 0.5, 0.25, 0.0], atol=1e-6)
+    # One plane before the sky is no constant map.
+    wall = convert([[4.0, np.inf]], kind="metric")
+    np.testing.assert_allclose(wall.nearness[0], [1.0, 0.0], atol=1e-6)
+    # Planes given: the sky lies beyond the far plane, clipped to 0.
     given = convert([[2.0, np.inf]], kind="metric", near=1.0, far=100.0)
     np.testing.assert_allclose(given.nearness[0, 1], 0.0)
+    # Without a single finite distance there is no near plane to take.
     with pytest.raises(InputError, match="infinitely far everywhere; set depth.near"):
         convert([[np.inf, np.inf]], kind="metric")
+    sky_only = convert([[np.inf, np.inf]], kind="metric", near=1.0)
+    np.testing.assert_array_equal(sky_only.nearness, 0.0)
 
 
 def test_unknown_compared_on_raw_values_before_scaling():
@@ -202,8 +208,9 @@ def test_metric_all_nonpositive_is_all_holes():
 
 
 def test_holes_do_not_shift_the_data_range():
-    # NaN/inf/unknown must not count as min/max for metric planes or D.
-    out = convert([[np.inf, 2.0, 4.0, 1e9]], kind="metric", unknown=1e9)
+    # NaN/inf/unknown must not count as min/max for metric planes or D (+inf is no hole
+    # of a metric map: a sky, test_an_infinite_distance_...).
+    out = convert([[-np.inf, 2.0, 4.0, 1e9]], kind="metric", unknown=1e9)
     np.testing.assert_allclose(out.nearness[0, 1:3], [1.0, 0.0], atol=1e-6)
     out = convert([[np.inf, 2.0, 4.0, -100.0]], kind="disparity", unknown=-100.0)
     assert out.max_disparity == 4.0

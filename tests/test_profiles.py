@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from renderer.errors import ProfileError
+from renderer.errors import InputError, ProfileError
 from renderer.profiles import (
     available_profiles,
     load_profile,
@@ -136,3 +136,15 @@ def test_the_name_inside_must_be_the_file_name(tmp_path: Path) -> None:
     path.write_text('name = "alioscopy-8view"\n')
     with pytest.raises(ProfileError, match=r"mine.toml: name: 'alioscopy-8view' differs"):
         load_profile("mine", tmp_path)
+
+
+def test_a_toml_error_shows_its_line_as_tomllib_counts_lines(tmp_path: Path) -> None:
+    # The line tomllib names, counted at newlines only (a U+2028 in a comment is no
+    # line break to it), is the one shown: the key given twice.
+    from renderer.profiles import read_toml
+
+    path = tmp_path / "job.toml"
+    path.write_text("# a note\u2028with a line separator\nviews = 3\nviews = 4\n", encoding="utf-8")
+    with pytest.raises(InputError) as raised:
+        read_toml(path, "job file")
+    assert str(raised.value).endswith("(at line 3, column 10): 'views = 4'"), raised.value

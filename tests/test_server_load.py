@@ -391,6 +391,7 @@ def test_an_upload_that_stops_arriving_is_answered_408_and_let_go(tmp_path: Path
                 answer += chunk
         status_line, _, rest = answer.partition(b"\r\n")
         assert status_line == b"HTTP/1.1 408 Request Timeout", answer[:300]
+        assert b"connection: close" in rest.lower(), rest[:300]  # let go at once
         assert rest.endswith(
             b'{"error":"upload_stalled","detail":"no part of the request body came for 1 s"}'
         ), rest[-300:]
