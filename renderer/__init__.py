@@ -20,7 +20,7 @@ frame, so a shot rendered by an earlier revision is rendered again, never mixed.
 2: the hole fill reads its one texel NEAREST; stretch draws the rubber sheet.
 3: outputs are written in their format's encoding (a linear EXR frame into a PNG
 as sRGB, an sRGB frame into an EXR as linear light), not in the input's; metric
-+inf is the far plane, not a hole."""
++inf is infinitely far (a sky), not a hole."""
 
 from .atlas import (  # noqa: E402
     AtlasLayout,
