@@ -147,6 +147,18 @@ def make_frames(ids: range) -> tuple[dict[int, bytes], bytes]:
     return colours, depth
 
 
+def blocker_and_small_frames() -> tuple[bytes, bytes, bytes, bytes]:
+    """PNG colour and depth of a 960x540 frame (a mesh of many views of it keeps the
+    worker busy for seconds on llvmpipe) and of a small one that queues behind it."""
+    with tempfile.TemporaryDirectory(prefix="lentimux-load-") as scratch:
+        directory = Path(scratch)
+        big = encode_png(directory, "big.png", np.full((540, 960, 3), 120, np.uint8), 8)
+        depth_big = encode_png(directory, "db.png", np.full((540, 960), 0.5, np.float32), 16)
+        small = encode_png(directory, "small.png", np.full((H, W, 3), 60, np.uint8), 8)
+        depth_small = encode_png(directory, "ds.png", np.full((H, W), 0.5, np.float32), 16)
+    return big, depth_big, small, depth_small
+
+
 def decode_png(data: bytes) -> np.ndarray:
     with tempfile.TemporaryDirectory(prefix="lentimux-load-") as scratch:
         path = Path(scratch) / "answer.png"
@@ -249,12 +261,7 @@ def test_concurrent_clients_get_their_own_frames_and_memory_stays_flat(server: S
 
 def test_a_client_that_gives_up_leaves_no_work_behind(server: Server, tmp_path: Path) -> None:
     """A request whose client leaves while it waits in the queue is dropped, not rendered."""
-    with tempfile.TemporaryDirectory(prefix="lentimux-gone-") as scratch:
-        directory = Path(scratch)
-        big = encode_png(directory, "big.png", np.full((540, 960, 3), 120, np.uint8), 8)
-        small = encode_png(directory, "small.png", np.full((H, W, 3), 60, np.uint8), 8)
-        depth_big = encode_png(directory, "db.png", np.full((540, 960), 0.5, np.float32), 16)
-        depth_small = encode_png(directory, "ds.png", np.full((H, W), 0.5, np.float32), 16)
+    big, depth_big, small, depth_small = blocker_and_small_frames()
     # The blocker keeps the one render worker busy for seconds: 64 views, a mesh per view.
     blocker_fields = {"method": "mesh", "views": "64"}
     outcome: dict[str, int] = {}
@@ -323,12 +330,7 @@ def test_requests_open_when_the_shutdown_grace_ends_are_answered_503(tmp_path: P
     """SIGTERM with a long render running and a request queued behind it: when the grace
     (LENTIMUX_SHUTDOWN_GRACE_S) ends, both clients get a JSON 503 with Retry-After, not
     uvicorn's bare 500, and the server exits once the render on the GL thread is done."""
-    with tempfile.TemporaryDirectory(prefix="lentimux-grace-") as scratch:
-        directory = Path(scratch)
-        big = encode_png(directory, "big.png", np.full((540, 960, 3), 120, np.uint8), 8)
-        small = encode_png(directory, "small.png", np.full((H, W, 3), 60, np.uint8), 8)
-        depth_big = encode_png(directory, "db.png", np.full((540, 960), 0.5, np.float32), 16)
-        depth_small = encode_png(directory, "ds.png", np.full((H, W), 0.5, np.float32), 16)
+    big, depth_big, small, depth_small = blocker_and_small_frames()
     answers: dict[str, httpx.Response] = {}
 
     def post(name: str, files: dict[str, tuple[str, bytes]], fields: dict[str, str]) -> None:
