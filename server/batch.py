@@ -395,7 +395,10 @@ def _canonical_options(job: BatchJob, profile: Profile) -> dict[str, Any]:
 
 def _params_hash(job: BatchJob, profile: Profile, output_dir: Path) -> str:
     """What decides the pixels of a frame (:func:`_decided_by`), hashed."""
-    decided_by = _decided_by(job, profile, output_dir)
+    return _hash_of(_decided_by(job, profile, output_dir))
+
+
+def _hash_of(decided_by: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(decided_by, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -914,8 +917,8 @@ def _run_locked(
     quiet: bool,
     log: Callable[[str], None],
 ) -> BatchSummary:
-    params_hash = _params_hash(job, profile, folders[0])
     decided_by = _decided_by(job, profile, folders[0])
+    params_hash = _hash_of(decided_by)
     manifest = Manifests(
         [
             Manifest(folder / MANIFEST_NAME, params_hash, profile, job, decided_by)
