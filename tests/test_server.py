@@ -1037,8 +1037,9 @@ def _cli_render(tmp_path: Path, files: dict[str, bytes], *options: object) -> np
 def test_an_exr_answer_holds_linear_light_of_an_srgb_frame(
     client: TestClient, frame_files: dict[str, bytes], tmp_path: Path
 ) -> None:
-    # PNG answers hold the frame's sRGB codes; EXR ones the light they stand for.
-    from renderer.color import srgb_to_linear
+    # PNG answers hold the frame's sRGB codes; EXR ones the light they stand for
+    # (rendered in float: the 8-bit codes are that light coded and rounded).
+    from renderer.color import linear_to_srgb
 
     files = {"color": frame_files["color"], "depth": frame_files["depth"]}
     as_png = _render(client, files)
@@ -1047,7 +1048,8 @@ def test_an_exr_answer_holds_linear_light_of_an_srgb_frame(
     codes = _decode(as_png.content, ".png", tmp_path)
     assert codes.dtype == np.uint8
     light = _decode(as_exr.content, ".exr", tmp_path)
-    np.testing.assert_allclose(light, srgb_to_linear(codes / 255.0), atol=2e-3)
+    coded = linear_to_srgb(light) * 255.0
+    assert np.abs(coded - codes).max() <= 0.5 + 0.1  # rounding, and half-float precision
 
 
 def test_an_8_bit_answer_of_a_linear_frame_is_quantised_once_coded(
