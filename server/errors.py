@@ -120,7 +120,9 @@ def install_error_handlers(app: FastAPI) -> None:
                 # Nothing, a JSON array or number, or a TOML or form body.
                 problems.append("body: a JSON object is required (Content-Type: application/json)")
                 continue
-            field = ".".join(str(part) for part in location if part != "body") or "request"
+            # Named as the client sent it: `view`, not FastAPI's `query.view`.
+            where = ("body", "query", "path", "header")
+            field = ".".join(str(part) for part in location if part not in where) or "request"
             problems.append(f"{field}: {item.get('msg', 'invalid')}")
         return error_response(422, "invalid_request", "; ".join(problems))
 

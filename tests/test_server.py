@@ -779,6 +779,14 @@ def test_a_streamed_body_over_the_limit_is_413_for_profiles_too(tmp_path: Path) 
         assert not (tmp_path / "chunked.toml").exists()
 
 
+def test_a_query_parameter_of_the_wrong_type_is_named_as_sent(client: TestClient) -> None:
+    bad = client.get("/v1/patterns/single", params={"profile": "small", "view": "NaN"})
+    detail = _error(bad, 422, "invalid_request")
+    assert detail.startswith("view: "), detail
+    views = client.post("/v1/profiles/lkg/from-visual-json?views=zero", content=b"{}")
+    assert _error(views, 422, "invalid_request").startswith("views: ")
+
+
 def test_unknown_query_parameters_are_refused(
     client: TestClient, frame_files: dict[str, bytes]
 ) -> None:
