@@ -1075,6 +1075,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from server.settings import ServerSettings  # pydantic only, for serve's list of settings
+
     parser = _Parser(
         prog="lentimux",
         description="Lenticular multiplexing: V+D frames to N views, a quilt atlas and a woven panel image.",
@@ -1289,7 +1291,9 @@ def build_parser() -> argparse.ArgumentParser:
         "serve",
         help="run the HTTP service (POST /v1/render, /v1/profiles, /metrics)",
         description="Run the HTTP service. Every setting also reads LENTIMUX_<NAME> from the "
-        "environment (LENTIMUX_TOKEN, LENTIMUX_QUEUE_SIZE, LENTIMUX_MAX_UPLOAD_BYTES, ...).",
+        "environment; a flag given wins.",
+        epilog="settings (environment):\n" + ServerSettings.described(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     serve.add_argument("--host", help="address to bind (default 127.0.0.1)")
     serve.add_argument("--port", type=int, help="port (default 8000)")

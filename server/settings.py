@@ -10,11 +10,15 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
 class ServerSettings(BaseSettings):
-    model_config = SettingsConfigDict(env_prefix="LENTIMUX_", frozen=True)
+    # The attribute docstrings are the settings' descriptions: `lentimux serve --help` lists them.
+    model_config = SettingsConfigDict(
+        env_prefix="LENTIMUX_", frozen=True, use_attribute_docstrings=True
+    )
 
     host: str = "127.0.0.1"
     """Address to bind; loopback unless the operator says otherwise."""
     port: int = Field(8000, ge=0, le=65535)
+    """Port to listen on."""
     profiles_dir: Path = Path("profiles")
     """Where user profiles live (created on the first PUT); shipped ones are read-only."""
     device: int | None = Field(None, ge=0)
@@ -32,7 +36,7 @@ class ServerSettings(BaseSettings):
     (one already on the GL thread runs to its end: a draw cannot be interrupted)."""
     shutdown_grace_s: int = Field(10, ge=0, le=3600)
     """On SIGTERM, how many seconds requests in flight may go on; those still open then are
-    answered 503 ``shutting_down`` (a render already on the GL thread runs to its end)."""
+    answered 503 shutting_down (a render already on the GL thread runs to its end)."""
     upload_idle_timeout_s: float = Field(30.0, gt=0.0, le=3600.0)
     """A request body of which no byte came for this long is answered 408 and dropped:
     a client stalled mid-upload holds no connection for ever."""
@@ -77,6 +81,19 @@ class ServerSettings(BaseSettings):
                 "sets none: renders would be open to anyone"
             )
         return self
+
+    @classmethod
+    def described(cls) -> str:
+        """Every setting as its environment variable, default and description."""
+        import textwrap
+
+        lines = []
+        for name, field in cls.model_fields.items():
+            default = "unset" if field.default is None else f"{field.default}"
+            what = " ".join((field.description or "").split())
+            text = f"LENTIMUX_{name.upper()} ({default}): {what}"
+            lines += textwrap.wrap(text, 78, initial_indent="  ", subsequent_indent="      ")
+        return "\n".join(lines)
 
     def bind_is_loopback(self) -> bool:
         if self.host == "localhost":

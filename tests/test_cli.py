@@ -690,3 +690,15 @@ def test_each_output_is_written_in_its_formats_encoding(tmp_path: Path) -> None:
     assert np.abs(video_frame.astype(int) - expected_8bit).max() <= 1
     atlas = io.read_color(tmp_path / "atlas_0001.png")
     assert np.abs(atlas.astype(int) - expected_code).max() <= 1
+
+
+def test_serve_help_lists_every_setting_with_what_it_does() -> None:
+    from server.settings import ServerSettings
+
+    shown = lentimux("serve", "--help")
+    assert shown.returncode == 0, shown.stderr
+    text = " ".join(shown.stdout.split())
+    for name, field in ServerSettings.model_fields.items():
+        assert f"LENTIMUX_{name.upper()} (" in text, name
+        assert field.description, f"{name} has no description to show"
+        assert " ".join(field.description.split()) in text, name
