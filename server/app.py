@@ -71,7 +71,7 @@ from server.options import (
     parse_options,
 )
 from server.settings import ServerSettings
-from server.worker import QueueFull, RenderWorker
+from server.worker import RenderWorker
 
 OUTPUTS = ("panel", "atlas")
 FORMATS = ("png", "tiff", "exr")
@@ -420,7 +420,13 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
                 "render options are form fields",
             )
         if worker.saturated:  # said before the upload is read and decoded, not after
-            raise QueueFull("the render queue is full; retry shortly")
+            # The body left unread, the connection cannot carry another request.
+            raise ServiceError(
+                503,
+                "queue_full",
+                "the render queue is full; retry shortly",
+                {"Connection": "close"},
+            )
         started = time.perf_counter()
         files, fields = await _read_form(request)
         output = fields.pop("output", "panel")

@@ -565,6 +565,7 @@ def test_a_full_queue_answers_503_and_the_worker_survives(
         # Told before the upload is read: not even a body that is no form is looked at.
         unread = busy.post("/v1/render", content=b"no form", headers={"content-type": "text/plain"})
         _error(unread, 503, "queue_full")
+        assert unread.headers["connection"] == "close" and unread.headers["retry-after"] == "1"
         _error(busy.get("/readyz"), 503, "queue_full")
         probed = busy.head("/readyz")
         assert probed.status_code == 503 and probed.headers["retry-after"] == "1"
