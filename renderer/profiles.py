@@ -222,6 +222,16 @@ def available_profiles(user_dir: str | Path | None = None) -> dict[str, Path]:
     return dict(sorted(found.items()))
 
 
+def case_twin(name: str, user_dir: str | Path | None = None) -> str | None:
+    """Another profile whose name differs from ``name`` only in case (``Mine`` for
+    ``mine``), or None: on a case-insensitive disk (macOS, Windows) the two would be
+    one file, so a new profile of that name would replace the other's."""
+    for other in available_profiles(user_dir):
+        if other != name and other.casefold() == name.casefold():
+            return other
+    return None
+
+
 DEFAULT_PROFILE = "default"
 
 

@@ -47,6 +47,7 @@ from renderer.profiles import (
     PROFILE_NAME_RULE,
     Profile,
     available_profiles,
+    case_twin,
     is_profile_name,
     is_shipped,
     load_profile,
@@ -623,6 +624,17 @@ async def _profile_body(request: Request) -> bytes:
     return bytes(body)
 
 
+def _refuse_case_twin(name: str, profiles_dir: Path) -> None:
+    twin = case_twin(name, profiles_dir)
+    if twin is not None:
+        raise ServiceError(
+            409,
+            "profile_exists",
+            f"{name}: profile {twin!r} exists, a name that differs only in case "
+            "(one file on a case-insensitive disk); choose another name",
+        )
+
+
 def _no_query(request: Request) -> None:
     """For the profile routes that read no query parameter: ``DELETE ...?replace=1``
     or a typo must not pass unseen (a delete would be done by then)."""
@@ -774,6 +786,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         _check_render_size(profile, settings.max_panel_pixels)  # one it could never render
         target = settings.profiles_dir / f"{name}.toml"
         async with storing:
+            _refuse_case_twin(name, settings.profiles_dir)
             existed = target.exists()
             await run_in_threadpool(_store, target, profile)
         response.status_code = 200 if existed else 201
@@ -822,6 +835,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         _check_render_size(profile, settings.max_panel_pixels)
         target = settings.profiles_dir / f"{name}.toml"
         async with storing:
+            _refuse_case_twin(name, settings.profiles_dir)
             existed = target.exists()
             if existed and not replace:
                 raise ServiceError(

@@ -57,6 +57,18 @@ def test_import_a_looking_glass_calibration(tmp_path: Path) -> None:
         "profiles", "import", tmp_path / "broken.json", "--profiles-dir", tmp_path / "p"
     )
     assert refused.returncode == 2 and "DPI" in refused.stderr
+    # A name that differs only in case would be the same file on a case-insensitive disk.
+    twin = lentimux(
+        "profiles",
+        "import",
+        tmp_path / "visual.json",
+        "--profiles-dir",
+        tmp_path / "p",
+        "--name",
+        "LKG-Test1",
+    )
+    assert twin.returncode == 2 and "profile 'lkg-test1' exists" in twin.stderr, twin.stderr
+    assert sorted(p.name for p in (tmp_path / "p").iterdir()) == ["lkg-test1.toml"]
 
 
 def test_patterns_simulate_back_to_their_view(tmp_path: Path) -> None:

@@ -1076,3 +1076,19 @@ def test_an_8_bit_answer_of_a_linear_frame_is_quantised_once_coded(
     panel = _decode(response.content, ".png", tmp_path)
     assert panel.dtype == np.uint8
     assert np.all(panel == round(float(linear_to_srgb(0.002)) * 255))
+
+
+def test_a_profile_name_that_differs_only_in_case_is_refused(client: TestClient) -> None:
+    # Mine and mine are one file on a case-insensitive disk: the second would replace
+    # the first while answering 201 created.
+    assert client.put("/v1/profiles/Mine", json=SMALL).status_code == 201
+    twin = client.put("/v1/profiles/mine", json=SMALL)
+    assert "profile 'Mine' exists, a name that differs only in case" in _error(
+        twin, 409, "profile_exists"
+    )
+    from test_formats_cli import VISUAL_JSON
+
+    imported = client.post("/v1/profiles/MINE/from-visual-json", json=VISUAL_JSON)
+    _error(imported, 409, "profile_exists")
+    assert client.put("/v1/profiles/Mine", json=SMALL).status_code == 200  # itself: replaced
+    assert [p["name"] for p in client.get("/v1/profiles").json()].count("Mine") == 1
