@@ -53,6 +53,7 @@ from server.sequences import (
     has_printf_placeholder,
     is_video,
     names_regex,
+    padding_hint,
     resolve,
 )
 from server.video import DEFAULT_RATE, LosslessVideoWriter, PackedVideoReader
@@ -330,7 +331,7 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
         files, absent = resolve(source, job.frames)
         if not files:
             asked = f" for --frames {format_ranges(job.frames)}" if job.frames else ""
-            raise InputError(f"--{role} {source}: no file matches{asked}")
+            raise InputError(f"--{role} {source}: no file matches{asked}{padding_hint(source)}")
         found[role] = files
         asked_for.update(absent)
     numbers = sorted(set().union(*(files.keys() for files in found.values())) | asked_for)

@@ -63,6 +63,27 @@ def canonical_pattern(pattern: str) -> str:
     return str(path.with_name(_PLACEHOLDER.sub(printf, name)))
 
 
+def padding_hint(pattern: str) -> str:
+    """Where ``pattern`` names no file but its folder holds names of its shape with other
+    zero padding (``color_%d.png`` beside ``color_0001.png``): `` (the folder has
+    color_0001.png: give color_%04d.png)``, else ``""``."""
+    path = Path(pattern)
+    parts = _PLACEHOLDER.split(path.name)  # [prefix, placeholder, suffix]
+    if len(parts) != 3 or is_video(pattern) or path.is_dir() or not path.parent.is_dir():
+        return ""
+    prefix, _, suffix = parts
+    shaped = re.compile(re.escape(prefix) + r"(\d+)" + re.escape(suffix))
+    for item in _listing(pattern, path.parent):
+        match = shaped.fullmatch(item.name)
+        if match:
+            digits = len(match.group(1))
+            padded = canonical_pattern(str(path.with_name(f"{prefix}%0{digits}d{suffix}")))
+            if padded == canonical_pattern(pattern):
+                return ""  # the padding is right: the frames asked for are not there
+            return f" (the folder has {item.name}: give {padded})"
+    return ""
+
+
 def format_frame(pattern: str, frame: int) -> Path:
     """The path of ``frame`` under ``pattern`` (exactly one placeholder, in the file name)."""
     path = Path(pattern)

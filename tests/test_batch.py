@@ -561,6 +561,22 @@ def test_a_pattern_that_matches_nothing_is_one_error(shot: Path, tmp_path: Path)
         f"lentimux: error: --color {shot / 'colour_%04d.png'}: no file matches"
     ]
     assert not list(tmp_path.iterdir()), "nothing written"
+    # Names of the pattern's shape with other zero padding: the pattern that names them.
+    padding = lentimux(
+        "batch",
+        "--color",
+        shot / "color_%d.png",
+        "--depth",
+        shot / "depth_####.png",
+        "-o",
+        tmp_path / "panel_%04d.png",
+    )
+    assert padding.returncode == 2 and padding.stderr.strip() == (
+        f"lentimux: error: --color {shot / 'color_%d.png'}: no file matches "
+        f"(the folder has color_0001.png: give {shot / 'color_%04d.png'})"
+    )
+    beyond = _batch(shot, tmp_path, "--frames", "100-101")  # padding right, frames not there
+    assert beyond.returncode == 2 and "(the folder has" not in beyond.stderr, beyond.stderr
 
 
 def test_many_missing_frames_are_summed_up(shot: Path, tmp_path: Path) -> None:
