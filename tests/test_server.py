@@ -1092,3 +1092,46 @@ def test_a_profile_name_that_differs_only_in_case_is_refused(client: TestClient)
     _error(imported, 409, "profile_exists")
     assert client.put("/v1/profiles/Mine", json=SMALL).status_code == 200  # itself: replaced
     assert [p["name"] for p in client.get("/v1/profiles").json()].count("Mine") == 1
+
+
+@pytest.mark.parametrize(
+    ("variable", "value", "field", "expected"),
+    [
+        ("LENTIMUX_HOST", "::1", "host", "::1"),
+        ("LENTIMUX_PORT", "8123", "port", 8123),
+        ("LENTIMUX_DEVICE", "1", "device", 1),
+        ("LENTIMUX_QUEUE_SIZE", "3", "queue_size", 3),
+        ("LENTIMUX_REQUEST_TIMEOUT_S", "2.5", "request_timeout_s", 2.5),
+        ("LENTIMUX_SHUTDOWN_GRACE_S", "4", "shutdown_grace_s", 4),
+        ("LENTIMUX_UPLOAD_IDLE_TIMEOUT_S", "7", "upload_idle_timeout_s", 7.0),
+        ("LENTIMUX_MAX_UPLOAD_BYTES", "4096", "max_upload_bytes", 4096),
+        ("LENTIMUX_MAX_PIXELS", "1000", "max_pixels", 1000),
+        ("LENTIMUX_MAX_PANEL_PIXELS", "2000", "max_panel_pixels", 2000),
+        ("LENTIMUX_ALLOW_OPEN_BIND", "1", "allow_open_bind", True),
+    ],
+)
+def test_each_setting_reads_its_variable(
+    monkeypatch: pytest.MonkeyPatch, variable: str, value: str, field: str, expected: object
+) -> None:
+    # The names the README and `serve --help` give are the names read.
+    monkeypatch.setenv(variable, value)
+    assert getattr(ServerSettings(), field) == expected
+    monkeypatch.delenv(variable)
+    assert getattr(ServerSettings(), field) != expected, "the default differs"
+
+
+def test_the_token_variables_guard_what_they_say(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, frame_files: dict[str, bytes]
+) -> None:
+    monkeypatch.setenv("LENTIMUX_TOKEN", "s3cret")
+    monkeypatch.setenv("LENTIMUX_TOKEN_FOR_RENDER", "1")
+    monkeypatch.setenv("LENTIMUX_PROFILES_DIR", str(tmp_path / "profiles"))
+    with TestClient(create_app(ServerSettings())) as guarded:
+        _error(guarded.put("/v1/profiles/small", json=SMALL), 401, "unauthorized")
+        auth = {"Authorization": "Bearer s3cret"}
+        assert guarded.put("/v1/profiles/small", json=SMALL, headers=auth).status_code == 201
+        _error(_render(guarded, {"packed": frame_files["packed"]}), 401, "unauthorized")
+        upload = {"packed": ("p.png", frame_files["packed"])}
+        rendered = guarded.post("/v1/render", files=upload, data={"profile": "small"}, headers=auth)
+        assert rendered.status_code == 200, rendered.text
+        assert "access-control-allow-origin" not in rendered.headers  # no CORS headers
