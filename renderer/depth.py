@@ -212,9 +212,7 @@ def _metric_to_nearness(z: np.ndarray, spec: DepthSpec, source: str) -> np.ndarr
     nearness in [0, 1]."""
     finite = z[np.isfinite(z)]
     if finite.size == 0 and spec.near is None:
-        raise InputError(
-            f"{source}: metric depth is infinitely far everywhere; set depth.near and depth.far"
-        )
+        raise InputError(f"{source}: metric depth is infinitely far everywhere; set depth.near")
     near = float(finite.min()) if spec.near is None else float(spec.near)
     if spec.far is not None:
         far = float(spec.far)

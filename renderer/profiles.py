@@ -8,6 +8,7 @@ strings (``tan_slant = "1/6"``), since panel specifications quote them so.
 
 from __future__ import annotations
 
+import os
 import re
 import tomllib
 from fractions import Fraction
@@ -225,7 +226,13 @@ def available_profiles(user_dir: str | Path | None = None) -> dict[str, Path]:
 def case_twin(name: str, user_dir: str | Path | None = None) -> str | None:
     """Another profile whose name differs from ``name`` only in case (``Mine`` for
     ``mine``), or None: on a case-insensitive disk (macOS, Windows) the two would be
-    one file, so a new profile of that name would replace the other's."""
+    one file, so a new profile of that name would replace the other's (or shadow a
+    shipped one). None, too, where a user file of exactly that name is there already:
+    replacing it is no new name (listed, not looked up: a case-insensitive disk would
+    find ``Mine.toml`` for ``mine.toml``)."""
+    folder = Path(user_dir) if user_dir is not None else None
+    if folder is not None and folder.is_dir() and f"{name}.toml" in os.listdir(folder):
+        return None
     for other in available_profiles(user_dir):
         if other != name and other.casefold() == name.casefold():
             return other

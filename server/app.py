@@ -627,10 +627,11 @@ async def _profile_body(request: Request) -> bytes:
 def _refuse_case_twin(name: str, profiles_dir: Path) -> None:
     twin = case_twin(name, profiles_dir)
     if twin is not None:
+        kind = "the shipped profile" if is_shipped(twin) else "profile"
         raise ServiceError(
             409,
             "profile_exists",
-            f"{name}: profile {twin!r} exists, a name that differs only in case "
+            f"{name}: {kind} {twin!r} exists, a name that differs only in case "
             "(one file on a case-insensitive disk); choose another name",
         )
 

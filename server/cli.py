@@ -752,8 +752,9 @@ def _import_visual_json(args: argparse.Namespace) -> int:
         raise InputError(f"profiles import: {profile.name!r} is a shipped profile; choose --name")
     twin = case_twin(profile.name, directory)
     if twin is not None:
+        kind = "the shipped profile" if is_shipped(twin) else "profile"
         raise InputError(
-            f"profiles import: profile {twin!r} exists, a name that differs from "
+            f"profiles import: {kind} {twin!r} exists, a name that differs from "
             f"{profile.name!r} only in case (one file on a case-insensitive disk); choose --name"
         )
     directory.mkdir(parents=True, exist_ok=True)

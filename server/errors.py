@@ -121,8 +121,9 @@ def install_error_handlers(app: FastAPI) -> None:
                 problems.append("body: a JSON object is required (Content-Type: application/json)")
                 continue
             # Named as the client sent it: `view`, not FastAPI's `query.view`.
-            where = ("body", "query", "path", "header")
-            field = ".".join(str(part) for part in location if part not in where) or "request"
+            if location and location[0] in ("body", "query", "path", "header"):
+                location = location[1:]
+            field = ".".join(str(part) for part in location) or "request"
             problems.append(f"{field}: {item.get('msg', 'invalid')}")
         return error_response(422, "invalid_request", "; ".join(problems))
 

@@ -75,6 +75,8 @@ def padding_hint(pattern: str) -> str:
     shaped = re.compile(re.escape(prefix) + r"(\d+)" + re.escape(suffix))
     for item in _listing(pattern, path.parent):
         match = shaped.fullmatch(item.name)
+        if match and format_frame(pattern, int(match.group(1))) == item:
+            return ""  # the pattern names the files there: the frames asked for are not
         if match:
             digits = len(match.group(1))
             padded = canonical_pattern(str(path.with_name(f"{prefix}%0{digits}d{suffix}")))

@@ -577,6 +577,22 @@ def test_a_pattern_that_matches_nothing_is_one_error(shot: Path, tmp_path: Path)
     )
     beyond = _batch(shot, tmp_path, "--frames", "100-101")  # padding right, frames not there
     assert beyond.returncode == 2 and "(the folder has" not in beyond.stderr, beyond.stderr
+    # %d names color_0001.png's neighbours of five digits too: no hint where it names them.
+    wide = tmp_path / "wide"
+    wide.mkdir()
+    shutil.copy(shot / "color_0001.png", wide / "color_12345.png")
+    named = lentimux(
+        "batch",
+        "--color",
+        wide / "color_%d.png",
+        "--depth",
+        shot / "depth_####.png",
+        "-o",
+        tmp_path / "panel_%04d.png",
+        "--frames",
+        "1-2",
+    )
+    assert named.returncode == 2 and "(the folder has" not in named.stderr, named.stderr
 
 
 def test_many_missing_frames_are_summed_up(shot: Path, tmp_path: Path) -> None:

@@ -1092,6 +1092,8 @@ def test_a_profile_name_that_differs_only_in_case_is_refused(client: TestClient)
     _error(imported, 409, "profile_exists")
     assert client.put("/v1/profiles/Mine", json=SMALL).status_code == 200  # itself: replaced
     assert [p["name"] for p in client.get("/v1/profiles").json()].count("Mine") == 1
+    shipped = _error(client.put("/v1/profiles/Default", json=SMALL), 409, "profile_exists")
+    assert "the shipped profile 'default' exists" in shipped
 
 
 @pytest.mark.parametrize(
