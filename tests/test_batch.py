@@ -140,7 +140,9 @@ def test_sample_frames_all_move(shot: Path) -> None:
             assert not np.array_equal(depths[a], depths[b]), (a + 1, b + 1)
 
 
-def _batch(shot: Path, out: Path, *extra: object) -> subprocess.CompletedProcess[str]:
+def _batch(
+    shot: Path, out: Path, *extra: object, panel: str = "panel_%04d.png"
+) -> subprocess.CompletedProcess[str]:
     return lentimux(
         "batch",
         "--color",
@@ -148,7 +150,7 @@ def _batch(shot: Path, out: Path, *extra: object) -> subprocess.CompletedProcess
         "--depth",
         shot / "depth_####.png",
         "-o",
-        out / "panel_%04d.png",
+        out / panel,
         "--profile",
         shot / "small.toml",
         *extra,
@@ -1544,17 +1546,7 @@ def test_an_output_name_too_long_for_the_file_system_is_told_before_rendering(
 ) -> None:
     # Legal as a final name (254 bytes) but not its temporary one (14 more).
     stem = "b" * 241
-    done = lentimux(
-        "batch",
-        "--color",
-        shot / "color_%04d.png",
-        "--depth",
-        shot / "depth_####.png",
-        "-o",
-        tmp_path / f"{stem}_%04d.png",
-        "--profile",
-        shot / "small.toml",
-    )
+    done = _batch(shot, tmp_path, panel=f"{stem}_%04d.png")
     assert done.returncode == 2, done.stderr
     assert "the file name is 250 bytes; this file system takes 255" in done.stderr
     assert "give a name of at most 241 bytes" in done.stderr
@@ -1582,19 +1574,7 @@ def test_a_frame_whose_files_failed_to_write_keeps_the_record_of_what_is_there(
     first = _batch(shot, tmp_path)
     assert first.returncode == 0, first.stderr
     (tmp_path / "other_0002.png").mkdir()
-    other = lentimux(
-        "batch",
-        "--color",
-        shot / "color_%04d.png",
-        "--depth",
-        shot / "depth_####.png",
-        "-o",
-        tmp_path / "other_%04d.png",
-        "--profile",
-        shot / "small.toml",
-        "--on-error",
-        "skip",
-    )
+    other = _batch(shot, tmp_path, "--on-error", "skip", panel="other_%04d.png")
     assert other.returncode == 2 and _summary(other) == (5, 0, 1), other.stderr
     again = _batch(shot, tmp_path)
     assert again.returncode == 0, again.stderr

@@ -159,6 +159,16 @@ def blocker_and_small_frames() -> tuple[bytes, bytes, bytes, bytes]:
     return big, depth_big, small, depth_small
 
 
+_FIRST_PART = b'--XYZ\r\nContent-Disposition: form-data; name="color"; filename="c.png"\r\n\r\n'
+HALF_UPLOAD = (
+    "POST /v1/render HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+    "Content-Type: multipart/form-data; boundary=XYZ\r\n"
+    f"Content-Length: {len(_FIRST_PART) + 10_000}\r\n\r\n"
+).encode() + _FIRST_PART
+"""A render request's head and the start of its body, 10 000 bytes short of the length
+it declares: what a client that stops mid-upload has sent."""
+
+
 def decode_png(data: bytes) -> np.ndarray:
     with tempfile.TemporaryDirectory(prefix="lentimux-load-") as scratch:
         path = Path(scratch) / "answer.png"
@@ -304,15 +314,9 @@ def test_a_client_that_gives_up_leaves_no_work_behind(server: Server, tmp_path: 
 def test_a_client_gone_mid_upload_is_counted_as_gone(server: Server) -> None:
     """Half a body, then the connection closed: counted 499 (client gone), not 500."""
     port = int(server.url.rsplit(":", 1)[1])
-    body = b'--XYZ\r\nContent-Disposition: form-data; name="color"; filename="c.png"\r\n\r\n'
-    head = (
-        "POST /v1/render HTTP/1.1\r\nHost: 127.0.0.1\r\n"
-        "Content-Type: multipart/form-data; boundary=XYZ\r\n"
-        f"Content-Length: {len(body) + 10_000}\r\n\r\n"
-    ).encode()
     for _ in range(3):
         with socket.create_connection(("127.0.0.1", port), timeout=5) as connection:
-            connection.sendall(head + body)
+            connection.sendall(HALF_UPLOAD)
             time.sleep(0.2)  # the app is reading the body when the client leaves
     time.sleep(0.5)
     with httpx.Client(base_url=server.url, timeout=10.0) as client:
@@ -378,16 +382,10 @@ def test_an_upload_that_stops_arriving_is_answered_408_and_let_go(tmp_path: Path
     """Half a body, then nothing (the client still connected): after
     LENTIMUX_UPLOAD_IDLE_TIMEOUT_S the server answers 408 and closes the connection,
     instead of holding it for ever; it stays ready for the next client."""
-    body = b'--XYZ\r\nContent-Disposition: form-data; name="color"; filename="c.png"\r\n\r\n'
-    head = (
-        "POST /v1/render HTTP/1.1\r\nHost: 127.0.0.1\r\n"
-        "Content-Type: multipart/form-data; boundary=XYZ\r\n"
-        f"Content-Length: {len(body) + 10_000}\r\n\r\n"
-    ).encode()
     with running_server(tmp_path, upload_idle_timeout_s="1") as server:
         port = int(server.url.rsplit(":", 1)[1])
         with socket.create_connection(("127.0.0.1", port), timeout=15) as connection:
-            connection.sendall(head + body)
+            connection.sendall(HALF_UPLOAD)
             answer = b""
             while chunk := connection.recv(65536):  # to the end: the server closes it
                 answer += chunk
