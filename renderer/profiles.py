@@ -239,6 +239,18 @@ def case_twin(name: str, user_dir: str | Path | None = None) -> str | None:
     return None
 
 
+def case_twin_problem(name: str, user_dir: str | Path | None = None) -> str | None:
+    """Why ``name`` cannot be a new profile (:func:`case_twin`), or None."""
+    twin = case_twin(name, user_dir)
+    if twin is None:
+        return None
+    kind = "the shipped profile" if is_shipped(twin) else "profile"
+    return (
+        f"{kind} {twin!r} exists, a name that differs only in case "
+        "(one file on a case-insensitive disk)"
+    )
+
+
 DEFAULT_PROFILE = "default"
 
 

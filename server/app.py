@@ -47,7 +47,7 @@ from renderer.profiles import (
     PROFILE_NAME_RULE,
     Profile,
     available_profiles,
-    case_twin,
+    case_twin_problem,
     is_profile_name,
     is_shipped,
     load_profile,
@@ -625,15 +625,9 @@ async def _profile_body(request: Request) -> bytes:
 
 
 def _refuse_case_twin(name: str, profiles_dir: Path) -> None:
-    twin = case_twin(name, profiles_dir)
-    if twin is not None:
-        kind = "the shipped profile" if is_shipped(twin) else "profile"
-        raise ServiceError(
-            409,
-            "profile_exists",
-            f"{name}: {kind} {twin!r} exists, a name that differs only in case "
-            "(one file on a case-insensitive disk); choose another name",
-        )
+    problem = case_twin_problem(name, profiles_dir)
+    if problem is not None:
+        raise ServiceError(409, "profile_exists", f"{name}: {problem}; choose another name")
 
 
 def _no_query(request: Request) -> None:

@@ -728,7 +728,7 @@ def cmd_profiles(args: argparse.Namespace) -> int:
 
 def _import_visual_json(args: argparse.Namespace) -> int:
     from renderer.lookingglass import load_visual_json, profile_from_calibration
-    from renderer.profiles import Profile, case_twin, is_shipped, profile_to_toml
+    from renderer.profiles import Profile, case_twin_problem, is_shipped, profile_to_toml
 
     if args.file is None:
         raise InputError("profiles import: give the visual.json file")
@@ -750,13 +750,9 @@ def _import_visual_json(args: argparse.Namespace) -> int:
     target = directory / f"{profile.name}.toml"
     if is_shipped(profile.name):
         raise InputError(f"profiles import: {profile.name!r} is a shipped profile; choose --name")
-    twin = case_twin(profile.name, directory)
-    if twin is not None:
-        kind = "the shipped profile" if is_shipped(twin) else "profile"
-        raise InputError(
-            f"profiles import: {kind} {twin!r} exists, a name that differs from "
-            f"{profile.name!r} only in case (one file on a case-insensitive disk); choose --name"
-        )
+    problem = case_twin_problem(profile.name, directory)
+    if problem is not None:
+        raise InputError(f"profiles import: {problem}; choose --name")
     directory.mkdir(parents=True, exist_ok=True)
     from renderer import io
 
