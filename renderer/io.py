@@ -409,6 +409,11 @@ def _target(path: Path, ext: str, image: np.ndarray, bit_depth: int | None) -> s
     return allowed[bit_depth]
 
 
+def integer_codes(image: np.ndarray, bits: int) -> np.ndarray:
+    """``image`` as the 8- or 16-bit codes :func:`write_image` stores at that depth."""
+    return _convert(image, "uint8" if bits == 8 else "uint16")
+
+
 def _convert(image: np.ndarray, sample: str) -> np.ndarray:
     """``image`` in the dtype that matches OIIO sample type ``sample``.
 

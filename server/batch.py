@@ -69,7 +69,7 @@ RANGE_TYPO_MISSING = 1000
 (when, too, more are missing than found)."""
 LOCK_NAME = ".lentimux-batch.lock"
 DEEP_COLOR_KINDS = {np.dtype(np.uint16): "16-bit", np.dtype(np.float32): "float"}
-"""Colour of more than 8 bits a channel, by name, for the note a video output gives it."""
+"""Colour of more than 8 bits a channel, by name: a video output holds 16 bits for it."""
 MIN_FPS = 1 / 86400  # a frame a day: the slowest time-lapse a rate is given for
 MAX_FPS = 1000.0
 FPS_DENOMINATOR = 100_000  # --fps as a fraction: 30000/1001 given as 29.97002997 comes back
@@ -1125,7 +1125,23 @@ def _run(
     reads: deque[tuple[FrameInputs, Future[LoadedFrame]]] = deque()
     writes: dict[Future[list[str]], FrameInputs] = {}
     said: set[str] = set()  # header notes already logged (once each, not once a frame)
-    noted_deep_frame = False  # a frame of more than 8 bits into a video: told once
+    # A video's depth is its first frame's (LosslessVideoWriter): the first frame that
+    # renders, as frames are written in order. Frames deeper than it are told, once.
+    video_depth: tuple[int, bool] | None = None  # (first frame, holds more than 8 bits)
+    noted_rounding = False
+
+    def note_video_depth(frame: int, color: np.dtype) -> None:
+        nonlocal video_depth, noted_rounding
+        kind = DEEP_COLOR_KINDS.get(color)
+        if video_depth is None:
+            video_depth = (frame, kind is not None)
+        elif kind and not video_depth[1] and not noted_rounding:
+            noted_rounding = True
+            log(
+                f"batch: note: frame {frame} is {kind}, the video 8 bits a channel as its "
+                f"first frame {video_depth[0]} is: rounded to 8 bits (write images to keep more)"
+            )
+
     sizes: dict[tuple[int, int], int] = {}  # frame size -> the first frame of that size
 
     def finish(done: set[Future[list[str]]]) -> None:
@@ -1195,13 +1211,6 @@ def _run(
                                 f"frame {sizes[width, height]} {width}x{height}"
                             )
                         sizes[size] = inputs.frame
-                    kind = DEEP_COLOR_KINDS.get(loaded.frame.color.dtype)
-                    if write.videos and kind and not noted_deep_frame:
-                        noted_deep_frame = True
-                        log(
-                            f"batch: note: frame {inputs.frame} is {kind}; a video output holds "
-                            "8 bits a channel (FFV1, bgr0): write images to keep more"
-                        )
                     settings = job.options.synthesis(profile, loaded)
                     note = job.options.header_note(loaded, settings)
                     if note is not None and note not in said:
@@ -1217,6 +1226,8 @@ def _run(
                         layout=layout,
                         timed=False,
                     )
+                    if write.videos:
+                        note_video_depth(inputs.frame, loaded.frame.color.dtype)
                 except LentimuxError as exc:
                     fail(inputs.frame, exc)
                     if write.videos:  # in order, on the one writer thread a video has

@@ -4,10 +4,13 @@ Input: one stream whose frames hold the image on the left and the depth
 (grey, white = near) on the right, as ``--packed`` image frames do. Frames
 are numbered from 1 in decoding order and read sequentially.
 
-Output: FFV1 in Matroska, lossless, 8-bit RGB. A video is written whole to a
-temporary file and renamed when complete: a killed run leaves no partial
-video behind, and a rerun renders it again from the start (a container
-cannot be appended to frame by frame the way a numbered sequence can).
+Output: FFV1 in Matroska, lossless RGB, 8 bits a channel or 16 (as its first
+frame is), written as archives of FFV1 are (RFC 9043): version 3, every frame
+a key frame (one damaged frame spoils no other) and a CRC on every slice (a
+decoder names a damaged one). A video is written whole to a temporary file
+and renamed when complete: a killed run leaves no partial video behind, and
+a rerun renders it again from the start (a container cannot be appended to
+frame by frame the way a numbered sequence can).
 """
 
 from __future__ import annotations
@@ -17,12 +20,21 @@ import os
 import secrets
 from fractions import Fraction
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from renderer.errors import InputError
 
 DEFAULT_RATE = Fraction(24, 1)
+FFV1_OPTIONS = {"level": "3", "slicecrc": "1", "g": "1"}
+"""Version 3 (slices, each with its CRC), and a key frame every frame."""
+
+
+def holds_deep_color(video_format: Any) -> bool:
+    """Whether a PyAV video format holds more than 8 bits in a component (10-bit
+    video and up), read as 16-bit RGB so that nothing is rounded away."""
+    return max((component.bits for component in video_format.components), default=8) > 8
 
 
 class PackedVideoReader:
@@ -40,6 +52,8 @@ class PackedVideoReader:
             self._container.close()
             raise InputError(f"{path}: cannot read video (it holds no video stream)")
         self._stream = self._container.streams.video[0]
+        video_format = self._stream.codec_context.format
+        self._rgb = "rgb48le" if video_format and holds_deep_color(video_format) else "rgb24"
         self.rate = self._stream.average_rate or DEFAULT_RATE
         self._frames = self._container.decode(self._stream)
         self._position = 0
@@ -58,6 +72,7 @@ class PackedVideoReader:
 
     def read(self, frame: int) -> np.ndarray:
         """The RGB image of frame ``frame`` (1-based); frames must be asked in order.
+        8-bit, or 16-bit for a video of more than 8 bits a component.
 
         A frame that does not decode raises InputError, and reading goes on
         with the next (a frame skipped on the way that does not decode is
@@ -95,14 +110,20 @@ class PackedVideoReader:
                 f"{self.path}: frame {frame} follows a frame that does not decode, and is "
                 "predicted from it (the video has no key frame between them)"
             )
-        return np.asarray(picture.to_ndarray(format="rgb24"))
+        return np.asarray(picture.to_ndarray(format=self._rgb))
 
     def close(self) -> None:
         self._container.close()
 
 
 class LosslessVideoWriter:
-    """Appends RGB frames to an FFV1/Matroska file, renamed into place by :meth:`finish`."""
+    """Appends RGB frames to an FFV1/Matroska file, renamed into place by :meth:`finish`.
+
+    The first frame sets the video's depth: 8 bits a channel for an 8-bit frame,
+    16 for a 16-bit or float one (a stream has one pixel format throughout).
+    Later frames are converted to it: exactly from 8 bits into 16, rounded from
+    more into 8.
+    """
 
     def __init__(self, path: Path, rate: Fraction = DEFAULT_RATE) -> None:
         import av
@@ -114,12 +135,11 @@ class LosslessVideoWriter:
         except (av.FFmpegError, OSError) as exc:  # nothing is on disk before the first packet
             raise InputError(f"{path}: cannot write video ({exc})") from None
         try:
-            self._stream = self._container.add_stream("ffv1", rate=rate)
-            self._stream.pix_fmt = "bgr0"
+            self._stream = self._container.add_stream("ffv1", rate=rate, options=FFV1_OPTIONS)
         except (av.FFmpegError, ValueError) as exc:
             self.abandon()
             raise InputError(f"{path}: cannot write video ({exc})") from None
-        self._opened = False
+        self.bits: int | None = None  # 8 or 16, from the first frame
         self.frames = 0
         self._last: np.ndarray | None = None  # the picture last written, for hold()
         self._owed = 0  # places held before any picture came
@@ -133,9 +153,11 @@ class LosslessVideoWriter:
             self.write(self._last)
 
     def write(self, image: np.ndarray) -> None:
-        from renderer.metrics import to_uint8
+        from renderer.io import integer_codes
 
-        image = to_uint8(image)  # 16-bit and float panels as an 8-bit picture would hold them
+        if self.bits is None:
+            self.bits = 8 if image.dtype == np.uint8 else 16
+        image = integer_codes(image, self.bits)  # as a PNG of that depth holds it
         for _ in range(self._owed + 1):
             self._encode(image)
         self._owed = 0
@@ -144,10 +166,13 @@ class LosslessVideoWriter:
     def _encode(self, image: np.ndarray) -> None:
         import av
 
-        if not self._opened:
+        deep = image.dtype == np.uint16
+        if not self.frames:
             self._stream.width, self._stream.height = image.shape[1], image.shape[0]
-            self._opened = True
-        picture = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
+            self._stream.pix_fmt = "gbrp16le" if deep else "bgr0"
+        picture = av.VideoFrame.from_ndarray(
+            np.ascontiguousarray(image), format="rgb48le" if deep else "rgb24"
+        )
         try:  # the file itself is opened by the first packet
             for packet in self._stream.encode(picture):
                 self._container.mux(packet)
@@ -178,8 +203,12 @@ class LosslessVideoWriter:
 
 
 def read_video_frames(path: Path) -> list[np.ndarray]:
-    """Every frame of a video as RGB arrays (for tests and checks)."""
+    """Every frame of a video as RGB arrays, 16-bit where the video holds more than 8
+    bits (for tests and checks)."""
     import av
 
     with av.open(str(path)) as container:
-        return [frame.to_ndarray(format="rgb24") for frame in container.decode(video=0)]
+        stream = container.streams.video[0]
+        deep = holds_deep_color(stream.codec_context.format)
+        rgb = "rgb48le" if deep else "rgb24"
+        return [frame.to_ndarray(format=rgb) for frame in container.decode(stream)]

@@ -869,7 +869,7 @@ def test_an_interrupted_image_job_stops_cleanly_and_resumes(
 
 
 def test_float_and_16_bit_frames_into_a_video(shot: Path, tmp_path: Path) -> None:
-    """EXR (float) and 16-bit frames into FFV1: each frame as its 8-bit PNG would be."""
+    """EXR (float) and 16-bit frames into FFV1: a 16-bit video, each frame its 16-bit PNG."""
     from renderer.metrics import to_float
     from server.video import read_video_frames
 
@@ -884,16 +884,110 @@ def test_float_and_16_bit_frames_into_a_video(shot: Path, tmp_path: Path) -> Non
         (tmp_path / label).mkdir()
         video = lentimux("batch", *common, "-o", tmp_path / label / "panel.mkv")
         assert video.returncode == 0, video.stderr
-        kind = "float" if label == "exr" else "16-bit"
-        assert f"frame 1 is {kind}; a video output holds 8 bits" in video.stderr
+        assert "rounded to 8 bits" not in video.stderr
         images = lentimux("batch", *common, "-o", tmp_path / label / "p_%04d.png")
         assert images.returncode == 0, images.stderr
         frames = read_video_frames(tmp_path / label / "panel.mkv")
         for index, number in enumerate((1, 2)):
-            png = io.read_color(tmp_path / label / f"p_{number:04d}.png")  # 16-bit
-            expected = png.astype(np.float64) / 65535.0 * 255.0
-            # One code at most: the 16-bit PNG rounded once before this rounding.
-            assert np.abs(frames[index] - expected).max() <= 0.51
+            png = io.read_color(tmp_path / label / f"p_{number:04d}.png")
+            assert png.dtype == np.uint16
+            np.testing.assert_array_equal(frames[index], png)
+
+
+def test_a_video_keeps_its_first_frames_depth(shot: Path, tmp_path: Path) -> None:
+    """An 8-bit first frame makes an 8-bit video: a 16-bit frame after it is rounded, with
+    a note; a 16-bit first frame makes a 16-bit video, an 8-bit frame in it exact."""
+    from server.video import read_video_frames
+
+    def mixed(deep_frame: int) -> Path:
+        folder = tmp_path / f"deep{deep_frame}"
+        folder.mkdir()
+        for number in (1, 2):
+            color = io.read_color(shot / f"color_{number:04d}.png")
+            io.write_image(folder / f"c_{number:04d}.png", color, 16 if number == deep_frame else 8)
+        return folder
+
+    for deep_frame in (1, 2):
+        folder = mixed(deep_frame)
+        common = ["--color", folder / "c_%04d.png", "--depth", shot / "depth_%04d.png"]
+        common += ["--profile", shot / "small.toml", "--frames", "1-2"]
+        video = lentimux("batch", *common, "-o", folder / "panel.mkv")
+        assert video.returncode == 0, video.stderr
+        images = lentimux("batch", *common, "-o", folder / "p_%04d.png")
+        pngs = [io.read_color(folder / f"p_{n:04d}.png") for n in (1, 2)]
+        frames = read_video_frames(folder / "panel.mkv")
+        if deep_frame == 2:
+            assert (
+                "frame 2 is 16-bit, the video 8 bits a channel as its first frame 1 is: "
+                "rounded to 8 bits" in video.stderr
+            ), video.stderr
+            assert frames[0].dtype == np.uint8
+            np.testing.assert_array_equal(frames[0], pngs[0])
+            np.testing.assert_array_equal(frames[1], np.rint(pngs[1] / 257.0).astype(np.uint8))
+        else:
+            assert "rounded" not in video.stderr and images.returncode == 0
+            assert frames[0].dtype == np.uint16
+            np.testing.assert_array_equal(frames[0], pngs[0])
+            np.testing.assert_array_equal(frames[1], pngs[1].astype(np.uint16) * 257)
+
+
+def test_a_damaged_frame_of_a_video_output_is_named_and_spoils_no_other(tmp_path: Path) -> None:
+    """FFV1 as archives keep it: a CRC on every slice, so the decoder names the damage, and
+    every frame a key frame, so the frames after a damaged one decode as they were."""
+    import av
+    import av.logging
+
+    from server.video import LosslessVideoWriter, read_video_frames
+
+    rng = np.random.default_rng(3)
+    pictures = [rng.integers(0, 256, (64, 128, 3), dtype=np.uint8) for _ in range(4)]
+    writer = LosslessVideoWriter(tmp_path / "v.mkv")
+    for picture in pictures:
+        writer.write(picture)
+    writer.finish()
+    with av.open(str(tmp_path / "v.mkv")) as container:
+        packets = [(p.pos, p.size) for p in container.demux(video=0) if p.size]
+    assert len(packets) == 4
+    data = bytearray((tmp_path / "v.mkv").read_bytes())
+    position, size = packets[1]
+    data[position + size // 2] ^= 0x5A  # inside frame 2's slices
+    (tmp_path / "v.mkv").write_bytes(bytes(data))
+    level = av.logging.get_level()
+    av.logging.set_level(av.logging.ERROR)  # PyAV passes FFmpeg's log on only when asked
+    try:
+        with av.logging.Capture() as logs:
+            frames = read_video_frames(tmp_path / "v.mkv")
+    finally:
+        av.logging.set_level(level)
+    assert any("CRC mismatch" in message for _, _, message in logs), logs
+    assert len(frames) == 4
+    for index in (0, 2, 3):
+        np.testing.assert_array_equal(frames[index], pictures[index])
+    assert not np.array_equal(frames[1], pictures[1])
+
+
+def test_a_16_bit_2dz_video_is_read_at_16_bits(shot: Path, tmp_path: Path) -> None:
+    """A 2D+Z video of 16 bits a channel renders as its frames as 16-bit images do."""
+    from server.video import LosslessVideoWriter
+
+    (tmp_path / "images").mkdir()
+    writer = LosslessVideoWriter(tmp_path / "shot16.mkv")
+    for number in (1, 2):
+        color = io.read_color(shot / f"color_{number:04d}.png").astype(np.uint16) * 257
+        depth = io.read_color(shot / f"depth_{number:04d}.png")  # 16-bit grey, three channels
+        packed = np.concatenate([color, depth], axis=1)
+        writer.write(packed)
+        io.write_image(tmp_path / f"images/sbs_{number:04d}.png", packed)
+    writer.finish()
+    small = ("--profile", shot / "small.toml", "--quiet")
+    for source, out in ((tmp_path / "shot16.mkv", "v"), (tmp_path / "images/sbs_%04d.png", "i")):
+        (tmp_path / out).mkdir()
+        done = lentimux("batch", "--packed", source, "-o", tmp_path / out / "p_%04d.png", *small)
+        assert done.returncode == 0, done.stderr
+    for number in (1, 2):
+        from_video = io.read_color(tmp_path / f"v/p_{number:04d}.png")
+        assert from_video.dtype == np.uint16
+        np.testing.assert_array_equal(from_video, io.read_color(tmp_path / f"i/p_{number:04d}.png"))
 
 
 def test_a_videos_frame_rate_and_a_quiet_job(shot: Path, tmp_path: Path) -> None:
@@ -1400,17 +1494,19 @@ def test_video_frames_listed_out_of_order_are_read_in_order(tmp_path: Path) -> N
 def test_frames_predicted_from_an_undecodable_one_are_refused_too(tmp_path: Path) -> None:
     import av
 
-    from server.video import LosslessVideoWriter, PackedVideoReader
+    from server.video import PackedVideoReader
 
-    # FFV1 as lentimux writes it: key frames 1 and 13, the others predicted.
+    # FFV1 as FFmpeg writes it by default: key frames 1 and 13, the others predicted.
     video = tmp_path / "in.mkv"
-    writer = LosslessVideoWriter(video)
     texture = np.random.default_rng(0).integers(0, 20, (18, 32, 1), dtype=np.uint8)
-    for number in range(1, 15):
-        packed = np.full((18, 64, 3), 128, np.uint8)
-        packed[:, :32] = 15 * number + texture
-        writer.write(packed)
-    writer.finish()
+    with av.open(str(video), "w", format="matroska") as container:
+        stream = container.add_stream("ffv1", rate=24)
+        stream.pix_fmt, stream.width, stream.height = "bgr0", 64, 18
+        for number in range(1, 15):
+            packed = np.full((18, 64, 3), 128, np.uint8)
+            packed[:, :32] = 15 * number + texture
+            container.mux(stream.encode(av.VideoFrame.from_ndarray(packed, format="rgb24")))
+        container.mux(stream.encode())
     with av.open(str(video)) as container:
         packets = [(p.pos, p.size, p.is_keyframe) for p in container.demux(video=0) if p.size]
     assert [number + 1 for number, p in enumerate(packets) if p[2]] == [1, 13]

@@ -685,9 +685,9 @@ def test_each_output_is_written_in_its_formats_encoding(tmp_path: Path) -> None:
         "--quiet",
     )
     assert shot.returncode == 0, shot.stderr
-    (video_frame,) = read_video_frames(tmp_path / "shot.mkv")
-    expected_8bit = round(float(linear_to_srgb(linear_value)) * 255)
-    assert np.abs(video_frame.astype(int) - expected_8bit).max() <= 1
+    (video_frame,) = read_video_frames(tmp_path / "shot.mkv")  # float frames: a 16-bit video
+    assert video_frame.dtype == np.uint16
+    assert np.abs(video_frame.astype(int) - expected_code).max() <= 1
     atlas = io.read_color(tmp_path / "atlas_0001.png")
     assert np.abs(atlas.astype(int) - expected_code).max() <= 1
 
