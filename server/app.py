@@ -450,6 +450,8 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
         for name in ("quilt", "grid", "view_size"):
             if name in fields:
                 fields[name] = _pair(name, fields[name])  # type: ignore[assignment]
+        for name in WHOLE_NUMBER_OPTIONS & fields.keys():
+            fields[name] = _whole_number(name, fields[name])  # type: ignore[assignment]
         options = parse_options(fields)
         # Over HTTP a profile is a name, never a path on the server.
         profile = await run_in_threadpool(_named_profile, settings, options.profile)
@@ -705,6 +707,23 @@ def _bit_depth(raw: str | None) -> int | None:
     if raw not in ("8", "16"):
         raise OptionsError(f"bit_depth: {raw!r} is not 8 or 16")
     return int(raw)
+
+
+WHOLE_NUMBER_OPTIONS = {
+    name
+    for name, field in RenderOptions.model_fields.items()
+    if field.annotation in (int, int | None)
+}
+"""Render options that are whole numbers: read from the form as the CLI reads the flag."""
+
+
+def _whole_number(name: str, raw: str) -> int:
+    """A form field as ``int()`` reads it, as the command line does: pydantic, given the
+    text, takes ``9.0`` for 9 where ``--views 9.0`` is refused."""
+    try:
+        return int(raw)
+    except ValueError:
+        raise OptionsError(f"{name}: {raw!r} is not a whole number") from None
 
 
 def _pair(name: str, raw: str) -> tuple[int, int]:

@@ -233,6 +233,8 @@ def test_lossy_output_is_refused_with_the_reason(
     [
         ({"views": 0}, 422, "invalid_option"),
         ({"views": "many"}, 422, "invalid_option"),
+        ({"views": "9.0"}, 422, "invalid_option"),  # as --views 9.0 is refused
+        ({"views_per_pass": "2.5"}, 422, "invalid_option"),
         ({"convergence": 2}, 422, "invalid_option"),
         ({"method": "magic"}, 422, "invalid_option"),
         ({"output": "both"}, 422, "invalid_option"),
