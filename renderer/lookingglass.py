@@ -429,7 +429,9 @@ def read_quilt(
 
     The layout comes from the ``_qs<cols>x<rows>a<aspect>`` name or from
     ``columns`` and ``rows`` (both or neither). ``views`` defaults to every
-    tile. A name whose grid disagrees with the explicit one, or an image whose
+    tile up to the last that is not empty (every value 0): a quilt of fewer
+    views than tiles, as lentimux writes 8 views into 3x3, leaves its last
+    tiles black, and the name says only the grid. A name whose grid disagrees with the explicit one, or an image whose
     size is not a whole number of tiles, raises InputError ("... lies about
     its layout"); so does a file with neither a name nor explicit layout.
     The aspect is the name's (the views' picture aspect), else the tile's.
@@ -458,8 +460,19 @@ def read_quilt(
             f" {columns}x{rows} tiles"
         )
     tile_w, tile_h = width // columns, height // rows
-    count = columns * rows if views is None else views
+    aspect = named[2] if named is not None and named[2] > 0 else tile_w / tile_h
+    tiles = AtlasLayout(columns, rows, tile_w, tile_h, columns * rows, aspect)
+    count = views if views is not None else filled_tiles(image, tiles)
     if not 1 <= count <= columns * rows:
         raise InputError(f"{path}: {count} views do not fit a {columns}x{rows} quilt")
-    aspect = named[2] if named is not None and named[2] > 0 else tile_w / tile_h
     return image, AtlasLayout(columns, rows, tile_w, tile_h, count, aspect)
+
+
+def filled_tiles(image: np.ndarray, layout: AtlasLayout) -> int:
+    """Tiles of the quilt up to its last that is not empty (every value 0); all of them
+    when every tile is empty (a black shot is views of black, not no views)."""
+    for view in reversed(range(layout.views)):
+        x, y = layout.tile_origin(view)
+        if np.any(image[y : y + layout.tile_height, x : x + layout.tile_width]):
+            return view + 1
+    return layout.views

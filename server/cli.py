@@ -462,9 +462,10 @@ def _weave_quilt(args: argparse.Namespace) -> int:
         print(f"lentimux: note: {flag} has no effect with --from-quilt", file=sys.stderr)
     tiles = layout.columns * layout.rows
     if layout.views < tiles:
+        why = "left out" if args.views is not None else "empty"
         print(
             f"lentimux: note: {layout.views} of the quilt's {tiles} tiles are woven "
-            f"(tiles {layout.views}..{tiles - 1} are left out)",
+            f"(tiles {layout.views}..{tiles - 1} are {why})",
             file=sys.stderr,
         )
     if profile.views.count != layout.views:

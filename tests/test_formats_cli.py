@@ -165,6 +165,21 @@ def test_quilt_in_and_2dz_out(tmp_path: Path) -> None:
         "profile alioscopy-8view is for 8 views; the quilt's 5 are woven",
     ):
         assert f"note: {note}" in told.stderr, told.stderr
+    # 8 views in 3x3 leave the last tile black: woven again, 8 views, the same panel.
+    eight = ["--color", tmp_path / "color_0001.png", "--depth", tmp_path / "depth_0001.png"]
+    eight += ["--profile", "alioscopy-8view", "--atlas", tmp_path / "q8.png"]
+    done = lentimux("render", *eight, "-o", tmp_path / "rendered8.png")
+    assert done.returncode == 0, done.stderr
+    quilt8 = next(tmp_path.glob("q8_qs3x3a*.png"))
+    woven = lentimux(
+        "render", "--from-quilt", quilt8, "--profile", "alioscopy-8view", "-o", tmp_path / "p8.png"
+    )
+    assert woven.returncode == 0, woven.stderr
+    assert "8 of the quilt's 9 tiles are woven (tiles 8..8 are empty)" in woven.stderr
+    assert "is for 8 views" not in woven.stderr
+    np.testing.assert_array_equal(
+        io.read_color(tmp_path / "p8.png"), io.read_color(tmp_path / "rendered8.png")
+    )
     liar = tmp_path / "q_qs7x7a1.png"  # 1920 is no multiple of 7
     liar.write_bytes(quilt.read_bytes())
     lied = lentimux("render", "--from-quilt", liar, "-o", tmp_path / "p2.png")

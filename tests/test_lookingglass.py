@@ -352,6 +352,22 @@ def test_read_quilt_takes_the_layout_from_the_name(tmp_path: Path) -> None:
             read_quilt(path, views=views)
 
 
+def test_a_quilts_empty_last_tiles_are_no_views(tmp_path: Path) -> None:
+    """7 views in a 3x3 quilt leave tiles 7 and 8 black: 7 views, unless told otherwise; a
+    black tile before a filled one is a view, and an all-black quilt is every tile's."""
+    layout = AtlasLayout(3, 3, 10, 8, 9, 1.25)
+    tiles = np.stack([np.full((8, 10, 3), 3 * t + 1, np.uint8) for t in range(9)])
+    tiles[[2, 7, 8]] = 0
+    path = write_image(tmp_path / "q_qs3x3a1.25.png", compose(tiles, layout))
+    assert read_quilt(path)[1].views == 7
+    assert read_quilt(path, views=9)[1].views == 9
+    tiles[8, 0, 0, 0] = 1
+    path = write_image(tmp_path / "q_qs3x3a1.25.png", compose(tiles, layout))
+    assert read_quilt(path)[1].views == 9  # one value in the last tile is enough
+    black = write_image(tmp_path / "black_qs3x3a1.25.png", np.zeros((24, 30, 3), np.uint8))
+    assert read_quilt(black)[1].views == 9
+
+
 def test_read_quilt_with_an_explicit_layout(tmp_path: Path) -> None:
     path, _ = _quilt_file(tmp_path, "plain.png", 8, 6)
     _, layout = read_quilt(path, columns=8, rows=6)
