@@ -73,7 +73,7 @@ import numpy as np
 from .atlas import AtlasLayout, parse_quilt_name
 from .errors import InputError, ProfileError
 from .io import read_color
-from .profiles import Profile, parse_profile
+from .profiles import Profile, loads_json, parse_profile
 
 # Looking Glass quilt presets by view count (columns, rows).
 QUILT_PRESETS: dict[int, tuple[int, int]] = {45: (5, 9), 48: (8, 6)}
@@ -201,7 +201,7 @@ def parse_visual_json(text: str, source: str) -> Calibration:
     viewCone to 40 degrees.
     """
     try:
-        data = json.loads(text)
+        data = loads_json(text)
     except json.JSONDecodeError as exc:
         raise ProfileError(f"{source}: not valid JSON: {exc}") from None
     except RecursionError:

@@ -8,6 +8,7 @@ strings (``tan_slant = "1/6"``), since panel specifications quote them so.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import tomllib
@@ -196,6 +197,55 @@ def read_toml(path: Path, what: str, error: type[InputError] = InputError) -> di
         raise error(f"{path}: not valid TOML: {exc}{shown}") from None
 
 
+def loads_json(text: str | bytes) -> Any:
+    """JSON as strictly as :func:`read_toml` reads TOML: a key given twice in one object
+    (``json.loads`` keeps the last) and a string holding a lone surrogate (``"\\ud800"``
+    is valid JSON but no Unicode text: it could be stored nowhere) raise ValueError
+    naming the key. Other errors as ``json.loads`` raises them."""
+
+    def unique(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        found: dict[str, Any] = {}
+        for key, value in pairs:
+            if key in found:
+                raise ValueError(f"{key}: given twice")
+            found[key] = value
+        return found
+
+    data = json.loads(text, object_pairs_hook=unique)
+    where = _lone_surrogate(data)
+    if where is not None:
+        raise ValueError(f"{where or 'the document'}: holds a lone surrogate, no Unicode text")
+    return data
+
+
+def _lone_surrogate(value: Any, where: str = "") -> str | None:
+    """The dotted place of the first string (or key) in ``value`` that holds a lone
+    surrogate, or None."""
+    if isinstance(value, str):
+        return None if value.isascii() or _is_text(value) else where
+    items: Any = ()
+    if isinstance(value, dict):
+        for key in value:
+            if not _is_text(key):
+                return f"{where}.{key!r}" if where else repr(key)
+        items = value.items()
+    elif isinstance(value, list):
+        items = enumerate(value)
+    for key, item in items:
+        found = _lone_surrogate(item, f"{where}.{key}" if where else str(key))
+        if found is not None:
+            return found
+    return None
+
+
+def _is_text(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
 def load_profile_file(path: Path) -> Profile:
     data = read_toml(path, "profile", ProfileError)
     if not data:  # saved before it was written, most likely: not a profile of defaults
@@ -249,6 +299,18 @@ def case_twin_problem(name: str, user_dir: str | Path | None = None) -> str | No
         f"{kind} {twin!r} exists, a name that differs only in case "
         "(one file on a case-insensitive disk)"
     )
+
+
+COMMAND_WORDS = ("import",)
+"""Names that ``lentimux profiles NAME`` takes as a command: a profile of one could be
+loaded, but never shown, so none is made (an existing file still loads)."""
+
+
+def command_word_problem(name: str) -> str | None:
+    """Why ``name`` cannot be a new profile (:data:`COMMAND_WORDS`), or None."""
+    if name in COMMAND_WORDS:
+        return f"{name!r} is the word of `lentimux profiles {name}`: it could never be shown"
+    return None
 
 
 DEFAULT_PROFILE = "default"

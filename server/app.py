@@ -8,7 +8,6 @@ responses in ``server/errors.py`` only.
 from __future__ import annotations
 
 import asyncio
-import json
 import secrets
 import time
 from collections.abc import AsyncIterator
@@ -48,9 +47,11 @@ from renderer.profiles import (
     Profile,
     available_profiles,
     case_twin_problem,
+    command_word_problem,
     is_profile_name,
     is_shipped,
     load_profile,
+    loads_json,
     parse_profile,
     profile_to_toml,
 )
@@ -588,7 +589,7 @@ def _json_object(raw: bytes, content_type: str) -> dict[str, Any]:
     if not content_type.split(";")[0].strip().lower().endswith("json"):
         raise ServiceError(422, "invalid_request", required)
     try:
-        body = json.loads(raw)
+        body = loads_json(raw)  # as strict as a TOML file: no key twice
     except (ValueError, RecursionError) as exc:  # UnicodeDecodeError is a ValueError
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ServiceError(422, "invalid_request", f"body: not valid JSON ({reason})") from None
@@ -626,7 +627,12 @@ async def _profile_body(request: Request) -> bytes:
     return bytes(body)
 
 
-def _refuse_case_twin(name: str, profiles_dir: Path) -> None:
+def _refuse_new_name(name: str, profiles_dir: Path) -> None:
+    """A name no new profile may take: a command word of ``lentimux profiles`` (400),
+    or a case twin of one stored (409)."""
+    word = command_word_problem(name)
+    if word is not None:
+        raise ServiceError(400, "bad_name", f"profile: {word}; choose another name")
     problem = case_twin_problem(name, profiles_dir)
     if problem is not None:
         raise ServiceError(409, "profile_exists", f"{name}: {problem}; choose another name")
@@ -800,7 +806,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         _check_render_size(profile, settings.max_panel_pixels)  # one it could never render
         target = settings.profiles_dir / f"{name}.toml"
         async with storing:
-            _refuse_case_twin(name, settings.profiles_dir)
+            _refuse_new_name(name, settings.profiles_dir)
             existed = target.exists()
             await run_in_threadpool(_store, target, profile)
         response.status_code = 200 if existed else 201
@@ -849,7 +855,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         _check_render_size(profile, settings.max_panel_pixels)
         target = settings.profiles_dir / f"{name}.toml"
         async with storing:
-            _refuse_case_twin(name, settings.profiles_dir)
+            _refuse_new_name(name, settings.profiles_dir)
             existed = target.exists()
             if existed and not replace:
                 raise ServiceError(

@@ -729,7 +729,13 @@ def cmd_profiles(args: argparse.Namespace) -> int:
 
 def _import_visual_json(args: argparse.Namespace) -> int:
     from renderer.lookingglass import load_visual_json, profile_from_calibration
-    from renderer.profiles import Profile, case_twin_problem, is_shipped, profile_to_toml
+    from renderer.profiles import (
+        Profile,
+        case_twin_problem,
+        command_word_problem,
+        is_shipped,
+        profile_to_toml,
+    )
 
     if args.file is None:
         raise InputError("profiles import: give the visual.json file")
@@ -751,7 +757,7 @@ def _import_visual_json(args: argparse.Namespace) -> int:
     target = directory / f"{profile.name}.toml"
     if is_shipped(profile.name):
         raise InputError(f"profiles import: {profile.name!r} is a shipped profile; choose --name")
-    problem = case_twin_problem(profile.name, directory)
+    problem = command_word_problem(profile.name) or case_twin_problem(profile.name, directory)
     if problem is not None:
         raise InputError(f"profiles import: {problem}; choose --name")
     directory.mkdir(parents=True, exist_ok=True)

@@ -68,6 +68,12 @@ def test_import_a_looking_glass_calibration(tmp_path: Path) -> None:
         "LKG-Test1",
     )
     assert twin.returncode == 2 and "profile 'lkg-test1' exists" in twin.stderr, twin.stderr
+    word = lentimux(
+        "profiles", "import", tmp_path / "visual.json", "--profiles-dir", tmp_path / "p",
+        "--name", "import",
+    )  # fmt: skip
+    assert word.returncode == 2 and "`lentimux profiles import`" in word.stderr, word.stderr
+    assert not (tmp_path / "p" / "import.toml").exists()
     assert sorted(p.name for p in (tmp_path / "p").iterdir()) == ["lkg-test1.toml"]
 
 

@@ -305,6 +305,8 @@ def test_a_missing_required_field_is_named(field: str) -> None:
             r"broken\.json: pitch: expected a finite number",
         ),
         (_visual(CellPatternMode=2.5), r"CellPatternMode: expected a whole number, got 2\.5"),
+        (VISUAL_15_6.replace("{", '{"slope": 1, ', 1), r"not valid JSON: slope: given twice"),
+        (_visual(serial="LKG-\ud800"), r"not valid JSON: serial: holds a lone surrogate"),
     ],
 )
 def test_malformed_calibrations_are_refused(text: str, message: str) -> None:

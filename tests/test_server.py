@@ -967,6 +967,34 @@ def test_bodies_that_are_not_json_are_told_so(client: TestClient) -> None:
         assert detail == "body: a JSON object is required (Content-Type: application/json)"
 
 
+def test_a_profile_body_is_read_as_strictly_as_a_profile_file(client: TestClient) -> None:
+    """A key twice (a TOML file refuses it; JSON would keep the last) and a lone surrogate
+    (valid JSON, but no text a file could hold) are 422, and what was stored stays."""
+    json_body = {"content-type": "application/json"}
+    stored = client.put("/v1/profiles/strict", json={"views": {"count": 9}})
+    assert stored.status_code == 201, stored.text
+    for body, named in [
+        (b'{"views": {"count": 9}, "views": {"count": 7}}', "views: given twice"),
+        (b'{"description": "\\ud800"}', "description: holds a lone surrogate"),
+        (b'{"views": {"count": 7}, "description": "\\udc00"}', "description: holds a lone"),
+    ]:
+        response = client.put("/v1/profiles/strict", content=body, headers=json_body)
+        assert named in _error(response, 422, "invalid_request"), body
+    assert client.get("/v1/profiles/strict").json()["views"]["count"] == 9
+    calibration = client.post(
+        "/v1/profiles/lkg/from-visual-json", content=b'{"serial": "\\ud800", "pitch": 1}'
+    )
+    assert "serial: holds a lone surrogate" in _error(calibration, 422, "invalid_profile")
+    assert client.get("/v1/profiles/lkg").status_code == 404
+    # `lentimux profiles import` is a command: a profile of the name could not be shown.
+    word = client.put("/v1/profiles/import", json={"views": {"count": 9}})
+    assert "`lentimux profiles import`" in _error(word, 400, "bad_name")
+    from test_formats_cli import VISUAL_JSON
+
+    word = client.post("/v1/profiles/import/from-visual-json", json=VISUAL_JSON)
+    assert "`lentimux profiles import`" in _error(word, 400, "bad_name")
+
+
 def test_a_depth_option_out_of_order_is_named_as_the_field(
     client: TestClient, frame_files: dict[str, bytes]
 ) -> None:
