@@ -114,6 +114,13 @@ def tile_layout(
     return AtlasLayout(columns, rows, tile_width, tile_height, views, tile_width / tile_height)
 
 
+def fitting_tile_layout(views: int, tile_width: int, tile_height: int, limit: int) -> AtlasLayout:
+    """:func:`tile_layout` with no more columns than a texture ``limit`` pixels wide holds
+    (fewer columns, more rows); it may still be too tall for the limit."""
+    columns = max(1, min(math.ceil(math.sqrt(views)), limit // tile_width))
+    return tile_layout(views, tile_width, tile_height, columns)
+
+
 def compose(views: np.ndarray, layout: AtlasLayout) -> np.ndarray:
     """Tile ``views`` (N, h, w, C) into an atlas image: the numpy reference of the GPU atlas."""
     count, tile_h, tile_w = views.shape[:3]

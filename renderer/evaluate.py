@@ -126,11 +126,12 @@ def synthesize_at(
     Where the N views at the frame's size would not fit a texture (``mrt``
     with many views of a large frame), the view is rendered as one of two.
     """
-    from .atlas import tile_layout
+    from .atlas import fitting_tile_layout
 
     at, index = settings_at(settings, s)
-    layout = tile_layout(at.views, frame.width, frame.height)
-    if max(layout.width, layout.height) > renderer.info["max_texture_size"]:
+    limit = renderer.info["max_texture_size"]
+    layout = fitting_tile_layout(at.views, frame.width, frame.height, limit)
+    if max(layout.width, layout.height) > limit:  # as render_views would refuse it
         at, index = _one_of_two(settings, s)
     return np.asarray(renderer.render_views(frame, at)[index])
 

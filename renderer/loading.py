@@ -64,7 +64,9 @@ def declipse_from_image(
             background_depth, values=np.repeat(background_depth.values, 2, axis=0)
         )
     stacked = replace(depth, values=np.concatenate([depth.values, background_depth.values], axis=0))
-    loaded = frame_from_arrays(np.concatenate([color, background_color], axis=0), stacked, spec)
+    loaded = frame_from_arrays(
+        np.concatenate([color, background_color], axis=0), stacked, spec, source
+    )
     both = loaded.frame
     rows = color.shape[0]  # of the picture, either layer
     frame = Frame(
@@ -93,11 +95,17 @@ def packed_from_image(
     if declipse:
         return replace(declipse_from_image(image, spec, source, halves), header=header)
     rgb, raw = io.split_packed(image, source, halves)
-    return replace(frame_from_arrays(rgb, raw, spec), header=header)
+    return replace(frame_from_arrays(rgb, raw, spec, source), header=header)
 
 
-def frame_from_arrays(color: np.ndarray, depth: DepthImage, spec: DepthSpec) -> LoadedFrame:
-    """Build a frame from decoded colour and raw depth; depth of another size is resampled."""
+def frame_from_arrays(
+    color: np.ndarray, depth: DepthImage, spec: DepthSpec, color_source: str = "colour"
+) -> LoadedFrame:
+    """Build a frame from decoded colour and raw depth; depth of another size is resampled.
+    ``color_source`` names the colour's file in errors."""
+    if color.dtype == np.float32 and not np.isfinite(color).all():
+        # As Frame refuses it, but naming the file: NaN would reach every view unseen.
+        raise InputError(f"{color_source}: colour holds NaN or infinite values")
     converted = to_nearness(depth, spec)
     nearness = converted.nearness
     disparity, convergence = converted.max_disparity, None
@@ -130,6 +138,8 @@ def load_frame(
     or one Declipse image (2D+Z with a background layer). ``packed_halves``: how a
     packed or Declipse image's halves hold the picture (:func:`renderer.io.split_packed`)."""
     spec = spec or DepthSpec()
+    if not isinstance(spec, DepthSpec):
+        raise InputError(f"spec: expected a DepthSpec (renderer.depth), got {type(spec).__name__}")
     for role, given in (
         ("color", color),
         ("depth", depth),
@@ -155,4 +165,4 @@ def load_frame(
         if raw.values.shape != rgb.shape[:2]:
             # Either file may be the stray one: the message names both.
             raw = replace(raw, source=f"{raw.source} (for colour {color})")
-    return frame_from_arrays(rgb, raw, spec)
+    return frame_from_arrays(rgb, raw, spec, str(color))

@@ -23,6 +23,7 @@ the atlas back gives the quilt either way (:class:`AtlasStorage`).
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
@@ -120,12 +121,16 @@ class AtlasStorage(NamedTuple):
 class Renderer:
     """Owns one headless GL context and renders frames through it.
 
-    Close it (``close()``, or use it in a ``with`` block) on the thread that
-    uses it: its GL objects can only be released there, so it is never done
-    from a garbage collector, which warns (ResourceWarning) instead.
+    Use it, and close it (``close()``, or use it in a ``with`` block), on the
+    thread that created it: a GL context is current on one thread at a time,
+    and on another every call would draw nowhere (a black panel, no error),
+    so any other thread is refused with a GPUError. Its GL objects can only
+    be released there, so it is never done from a garbage collector, which
+    warns (ResourceWarning) instead.
     """
 
     def __init__(self, device: int | None = None) -> None:
+        self._thread = threading.get_ident()
         self.ctx = create_context(device)
         try:
             self.info = gl_info(self.ctx)
@@ -153,6 +158,7 @@ class Renderer:
         self._has_background = False
         self._blocks_stale: set[str] = set()  # layers whose nearness_blocks are out of date
         self._atlas_storage: AtlasStorage | None = None  # the views the last synthesis made
+        self._panel_ready = False  # the panel texture holds this frame's (or quilt's) panel
         self._closed = False
 
     # -- lifetime ---------------------------------------------------------
@@ -165,6 +171,11 @@ class Renderer:
         """
         if self._closed:
             raise GPUError("renderer is closed")
+        if threading.get_ident() != self._thread:
+            raise GPUError(
+                "renderer: used from a thread other than the one that created it (its GL "
+                "context is current there); create a Renderer on each thread that renders"
+            )
         self.ctx.__enter__()
 
     def close(self) -> None:
@@ -432,6 +443,9 @@ class Renderer:
                     frame.background_nearness, "background depth"
                 )
         with self._stage(timings, "upload"):
+            # The views and panel were the last frame's: none is there to weave or read.
+            self._atlas_storage = None
+            self._panel_ready = False
             self._upload_layer("", frame.color, nearness)
             # Frame holds both background images or neither.
             self._has_background = frame.background_color is not None
@@ -515,8 +529,9 @@ class Renderer:
         )
         with self._stage(timings, "synthesis"):
             # No views until this synthesis has made them: a refused one leaves none
-            # behind for a weave or a read to take for its own.
+            # behind for a weave or a read to take for its own (nor a panel of others).
             self._atlas_storage = None
+            self._panel_ready = False
             self._texture(storage.texture, size, 4, _GL_DTYPE[bit_depth])
             if settings.method == "raymarch":
                 self._raymarch(settings, storage, source_w)
@@ -989,6 +1004,9 @@ class Renderer:
         geometry = LensGeometry.from_profile(profile)
         source_w = self._textures["color"].size[0]
         with self._stage(timings, "synthesis"):
+            # No views (this method makes none) and no panel until this one is drawn.
+            self._atlas_storage = None
+            self._panel_ready = False
             background = self._has_background and settings.holes == "background"
             defines = {
                 **weave_defines(geometry),
@@ -1021,6 +1039,7 @@ class Renderer:
                 },
             )
             self._draw_synthesis(program)
+            self._panel_ready = True
 
     def load_atlas(self, atlas: np.ndarray, layout: AtlasLayout) -> None:
         """Upload an existing quilt image (H, W, 3) so it can be woven without synthesis."""
@@ -1034,6 +1053,8 @@ class Renderer:
             raise InputError(
                 f"atlas: image is {atlas.shape[1]}x{atlas.shape[0]}, layout needs {layout.width}x{layout.height}"
             )
+        if atlas.dtype == np.float32 and not np.isfinite(atlas).all():
+            raise InputError("atlas: holds NaN or infinite values (a Frame's colour may not)")
         rgba = np.concatenate(
             [atlas, np.full(atlas.shape[:2] + (1,), _opaque(atlas.dtype), atlas.dtype)], axis=2
         )
@@ -1041,6 +1062,7 @@ class Renderer:
         with self._stage(None, "load_atlas"):
             texture = self._texture("atlas", (layout.width, layout.height), 4, _GL_DTYPE[bits])
             self._atlas_storage = AtlasStorage(layout, False)
+            self._panel_ready = False
             texture.write(np.ascontiguousarray(rgba.astype(_NUMPY_DTYPE[bits])))
 
     def weave(
@@ -1091,6 +1113,7 @@ class Renderer:
             self._textures[storage.texture].use(0)
             _set_uniforms(program, {"u_atlas": 0, **weave_uniforms(geometry, layout)})
             self._fullscreen(program).render(moderngl.TRIANGLES, vertices=3)
+            self._panel_ready = True
 
     def read(self, name: str, timings: dict[str, float] | None = None) -> np.ndarray:
         """Read the atlas (as its quilt) or the panel back as (H, W, 3), row 0 at the top."""
@@ -1098,7 +1121,7 @@ class Renderer:
         if name not in ("atlas", "panel"):
             raise InputError(f"read: {name!r} is not atlas or panel")
         storage = self._atlas_storage
-        if (storage is None) if name == "atlas" else ("panel" not in self._textures):
+        if (storage is None) if name == "atlas" else not self._panel_ready:
             raise GPUError(f"read: no {name} rendered yet")
         with self._stage(timings, f"readback_{name}"):
             if name == "atlas" and storage is not None and storage.side_by_side:
@@ -1109,11 +1132,17 @@ class Renderer:
             # RGB straight from GL (glReadPixels drops alpha as it packs): reading
             # RGBA gave a strided view that every writer then copied, ~9 ms a
             # 1080p panel on llvmpipe against ~1 ms more for the packing.
-            data = self._framebuffer("readback", name).read(
-                viewport=(0, 0, width, height), components=3, alignment=1, dtype=texture.dtype
+            # Into an array of the caller's own, writable (np.frombuffer of the bytes
+            # read would be read-only), with no copy.
+            image = np.empty((height, width, 3), _NUMPY_OF_GL[texture.dtype])
+            self._framebuffer("readback", name).read_into(
+                image,
+                viewport=(0, 0, width, height),
+                components=3,
+                alignment=1,
+                dtype=texture.dtype,
             )
-            numpy_dtype = _NUMPY_OF_GL[texture.dtype]
-            return np.frombuffer(data, dtype=numpy_dtype).reshape(height, width, 3)
+            return image
 
     def _draw_quilt(self, storage: AtlasStorage) -> None:
         """Draw the quilt of views stored side by side into the ``atlas`` texture
@@ -1159,6 +1188,11 @@ class Renderer:
         bits = bit_depth if bit_depth is not None else frame.bit_depth
         if isinstance(bits, bool) or bits not in _GL_DTYPE:
             raise InputError(f"bit depth: {bits!r} is not 8, 16 or 32")
+        if layout is not None and not isinstance(layout, AtlasLayout):
+            raise InputError(
+                f"layout: expected an AtlasLayout (renderer.atlas.layout_for), "
+                f"got {type(layout).__name__}"
+            )
         if profile.views.count != settings.views:
             profile = profile.with_views(settings.views)
         if settings.method in PANEL_ONLY_METHODS:
@@ -1204,10 +1238,18 @@ class Renderer:
 
     def render_views(self, frame: Frame, settings: SynthesisSettings) -> np.ndarray:
         """Every view at the source resolution, (N, H, W, 3): for measuring against ground truth."""
-        from .atlas import split, tile_layout
+        from .atlas import fitting_tile_layout, split
 
         _check_arguments(frame, settings)
-        layout = tile_layout(settings.views, frame.width, frame.height)
+        limit = self.info["max_texture_size"]
+        layout = fitting_tile_layout(settings.views, frame.width, frame.height, limit)
+        if layout.width > limit or layout.height > limit:
+            raise InputError(
+                f"views: {settings.views} views of {frame.width}x{frame.height} do not fit one "
+                f"texture of the GL's {limit}x{limit} (a {layout.width}x{layout.height} quilt); "
+                "render fewer at a time, or one at a position with "
+                "renderer.evaluate.synthesize_at"
+            )
         self.upload(frame, align_edges=settings.depth_edges == "align")
         self.synthesize(settings, layout, 32, as_quilt=True)
         return split(self.read("atlas"), layout)

@@ -128,6 +128,15 @@ class DepthDefaults(_Model):
         return self
 
 
+class InvalidProfile(ProfileError):
+    """A profile's fields that do not validate; ``detail`` names them, its message
+    names them as fields of ``Profile``."""
+
+    def __init__(self, detail: str) -> None:
+        super().__init__(f"Profile: {detail}")
+        self.detail = detail
+
+
 class Profile(_Model):
     name: str
     """Profile name: letters, digits, '.', '_', '-' (:func:`is_profile_name`)."""
@@ -138,14 +147,29 @@ class Profile(_Model):
     atlas: Atlas = Atlas()
     depth: DepthDefaults = DepthDefaults()
 
+    def __init__(self, **data: Any) -> None:
+        """Built from Python (``Profile(name=..., panel={...})``), refused as a file is:
+        a ProfileError naming the field, not pydantic's own error. (Pydantic validates
+        through this too: parse_profile names the file in its place.)"""
+        try:
+            super().__init__(**data)
+        except ValidationError as exc:
+            raise InvalidProfile(describe_validation(exc, "profile")) from None
+
     def with_views(self, count: int) -> Profile:
         """This profile for ``count`` views (a render's own view count wins over the profile's)."""
-        return self.model_copy(update={"views": self.views.model_copy(update={"count": count})})
+        return self._with("views", count=count)
 
     def with_panel_size(self, width: int, height: int) -> Profile:
         """This profile's lens on a panel of another size (benchmarks, small test panels)."""
-        panel = self.panel.model_copy(update={"width": width, "height": height})
-        return self.model_copy(update={"panel": panel})
+        return self._with("panel", width=width, height=height)
+
+    def _with(self, section: str, **values: object) -> Profile:
+        """This profile with ``values`` in ``section``, validated as a file's would be
+        (``model_copy`` validates nothing: ``with_views(0)`` would fail far from here)."""
+        data = self.model_dump()
+        data[section] = {**data[section], **values}
+        return parse_profile(data, f"profile {self.name}")
 
     @field_validator("name")
     @classmethod
@@ -168,7 +192,9 @@ def parse_profile(data: dict[str, object], source: str) -> Profile:
     """Validate a profile from a mapping (TOML, JSON body); ``source`` names it in errors."""
     try:
         return Profile.model_validate(data)
-    except ValidationError as exc:
+    except InvalidProfile as exc:
+        raise ProfileError(f"{source}: {exc.detail}") from None
+    except ValidationError as exc:  # not a mapping at all: refused before Profile.__init__
         raise ProfileError(f"{source}: {describe_validation(exc, 'profile')}") from None
 
 

@@ -118,7 +118,7 @@ def _decode(
     else:
         raise InputError("send the fields color and depth, or packed, or declipse")
     raw = DepthImage(raw.values, raw.integer_max, _field_names(raw.source, directory))
-    return frame_from_arrays(rgb, raw, spec)
+    return frame_from_arrays(rgb, raw, spec, "color")
 
 
 def encode(

@@ -273,3 +273,93 @@ def test_a_refused_upload_leaves_the_frame_before_it() -> None:
             renderer.upload(too_wide)
         renderer.synthesize(settings, layout, 8, as_quilt=True)
         np.testing.assert_array_equal(renderer.read("atlas"), before)
+
+
+def test_a_renderer_refuses_other_threads_and_goes_on_in_its_own(
+    gpu: Renderer, frame: Frame, small_profile
+) -> None:
+    """On another thread its context is not current: every draw would go nowhere, a
+    black panel without an error, were it not refused."""
+    import threading
+
+    before = gpu.render(frame, small_profile, SETTINGS).panel
+    raised: list[BaseException] = []
+
+    def elsewhere() -> None:
+        try:
+            gpu.render(frame, small_profile, SETTINGS)
+        except BaseException as exc:  # noqa: BLE001 - handed to the test's thread
+            raised.append(exc)
+
+    thread = threading.Thread(target=elsewhere)
+    thread.start()
+    thread.join()
+    assert len(raised) == 1 and isinstance(raised[0], GPUError), raised
+    assert "a thread other than the one that created it" in str(raised[0])
+    np.testing.assert_array_equal(gpu.render(frame, small_profile, SETTINGS).panel, before)
+
+
+def test_the_stages_never_hand_out_an_earlier_frames_views_or_panel(
+    gpu: Renderer, frame: Frame, small_profile
+) -> None:
+    layout = panel_layout(small_profile, 4, frame.width / frame.height)
+    gpu.render(frame, small_profile, SETTINGS, atlas=True, layout=layout)
+    other = Frame(np.zeros_like(frame.color), frame.nearness)
+    gpu.upload(other)  # a new frame: the last one's views and panel are gone
+    with pytest.raises(GPUError, match="no atlas yet"):
+        gpu.weave(small_profile, layout)
+    for name in ("atlas", "panel"):
+        with pytest.raises(GPUError, match=f"no {name} rendered yet"):
+            gpu.read(name)
+    direct = SynthesisSettings(views=4, method="direct", max_disparity=8.0)
+    gpu.render(frame, small_profile, SETTINGS, atlas=True, layout=layout)
+    result = gpu.render(other, small_profile, direct)  # makes a panel and no views
+    with pytest.raises(GPUError, match="no atlas rendered yet"):
+        gpu.read("atlas")
+    assert result.panel is not None and result.panel.max() == 0.0  # the black frame's panel
+    result.panel[0, 0] = 1.0  # the caller's own array: writable
+    gpu.load_atlas(np.zeros((layout.height, layout.width, 3), np.float32), layout)
+    with pytest.raises(GPUError, match="no panel rendered yet"):
+        gpu.read("panel")
+
+
+def test_python_arguments_of_the_wrong_kind_are_named(
+    gpu: Renderer, frame: Frame, small_profile, tmp_path
+) -> None:
+    from renderer import io
+    from renderer.loading import load_frame
+    from renderer.profiles import Profile, ProfileError
+
+    with pytest.raises(InputError, match=r"layout: expected an AtlasLayout .* got tuple"):
+        gpu.render(frame, small_profile, SETTINGS, layout=(3, 3))  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="spec: expected a DepthSpec"):
+        load_frame("c.png", "d.png", spec="metric")  # type: ignore[arg-type]
+    layout = panel_layout(small_profile, 4, frame.width / frame.height)
+    quilt = np.full((layout.height, layout.width, 3), np.nan, np.float32)
+    with pytest.raises(InputError, match="atlas: holds NaN"):
+        gpu.load_atlas(quilt, layout)
+    with pytest.raises(ProfileError, match=r"panel\.width: Input should be greater"):
+        Profile(name="mine", panel={"width": 0})
+    with pytest.raises(ProfileError, match=r"profile default: views\.count"):
+        small_profile.with_views(0)
+    with pytest.raises(ProfileError, match=r"panel\.height: Input should be greater"):
+        small_profile.with_panel_size(64, 0)
+    color = np.full((36, 64, 3), 0.5, np.float32)
+    color[3, 4, 1] = np.nan
+    io.write_image(tmp_path / "c.exr", color, 32)
+    io.write_image(tmp_path / "d.png", frame.nearness, 16)
+    with pytest.raises(InputError, match=rf"{tmp_path}/c\.exr: colour holds NaN"):
+        load_frame(tmp_path / "c.exr", tmp_path / "d.png")
+
+
+def test_render_views_fits_its_quilt_to_the_texture_limit(frame: Frame) -> None:
+    """9 views of 64x36 are a 3x3 quilt, 192 wide: under a limit of 190, 2 columns of 5
+    rows, the same views; under 150 no quilt of them fits, and that is said."""
+    settings = SynthesisSettings(views=9, max_disparity=8.0)
+    with Renderer() as renderer:
+        expected = renderer.render_views(frame, settings)
+        renderer.info["max_texture_size"] = 190
+        np.testing.assert_array_equal(renderer.render_views(frame, settings), expected)
+        renderer.info["max_texture_size"] = 150
+        with pytest.raises(InputError, match="views: 9 views of 64x36 do not fit one texture"):
+            renderer.render_views(frame, settings)
