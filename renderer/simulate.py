@@ -33,6 +33,8 @@ picture encoded again.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .color import linear_to_srgb, srgb_to_linear
@@ -70,8 +72,8 @@ def view_weights(
         shown = min(int(np.floor(position)), geometry.views - 1)
         shown_by = nearest_views(positions, geometry.views, geometry.invert)
         return (shown_by == shown).astype(np.float64)
-    if not width > 0.0:
-        raise InputError(f"simulate: width: must be greater than 0 views, got {width}")
+    if not 0.0 < width < math.inf:  # an infinite width weighs every subpixel alike
+        raise InputError(f"simulate: width: must be greater than 0 views and finite, got {width}")
     distance = cyclic_distance(positions, position, geometry.views)
     return np.exp(-(distance * distance) / (2.0 * width * width))
 

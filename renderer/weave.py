@@ -27,6 +27,7 @@ import numpy as np
 
 from .atlas import AtlasLayout
 from .color import linear_to_srgb, srgb_to_linear
+from .metrics import to_float
 from .profiles import Profile
 
 
@@ -167,10 +168,11 @@ def _bilinear(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def weave(views: np.ndarray, geometry: LensGeometry, srgb: bool = False) -> np.ndarray:
-    """Weave (N, h, w, 3) float views into an (H, W, 3) panel image: the numpy oracle of the GPU weave.
+    """Weave (N, h, w, 3) views into an (H, W, 3) panel image: the numpy oracle of the GPU weave.
 
     Each subpixel samples its view bilinearly at the subpixel's centre, like
-    the shader does; a float64 image is returned. ``srgb``: the views hold
+    the shader does; a float64 image in [0, 1] is returned (8- and 16-bit
+    views are read as code / max, as the GPU reads its textures). ``srgb``: the views hold
     sRGB codes, so ``linear`` blending decodes the two samples, blends the
     light and encodes the result (sampling itself works on the codes, as
     weave.frag's own bilinear reads do).
@@ -192,7 +194,7 @@ def weave(views: np.ndarray, geometry: LensGeometry, srgb: bool = False) -> np.n
         share = np.where(v0 == n, 1.0 - weight, 0.0) + np.where(v1 == n, weight, 0.0)
         if not share.any():
             continue
-        view = views[n].astype(np.float64)
+        view = to_float(views[n]).astype(np.float64)
         sample = np.stack([_bilinear(view[:, :, c], uu[..., c], vv[..., c]) for c in range(3)], -1)
         panel += share * (srgb_to_linear(sample) if blend_light else sample)
     return linear_to_srgb(panel) if blend_light else panel

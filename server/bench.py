@@ -186,31 +186,25 @@ def _format(report: dict[str, Any]) -> str:
                 f"{ratio['overlapped_chain_fps']:.2f}x overlapped"
             )
     lines.append("")
-    lines.append(
-        "mesh-passes: one render pass per view, as the seed's brute force; mesh-instanced: the"
-    )
-    lines.append(
-        "views as instances of one draw (the default); both at a grid of the tile's size, holes"
-    )
-    lines.append("stretched as the seed drew them (mesh-full-grid: the default fill).")
-    lines.append(
-        "direct: no quilt; its synthesis is the whole panel (so its quilt fps is panel synthesis)."
-    )
-    lines.append(
-        "quilt fps: 1000 / as quilt, all views drawn as the quilt on the GPU; chain fps: frame in"
-    )
-    lines.append(
-        "memory -> panel image in memory (prepare + upload + synthesis + weave + panel readback),"
-    )
-    lines.append(
-        "each stage waited for; overlapped: the same chain timed whole, without the waits."
-    )
-    lines.append(
-        "as quilt, atlas read: synthesis and readback of a render asking for the atlas; for a"
-    )
-    lines.append(
-        "panel alone (synthesis), raymarch and sweep keep the views side by side per pixel."
-    )
+    run = set(report["methods"])
+    # Each method's line only where it ran; what every row's columns mean always.
+    if run & {"mesh-passes", "mesh-instanced", "mesh-full-grid"}:
+        lines += [
+            "mesh-passes: one render pass per view, as the seed's brute force; mesh-instanced: the",
+            "views as instances of one draw (the default); both at a grid of the tile's size, holes",
+            "stretched as the seed drew them (mesh-full-grid: the default fill).",
+        ]
+    if "direct" in run:
+        lines.append(
+            "direct: no quilt; its synthesis is the whole panel (so its quilt fps is panel synthesis)."
+        )
+    lines += [
+        "quilt fps: 1000 / as quilt, all views drawn as the quilt on the GPU; chain fps: frame in",
+        "memory -> panel image in memory (prepare + upload + synthesis + weave + panel readback),",
+        "each stage waited for; overlapped: the same chain timed whole, without the waits.",
+        "as quilt, atlas read: synthesis and readback of a render asking for the atlas; for a",
+        "panel alone (synthesis), raymarch and sweep keep the views side by side per pixel.",
+    ]
     return "\n".join(lines)
 
 

@@ -229,6 +229,10 @@ def _note_unused(options, profile) -> None:  # noqa: ANN001 - RenderOptions, Pro
         print(f"lentimux: note: {note}", file=sys.stderr)
 
 
+TWO_DZ_EXTENSIONS = (".png", ".tif", ".tiff")
+"""What a 2D+Z image written by ``render --2dz`` may be: 8-bit and lossless."""
+
+
 def _check_output(path: Path, what: str, why_lossless: str = "the subpixel pattern") -> None:
     from renderer.io import LOSSLESS_EXTENSIONS
 
@@ -274,6 +278,12 @@ def cmd_render(args: argparse.Namespace) -> int:
 
     if args.output is None and args.atlas is None and args.two_dz is None:
         raise InputError("output: give -o PANEL, --atlas QUILT and/or --2dz FRAME")
+    if args.two_dz is not None and args.two_dz.suffix.lower() not in TWO_DZ_EXTENSIONS:
+        # Before the lossless check, which would offer .exr: 8 bits only.
+        raise InputError(
+            f"{args.two_dz}: 2D+Z is an 8-bit image, lossless (its header lives in the "
+            f"blue channel's bits): give {' or '.join(TWO_DZ_EXTENSIONS[:2])}"
+        )
     for path, what, why in (
         (args.output, "the panel image", "the subpixel pattern"),
         (args.atlas, "the atlas", "the views' detail"),
@@ -281,11 +291,6 @@ def cmd_render(args: argparse.Namespace) -> int:
     ):
         if path is not None:
             _check_output(path, what, why)
-    if args.two_dz is not None and args.two_dz.suffix.lower() == ".exr":
-        raise InputError(
-            f"{args.two_dz}: 2D+Z is an 8-bit image (its header lives in the blue "
-            "channel's bits): give .png or .tif"
-        )
     # The atlas is checked once its name is known (the quilt's suffix comes from its layout).
     _check_outputs_apart(
         {"-o": args.output, "--2dz": args.two_dz},
@@ -405,6 +410,11 @@ def _two_dz(frame, profile, options=None):  # noqa: ANN001, ANN202 - Frame, Prof
         header = replace(header, offset_cc=round(255 * options.convergence), offset_select=True)
 
     width, height = profile.panel.width, profile.panel.height
+    if width % 2:
+        raise InputError(
+            f"--2dz: panel {width}x{height} of profile {profile.name!r} has an odd width; a "
+            "2D+Z image is made at the panel's size, of two halves of equal width"
+        )
     if width < 2 * HEADER_PIXELS:  # the header would run on into the depth half
         raise InputError(
             f"--2dz: panel {width}x{height} of profile {profile.name!r} is too narrow for a "

@@ -202,6 +202,13 @@ def test_bench_json_names_the_renderer_and_stages() -> None:
     direct_row = next(line for line in table.stdout.splitlines() if line.startswith("direct "))
     parts = direct_row.split()  # method, prepare, upload, synthesis, weave, panel read, ...
     assert parts[4] == "-" and parts[6] == "-" and parts[7] == "-", direct_row
+    assert "mesh-passes: one render pass per view" in table.stdout
+    assert "direct: no quilt" in table.stdout
+    # The footer explains the methods that ran, and no other.
+    alone = lentimux("bench", "--frames", 1, "--size", "96x54", "--methods", "raymarch")
+    assert alone.returncode == 0, alone.stderr
+    assert "mesh-passes" not in alone.stdout and "direct:" not in alone.stdout
+    assert "quilt fps: 1000 / as quilt" in alone.stdout
 
 
 # -- bad input: one line naming the problem, exit 2, nothing written ------------------------------

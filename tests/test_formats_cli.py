@@ -384,8 +384,15 @@ def test_2dz_carries_disparity_and_convergence_in_its_header(tmp_path: Path) -> 
         "render", *frame, "--2dz", tmp_path / "f.png", "--disparity", 48, "--convergence", 0.25
     )
     assert done.returncode == 0, done.stderr
-    as_exr = lentimux("render", *frame, "--2dz", tmp_path / "f.exr")
-    assert as_exr.returncode == 2 and "2D+Z is an 8-bit image" in as_exr.stderr
+    for refused in ("f.exr", "f.jpg"):  # 8-bit and lossless: PNG or TIFF alone is offered
+        told = lentimux("render", *frame, "--2dz", tmp_path / refused)
+        assert told.returncode == 2 and "2D+Z is an 8-bit image" in told.stderr, told.stderr
+        assert told.stderr.rstrip().endswith("bits): give .png or .tif"), told.stderr
+    odd = tmp_path / "odd.toml"
+    odd.write_text("[panel]\nwidth = 321\nheight = 181\n")
+    told = lentimux("render", *frame, "--profile", odd, "--2dz", tmp_path / "o.png")
+    assert told.returncode == 2, told.stderr
+    assert "--2dz: panel 321x181 of profile 'odd' has an odd width" in told.stderr
     header = read_header(io.read_color(tmp_path / "f.png"))
     assert header is not None and header.crc_ok
     assert (header.header.factor, header.header.factor_select) == (128, True)  # 48 px = 2 x 24

@@ -120,6 +120,8 @@ def test_cyclic_distance() -> None:
         ({"position": 9.5}, "position: expected 0..9"),
         ({"position": 1.0, "kernel": "box"}, "kernel: expected one of nearest, gaussian"),
         ({"position": 1.0, "kernel": "gaussian", "width": 0.0}, "width: must be greater than 0"),
+        ({"position": 1.0, "kernel": "gaussian", "width": np.inf}, "width: .* and finite, got inf"),
+        ({"position": 1.0, "kernel": "gaussian", "width": np.nan}, "width: .* and finite, got nan"),
     ],
 )
 def test_bad_arguments(kwargs: dict, message: str) -> None:

@@ -125,3 +125,16 @@ def test_weave_of_identical_views_is_that_view(blend: str, rng: np.random.Genera
     # Subpixels sample at their own centres, so compare with the same sampling of one view.
     lone = weave(image[None], LensGeometry(**{**geometry.__dict__, "views": 1}))
     np.testing.assert_allclose(panel, lone, atol=1e-12)
+
+
+@pytest.mark.parametrize("blend", ["nearest", "linear"])
+def test_integer_views_weave_as_their_values_not_their_codes(
+    blend: str, rng: np.random.Generator
+) -> None:
+    """8- and 16-bit views are code / max, as the GPU reads them: the panel is in [0, 1]."""
+    geometry = _geometry("default", width=48, height=12, blend=blend)
+    codes = rng.integers(0, 256, (9, 12, 48, 3), dtype=np.uint8)
+    expected = weave(codes.astype(np.float64) / 255.0, geometry, srgb=True)
+    np.testing.assert_allclose(weave(codes, geometry, srgb=True), expected, atol=1e-12)
+    deep = codes.astype(np.uint16) * 257
+    np.testing.assert_allclose(weave(deep, geometry, srgb=True), expected, atol=1e-12)
