@@ -157,18 +157,25 @@ class Profile(_Model):
             raise InvalidProfile(describe_validation(exc, "profile")) from None
 
     def with_views(self, count: int) -> Profile:
-        """This profile for ``count`` views (a render's own view count wins over the profile's)."""
-        return self._with("views", count=count)
+        """This profile for ``count`` views (a render's own view count wins over the
+        profile's); a quilt grid of the profile's too small for them is set aside, as
+        :func:`renderer.atlas.panel_layout` sets it aside."""
+        data = self.model_dump()
+        data["views"]["count"] = count
+        columns, rows = self.atlas.columns, self.atlas.rows
+        if columns is not None and rows is not None and columns * rows < count:
+            data["atlas"].update(columns=None, rows=None)
+        return self._validated(data)
 
     def with_panel_size(self, width: int, height: int) -> Profile:
         """This profile's lens on a panel of another size (benchmarks, small test panels)."""
-        return self._with("panel", width=width, height=height)
-
-    def _with(self, section: str, **values: object) -> Profile:
-        """This profile with ``values`` in ``section``, validated as a file's would be
-        (``model_copy`` validates nothing: ``with_views(0)`` would fail far from here)."""
         data = self.model_dump()
-        data[section] = {**data[section], **values}
+        data["panel"].update(width=width, height=height)
+        return self._validated(data)
+
+    def _validated(self, data: dict[str, Any]) -> Profile:
+        """``data`` as a profile, validated as a file's would be (``model_copy``
+        validates nothing: ``with_views(0)`` would fail far from here)."""
         return parse_profile(data, f"profile {self.name}")
 
     @field_validator("name")
