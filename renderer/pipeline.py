@@ -71,8 +71,9 @@ NEARNESS_BLOCK = 16
 LOCAL_RANGE_STEPS = 4.0
 # GL_CLIP_DISTANCE0..3: the tile bounds of mesh_instanced.vert.
 _CLIP_PLANES = (0x3000, 0x3001, 0x3002, 0x3003)
-# mesh, instanced: triangles per draw call (see Renderer._mesh_instanced).
-_TRIANGLES_PER_DRAW = 2_000_000
+TRIANGLES_PER_DRAW = 2_000_000
+"""mesh, instanced: the most triangles a draw call takes by default
+(Renderer.triangles_per_draw, Renderer._mesh_instanced)."""
 # Texture units of synthesis.glsl's NEAREST samplers (colour, background colour):
 # units 0-5 hold the textures themselves.
 _TEXEL_UNITS = (6, 7)
@@ -160,6 +161,12 @@ class Renderer:
         self._atlas_storage: AtlasStorage | None = None  # the views the last synthesis made
         self._panel_ready = False  # the panel texture holds this frame's (or quilt's) panel
         self._closed = False
+        self.triangles_per_draw: int | None = TRIANGLES_PER_DRAW
+        """mesh, instanced: the most triangles of one draw call; None draws every view
+        in one call. moderngl holds Python's GIL through a call, and on llvmpipe a draw
+        of every view of a fine grid blocks for seconds: bounded draws let a server's
+        or a batch's other threads run between them. A benchmark with nothing else to
+        run draws in one call, as the seed's comparison of draws asks."""
 
     # -- lifetime ---------------------------------------------------------
 
@@ -809,8 +816,8 @@ class Renderer:
         clear: tuple[float, float, float, float],
         layers: list[tuple[str, str]],
     ) -> None:
-        """Every view, per layer, in as few draws as _TRIANGLES_PER_DRAW allows: instance v
-        is view v, clipped to its tile."""
+        """Every view, per layer, in as few draws as ``triangles_per_draw`` allows:
+        instance v is view v, clipped to its tile."""
         framebuffer.use()
         framebuffer.clear(*clear, depth=1.0)
         _set_uniforms(
@@ -825,11 +832,11 @@ class Renderer:
                 "u_source_width": float(source_w),
             },
         )
-        # Views per draw, by triangles: moderngl holds the GIL through a call,
-        # and on llvmpipe a draw of every view of a fine grid blocks for
-        # seconds; bounded draws let the server's other threads run between them.
+        # Views per draw, by triangles (see triangles_per_draw).
         triangles = array.vertices // 3
-        chunk = max(1, min(settings.views, _TRIANGLES_PER_DRAW // max(1, triangles)))
+        bound = self.triangles_per_draw
+        per_draw = settings.views if bound is None else bound // max(1, triangles)
+        chunk = max(1, min(settings.views, per_draw))
         for plane in _CLIP_PLANES:
             self.ctx.enable_direct(plane)
         try:

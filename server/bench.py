@@ -51,6 +51,7 @@ def run_bench(
         "methods": {},
     }
     with Renderer(device) as renderer:
+        renderer.triangles_per_draw = None  # nothing else runs: an instanced draw is one call
         report["gl_renderer"] = renderer.gl_renderer
         for method in methods or ["raymarch", "sweep", "mesh", "direct"]:
             # The seed benchmarks its grids at the view size, and ran its brute
@@ -279,6 +280,7 @@ def run_seed_table(
     rows: list[dict[str, Any]] = []
     others: dict[str, float] = {}
     with Renderer(device) as renderer:
+        renderer.triangles_per_draw = None  # nothing else runs: an instanced draw is one call
         renderer.upload(frame)
         gl = renderer.gl_renderer
         # First: on llvmpipe raymarch measured up to 45 % slower after the
@@ -297,7 +299,7 @@ def run_seed_table(
             # The seed's brute force is one render pass per view through its own
             # shear: mesh drawn as passes, at the quilt's tile size, stretched
             # across holes as the seed drew it (no tear, no fill pass); beside
-            # it the same views in one instanced draw.
+            # it the same views in one instanced draw call.
             mesh = {
                 draw: _synthesis_fps(
                     renderer,
@@ -402,7 +404,7 @@ def _format_seed_table(report: dict[str, Any]) -> str:
         "seed's brute force, one render pass per view at the tile size; mesh inst.: the same views"
     )
     lines.append(
-        "in one instanced draw; n/a where the seed's view size is not the tile (mesh has no render"
+        "in one instanced draw call; n/a where the seed's view size is not the tile (mesh has no"
     )
-    lines.append("targets of its own).")
+    lines.append("render targets of its own).")
     return "\n".join(lines)

@@ -8,10 +8,13 @@
 // occlusion, which is where the seed's artifacts come from.
 //
 // Choice where the thesis is vague: it reads the fragment's height "through
-// gl_FragCoord", i.e. the depth map at the fragment's own position. In a
-// sheared view that position is up to s*D pixels from the source point the
-// fragment shows, so we read the nearness at the fragment's source
-// coordinate v_uv instead: the height the vertex shader displaced it by.
+// gl_FragCoord". Read as the depth map at gl_FragCoord.xy, the fragment's
+// place in the view, that is up to s*D pixels from the source point the
+// fragment shows (0.4-4.6 dB worse on the ground-truth scenes); read as
+// gl_FragCoord.z, the fragment's own depth (z = 1 - 2n in mesh.vert), it is
+// the height interpolated across the triangle, within 0.3 dB of what we read
+// (either would do): the nearness at the fragment's source coordinate v_uv,
+// the height the vertex shader displaced it by.
 // Its empirical damping constant is not needed (the model gives the exact pull).
 //
 // Uniforms: u_color (RGB, linear), u_nearness (R32F, NEAREST), u_pull (texture u

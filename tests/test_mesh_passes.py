@@ -3,7 +3,10 @@
 The two draws evaluate the same shear in a different order of float
 operations (a matrix on the CPU, a formula in the shader) and place a view by
 viewport or by mapping into the atlas, so they agree to rounding, not to
-the bit: 2e-3 of a float atlas, measured up to 3.1e-4 here (llvmpipe).
+the bit: 2e-3 of a float atlas, measured up to 3.1e-4 here (llvmpipe). At
+the benchmarks' size (25 views of a 1080p frame at the seed's grid) the
+rounding moves a stretched sheet's few pixels further: up to 5.6e-3 from a
+float frame, one code of the 8-bit quilt the benchmark renders.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from renderer.errors import InputError
 from renderer.frame import Frame
 from renderer.meshpass import column_major, mesh_passes
 from renderer.metrics import psnr
-from renderer.pipeline import Renderer
+from renderer.pipeline import TRIANGLES_PER_DRAW, Renderer
 from renderer.profiles import load_profile
 from renderer.scenes import make_scene
 from renderer.views import (
@@ -103,6 +106,30 @@ def _atlas(gpu: Renderer, frame: Frame, layout: AtlasLayout, **options: object) 
         frame, load_profile(), settings, panel=False, atlas=True, layout=layout, bit_depth=32
     )
     return result.atlas
+
+
+def test_at_the_benchmarks_size_the_draws_differ_by_a_code_at_most(gpu: Renderer) -> None:
+    """The seed table's brute force against its instanced column: 25 views of an 8-bit
+    1080p frame into 5x5 tiles of 384x216, at a grid of the tile, holes stretched."""
+    color, nearness = make_scene("layers", 1920, 1080).frame()
+    frame = Frame(np.round(color * 255).astype(np.uint8), nearness)
+    layout = layout_for(25, 1920, 1080, 16 / 9, 5, 5)
+    quilts = [
+        gpu.render(
+            frame,
+            load_profile(),
+            SynthesisSettings(
+                views=25, method="mesh", grid=(384, 216), holes="stretch", mesh_draw=draw
+            ),
+            panel=False,
+            atlas=True,
+            layout=layout,
+        ).atlas
+        for draw in ("passes", "instanced")
+    ]
+    difference = np.abs(quilts[0].astype(int) - quilts[1].astype(int))
+    assert difference.max() <= 1
+    assert np.mean(difference.any(axis=2)) < 1e-3  # measured: 554 of 2 million pixels
 
 
 @pytest.mark.parametrize("holes", ["background", "stretch"])
@@ -202,13 +229,30 @@ def test_mesh_draw_flag_reaches_the_settings() -> None:
 def test_instanced_views_split_over_draws_give_the_same_quilt(
     gpu: Renderer, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    # A fine grid is drawn a few views per call (renderer.pipeline._TRIANGLES_PER_DRAW).
-    import renderer.pipeline
+    """A fine grid is drawn a few views per call (Renderer.triangles_per_draw), the
+    quilt the same; without a bound, every view in one call."""
+    import moderngl
 
+    instances: list[int] = []
+    render = moderngl.VertexArray.render
+
+    def counted(self: moderngl.VertexArray, *args: object, **kwargs: object) -> None:
+        if "instances" in kwargs:
+            instances.append(int(kwargs["instances"]))  # type: ignore[call-overload]
+        render(self, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(moderngl.VertexArray, "render", counted)
     frame = Frame(*make_scene("layers", WIDTH, HEIGHT).frame())
     layout = layout_for(9, 600, 360, WIDTH / HEIGHT, 5, 2)
-    whole = _atlas(gpu, frame, layout, views=9, mesh_draw="instanced")
     triangles_per_view = 2 * (WIDTH - 1) * (HEIGHT - 1)
-    monkeypatch.setattr(renderer.pipeline, "_TRIANGLES_PER_DRAW", 2 * triangles_per_view)
-    split_up = _atlas(gpu, frame, layout, views=9, mesh_draw="instanced")
+    try:
+        gpu.triangles_per_draw = None
+        whole = _atlas(gpu, frame, layout, views=9, mesh_draw="instanced")
+        assert instances == [9], instances
+        instances.clear()
+        gpu.triangles_per_draw = 2 * triangles_per_view
+        split_up = _atlas(gpu, frame, layout, views=9, mesh_draw="instanced")
+        assert instances == [2, 2, 2, 2, 1], instances
+    finally:
+        gpu.triangles_per_draw = TRIANGLES_PER_DRAW
     np.testing.assert_array_equal(split_up, whole)

@@ -178,6 +178,27 @@ def test_views_match_ground_truth(gpu: Renderer, scene_name: str, per_pass: int)
     assert np.mean(whole) >= mean_all, [round(x, 2) for x in whole]
 
 
+# raymarch as the README's mrt table has it, stretched across holes as the seed
+# fills: (worst side view visible, mean visible, mean all pixels), measured
+# 36.0 / 37.7 / 26.8, 64.2 / 64.7 / 54.9 and 17.7 / 23.3 / 19.5, minus a margin.
+RAYMARCH_STRETCHED_FLOORS = {
+    "layers": (35.5, 37.2, 26.3),
+    "smooth": (63.7, 64.2, 54.4),
+    "text": (17.2, 22.8, 19.0),
+}
+
+
+@pytest.mark.parametrize("scene_name", sorted(RAYMARCH_STRETCHED_FLOORS))
+def test_raymarch_stretched_as_the_seed_fills(gpu: Renderer, scene_name: str) -> None:
+    frame, _, exact = _scene(scene_name)
+    views = gpu.render_views(frame, _settings(method="raymarch", holes="stretch"))
+    visible, whole = _scores(views, exact)
+    lowest, mean, mean_all = RAYMARCH_STRETCHED_FLOORS[scene_name]
+    assert min(visible) >= lowest, [round(x, 2) for x in visible]
+    assert np.mean(visible) >= mean, [round(x, 2) for x in visible]
+    assert np.mean(whole) >= mean_all, [round(x, 2) for x in whole]
+
+
 @pytest.mark.parametrize("scene_name", ["layers", "smooth", "text"])
 def test_artifacts_grow_with_views_per_pass(gpu: Renderer, scene_name: str) -> None:
     frame, _, exact = _scene(scene_name)

@@ -32,8 +32,8 @@ FLOORS = {
     ("layers", "mesh"): (35.5, 37.2),
     ("smooth", "raymarch"): (64.0, 64.5),
     ("smooth", "mesh"): (63.0, 63.6),
-    ("text", "raymarch"): (17.3, 22.8),
-    ("text", "mesh"): (17.3, 22.8),
+    ("text", "raymarch"): (18.2, 23.8),  # measured 18.8 / 24.3
+    ("text", "mesh"): (17.7, 23.5),  # measured 18.3 / 24.0
     ("layers", "sweep"): (35.5, 37.2),
     ("smooth", "sweep"): (63.5, 64.0),
     ("text", "sweep"): (17.3, 22.8),
