@@ -437,6 +437,7 @@ class Renderer:
         ``align_edges`` snaps soft depth edges to the colour edges first
         (:func:`renderer.edges.align_depth_edges`).
         """
+        _check_arguments(frame=frame)
         self._activate()
         with self._stage(timings, "prepare"):
             nearness = frame.nearness
@@ -509,6 +510,7 @@ class Renderer:
         when the atlas is to be read back. ``read("atlas")`` gives the quilt
         either way.
         """
+        _check_arguments(settings=settings, layout=layout)
         self._activate()
         if "color" not in self._textures:
             raise GPUError("synthesize: no frame uploaded")
@@ -1005,6 +1007,7 @@ class Renderer:
         timings: dict[str, float] | None = None,
     ) -> None:
         """Method ``direct``: every subpixel of the panel synthesized at its own view position."""
+        _check_arguments(profile=profile, settings=settings)
         self._activate()
         if "color" not in self._textures:
             raise GPUError("synthesize_panel: no frame uploaded")
@@ -1050,6 +1053,7 @@ class Renderer:
 
     def load_atlas(self, atlas: np.ndarray, layout: AtlasLayout) -> None:
         """Upload an existing quilt image (H, W, 3) so it can be woven without synthesis."""
+        _check_arguments(layout=layout)
         self._activate()
         if not isinstance(atlas, np.ndarray) or atlas.ndim != 3 or atlas.shape[2] != 3:
             shape = getattr(atlas, "shape", type(atlas).__name__)
@@ -1086,6 +1090,7 @@ class Renderer:
         ``srgb``: the atlas holds sRGB codes (blended views mix in linear light);
         False for linear values (EXR).
         """
+        _check_arguments(profile=profile, layout=layout)
         self._activate()
         geometry = LensGeometry.from_profile(profile)
         if geometry.views != layout.views:
@@ -1187,19 +1192,12 @@ class Renderer:
         ``timed`` waits for the GPU after each stage to fill ``timings_ms``;
         ``timed=False`` lets the stages overlap (faster, no per-stage figures).
         """
-        _check_arguments(frame, settings)
-        if not isinstance(profile, Profile):  # a profile's name is an easy slip too
-            raise InputError(
-                f"profile: expected a Profile (load_profile(name)), got {type(profile).__name__}"
-            )
+        _check_arguments(frame=frame, settings=settings, profile=profile)
+        if layout is not None:
+            _check_arguments(layout=layout)
         bits = bit_depth if bit_depth is not None else frame.bit_depth
         if isinstance(bits, bool) or bits not in _GL_DTYPE:
             raise InputError(f"bit depth: {bits!r} is not 8, 16 or 32")
-        if layout is not None and not isinstance(layout, AtlasLayout):
-            raise InputError(
-                f"layout: expected an AtlasLayout (renderer.atlas.layout_for), "
-                f"got {type(layout).__name__}"
-            )
         if profile.views.count != settings.views:
             profile = profile.with_views(settings.views)
         if settings.method in PANEL_ONLY_METHODS:
@@ -1247,7 +1245,7 @@ class Renderer:
         """Every view at the source resolution, (N, H, W, 3): for measuring against ground truth."""
         from .atlas import fitting_tile_layout, split
 
-        _check_arguments(frame, settings)
+        _check_arguments(frame=frame, settings=settings)
         limit = self.info["max_texture_size"]
         layout = fitting_tile_layout(settings.views, frame.width, frame.height, limit)
         if layout.width > limit or layout.height > limit:
@@ -1262,17 +1260,26 @@ class Renderer:
         return split(self.read("atlas"), layout)
 
 
-def _check_arguments(frame: object, settings: object) -> None:
-    """The render methods' frame and settings of the types they need, or an InputError
-    that says what to pass (a LoadedFrame for its frame is an easy slip)."""
+_ARGUMENT_KINDS: dict[str, tuple[type, str]] = {
+    "frame": (Frame, "a Frame(color, nearness)"),
+    "settings": (SynthesisSettings, "a SynthesisSettings"),
+    "profile": (Profile, "a Profile (load_profile(name))"),
+    "layout": (AtlasLayout, "an AtlasLayout (renderer.atlas.layout_for)"),
+}
+
+
+def _check_arguments(**given: object) -> None:
+    """The render methods' arguments of the kinds they need (by name: frame, settings,
+    profile, layout), or an InputError that says what to pass (a LoadedFrame for its
+    frame, a profile's name for the profile, are easy slips)."""
     from .loading import LoadedFrame
 
-    if isinstance(frame, LoadedFrame):
-        raise InputError("frame: got a LoadedFrame; pass its .frame")
-    if not isinstance(frame, Frame):
-        raise InputError(f"frame: expected a Frame(color, nearness), got {type(frame).__name__}")
-    if not isinstance(settings, SynthesisSettings):
-        raise InputError(f"settings: expected a SynthesisSettings, got {type(settings).__name__}")
+    for name, value in given.items():
+        if name == "frame" and isinstance(value, LoadedFrame):
+            raise InputError("frame: got a LoadedFrame; pass its .frame")
+        kind, what = _ARGUMENT_KINDS[name]
+        if not isinstance(value, kind):
+            raise InputError(f"{name}: expected {what}, got {type(value).__name__}")
 
 
 def _prepared_nearness(nearness: np.ndarray, what: str) -> tuple[np.ndarray, tuple[float, float]]:

@@ -133,8 +133,11 @@ class InvalidProfile(ProfileError):
     names them as fields of ``Profile``."""
 
     def __init__(self, detail: str) -> None:
-        super().__init__(f"Profile: {detail}")
+        super().__init__(detail)  # args hold the detail alone: a copy or pickle is the same
         self.detail = detail
+
+    def __str__(self) -> str:
+        return f"Profile: {self.detail}"
 
 
 class Profile(_Model):

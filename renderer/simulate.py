@@ -59,6 +59,11 @@ def cyclic_distance(positions: np.ndarray, position: float, views: int) -> np.nd
     return np.abs(offset)
 
 
+MIN_WIDTH = 0.01
+"""The narrowest Gaussian, in views: narrower, the weights of every subpixel but a
+few underflow, and the picture would be reconstructed from almost nothing."""
+
+
 def view_weights(
     geometry: LensGeometry, position: float, kernel: str = "nearest", width: float = 0.5
 ) -> np.ndarray:
@@ -72,8 +77,11 @@ def view_weights(
         shown = min(int(np.floor(position)), geometry.views - 1)
         shown_by = nearest_views(positions, geometry.views, geometry.invert)
         return (shown_by == shown).astype(np.float64)
-    if not 0.0 < width < math.inf:  # an infinite width weighs every subpixel alike
-        raise InputError(f"simulate: width: must be greater than 0 views and finite, got {width}")
+    if not MIN_WIDTH <= width < math.inf:  # an infinite width weighs every subpixel alike
+        raise InputError(
+            f"simulate: width: must be {MIN_WIDTH} views or more and finite, got {width} "
+            "(narrower, an eye is the nearest kernel: --kernel nearest)"
+        )
     distance = cyclic_distance(positions, position, geometry.views)
     return np.exp(-(distance * distance) / (2.0 * width * width))
 

@@ -194,7 +194,8 @@ def weave(views: np.ndarray, geometry: LensGeometry, srgb: bool = False) -> np.n
         share = np.where(v0 == n, 1.0 - weight, 0.0) + np.where(v1 == n, weight, 0.0)
         if not share.any():
             continue
-        view = to_float(views[n]).astype(np.float64)
+        # Float views as given (float64 stays float64), integers as code / max.
+        view = (views[n] if views.dtype.kind == "f" else to_float(views[n])).astype(np.float64)
         sample = np.stack([_bilinear(view[:, :, c], uu[..., c], vv[..., c]) for c in range(3)], -1)
         panel += share * (srgb_to_linear(sample) if blend_light else sample)
     return linear_to_srgb(panel) if blend_light else panel

@@ -1130,12 +1130,16 @@ def _run(
     video_depth: tuple[int, bool] | None = None  # (first frame, holds more than 8 bits)
     noted_rounding = False
 
-    def note_video_depth(frame: int, color: np.dtype) -> None:
+    def note_video_depth(frame: int, color: np.dtype, result: RenderResult) -> None:
         nonlocal video_depth, noted_rounding
-        kind = DEEP_COLOR_KINDS.get(color)
+        # As the writer takes it: deeper than 8 bits, or recoded from linear light in
+        # float (and so written at 16 bits, as a PNG of it is).
+        image = result.panel if result.panel is not None else result.atlas
+        deep = image is not None and (image.dtype != np.uint8 or not result.srgb)
         if video_depth is None:
-            video_depth = (frame, kind is not None)
-        elif kind and not video_depth[1] and not noted_rounding:
+            video_depth = (frame, deep)
+        elif deep and not video_depth[1] and not noted_rounding:
+            kind = DEEP_COLOR_KINDS.get(color, "recoded from linear light")
             noted_rounding = True
             log(
                 f"batch: note: frame {frame} is {kind}, the video 8 bits a channel as its "
@@ -1227,7 +1231,7 @@ def _run(
                         timed=False,
                     )
                     if write.videos:
-                        note_video_depth(inputs.frame, loaded.frame.color.dtype)
+                        note_video_depth(inputs.frame, loaded.frame.color.dtype, result)
                 except LentimuxError as exc:
                     fail(inputs.frame, exc)
                     if write.videos:  # in order, on the one writer thread a video has

@@ -120,7 +120,8 @@ class LosslessVideoWriter:
     """Appends RGB frames to an FFV1/Matroska file, renamed into place by :meth:`finish`.
 
     The first frame sets the video's depth: 8 bits a channel for an 8-bit frame,
-    16 for a 16-bit or float one (a stream has one pixel format throughout).
+    16 for a 16-bit or float one (a stream has one pixel format throughout), as a
+    PNG of it would hold.
     Later frames are converted to it: exactly from 8 bits into 16, rounded from
     more into 8.
     """

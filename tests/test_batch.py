@@ -931,6 +931,24 @@ def test_a_video_keeps_its_first_frames_depth(shot: Path, tmp_path: Path) -> Non
             np.testing.assert_array_equal(frames[1], pngs[1].astype(np.uint16) * 257)
 
 
+def test_a_shot_recoded_from_linear_light_makes_a_16_bit_video(shot: Path, tmp_path: Path) -> None:
+    """8-bit codes taken as linear light are recoded to sRGB in float, and written at 16
+    bits: the video as its PNGs, with no rounding told (every frame is recoded alike)."""
+    from server.video import read_video_frames
+
+    common = ["--color", shot / "color_%04d.png", "--depth", shot / "depth_%04d.png"]
+    common += ["--profile", shot / "small.toml", "--frames", "1-2", "--color-encoding", "linear"]
+    video = lentimux("batch", *common, "-o", tmp_path / "panel.mkv")
+    assert video.returncode == 0 and "rounded" not in video.stderr, video.stderr
+    images = lentimux("batch", *common, "-o", tmp_path / "p_%04d.png")
+    assert images.returncode == 0, images.stderr
+    frames = read_video_frames(tmp_path / "panel.mkv")
+    for index, number in enumerate((1, 2)):
+        png = io.read_color(tmp_path / f"p_{number:04d}.png")
+        assert frames[index].dtype == png.dtype == np.uint16
+        np.testing.assert_array_equal(frames[index], png)
+
+
 def test_a_damaged_frame_of_a_video_output_is_named_and_spoils_no_other(tmp_path: Path) -> None:
     """FFV1 as archives keep it: a CRC on every slice, so the decoder names the damage, and
     every frame a key frame, so the frames after a damaged one decode as they were."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import moderngl
 import numpy as np
 import pytest
@@ -363,3 +365,21 @@ def test_render_views_fits_its_quilt_to_the_texture_limit(frame: Frame) -> None:
         renderer.info["max_texture_size"] = 150
         with pytest.raises(InputError, match="views: 9 views of 64x36 do not fit one texture"):
             renderer.render_views(frame, settings)
+
+
+def test_each_stage_names_an_argument_of_the_wrong_kind(
+    gpu: Renderer, frame: Frame, small_profile
+) -> None:
+    layout = panel_layout(small_profile, 4, frame.width / frame.height)
+    quilt = np.zeros((layout.height, layout.width, 3), np.uint8)
+    calls = [
+        (lambda: gpu.upload(frame.color), "frame: expected a Frame"),
+        (lambda: gpu.synthesize({"views": 4}, layout), "settings: expected a SynthesisSettings"),
+        (lambda: gpu.synthesize(SETTINGS, (2, 2)), "layout: expected an AtlasLayout"),
+        (lambda: gpu.synthesize_panel("default", SETTINGS), "profile: expected a Profile"),
+        (lambda: gpu.load_atlas(quilt, None), "layout: expected an AtlasLayout"),
+        (lambda: gpu.weave(small_profile, "3x3"), "layout: expected an AtlasLayout"),
+    ]
+    for call, message in calls:
+        with pytest.raises(InputError, match=re.escape(message)):
+            call()

@@ -119,7 +119,8 @@ def test_cyclic_distance() -> None:
         ({"position": -0.1}, "position: expected 0..9"),
         ({"position": 9.5}, "position: expected 0..9"),
         ({"position": 1.0, "kernel": "box"}, "kernel: expected one of nearest, gaussian"),
-        ({"position": 1.0, "kernel": "gaussian", "width": 0.0}, "width: must be greater than 0"),
+        ({"position": 1.0, "kernel": "gaussian", "width": 0.0}, "width: must be 0.01 views or"),
+        ({"position": 1.0, "kernel": "gaussian", "width": 0.003}, "--kernel nearest"),
         ({"position": 1.0, "kernel": "gaussian", "width": np.inf}, "width: .* and finite, got inf"),
         ({"position": 1.0, "kernel": "gaussian", "width": np.nan}, "width: .* and finite, got nan"),
     ],
@@ -149,3 +150,12 @@ def test_crosstalk_mixes_light_not_codes() -> None:
     assert 0.2 < codes[inside].mean() < 0.8
     np.testing.assert_allclose(light[inside], linear_to_srgb(codes[inside]), atol=1e-9)
     assert light[inside].mean() > codes[inside].mean() + 0.05
+
+
+def test_the_narrowest_gaussian_still_sees_the_view() -> None:
+    """At the narrowest width allowed, the few subpixels nearest the eye still make the
+    picture (narrower, the weights underflowed: a black picture, or a blur too wide)."""
+    geometry = _geometry("default", 192, 108)
+    panel, colours = _solid_panel(geometry)
+    seen = simulate_view(panel, geometry, 3.5, "gaussian", 0.01)
+    np.testing.assert_allclose(seen, np.broadcast_to(colours[3], seen.shape), atol=1e-6)
