@@ -193,7 +193,8 @@ def _format(report: dict[str, Any]) -> str:
         lines += [
             "mesh-passes: one render pass per view, as the seed's brute force; mesh-instanced: the",
             "views as instances of one draw (the default); both at a grid of the tile's size, holes",
-            "stretched as the seed drew them (mesh-full-grid: the default fill).",
+            "stretched as the seed drew them (mesh-full-grid: the default grid, one node per",
+            "source pixel, with the default hole fill).",
         ]
     if "direct" in run:
         lines.append(

@@ -473,9 +473,13 @@ def _weave_quilt(args: argparse.Namespace) -> int:
     tiles = layout.columns * layout.rows
     if layout.views < tiles:
         why = "left out" if args.views is not None else "empty"
+        rest = (
+            f"tile {layout.views} is"
+            if layout.views == tiles - 1
+            else f"tiles {layout.views}..{tiles - 1} are"
+        )
         print(
-            f"lentimux: note: {layout.views} of the quilt's {tiles} tiles are woven "
-            f"(tiles {layout.views}..{tiles - 1} are {why})",
+            f"lentimux: note: {layout.views} of the quilt's {tiles} tiles are woven ({rest} {why})",
             file=sys.stderr,
         )
     if profile.views.count != layout.views:

@@ -167,7 +167,7 @@ def test_quilt_in_and_2dz_out(tmp_path: Path) -> None:
     for note in (
         "--disparity has no effect with --from-quilt",
         "--method has no effect with --from-quilt",
-        "5 of the quilt's 9 tiles are woven",
+        "5 of the quilt's 9 tiles are woven (tiles 5..8 are left out)",
         "profile alioscopy-8view is for 8 views; the quilt's 5 are woven",
     ):
         assert f"note: {note}" in told.stderr, told.stderr
@@ -181,7 +181,7 @@ def test_quilt_in_and_2dz_out(tmp_path: Path) -> None:
         "render", "--from-quilt", quilt8, "--profile", "alioscopy-8view", "-o", tmp_path / "p8.png"
     )
     assert woven.returncode == 0, woven.stderr
-    assert "8 of the quilt's 9 tiles are woven (tiles 8..8 are empty)" in woven.stderr
+    assert "8 of the quilt's 9 tiles are woven (tile 8 is empty)" in woven.stderr
     assert "is for 8 views" not in woven.stderr
     np.testing.assert_array_equal(
         io.read_color(tmp_path / "p8.png"), io.read_color(tmp_path / "rendered8.png")
