@@ -769,6 +769,14 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
             except ProfileError as exc:
                 reason = str(exc).replace(str(path), path.name)
                 listed.append({"name": name, "source": "user", "error": reason})
+        # A user file named as a shipped profile is never used: said, as the CLI says it.
+        user_files = settings.profiles_dir.glob("*.toml") if settings.profiles_dir.is_dir() else ()
+        for path in sorted(user_files):
+            if is_shipped(path.stem) and path.is_file():
+                reason = (
+                    f"{path.name}: not used: {path.stem} is a shipped profile (rename the file)"
+                )
+                listed.append({"name": path.stem, "source": "user", "error": reason})
         return listed
 
     @router.get("/{name}", summary="One profile", dependencies=reads_no_query)

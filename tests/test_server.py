@@ -861,9 +861,18 @@ def test_profile_folder_problems_are_the_servers(tmp_path: Path) -> None:
     (folder / "broken.toml").write_text("[lens]\npitch = -1\n")
     (folder / "odd.toml").mkdir()  # a directory with a profile's name
     (folder / "deep.toml").write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
+    (folder / "default.toml").write_text("[views]\ncount = 4\n")  # never used: shipped wins
     with TestClient(create_app(ServerSettings(profiles_dir=folder))) as server:
-        listed = {item["name"]: item for item in server.get("/v1/profiles").json()}
-        assert "default" in listed and "odd" not in listed
+        everything = server.get("/v1/profiles").json()
+        listed = {item["name"]: item for item in everything if "error" not in item}
+        listed |= {item["name"]: item for item in everything if "error" in item}
+        assert "odd" not in listed
+        shipped = [item for item in everything if item["name"] == "default"]
+        assert [item["source"] for item in shipped] == ["shipped", "user"]
+        assert shipped[0]["views"]["count"] == 9
+        assert shipped[1]["error"] == (
+            "default.toml: not used: default is a shipped profile (rename the file)"
+        )
         assert listed["deep"]["error"] == "deep.toml: not valid TOML: nested too deeply"
         _error(server.get("/v1/profiles/deep"), 422, "invalid_profile")
         unknown = server.get("/v1/patterns/views", params={"profile": "nope"})
