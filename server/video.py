@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import os
 import secrets
+from collections.abc import Iterator
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
@@ -74,11 +75,13 @@ class PackedVideoReader:
         """The RGB image of frame ``frame`` (1-based); frames must be asked in order.
         8-bit, or 16-bit for a video of more than 8 bits a component.
 
-        A frame that does not decode raises InputError, and reading goes on
-        with the next (a frame skipped on the way that does not decode is
-        passed over: only the frames asked for count). The frames after it
-        that are predicted from it, up to the next key frame, raise
-        InputError too: decoded, they would be wrong without a word.
+        A frame that does not decode, or whose checksums fail (FFV1's slice
+        CRCs: the decoder conceals the damage and only logs it), raises
+        InputError, and reading goes on with the next (a frame skipped on the
+        way that does not decode is passed over: only the frames asked for
+        count). The frames after it that are predicted from it, up to the next
+        key frame, raise InputError too: decoded, they would be wrong without
+        a word.
         """
         import av
 
@@ -87,7 +90,16 @@ class PackedVideoReader:
         picture = None
         while self._position < frame:
             try:
-                picture = next(self._frames)
+                with _decoder_errors() as errors:
+                    picture = next(self._frames)
+                damage = next((message for message in errors if "CRC mismatch" in message), None)
+                if damage is not None:
+                    self._damaged = True
+                    if self._position + 1 == frame:
+                        self._position = frame
+                        raise InputError(
+                            f"{self.path}: frame {frame} is damaged ({damage.strip()})"
+                        )
             except StopIteration:
                 raise InputError(f"{self.path}: has no frame {frame}") from None
             except av.FFmpegError as exc:
@@ -114,6 +126,23 @@ class PackedVideoReader:
 
     def close(self) -> None:
         self._container.close()
+
+
+@contextlib.contextmanager
+def _decoder_errors() -> Iterator[list[str]]:
+    """The messages FFmpeg logs at error level meanwhile: PyAV passes its log on only
+    when asked (the level is global: it is put back after)."""
+    import av.logging
+
+    level = av.logging.get_level()
+    av.logging.set_level(av.logging.ERROR)
+    messages: list[str] = []
+    try:
+        with av.logging.Capture(local=False) as logs:
+            yield messages
+    finally:
+        av.logging.set_level(level)
+        messages.extend(message for _, _, message in logs)
 
 
 class LosslessVideoWriter:

@@ -984,6 +984,38 @@ def test_a_damaged_frame_of_a_video_output_is_named_and_spoils_no_other(tmp_path
     assert not np.array_equal(frames[1], pictures[1])
 
 
+def test_a_2dz_video_frame_whose_crc_fails_is_reported(shot: Path, tmp_path: Path) -> None:
+    """FFV1 conceals a damaged slice and only logs it: the reader refuses that frame,
+    naming the damage, and goes on (every frame a key frame, the next ones are whole)."""
+    from server.video import LosslessVideoWriter
+
+    video = tmp_path / "in.mkv"
+    writer = LosslessVideoWriter(video)
+    for number in range(1, 5):
+        color = io.read_color(shot / f"color_{number:04d}.png")
+        depth = np.round(io.read_color(shot / f"depth_{number:04d}.png") / 257.0)
+        writer.write(np.concatenate([color, depth.astype(np.uint8)], axis=1))
+    writer.finish()
+    import av
+
+    with av.open(str(video)) as container:
+        packets = [(p.pos, p.size) for p in container.demux(video=0) if p.size]
+    data = bytearray(video.read_bytes())
+    position, size = packets[1]
+    data[position + size // 2] ^= 0x5A  # inside frame 2's slices
+    video.write_bytes(bytes(data))
+    common = ("batch", "--packed", video, "--profile", shot / "small.toml", "--quiet")
+    skipped = lentimux(*common, "-o", tmp_path / "p_%04d.png", "--on-error", "skip")
+    assert skipped.returncode == 2, skipped.stderr
+    assert f"{video}: frame 2 is damaged (slice CRC mismatch" in skipped.stderr
+    assert "failed frames: 2" in skipped.stderr
+    assert sorted(p.name for p in tmp_path.glob("p_*.png")) == [
+        "p_0001.png",
+        "p_0003.png",
+        "p_0004.png",
+    ]
+
+
 def test_a_16_bit_2dz_video_is_read_at_16_bits(shot: Path, tmp_path: Path) -> None:
     """A 2D+Z video of 16 bits a channel renders as its frames as 16-bit images do."""
     from server.video import LosslessVideoWriter
