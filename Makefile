@@ -22,6 +22,7 @@ test: venv
 
 lint: venv
 	$(BIN)/ruff check renderer server tests
+	$(BIN)/ruff format --check renderer server tests
 	$(BIN)/mypy
 
 bench: venv

@@ -125,7 +125,7 @@ def compose(views: np.ndarray, layout: AtlasLayout) -> np.ndarray:
     """Tile ``views`` (N, h, w, C) into an atlas image: the numpy reference of the GPU atlas."""
     count, tile_h, tile_w = views.shape[:3]
     if (count, tile_h, tile_w) != (layout.views, layout.tile_height, layout.tile_width):
-        raise ValueError(f"views {views.shape} do not fit layout {layout}")
+        raise InputError(f"views {views.shape} do not fit layout {layout}")
     atlas = np.zeros((layout.height, layout.width, *views.shape[3:]), dtype=views.dtype)
     for view in range(count):
         x0, y0 = layout.tile_origin(view)
@@ -160,7 +160,7 @@ def views_from_side_by_side(image: np.ndarray, views: int) -> np.ndarray:
     """The views (N, h, w, C) of an image made by :func:`side_by_side`."""
     height, width = image.shape[:2]
     if width % views:
-        raise ValueError(f"{width} columns do not hold {views} views side by side")
+        raise InputError(f"{width} columns do not hold {views} views side by side")
     return np.moveaxis(image.reshape(height, width // views, views, *image.shape[2:]), 2, 0)
 
 

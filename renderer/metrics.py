@@ -52,7 +52,7 @@ def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None, peak: flo
 
     The MSE is the mean over the selected pixels and all their channels,
     computed in float64 after to_float. Identical images give ``inf``.
-    Raises ValueError for mismatched shapes or an empty mask.
+    Raises InputError for mismatched shapes or an empty mask.
     """
     x, y = _pair(a, b)
     mask = _check_mask(mask, x.shape)
@@ -74,7 +74,7 @@ def ssim(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
     has the image's size, so it can be masked). Colour images: the SSIM map is
     computed per channel and averaged over channels. The result is the mean
     of the map over the masked pixels (all pixels without a mask). Raises
-    ValueError for mismatched shapes or an empty mask.
+    InputError for mismatched shapes or an empty mask.
     """
     x, y = _pair(a, b)
     mask = _check_mask(mask, x.shape)
@@ -136,23 +136,23 @@ def _gaussian_blur(image: np.ndarray) -> np.ndarray:
 def _pair(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Both images as float in [0, 1].
 
-    ValueError unless they share one non-empty shape, (H, W) or (H, W, C).
+    InputError unless they share one non-empty shape, (H, W) or (H, W, C).
     """
     x, y = to_float(a), to_float(b)
     if x.shape != y.shape:
-        raise ValueError(f"images differ in shape: {x.shape} vs {y.shape}")
+        raise InputError(f"images differ in shape: {x.shape} vs {y.shape}")
     if x.ndim not in (2, 3) or x.size == 0:
-        raise ValueError(f"images must be non-empty (H, W) or (H, W, C), got {x.shape}")
+        raise InputError(f"images must be non-empty (H, W) or (H, W, C), got {x.shape}")
     return x, y
 
 
 def _check_mask(mask: np.ndarray | None, shape: tuple[int, ...]) -> np.ndarray | None:
-    """The mask as bool (H, W); ValueError when its shape is wrong or it selects nothing."""
+    """The mask as bool (H, W); InputError when its shape is wrong or it selects nothing."""
     if mask is None:
         return None
     mask = np.asarray(mask, dtype=bool)
     if mask.shape != shape[:2]:
-        raise ValueError(f"mask shape {mask.shape} does not match image {shape[:2]}")
+        raise InputError(f"mask shape {mask.shape} does not match image {shape[:2]}")
     if not mask.any():
-        raise ValueError("mask selects no pixels")
+        raise InputError("mask selects no pixels")
     return mask

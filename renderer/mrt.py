@@ -36,8 +36,8 @@ How the seed's ``Init()`` parameters map onto lentimux:
 - ``max_draw_buffers``: ``SynthesisSettings.views_per_pass``, clamped to
   ``GL_MAX_DRAW_BUFFERS`` (:func:`effective_views_per_pass`).
 
-Everything here but the two ``attach_*`` functions is plain numpy/Python and
-needs no GPU.
+Everything here but :func:`attach_layers` (and the GL entry points it loads) is
+plain numpy/Python and needs no GPU.
 """
 
 from __future__ import annotations

@@ -28,7 +28,7 @@ import time
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import moderngl
 import numpy as np
@@ -191,37 +191,31 @@ class Renderer:
             return
         self._activate()
         self._closed = True
-        for framebuffer in self._framebuffers.values():
-            framebuffer.release()
-        for _, array in self._grids.values():
-            array.release()
-        for buffer in self._grid_indices.values():
-            buffer.release()
-        for array in self._arrays.values():
-            array.release()
-        for renderbuffer in self._renderbuffers.values():
-            renderbuffer.release()
-        for sampler in self._texel_samplers.values():
-            sampler.release()
-        for texture in self._textures.values():
-            texture.release()
-        for texture_array in self._texture_arrays.values():
-            texture_array.release()
-        for program in self._programs.values():
-            program.release()
-        for compute in self._computes.values():
-            compute.release()
-        self._computes.clear()
-        self._framebuffers.clear()
-        self._grids.clear()
-        self._grid_indices.clear()
-        self._arrays.clear()
-        self._renderbuffers.clear()
-        self._texel_samplers.clear()
-        self._textures.clear()
-        self._texture_arrays.clear()
-        self._programs.clear()
-        self.ctx.release()
+        # Users before what they use: framebuffers and vertex arrays hold
+        # textures, renderbuffers, buffers and programs. The context goes last,
+        # and goes even if a release before it fails.
+        caches: list[dict[Any, Any]] = [
+            self._framebuffers,
+            self._arrays,
+            self._grid_indices,
+            self._renderbuffers,
+            self._texel_samplers,
+            self._textures,
+            self._texture_arrays,
+            self._programs,
+            self._computes,
+        ]
+        try:
+            for _, array in self._grids.values():
+                array.release()
+            for cache in caches:
+                for obj in cache.values():
+                    obj.release()
+        finally:
+            self._grids.clear()
+            for cache in caches:
+                cache.clear()
+            self.ctx.release()
 
     def __enter__(self) -> Renderer:
         return self

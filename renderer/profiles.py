@@ -86,7 +86,8 @@ class Lens(_Model):
     offset: float = Field(0.0, ge=-1000.0, le=1000.0)
     """Lens offset at row 0, in subpixel widths (k_off)."""
     invert_views: bool = False
-    """True for a lens that maps left and right the other way (view -> N - view)."""
+    """True for a lens that maps left and right the other way: view position p -> N - p,
+    so the subpixels that show view v on the plain lens show view N - 1 - v."""
 
 
 class Views(_Model):

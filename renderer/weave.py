@@ -27,6 +27,7 @@ import numpy as np
 
 from .atlas import AtlasLayout
 from .color import linear_to_srgb, srgb_to_linear
+from .errors import InputError
 from .metrics import to_float
 from .profiles import Profile
 
@@ -178,7 +179,7 @@ def weave(views: np.ndarray, geometry: LensGeometry, srgb: bool = False) -> np.n
     weave.frag's own bilinear reads do).
     """
     if views.shape[0] != geometry.views:
-        raise ValueError(f"{views.shape[0]} views given, the geometry has {geometry.views}")
+        raise InputError(f"{views.shape[0]} views given, the geometry has {geometry.views}")
     u, v = sample_positions(geometry)
     uu = np.broadcast_to(u[None], (geometry.height, geometry.width, 3))
     vv = np.broadcast_to(v[:, None, None], (geometry.height, geometry.width, 3))

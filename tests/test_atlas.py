@@ -64,6 +64,8 @@ def test_compose_and_split_round_trip(rng: np.random.Generator) -> None:
     assert np.all(atlas[0:2, 8:12] == 0), "the unused ninth tile (top-right) stays black"
     np.testing.assert_array_equal(split(atlas, layout), views)
 
+    with pytest.raises(InputError, match="do not fit layout"):
+        compose(views[:7], layout)
 
 def test_quilt_names() -> None:
     layout = AtlasLayout(5, 9, 10, 20, 45, 0.75)
@@ -90,5 +92,5 @@ def test_views_side_by_side_per_pixel() -> None:
             for x in range(4):
                 np.testing.assert_array_equal(image[y, x * 3 + view], views[view, y, x])
     np.testing.assert_array_equal(views_from_side_by_side(image, 3), views)
-    with pytest.raises(ValueError, match="do not hold 5 views"):
+    with pytest.raises(InputError, match="do not hold 5 views"):
         views_from_side_by_side(image, 5)

@@ -88,11 +88,11 @@ def test_psnr_mask_selects_the_pixels_that_count() -> None:
 
 def test_psnr_rejects_empty_mask_and_bad_shapes() -> None:
     a = np.zeros((4, 4, 3), dtype=np.float32)
-    with pytest.raises(ValueError):
+    with pytest.raises(InputError):
         psnr(a, a, mask=np.zeros((4, 4), dtype=bool))
-    with pytest.raises(ValueError):
+    with pytest.raises(InputError):
         psnr(a, a, mask=np.ones((4, 5), dtype=bool))
-    with pytest.raises(ValueError):
+    with pytest.raises(InputError):
         psnr(a, np.zeros((4, 5, 3), dtype=np.float32))
 
 
@@ -166,7 +166,7 @@ def test_ssim_mask_ignores_the_corrupted_region() -> None:
 def test_ssim_accepts_uint8_and_rejects_bad_masks() -> None:
     image = (_random_image((16, 16, 3)) * 255).astype(np.uint8)
     assert ssim(image, image) == pytest.approx(1.0, abs=1e-9)
-    with pytest.raises(ValueError):
+    with pytest.raises(InputError):
         ssim(image, image, mask=np.zeros((16, 16), dtype=bool))
-    with pytest.raises(ValueError):
+    with pytest.raises(InputError):
         ssim(image, image[:8])

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from renderer.errors import InputError
 from renderer.profiles import load_profile
 from renderer.weave import (
     LensGeometry,
@@ -125,6 +126,12 @@ def test_weave_of_identical_views_is_that_view(blend: str, rng: np.random.Genera
     # Subpixels sample at their own centres, so compare with the same sampling of one view.
     lone = weave(image[None], LensGeometry(**{**geometry.__dict__, "views": 1}))
     np.testing.assert_allclose(panel, lone, atol=1e-12)
+
+
+def test_weave_of_another_number_of_views_is_an_input_error() -> None:
+    geometry = _geometry("default", width=48, height=12)
+    with pytest.raises(InputError, match="8 views given, the geometry has 9"):
+        weave(np.zeros((8, 12, 48, 3)), geometry)
 
 
 @pytest.mark.parametrize("blend", ["nearest", "linear"])
