@@ -1179,10 +1179,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pattern.add_argument("kind", choices=("views", "single", "sweep", "ramp"))
     pattern.add_argument("--view", type=int, help="single: the view shown white")
-    pattern.add_argument("--profile", default="default")
-    pattern.add_argument("--profiles-dir", type=Path)
-    pattern.add_argument("--device", type=int)
-    pattern.add_argument("-o", "--output", type=Path, required=True)
+    pattern.add_argument(
+        "--profile", default="default", help="profile name or .toml file (default default)"
+    )
+    pattern.add_argument("--profiles-dir", type=Path, help=PROFILES_DIR_HELP)
+    pattern.add_argument("--device", type=int, help="EGL device index")
+    pattern.add_argument(
+        "-o", "--output", type=Path, required=True, help="the woven pattern (PNG, TIFF or EXR)"
+    )
     pattern.set_defaults(run=cmd_pattern)
 
     simulate = commands.add_parser(
@@ -1190,7 +1194,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="what one eye at a view position sees on a woven panel image",
         description="Reconstruct the picture an eye at fractional view position V (0..N) sees on a panel.",
     )
-    simulate.add_argument("panel", type=Path)
+    simulate.add_argument("panel", type=Path, help="a woven panel image for the profile")
     simulate.add_argument(
         "--view", type=float, required=True, help="view position, 0..N (v + 0.5 = centre of view v)"
     )
@@ -1211,9 +1215,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="how the panel's values are coded (auto: float images linear, others sRGB); "
         "subpixels are mixed as light",
     )
-    simulate.add_argument("--profile", default="default")
-    simulate.add_argument("--profiles-dir", type=Path)
-    simulate.add_argument("-o", "--output", type=Path, required=True)
+    simulate.add_argument(
+        "--profile",
+        default="default",
+        help="the profile the panel was woven for: name or .toml file (default default)",
+    )
+    simulate.add_argument("--profiles-dir", type=Path, help=PROFILES_DIR_HELP)
+    simulate.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        required=True,
+        help="the picture the eye sees (PNG, TIFF or EXR)",
+    )
     simulate.set_defaults(run=cmd_simulate)
 
     info = commands.add_parser("info", help="print the GL vendor, renderer, version and limits")
@@ -1321,9 +1335,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     serve.add_argument("--host", help="address to bind (default 127.0.0.1)")
     serve.add_argument("--port", type=int, help="port (default 8000)")
-    serve.add_argument(
-        "--profiles-dir", type=Path, help="folder of user profiles (default ./profiles)"
-    )
+    serve.add_argument("--profiles-dir", type=Path, help=PROFILES_DIR_HELP)
     serve.add_argument("--device", type=int, help="EGL device index of the render worker")
     serve.add_argument(
         "--allow-open-bind",
