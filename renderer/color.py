@@ -2,7 +2,8 @@
 
 Light mixes linearly: a blend of two views, a filter, or a lens showing two
 subpixels at once adds intensities, not the sRGB code values stored in a PNG.
-Images from PNG, TIFF and JPEG are sRGB-encoded; EXR holds linear values.
+Integer images (PNG, JPEG, 8/16-bit TIFF) hold sRGB codes; float images (EXR,
+float TIFF) linear values, unless the user says otherwise (``ColorEncoding``).
 ``srgb_to_linear`` and ``linear_to_srgb`` are the exact piecewise curves of
 IEC 61966-2-1, on floats in [0, 1].
 """

@@ -62,7 +62,8 @@ class DepthSpec:
 
     ``near`` / ``far``: for ``metric``, the distances (same unit as the file)
     that map to nearness 1 and 0; ``None`` takes the smallest / largest finite
-    positive value of the data. ``unknown``: a raw value marking a hole (e.g. 0
+    positive value of the data (the far plane at infinity where the map holds +inf,
+    a sky). ``unknown``: a raw value marking a hole (e.g. 0
     in many disparity maps), compared with the raw values before any scaling.
     ``disparity_scale``: for ``disparity``, pixels per raw unit (integer files
     store codes, e.g. 1/256 for KITTI's 16-bit PNGs).
@@ -212,7 +213,10 @@ def _metric_to_nearness(z: np.ndarray, spec: DepthSpec, source: str) -> np.ndarr
     nearness in [0, 1]."""
     finite = z[np.isfinite(z)]
     if finite.size == 0 and spec.near is None:
-        raise InputError(f"{source}: metric depth is infinitely far everywhere; set depth.near")
+        raise InputError(
+            f"{source}: metric depth is infinitely far everywhere; give its near plane "
+            "(--near, near over HTTP, or the profile's depth.near)"
+        )
     near = float(finite.min()) if spec.near is None else float(spec.near)
     if spec.far is not None:
         far = float(spec.far)
@@ -220,12 +224,14 @@ def _metric_to_nearness(z: np.ndarray, spec: DepthSpec, source: str) -> np.ndarr
         far = math.inf if finite.size < z.size else float(finite.max())
     if spec.near is None and spec.far is None and near == far:
         raise InputError(
-            f"{source}: metric depth is constant ({near:g}); set depth.near and depth.far"
+            f"{source}: metric depth is constant ({near:g}); give its near and far planes "
+            "(--near and --far, near and far over HTTP, or the profile's depth.near and depth.far)"
         )
     if not near < far:
         raise InputError(
             f"{source}: metric near plane {near:g} is not closer than far plane {far:g};"
-            " set depth.near and depth.far"
+            " give its near and far planes (--near and --far, near and far over HTTP, or the profile's"
+            " depth.near and depth.far)"
         )
     n = (1.0 / z - 1.0 / far) / (1.0 / near - 1.0 / far)
     return np.clip(n, 0.0, 1.0)

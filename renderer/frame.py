@@ -19,7 +19,8 @@ class Frame:
     """A colour image and its nearness map, both with row 0 at the top.
 
     ``color`` is (H, W, 3) uint8, uint16 or float32 (float nominally in [0, 1],
-    as encoded in the source file: sRGB for PNG/JPEG/TIFF, linear for EXR,
+    as encoded in the source file: sRGB for integer files (PNG, JPEG, 8/16-bit TIFF),
+    linear for float files (EXR, float TIFF),
     whose highlights may exceed 1: kept through the views, clipped only where
     an image is written as integers).
     ``nearness`` is (H, W) float32 in [0, 1], 1 = nearest; NaN marks a hole

@@ -13,7 +13,8 @@ import numpy as np
 
 
 def fill_holes(nearness: np.ndarray) -> np.ndarray:
-    """A copy of ``nearness`` with every NaN replaced as described above (float32)."""
+    """``nearness`` with every NaN replaced as described above (float32): a new array,
+    or ``nearness`` itself where it has no hole."""
     holes = np.isnan(nearness)
     if not holes.any():
         return nearness

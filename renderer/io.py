@@ -2,7 +2,9 @@
 
 All pixel I/O goes through OpenImageIO (PNG, TIFF, JPEG, EXR). EXR channel
 names (``Z``, ``depth.Z``, ...) come from OIIO's ``spec.channelnames``, which
-lists every channel of the file's first part. Arrays have row 0 at the top.
+lists the channels of one part (subimage): colour is read from an EXR's first
+part, depth from the part that holds it. An EXR's picture is its display
+window; arrays have row 0 at the top.
 
 Every problem with a user's file raises ``InputError`` whose one-line message
 starts with the path; no OIIO or numpy exception escapes for bad input.
@@ -100,10 +102,56 @@ def _open(path: str | os.PathLike[str]) -> oiio.ImageInput:
         problem = "deep EXR images are not supported"
     elif spec.width <= 0 or spec.height <= 0 or spec.nchannels <= 0:
         problem = f"image has zero size ({spec.width}x{spec.height}, {spec.nchannels} channels)"
+    elif fmt == "openexr":
+        problem = _window_problem(spec)
     if problem:
         inp.close()
         raise InputError(f"{path}: {problem}")
     return inp
+
+
+def _display_window(spec: oiio.ImageSpec) -> tuple[slice, slice] | None:
+    """The rows and columns of an EXR's data window that its display window (the
+    picture) covers, or None where the two are one. A data window may be larger
+    (overscan: cut to the picture) but not smaller (see _window_problem)."""
+    if spec.full_width <= 0 or spec.full_height <= 0:
+        return None  # no display window recorded: the data is the picture
+    data = (spec.x, spec.y, spec.width, spec.height)
+    if data == (spec.full_x, spec.full_y, spec.full_width, spec.full_height):
+        return None
+    top, left = spec.full_y - spec.y, spec.full_x - spec.x
+    return slice(top, top + spec.full_height), slice(left, left + spec.full_width)
+
+
+def _window_problem(spec: oiio.ImageSpec) -> str | None:
+    """Why an EXR's pixels cannot be its picture: a data window (a compositor's
+    bounding box) that leaves part of the display window out. Reading the box
+    alone would place it, and its depth, at another place of the frame."""
+    window = _display_window(spec)
+    if window is None:
+        return None
+    rows, columns = window
+    if (
+        rows.start >= 0
+        and columns.start >= 0
+        and rows.stop <= spec.height
+        and (columns.stop <= spec.width)
+    ):
+        return None
+    return (
+        f"its data window ({spec.width}x{spec.height} at {spec.x},{spec.y}) leaves out part "
+        f"of its display window, the picture ({spec.full_width}x{spec.full_height} at "
+        f"{spec.full_x},{spec.full_y}); write it with the data window covering the picture"
+    )
+
+
+def _exr_parts(inp: oiio.ImageInput) -> list[list[str]]:
+    """The channel names of every part (subimage) of an open EXR, in order."""
+    parts = []
+    while inp.seek_subimage(len(parts), 0):
+        parts.append(list(inp.spec().channelnames))
+    inp.seek_subimage(0, 0)
+    return parts
 
 
 def _png_has_end(path: Path) -> bool:
@@ -117,39 +165,55 @@ def _png_has_end(path: Path) -> bool:
 
 
 def _read_channels(
-    inp: oiio.ImageInput, path: str | os.PathLike[str], chbegin: int, chend: int
+    inp: oiio.ImageInput,
+    path: str | os.PathLike[str],
+    chbegin: int,
+    chend: int,
+    subimage: int = 0,
 ) -> np.ndarray:
-    """Decode channels [chbegin, chend) of the first subimage as (H, W, C), native dtype.
+    """Decode channels [chbegin, chend) of a subimage (an EXR's part) as (H, W, C),
+    native dtype, cut to the display window.
 
     OIIO can return a partially decoded image for a truncated file; it then
     reports an error, so any error counts as a corrupt file.
     """
+    if subimage and not inp.seek_subimage(subimage, 0):
+        raise _corrupt(path, f"no part {subimage}")
     spec = inp.spec()
+    problem = _window_problem(spec) if inp.format_name() == "openexr" else None
+    if problem:  # a later part's windows: the first part's were checked on opening
+        raise InputError(f"{path}: part {subimage}: {problem}")
     if inp.format_name() == "png" and not _png_has_end(Path(path)):
         raise _corrupt(path, "truncated (no IEND chunk)")
     try:
-        pixels = inp.read_image(0, 0, chbegin, chend, oiio.UNKNOWN)
+        pixels = inp.read_image(subimage, 0, chbegin, chend, oiio.UNKNOWN)
     except Exception as exc:  # OIIO raises assorted types from its bindings
         raise _corrupt(path, str(exc)) from None
     error = _error_text(inp)
     if pixels is None or error:
         raise _corrupt(path, error or _error_text(oiio))
-    return np.asarray(pixels).reshape(spec.height, spec.width, chend - chbegin)
+    pixels = np.asarray(pixels).reshape(spec.height, spec.width, chend - chbegin)
+    window = _display_window(spec) if inp.format_name() == "openexr" else None
+    if window is not None:  # overscan: the picture is the display window
+        pixels = np.ascontiguousarray(pixels[window])
+    return pixels
 
 
 def _normalise_dtype(pixels: np.ndarray, path: str | os.PathLike[str]) -> np.ndarray:
-    """Keep uint8/uint16; half/double -> float32; other integers -> float32 in [0, 1].
+    """Keep uint8/uint16; half/double -> float32; other integers -> uint16 codes.
 
-    Other integers are scaled by their type's maximum (OIIO's convention) and
-    negative values of signed types clipped to 0.
+    Other integers are scaled by their type's maximum (OIIO's convention),
+    negative values of signed types clipped to 0, and kept as integer codes:
+    an integer file holds sRGB codes, as every integer image does here
+    (renderer.color), where a float would be taken for linear light.
     """
     if pixels.dtype in (np.uint8, np.uint16, np.float32):
         return pixels
     if np.issubdtype(pixels.dtype, np.floating):
         return pixels.astype(np.float32)
     if np.issubdtype(pixels.dtype, np.integer):
-        scaled = pixels.astype(np.float64) / np.iinfo(pixels.dtype).max
-        return np.clip(scaled, 0.0, 1.0).astype(np.float32)
+        scaled = pixels.astype(np.float64) * (65535.0 / np.iinfo(pixels.dtype).max)
+        return np.rint(np.clip(scaled, 0.0, 65535.0)).astype(np.uint16)
     raise InputError(f"{path}: unsupported sample type {pixels.dtype}")
 
 
@@ -196,7 +260,7 @@ def read_color(path: str | os.PathLike[str]) -> np.ndarray:
 
     dtype: uint8 for 8-bit files, uint16 for 16-bit files, float32 for half and
     float files (EXR, float TIFF; values as stored, linear for EXR). Other
-    integer sample types (e.g. uint32 TIFF) become float32 in [0, 1].
+    integer sample types (e.g. uint32 TIFF) become uint16 codes.
     Channels: grey is repeated to RGB, grey + alpha gives the grey repeated,
     RGBA drops alpha; an EXR's R, G, B channels are picked by name.
     """
@@ -226,13 +290,8 @@ def _depth_image(path: str | os.PathLike[str], values: np.ndarray) -> DepthImage
     )
 
 
-def _default_depth_channel(path: str | os.PathLike[str], names: list[str]) -> int | None:
-    """EXR channel to read as depth when none is named: Z, then *.Z, then Y, then R.
-
-    None means "no obvious choice" (the caller then raises).
-    """
-    if len(names) == 1:
-        return 0
+def _named_depth_channel(path: str | os.PathLike[str], names: list[str]) -> int | None:
+    """The channel of an EXR part named as depth: ``Z``, else the one ending in ``.Z``."""
     if "Z" in names:
         return names.index("Z")
     layered = [i for i, name in enumerate(names) if name.endswith(".Z")]
@@ -241,12 +300,43 @@ def _default_depth_channel(path: str | os.PathLike[str], names: list[str]) -> in
         raise InputError(
             f"{path}: several depth channels ({listed}); name one with --depth-channel"
         )
-    if layered:
-        return layered[0]
+    return layered[0] if layered else None
+
+
+def _default_depth_channel(path: str | os.PathLike[str], names: list[str]) -> int | None:
+    """EXR channel to read as depth when none is named: Z, then *.Z, then Y, then R.
+
+    None means "no obvious choice" (the caller then raises).
+    """
+    if len(names) == 1:
+        return 0
+    named = _named_depth_channel(path, names)
+    if named is not None:
+        return named
     for name in ("Y", "R"):
         if name in names:
             return names.index(name)
     return None
+
+
+def _listed_parts(parts: list[list[str]]) -> str:
+    """``R, G, B`` for one part; ``part 0: R, G, B; part 1: Z`` for several."""
+    if len(parts) == 1:
+        return ", ".join(parts[0])
+    return "; ".join(f"part {i}: {', '.join(names)}" for i, names in enumerate(parts))
+
+
+def _grey_of(path: str | os.PathLike[str], rgb: np.ndarray) -> np.ndarray:
+    """The one channel of a depth map stored as RGB; InputError when R, G and B differ
+    (a colour image given as depth)."""
+    if not (
+        np.array_equal(rgb[:, :, 0], rgb[:, :, 1]) and np.array_equal(rgb[:, :, 0], rgb[:, :, 2])
+    ):
+        raise InputError(
+            f"{path}: depth has 3 differing channels;"
+            " expected a grey image, or name a channel with --depth-channel"
+        )
+    return rgb[:, :, 0]
 
 
 def read_depth(path: str | os.PathLike[str], channel: str | None = None) -> DepthImage:
@@ -255,25 +345,39 @@ def read_depth(path: str | os.PathLike[str], channel: str | None = None) -> Dept
     Accepts 1-channel grey 8/16-bit PNG/TIFF, float EXR/TIFF, and multichannel
     files:
     - ``channel`` given: that channel by name (e.g. ``"Z"``, ``"depth.Z"``,
-      ``"R"``; PNG/TIFF channels are named R, G, B, A, or Y for grey).
+      ``"R"``; PNG/TIFF channels are named R, G, B, A, or Y for grey), in an
+      EXR of several parts from the first part that has it.
     - EXR, no ``channel``: a channel named ``Z``, else one ending in ``.Z``,
-      else ``Y``, else ``R``.
+      else ``Y``, else ``R`` (and then only where G and B, if there, equal it).
+      In an EXR of several parts, only ``Z`` or ``*.Z``, from the first part
+      that holds one: its first part is most likely the colour.
     - PNG/TIFF/JPEG with 3 or 4 channels: accepted only when R, G and B are
       identical (grey stored as RGB); 2 channels: grey + alpha, grey is used.
     Integer samples other than 8/16-bit unsigned raise InputError.
     """
     inp = _open(path)
     try:
-        spec = inp.spec()
-        names = list(spec.channelnames)
         fmt = inp.format_name()
+        parts = _exr_parts(inp) if fmt == "openexr" else [list(inp.spec().channelnames)]
+        names = parts[0]
         if channel is not None:
-            if channel not in names:
+            holders = [i for i, part in enumerate(parts) if channel in part]
+            if not holders:
                 raise InputError(
-                    f"{path}: no channel {channel!r}; channels present: {', '.join(names)}"
+                    f"{path}: no channel {channel!r}; channels present: {_listed_parts(parts)}"
                 )
-            index = names.index(channel)
-            values = _read_channels(inp, path, index, index + 1)[:, :, 0]
+            index = parts[holders[0]].index(channel)
+            values = _read_channels(inp, path, index, index + 1, holders[0])[:, :, 0]
+        elif fmt == "openexr" and len(parts) > 1:
+            found = [(i, _named_depth_channel(path, part)) for i, part in enumerate(parts)]
+            found = [(i, index) for i, index in found if index is not None]
+            if not found:
+                raise InputError(
+                    f"{path}: no depth channel (Z or *.Z) in any of its {len(parts)} parts "
+                    f"({_listed_parts(parts)}); name one with --depth-channel"
+                )
+            part, index = found[0]
+            values = _read_channels(inp, path, index, index + 1, part)[:, :, 0]
         elif fmt == "openexr":
             index_or_none = _default_depth_channel(path, names)
             if index_or_none is None:
@@ -281,20 +385,23 @@ def read_depth(path: str | os.PathLike[str], channel: str | None = None) -> Dept
                     f"{path}: no depth channel (Z, *.Z, Y or R); channels present:"
                     f" {', '.join(names)}; name one with --depth-channel"
                 )
-            values = _read_channels(inp, path, index_or_none, index_or_none + 1)[:, :, 0]
+            if names[index_or_none] == "R" and ("G" in names or "B" in names):
+                if not all(c in names for c in "GB"):
+                    raise InputError(
+                        f"{path}: no depth channel (Z, *.Z or Y); channels present: "
+                        f"{', '.join(names)}; name one with --depth-channel"
+                    )
+                picked = [names.index(c) for c in "RGB"]
+                first, last = min(picked), max(picked)
+                span = _read_channels(inp, path, first, last + 1)  # one decode
+                rgb = span[:, :, [i - first for i in picked]]
+                values = _grey_of(path, rgb)
+            else:
+                values = _read_channels(inp, path, index_or_none, index_or_none + 1)[:, :, 0]
         elif len(names) in (1, 2):
             values = _read_channels(inp, path, 0, 1)[:, :, 0]
         elif len(names) in (3, 4):
-            rgb = _read_channels(inp, path, 0, 3)
-            if not (
-                np.array_equal(rgb[:, :, 0], rgb[:, :, 1])
-                and np.array_equal(rgb[:, :, 0], rgb[:, :, 2])
-            ):
-                raise InputError(
-                    f"{path}: depth has 3 differing channels;"
-                    " expected a grey image, or name a channel with --depth-channel"
-                )
-            values = rgb[:, :, 0]
+            values = _grey_of(path, _read_channels(inp, path, 0, 3))
         else:
             raise InputError(
                 f"{path}: depth has {len(names)} channels; expected a grey image, or name a "
@@ -379,6 +486,8 @@ def image_size(path: str | os.PathLike[str]) -> tuple[int, int]:
     inp = _open(path)
     try:
         spec = inp.spec()
+        if inp.format_name() == "openexr" and _display_window(spec) is not None:
+            return int(spec.full_width), int(spec.full_height)
         return int(spec.width), int(spec.height)
     finally:
         inp.close()

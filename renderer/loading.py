@@ -119,6 +119,10 @@ def frame_from_arrays(
             disparity, convergence = 2.0 * disparity, 0.5
     height, width = color.shape[:2]
     if nearness.shape != (height, width):
+        if disparity is not None:
+            # A disparity map counts its own pixels: at another size than the
+            # picture, its shifts are the picture's scaled by the widths' ratio.
+            disparity *= width / nearness.shape[1]
         nearness = resample_nearness(nearness, height, width, depth.source)
     # Usually float32 already: convert only then, not copy 8 MB a 1080p frame.
     nearness = nearness.astype(np.float32, copy=False)

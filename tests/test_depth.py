@@ -136,6 +136,24 @@ def test_disparity_signed_uses_largest_magnitude():
     np.testing.assert_allclose(out.nearness, [[-1.0, 0.25, 0.5]], atol=1e-7)
 
 
+@pytest.mark.parametrize("signed", [False, True])
+def test_a_disparity_map_of_another_size_counts_the_pictures_pixels(signed: bool) -> None:
+    """8 px of a half-width map are 16 px of the picture: every view shifts as the map says."""
+    from renderer.loading import frame_from_arrays
+
+    d = np.tile(np.array([0.0, 2.0, 4.0, 8.0], np.float32), (2, 2))  # 8x2
+    if signed:
+        d[0, 0] = -8.0
+    color = np.zeros((4, 16, 3), np.uint8)
+    half = frame_from_arrays(color, image(d), DepthSpec(kind="disparity"))
+    full = frame_from_arrays(
+        color, image(np.repeat(np.repeat(d, 2, axis=0), 2, axis=1) * 2), DepthSpec(kind="disparity")
+    )
+    assert full.max_disparity == (32.0 if signed else 16.0)
+    assert half.max_disparity == full.max_disparity
+    assert half.convergence == full.convergence
+
+
 def test_disparity_all_zero_is_error():
     with pytest.raises(InputError, match=r"^depth\.exr: disparity map is all zero$"):
         convert([[0.0, 0.0], [np.nan, 0.0]], kind="disparity")
@@ -166,7 +184,10 @@ def test_an_infinite_distance_is_at_the_far_plane_not_a_hole():
     given = convert([[2.0, np.inf]], kind="metric", near=1.0, far=100.0)
     np.testing.assert_allclose(given.nearness[0, 1], 0.0)
     # Without a single finite distance there is no near plane to take.
-    with pytest.raises(InputError, match="infinitely far everywhere; set depth.near"):
+    with pytest.raises(
+        InputError,
+        match=r"infinitely far everywhere; give its near plane \(--near, near over HTTP, or the profile.s depth.near\)",
+    ):
         convert([[np.inf, np.inf]], kind="metric")
     sky_only = convert([[np.inf, np.inf]], kind="metric", near=1.0)
     np.testing.assert_array_equal(sky_only.nearness, 0.0)

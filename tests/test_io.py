@@ -140,12 +140,13 @@ def test_five_channels_is_error(tmp_path):
         io.read_color(path)
 
 
-def test_uint32_becomes_unit_float(tmp_path):
+def test_uint32_becomes_16_bit_codes(tmp_path):
+    """Integer codes stay codes (sRGB under auto), as 8- and 16-bit files' do."""
     img = np.uint32([[[0], [2**31], [2**32 - 1]]])
     path = oiio_write(tmp_path / "u32.tif", img, "uint")
     back = io.read_color(path)
-    assert back.dtype == np.float32 and back.shape == (1, 3, 3)
-    np.testing.assert_allclose(back[0, :, 0], [0.0, 0.5, 1.0], atol=1e-6)
+    assert back.dtype == np.uint16 and back.shape == (1, 3, 3)
+    np.testing.assert_array_equal(back[0, :, 0], [0, 32768, 65535])
 
 
 def test_exr_colour_picks_rgb_by_name(tmp_path):
@@ -244,6 +245,102 @@ def test_depth_differing_rgb_is_error(tmp_path):
     ):
         io.read_depth(path)
     np.testing.assert_array_equal(io.read_depth(path, channel="B").values, img[..., 2])
+
+
+def test_depth_colour_exr_refused_grey_exr_accepted(tmp_path):
+    """An EXR's R is its depth only where G and B repeat it, as for a PNG or TIFF."""
+    rgb = RNG.random((4, 5, 3)).astype(np.float32)
+    path = exr_write(tmp_path / "beauty.exr", {c: rgb[..., i] for i, c in enumerate("RGB")})
+    with pytest.raises(InputError, match=r"beauty\.exr: depth has 3 differing channels"):
+        io.read_depth(path)
+    np.testing.assert_array_equal(io.read_depth(path, channel="G").values, rgb[..., 1])
+    grey = rgb[..., 0]
+    path = exr_write(tmp_path / "grey.exr", {c: grey for c in "RGB"})
+    np.testing.assert_array_equal(io.read_depth(path).values, grey)
+    path = exr_write(tmp_path / "rg.exr", {"R": grey, "G": grey})
+    with pytest.raises(InputError, match=r"rg\.exr: no depth channel \(Z, \*\.Z or Y\)"):
+        io.read_depth(path)
+
+
+def exr_parts_write(path: Path, parts: list[tuple[str, dict[str, np.ndarray]]]) -> Path:
+    """A multi-part EXR (OIIO: one subimage a part), each part float channels by name."""
+    specs = []
+    for name, channels in parts:
+        height, width = next(iter(channels.values())).shape
+        spec = oiio.ImageSpec(width, height, len(channels), "float")
+        spec.channelnames = tuple(channels)
+        spec.attribute("name", name)
+        specs.append(spec)
+    out = oiio.ImageOutput.create(str(path))
+    assert out is not None and out.open(str(path), tuple(specs))
+    for index, (_, channels) in enumerate(parts):
+        if index:
+            assert out.open(str(path), specs[index], "AppendSubimage")
+        assert out.write_image(np.ascontiguousarray(np.dstack(list(channels.values()))))
+    out.close()
+    return path
+
+
+def test_depth_from_the_part_of_a_multipart_exr_that_holds_it(tmp_path):
+    colour = RNG.random((4, 5)).astype(np.float32)
+    depth = RNG.random((4, 5)).astype(np.float32)
+    path = exr_parts_write(
+        tmp_path / "mp.exr",
+        [("rgba", {"R": colour, "G": colour, "B": colour}), ("depth", {"Z": depth})],
+    )
+    np.testing.assert_array_equal(io.read_depth(path).values, depth)
+    np.testing.assert_array_equal(io.read_depth(path, channel="Z").values, depth)
+    np.testing.assert_array_equal(io.read_color(path)[..., 0], colour)  # the first part
+    with pytest.raises(
+        InputError, match=r"no channel 'depth\.Z'; channels present: part 0: R, G, B; part 1: Z$"
+    ):
+        io.read_depth(path, channel="depth.Z")
+    # The first part is the colour: never its R for depth, even grey.
+    path = exr_parts_write(
+        tmp_path / "two.exr",
+        [("rgba", {"R": colour, "G": colour, "B": colour}), ("normals", {"N": depth})],
+    )
+    with pytest.raises(
+        InputError,
+        match=r"two\.exr: no depth channel \(Z or \*\.Z\) in any of its 2 parts "
+        r"\(part 0: R, G, B; part 1: N\); name one with --depth-channel",
+    ):
+        io.read_depth(path)
+
+
+def exr_windowed(path: Path, pixels: np.ndarray, data: tuple[int, int], display: tuple) -> Path:
+    """An EXR of ``pixels`` (H, W, C) at data window origin ``data`` (x, y) inside the
+    display window ``display`` (x, y, width, height)."""
+    spec = oiio.ImageSpec(pixels.shape[1], pixels.shape[0], pixels.shape[2], "float")
+    spec.x, spec.y = data
+    spec.full_x, spec.full_y, spec.full_width, spec.full_height = display
+    out = oiio.ImageOutput.create(str(path))
+    assert out is not None and out.open(str(path), spec)
+    assert out.write_image(np.ascontiguousarray(pixels))
+    out.close()
+    return path
+
+
+def test_exr_cropped_data_window_refused(tmp_path):
+    """A compositor's bounding box read alone would put its pixels elsewhere in the frame."""
+    box = RNG.random((18, 32, 3)).astype(np.float32)
+    path = exr_windowed(tmp_path / "bbox.exr", box, (16, 9), (0, 0, 64, 36))
+    message = (
+        r"bbox\.exr: its data window \(32x18 at 16,9\) leaves out part of its display "
+        r"window, the picture \(64x36 at 0,0\)"
+    )
+    for reader in (io.read_color, io.read_depth, io.image_size):
+        with pytest.raises(InputError, match=message):
+            reader(path)
+
+
+def test_exr_overscan_is_cut_to_the_display_window(tmp_path):
+    data = RNG.random((40, 70, 1)).astype(np.float32)
+    path = exr_windowed(tmp_path / "over.exr", data, (-3, -2), (0, 0, 64, 36))
+    picture = data[2:38, 3:67, 0]
+    assert io.image_size(path) == (64, 36)
+    np.testing.assert_array_equal(io.read_depth(path).values, picture)
+    np.testing.assert_array_equal(io.read_color(path)[..., 1], picture)
 
 
 def test_depth_uint32_refused(tmp_path):
