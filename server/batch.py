@@ -59,6 +59,9 @@ from server.sequences import (
 from server.video import DEFAULT_RATE, LosslessVideoWriter, PackedVideoReader
 
 MANIFEST_NAME = "lentimux-manifest.json"
+MANIFEST_FORMAT = 1
+"""Raised when a manifest's fields change meaning: a lentimux refuses a manifest of a
+format after its own (it would drop what it does not know, and redo every frame)."""
 JOURNAL_NAME = "lentimux-manifest.journal"
 """Each frame's record, a JSON line appended as it is made: rewriting a shot's whole
 manifest for every frame costs more than rendering it by the ten-thousandth."""
@@ -95,6 +98,9 @@ class BatchJob:
     queue: int = 4
     fps: float | None = None
     """Frame rate of a video output; None: the input video's, else DEFAULT_RATE."""
+    force: bool = False
+    """Replace existing output files that this folder's manifest does not record as
+    written (by a batch there) as they are now; otherwise such files refuse the job."""
 
 
 class JobSettings(BaseModel):
@@ -517,15 +523,41 @@ class Manifest:
         # The runs that made the frames, by number (each frame record names its run):
         # what made a frame stays known when later runs, on other versions, skip it.
         self.runs: dict[int, dict[str, Any]] = {}
+        # The video each role was last written as, [size, mtime]: a video is one
+        # file for every frame, so it is vouched for here rather than per frame.
+        self.videos: dict[str, Any] = {}
+        # Every file a run wrote here, by name, as [size, mtime] when written: what
+        # vouches for a file a later job may replace (frame records are replaced by
+        # other jobs into the same folder; the files stay theirs).
+        self.files: dict[str, Any] = {}
+        self._journal_cut = False  # a journal write failed: the next line starts afresh
+        self.damaged: str | None = None
+        """Why the manifest there could not be read whole, if it could not: kept beside
+        as ``<name>.damaged`` at the first save (see save)."""
         if path.exists() and not path.is_file():
             raise InputError(f"{path}: is not a file; the batch manifest is kept there")
         if path.exists():
             try:
                 body = json.loads(path.read_text(encoding="utf-8"))
+                _check_format(path, body)
                 frames, runs = body["frames"], body.get("runs", [])
                 legacy = body.get("versions")  # before runs: one set for the whole manifest
-            except (ValueError, KeyError, TypeError):
-                frames, runs, legacy = {}, [], None
+                videos = body.get("videos", {})
+                self._add_files(body.get("files"))
+            except (ValueError, KeyError, TypeError) as exc:
+                frames, runs, legacy, videos = {}, [], None, {}
+                if isinstance(exc, json.JSONDecodeError):
+                    self.damaged = f"not JSON from line {exc.lineno}, cut short or overwritten"
+                elif isinstance(exc, UnicodeDecodeError):
+                    self.damaged = "not UTF-8 text"
+                else:
+                    self.damaged = "not a lentimux manifest"
+            if isinstance(videos, dict):
+                self.videos = {
+                    role: sig
+                    for role, sig in videos.items()
+                    if isinstance(sig, list) or sig == WRITING
+                }
             # A damaged manifest (or damaged entries) costs re-rendering, never a wrong skip.
             if isinstance(frames, dict):
                 self.frames = {
@@ -533,6 +565,11 @@ class Manifest:
                     for number, record in frames.items()
                     if number.isdigit() and isinstance(record, dict)
                 }
+                if len(self.frames) < len(frames):
+                    dropped = len(frames) - len(self.frames)
+                    self.damaged = f"{dropped} of its {len(frames)} frame records unreadable"
+            elif self.damaged is None:
+                self.damaged = "its frames are not a table"
             for run in runs if isinstance(runs, list) else []:
                 self._add_run(run)
             if isinstance(legacy, dict) and not self.runs:
@@ -552,6 +589,7 @@ class Manifest:
         self.runs[self.run["run"]] = self.run
         self._run_journaled = False
         self.header: dict[str, Any] = {
+            "format": MANIFEST_FORMAT,
             "lentimux": __version__,
             "params_hash": params_hash,
             "profile": profile.model_dump(mode="json"),
@@ -583,7 +621,15 @@ class Manifest:
                 continue  # a line cut short by the kill: that frame is rendered again
             if isinstance(number, str) and number.isdigit() and isinstance(record, dict):
                 self.frames[number] = record
+                self._add_files(entry.get("files"))
         return True
+
+    def _add_files(self, files: object) -> None:
+        """Take in a manifest's or a journal line's files (name -> [size, mtime])."""
+        if isinstance(files, dict):
+            for name, signature in files.items():
+                if isinstance(name, str) and isinstance(signature, list):
+                    self.files[name] = signature
 
     def _add_run(self, run: object) -> None:
         number = _run_number(run)
@@ -624,11 +670,70 @@ class Manifest:
             and all(sig is not None and written.get(role, sig) == sig for role, sig in now.items())
         )
 
-    def record(self, frame: int, status: str, *, journal: bool = True, **details: Any) -> None:
+    def wrote(self, frame: int, role: str, path: Path) -> bool:
+        """Whether the file at ``path`` is, as it is now, the ``role`` output of ``frame``
+        that a run recorded here wrote (or, ``frame`` 0, the role's video)."""
+        now = _file_signature(path)
+        if frame == 0:
+            return now is not None and self.videos.get(role) in (now, WRITING)
+        here = path.parent.resolve() == self.path.parent.resolve()
+        if now is not None and here and self.files.get(path.name) == now:
+            return True
+        record = self.frames.get(str(frame))
+        if isinstance(record, dict) and record.get("status") == WRITING:
+            return True  # claimed by a run that did not get to record it
+        for made in (record, record.get("done_before") if isinstance(record, dict) else None):
+            written = made.get("written") if isinstance(made, dict) else None
+            if now is not None and isinstance(written, dict) and written.get(role) == now:
+                return True
+        return False
+
+    def wrote_video(self, role: str, path: Path) -> None:
+        """The ``role`` video at ``path`` is finished: vouch for it as it is now."""
+        self.videos[role] = _file_signature(path)
+
+    def claim(self, frame: int) -> None:
+        """Frame ``frame``'s files are about to be written: recorded first, so that a
+        run killed once they are in place, before its record of them, leaves files
+        the next run knows for its own. The record of the files there before is kept
+        (``done_before``): killed before they are replaced, the frame is still done."""
+        previous = self.frames.get(str(frame))
+        details: dict[str, Any] = {}
+        if isinstance(previous, dict):
+            done = previous if previous.get("status") == "done" else previous.get("done_before")
+            if isinstance(done, dict) and done.get("status") == "done":
+                details["done_before"] = done
+        self.record(frame, WRITING, **details)
+
+    def claim_videos(self, roles: list[str]) -> None:
+        """The videos of these roles are about to be put in place (see claim)."""
+        if not roles:
+            return
+        for role in roles:
+            self.videos[role] = WRITING
+        self.save()
+
+    def record(
+        self,
+        frame: int,
+        status: str,
+        *,
+        journal: bool = True,
+        files: dict[Path, Any] | None = None,
+        **details: Any,
+    ) -> None:
         """Record a frame: appended to the journal at once (``journal=False``: kept for
-        the next :meth:`save`, for many records made at once)."""
+        the next :meth:`save`, for many records made at once). ``files``: the files it
+        wrote, as written; those in this manifest's folder are vouched for (see wrote)."""
         record = {"status": status, "params": self.params_hash, "run": self.run["run"], **details}
         self.frames[str(frame)] = record
+        folder = self.path.parent.resolve()
+        here = {
+            path.name: signature
+            for path, signature in (files or {}).items()
+            if signature is not None and path.parent.resolve() == folder
+        }
+        self.files.update(here)
         if not journal:
             return
         # Folded in once it holds as many records as the manifest does: the manifest
@@ -639,13 +744,21 @@ class Manifest:
             return
         try:
             if self._journal is None:
-                self._journal = open(self.journal_path, "ab")  # noqa: SIM115 - held for the run
-            line = json.dumps({"frame": str(frame), "record": record}) + "\n"
+                # Unbuffered: a write that fails (a full disk) leaves nothing behind to
+                # be written again, out of place, when the journal is closed.
+                self._journal = open(self.journal_path, "ab", buffering=0)  # noqa: SIM115
+            entry: dict[str, Any] = {"frame": str(frame), "record": record}
+            if here:
+                entry["files"] = here
+            line = json.dumps(entry) + "\n"
             if not self._run_journaled:  # ahead of its first record: a kill keeps both
                 line = json.dumps({"run": self.run}) + "\n" + line
+            if self._journal_cut:  # after a line a failed write cut short: a line of its own
+                line = "\n" + line
+            self._journal_cut = True
             self._journal.write(line.encode())
-            self._journal.flush()
             os.fsync(self._journal.fileno())
+            self._journal_cut = False
             self._run_journaled = True  # written: a write that failed writes it again
         except OSError as exc:
             raise InputError(f"{self.journal_path}: cannot write: {exc.strerror}") from None
@@ -659,14 +772,22 @@ class Manifest:
         self.save()
 
     def record_failure(
-        self, frame: int, reason: str, outputs_untouched: bool, journal: bool = True
+        self,
+        frame: int,
+        reason: str,
+        outputs_untouched: bool,
+        journal: bool = True,
+        written: dict[str, Any] | None = None,
     ) -> None:
         """A failed frame. When it failed before anything was written, its outputs are
         still those of the last run that made them: that run's record is kept with it
         (``done_before``), so that a run that fails (a mistyped pattern, a corrupt
-        input) costs nothing when the job that made them is run again."""
+        input) costs nothing when the job that made them is run again. ``written``:
+        the signatures of the outputs there after a failure part-way through writing."""
         previous = self.frames.get(str(frame))
         details: dict[str, Any] = {"error": reason}
+        if written is not None:
+            details["written"] = written
         if outputs_untouched and previous is not None:
             done = previous if previous.get("status") == "done" else previous.get("done_before")
             if isinstance(done, dict) and done.get("status") == "done":
@@ -677,9 +798,18 @@ class Manifest:
         """Rewrite the manifest with every record, then drop the journal it now holds."""
         body = {
             **self.header,
+            "videos": self.videos,
+            "files": dict(sorted(self.files.items())),
             "runs": self._runs_in_use(),
             "frames": dict(sorted(self.frames.items(), key=lambda kv: int(kv[0]))),
         }
+        if self.damaged is not None and self.path.is_file():
+            # What little it may still tell of the outputs there is not thrown away.
+            try:
+                os.replace(self.path, self.path.with_name(self.path.name + ".damaged"))
+            except OSError as exc:
+                raise InputError(f"{self.path}: cannot keep aside: {exc.strerror}") from None
+            self.damaged = None
         io.write_text(self.path, json.dumps(body, indent=1))
         # After the manifest is in place: killed in between, the journal is read back
         # over the manifest that already holds it, which changes nothing.
@@ -694,8 +824,20 @@ class Manifest:
     def close(self) -> None:
         """Close the journal (kept on disk until :meth:`save` folds it in)."""
         if self._journal is not None:
-            self._journal.close()
+            with contextlib.suppress(OSError):  # unbuffered: nothing is left to write
+                self._journal.close()
             self._journal = None
+
+
+def _check_format(path: Path, body: Any) -> None:
+    """Refuse a manifest that a later lentimux wrote in a format of its own."""
+    form = body.get("format", 1) if isinstance(body, dict) else 1
+    if isinstance(form, int) and not isinstance(form, bool) and form > MANIFEST_FORMAT:
+        raise InputError(
+            f"{path}: written by lentimux {body.get('lentimux', '?')} in manifest format {form}; "
+            f"this lentimux ({__version__}) knows format {MANIFEST_FORMAT}: run that version, "
+            "or give another folder"
+        )
 
 
 def _run_number(entry: object) -> int | None:
@@ -747,11 +889,31 @@ class Manifests:
         for manifest in self.manifests:
             manifest.mark_done(status)
 
+    def wrote(self, frame: int, role: str, path: Path) -> bool:
+        return any(manifest.wrote(frame, role, path) for manifest in self.manifests)
+
+    def wrote_video(self, role: str, path: Path) -> None:
+        for manifest in self.manifests:
+            manifest.wrote_video(role, path)
+
+    def claim(self, frame: int) -> None:
+        for manifest in self.manifests:
+            manifest.claim(frame)
+
+    def claim_videos(self, roles: list[str]) -> None:
+        for manifest in self.manifests:
+            manifest.claim_videos(roles)
+
     def record_failure(
-        self, frame: int, reason: str, outputs_untouched: bool, journal: bool = True
+        self,
+        frame: int,
+        reason: str,
+        outputs_untouched: bool,
+        journal: bool = True,
+        written: dict[str, Any] | None = None,
     ) -> None:
         for manifest in self.manifests:
-            manifest.record_failure(frame, reason, outputs_untouched, journal)
+            manifest.record_failure(frame, reason, outputs_untouched, journal, written)
 
     def save(self) -> None:
         for manifest in self.manifests:
@@ -926,6 +1088,20 @@ def _run_locked(
             for folder in folders
         ]
     )
+    todo = []
+    whole_video = bool(_video_outputs(job))  # a video is rewritten whole: nothing to skip
+    for inputs in frames:
+        if not whole_video and manifest.is_done(inputs, _outputs(job, inputs.frame)):
+            continue
+        todo.append(inputs)
+    if todo and not job.force:  # before anything is recorded or written
+        _check_foreign_outputs(job, todo, manifest)
+    for damaged in manifest.manifests:
+        if damaged.damaged is not None:
+            log(
+                f"batch: note: {damaged.path}: damaged ({damaged.damaged}); kept as "
+                f"{damaged.path.name}.damaged, and the frames it lost are rendered again"
+            )
     summary = BatchSummary()
     for index, (frame, reason) in enumerate(sorted(missing.items())):
         summary.failed[frame] = reason
@@ -941,14 +1117,9 @@ def _run_locked(
         summary.stopped = f"frame {min(missing)}: {missing[min(missing)]}"
         return summary
     _remove_stale_temporaries(job)
-    todo = []
-    whole_video = bool(_video_outputs(job))  # a video is rewritten whole: nothing to skip
     summary.whole_video = whole_video
-    for inputs in frames:
-        if not whole_video and manifest.is_done(inputs, _outputs(job, inputs.frame)):
-            summary.skipped.append(inputs.frame)
-        else:
-            todo.append(inputs)
+    pending = {inputs.frame for inputs in todo}
+    summary.skipped = [inputs.frame for inputs in frames if inputs.frame not in pending]
     if not whole_video:  # a video is rendered whole each run anyway
         _note_other_settings(manifest.manifests[0], todo, decided_by, log)
     progress = Progress(len(todo), quiet)
@@ -965,6 +1136,46 @@ def _run_locked(
         manifest.close()  # on an error as well: its journal is kept for the next run
     manifest.save()  # the journal folded into the manifest
     return summary
+
+
+FOREIGN_SHOWN = 3  # existing files named when a job refuses to replace them
+WRITING = "writing"
+"""The status of a frame (or a video) whose files a run was about to write."""
+
+
+def _check_foreign_outputs(job: BatchJob, todo: list[FrameInputs], manifest: Manifests) -> None:
+    """Refuse to write over files that no run recorded in the output folders' manifests
+    wrote as they are now: another program's, or one of ours changed since (a graded
+    copy). Nothing there is lost unless the user says so (``--force``)."""
+    foreign: dict[str, list[Path]] = {}
+    for inputs in todo:
+        for role, path in _outputs(job, inputs.frame).items():
+            if _is_file(path) and not manifest.wrote(inputs.frame, role, path):
+                foreign.setdefault(role, []).append(path)
+    for role, path in _video_outputs(job).items():
+        if _is_file(path) and not manifest.wrote(0, role, path):
+            foreign.setdefault(role, []).append(path)
+    for role, paths in foreign.items():
+        flag, pattern = ("-o", job.panel) if role == "panel" else ("--atlas", job.atlas)
+        shown = ", ".join(str(path) for path in paths[:FOREIGN_SHOWN])
+        more = f" and {len(paths) - FOREIGN_SHOWN} more" if len(paths) > FOREIGN_SHOWN else ""
+        files = "a file" if len(paths) == 1 else f"{len(paths)} files"
+        damaged = [m for m in manifest.manifests if m.damaged is not None]
+        why = "".join(
+            f"; the manifest {m.path} is damaged ({m.damaged}), so what it recorded is not known"
+            for m in damaged
+        )
+        raise InputError(
+            f"{flag} {pattern}: would replace {files} that no batch into this folder wrote, "
+            f"or that changed since ({shown}{more}){why}; move them, give another folder, or "
+            "--force to replace them"
+        )
+
+
+def _is_file(path: Path) -> bool:
+    """A file, or a link (to anything): what a write would replace. (A folder there
+    is no file's place: the write of that frame fails, naming it.)"""
+    return path.is_symlink() or path.is_file()
 
 
 def _remove_stale_temporaries(job: BatchJob) -> None:
@@ -1079,7 +1290,13 @@ def _pipeline(
     def fail(frame: int, error: BaseException, wrote: bool = False) -> None:
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
         summary.failed[frame] = reason
-        manifest.record_failure(frame, reason, outputs_untouched=not wrote)
+        # Some of its files may be new: those there are this run's, or were vouched for.
+        written = (
+            {role: _file_signature(path) for role, path in _outputs(job, frame).items()}
+            if wrote
+            else None
+        )
+        manifest.record_failure(frame, reason, outputs_untouched=not wrote, written=written)
         log(f"batch: frame {frame} failed: {reason}")
         if job.on_error == "stop":
             raise StopBatch(f"frame {frame}: {reason}")
@@ -1101,8 +1318,13 @@ def _pipeline(
         raise
     else:
         complete = not summary.failed or job.on_error == "skip"
+        if complete:
+            manifest.claim_videos([role for role, video in write.videos.items() if video.frames])
         write.close(complete=complete)
         if complete and write.videos:
+            for role, video in write.videos.items():
+                if video.frames:  # written: a video of no frame left what was there
+                    manifest.wrote_video(role, video.path)
             manifest.mark_done("encoded")
     finally:
         read.close()
@@ -1169,7 +1391,12 @@ def _run(
             files = _outputs(job, inputs.frame).items()
             written = {role: _file_signature(path) for role, path in files}
             manifest.record(
-                inputs.frame, status, outputs=outputs, inputs=inputs.signature(), written=written
+                inputs.frame,
+                status,
+                outputs=outputs,
+                inputs=inputs.signature(),
+                written=written,
+                files={path: written[role] for role, path in files},
             )
             summary.done.append(inputs.frame)
             progress.advance()
@@ -1240,6 +1467,8 @@ def _run(
                 while len(writes) >= job.queue:
                     done, _ = wait(writes, return_when=FIRST_COMPLETED)
                     finish(done)
+                if not write.videos:
+                    manifest.claim(inputs.frame)
                 writes[writers.submit(write, inputs.frame, result)] = inputs
                 finish({f for f in writes if f.done()})
             for frame in missing_places:  # after the last frame found

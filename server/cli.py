@@ -869,6 +869,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
         readers=keys.readers,
         writers=keys.writers,
         fps=keys.fps,
+        # A flag only: a job file that always replaced files would take, from every
+        # later run, the refusal that keeps other files there.
+        force=bool(args.force),
     )
     quiet = keys.quiet
     if "profile" in settings and args.profile is None:  # the job file's: errors name it
@@ -1280,6 +1283,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--fps",
         help="frame rate of a video output, a number or a fraction such as 30000/1001 "
         "(default: the input video's, else 24)",
+    )
+    batch.add_argument(
+        "--force",
+        action="store_true",
+        default=None,
+        help="replace existing output files that no batch into their folder wrote (or that "
+        "changed since); without it such files refuse the job",
     )
     batch.add_argument("--readers", type=int, help="decoding threads (default 2)")
     batch.add_argument("--writers", type=int, help="encoding threads (default 2)")

@@ -161,7 +161,10 @@ def frames_on_disk(source: str) -> dict[int, Path]:
         found: dict[int, Path] = {}
         for item in _listing(source, path):
             match = _LAST_NUMBER.search(item.stem)
-            if item.is_file() and item.suffix.lower() in READ_EXTENSIONS and match:
+            # Hidden files are no frames: macOS's ._ companions on a copied drive,
+            # another writer's temporaries (.name.<random>.png).
+            hidden = item.name.startswith(".")
+            if not hidden and item.is_file() and item.suffix.lower() in READ_EXTENSIONS and match:
                 number = int(match.group(1))
                 if number in found:
                     raise InputError(

@@ -67,6 +67,7 @@ def test_compose_and_split_round_trip(rng: np.random.Generator) -> None:
     with pytest.raises(InputError, match="do not fit layout"):
         compose(views[:7], layout)
 
+
 def test_quilt_names() -> None:
     layout = AtlasLayout(5, 9, 10, 20, 45, 0.75)
     assert quilt_path(Path("out/quilt.png"), layout) == Path("out/quilt_qs5x9a0.75.png")

@@ -116,6 +116,15 @@ def test_frames_on_disk_and_missing(tmp_path: Path) -> None:
         frames_on_disk(str(tmp_path))  # a directory: c_01.png and c_0001.png collide
     found, missing = resolve(str(tmp_path / "c_####.png"), [1, 2, 3, 4])
     assert sorted(found) == [1, 2, 4] and missing == [3]
+    # Hidden files in a folder are no frames (macOS's ._ companions, temporaries).
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    for name in ("c_0001.png", "c_0002.png", "._c_0001.png", ".c_0003.1a2b3c4d5e6f.png"):
+        (folder / name).write_bytes(b"x")
+    assert {n: p.name for n, p in frames_on_disk(str(folder)).items()} == {
+        1: "c_0001.png",
+        2: "c_0002.png",
+    }
 
 
 # -- real batch runs ------------------------------------------------------------------------------
@@ -431,7 +440,11 @@ def _signal_once_recorded(
     deadline = time.monotonic() + 120
     try:
         while time.monotonic() < deadline and process.poll() is None:
-            if journal.exists() and journal.read_bytes().count(b'"record"') >= records:
+            # Frames recorded written (into a video: encoded), not only claimed.
+            made = journal.read_bytes().count(b'"status": "done"') if journal.exists() else 0
+            if journal.exists():
+                made += journal.read_bytes().count(b'"status": "encoded"')
+            if made >= records:
                 break
             time.sleep(0.02)
         assert process.poll() is None, "the job ended before it could be interrupted"
@@ -465,7 +478,11 @@ def test_batch_renders_skips_and_redoes(shot: Path, tmp_path: Path) -> None:
     panels[2].unlink()
     assert _summary(_batch(shot, tmp_path)) == (1, 5, 0), "a lost output is redone"
     panels[3].write_bytes(panels[3].read_bytes()[:100])
-    assert _summary(_batch(shot, tmp_path)) == (1, 5, 0), "an output cut short is redone"
+    # Not as written: someone's (cut short here, or graded), replaced only when told.
+    refused = _batch(shot, tmp_path)
+    assert refused.returncode == 2 and "would replace a file that no batch" in refused.stderr
+    assert f"({panels[3]}); move them" in refused.stderr and len(panels[3].read_bytes()) == 100
+    assert _summary(_batch(shot, tmp_path, "--force")) == (1, 5, 0), "redone when told"
     assert io.read_color(panels[3]).shape == (180, 320, 3)
     changed = _batch(shot, tmp_path, "--disparity", 8)
     assert _summary(changed) == (6, 0, 0), "changed parameters redo every frame"
@@ -763,6 +780,42 @@ def test_a_journal_line_cut_short_by_a_kill_is_passed_over(tmp_path: Path) -> No
     assert not journal.exists()
 
 
+def test_a_journal_write_that_fails_is_an_input_error_and_spoils_no_later_record(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A full disk while a record is journaled: named as such, the journal closes without
+    a second error, and the record after it, written once there is room, is read back."""
+    import errno
+
+    manifest = _manifest(tmp_path)
+    manifest.record(1, "done")  # type: ignore[attr-defined]
+    journal = manifest._journal  # type: ignore[attr-defined]
+    real_write = journal.write
+
+    def half_then_full(data: bytes) -> int:
+        real_write(data[: len(data) // 2])  # what reached the disk before it filled
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(manifest, "_journal", _Wrapped(journal, half_then_full))
+    with pytest.raises(InputError, match=r"lentimux-manifest\.journal: cannot write: No space"):
+        manifest.record(2, "done")  # type: ignore[attr-defined]
+    monkeypatch.setattr(manifest, "_journal", journal)
+    manifest.record(3, "done")  # type: ignore[attr-defined]
+    manifest.close()  # type: ignore[attr-defined]
+    again = _manifest(tmp_path)  # as the next run reads it back
+    assert sorted(again.frames) == ["1", "3"]  # type: ignore[attr-defined]
+
+
+class _Wrapped:
+    """A file whose write is replaced; every other attribute is the file's."""
+
+    def __init__(self, file: object, write: object) -> None:
+        self._file, self.write = file, write
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._file, name)
+
+
 def test_resume_after_sigkill_loses_nothing(tmp_path: Path) -> None:
     frames = 16
     source = tmp_path / "src"
@@ -794,7 +847,7 @@ def test_resume_after_sigkill_loses_nothing(tmp_path: Path) -> None:
     deadline = time.monotonic() + 120
     try:
         while time.monotonic() < deadline and process.poll() is None:
-            if journal.exists() and journal.read_bytes().count(b'"record"') >= 3:
+            if journal.exists() and journal.read_bytes().count(b'"status": "done"') >= 3:
                 break
             time.sleep(0.02)
         process.send_signal(signal.SIGKILL)
@@ -1317,17 +1370,92 @@ def test_panel_and_atlas_cannot_share_files(shot: Path, tmp_path: Path) -> None:
     assert not list((tmp_path / "out").glob("panel_*"))
 
 
-def test_a_damaged_manifest_costs_rerendering_only(shot: Path, tmp_path: Path) -> None:
+def test_a_damaged_manifest_is_kept_aside_and_its_frames_rendered_again(
+    shot: Path, tmp_path: Path
+) -> None:
     manifest = tmp_path / "lentimux-manifest.json"
-    for body in ('{"frames": {"1": "done"}}', '{"frames": {"x": {"status": "done"}}}', "[1]"):
+    bodies = {
+        '{"frames": {"1": "done"}}': "1 of its 1 frame records unreadable",
+        '{"frames": {"x": {"status": "done"}}}': "1 of its 1 frame records unreadable",
+        "[1]": "not a lentimux manifest",
+        '{"frames": [1]}': "its frames are not a table",
+        '{"frames": {"1": {"status": "do': "not JSON from line 1, cut short or overwritten",
+    }
+    for body, why in bodies.items():
+        for panel in tmp_path.glob("panel_*.png"):
+            panel.unlink()
         manifest.write_text(body)
         done = _batch(shot, tmp_path, "--frames", "1-2")
         assert done.returncode == 0, done.stderr
         assert _summary(done) == (2, 0, 0), f"{body}: both frames rendered again, none skipped"
+        assert f"lentimux-manifest.json: damaged ({why}); kept as " in done.stderr, done.stderr
+        assert (tmp_path / "lentimux-manifest.json.damaged").read_text() == body
+    # With outputs there that nothing now vouches for: refused, saying why, unless told.
+    manifest.write_text("[1]")
+    before = {panel: panel.read_bytes() for panel in tmp_path.glob("panel_*.png")}
+    refused = _batch(shot, tmp_path, "--frames", "1-2")
+    assert refused.returncode == 2
+    assert (
+        "would replace 2 files" in refused.stderr
+        and "is damaged (not a lentimux manifest)" in refused.stderr
+    )
+    assert {panel: panel.read_bytes() for panel in before} == before
+    assert manifest.read_text() == "[1]", "the damaged manifest stays until a run replaces it"
+    assert _summary(_batch(shot, tmp_path, "--frames", "1-2", "--force")) == (2, 0, 0)
     manifest.unlink()
     manifest.mkdir()
     refused = _batch(shot, tmp_path / "", "--frames", "1")
     assert refused.returncode == 2 and "lentimux-manifest.json: is not a file" in refused.stderr
+
+
+def test_a_manifest_of_a_later_format_is_refused(shot: Path, tmp_path: Path) -> None:
+    assert _summary(_batch(shot, tmp_path, "--frames", "1")) == (1, 0, 0)
+    manifest = tmp_path / "lentimux-manifest.json"
+    body = json.loads(manifest.read_text())
+    assert body["format"] == 1
+    body.update({"format": 2, "lentimux": "9.0"})
+    manifest.write_text(json.dumps(body))
+    refused = _batch(shot, tmp_path, "--frames", "1")
+    assert refused.returncode == 2
+    assert "written by lentimux 9.0 in manifest format 2; this lentimux" in refused.stderr
+    assert json.loads(manifest.read_text()) == body
+
+
+def test_files_no_batch_wrote_are_not_replaced_unless_told(shot: Path, tmp_path: Path) -> None:
+    """Another program's files at the outputs' names, or ours changed since (a graded
+    copy), refuse the job before anything is rendered or recorded; --force replaces them."""
+    for number in (1, 2, 3, 4):
+        (tmp_path / f"panel_{number:04d}.png").write_bytes(b"precious %d" % number)
+    refused = _batch(shot, tmp_path, "--frames", "1-6")
+    assert refused.returncode == 2
+    assert "would replace 4 files that no batch into this folder wrote" in refused.stderr
+    assert f"({tmp_path / 'panel_0001.png'}, " in refused.stderr and "and 1 more)" in refused.stderr
+    assert [(tmp_path / f"panel_{n:04d}.png").read_bytes() for n in (1, 2, 3, 4)] == [
+        b"precious %d" % n for n in (1, 2, 3, 4)
+    ]
+    assert not (tmp_path / "lentimux-manifest.json").exists(), "nothing recorded"
+    assert not (tmp_path / "panel_0005.png").exists(), "nothing rendered"
+    forced = _batch(shot, tmp_path, "--frames", "1-6", "--force")
+    assert forced.returncode == 0 and _summary(forced) == (6, 0, 0), forced.stderr
+    # Ours now: a rerun of other settings replaces them without being told.
+    assert _summary(_batch(shot, tmp_path, "--frames", "1-6", "--disparity", 3)) == (6, 0, 0)
+    # One graded since: the job refuses to render over it; the others' frames are done.
+    graded = tmp_path / "panel_0002.png"
+    io.write_image(graded, np.zeros((4, 4, 3), np.uint8))
+    refused = _batch(shot, tmp_path, "--frames", "1-6", "--disparity", 3)
+    assert refused.returncode == 2 and "would replace a file that no batch" in refused.stderr
+    assert io.read_color(graded).shape == (4, 4, 3)
+    # A video at the output's name, not one a batch wrote: the same.
+    video = tmp_path / "v"
+    video.mkdir()
+    (video / "panel.mkv").write_bytes(b"someone's video")
+    into_video = _batch(shot, video, "--frames", "1-2", panel="panel.mkv")
+    assert into_video.returncode == 2 and "would replace a file" in into_video.stderr
+    assert (video / "panel.mkv").read_bytes() == b"someone's video"
+    (video / "panel.mkv").unlink()
+    assert _batch(shot, video, "--frames", "1-2", panel="panel.mkv").returncode == 0
+    again = _batch(shot, video, "--frames", "1-2", "--disparity", 3, panel="panel.mkv")
+    assert again.returncode == 0, "a video the batch wrote is its own to replace"
 
 
 def test_a_second_run_into_the_same_folder_is_refused(shot: Path, tmp_path: Path) -> None:
