@@ -312,7 +312,7 @@ def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
             count = reader.count()
         finally:
             reader.close()
-        # In decoding order, however --frames lists them: a video is read forwards.
+        # In order, however --frames lists them: a video is read forwards.
         wanted = sorted(job.frames) if job.frames is not None else list(range(1, count + 1))
         present = [FrameInputs(n, {"packed": video}) for n in wanted if 1 <= n <= count]
         _check_range(job, [inputs.frame for inputs in present], len(wanted) - len(present))
@@ -962,6 +962,20 @@ class Progress:
                 flush=True,
             )
 
+    def around(self, log: Callable[[str], None]) -> Callable[[str], None]:
+        """``log`` for while the bar is shown: the bar cleared for the line, then redrawn
+        below it (a line written over a bar's would run on from it)."""
+        if self.bar is None:
+            return log
+
+        def logged(message: str) -> None:
+            assert self.bar is not None
+            self.bar.clear()
+            log(message)
+            self.bar.refresh()
+
+        return logged
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
@@ -1123,9 +1137,11 @@ def _run_locked(
     if not whole_video:  # a video is rendered whole each run anyway
         _note_other_settings(manifest.manifests[0], todo, decided_by, log)
     progress = Progress(len(todo), quiet)
+    log = progress.around(log)
     started = time.monotonic()
     try:
-        _pipeline(job, profile, todo, manifest, summary, progress, log)
+        shot_size = _shot_size(frames)
+        _pipeline(job, profile, todo, manifest, summary, progress, log, shot_size)
     except StopBatch as stop:
         summary.stopped = str(stop)
     except KeyboardInterrupt:
@@ -1198,15 +1214,68 @@ def _remove_stale_temporaries(job: BatchJob) -> None:
             leftover.unlink(missing_ok=True)
 
 
+@dataclass(frozen=True)
+class ShotSize:
+    """The size of a shot's image files: a frame of another size is a bad frame (a
+    stray file, most likely), named with both sizes."""
+
+    width: int
+    height: int
+    example: Path  # a frame of that size, to name
+
+    def check(self, inputs: FrameInputs) -> None:
+        path = _picture_file(inputs)
+        if path is None:
+            return
+        width, height = io.image_size(path)
+        if (width, height) != (self.width, self.height):
+            raise InputError(
+                f"{path}: is {width}x{height}, the shot's frames {self.width}x{self.height} "
+                f"(as {self.example.name} is)"
+            )
+
+
+def _picture_file(inputs: FrameInputs) -> Path | None:
+    """The file that holds a frame's picture (a depth map may be of another size)."""
+    for role in ("color", "packed", "declipse"):
+        if role in inputs.paths:
+            return inputs.paths[role]
+    return None
+
+
+def _shot_size(frames: list[FrameInputs]) -> ShotSize | None:
+    """The size most of the shot's first, middle and last frames have (the first's where
+    they all differ); None for a video, or where none can be read (each then fails on
+    its own)."""
+    middle = frames[len(frames) // 2 : len(frames) // 2 + 1]
+    picks = {inputs.frame: inputs for inputs in frames[:1] + middle + frames[-1:]}
+    found: list[ShotSize] = []
+    for inputs in picks.values():
+        path = _picture_file(inputs)
+        if path is None:
+            return None
+        try:
+            found.append(ShotSize(*io.image_size(path), path))
+        except InputError:
+            continue
+    if not found:
+        return None
+    sizes = [(size.width, size.height) for size in found]
+    return max(found, key=lambda size: sizes.count((size.width, size.height)))
+
+
 class _Reader:
     """Decodes one frame: from image files, or in order from a 2D+Z video."""
 
-    def __init__(self, job: BatchJob, profile: Profile) -> None:
+    def __init__(self, job: BatchJob, profile: Profile, shot_size: ShotSize | None = None) -> None:
         self.job, self.spec = job, job.options.depth_spec(profile)
         video = job.packed is not None and is_video(job.packed)
         self.video = PackedVideoReader(Path(str(job.packed))) if video else None
+        self.shot_size = shot_size
 
     def __call__(self, inputs: FrameInputs) -> LoadedFrame:
+        if self.shot_size is not None:
+            self.shot_size.check(inputs)
         if self.video is not None:
             # Split as a --packed image is, its WOWvx header read and its row blanked.
             image = self.video.read(inputs.frame)
@@ -1286,6 +1355,7 @@ def _pipeline(
     summary: BatchSummary,
     progress: Progress,
     log: Callable[[str], None],
+    shot_size: ShotSize | None = None,
 ) -> None:
     def fail(frame: int, error: BaseException, wrote: bool = False) -> None:
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
@@ -1298,10 +1368,11 @@ def _pipeline(
         )
         manifest.record_failure(frame, reason, outputs_untouched=not wrote, written=written)
         log(f"batch: frame {frame} failed: {reason}")
+        progress.advance()  # a frame dealt with: the bar ends full either way
         if job.on_error == "stop":
             raise StopBatch(f"frame {frame}: {reason}")
 
-    read = _Reader(job, profile)
+    read = _Reader(job, profile, shot_size)
     rate = read.video.rate if read.video is not None else None
     if job.fps is not None:  # as a rational, as containers keep rates: 30000/1001 exactly
         rate = Fraction(job.fps).limit_denominator(FPS_DENOMINATOR)
@@ -1368,8 +1439,6 @@ def _run(
                 f"first frame {video_depth[0]} is: rounded to 8 bits (write images to keep more)"
             )
 
-    sizes: dict[tuple[int, int], int] = {}  # frame size -> the first frame of that size
-
     def finish(done: set[Future[list[str]]]) -> None:
         """Record these finished writes, every one of them (in frame order), even when one
         failed under --on-error stop: that stop is raised once all are recorded."""
@@ -1433,15 +1502,6 @@ def _run(
                     writers.submit(write.hold, missing_places.pop(0))
                 try:
                     loaded = future.result()
-                    size = (loaded.frame.width, loaded.frame.height)
-                    if size not in sizes:
-                        if sizes:  # each frame still fills the views; a stray one, likely
-                            width, height = next(iter(sizes))
-                            log(
-                                f"batch: note: frame {inputs.frame} is {size[0]}x{size[1]}, "
-                                f"frame {sizes[width, height]} {width}x{height}"
-                            )
-                        sizes[size] = inputs.frame
                     settings = job.options.synthesis(profile, loaded)
                     note = job.options.header_note(loaded, settings)
                     if note is not None and note not in said:

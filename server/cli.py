@@ -10,6 +10,7 @@ import argparse
 import itertools
 import json
 import re
+import shlex
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import replace
@@ -628,9 +629,12 @@ def cmd_sample(args: argparse.Namespace) -> int:
         progress.close()
         where = args.directory
         print(f"{args.frames} frames: {where}/color_%04d.png and {where}/depth_%04d.png")
+        color_pattern, depth_pattern = (
+            shlex.quote(f"{where}/{n}_%04d.png") for n in ("color", "depth")
+        )
         print(
-            f"try: mkdir -p out && lentimux batch --color {where}/color_%04d.png "
-            f"--depth {where}/depth_%04d.png -o out/panel_%04d.png"
+            f"try: mkdir -p out && lentimux batch --color {color_pattern} "
+            f"--depth {depth_pattern} -o out/panel_%04d.png"
         )
         return EXIT_OK
     scene = make_scene(args.scene, width, height)
@@ -660,7 +664,8 @@ def cmd_sample(args: argparse.Namespace) -> int:
         f"colour: {color_path}\ndepth:  {depth_path}\nexact views: {len(exact)} x view_0001_NN.png"
     )
     print(
-        f"try: lentimux render --color {color_path} --depth {depth_path} -o panel.png --atlas quilt.png"
+        f"try: lentimux render --color {shlex.quote(str(color_path))} "
+        f"--depth {shlex.quote(str(depth_path))} -o panel.png --atlas quilt.png"
     )
     return EXIT_OK
 
@@ -838,6 +843,14 @@ def cmd_batch(args: argparse.Namespace) -> int:
         if value is not None
     }
     if any(key in flags for key in BATCH_INPUT_KEYS):  # other inputs: the job file's go
+        dropped = [key for key in BATCH_INPUT_KEYS if key in settings]
+        given = [key for key in ("color", "depth") if key in flags]
+        if dropped and len(given) == 1:  # told here: the pair's other half was the file's
+            other = "depth" if given == ["color"] else "color"
+            raise InputError(
+                f"{args.job}: --{given[0]} replaces the job file's inputs "
+                f"({', '.join(dropped)}); give --{other} too"
+            )
         settings = {key: value for key, value in settings.items() if key not in BATCH_INPUT_KEYS}
     merged = {**settings, **flags}  # flags override the job file
     options = parse_options(
@@ -900,8 +913,11 @@ def cmd_batch(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     summary = run_batch(job, quiet=quiet)
     if not quiet or summary.failed or summary.interrupted:
+        # Into a video that was then not written, no frame is done: they went nowhere.
+        unkept = summary.whole_video and bool(summary.interrupted or summary.stopped)
+        done = f"{len(summary.done)} rendered, not kept" if unkept else f"{len(summary.done)} done"
         print(
-            f"batch: {len(summary.done)} done, {len(summary.skipped)} skipped, {len(summary.failed)} failed "
+            f"batch: {done}, {len(summary.skipped)} skipped, {len(summary.failed)} failed "
             f"in {summary.seconds:.1f} s"
             + (f" ({summary.fps:.2f} frames/s)" if summary.done else ""),
             file=sys.stderr,
@@ -935,10 +951,17 @@ def cmd_batch(args: argparse.Namespace) -> int:
 def _read_job_file(path: Path) -> dict[str, object]:
     """A batch job file's settings, checked on their own (so errors name the file), with
     relative paths made relative to the file, the way a shot's job lives beside its frames."""
+    from renderer.io import READ_EXTENSIONS
     from renderer.profiles import read_toml
     from server.batch import JOB_PATH_KEYS, JobSettings
     from server.options import RenderOptions, option_named
+    from server.sequences import is_video
 
+    if path.suffix.lower() in READ_EXTENSIONS or is_video(str(path)):
+        raise InputError(
+            f"{path}: is a frame, not a TOML job file; give frames with --color and --depth, "
+            "or --packed"
+        )
     settings: dict[str, object] = read_toml(path, "job file")
     unknown = sorted(
         set(settings) - set(RenderOptions.model_fields) - set(JobSettings.model_fields)

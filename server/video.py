@@ -2,7 +2,8 @@
 
 Input: one stream whose frames hold the image on the left and the depth
 (grey, white = near) on the right, as ``--packed`` image frames do. Frames
-are numbered from 1 in decoding order and read sequentially.
+are numbered from 1 in presentation order (as a player shows them) and read
+sequentially.
 
 Output: FFV1 in Matroska, lossless RGB, 8 bits a channel or 16 (as its first
 frame is), written as archives of FFV1 are (RFC 9043): version 3, every frame

@@ -354,25 +354,15 @@ def test_outputs_png_at_fast_settings_tiff_and_exr(shot: Path, tmp_path: Path) -
     np.testing.assert_allclose(exr, srgb_to_linear(png / 255.0), atol=1e-3)
 
 
-def test_progress_lines_a_bar_on_a_terminal_and_quiet(shot: Path, tmp_path: Path) -> None:
+def _on_a_terminal(args: list[object]) -> tuple[int, str]:
+    """Run ``lentimux`` with its stderr a terminal 100 columns wide: (exit code, what it showed)."""
     import fcntl
     import pty
     import struct
     import termios
 
-    (tmp_path / "a").mkdir()
-    logged = _batch(shot, tmp_path / "a")
-    assert logged.returncode == 0, logged.stderr
-    assert re.search(r"batch: 6/6 frames, [\d.]+ frames/s, ETA 0 s", logged.stderr), logged.stderr
-    (tmp_path / "q").mkdir()
-    quiet = _batch(shot, tmp_path / "q", "--quiet")
-    assert quiet.returncode == 0 and quiet.stderr == "", quiet.stderr
-    # On a terminal: tqdm's bar, and no log lines.
-    (tmp_path / "t").mkdir()
     leader, follower = pty.openpty()
     fcntl.ioctl(follower, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
-    args = ["batch", "--color", shot / "color_%04d.png", "--depth", shot / "depth_####.png"]
-    args += ["-o", tmp_path / "t" / "panel_%04d.png", "--profile", shot / "small.toml"]
     process = subprocess.Popen(
         [sys.executable, "-m", "server.cli", *map(str, args)],
         cwd=REPO,
@@ -394,10 +384,37 @@ def test_progress_lines_a_bar_on_a_terminal_and_quiet(shot: Path, tmp_path: Path
     finally:
         os.close(leader)
         process.wait(120)
-    text = seen.decode(errors="replace")
-    assert process.returncode == 0, text
+    return process.returncode, seen.decode(errors="replace")
+
+
+def test_progress_lines_a_bar_on_a_terminal_and_quiet(shot: Path, tmp_path: Path) -> None:
+    (tmp_path / "a").mkdir()
+    logged = _batch(shot, tmp_path / "a")
+    assert logged.returncode == 0, logged.stderr
+    assert re.search(r"batch: 6/6 frames, [\d.]+ frames/s, ETA 0 s", logged.stderr), logged.stderr
+    (tmp_path / "q").mkdir()
+    quiet = _batch(shot, tmp_path / "q", "--quiet")
+    assert quiet.returncode == 0 and quiet.stderr == "", quiet.stderr
+    # On a terminal: tqdm's bar, and no log lines.
+    (tmp_path / "t").mkdir()
+    args = ["batch", "--color", shot / "color_%04d.png", "--depth", shot / "depth_####.png"]
+    args += ["-o", tmp_path / "t" / "panel_%04d.png", "--profile", shot / "small.toml"]
+    returncode, text = _on_a_terminal(args)
+    assert returncode == 0, text
     assert "100%" in text and "6/6" in text and "frame/s" in text, text
     assert "frames/s, ETA" not in text, "a bar, not log lines"
+    # A frame that fails: its line on a line of its own, not run on from the bar's, and
+    # the bar still ends full.
+    broken = tmp_path / "broken"
+    shutil.copytree(shot, broken)
+    (broken / "color_0003.png").write_bytes(b"not a png")
+    (tmp_path / "f").mkdir()
+    args = ["batch", "--color", broken / "color_%04d.png", "--depth", broken / "depth_####.png"]
+    args += ["-o", tmp_path / "f" / "panel_%04d.png", "--profile", shot / "small.toml"]
+    returncode, text = _on_a_terminal([*args, "--on-error", "skip"])
+    assert returncode == 2, text
+    assert re.search(r"(^|[\r\n])batch: frame 3 failed: ", text), text
+    assert "6/6" in text, text
 
 
 def test_a_profile_from_profiles_dir(shot: Path, tmp_path: Path) -> None:
@@ -648,10 +665,13 @@ def test_a_frame_missing_from_one_input_names_the_file(shot: Path, tmp_path: Pat
     assert f"frame 4: missing depth file {frames / 'depth_0004.png'}" in done.stderr
 
 
-def test_a_frame_of_another_size_is_noted(shot: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("stray", [1, 3])
+def test_a_frame_of_another_size_is_a_bad_frame(shot: Path, tmp_path: Path, stray: int) -> None:
+    """A stray file, most likely: named with both sizes, whichever frame it is (the shot's
+    size is that of most of its first, middle and last frames)."""
     frames = tmp_path / "shot"
     shutil.copytree(shot, frames)
-    for name in ("color_0003.png", "depth_0003.png"):
+    for name in (f"color_{stray:04d}.png", f"depth_{stray:04d}.png"):
         image = io.read_color(frames / name) if name.startswith("color") else None
         if image is not None:
             io.write_image(frames / name, image[:, : image.shape[1] // 2].copy())
@@ -659,9 +679,15 @@ def test_a_frame_of_another_size_is_noted(shot: Path, tmp_path: Path) -> None:
             depth = io.read_depth(frames / name).values
             io.write_image(frames / name, depth[:, : depth.shape[1] // 2].astype(np.uint16), 16)
     (tmp_path / "out").mkdir()
-    done = _batch(frames, tmp_path / "out", "--frames", "1-4")
-    assert done.returncode == 0 and _summary(done) == (4, 0, 0), done.stderr
-    assert "batch: note: frame 3 is 80x90, frame 1 160x90" in done.stderr
+    done = _batch(frames, tmp_path / "out", "--frames", "1-6", "--on-error", "skip")
+    assert done.returncode == 2 and _summary(done) == (5, 0, 1), done.stderr
+    example = "color_0004.png" if stray == 1 else "color_0001.png"  # the middle, or the first
+    assert (
+        f"batch: frame {stray} failed: {frames / f'color_{stray:04d}.png'}: is 80x90, "
+        f"the shot's frames 160x90 (as {example} is)"
+    ) in done.stderr
+    stopped = _batch(frames, tmp_path / "out", "--frames", "1-6")
+    assert stopped.returncode == 2 and "is 80x90" in stopped.stderr
 
 
 def test_bad_frames_stop_or_skip(shot: Path, tmp_path: Path) -> None:
@@ -719,6 +745,16 @@ def test_job_file(shot: Path, tmp_path: Path) -> None:
     instead = lentimux("batch", job, "--packed", packed, "-o", tmp_path / "from_packed/p_%04d.png")
     assert instead.returncode == 0, instead.stderr
     assert len(list((tmp_path / "from_packed").glob("p_*.png"))) == 3
+    half = lentimux("batch", job, "--color", shot / "color_####.png")
+    assert (
+        half.returncode == 2
+        and (f"{job}: --color replaces the job file's inputs (color, depth); give --depth too")
+        in half.stderr
+    )
+    frame = lentimux("batch", shot / "color_0001.png")
+    assert (
+        frame.returncode == 2 and "color_0001.png: is a frame, not a TOML job file" in frame.stderr
+    )
     (tmp_path / "bad.toml").write_text('colour = "x"\n')
     refused = lentimux("batch", tmp_path / "bad.toml")
     assert refused.returncode == 2 and "unknown setting(s) colour" in refused.stderr
@@ -1794,6 +1830,7 @@ def test_an_interrupted_video_job_claims_no_frame(tmp_path: Path) -> None:
     returncode, errors = _signal_once_recorded(args, journal, signal.SIGINT)
     assert returncode == 130, errors
     assert "no video was written" in errors and not out.exists()
+    assert re.search(r"batch: \d+ rendered, not kept, 0 skipped", errors), errors
     statuses = {r["status"] for r in json.loads(manifest.read_text())["frames"].values()}
     assert statuses and "done" not in statuses, statuses
 
