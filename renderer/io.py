@@ -147,7 +147,7 @@ def _window_problem(spec: oiio.ImageSpec) -> str | None:
 
 def _exr_parts(inp: oiio.ImageInput) -> list[list[str]]:
     """The channel names of every part (subimage) of an open EXR, in order."""
-    parts = []
+    parts: list[list[str]] = []
     while inp.seek_subimage(len(parts), 0):
         parts.append(list(inp.spec().channelnames))
     inp.seek_subimage(0, 0)
@@ -369,8 +369,8 @@ def read_depth(path: str | os.PathLike[str], channel: str | None = None) -> Dept
             index = parts[holders[0]].index(channel)
             values = _read_channels(inp, path, index, index + 1, holders[0])[:, :, 0]
         elif fmt == "openexr" and len(parts) > 1:
-            found = [(i, _named_depth_channel(path, part)) for i, part in enumerate(parts)]
-            found = [(i, index) for i, index in found if index is not None]
+            named = [(i, _named_depth_channel(path, part)) for i, part in enumerate(parts)]
+            found = [(i, index) for i, index in named if index is not None]
             if not found:
                 raise InputError(
                     f"{path}: no depth channel (Z or *.Z) in any of its {len(parts)} parts "
