@@ -10,7 +10,7 @@ from __future__ import annotations
 import asyncio
 import secrets
 import time
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from concurrent.futures import Future
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -32,6 +32,7 @@ from prometheus_client import (
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, parse_options_header
 from starlette.requests import ClientDisconnect
+from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from renderer import __version__, io
@@ -56,6 +57,7 @@ from renderer.profiles import (
     profile_to_toml,
 )
 from renderer.resources import configs_dir
+from renderer.views import PANEL_ONLY_METHODS
 from server.errors import (
     ERROR_RESPONSES,
     ServiceError,
@@ -73,7 +75,7 @@ from server.options import (
     parse_options,
 )
 from server.settings import ServerSettings
-from server.worker import RenderWorker
+from server.worker import QueueFull, RenderWorker, Reservation
 
 OUTPUTS = ("panel", "atlas")
 FORMATS = ("png", "tiff", "exr")
@@ -93,7 +95,7 @@ class Metrics:
         )
         self.render_seconds = Histogram(
             "lentimux_render_seconds",
-            "Time in the render worker per job",
+            "Time in the render worker per job that ran (done or failed, renders and patterns)",
             registry=self.registry,
             buckets=(0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30),
         )
@@ -110,6 +112,7 @@ class Metrics:
         for outcome in ("done", "failed", "skipped"):
             self.jobs.labels(outcome)  # listed at 0 from the start
         worker.on_outcome = lambda outcome: self.jobs.labels(outcome).inc()
+        worker.on_job_seconds = self.render_seconds.observe
         self.gl = Info("lentimux_gl", "GL renderer of the render worker", registry=self.registry)
 
 
@@ -120,8 +123,21 @@ class CountRequests:
     client's disconnect while it waits for its render job.
     """
 
-    def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
-        self.app, self.metrics = app, metrics
+    def __init__(self, app: ASGIApp, metrics: Metrics, routes: Callable[[], list[Any]]) -> None:
+        self.app, self.metrics, self.routes = app, metrics, routes
+
+    def _route_path(self, scope: Scope) -> str:
+        """The route a request went to, or would have: one refused before routing (a
+        body declared over the limit) is counted under the route it asked for."""
+        route = scope.get("route")
+        if route is not None:
+            return str(route.path)
+        for candidate in self.routes():
+            match, _ = candidate.matches(scope)
+            if match == Match.FULL and hasattr(candidate, "path"):
+                return str(candidate.path)
+        # Starlette's own routes (the docs, /openapi.json) leave only their endpoint.
+        return str(scope.get("path")) if "endpoint" in scope else "unmatched"
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -156,11 +172,7 @@ class CountRequests:
             status = response.status_code
             await response(scope, receive, send)
         finally:
-            # FastAPI's routes leave themselves in the scope; Starlette's own (the docs,
-            # /openapi.json) only their endpoint, on paths without parameters.
-            route = scope.get("route")
-            matched = scope.get("path") if "endpoint" in scope else "unmatched"
-            path = getattr(route, "path", matched)
+            path = self._route_path(scope)
             method = scope.get("method", "")
             # A client may send any word as a method: each would be a series of its own.
             method = method if method in HTTP_METHODS else "other"
@@ -269,14 +281,20 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.state.settings, app.state.worker, app.state.metrics = settings, worker, metrics
     install_error_handlers(app)
 
-    app.add_middleware(CountRequests, metrics=metrics)
+    # The last added runs first: the counter sees every answer, the body limit's too.
     app.add_middleware(
         BodyLimit, limit=settings.max_upload_bytes, idle_s=settings.upload_idle_timeout_s
     )
-    app.include_router(_render_router(settings, worker, metrics))
-    app.include_router(_profiles_router(settings))
-    app.include_router(_patterns_router(settings, worker))
-    app.include_router(_ops_router(worker, metrics))
+    routers = [
+        _render_router(settings, worker, metrics),
+        _profiles_router(settings),
+        _patterns_router(settings, worker),
+        _ops_router(worker, metrics),
+    ]
+    routes = [route for router in routers for route in router.routes]
+    app.add_middleware(CountRequests, metrics=metrics, routes=lambda: routes)
+    for router in routers:
+        app.include_router(router)
     return app
 
 
@@ -421,14 +439,22 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
                 f"unknown query parameter(s) {', '.join(sorted(request.query_params))}: "
                 "render options are form fields",
             )
-        if worker.saturated:  # said before the upload is read and decoded, not after
+        try:  # a place held before the upload is read and decoded, not after
+            place = worker.reserve()
+        except QueueFull:
             # The body left unread, the connection cannot carry another request.
             raise ServiceError(
                 503,
                 "queue_full",
                 "the render queue is full; retry shortly",
                 {"Connection": "close"},
-            )
+            ) from None
+        try:
+            return await _render(request, place)
+        finally:
+            place.release()  # refused, or gone, before its job took the place
+
+    async def _render(request: Request, place: Reservation) -> Response:
         started = time.perf_counter()
         files, fields = await _read_form(request)
         output = fields.pop("output", "panel")
@@ -472,6 +498,14 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
             settings.max_pixels,
             options.packed_halves,
         )
+        limit = worker.gl_info.get("max_texture_size")
+        frame = loaded.frame
+        if limit and max(frame.width, frame.height) > limit:  # named, and never queued
+            field = next(name for name in ("color", "packed", "declipse") if name in files)
+            raise InputError(
+                f"{field}: image of {frame.width}x{frame.height} exceeds the GL texture limit "
+                f"of {limit} pixels"
+            )
         synthesis = options.synthesis(profile, loaded)
         options.check_render(synthesis, loaded.frame, atlas=output == "atlas")
         layout = options.layout(profile, synthesis, loaded.frame)
@@ -498,9 +532,8 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
             return result, time.perf_counter() - begin
 
         result, render_seconds = await _await_job(
-            request, worker.submit(job), settings.request_timeout_s
+            request, worker.submit(job, place), settings.request_timeout_s
         )
-        metrics.render_seconds.observe(render_seconds)
         rendered = time.perf_counter()
         image = result.panel if output == "panel" else result.atlas
         body = await run_in_threadpool(encode, image, image_format, bit_depth, result.srgb)
@@ -510,9 +543,12 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
             "X-Lentimux-Profile": profile.name,
             "X-Lentimux-Views": str(synthesis.views),
             "X-Lentimux-Method": synthesis.method,
-            "X-Lentimux-Quilt": f"{quilt.columns}x{quilt.rows}",
-            "X-Lentimux-Tile": f"{quilt.tile_width}x{quilt.tile_height}",
-            "X-Lentimux-Quilt-Suffix": quilt.suffix,
+        }
+        if synthesis.method not in PANEL_ONLY_METHODS:  # direct draws no quilt to describe
+            headers["X-Lentimux-Quilt"] = f"{quilt.columns}x{quilt.rows}"
+            headers["X-Lentimux-Tile"] = f"{quilt.tile_width}x{quilt.tile_height}"
+            headers["X-Lentimux-Quilt-Suffix"] = quilt.suffix
+        headers |= {
             "X-Lentimux-GL-Renderer": worker.gl_renderer,
             "X-Lentimux-Decode-Ms": f"{(decoded - started) * 1000:.1f}",
             "X-Lentimux-Render-Ms": f"{render_seconds * 1000:.1f}",

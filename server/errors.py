@@ -92,6 +92,8 @@ def response_for(exc: BaseException) -> JSONResponse:
     while isinstance(exc, BaseExceptionGroup) and exc.exceptions:
         exc = exc.exceptions[0]
     if isinstance(exc, ServiceError):
+        if exc.status == 500:  # the server's own trouble (its profile folder): the operator's
+            log.error("%s: %s", exc.code, exc.detail)
         return error_response(exc.status, exc.code, exc.detail, exc.headers)
     for kind, status, code in ERROR_TABLE:
         if isinstance(exc, kind):

@@ -2,7 +2,9 @@
 
 Requests submit a job (a function of the :class:`Renderer`) and await its
 future. A full queue refuses at once (:class:`QueueFull`) instead of piling
-up; a job whose future was cancelled (timeout, client gone) is skipped, and
+up; a request that must first read and decode its upload reserves its place
+before it does (:meth:`RenderWorker.reserve`), so that the uploads being read
+count against the queue too and a burst is refused before it is in memory; a job whose future was cancelled (timeout, client gone) is skipped, and
 gives its place in the queue back at once; a job that raises hands the
 exception to its caller and the worker goes on.
 """
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import queue
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any
@@ -25,6 +28,25 @@ class QueueFull(Exception):
     """The render queue holds ``queue_size`` jobs already."""
 
 
+class Reservation:
+    """A place in the queue held for a job not yet submitted (see RenderWorker.reserve):
+    taken by :meth:`RenderWorker.submit`, or given back by :meth:`release`."""
+
+    def __init__(self, worker: RenderWorker) -> None:
+        self._worker: RenderWorker | None = worker
+
+    def take(self) -> bool:
+        """Whether the place was still held (and is now the job's)."""
+        worker, self._worker = self._worker, None
+        return worker is not None
+
+    def release(self) -> None:
+        """Give the place back unless a job took it. Safe to call twice."""
+        worker, self._worker = self._worker, None
+        if worker is not None:
+            worker._give_back()
+
+
 class RenderWorker:
     def __init__(self, queue_size: int, device: int | None = None) -> None:
         # The queue holds futures; their jobs (and the frames those hold) are in
@@ -34,6 +56,7 @@ class RenderWorker:
         self._jobs: queue.Queue[Future[Any] | None] = queue.Queue()
         self._queue_size = queue_size
         self._waiting: dict[Future[Any], Job] = {}
+        self._reserved = 0  # places held by requests still reading their uploads
         self._device = device
         self._started = threading.Event()
         self._startup_error: BaseException | None = None
@@ -44,6 +67,8 @@ class RenderWorker:
         # Told each job's outcome on the worker's thread: "done", "failed", or "skipped"
         # (cancelled before it ran). The app counts them for /metrics.
         self.on_outcome: Callable[[str], None] = lambda _outcome: None
+        # Told the seconds each job that ran took, done or failed, on the worker's thread.
+        self.on_job_seconds: Callable[[float], None] = lambda _seconds: None
         # submit's check and put, against stop's drain, and the waiting jobs; re-entrant,
         # as a job that stop() cancels forgets itself (_forget) under the same lock.
         self._door = threading.RLock()
@@ -73,23 +98,47 @@ class RenderWorker:
                 if job is None or not future.set_running_or_notify_cancel():
                     self.on_outcome("skipped")  # abandoned while waiting
                     continue
+                began = time.perf_counter()
                 try:
                     result = job(renderer)
                 except BaseException as exc:  # the caller maps it; the worker goes on
+                    self.on_job_seconds(time.perf_counter() - began)
                     self.on_outcome("failed")
                     future.set_exception(exc)
                 else:
+                    self.on_job_seconds(time.perf_counter() - began)
                     self.on_outcome("done")
                     future.set_result(result)
         finally:
             renderer.close()
 
-    def submit(self, job: Job) -> Future[Any]:
-        future: Future[Any] = Future()
+    def reserve(self) -> Reservation:
+        """Hold a place in the queue for a job to be submitted once its input is read;
+        QueueFull where none is free (the queued jobs and the places held fill it)."""
         with self._door:
             if self._stopping or not self.alive:
                 raise GPUError("the render worker is not running")
-            if len(self._waiting) >= self._queue_size:
+            if self.saturated:
+                raise QueueFull("the render queue is full; retry shortly")
+            self._reserved += 1
+            return Reservation(self)
+
+    def _give_back(self) -> None:
+        with self._door:
+            self._reserved -= 1
+
+    def submit(self, job: Job, reservation: Reservation | None = None) -> Future[Any]:
+        """Queue ``job`` in the place ``reservation`` holds, or in a free one."""
+        future: Future[Any] = Future()
+        with self._door:
+            if self._stopping or not self.alive:
+                if reservation is not None:
+                    reservation.release()
+                raise GPUError("the render worker is not running")
+            held = reservation is not None and reservation.take()
+            if held:
+                self._reserved -= 1
+            elif self.saturated:
                 raise QueueFull("the render queue is full; retry shortly")
             self._waiting[future] = job
             self._jobs.put_nowait(future)
@@ -113,7 +162,8 @@ class RenderWorker:
 
     @property
     def saturated(self) -> bool:
-        return len(self._waiting) >= self._queue_size
+        """No place free: the jobs queued and the places held for uploads fill the queue."""
+        return len(self._waiting) + self._reserved >= self._queue_size
 
     def stop(self, running_for: float = 30.0) -> None:
         """Cancel the jobs still queued (their callers are answered as cancelled, and

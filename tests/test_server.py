@@ -112,6 +112,14 @@ def test_render_panel_png(
         assert float(response.headers[f"x-lentimux-{stage}-ms"]) >= 0.0
     panel = _decode(response.content, ".png", tmp_path)
     assert panel.shape == (180, 320, 3) and panel.dtype == np.uint8
+    # direct draws no quilt: no quilt to describe.
+    direct = _render(
+        client, {"color": frame_files["color"], "depth": frame_files["depth"]}, method="direct"
+    )
+    assert direct.status_code == 200 and direct.headers["x-lentimux-method"] == "direct"
+    assert not {"x-lentimux-quilt", "x-lentimux-tile", "x-lentimux-quilt-suffix"} & set(
+        direct.headers
+    )
 
 
 def _library_render(
@@ -643,6 +651,37 @@ def test_a_job_cancelled_while_queued_gives_its_place_back_at_once() -> None:
             assert worker.saturated
         late.result(10)
         assert rendered == ["stayed", "late"] and worker.depth == 0
+    finally:
+        worker.stop()
+
+
+def test_places_held_for_uploads_count_against_the_queue() -> None:
+    """A request reserves its place before it reads its upload: a burst of uploads is
+    refused before it is in memory, not after each is decoded."""
+    from server.worker import QueueFull
+
+    worker = RenderWorker(queue_size=2)
+    worker.start()
+    try:
+        with _worker_held(worker):
+            first, second = worker.reserve(), worker.reserve()
+            assert worker.saturated and worker.depth == 0, "held, not queued"
+            with pytest.raises(QueueFull):
+                worker.reserve()
+            with pytest.raises(QueueFull):
+                worker.submit(lambda _renderer: None)  # no place of its own
+            queued = worker.submit(lambda _renderer: "rendered", first)  # in its own place
+            assert worker.depth == 1 and worker.saturated
+            second.release()
+            second.release()  # twice: given back once
+            assert not worker.saturated
+            first.release()  # taken by its job: nothing to give back
+            assert worker.depth == 1 and not worker.saturated
+            third = worker.reserve()
+            assert worker.saturated
+        assert queued.result(10) == "rendered"
+        third.release()
+        assert not worker.saturated
     finally:
         worker.stop()
 

@@ -272,6 +272,8 @@ def test_concurrent_clients_get_their_own_frames_and_memory_stays_flat(server: S
 def test_a_client_that_gives_up_leaves_no_work_behind(server: Server, tmp_path: Path) -> None:
     """A request whose client leaves while it waits in the queue is dropped, not rendered."""
     big, depth_big, small, depth_small = blocker_and_small_frames()
+    with httpx.Client(base_url=server.url, timeout=10.0) as client:
+        gl_renderer = client.get("/readyz").json()["gl_renderer"]
     # The blocker keeps the one render worker busy for seconds: 64 views, a mesh per view.
     blocker_fields = {"method": "mesh", "views": "64"}
     outcome: dict[str, int] = {}
@@ -298,6 +300,7 @@ def test_a_client_that_gives_up_leaves_no_work_behind(server: Server, tmp_path: 
     if finished["blocker"] < gave_up + 0.5:
         # On llvmpipe (CI) the blocker takes seconds; a fast GPU can finish it
         # before the other client has even given up, and then there is nothing to check.
+        assert "llvmpipe" not in gl_renderer, "the blocker ended before the client gave up"
         pytest.skip("the renderer finished the blocking job before the client gave up")
     # The worker's own count of what it did: the blocker ran, the abandoned job did not.
     skipped = 'lentimux_render_jobs_total{outcome="skipped"} 1.0'
@@ -342,11 +345,15 @@ def test_requests_open_when_the_shutdown_grace_ends_are_answered_503(tmp_path: P
             answers[name] = client.post("/v1/render", files=files, data=fields)
 
     with running_server(tmp_path, shutdown_grace_s="1") as server:
-        # The blocker keeps the one render worker busy for seconds: 32 views, a mesh per view.
+        with httpx.Client(base_url=server.url, timeout=10.0) as client:
+            gl_renderer = client.get("/readyz").json()["gl_renderer"]
+        # The blocker keeps the one render worker busy for seconds: 48 views, each a mesh
+        # of 4 million triangles (the grid at twice the frame), ~15 s on llvmpipe; at the
+        # frame's own grid it could end within the grace on a quiet machine.
         blocker = threading.Thread(
             target=post,
             args=("blocker", {"color": ("b.png", big), "depth": ("d.png", depth_big)}),
-            kwargs={"fields": {"method": "mesh", "views": "32"}},
+            kwargs={"fields": {"method": "mesh", "views": "48", "grid": "1920x1080"}},
         )
         blocker.start()
         time.sleep(1.0)  # the blocker is decoded and rendering by now
@@ -355,7 +362,13 @@ def test_requests_open_when_the_shutdown_grace_ends_are_answered_503(tmp_path: P
             args=("queued", {"color": ("s.png", small), "depth": ("d.png", depth_small)}, {}),
         )
         queued.start()
-        time.sleep(0.5)
+        # Queued behind the blocker before the signal: a request whose upload the server
+        # had not begun to read (the render keeps the process busy) would only be closed.
+        deadline = time.monotonic() + 30
+        with httpx.Client(base_url=server.url, timeout=10.0) as client:
+            while "lentimux_queue_depth 1.0" not in client.get("/metrics").text:
+                assert time.monotonic() < deadline, "the second request never queued"
+                time.sleep(0.05)
         server.process.send_signal(signal.SIGTERM)
         blocker.join(120)
         queued.join(120)
@@ -364,6 +377,7 @@ def test_requests_open_when_the_shutdown_grace_ends_are_answered_503(tmp_path: P
     if answers["blocker"].status_code == 200:
         # On llvmpipe (CI) the blocker takes seconds; a fast GPU can finish it
         # within the grace, and then there is nothing to check.
+        assert "llvmpipe" not in gl_renderer, "the blocker ended within the grace on llvmpipe"
         pytest.skip("the renderer finished the blocking job within the shutdown grace")
     for name in ("blocker", "queued"):
         response = answers[name]
@@ -399,4 +413,44 @@ def test_an_upload_that_stops_arriving_is_answered_408_and_let_go(tmp_path: Path
             assert client.get("/readyz").status_code == 200
             metrics = client.get("/metrics").text
         assert 'route="/v1/render",status="408"} 1.0' in metrics, metrics
+        assert "Traceback" not in server.log_text(), server.log_text()[-3000:]
+
+
+def test_an_upload_being_read_holds_its_place_and_every_answer_is_counted(
+    tmp_path: Path,
+) -> None:
+    """With a queue of one, a request still sending its body holds the place: another is
+    refused at once, before its upload is read (a burst is refused before it is in
+    memory); once the first is gone, the place is free. A body declared over the limit,
+    refused before any route sees it, is counted under the route it asked for."""
+    with running_server(tmp_path, queue_size="1") as server:
+        port = int(server.url.rsplit(":", 1)[1])
+        with httpx.Client(base_url=server.url, timeout=10.0) as client:
+            with socket.create_connection(("127.0.0.1", port), timeout=15) as connection:
+                connection.sendall(HALF_UPLOAD)  # and then nothing, for now
+                deadline = time.monotonic() + 10
+                while (ready := client.get("/readyz")).status_code != 503:
+                    assert time.monotonic() < deadline, ready.text
+                    time.sleep(0.05)
+                refused = client.post(
+                    "/v1/render",
+                    files={"packed": ("p.png", b"x" * 100_000)},
+                    data={"profile": "default"},
+                )
+                assert refused.status_code == 503, refused.text
+                assert refused.json()["error"] == "queue_full"
+            deadline = time.monotonic() + 10  # the first client gone: its place given back
+            while client.get("/readyz").status_code != 200:
+                assert time.monotonic() < deadline
+                time.sleep(0.05)
+            with socket.create_connection(("127.0.0.1", port), timeout=15) as connection:
+                connection.sendall(
+                    b"POST /v1/render HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+                    b"Content-Type: multipart/form-data; boundary=XYZ\r\n"
+                    b"Content-Length: 999999999999\r\n\r\n"
+                )
+                assert connection.recv(65536).startswith(b"HTTP/1.1 413 ")
+            metrics = client.get("/metrics").text
+        assert 'route="/v1/render",status="503"} 1.0' in metrics, metrics
+        assert 'route="/v1/render",status="413"} 1.0' in metrics, metrics
         assert "Traceback" not in server.log_text(), server.log_text()[-3000:]
