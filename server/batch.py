@@ -22,6 +22,7 @@ import hashlib
 import json
 import os
 import re
+import shutil
 import sys
 import time
 from collections import deque
@@ -523,17 +524,17 @@ class Manifest:
         # The runs that made the frames, by number (each frame record names its run):
         # what made a frame stays known when later runs, on other versions, skip it.
         self.runs: dict[int, dict[str, Any]] = {}
-        # The video each role was last written as, [size, mtime]: a video is one
-        # file for every frame, so it is vouched for here rather than per frame.
-        self.videos: dict[str, Any] = {}
-        # Every file a run wrote here, by name, as [size, mtime] when written: what
-        # vouches for a file a later job may replace (frame records are replaced by
-        # other jobs into the same folder; the files stay theirs).
+        # Every file a run wrote here (frames' files and videos), by name, as [size,
+        # mtime] when written: what vouches for a file a later job may replace (frame
+        # records are replaced by other jobs into the same folder; the files stay theirs).
         self.files: dict[str, Any] = {}
+        # Names a run is about to write, not yet recorded as written (see claim).
+        self.claims: set[str] = set()
         self._journal_cut = False  # a journal write failed: the next line starts afresh
         self.damaged: str | None = None
-        """Why the manifest there could not be read whole, if it could not: kept beside
+        """Why the manifest there could not be read whole, if it could not: copied aside
         as ``<name>.damaged`` at the first save (see save)."""
+        self._kept_aside = False
         if path.exists() and not path.is_file():
             raise InputError(f"{path}: is not a file; the batch manifest is kept there")
         if path.exists():
@@ -542,22 +543,23 @@ class Manifest:
                 _check_format(path, body)
                 frames, runs = body["frames"], body.get("runs", [])
                 legacy = body.get("versions")  # before runs: one set for the whole manifest
-                videos = body.get("videos", {})
                 self._add_files(body.get("files"))
-            except (ValueError, KeyError, TypeError) as exc:
-                frames, runs, legacy, videos = {}, [], None, {}
+                self._add_claims(body.get("claims"))
+                if "format" not in body:
+                    # Before files were vouched for: the video a run of then wrote here.
+                    outputs = body.get("outputs")
+                    named = outputs.values() if isinstance(outputs, dict) else []
+                    self._add_claims(
+                        [Path(n).name for n in named if isinstance(n, str) and is_video(n)]
+                    )
+            except (ValueError, KeyError, TypeError, AttributeError) as exc:
+                frames, runs, legacy = {}, [], None
                 if isinstance(exc, json.JSONDecodeError):
                     self.damaged = f"not JSON from line {exc.lineno}, cut short or overwritten"
                 elif isinstance(exc, UnicodeDecodeError):
                     self.damaged = "not UTF-8 text"
                 else:
                     self.damaged = "not a lentimux manifest"
-            if isinstance(videos, dict):
-                self.videos = {
-                    role: sig
-                    for role, sig in videos.items()
-                    if isinstance(sig, list) or sig == WRITING
-                }
             # A damaged manifest (or damaged entries) costs re-rendering, never a wrong skip.
             if isinstance(frames, dict):
                 self.frames = {
@@ -578,6 +580,13 @@ class Manifest:
                 for record in self.frames.values():
                     record.setdefault("run", 0)
         replayed = self._replay_journal()
+        # What a run killed while writing claimed: its files, as they are now, are its own
+        # (in place or not: a file there before was one its run was free to replace).
+        for name in sorted(self.claims):
+            signature = _file_signature(self.path.parent / name)
+            if signature is not None:
+                self.files[name] = signature
+        self.claims.clear()
         self.run: dict[str, Any] = {
             # Past every run known or named: a lost entry never lends its number twice.
             "run": max(self.runs.keys() | self._runs_named(), default=0) + 1,
@@ -616,6 +625,9 @@ class Manifest:
                 if "run" in entry:  # the killed run's own line: what made its frames
                     self._add_run(entry["run"])
                     continue
+                if "claim" in entry:  # files it was about to write
+                    self._add_claims(entry["claim"])
+                    continue
                 number, record = entry["frame"], entry["record"]
             except (ValueError, KeyError, TypeError):
                 continue  # a line cut short by the kill: that frame is rendered again
@@ -623,6 +635,10 @@ class Manifest:
                 self.frames[number] = record
                 self._add_files(entry.get("files"))
         return True
+
+    def _add_claims(self, names: object) -> None:
+        if isinstance(names, list):
+            self.claims.update(name for name in names if isinstance(name, str))
 
     def _add_files(self, files: object) -> None:
         """Take in a manifest's or a journal line's files (name -> [size, mtime])."""
@@ -670,48 +686,39 @@ class Manifest:
             and all(sig is not None and written.get(role, sig) == sig for role, sig in now.items())
         )
 
-    def wrote(self, frame: int, role: str, path: Path) -> bool:
-        """Whether the file at ``path`` is, as it is now, the ``role`` output of ``frame``
-        that a run recorded here wrote (or, ``frame`` 0, the role's video)."""
+    def wrote(self, path: Path, frame: int | None = None, role: str | None = None) -> bool:
+        """Whether the file at ``path`` is, as it is now, one a run recorded here wrote:
+        by its name in this folder, or (``frame``, ``role``) as that frame's record has
+        it (a manifest of before the files were kept)."""
         now = _file_signature(path)
-        if frame == 0:
-            return now is not None and self.videos.get(role) in (now, WRITING)
-        here = path.parent.resolve() == self.path.parent.resolve()
-        if now is not None and here and self.files.get(path.name) == now:
+        if now is None:
+            return False
+        if path.parent.resolve() == self.path.parent.resolve() and self.files.get(path.name) == now:
             return True
-        record = self.frames.get(str(frame))
-        if isinstance(record, dict) and record.get("status") == WRITING:
-            return True  # claimed by a run that did not get to record it
+        record = self.frames.get(str(frame)) if frame is not None else None
         for made in (record, record.get("done_before") if isinstance(record, dict) else None):
             written = made.get("written") if isinstance(made, dict) else None
-            if now is not None and isinstance(written, dict) and written.get(role) == now:
+            if isinstance(written, dict) and written.get(role) == now:
                 return True
         return False
 
-    def wrote_video(self, role: str, path: Path) -> None:
-        """The ``role`` video at ``path`` is finished: vouch for it as it is now."""
-        self.videos[role] = _file_signature(path)
+    def wrote_video(self, path: Path) -> None:
+        """The video at ``path`` is finished: vouch for it as it is now."""
+        self.files[path.name] = _file_signature(path)
+        self.claims.discard(path.name)
 
-    def claim(self, frame: int) -> None:
-        """Frame ``frame``'s files are about to be written: recorded first, so that a
-        run killed once they are in place, before its record of them, leaves files
-        the next run knows for its own. The record of the files there before is kept
-        (``done_before``): killed before they are replaced, the frame is still done."""
-        previous = self.frames.get(str(frame))
-        details: dict[str, Any] = {}
-        if isinstance(previous, dict):
-            done = previous if previous.get("status") == "done" else previous.get("done_before")
-            if isinstance(done, dict) and done.get("status") == "done":
-                details["done_before"] = done
-        self.record(frame, WRITING, **details)
+    def claim(self, names: list[str]) -> None:
+        """Files of these names are about to be written here: journaled first, so that a
+        run killed once they are in place, before its record of them, leaves files the
+        next run knows for its own."""
+        self.claims.update(names)
+        self._write_journal({"claim": names})
 
-    def claim_videos(self, roles: list[str]) -> None:
-        """The videos of these roles are about to be put in place (see claim)."""
-        if not roles:
-            return
-        for role in roles:
-            self.videos[role] = WRITING
-        self.save()
+    def claim_videos(self, names: list[str]) -> None:
+        """The videos of these names are about to be put in place (see claim)."""
+        if names:
+            self.claims.update(names)
+            self.save()
 
     def record(
         self,
@@ -734,6 +741,7 @@ class Manifest:
             if signature is not None and path.parent.resolve() == folder
         }
         self.files.update(here)
+        self.claims.difference_update(here)
         if not journal:
             return
         # Folded in once it holds as many records as the manifest does: the manifest
@@ -742,27 +750,33 @@ class Manifest:
         if self._journaled >= max(JOURNAL_FOLD_MIN, len(self.frames) - self._journaled):
             self.save()  # this record with them
             return
+        entry: dict[str, Any] = {"frame": str(frame), "record": record}
+        if here:
+            entry["files"] = here
+        self._write_journal(entry)
+        self._journaled += 1
+
+    def _write_journal(self, entry: dict[str, Any]) -> None:
+        """Append ``entry`` to the journal as one JSON line, on disk before this returns."""
         try:
             if self._journal is None:
                 # Unbuffered: a write that fails (a full disk) leaves nothing behind to
                 # be written again, out of place, when the journal is closed.
                 self._journal = open(self.journal_path, "ab", buffering=0)  # noqa: SIM115
-            entry: dict[str, Any] = {"frame": str(frame), "record": record}
-            if here:
-                entry["files"] = here
             line = json.dumps(entry) + "\n"
             if not self._run_journaled:  # ahead of its first record: a kill keeps both
                 line = json.dumps({"run": self.run}) + "\n" + line
             if self._journal_cut:  # after a line a failed write cut short: a line of its own
                 line = "\n" + line
             self._journal_cut = True
-            self._journal.write(line.encode())
+            data = memoryview(line.encode())
+            while data:  # an unbuffered write may take only part of it
+                data = data[self._journal.write(data) :]
             os.fsync(self._journal.fileno())
             self._journal_cut = False
             self._run_journaled = True  # written: a write that failed writes it again
         except OSError as exc:
             raise InputError(f"{self.journal_path}: cannot write: {exc.strerror}") from None
-        self._journaled += 1
 
     def mark_done(self, status: str) -> None:
         """Every frame recorded as ``status`` is done (the video they went into is written)."""
@@ -778,6 +792,7 @@ class Manifest:
         outputs_untouched: bool,
         journal: bool = True,
         written: dict[str, Any] | None = None,
+        files: dict[Path, Any] | None = None,
     ) -> None:
         """A failed frame. When it failed before anything was written, its outputs are
         still those of the last run that made them: that run's record is kept with it
@@ -792,24 +807,25 @@ class Manifest:
             done = previous if previous.get("status") == "done" else previous.get("done_before")
             if isinstance(done, dict) and done.get("status") == "done":
                 details["done_before"] = done
-        self.record(frame, "failed", journal=journal, **details)
+        self.record(frame, "failed", journal=journal, files=files, **details)
 
     def save(self) -> None:
         """Rewrite the manifest with every record, then drop the journal it now holds."""
         body = {
             **self.header,
-            "videos": self.videos,
             "files": dict(sorted(self.files.items())),
+            "claims": sorted(self.claims),
             "runs": self._runs_in_use(),
             "frames": dict(sorted(self.frames.items(), key=lambda kv: int(kv[0]))),
         }
-        if self.damaged is not None and self.path.is_file():
-            # What little it may still tell of the outputs there is not thrown away.
+        if self.damaged is not None and not self._kept_aside and self.path.is_file():
+            # What little it may still tell of the outputs there is not thrown away;
+            # copied, so that a kill now leaves it in place as well.
             try:
-                os.replace(self.path, self.path.with_name(self.path.name + ".damaged"))
+                shutil.copyfile(self.path, self.path.with_name(self.path.name + ".damaged"))
             except OSError as exc:
                 raise InputError(f"{self.path}: cannot keep aside: {exc.strerror}") from None
-            self.damaged = None
+            self._kept_aside = True
         io.write_text(self.path, json.dumps(body, indent=1))
         # After the manifest is in place: killed in between, the journal is read back
         # over the manifest that already holds it, which changes nothing.
@@ -889,20 +905,25 @@ class Manifests:
         for manifest in self.manifests:
             manifest.mark_done(status)
 
-    def wrote(self, frame: int, role: str, path: Path) -> bool:
-        return any(manifest.wrote(frame, role, path) for manifest in self.manifests)
+    def wrote(self, path: Path, frame: int | None = None, role: str | None = None) -> bool:
+        return any(manifest.wrote(path, frame, role) for manifest in self.manifests)
 
-    def wrote_video(self, role: str, path: Path) -> None:
+    def wrote_video(self, path: Path) -> None:
         for manifest in self.manifests:
-            manifest.wrote_video(role, path)
+            manifest.wrote_video(path)
 
-    def claim(self, frame: int) -> None:
+    def claim(self, paths: list[Path]) -> None:
+        """Claim each file in the manifest of its folder (see Manifest.claim)."""
         for manifest in self.manifests:
-            manifest.claim(frame)
+            folder = manifest.path.parent.resolve()
+            names = [path.name for path in paths if path.parent.resolve() == folder]
+            if names:
+                manifest.claim(names)
 
-    def claim_videos(self, roles: list[str]) -> None:
+    def claim_videos(self, paths: list[Path]) -> None:
         for manifest in self.manifests:
-            manifest.claim_videos(roles)
+            folder = manifest.path.parent.resolve()
+            manifest.claim_videos([p.name for p in paths if p.parent.resolve() == folder])
 
     def record_failure(
         self,
@@ -911,9 +932,10 @@ class Manifests:
         outputs_untouched: bool,
         journal: bool = True,
         written: dict[str, Any] | None = None,
+        files: dict[Path, Any] | None = None,
     ) -> None:
         for manifest in self.manifests:
-            manifest.record_failure(frame, reason, outputs_untouched, journal, written)
+            manifest.record_failure(frame, reason, outputs_untouched, journal, written, files)
 
     def save(self) -> None:
         for manifest in self.manifests:
@@ -1155,8 +1177,6 @@ def _run_locked(
 
 
 FOREIGN_SHOWN = 3  # existing files named when a job refuses to replace them
-WRITING = "writing"
-"""The status of a frame (or a video) whose files a run was about to write."""
 
 
 def _check_foreign_outputs(job: BatchJob, todo: list[FrameInputs], manifest: Manifests) -> None:
@@ -1166,10 +1186,10 @@ def _check_foreign_outputs(job: BatchJob, todo: list[FrameInputs], manifest: Man
     foreign: dict[str, list[Path]] = {}
     for inputs in todo:
         for role, path in _outputs(job, inputs.frame).items():
-            if _is_file(path) and not manifest.wrote(inputs.frame, role, path):
+            if _is_file(path) and not manifest.wrote(path, inputs.frame, role):
                 foreign.setdefault(role, []).append(path)
     for role, path in _video_outputs(job).items():
-        if _is_file(path) and not manifest.wrote(0, role, path):
+        if _is_file(path) and not manifest.wrote(path):
             foreign.setdefault(role, []).append(path)
     for role, paths in foreign.items():
         flag, pattern = ("-o", job.panel) if role == "panel" else ("--atlas", job.atlas)
@@ -1238,8 +1258,8 @@ class ShotSize:
 def _picture_file(inputs: FrameInputs) -> Path | None:
     """The file that holds a frame's picture (a depth map may be of another size)."""
     for role in ("color", "packed", "declipse"):
-        if role in inputs.paths:
-            return inputs.paths[role]
+        if role in inputs.paths:  # a video's frames are all of its size
+            return None if is_video(inputs.paths[role]) else inputs.paths[role]
     return None
 
 
@@ -1361,12 +1381,15 @@ def _pipeline(
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
         summary.failed[frame] = reason
         # Some of its files may be new: those there are this run's, or were vouched for.
-        written = (
-            {role: _file_signature(path) for role, path in _outputs(job, frame).items()}
-            if wrote
-            else None
+        paths = _outputs(job, frame) if wrote else {}
+        written = {role: _file_signature(path) for role, path in paths.items()}
+        manifest.record_failure(
+            frame,
+            reason,
+            outputs_untouched=not wrote,
+            written=written if wrote else None,
+            files={path: written[role] for role, path in paths.items()},
         )
-        manifest.record_failure(frame, reason, outputs_untouched=not wrote, written=written)
         log(f"batch: frame {frame} failed: {reason}")
         progress.advance()  # a frame dealt with: the bar ends full either way
         if job.on_error == "stop":
@@ -1390,12 +1413,12 @@ def _pipeline(
     else:
         complete = not summary.failed or job.on_error == "skip"
         if complete:
-            manifest.claim_videos([role for role, video in write.videos.items() if video.frames])
+            manifest.claim_videos([video.path for video in write.videos.values() if video.frames])
         write.close(complete=complete)
         if complete and write.videos:
-            for role, video in write.videos.items():
+            for video in write.videos.values():
                 if video.frames:  # written: a video of no frame left what was there
-                    manifest.wrote_video(role, video.path)
+                    manifest.wrote_video(video.path)
             manifest.mark_done("encoded")
     finally:
         read.close()
@@ -1527,8 +1550,8 @@ def _run(
                 while len(writes) >= job.queue:
                     done, _ = wait(writes, return_when=FIRST_COMPLETED)
                     finish(done)
-                if not write.videos:
-                    manifest.claim(inputs.frame)
+                if files := list(_outputs(job, inputs.frame).values()):
+                    manifest.claim(files)
                 writes[writers.submit(write, inputs.frame, result)] = inputs
                 finish({f for f in writes if f.done()})
             for frame in missing_places:  # after the last frame found

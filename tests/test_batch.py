@@ -1426,6 +1426,16 @@ def test_a_damaged_manifest_is_kept_aside_and_its_frames_rendered_again(
         assert _summary(done) == (2, 0, 0), f"{body}: both frames rendered again, none skipped"
         assert f"lentimux-manifest.json: damaged ({why}); kept as " in done.stderr, done.stderr
         assert (tmp_path / "lentimux-manifest.json.damaged").read_text() == body
+    # A killed run's journal beside the damaged manifest: folded in, and still told.
+    for panel in tmp_path.glob("panel_*.png"):
+        panel.unlink()
+    manifest.write_text("[1]")
+    record = {"status": "failed", "params": "x", "error": "e"}
+    journal = tmp_path / "lentimux-manifest.journal"
+    journal.write_text(json.dumps({"frame": "9", "record": record}) + "\n")
+    done = _batch(shot, tmp_path, "--frames", "1-2")
+    assert done.returncode == 0 and "damaged (not a lentimux manifest)" in done.stderr, done.stderr
+    assert not journal.exists()
     # With outputs there that nothing now vouches for: refused, saying why, unless told.
     manifest.write_text("[1]")
     before = {panel: panel.read_bytes() for panel in tmp_path.glob("panel_*.png")}
@@ -1442,6 +1452,46 @@ def test_a_damaged_manifest_is_kept_aside_and_its_frames_rendered_again(
     manifest.mkdir()
     refused = _batch(shot, tmp_path / "", "--frames", "1")
     assert refused.returncode == 2 and "lentimux-manifest.json: is not a file" in refused.stderr
+
+
+def test_a_killed_runs_claims_vouch_for_its_own_files_only(tmp_path: Path) -> None:
+    """Claimed, then killed before the record: the next run knows the claimed files, as
+    they are then, for its own; not a file of that frame another job names, and not one
+    changed after."""
+    manifest = _manifest(tmp_path)
+    panel = tmp_path / "p_0002.png"
+    manifest.claim(["p_0002.png"])  # type: ignore[attr-defined]
+    panel.write_bytes(b"rendered")  # renamed into place, then the kill
+    manifest.close()  # type: ignore[attr-defined]
+    other = tmp_path / "q_0002.png"
+    other.write_bytes(b"someone's")
+    after = _manifest(tmp_path)
+    assert after.wrote(panel, 2, "panel")  # type: ignore[attr-defined]
+    assert not after.wrote(other, 2, "panel"), "another name of the same frame"  # type: ignore[attr-defined]
+    after.save()  # type: ignore[attr-defined]
+    saved = json.loads((tmp_path / "lentimux-manifest.json").read_text())
+    assert "p_0002.png" in saved["files"] and saved["claims"] == []
+    os.utime(panel, ns=(1, 1))  # changed since (graded, say)
+    assert not _manifest(tmp_path).wrote(panel, 2, "panel")  # type: ignore[attr-defined]
+
+
+def test_frame_zero_and_videos_in_one_folder_are_their_own(shot: Path, tmp_path: Path) -> None:
+    """A sequence numbered from 0 is rerun with other settings; two videos in one folder
+    take turns; neither is taken for someone else's files."""
+    zero = tmp_path / "zero"
+    zero.mkdir()
+    for number in (0, 1):
+        for kind in ("color", "depth"):
+            shutil.copy(shot / f"{kind}_{number + 1:04d}.png", zero / f"{kind}_{number:04d}.png")
+    shutil.copy(shot / "small.toml", zero / "small.toml")
+    assert _summary(_batch(zero, tmp_path, "--frames", "0-1")) == (2, 0, 0)
+    again = _batch(zero, tmp_path, "--frames", "0-1", "--disparity", 3)
+    assert again.returncode == 0 and _summary(again) == (2, 0, 0), again.stderr
+    videos = tmp_path / "videos"
+    videos.mkdir()
+    for name in ("a.mkv", "b.mkv", "a.mkv"):
+        made = _batch(shot, videos, "--frames", "1-2", panel=name)
+        assert made.returncode == 0, (name, made.stderr)
 
 
 def test_a_manifest_of_a_later_format_is_refused(shot: Path, tmp_path: Path) -> None:
