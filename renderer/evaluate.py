@@ -1,8 +1,8 @@
-"""Judging a depth map or a setting: synthesised views scored against real ones.
+"""Judging a depth map or a setting: synthesized views scored against real ones.
 
 A user has a colour image, its depth, and real images of the same scene from
 other camera positions ``s`` (README, Conventions: ``s`` in [-1, 1], view 0 the
-leftmost camera). The renderer synthesises each of those views from colour +
+leftmost camera). The renderer synthesizes each of those views from colour +
 depth; PSNR and SSIM say how close they come, over all pixels and over the
 pixels the source can show at all (:func:`visible_mask`). Everything here is
 numpy except :func:`synthesize_at`, which drives a :class:`Renderer`.
@@ -273,7 +273,7 @@ def _dilate3x3(mask: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ViewScore:
-    """How close one synthesised view comes to its real image.
+    """How close one synthesized view comes to its real image.
 
     PSNR in dB (``inf``: identical), SSIM in [-1, 1]; ``*_visible`` over the
     pixels of the visible mask (NaN when it selects none).

@@ -1,4 +1,4 @@
-"""Image quality metrics for comparing synthesised views with ground truth.
+"""Image quality metrics for comparing synthesized views with ground truth.
 
 Images are (H, W) or (H, W, C) arrays of uint8, uint16 or float; they are
 compared as float in [0, 1] (see to_float). A mask is an (H, W) bool array

@@ -2,7 +2,7 @@
 
 A scene is a stack of layers defined over *continuous* source coordinates, so
 the view at any camera position can be rendered exactly from the disparity
-model (README, Conventions) instead of being synthesised from pixels. Synthesis
+model (README, Conventions) instead of being synthesized from pixels. Synthesis
 methods are judged against these views.
 
 Conventions (the project's, README, Conventions):

@@ -1,4 +1,4 @@
-"""``lentimux eval``: synthesised views scored against real ones.
+"""``lentimux eval``: synthesized views scored against real ones.
 
 Three inputs (:func:`_eval_mode`): a frame with real views at their camera
 positions, a rectified stereo pair, or a ground-truth scene. The views are
@@ -127,7 +127,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from renderer.metrics import to_float
     from renderer.pipeline import Renderer
     from renderer.profiles import load_profile
-    from renderer.scenes import blurred_depth, camera_positions, make_scene
+    from renderer.scenes import blurred_depth, make_scene
+    from renderer.views import camera_positions
 
     mode = _eval_mode(args)
     gain = EVAL_ERROR_GAIN if args.error_gain is None else args.error_gain
@@ -226,14 +227,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     with Renderer(args.device) as renderer:
         if scene is not None:
-            synthesised = list(renderer.render_views(frame, settings))
+            synthesized = list(renderer.render_views(frame, settings))
         else:
-            synthesised = [synthesize_at(renderer, frame, settings, s) for _, s, _, _ in targets]
+            synthesized = [synthesize_at(renderer, frame, settings, s) for _, s, _, _ in targets]
         gl = renderer.gl_renderer
 
     scores: list[tuple[str, ViewScore, Path | None]] = []
     for (name, s, real, known), synth, error_path in zip(
-        targets, synthesised, error_paths, strict=True
+        targets, synthesized, error_paths, strict=True
     ):
         visible = (
             known
@@ -272,7 +273,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         print(json.dumps(report, indent=2))
         return EXIT_OK
     print(
-        f"eval ({mode}): {len(scores)} view(s) synthesised by {settings.method}, "
+        f"eval ({mode}): {len(scores)} view(s) synthesized by {settings.method}, "
         f"D = {settings.max_disparity:g} px, c = {settings.convergence:g}, on {gl}"
     )
     mean_label = "mean" if len(side) == len(scores) else "mean, s != 0"
@@ -339,7 +340,7 @@ def _eval_notes(args: argparse.Namespace, mode: str) -> list[str]:
 def add_eval_command(commands: argparse._SubParsersAction) -> None:
     evaluate = commands.add_parser(
         "eval",
-        help="score synthesised views against real ones (PSNR, SSIM): judge a depth map or a setting",
+        help="score synthesized views against real ones (PSNR, SSIM): judge a depth map or a setting",
         description="Synthesise the views of real images from colour + depth with the renderer and "
         "score them (PSNR, SSIM; over all pixels and over the pixels the source shows). Inputs: "
         "--color/--depth (or --packed) with one or more --view IMAGE@S; a rectified stereo pair "
@@ -361,7 +362,7 @@ def add_eval_command(commands: argparse._SubParsersAction) -> None:
         "stereo pair (rectified; the right image is the view at S = +1)"
     )
     pair.add_argument("--left", type=Path, help="left image: the colour source")
-    pair.add_argument("--right", type=Path, help="right image: scored against the synthesised view")
+    pair.add_argument("--right", type=Path, help="right image: scored against the synthesized view")
     pair.add_argument(
         "--disparity-map",
         type=Path,
