@@ -196,7 +196,30 @@ def _read_channels(
     window = _display_window(spec) if inp.format_name() == "openexr" else None
     if window is not None:  # overscan: the picture is the display window
         pixels = np.ascontiguousarray(pixels[window])
-    return pixels
+    return _upright(pixels, _orientation(spec))
+
+
+def _orientation(spec: oiio.ImageSpec) -> int:
+    """The file's EXIF/TIFF orientation, 1 (as stored) to 8; 1 where none or nonsense."""
+    value = spec.get_int_attribute("Orientation", 1)
+    return value if 1 <= value <= 8 else 1
+
+
+def _upright(pixels: np.ndarray, orientation: int) -> np.ndarray:
+    """``pixels`` (H, W, C) as a viewer shows them, for an EXIF orientation: a phone's
+    picture stored sideways is rendered upright, as every viewer shows it."""
+    if orientation == 1:
+        return pixels
+    turned = {
+        2: lambda p: p[:, ::-1],  # mirrored left to right
+        3: lambda p: p[::-1, ::-1],  # upside down
+        4: lambda p: p[::-1],  # mirrored top to bottom
+        5: lambda p: p.transpose(1, 0, 2),  # rows stored as columns
+        6: lambda p: np.rot90(p, -1),  # stored a quarter turn anticlockwise
+        7: lambda p: p[::-1, ::-1].transpose(1, 0, 2),
+        8: lambda p: np.rot90(p, 1),  # stored a quarter turn clockwise
+    }[orientation](pixels)
+    return np.ascontiguousarray(turned)
 
 
 def _normalise_dtype(pixels: np.ndarray, path: str | os.PathLike[str]) -> np.ndarray:
@@ -226,6 +249,15 @@ def _rgb_indices(path: str | os.PathLike[str], fmt: str, names: list[str]) -> li
     """
     if fmt == "openexr" and all(c in names for c in "RGB"):
         return [names.index(c) for c in "RGB"]
+    if fmt == "openexr" and ("RY" in names or "BY" in names):
+        raise InputError(
+            f"{path}: a luminance/chroma EXR ({', '.join(names)}) is not read as colour; "
+            "write it as R, G, B"
+        )
+    if fmt == "openexr" and all(name == "Z" or name.endswith(".Z") for name in names):
+        raise InputError(
+            f"{path}: holds depth only ({', '.join(names)}), no colour; give it as --depth"
+        )
     count = len(names)
     if count in (1, 2):
         return [0, 0, 0]
@@ -488,6 +520,8 @@ def image_size(path: str | os.PathLike[str]) -> tuple[int, int]:
         spec = inp.spec()
         if inp.format_name() == "openexr" and _display_window(spec) is not None:
             return int(spec.full_width), int(spec.full_height)
+        if _orientation(spec) >= 5:  # shown a quarter turn from how it is stored
+            return int(spec.height), int(spec.width)
         return int(spec.width), int(spec.height)
     finally:
         inp.close()

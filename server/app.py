@@ -555,7 +555,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metr
             "X-Lentimux-Queue-Ms": f"{(rendered - decoded - render_seconds) * 1000:.1f}",
             "X-Lentimux-Encode-Ms": f"{(finished - rendered) * 1000:.1f}",
         }
-        header_note = options.header_note(loaded, synthesis)
+        header_note = options.header_note(loaded, synthesis, profile)
         # numpy over the lens's phases, once per lens: off the event loop.
         layout_notes = await run_in_threadpool(options.layout_notes, profile, output == "panel")
         notes = [

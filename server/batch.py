@@ -1526,7 +1526,7 @@ def _run(
                 try:
                     loaded = future.result()
                     settings = job.options.synthesis(profile, loaded)
-                    note = job.options.header_note(loaded, settings)
+                    note = job.options.header_note(loaded, settings, profile)
                     if note is not None and note not in said:
                         said.add(note)
                         log(f"batch: note: frame {inputs.frame}: {note}")

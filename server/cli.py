@@ -354,7 +354,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         outputs.append(("atlas", atlas_path, result.atlas, result.srgb))
     # All or none, once the render has succeeded: a failed run writes nothing.
     written = io.write_images([(path, image, None, srgb) for _, path, image, srgb in outputs])
-    header_note = options.header_note(loaded, settings)
+    header_note = options.header_note(loaded, settings, profile)
     if header_note is not None:
         level = "note" if loaded.header is not None and loaded.header.crc_ok else "warning"
         print(f"lentimux: {level}: {args.packed or args.declipse}: {header_note}", file=sys.stderr)

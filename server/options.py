@@ -57,6 +57,10 @@ def flags_as_fields(message: str) -> str:
     return re.sub(r"(?<![\w-])--([a-z][a-z-]*)", field, message)
 
 
+SCREEN_PLANE_KINDS = ("nearness", "farness")
+"""Depth kinds for which a WOWvx header's screen-plane code (a grey level) is a nearness."""
+
+
 class OptionsError(InputError):
     """A render option is missing, unknown or out of range; the message names it."""
 
@@ -192,19 +196,31 @@ class RenderOptions(BaseModel):
             return ["--packed-halves has no effect without --packed or --declipse"]
         return []
 
-    def header_note(self, loaded: LoadedFrame, settings: SynthesisSettings) -> str | None:
+    def header_note(
+        self, loaded: LoadedFrame, settings: SynthesisSettings, profile: Profile
+    ) -> str | None:
         """What a packed frame's WOWvx header did to this render, when it did anything:
         its depth gain and screen plane where no option overrode them, or that it was
         ignored for a bad CRC."""
         if loaded.header is None:
             return None
         if not loaded.header.crc_ok:
-            return "its WOWvx header's CRC does not match; header ignored"
+            return (
+                "its WOWvx header's CRC does not match: its settings are ignored (its row, "
+                "header bits, is still no picture)"
+            )
         claimed = loaded.header.header
         said = []
         if claimed.factor_select and self.disparity is None:
             said.append(f"depth gain {claimed.factor / 64:.0%} (D = {settings.max_disparity:g} px)")
+        kind = self.depth_kind or profile.depth.kind
         if claimed.offset_select and self.convergence is None:
+            if kind not in SCREEN_PLANE_KINDS:
+                ignored = (
+                    "its WOWvx header's screen plane, a code of its grey depth, is ignored "
+                    f"for --depth-kind {kind}"
+                )
+                return ignored + ("; it sets " + " and ".join(said) if said else "")
             said.append(f"screen plane at {claimed.offset_cc} (c = {settings.convergence:.3g})")
         return "its WOWvx header sets " + " and ".join(said) if said else None
 
@@ -236,8 +252,12 @@ class RenderOptions(BaseModel):
         if header is not None and header.crc_ok:
             if header.header.factor_select:
                 disparity = profile.depth.max_disparity * header.header.factor / 64.0
-            if header.header.offset_select:
-                convergence = header.header.offset_cc / 255.0
+            kind = self.depth_kind or profile.depth.kind
+            if header.header.offset_select and kind in SCREEN_PLANE_KINDS:
+                # The code of the screen plane in the grey depth: its nearness is the code's
+                # read as this kind reads codes.
+                code = header.header.offset_cc / 255.0
+                convergence = code if kind == "nearness" else 1.0 - code
         if loaded.max_disparity is not None:
             disparity = loaded.max_disparity
         if loaded.convergence is not None:

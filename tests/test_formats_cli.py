@@ -225,6 +225,19 @@ def test_wowvx_header_sets_gain_and_screen_plane_unless_overridden() -> None:
     assert (overridden.max_disparity, overridden.convergence) == (5.0, 0.7)
     not_claimed = RenderOptions().synthesis(profile, _loaded_with_header(Header(factor=128)))
     assert not_claimed.max_disparity == profile.depth.max_disparity
+    # The screen plane is a grey code: a nearness as the depth kind reads grey codes.
+    farness = RenderOptions(depth_kind="farness")
+    assert farness.synthesis(profile, _loaded_with_header(claimed)).convergence == pytest.approx(
+        1 - 51 / 255
+    )
+    metric = RenderOptions(depth_kind="metric", near=1.0, far=10.0)
+    loaded = _loaded_with_header(claimed)
+    assert metric.synthesis(profile, loaded).convergence == profile.depth.convergence
+    note = metric.header_note(loaded, metric.synthesis(profile, loaded), profile)
+    assert note == (
+        "its WOWvx header's screen plane, a code of its grey depth, is ignored for "
+        "--depth-kind metric; it sets depth gain 200% (D = 48 px)"
+    )
     bad_crc = RenderOptions().synthesis(profile, _loaded_with_header(claimed, corrupt=True))
     assert bad_crc.max_disparity == profile.depth.max_disparity, (
         "a header whose CRC fails is ignored"
@@ -238,7 +251,7 @@ def test_bad_crc_is_reported_and_ignored(tmp_path: Path) -> None:
     io.write_image(tmp_path / "bad.png", frame)
     done = lentimux("render", "--packed", tmp_path / "bad.png", "-o", tmp_path / "p.png")
     assert done.returncode == 0, done.stderr
-    assert "CRC does not match; header ignored" in done.stderr
+    assert "CRC does not match: its settings are ignored" in done.stderr
     good = pack_2dz(color, np.full((180, 320), 0.5), Header(factor=128, factor_select=True))
     io.write_image(tmp_path / "good.png", good)
     told = lentimux("render", "--packed", tmp_path / "good.png", "-o", tmp_path / "q.png")

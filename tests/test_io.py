@@ -343,6 +343,43 @@ def test_exr_overscan_is_cut_to_the_display_window(tmp_path):
     np.testing.assert_array_equal(io.read_color(path)[..., 1], picture)
 
 
+@pytest.mark.parametrize("orientation", range(1, 9))
+def test_a_picture_stored_turned_is_read_upright(tmp_path, orientation):
+    """EXIF/TIFF orientation, as every viewer applies it (the tag's own definitions)."""
+    upright = rand_u8(4, 6, 3)  # as a viewer shows it
+    stored = {  # how a camera stores that picture for each orientation
+        1: upright,
+        2: upright[:, ::-1],
+        3: upright[::-1, ::-1],
+        4: upright[::-1],
+        5: upright.transpose(1, 0, 2),
+        6: np.rot90(upright, 1),
+        7: upright[::-1, ::-1].transpose(1, 0, 2),
+        8: np.rot90(upright, -1),
+    }[orientation]
+    path = tmp_path / "turned.tif"
+    spec = oiio.ImageSpec(stored.shape[1], stored.shape[0], 3, "uint8")
+    spec.attribute("Orientation", orientation)
+    out = oiio.ImageOutput.create(str(path))
+    assert out.open(str(path), spec) and out.write_image(np.ascontiguousarray(stored))
+    out.close()
+    np.testing.assert_array_equal(io.read_color(path), upright)
+    assert io.image_size(path) == (6, 4)
+
+
+def test_exr_colour_that_is_not_rgb_is_refused(tmp_path):
+    half = np.full((2, 3), 0.5, np.float32)
+    chroma = exr_write(tmp_path / "yc.exr", {"Y": half, "RY": half * 0, "BY": half * 0})
+    with pytest.raises(InputError, match=r"yc\.exr: a luminance/chroma EXR \(Y, BY, RY\)"):
+        io.read_color(chroma)
+    depth = exr_write(tmp_path / "z.exr", {"Z": half})
+    with pytest.raises(InputError, match=r"z\.exr: holds depth only \(Z\), no colour"):
+        io.read_color(depth)
+    assert io.read_depth(depth).values[0, 0] == 0.5
+    grey = exr_write(tmp_path / "y.exr", {"Y": half})
+    np.testing.assert_array_equal(io.read_color(grey), np.full((2, 3, 3), 0.5, np.float32))
+
+
 def test_depth_uint32_refused(tmp_path):
     path = oiio_write(tmp_path / "d32.tif", np.uint32([[1, 2]]), "uint")
     with pytest.raises(InputError, match=r"d32\.tif: depth samples are uint32"):
