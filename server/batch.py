@@ -587,6 +587,12 @@ class Manifest:
             if signature is not None:
                 self.files[name] = signature
         self.claims.clear()
+        # A file gone or changed since it was written is vouched for no more.
+        self.files = {
+            name: signature
+            for name, signature in self.files.items()
+            if _file_signature(self.path.parent / name) == signature
+        }
         self.run: dict[str, Any] = {
             # Past every run known or named: a lost entry never lends its number twice.
             "run": max(self.runs.keys() | self._runs_named(), default=0) + 1,
@@ -627,6 +633,10 @@ class Manifest:
                     continue
                 if "claim" in entry:  # files it was about to write
                     self._add_claims(entry["claim"])
+                    continue
+                if "unclaim" in entry:  # ... and then did not (none of them changed)
+                    if isinstance(entry["unclaim"], list):
+                        self.claims.difference_update(entry["unclaim"])
                     continue
                 number, record = entry["frame"], entry["record"]
             except (ValueError, KeyError, TypeError):
@@ -713,6 +723,13 @@ class Manifest:
         next run knows for its own."""
         self.claims.update(names)
         self._write_journal({"claim": names})
+
+    def unclaim(self, names: list[str]) -> None:
+        """The files of these names were not written after all (none of them changed)."""
+        claimed = [name for name in names if name in self.claims]
+        if claimed:
+            self.claims.difference_update(claimed)
+            self._write_journal({"unclaim": claimed})
 
     def claim_videos(self, names: list[str]) -> None:
         """The videos of these names are about to be put in place (see claim)."""
@@ -909,8 +926,17 @@ class Manifests:
         return any(manifest.wrote(path, frame, role) for manifest in self.manifests)
 
     def wrote_video(self, path: Path) -> None:
-        for manifest in self.manifests:
+        for manifest in self._of_folder(path):
             manifest.wrote_video(path)
+
+    def _of_folder(self, path: Path) -> list[Manifest]:
+        folder = path.parent.resolve()
+        return [manifest for manifest in self.manifests if manifest.path.parent.resolve() == folder]
+
+    def unclaim(self, paths: list[Path]) -> None:
+        for path in paths:
+            for manifest in self._of_folder(path):
+                manifest.unclaim([path.name])
 
     def claim(self, paths: list[Path]) -> None:
         """Claim each file in the manifest of its folder (see Manifest.claim)."""
@@ -1380,6 +1406,8 @@ def _pipeline(
     def fail(frame: int, error: BaseException, wrote: bool = False) -> None:
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
         summary.failed[frame] = reason
+        if not wrote:  # none of its files changed: what it claimed it did not write
+            manifest.unclaim(list(_outputs(job, frame).values()))
         # Some of its files may be new: those there are this run's, or were vouched for.
         paths = _outputs(job, frame) if wrote else {}
         written = {role: _file_signature(path) for role, path in paths.items()}

@@ -1494,6 +1494,29 @@ def test_frame_zero_and_videos_in_one_folder_are_their_own(shot: Path, tmp_path:
         assert made.returncode == 0, (name, made.stderr)
 
 
+def test_a_write_that_failed_claims_nothing_and_videos_of_one_name_keep_to_their_folders(
+    shot: Path, tmp_path: Path
+) -> None:
+    # A folder in the way of frame 3: its write fails, changing nothing. A file of the
+    # user's put there afterwards is the user's, not the claim's.
+    (tmp_path / "panel_0003.png").mkdir()
+    failed = _batch(shot, tmp_path, "--frames", "1-4", "--on-error", "skip")
+    assert failed.returncode == 2 and _summary(failed) == (3, 0, 1), failed.stderr
+    (tmp_path / "panel_0003.png").rmdir()
+    (tmp_path / "panel_0003.png").write_bytes(b"mine")
+    refused = _batch(shot, tmp_path, "--frames", "1-4")
+    assert refused.returncode == 2 and "would replace a file" in refused.stderr
+    assert (tmp_path / "panel_0003.png").read_bytes() == b"mine"
+    # Panels and quilts as videos of one name in two folders: each folder's own.
+    panels, quilts = tmp_path / "o", tmp_path / "b"
+    panels.mkdir()
+    quilts.mkdir()
+    two = ("--frames", "1-2", "--atlas", quilts / "shot.mkv")
+    assert _batch(shot, panels, *two, panel="shot.mkv").returncode == 0
+    again = _batch(shot, panels, *two, "--disparity", 3, panel="shot.mkv")
+    assert again.returncode == 0, again.stderr
+
+
 def test_a_manifest_of_a_later_format_is_refused(shot: Path, tmp_path: Path) -> None:
     assert _summary(_batch(shot, tmp_path, "--frames", "1")) == (1, 0, 0)
     manifest = tmp_path / "lentimux-manifest.json"
