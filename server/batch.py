@@ -516,7 +516,7 @@ class Manifest:
         job: BatchJob,
         decided_by: dict[str, Any] | None = None,
     ) -> None:
-        self.path, self.params_hash = path, params_hash
+        self.path, self.params_hash, self.job = path, params_hash, job
         self.journal_path = path.with_name(JOURNAL_NAME)
         self._journal: Any = None  # the open journal, appended to
         self._journaled = 0  # records in the journal, not yet in the manifest
@@ -737,25 +737,19 @@ class Manifest:
             self.claims.update(names)
             self.save()
 
-    def record(
-        self,
-        frame: int,
-        status: str,
-        *,
-        journal: bool = True,
-        files: dict[Path, Any] | None = None,
-        **details: Any,
-    ) -> None:
+    def record(self, frame: int, status: str, *, journal: bool = True, **details: Any) -> None:
         """Record a frame: appended to the journal at once (``journal=False``: kept for
-        the next :meth:`save`, for many records made at once). ``files``: the files it
-        wrote, as written; those in this manifest's folder are vouched for (see wrote)."""
+        the next :meth:`save`, for many records made at once). The files of its
+        ``written`` signatures (by role) that lie in this manifest's folder are vouched
+        for by name (see wrote)."""
         record = {"status": status, "params": self.params_hash, "run": self.run["run"], **details}
         self.frames[str(frame)] = record
         folder = self.path.parent.resolve()
+        written = details.get("written") or {}
         here = {
-            path.name: signature
-            for path, signature in (files or {}).items()
-            if signature is not None and path.parent.resolve() == folder
+            path.name: written[role]
+            for role, path in _outputs(self.job, frame).items()
+            if written.get(role) is not None and path.parent.resolve() == folder
         }
         self.files.update(here)
         self.claims.difference_update(here)
@@ -809,7 +803,6 @@ class Manifest:
         outputs_untouched: bool,
         journal: bool = True,
         written: dict[str, Any] | None = None,
-        files: dict[Path, Any] | None = None,
     ) -> None:
         """A failed frame. When it failed before anything was written, its outputs are
         still those of the last run that made them: that run's record is kept with it
@@ -824,7 +817,7 @@ class Manifest:
             done = previous if previous.get("status") == "done" else previous.get("done_before")
             if isinstance(done, dict) and done.get("status") == "done":
                 details["done_before"] = done
-        self.record(frame, "failed", journal=journal, files=files, **details)
+        self.record(frame, "failed", journal=journal, **details)
 
     def save(self) -> None:
         """Rewrite the manifest with every record, then drop the journal it now holds."""
@@ -958,10 +951,9 @@ class Manifests:
         outputs_untouched: bool,
         journal: bool = True,
         written: dict[str, Any] | None = None,
-        files: dict[Path, Any] | None = None,
     ) -> None:
         for manifest in self.manifests:
-            manifest.record_failure(frame, reason, outputs_untouched, journal, written, files)
+            manifest.record_failure(frame, reason, outputs_untouched, journal, written)
 
     def save(self) -> None:
         for manifest in self.manifests:
@@ -1409,15 +1401,12 @@ def _pipeline(
         if not wrote:  # none of its files changed: what it claimed it did not write
             manifest.unclaim(list(_outputs(job, frame).values()))
         # Some of its files may be new: those there are this run's, or were vouched for.
-        paths = _outputs(job, frame) if wrote else {}
-        written = {role: _file_signature(path) for role, path in paths.items()}
-        manifest.record_failure(
-            frame,
-            reason,
-            outputs_untouched=not wrote,
-            written=written if wrote else None,
-            files={path: written[role] for role, path in paths.items()},
+        written = (
+            {role: _file_signature(path) for role, path in _outputs(job, frame).items()}
+            if wrote
+            else None
         )
+        manifest.record_failure(frame, reason, outputs_untouched=not wrote, written=written)
         log(f"batch: frame {frame} failed: {reason}")
         progress.advance()  # a frame dealt with: the bar ends full either way
         if job.on_error == "stop":
@@ -1511,12 +1500,7 @@ def _run(
             files = _outputs(job, inputs.frame).items()
             written = {role: _file_signature(path) for role, path in files}
             manifest.record(
-                inputs.frame,
-                status,
-                outputs=outputs,
-                inputs=inputs.signature(),
-                written=written,
-                files={path: written[role] for role, path in files},
+                inputs.frame, status, outputs=outputs, inputs=inputs.signature(), written=written
             )
             summary.done.append(inputs.frame)
             progress.advance()

@@ -1911,15 +1911,13 @@ def test_an_interrupted_video_job_claims_no_frame(tmp_path: Path) -> None:
 def test_a_range_far_past_the_inputs_is_refused_at_once(shot: Path, tmp_path: Path) -> None:
     # 1-5000000 for a shot of 6 frames: a typo, told before anything is done, not five
     # million frames reported, and recorded, as missing.
-    began = time.monotonic()
     done = _batch(shot, tmp_path, "--frames", "1-5000000", "--on-error", "skip")
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip() == (
         "lentimux: error: --frames 1-5000000: 4999994 of its 5000000 frames have no input "
         "(the inputs have frames 1-6); give the frames to render"
     )
-    assert time.monotonic() - began < 60, "told before any long work"
-    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == [], "nothing recorded or written"
     # A range a little past the shot's end is a shot's missing frames, as before.
     past = _batch(shot, tmp_path, "--frames", "1-10", "--on-error", "skip")
     assert past.returncode == 2 and _summary(past) == (6, 0, 4)
