@@ -10,7 +10,7 @@ from __future__ import annotations
 import asyncio
 import secrets
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator
 from concurrent.futures import Future
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -123,7 +123,7 @@ class CountRequests:
     client's disconnect while it waits for its render job.
     """
 
-    def __init__(self, app: ASGIApp, metrics: Metrics, routes: Callable[[], list[Any]]) -> None:
+    def __init__(self, app: ASGIApp, metrics: Metrics, routes: list[Any]) -> None:
         self.app, self.metrics, self.routes = app, metrics, routes
 
     def _route_path(self, scope: Scope) -> str:
@@ -132,7 +132,7 @@ class CountRequests:
         route = scope.get("route")
         if route is not None:
             return str(route.path)
-        for candidate in self.routes():
+        for candidate in self.routes:
             match, _ = candidate.matches(scope)
             if match == Match.FULL and hasattr(candidate, "path"):
                 return str(candidate.path)
@@ -286,13 +286,13 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         BodyLimit, limit=settings.max_upload_bytes, idle_s=settings.upload_idle_timeout_s
     )
     routers = [
-        _render_router(settings, worker, metrics),
+        _render_router(settings, worker),
         _profiles_router(settings),
         _patterns_router(settings, worker),
         _ops_router(worker, metrics),
     ]
     routes = [route for router in routers for route in router.routes]
-    app.add_middleware(CountRequests, metrics=metrics, routes=lambda: routes)
+    app.add_middleware(CountRequests, metrics=metrics, routes=routes)
     for router in routers:
         app.include_router(router)
     return app
@@ -399,7 +399,7 @@ def _render_form_schema() -> dict[str, Any]:
     return {"type": "object", "properties": properties}
 
 
-def _render_router(settings: ServerSettings, worker: RenderWorker, metrics: Metrics) -> APIRouter:
+def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
     router = APIRouter(tags=["render"])
 
     @router.post(
