@@ -292,6 +292,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         _ops_router(worker, metrics),
     ]
     routes = [route for router in routers for route in router.routes]
+    app.state.routes = routes  # for the 405 answer's Allow (server.errors)
     app.add_middleware(CountRequests, metrics=metrics, routes=routes)
     for router in routers:
         app.include_router(router)
@@ -874,6 +875,8 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         (``curl --data-binary @visual.json`` sends it as a form). ``replace`` to
         overwrite a user profile of that name (200, as a PUT that replaces; 201 new)."""
         _check_query(request, {"views", "replace"})
+        if "views" in request.query_params:  # read as --views reads it: 9.0 is no count
+            _whole_number("views", request.query_params["views"])
         _profile_name(name)
         if is_shipped(name):
             raise ServiceError(

@@ -13,6 +13,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from renderer.errors import (
     GPUError,
@@ -105,6 +106,17 @@ def response_for(exc: BaseException) -> JSONResponse:
     return error_response(500, "internal", "internal error")
 
 
+def _methods_of(request: Request) -> list[str]:
+    """Every method some route of the request's path answers (Starlette's 405 names only
+    the first route that matched the path; a path may have one route a method)."""
+    methods: set[str] = set()
+    for route in getattr(request.app.state, "routes", []):
+        match, _ = route.matches(request.scope)
+        if match != Match.NONE:
+            methods.update(getattr(route, "methods", None) or ())
+    return sorted(methods)
+
+
 def install_error_handlers(app: FastAPI) -> None:
     async def handle_known(_: Request, exc: Exception) -> JSONResponse:
         return response_for(exc)
@@ -129,10 +141,13 @@ def install_error_handlers(app: FastAPI) -> None:
             problems.append(f"{field}: {item.get('msg', 'invalid')}")
         return error_response(422, "invalid_request", "; ".join(problems))
 
-    async def handle_http(_: Request, exc: Exception) -> JSONResponse:
+    async def handle_http(request: Request, exc: Exception) -> JSONResponse:
         assert isinstance(exc, StarletteHTTPException)
         code = _HTTP_CODES.get(exc.status_code, "http_error")
-        return error_response(exc.status_code, code, str(exc.detail), dict(exc.headers or {}))
+        headers = dict(exc.headers or {})
+        if exc.status_code == 405:
+            headers["Allow"] = ", ".join(_methods_of(request))
+        return error_response(exc.status_code, code, str(exc.detail), headers)
 
     app.add_exception_handler(ServiceError, handle_known)
     app.add_exception_handler(LentimuxError, handle_known)

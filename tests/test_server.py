@@ -291,6 +291,8 @@ def test_option_combinations_are_422_before_any_render(
         assert "unknown query parameter(s) veiw" in _error(typo, 422, "invalid_option")
         bad_views = server.post("/v1/profiles/lkg/from-visual-json?views=0", content=b"{}")
         _error(bad_views, 422, "invalid_request")
+        fraction = server.post("/v1/profiles/lkg/from-visual-json?views=9.0", content=b"{}")
+        assert "views: '9.0' is not a whole number" in _error(fraction, 422, "invalid_option")
         typo_views = server.post("/v1/profiles/lkg/from-visual-json?view=4", content=b"{}")
         assert "unknown query parameter(s) view" in _error(typo_views, 422, "invalid_option")
         twice = server.get("/v1/patterns/views?profile=small&profile=default")
@@ -827,6 +829,19 @@ def test_a_query_parameter_of_the_wrong_type_is_named_as_sent(client: TestClient
     assert detail.startswith("view: "), detail
     views = client.post("/v1/profiles/lkg/from-visual-json?views=zero", content=b"{}")
     assert _error(views, 422, "invalid_request").startswith("views: ")
+
+
+def test_a_method_a_path_does_not_answer_lists_every_one_it_does(client: TestClient) -> None:
+    """405 with Allow naming the methods of every route of the path (RFC 9110 15.5.6),
+    not only the first route's."""
+    for method, path, allowed in (
+        ("OPTIONS", "/v1/profiles/tiny", "DELETE, GET, PUT"),
+        ("POST", "/healthz", "GET, HEAD"),
+        ("DELETE", "/v1/render", "POST"),
+    ):
+        answer = client.request(method, path)
+        _error(answer, 405, "method_not_allowed")
+        assert answer.headers["allow"] == allowed, (method, path)
 
 
 def test_unknown_query_parameters_are_refused(
