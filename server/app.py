@@ -30,6 +30,7 @@ from prometheus_client import (
     generate_latest,
 )
 from starlette.datastructures import UploadFile
+from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.formparsers import MultiPartException, parse_options_header
 from starlette.requests import ClientDisconnect
 from starlette.routing import Match
@@ -716,8 +717,12 @@ async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]
         form = await Request(request.scope, receive).form(
             max_files=len(INPUT_FIELDS), max_fields=64
         )
-    except MultiPartException as exc:
+    except MultiPartException as exc:  # outside an app: the parser's own error
         raise ServiceError(400, "bad_request", f"malformed multipart body: {exc.message}") from None
+    except StarletteHTTPException as exc:  # in an app, Starlette hands it over as a 400
+        if exc.status_code != 400:
+            raise
+        raise ServiceError(400, "bad_request", f"malformed multipart body: {exc.detail}") from None
     if not closed:
         await form.close()
         raise ServiceError(

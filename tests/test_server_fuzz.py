@@ -707,6 +707,19 @@ def test_body_cut_inside_a_file_part_is_400(client: TestClient, blobs: dict[str,
     assert detail == "malformed multipart body: cut short (no closing boundary)"
 
 
+def test_a_malformed_multipart_body_is_named_so(client: TestClient) -> None:
+    for body, content_type, told in (
+        (b"garbage", "multipart/form-data", "Missing boundary in multipart."),
+        (
+            b"--B\r\nContent-Disposition: form-data\r\n\r\nx\r\n--B--\r\n",
+            "multipart/form-data; boundary=B",
+            'The Content-Disposition header field "name" must be provided.',
+        ),
+    ):
+        response = post(client, content=body, headers={"content-type": content_type})
+        assert error_of(response, 400, "bad_request") == f"malformed multipart body: {told}"
+
+
 def test_a_multipart_epilogue_is_no_cut(client: TestClient, blobs: dict[str, bytes]) -> None:
     # RFC 2046 allows text after the closing delimiter; the body is whole.
     boundary = "lentimux-epilogue"
