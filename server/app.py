@@ -72,6 +72,7 @@ from server.options import (
     INPUT_FIELDS,
     OptionsError,
     RenderOptions,
+    check_texture_limit,
     flags_as_fields,
     parse_options,
 )
@@ -500,14 +501,8 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
             settings.max_pixels,
             options.packed_halves,
         )
-        limit = worker.gl_info.get("max_texture_size")
-        frame = loaded.frame
-        if limit and max(frame.width, frame.height) > limit:  # named, and never queued
-            field = next(name for name in ("color", "packed", "declipse") if name in files)
-            raise InputError(
-                f"{field}: image of {frame.width}x{frame.height} exceeds the GL texture limit "
-                f"of {limit} pixels"
-            )
+        field = next(name for name in ("color", "packed", "declipse") if name in files)
+        check_texture_limit(loaded.frame, worker.gl_info.get("max_texture_size"), field)
         synthesis = options.synthesis(profile, loaded)
         options.check_render(synthesis, loaded.frame, atlas=output == "atlas")
         layout = options.layout(profile, synthesis, loaded.frame)

@@ -276,6 +276,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     from renderer.loading import load_frame
     from renderer.pipeline import Renderer
     from renderer.profiles import load_profile
+    from server.options import check_texture_limit
 
     if args.output is None and args.atlas is None and args.two_dz is None:
         raise InputError("output: give -o PANEL, --atlas QUILT and/or --2dz FRAME")
@@ -334,6 +335,8 @@ def cmd_render(args: argparse.Namespace) -> int:
             [args.color, args.depth, args.packed, args.declipse],
         )
     with Renderer(args.device) as renderer:
+        picture = args.color or args.packed or args.declipse
+        check_texture_limit(frame, renderer.info["max_texture_size"], str(picture))
         result = renderer.render(
             frame,
             profile,

@@ -61,6 +61,16 @@ SCREEN_PLANE_KINDS = ("nearness", "farness")
 """Depth kinds for which a WOWvx header's screen-plane code (a grey level) is a nearness."""
 
 
+def check_texture_limit(frame: Frame, limit: int | None, source: str) -> None:
+    """Refuse a frame larger than the GL's textures, naming its ``source`` (a file, a
+    form field): told before any render, where the renderer could name neither."""
+    if limit and max(frame.width, frame.height) > limit:
+        raise InputError(
+            f"{source}: image of {frame.width}x{frame.height} exceeds the GL texture limit "
+            f"of {limit} pixels"
+        )
+
+
 class OptionsError(InputError):
     """A render option is missing, unknown or out of range; the message names it."""
 

@@ -709,3 +709,12 @@ def test_serve_help_lists_every_setting_with_what_it_does() -> None:
         assert f"LENTIMUX_{name.upper()} (" in text, name
         assert field.description, f"{name} has no description to show"
         assert " ".join(field.description.split()) in text, name
+
+
+def test_a_frame_wider_than_the_gl_textures_is_refused_naming_its_file(tmp_path: Path) -> None:
+    color = io.write_image(tmp_path / "wide.png", np.zeros((2, 20000, 3), np.uint8))
+    depth = io.write_image(tmp_path / "wide_d.png", np.zeros((2, 20000), np.uint16), 16)
+    done = lentimux("render", "--color", color, "--depth", depth, "-o", tmp_path / "p.png")
+    assert done.returncode == 2
+    assert f"{color}: image of 20000x2 exceeds the GL texture limit of " in done.stderr
+    assert not (tmp_path / "p.png").exists()

@@ -831,6 +831,18 @@ def test_a_query_parameter_of_the_wrong_type_is_named_as_sent(client: TestClient
     assert _error(views, 422, "invalid_request").startswith("views: ")
 
 
+def test_a_frame_wider_than_the_gl_textures_is_refused_before_it_is_queued(
+    client: TestClient, tmp_path: Path
+) -> None:
+    color = io.write_image(tmp_path / "wide.png", np.zeros((2, 20000, 3), np.uint8))
+    depth = io.write_image(tmp_path / "wide_d.png", np.zeros((2, 20000), np.uint16), 16)
+    response = _render(client, {"color": color.read_bytes(), "depth": depth.read_bytes()})
+    detail = _error(response, 400, "bad_input")
+    assert detail.startswith("color: image of 20000x2 exceeds the GL texture limit of ")
+    metrics = client.get("/metrics").text
+    assert 'lentimux_render_jobs_total{outcome="failed"} 0.0' in metrics, "never queued"
+
+
 def test_a_method_a_path_does_not_answer_lists_every_one_it_does(client: TestClient) -> None:
     """405 with Allow naming the methods of every route of the path (RFC 9110 15.5.6),
     not only the first route's."""
