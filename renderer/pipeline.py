@@ -549,14 +549,17 @@ class Renderer:
     def _raymarch(self, settings: SynthesisSettings, storage: AtlasStorage, source_w: int) -> None:
         layout = storage.layout
         background = self._has_background and settings.holes == "background"
-        # Coarse steps counted in pixels of the view being drawn (steps_per_pixel,
-        # 0.5 by default): finer ones only find features the view is too small to show.
-        scale = layout.tile_width / source_w * settings.steps_per_pixel
+        # Coarse steps counted in pixels of the view being drawn (steps_per_pixel, 0.5 by
+        # default), so per source pixel scaled by the view's width: finer ones only find
+        # features the view is too small to show.
+        steps_per_source_pixel = layout.tile_width / source_w * settings.steps_per_pixel
         # Long searches (large views) start from the local range of their ray,
         # short ones (a panel-sized quilt's small views) are cheaper without.
         ranges = [self._nearness_range] + ([self._background_range] if background else [])
-        local, coarse_steps = _search_shape(settings.max_disparity * scale, ranges)
-        uniforms = self._bind_synthesis_inputs(settings, source_w, scale, background, local)
+        local, coarse_steps = _search_shape(settings.max_disparity * steps_per_source_pixel, ranges)
+        uniforms = self._bind_synthesis_inputs(
+            settings, source_w, steps_per_source_pixel, background, local
+        )
         defines = _synthesis_defines(
             settings,
             background,
@@ -644,7 +647,7 @@ class Renderer:
         self,
         settings: SynthesisSettings,
         source_w: int,
-        steps_per_pixel: float,
+        steps_per_source_pixel: float,
         background: bool,
         local_range: bool = False,
     ) -> dict[str, object]:
@@ -671,7 +674,7 @@ class Renderer:
             "u_inv_source_width": 1.0 / source_w,
             "u_source_height": float(source_h),
             "u_inv_source_height": 1.0 / source_h,
-            "u_steps_per_pixel": steps_per_pixel,
+            "u_steps_per_source_pixel": steps_per_source_pixel,
             "u_nearness_range": self._nearness_range,
             "u_hole_threshold": settings.hole_threshold,
             "u_prefilter_scale": prefilter_step(settings),
@@ -1026,10 +1029,10 @@ class Renderer:
             self._texture("panel", (geometry.width, geometry.height), 4, _GL_DTYPE[bit_depth])
             # The panel's pixels are the views' pixels: search as finely as a
             # panel-wide view would.
-            scale = geometry.width / source_w * settings.steps_per_pixel
+            steps_per_source_pixel = geometry.width / source_w * settings.steps_per_pixel
             # (Binding may first draw the local ranges into their own texture.)
             uniforms = self._bind_synthesis_inputs(
-                settings, source_w, scale, background, local_range=True
+                settings, source_w, steps_per_source_pixel, background, local_range=True
             )
             self._framebuffer("weave", "panel").use()
             # One layout-free weave: only the lens uniforms of weave_uniforms matter here.

@@ -50,7 +50,7 @@
 //   u_max_disparity (D, source px), u_convergence (c),
 //   u_source_width (W px) and u_inv_source_width (1 / W: llvmpipe pays for
 //   every division), u_source_height and u_inv_source_height (H px, 1 / H), u_nearness_range (lo, hi of u_nearness),
-//   u_steps_per_pixel (coarse steps per source pixel of search span),
+//   u_steps_per_source_pixel (coarse steps per source pixel of search span),
 //   u_hole_threshold (px of stretch that make a hole);
 //   with BACKGROUND_LAYER also u_background_color, u_background_color_texels,
 //   u_background_nearness,
@@ -76,7 +76,7 @@ uniform float u_source_width;
 uniform float u_inv_source_width;
 uniform float u_source_height;
 uniform float u_inv_source_height;
-uniform float u_steps_per_pixel;
+uniform float u_steps_per_source_pixel;
 uniform vec2 u_nearness_range;
 uniform float u_hole_threshold;
 uniform float u_prefilter_scale;
@@ -145,7 +145,7 @@ float gap_at(sampler2D depth, vec2 uv, float shift, float n) {
 Hit search_in(sampler2D depth, vec2 uv, float shift, vec2 span) {
     float lo = span.x;
     float hi = max(span.y, span.x);
-    float steps_per_nearness = abs(shift) * u_source_width * u_steps_per_pixel;
+    float steps_per_nearness = abs(shift) * u_source_width * u_steps_per_source_pixel;
 #if LOCAL_RANGE
     if (hi - lo < 1e-6) {  // flat under the whole ray: it meets the surface there
         Hit level;
