@@ -105,6 +105,10 @@ class Metrics:
             "lentimux_queue_depth", "Render jobs waiting", registry=self.registry
         )
         self.queue_depth.set_function(lambda: worker.depth)
+        self.busy = Gauge(
+            "lentimux_render_busy", "1 while the render worker runs a job", registry=self.registry
+        )
+        self.busy.set_function(lambda: int(worker.busy))
         self.jobs = Counter(
             "lentimux_render_jobs",
             "Render jobs by outcome: done, failed, or skipped (cancelled before they ran)",

@@ -57,6 +57,7 @@ class RenderWorker:
         self._queue_size = queue_size
         self._waiting: dict[Future[Any], Job] = {}
         self._reserved = 0  # places held by requests still reading their uploads
+        self.busy = False  # a job is running on the GL thread
         self._device = device
         self._started = threading.Event()
         self._startup_error: BaseException | None = None
@@ -99,13 +100,16 @@ class RenderWorker:
                     self.on_outcome("skipped")  # abandoned while waiting
                     continue
                 began = time.perf_counter()
+                self.busy = True
                 try:
                     result = job(renderer)
                 except BaseException as exc:  # the caller maps it; the worker goes on
+                    self.busy = False
                     self.on_job_seconds(time.perf_counter() - began)
                     self.on_outcome("failed")
                     future.set_exception(exc)
                 else:
+                    self.busy = False
                     self.on_job_seconds(time.perf_counter() - began)
                     self.on_outcome("done")
                     future.set_result(result)

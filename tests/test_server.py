@@ -480,6 +480,16 @@ def test_ops_endpoints(client: TestClient, frame_files: dict[str, bytes]) -> Non
     assert 'lentimux_http_requests_total{method="other",route="unmatched"' in counted
 
 
+def test_the_metrics_say_when_the_worker_is_busy(client: TestClient) -> None:
+    assert "lentimux_render_busy 0.0" in client.get("/metrics").text
+    with _worker_held(client.app.state.worker):
+        assert "lentimux_render_busy 1.0" in client.get("/metrics").text
+    deadline = time.monotonic() + 10
+    while "lentimux_render_busy 0.0" not in client.get("/metrics").text:
+        assert time.monotonic() < deadline, "still busy after the job"
+        time.sleep(0.02)
+
+
 def test_a_render_past_its_time_is_503_and_dropped_unrun(
     tmp_path: Path, frame_files: dict[str, bytes]
 ) -> None:

@@ -269,15 +269,38 @@ def test_concurrent_clients_get_their_own_frames_and_memory_stays_flat(server: S
     assert "Traceback" not in server.log_text(), server.log_text()[-3000:]
 
 
+def wait_busy(client: httpx.Client, deadline: float) -> None:
+    """Until the render worker runs a job (``lentimux_render_busy``)."""
+    while "lentimux_render_busy 1.0" not in client.get("/metrics").text:
+        assert time.monotonic() < deadline, "the render worker never began the job"
+        time.sleep(0.05)
+
+
+def render_request(files: dict[str, tuple[str, bytes]], fields: dict[str, str]) -> bytes:
+    """A whole ``POST /v1/render`` as bytes, for a client that goes away at a moment
+    of the test's choosing."""
+    parts = [
+        f'--XYZ\r\nContent-Disposition: form-data; name="{name}"\r\n\r\n{value}\r\n'.encode()
+        for name, value in fields.items()
+    ]
+    for name, (filename, data) in files.items():
+        head = f'--XYZ\r\nContent-Disposition: form-data; name="{name}"; filename="{filename}"'
+        parts.append(f"{head}\r\n\r\n".encode() + data + b"\r\n")
+    body = b"".join(parts) + b"--XYZ--\r\n"
+    return (
+        "POST /v1/render HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+        "Content-Type: multipart/form-data; boundary=XYZ\r\n"
+        f"Content-Length: {len(body)}\r\n\r\n"
+    ).encode() + body
+
+
 def test_a_client_that_gives_up_leaves_no_work_behind(server: Server, tmp_path: Path) -> None:
     """A request whose client leaves while it waits in the queue is dropped, not rendered."""
     big, depth_big, small, depth_small = blocker_and_small_frames()
-    with httpx.Client(base_url=server.url, timeout=10.0) as client:
-        gl_renderer = client.get("/readyz").json()["gl_renderer"]
-    # The blocker keeps the one render worker busy for seconds: 64 views, a mesh per view.
-    blocker_fields = {"method": "mesh", "views": "64"}
+    # The blocker keeps the one render worker busy for seconds: 32 views, each a mesh of
+    # 4 million triangles (the grid at twice the frame), ~10 s on llvmpipe.
+    blocker_fields = {"method": "mesh", "views": "32", "grid": "1920x1080"}
     outcome: dict[str, int] = {}
-    finished: dict[str, float] = {}
 
     def block() -> None:
         with httpx.Client(base_url=server.url, timeout=httpx.Timeout(120.0)) as client:
@@ -285,23 +308,22 @@ def test_a_client_that_gives_up_leaves_no_work_behind(server: Server, tmp_path: 
             outcome["blocker"] = client.post(
                 "/v1/render", files=files, data=blocker_fields
             ).status_code
-            finished["blocker"] = time.monotonic()
 
     thread = threading.Thread(target=block)
     thread.start()
-    time.sleep(1.0)  # the blocker is decoded and rendering by now
-    with httpx.Client(base_url=server.url, timeout=httpx.Timeout(1.0, connect=5.0)) as client:
-        files = {"color": ("s.png", small), "depth": ("d.png", depth_small)}
-        with pytest.raises(httpx.TimeoutException):
-            client.post("/v1/render", files=files)  # gives up while queued
-        gave_up = time.monotonic()
+    port = int(server.url.rsplit(":", 1)[1])
+    request = render_request({"color": ("s.png", small), "depth": ("d.png", depth_small)}, {})
+    with httpx.Client(base_url=server.url, timeout=10.0) as client:
+        deadline = time.monotonic() + 30
+        wait_busy(client, deadline)  # the blocker is rendering: the next job waits behind it
+        with socket.create_connection(("127.0.0.1", port), timeout=15) as connection:
+            connection.sendall(request)
+            # Gone once its job waits in the queue behind the blocker.
+            while "lentimux_queue_depth 1.0" not in client.get("/metrics").text:
+                assert time.monotonic() < deadline, "the second request never queued"
+                time.sleep(0.05)
     thread.join(120)
     assert outcome.get("blocker") == 200
-    if finished["blocker"] < gave_up + 0.5:
-        # On llvmpipe (CI) the blocker takes seconds; a fast GPU can finish it
-        # before the other client has even given up, and then there is nothing to check.
-        assert "llvmpipe" not in gl_renderer, "the blocker ended before the client gave up"
-        pytest.skip("the renderer finished the blocking job before the client gave up")
     # The worker's own count of what it did: the blocker ran, the abandoned job did not.
     skipped = 'lentimux_render_jobs_total{outcome="skipped"} 1.0'
     with httpx.Client(base_url=server.url, timeout=10.0) as client:
@@ -356,7 +378,8 @@ def test_requests_open_when_the_shutdown_grace_ends_are_answered_503(tmp_path: P
             kwargs={"fields": {"method": "mesh", "views": "48", "grid": "1920x1080"}},
         )
         blocker.start()
-        time.sleep(1.0)  # the blocker is decoded and rendering by now
+        with httpx.Client(base_url=server.url, timeout=10.0) as client:
+            wait_busy(client, time.monotonic() + 30)  # the blocker is rendering
         queued = threading.Thread(
             target=post,
             args=("queued", {"color": ("s.png", small), "depth": ("d.png", depth_small)}, {}),
@@ -374,11 +397,9 @@ def test_requests_open_when_the_shutdown_grace_ends_are_answered_503(tmp_path: P
         queued.join(120)
         server.process.wait(timeout=120)
         log = server.log_text()
-    if answers["blocker"].status_code == 200:
-        # On llvmpipe (CI) the blocker takes seconds; a fast GPU can finish it
-        # within the grace, and then there is nothing to check.
-        assert "llvmpipe" not in gl_renderer, "the blocker ended within the grace on llvmpipe"
-        pytest.skip("the renderer finished the blocking job within the shutdown grace")
+    if "llvmpipe" not in gl_renderer and answers["blocker"].status_code == 200:
+        # A fast GPU can finish the blocker within the grace: nothing to check there.
+        pytest.skip("the GPU finished the blocking job within the shutdown grace")
     for name in ("blocker", "queued"):
         response = answers[name]
         assert response.status_code == 503, (name, response.status_code, response.text)
