@@ -363,6 +363,11 @@ RENDER_HEADERS: dict[str, dict[str, Any]] = {
         ("Encode-Ms", "time encoding the answer"),
         ("Notes", "options that changed nothing, and other notes (only when there are some)"),
     )
+} | {
+    "Content-Disposition": {
+        "description": "a file name for the answer: panel.png, or the quilt's atlas_qsCxRaA.tif",
+        "schema": {"type": "string"},
+    }
 }
 """The headers of a render's answer, for the OpenAPI description."""
 
@@ -545,6 +550,10 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
             "X-Lentimux-Views": str(synthesis.views),
             "X-Lentimux-Method": synthesis.method,
         }
+        # A name to save the answer under (curl -OJ): a quilt's carries its layout, as
+        # `render --atlas` names its file and Looking Glass software reads it.
+        stem = f"atlas{quilt.suffix}" if output == "atlas" else "panel"
+        headers["Content-Disposition"] = f'inline; filename="{stem}{EXTENSIONS[image_format]}"'
         if synthesis.method not in PANEL_ONLY_METHODS:  # direct draws no quilt to describe
             headers["X-Lentimux-Quilt"] = f"{quilt.columns}x{quilt.rows}"
             headers["X-Lentimux-Tile"] = f"{quilt.tile_width}x{quilt.tile_height}"
@@ -1002,7 +1011,11 @@ def _patterns_router(settings: ServerSettings, worker: RenderWorker) -> APIRoute
 
         panel = await _await_job(request, worker.submit(job), settings.request_timeout_s)
         body = await run_in_threadpool(encode, panel, "png", 8)
-        return Response(body, media_type="image/png", headers={"X-Lentimux-Profile": chosen.name})
+        headers = {
+            "X-Lentimux-Profile": chosen.name,
+            "Content-Disposition": f'inline; filename="pattern_{kind}.png"',
+        }
+        return Response(body, media_type="image/png", headers=headers)
 
     return router
 

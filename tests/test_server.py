@@ -107,6 +107,7 @@ def test_render_panel_png(
     assert response.headers["x-lentimux-profile"] == "small"
     assert response.headers["x-lentimux-views"] == "4"
     assert response.headers["x-lentimux-quilt"] == "2x2"
+    assert response.headers["content-disposition"] == 'inline; filename="panel.png"'
     assert "x-lentimux-gl-renderer" in response.headers
     for stage in ("decode", "render", "encode"):
         assert float(response.headers[f"x-lentimux-{stage}-ms"]) >= 0.0
@@ -178,6 +179,11 @@ def test_atlas_in_other_formats(
     )
     assert response.status_code == 200, response.text
     assert response.headers["content-type"] == media
+    # Named as `render --atlas` names the file: the quilt's suffix (2x2 tiles for 4 views).
+    quilt_suffix = response.headers["x-lentimux-quilt-suffix"]
+    assert quilt_suffix.startswith("_qs2x2a")
+    disposition = f'inline; filename="atlas{quilt_suffix}{suffix}"'
+    assert response.headers["content-disposition"] == disposition
     atlas = _decode(response.content, suffix, tmp_path)
     assert atlas.shape == (180, 320, 3)
     # 16 bits asked for and kept: from 16-bit colour, TIFF's codes and EXR's half floats
@@ -774,6 +780,7 @@ def test_patterns_take_a_profile_name_and_the_render_token(
         _error(guarded.get("/v1/patterns/single?view=abc"), 401, "unauthorized")
         shown = guarded.get("/v1/patterns/views?profile=small", headers=bearer)
         assert shown.status_code == 200 and shown.headers["x-lentimux-profile"] == "small"
+        assert shown.headers["content-disposition"] == 'inline; filename="pattern_views.png"'
         for path in (str(tmp_path / "small.toml"), "/etc/nothing.toml"):
             _error(
                 guarded.get("/v1/patterns/views", params={"profile": path}, headers=bearer),
