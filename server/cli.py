@@ -725,19 +725,29 @@ def cmd_profiles(args: argparse.Namespace) -> int:
     if args.name:
         print(profile_to_toml(load_profile(args.name, args.profiles_dir)), end="")
         return EXIT_OK
+    rows: list[tuple[str, ...]] = []
     for name, path in available_profiles(args.profiles_dir).items():
         try:
             profile = load_profile(path)
         except ProfileError as exc:  # listed, so that one bad file hides nothing else
-            print(f"{name:<20} (does not load: {exc})")
+            rows.append((name, f"(does not load: {exc})"))
             continue
         panel = profile.panel
-        print(
-            f"{name:<20} {panel.width}x{panel.height} {panel.subpixel_order} {profile.views.count:>3} views  "
-            # One line a profile, whatever its description holds.
-            f"pitch {profile.lens.pitch:g} slant {profile.lens.tan_slant:.4g}  "
-            f"{' '.join(profile.description.split())}"
+        rows.append(
+            (
+                name,
+                f"{panel.width}x{panel.height} {panel.subpixel_order}",
+                f"{profile.views.count} views",
+                f"pitch {profile.lens.pitch:g} slant {profile.lens.tan_slant:.4g}",
+                # One line a profile, whatever its description holds.
+                " ".join(profile.description.split()),
+            )
         )
+    # Columns as wide as their widest entry, so that a long name shifts them all alike.
+    widths = [max((len(row[i]) for row in rows if len(row) > i + 1), default=0) for i in range(4)]
+    for row in rows:
+        cells = [cell.ljust(width) for cell, width in zip(row[:-1], widths, strict=False)]
+        print("  ".join([*cells, row[-1]]).rstrip())
     if args.profiles_dir.is_dir():
         for path in sorted(args.profiles_dir.glob("*.toml")):
             if is_shipped(path.stem):

@@ -145,6 +145,24 @@ def test_profiles_list_and_show() -> None:
     assert shown.returncode == 0 and "[lens]" in shown.stdout and "pitch = 4.5" in shown.stdout
 
 
+def test_profiles_list_keeps_its_columns_for_long_names(tmp_path: Path) -> None:
+    long_name = "a-profile-name-longer-than-the-others-by-far"
+    (tmp_path / f"{long_name}.toml").write_text("[panel]\nwidth = 320\nheight = 180\n")
+    (tmp_path / "broken.toml").write_text("[lens]\npitch = -3\n")
+    listed = lentimux("profiles", "--profiles-dir", tmp_path)
+    assert listed.returncode == 0, listed.stderr
+    lines = {line.split()[0]: line for line in listed.stdout.splitlines()}
+    assert set(lines) == {long_name, "broken", "default", "alioscopy-8view"}
+    # Every column starts where the longest name's row has it, the broken file's reason too.
+    size_at = len(long_name) + 2
+    assert all(line[size_at - 1] == " " != line[size_at] for line in lines.values())
+    for column in ("views", "pitch"):
+        starts = {line.index(column) for name, line in lines.items() if name != "broken"}
+        assert len(starts) == 1, (column, listed.stdout)
+    assert lines["broken"].index("(does not load") == size_at
+    assert all(line == line.rstrip() for line in lines.values())
+
+
 def test_help_everywhere() -> None:
     for command in ([], ["render"], ["sample"], ["info"], ["profiles"], ["bench"]):
         done = lentimux(*command, "--help")
