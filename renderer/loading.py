@@ -25,6 +25,32 @@ class LoadedFrame:
     """The WOWvx header of a packed 2D+Z frame, when it carries one."""
 
 
+BACKGROUND_IN_FRONT_MARGIN = 1.0 / 32.0
+"""Nearness by which a background layer may lie in front of the picture's surface
+before it counts as in front (eight 8-bit grey codes: noise and rounding)."""
+BACKGROUND_IN_FRONT_SHARE = 0.25
+"""The share of the picture over which a background in front suggests a wrong input."""
+
+
+def background_in_front(frame: Frame) -> float:
+    """The share of the pixels (of those with both depths known) where the background
+    layer lies nearer than the picture's own surface by more than
+    ``BACKGROUND_IN_FRONT_MARGIN``; 0 for a frame without one.
+
+    A Declipse background is what lies behind the picture, so this is near 0 for
+    one; a plain 2D+Z frame read as Declipse takes the bottom of its picture for the
+    background, and where the ground comes nearer down the picture, as it usually
+    does, a large share of it lies in front.
+    """
+    if frame.background_nearness is None:
+        return 0.0
+    ahead = frame.background_nearness - frame.nearness
+    known = np.isfinite(ahead)
+    if not known.any():
+        return 0.0
+    return float(np.count_nonzero(ahead[known] > BACKGROUND_IN_FRONT_MARGIN) / known.sum())
+
+
 def declipse_from_image(
     image: np.ndarray, spec: DepthSpec, source: str, halves: io.PackedHalves = "squeezed"
 ) -> LoadedFrame:

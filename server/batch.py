@@ -45,7 +45,7 @@ from renderer.loading import LoadedFrame, load_frame, packed_from_image
 from renderer.pipeline import Renderer, RenderResult
 from renderer.profiles import FractionFloat, Profile, load_profile
 from renderer.views import PANEL_ONLY_METHODS
-from server.options import RenderOptions
+from server.options import RenderOptions, background_in_front_note
 from server.sequences import (
     canonical_pattern,
     format_frame,
@@ -1457,7 +1457,7 @@ def _run(
     pending: Iterator[FrameInputs] = iter(todo)
     reads: deque[tuple[FrameInputs, Future[LoadedFrame]]] = deque()
     writes: dict[Future[list[str]], FrameInputs] = {}
-    said: set[str] = set()  # header notes already logged (once each, not once a frame)
+    said: set[str] = set()  # frame notes already logged (once each, not once a frame)
     # A video's depth is its first frame's (LosslessVideoWriter): the first frame that
     # renders, as frames are written in order. Frames deeper than it are told, once.
     video_depth: tuple[int, bool] | None = None  # (first frame, holds more than 8 bits)
@@ -1538,10 +1538,14 @@ def _run(
                 try:
                     loaded = future.result()
                     settings = job.options.synthesis(profile, loaded)
-                    note = job.options.header_note(loaded, settings, profile)
-                    if note is not None and note not in said:
-                        said.add(note)
-                        log(f"batch: note: frame {inputs.frame}: {note}")
+                    frame_notes = (
+                        job.options.header_note(loaded, settings, profile),
+                        background_in_front_note(loaded),
+                    )
+                    for note in frame_notes:
+                        if note is not None and note not in said:
+                            said.add(note)
+                            log(f"batch: note: frame {inputs.frame}: {note}")
                     layout = job.options.layout(profile, settings, loaded.frame)
                     result = renderer.render(
                         loaded.frame,

@@ -182,7 +182,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             ("declipse", args.declipse),
         )
         source = {key: str(value) for key, value in inputs if value is not None}
-    for note in options.unused_layer(loaded):
+    for note in options.layer_notes(loaded):
         print(f"lentimux: note: {note}", file=sys.stderr)
     settings = options.synthesis(profile, loaded)
     if scene is not None and settings.color_encoding == "auto":

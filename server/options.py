@@ -18,7 +18,7 @@ from renderer.depth import DepthSpec
 from renderer.errors import InputError, describe_validation
 from renderer.frame import Frame
 from renderer.io import PackedHalves
-from renderer.loading import LoadedFrame
+from renderer.loading import BACKGROUND_IN_FRONT_SHARE, LoadedFrame, background_in_front
 from renderer.profiles import FractionFloat, Profile
 from renderer.views import METHODS, PANEL_ONLY_METHODS, Method, SynthesisSettings, grid_nodes
 
@@ -55,6 +55,18 @@ def flags_as_fields(message: str) -> str:
         return name if known else match.group(0)
 
     return re.sub(r"(?<![\w-])--([a-z][a-z-]*)", field, message)
+
+
+def background_in_front_note(loaded: LoadedFrame) -> str | None:
+    """A note when the frame's background layer lies in front of its picture over much
+    of it (:func:`renderer.loading.background_in_front`): a 2D+Z frame given as Declipse."""
+    if background_in_front(loaded.frame) <= BACKGROUND_IN_FRONT_SHARE:
+        return None
+    return (
+        f"the background layer lies in front of the picture over more than "
+        f"{BACKGROUND_IN_FRONT_SHARE:.0%} of it, where a Declipse background lies behind: "
+        "is this a 2D+Z frame of two halves (--packed)?"
+    )
 
 
 SCREEN_PLANE_KINDS = ("nearness", "farness")
@@ -187,10 +199,13 @@ class RenderOptions(BaseModel):
             f"{views - shown} are rendered and never seen there"
         )
 
-    def unused_layer(self, loaded: LoadedFrame) -> list[str]:
-        """A note when the frame brings a background layer that this render will not read."""
-        note = self.background_layer_note()
-        return [note] if loaded.frame.has_background and note else []
+    def layer_notes(self, loaded: LoadedFrame) -> list[str]:
+        """Notes on the frame's background layer: that this render will not read it, or
+        that it lies in front of the picture (a 2D+Z frame given as Declipse)."""
+        if not loaded.frame.has_background:
+            return []
+        notes = [self.background_layer_note(), background_in_front_note(loaded)]
+        return [note for note in notes if note is not None]
 
     def background_layer_note(self) -> str | None:
         """Why a background layer would go unread with these options (None: it is read)."""

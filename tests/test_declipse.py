@@ -26,6 +26,8 @@ def _declipse(path: Path, height: int = 24, width: int = 32) -> dict[str, np.nda
         "background_color": rng.integers(0, 256, (height, width, 3), dtype=np.uint8),
         "background_depth": rng.integers(0, 256, (height, width), dtype=np.uint8),
     }
+    # The background is what lies behind the picture: never nearer than its surface.
+    layers["background_depth"] = np.minimum(layers["background_depth"], layers["depth"])
     grey = {
         name: np.repeat(layers[name][..., None], 3, axis=2)
         for name in ("depth", "background_depth")
@@ -149,3 +151,43 @@ def test_a_method_that_reads_no_background_layer_says_so(tmp_path: Path) -> None
     assert "note: the background layer is not used by method mrt" in done.stderr
     used = lentimux("render", "--declipse", image, "-o", tmp_path / "q.png")
     assert used.returncode == 0 and "note:" not in used.stderr
+
+
+def test_a_plain_2dz_frame_given_as_declipse_is_noted(tmp_path: Path) -> None:
+    # A 2D+Z frame of a floor coming nearer down the picture: read as Declipse, its
+    # bottom half is taken for the background, nearer than the top half it stands behind.
+    height, width = 48, 32
+    rng = np.random.default_rng(3)
+    color = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
+    floor = np.repeat(np.linspace(0, 255, height).astype(np.uint8)[:, None], width, axis=1)
+    image = tmp_path / "plain_2dz.png"
+    io.write_image(image, np.concatenate([color, np.repeat(floor[..., None], 3, 2)], axis=1))
+    note = "the background layer lies in front of the picture over more than 25% of it"
+
+    done = lentimux("render", "--declipse", image, "--views", 4, "-o", tmp_path / "p.png")
+    assert done.returncode == 0, done.stderr
+    assert f"note: {note}" in done.stderr and "(--packed)?" in done.stderr
+    as_packed = lentimux("render", "--packed", image, "--views", 4, "-o", tmp_path / "q.png")
+    assert as_packed.returncode == 0 and "note:" not in as_packed.stderr
+    with TestClient(create_app(ServerSettings(profiles_dir=tmp_path / "profiles"))) as client:
+        answer = client.post(
+            "/v1/render", files={"declipse": ("f.png", image.read_bytes())}, data={"views": "4"}
+        )
+        assert answer.status_code == 200, answer.text
+        assert note in answer.headers["x-lentimux-notes"]
+        assert "(packed)?" in answer.headers["x-lentimux-notes"]
+    for frame in (1, 2, 3):
+        (tmp_path / f"f_{frame:04d}.png").write_bytes(image.read_bytes())
+    batch = lentimux(
+        "batch",
+        "--declipse",
+        tmp_path / "f_%04d.png",
+        "-o",
+        tmp_path / "o_%04d.png",
+        "--views",
+        4,
+        "--quiet",
+    )
+    assert batch.returncode == 0, batch.stderr
+    # Told once, for the first frame that shows it, not once a frame.
+    assert batch.stderr.count(note) == 1 and f"frame 1: {note}" in batch.stderr
