@@ -15,7 +15,7 @@ import sys
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from renderer import __version__
 from renderer.errors import GPUError, InputError, LentimuxError, describe_validation
@@ -1136,6 +1136,23 @@ class _Parser(argparse.ArgumentParser):
             self.error(message)
         return parsed, unknown
 
+    def error(self, message: str) -> NoReturn:
+        # The top level's own words for a missing or misspelt command name no command
+        # to use: list them, and suggest the nearest.
+        commands = next(
+            (list(action.choices) for action in self._actions if action.dest == "command"), []
+        )
+        if commands and message.endswith("required: COMMAND"):
+            message += f" (one of {', '.join(commands)}; lentimux COMMAND --help for each)"
+        elif commands and (typed := re.search(r"invalid choice: '([^']*)'", message)):
+            import difflib
+
+            close = difflib.get_close_matches(typed.group(1), commands, n=1)
+            message = f"unknown command '{typed.group(1)}'" + (
+                f" (did you mean {close[0]}?)" if close else f" (one of {', '.join(commands)})"
+            )
+        super().error(message)
+
 
 def build_parser() -> argparse.ArgumentParser:
     from server.settings import ServerSettings  # pydantic only, for serve's list of settings
@@ -1161,6 +1178,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--2dz",
         dest="two_dz",
         type=Path,
+        metavar="FRAME",
         help="also write the frame as WOWvx 2D+Z (image | depth at panel size, with header)",
     )
     render.add_argument(
@@ -1269,12 +1287,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     simulate.set_defaults(run=cmd_simulate)
 
-    info = commands.add_parser("info", help="print the GL vendor, renderer, version and limits")
+    info = commands.add_parser(
+        "info",
+        help="print the GL vendor, renderer, version and limits",
+        description="Print the GL vendor, renderer, version and the limits lentimux uses.",
+    )
     info.add_argument("--device", type=int, help="EGL device index")
-    info.add_argument("--json", action="store_true")
+    info.add_argument("--json", action="store_true", help="print them as JSON")
     info.set_defaults(run=cmd_info)
 
-    profiles = commands.add_parser("profiles", help="list display profiles, or show one as TOML")
+    profiles = commands.add_parser(
+        "profiles",
+        help="list display profiles, or show one as TOML",
+        description="List the display profiles (shipped and your own), show one as TOML, or "
+        "import a Looking Glass visual.json as a profile (`profiles import FILE`).",
+    )
     profiles.add_argument(
         "name", nargs="?", help="profile to show, or `import` to import a Looking Glass visual.json"
     )

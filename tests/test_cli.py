@@ -477,6 +477,20 @@ def test_a_misspelt_flag_gets_its_commands_usage_and_a_suggestion(tmp_path: Path
     )
 
 
+def test_a_missing_or_misspelt_command_is_named_with_the_commands() -> None:
+    bare = lentimux()
+    assert bare.returncode == 2
+    for command in ("render", "batch", "serve", "eval"):
+        assert command in bare.stderr.splitlines()[-1]
+    typo = lentimux("rendr", "--help")
+    assert typo.returncode == 2
+    assert typo.stderr.splitlines()[-1] == (
+        "lentimux: error: unknown command 'rendr' (did you mean render?)"
+    )
+    far = lentimux("xyzzy")
+    assert far.returncode == 2 and "unknown command 'xyzzy' (one of render, " in far.stderr
+
+
 def test_simulate_never_writes_over_its_panel(tmp_path: Path, sample: Path) -> None:
     panel = tmp_path / "p.png"
     assert lentimux(*_sample_render(sample, panel)).returncode == 0
