@@ -37,17 +37,39 @@ class ShaderError(GPUError):
     """A shader failed to compile or link; the message names file and line."""
 
 
-def describe_validation(error: Any, whole: str, named: Callable[[str], str] | None = None) -> str:
+def describe_validation(
+    error: Any, whole: str, named: Callable[[str], str] | None = None, model: Any = None
+) -> str:
     """``field: problem; ...`` for every problem of a pydantic ValidationError
     (``whole`` names a problem of the model as a whole, which has no field;
-    ``named`` gives a field the name its caller knows it by, a flag say)."""
+    ``named`` gives a field the name its caller knows it by, a flag say). With the
+    ``model`` validated, a field it does not know is told with the nearest it does."""
     problems = []
     for item in error.errors():
         field = ".".join(str(part) for part in item["loc"])
         if field and named is not None:
             field = named(field)
+        if item["type"] == "extra_forbidden" and model is not None:
+            problems.append(f"{field}: {_unknown_field(model, item['loc'], named)}")
+            continue
         problems.append(f"{field or whole}: {validation_message(item)}")
     return "; ".join(problems)
+
+
+def _unknown_field(model: Any, loc: tuple[Any, ...], named: Callable[[str], str] | None) -> str:
+    """``unknown setting (did you mean lens.offset?)`` for the field at ``loc`` that the
+    model (or its sub-model there) does not know; the words of a job file's typo."""
+    import difflib
+
+    for part in loc[:-1]:  # down to the table the unknown key is in
+        fields = getattr(model, "model_fields", {})
+        model = fields[part].annotation if part in fields else None
+    known = list(getattr(model, "model_fields", {}))
+    close = difflib.get_close_matches(str(loc[-1]).replace("-", "_"), known, n=1)
+    if not close:
+        return "unknown setting"
+    suggestion = ".".join([*map(str, loc[:-1]), close[0]])
+    return f"unknown setting (did you mean {named(suggestion) if named else suggestion}?)"
 
 
 def validation_message(item: Any) -> str:

@@ -158,7 +158,7 @@ class Profile(_Model):
         try:
             super().__init__(**data)
         except ValidationError as exc:
-            raise InvalidProfile(describe_validation(exc, "profile")) from None
+            raise InvalidProfile(describe_validation(exc, "profile", model=type(self))) from None
 
     def with_views(self, count: int) -> Profile:
         """This profile for ``count`` views (a render's own view count wins over the
@@ -206,7 +206,9 @@ def parse_profile(data: dict[str, object], source: str) -> Profile:
     except InvalidProfile as exc:
         raise ProfileError(f"{source}: {exc.detail}") from None
     except ValidationError as exc:  # not a mapping at all: refused before Profile.__init__
-        raise ProfileError(f"{source}: {describe_validation(exc, 'profile')}") from None
+        raise ProfileError(
+            f"{source}: {describe_validation(exc, 'profile', model=Profile)}"
+        ) from None
 
 
 def read_toml(path: Path, what: str, error: type[InputError] = InputError) -> dict[str, Any]:

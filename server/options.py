@@ -349,4 +349,6 @@ def parse_options(values: Mapping[str, object]) -> RenderOptions:
     try:
         return RenderOptions.model_validate(dict(values))
     except ValidationError as exc:
-        raise OptionsError(describe_validation(exc, "options", option_named)) from None
+        raise OptionsError(
+            describe_validation(exc, "options", option_named, model=RenderOptions)
+        ) from None

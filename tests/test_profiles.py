@@ -60,6 +60,15 @@ def test_invalid_values_name_the_field(data: dict, field: str) -> None:
     assert field in str(error.value)
 
 
+def test_a_misspelt_key_is_told_with_the_nearest_field() -> None:
+    with pytest.raises(ProfileError) as error:
+        parse_profile({"name": "p", "lens": {"ofset": 0.0}, "nmae": "q", "zzz": 1}, "panel.toml")
+    told = str(error.value)
+    assert "lens.ofset: unknown setting (did you mean lens.offset?)" in told
+    assert "nmae: unknown setting (did you mean name?)" in told
+    assert "zzz: unknown setting" in told and "zzz: unknown setting (" not in told
+
+
 def test_atlas_must_hold_the_views() -> None:
     with pytest.raises(ProfileError, match="fewer tiles than views.count=9"):
         parse_profile({"name": "p", "atlas": {"columns": 2, "rows": 2}}, "x")

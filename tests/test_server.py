@@ -264,6 +264,13 @@ def test_bad_options(
     _error(_render(client, {"packed": frame_files["packed"]}, **fields), status, code)
 
 
+def test_a_misspelt_field_is_told_with_the_nearest(
+    client: TestClient, frame_files: dict[str, bytes]
+) -> None:
+    answer = _render(client, {"packed": frame_files["packed"]}, viewz=9)
+    assert _error(answer, 422, "invalid_option") == "viewz: unknown setting (did you mean views?)"
+
+
 def test_a_disparity_scale_may_be_a_fraction(
     client: TestClient, frame_files: dict[str, bytes]
 ) -> None:
