@@ -465,9 +465,10 @@ def read_packed(
 
 
 def split_packed(
-    rgb: np.ndarray, source: str, halves: PackedHalves = "squeezed"
+    rgb: np.ndarray, source: str, halves: PackedHalves = "squeezed", declipse: bool = False
 ) -> tuple[np.ndarray, DepthImage]:
     """The colour (left half) and depth (right half) of a decoded 2D+Z frame; see read_packed.
+    ``declipse``: ``rgb`` is a row of a Declipse frame's quadrants (named so in errors).
 
     ``halves``: ``squeezed`` (2D+Z as WOWvx defines it: each half
     the whole picture at half its width) widens both back to the frame's width,
@@ -487,7 +488,7 @@ def split_packed(
     half = width // 2
     color = np.ascontiguousarray(rgb[:, :half])
     right = rgb[:, half:]
-    check_grey_depth(right, source)
+    check_grey_depth(right, source, declipse)
     # Mean in float64 so 16-bit codes average exactly before the float32 cast.
     grey = right.astype(np.float64).mean(axis=2).astype(np.float32)
     if halves == "squeezed":
@@ -497,8 +498,9 @@ def split_packed(
     return color, depth
 
 
-def check_grey_depth(depth: np.ndarray, source: str) -> None:
-    """Refuse a depth half in colour: most likely a side-by-side stereo pair, not 2D+Z.
+def check_grey_depth(depth: np.ndarray, source: str, declipse: bool = False) -> None:
+    """Refuse a depth half in colour: most likely a side-by-side stereo pair, not 2D+Z
+    (``declipse``: a Declipse frame's depth quadrants, perhaps four views of something else).
 
     Lossy coding tints grey slightly (chroma noise, bleeding at the seam), so
     only a clear spread between channels on more than 5 % of the pixels counts.
@@ -507,6 +509,11 @@ def check_grey_depth(depth: np.ndarray, source: str) -> None:
     with np.errstate(invalid="ignore"):  # inf - inf: a hole, not a colour (NaN counts as grey)
         spread = depth.max(axis=2).astype(np.float32) - depth.min(axis=2).astype(np.float32)
     if np.count_nonzero(spread > 0.1 * full_scale) > 0.05 * spread.size:
+        if declipse:
+            raise InputError(
+                f"{source}: a depth quadrant (right) is in colour, not grey: a Declipse frame "
+                "is the image | its depth over the background image | its depth"
+            )
         raise InputError(
             f"{source}: the depth half (right) is in colour, not grey: 2D+Z is the image "
             "on the left and its depth map on the right, not a stereo pair"

@@ -76,8 +76,10 @@ def declipse_from_image(
             f"{source}: Declipse frame has odd height {height}; expected two rows of quadrants"
         )
     half = height // 2
-    color, depth = io.split_packed(image[:half], source, halves)
-    background_color, background_depth = io.split_packed(image[half:], source, halves)
+    color, depth = io.split_packed(image[:half], source, halves, declipse=True)
+    background_color, background_depth = io.split_packed(
+        image[half:], source, halves, declipse=True
+    )
     if halves == "squeezed":
         # A quadrant is the whole picture at half its width and half its height:
         # split_packed doubled its columns, the rows are doubled likewise, so

@@ -448,7 +448,8 @@ def read_quilt(
     if columns is None or rows is None:
         if named is None:
             raise InputError(
-                f"{path}: no _qs<cols>x<rows>a<aspect> in the name; give the quilt columns and rows"
+                f"{path}: no _qs<cols>x<rows>a<aspect> in the name; give the quilt columns "
+                "and rows (--quilt CxR)"
             )
         columns, rows = named[0], named[1]
     if columns < 1 or rows < 1:

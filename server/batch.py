@@ -192,7 +192,10 @@ def _check_job(job: BatchJob) -> None:
             f"{lacking.removeprefix('--')} = ...)"
         )
     if not single and (job.color is None or job.depth is None):
-        raise InputError("input: give --color and --depth patterns, --packed or --declipse")
+        raise InputError(
+            "input: give --color and --depth patterns, --packed or --declipse "
+            "(or a job file: lentimux batch JOB.toml)"
+        )
     if len(single) > 1 or (single and (job.color is not None or job.depth is not None)):
         raise InputError("input: give --packed or --declipse alone, or --color with --depth")
     if job.declipse is not None and is_video(job.declipse):
@@ -223,7 +226,8 @@ def _check_job(job: BatchJob) -> None:
             continue
         if not has_placeholder(pattern):
             raise InputError(
-                f"{name} {pattern}: an output pattern needs a %04d or #### placeholder"
+                f"{name} {pattern}: an output pattern needs a %04d or #### placeholder "
+                "(or, for one video file, a name ending in .mkv)"
             )
         if not Path(pattern).suffix:
             raise InputError(

@@ -12,6 +12,7 @@ second frame), ``7``, and lists of those (``1-10,20-30``).
 from __future__ import annotations
 
 import re
+import shlex
 from pathlib import Path
 
 from renderer.errors import InputError
@@ -154,6 +155,15 @@ def _listing(source: str, directory: Path) -> list[Path]:
         raise InputError(f"{source}: cannot list {directory}: {exc.strerror}") from None
 
 
+def _pattern_of(frame: Path) -> str:
+    """The printf pattern of a frame file's sequence: ``shot/color_0001.png`` ->
+    ``shot/color_%04d.png`` (its last number, at its width)."""
+    number = _LAST_NUMBER.search(frame.stem)
+    assert number is not None  # a frame file found by its number
+    stem = f"{frame.stem[: number.start()]}%0{len(number.group(1))}d{frame.stem[number.end() :]}"
+    return str(frame.with_name(stem + frame.suffix))
+
+
 def frames_on_disk(source: str) -> dict[int, Path]:
     """Frame number -> file for a pattern (every number that exists) or a directory."""
     path = Path(source)
@@ -167,8 +177,12 @@ def frames_on_disk(source: str) -> dict[int, Path]:
             if not hidden and item.is_file() and item.suffix.lower() in READ_EXTENSIONS and match:
                 number = int(match.group(1))
                 if number in found:
+                    first, second = found[number], item
                     raise InputError(
-                        f"{source}: frame {number} is both {found[number].name} and {item.name}"
+                        f"{source}: frame {number} is both {first.name} and {second.name}; "
+                        "a folder holds one sequence: for two in one folder give a pattern "
+                        f"each, such as {shlex.quote(_pattern_of(first))} and "
+                        f"{shlex.quote(_pattern_of(second))}"
                     )
                 found[number] = item
         return found

@@ -112,8 +112,10 @@ def test_frames_on_disk_and_missing(tmp_path: Path) -> None:
     (tmp_path / "c_01.png").write_bytes(b"x")  # frame 1 under another width: not this pattern
     (tmp_path / "notes.txt").write_text("x")
     assert sorted(frames_on_disk(str(tmp_path / "c_%04d.png"))) == [1, 2, 4]
-    with pytest.raises(InputError, match="frame 1 is both"):
+    with pytest.raises(InputError, match="frame 1 is both") as both:
         frames_on_disk(str(tmp_path))  # a directory: c_01.png and c_0001.png collide
+    # Each file's own pattern, its number at its width: what to give instead.
+    assert f"such as {tmp_path / 'c_%04d.png'} and {tmp_path / 'c_%02d.png'}" in str(both.value)
     found, missing = resolve(str(tmp_path / "c_####.png"), [1, 2, 3, 4])
     assert sorted(found) == [1, 2, 4] and missing == [3]
     # Hidden files in a folder are no frames (macOS's ._ companions, temporaries).
@@ -764,7 +766,9 @@ def test_lossy_or_unnumbered_outputs_are_refused(shot: Path, tmp_path: Path) -> 
     lossy = lentimux("batch", "--packed", shot, "-o", tmp_path / "p_%04d.jpg")
     assert lossy.returncode == 2 and "lossless" in lossy.stderr
     flat = lentimux("batch", "--packed", shot, "-o", tmp_path / "p.png")
-    assert flat.returncode == 2 and "placeholder" in flat.stderr
+    assert flat.returncode == 2 and "placeholder" in flat.stderr and ".mkv" in flat.stderr
+    nothing = lentimux("batch")
+    assert nothing.returncode == 2 and "lentimux batch JOB.toml" in nothing.stderr
     numbered_video = lentimux("batch", "--packed", shot, "-o", tmp_path / "p_%04d.mkv")
     assert numbered_video.returncode == 2 and "a video is one file" in numbered_video.stderr
     assert list(tmp_path.iterdir()) == []

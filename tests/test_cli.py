@@ -358,6 +358,18 @@ def test_a_quilt_to_weave_takes_no_frame(tmp_path: Path, sample: Path) -> None:
     quilt = next(tmp_path.glob("q_qs*.png"))
     args = ["render", "--from-quilt", quilt, "--color", sample / "color_0001.png"]
     _bad(tmp_path, *args, "-o", tmp_path / "w.png", expect="drop --color")
+    unnamed = tmp_path / "frames" / "quilt_0001.png"  # as batch --atlas names its quilts
+    unnamed.parent.mkdir()
+    unnamed.write_bytes(quilt.read_bytes())
+    _bad(
+        unnamed.parent,
+        "render",
+        "--from-quilt",
+        unnamed,
+        "-o",
+        tmp_path / "w.png",
+        expect="(--quilt CxR)",
+    )
 
 
 def test_quilt_flag_says_columns_and_rows(tmp_path: Path, sample: Path) -> None:

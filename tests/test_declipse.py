@@ -67,6 +67,17 @@ def test_a_declipse_frame_with_odd_height_is_refused(tmp_path: Path) -> None:
         load_frame(declipse=tmp_path / "odd.png")
 
 
+def test_a_declipse_frame_in_colour_is_told_as_declipse(tmp_path: Path) -> None:
+    colourful = np.random.default_rng(1).integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    io.write_image(tmp_path / "views.png", colourful)
+    with pytest.raises(
+        InputError, match="a depth quadrant .right. is in colour, not grey: a Declipse"
+    ):
+        load_frame(declipse=tmp_path / "views.png")
+    with pytest.raises(InputError, match="the depth half .right. is in colour, not grey: 2D.Z"):
+        load_frame(packed=tmp_path / "views.png")
+
+
 def test_declipse_goes_alone(tmp_path: Path) -> None:
     _declipse(tmp_path / "frame.png")
     with pytest.raises(InputError, match="--declipse alone"):
