@@ -272,7 +272,7 @@ def _check_outputs_apart(outputs: dict[str, Path | None], inputs: list[Path | No
 
 def cmd_render(args: argparse.Namespace) -> int:
     from renderer import io
-    from renderer.atlas import panel_layout, quilt_path
+    from renderer.atlas import panel_layout, parse_quilt_name, quilt_path
     from renderer.loading import load_frame
     from renderer.pipeline import Renderer
     from renderer.profiles import load_profile
@@ -328,6 +328,16 @@ def cmd_render(args: argparse.Namespace) -> int:
         profile, settings.views, frame.width / frame.height
     )
     atlas_path = quilt_path(args.atlas, layout) if args.atlas is not None else None
+    if (
+        atlas_path is not None
+        and atlas_path.name != args.atlas.name
+        and (parse_quilt_name(args.atlas) is not None)
+    ):  # a name for another layout: written under this one's, not the name given
+        print(
+            f"lentimux: note: --atlas {args.atlas}: this quilt is {layout.suffix.removeprefix('_qs')}"
+            f", so it is written as {atlas_path.name}",
+            file=sys.stderr,
+        )
     if atlas_path is not None:  # the name the quilt really gets, checked before the render
         io.check_name_fits(atlas_path)
         _check_outputs_apart(

@@ -102,6 +102,14 @@ def test_render_writes_panel_and_named_quilt(sample: Path, tmp_path: Path) -> No
     quilts = list(tmp_path.glob("quilt_qs3x3a*.png"))
     assert len(quilts) == 1, list(tmp_path.iterdir())
     assert io.read_color(quilts[0]).shape == (1080, 1920, 3)
+    assert "note:" not in done.stderr
+    # A name for another layout is renamed to this one's, and told.
+    frame = ["--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png"]
+    other = lentimux("render", *frame, "--atlas", tmp_path / "q_qs5x5a1.7778.png")
+    assert other.returncode == 0, other.stderr
+    assert (tmp_path / "q_qs3x3a1.7778.png").is_file()
+    assert not (tmp_path / "q_qs5x5a1.7778.png").exists()
+    assert "this quilt is 3x3a1.7778, so it is written as q_qs3x3a1.7778.png" in other.stderr
 
 
 def test_render_packed_frame_with_options(sample: Path, tmp_path: Path) -> None:
