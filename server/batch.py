@@ -38,6 +38,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from renderer import PIXELS_REVISION, __version__, io
+from renderer.atlas import AtlasLayout
 from renderer.color import recoded
 from renderer.errors import InputError, LentimuxError
 from renderer.io import LOSSLESS_EXTENSIONS
@@ -1389,6 +1390,15 @@ class _Writer:
                 video.abandon()
 
 
+def quilt_told(layout: AtlasLayout) -> str:
+    """What a shot's quilt frames are, and how to weave one: told when its layout is known."""
+    columns_rows = f"{layout.columns}x{layout.rows}"
+    return (
+        f"quilt {columns_rows} of {layout.tile_width}x{layout.tile_height} ({layout.suffix}); "
+        f"weave one with lentimux render --from-quilt FILE --quilt {columns_rows}"
+    )
+
+
 def _pipeline(
     job: BatchJob,
     profile: Profile,
@@ -1466,6 +1476,9 @@ def _run(
     # renders, as frames are written in order. Frames deeper than it are told, once.
     video_depth: tuple[int, bool] | None = None  # (first frame, holds more than 8 bits)
     noted_rounding = False
+    # Quilt frames keep the pattern's names: their layout goes in their records (and is
+    # told once), for `render --from-quilt F --quilt CxR` to weave one later.
+    quilt_suffixes: dict[int, str] = {}
 
     def note_video_depth(frame: int, color: np.dtype, result: RenderResult) -> None:
         nonlocal video_depth, noted_rounding
@@ -1503,8 +1516,14 @@ def _run(
             # By role, not by name: the names are relative to where the job was run from.
             files = _outputs(job, inputs.frame).items()
             written = {role: _file_signature(path) for role, path in files}
+            quilt = {"quilt": suffix} if (suffix := quilt_suffixes.pop(inputs.frame, None)) else {}
             manifest.record(
-                inputs.frame, status, outputs=outputs, inputs=inputs.signature(), written=written
+                inputs.frame,
+                status,
+                outputs=outputs,
+                inputs=inputs.signature(),
+                written=written,
+                **quilt,
             )
             summary.done.append(inputs.frame)
             progress.advance()
@@ -1562,6 +1581,12 @@ def _run(
                     )
                     if write.videos:
                         note_video_depth(inputs.frame, loaded.frame.color.dtype, result)
+                    if job.atlas is not None:
+                        quilt_suffixes[inputs.frame] = result.layout.suffix
+                        told = quilt_told(result.layout)
+                        if told not in said:
+                            said.add(told)
+                            log(f"batch: frame {inputs.frame}: {told}")
                 except LentimuxError as exc:
                     fail(inputs.frame, exc)
                     if write.videos:  # in order, on the one writer thread a video has

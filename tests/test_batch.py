@@ -582,6 +582,27 @@ def test_batch_output_is_lentimux_render_output_byte_for_byte(shot: Path, tmp_pa
         for kind, alone in (("panel", single / "panel.png"), ("atlas", atlas)):
             pipelined = (tmp_path / f"{kind}_{frame:04d}.png").read_bytes()
             assert pipelined == alone.read_bytes(), f"{kind} {frame}"
+        # The quilt frames keep the pattern's names: their layout, render's suffix, is
+        # in their records and told once, with the way to weave one.
+        suffix = atlas.stem.removeprefix("atlas")
+        manifest = json.loads((tmp_path / "lentimux-manifest.json").read_text())
+        assert manifest["frames"][str(frame)]["quilt"] == suffix
+    columns_rows = suffix.removeprefix("_qs").partition("a")[0]
+    told = f"lentimux render --from-quilt FILE --quilt {columns_rows}"
+    assert batch.stderr.count(told) == 1 and f"({suffix})" in batch.stderr
+    woven = lentimux(
+        "render",
+        "--from-quilt",
+        tmp_path / "atlas_0002.png",
+        "--quilt",
+        columns_rows,
+        "--profile",
+        shot / "small.toml",
+        "-o",
+        tmp_path / "woven.png",
+    )
+    assert woven.returncode == 0, woven.stderr
+    assert (tmp_path / "woven.png").read_bytes() == (tmp_path / "panel_0002.png").read_bytes()
 
 
 def test_a_pattern_that_matches_nothing_is_one_error(shot: Path, tmp_path: Path) -> None:
