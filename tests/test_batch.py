@@ -492,7 +492,10 @@ def test_batch_renders_skips_and_redoes(shot: Path, tmp_path: Path) -> None:
     assert {record["status"] for record in manifest["frames"].values()} == {"done"}
     assert _summary(_batch(shot, tmp_path)) == (0, 6, 0), "same job: nothing to do"
     small = parse_profile({"name": "small", **tomllib.loads(SMALL_PROFILE)}, "small.toml")
-    spelt_out = ("--views", 4, "--disparity", small.depth.max_disparity, "--depth-kind", "nearness")
+    spelt_out = (
+        *("--views", 4, "--disparity", small.depth.max_disparity),
+        *("--convergence", small.depth.convergence, "--depth-kind", "nearness"),
+    )
     assert _summary(_batch(shot, tmp_path, *spelt_out)) == (0, 6, 0), "the profile's own values"
     panels[2].unlink()
     assert _summary(_batch(shot, tmp_path)) == (1, 5, 0), "a lost output is redone"
@@ -839,6 +842,19 @@ def test_a_journal_line_cut_short_by_a_kill_is_passed_over(tmp_path: Path) -> No
     assert manifest.frames == {"4": record}  # type: ignore[attr-defined]
     assert json.loads((tmp_path / "lentimux-manifest.json").read_text())["frames"] == {"4": record}
     assert not journal.exists()
+
+
+def test_a_journal_replayed_gives_back_a_claim_its_run_took_back(tmp_path: Path) -> None:
+    # A killed run's journal: it claimed p_0003.png and p_0004.png, wrote neither and
+    # gave p_0003.png back. A file put there since is the user's; p_0004.png stays claimed.
+    journal = tmp_path / "lentimux-manifest.journal"
+    lines = [{"claim": ["p_0003.png", "p_0004.png"]}, {"unclaim": ["p_0003.png"]}]
+    journal.write_text("".join(json.dumps(line) + "\n" for line in lines))
+    for frame in (3, 4):
+        (tmp_path / f"p_{frame:04d}.png").write_bytes(b"put there since")
+    manifest = _manifest(tmp_path)
+    assert not manifest.wrote(tmp_path / "p_0003.png", 3, "panel")  # type: ignore[attr-defined]
+    assert manifest.wrote(tmp_path / "p_0004.png", 4, "panel")  # type: ignore[attr-defined]
 
 
 def test_a_journal_write_that_fails_is_an_input_error_and_spoils_no_later_record(

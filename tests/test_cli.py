@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_process import lentimux
+from cli_process import REPO, lentimux
 
 from renderer import io
 
@@ -509,6 +513,38 @@ def test_a_missing_or_misspelt_command_is_named_with_the_commands() -> None:
     )
     far = lentimux("xyzzy")
     assert far.returncode == 2 and "unknown command 'xyzzy' (one of render, " in far.stderr
+
+
+def test_ctrl_c_stops_a_command_with_130_and_leaves_no_temporary(tmp_path: Path) -> None:
+    # A command other than batch (which has its own handling): sample, CPU-bound, so
+    # the signal lands mid-run on any machine. Signalled once its first frame is there.
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    command = [
+        sys.executable,
+        "-m",
+        "server.cli",
+        "sample",
+        "--frames",
+        "1000",
+        "--size",
+        "320x180",
+    ]
+    running = subprocess.Popen(
+        [*command, str(tmp_path / "s")], cwd=REPO, env=env, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while not (tmp_path / "s" / "depth_0002.png").exists():
+            assert running.poll() is None and time.monotonic() < deadline, "sample never got going"
+            time.sleep(0.05)
+        running.send_signal(signal.SIGINT)
+        _, stderr = running.communicate(timeout=60)
+    finally:
+        running.kill()
+    assert running.returncode == 130, stderr
+    assert stderr.strip().splitlines()[-1] == "lentimux: interrupted"
+    left = sorted(path.name for path in (tmp_path / "s").iterdir())
+    assert left and not [name for name in left if name.startswith(".") or "tmp" in name], left
 
 
 def test_simulate_never_writes_over_its_panel(tmp_path: Path, sample: Path) -> None:

@@ -50,6 +50,13 @@ def test_import_a_looking_glass_calibration(tmp_path: Path) -> None:
     profile = load_profile("lkg-test1", tmp_path / "p")
     assert (profile.panel.width, profile.views.count, profile.atlas.columns) == (480, 45, 5)
     assert profile.lens.invert_views
+    # Its 5x9 quilt holds its 45 views exactly: kept, as Looking Glass software expects.
+    from renderer.atlas import panel_layout
+
+    assert profile.with_views(45).atlas == profile.atlas
+    layout = panel_layout(profile, 45, profile.panel.width / profile.panel.height)
+    assert (layout.columns, layout.rows) == (5, 9)
+    assert profile.with_views(46).atlas.columns is None  # one view more: set aside
     broken = dict(VISUAL_JSON)
     del broken["DPI"]
     (tmp_path / "broken.json").write_text(json.dumps(broken))

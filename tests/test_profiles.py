@@ -60,6 +60,30 @@ def test_invalid_values_name_the_field(data: dict, field: str) -> None:
     assert field in str(error.value)
 
 
+@pytest.mark.parametrize(
+    ("table", "key", "accepted", "refused"),
+    [  # each bound as the README's profile example gives it, on both sides
+        ("panel", "width", [1, 16384], [0, 16385]),
+        ("panel", "height", [1, 16384], [0, 16385]),
+        ("lens", "pitch", [1.0001, 1000.0], [1.0, 1000.5]),
+        ("lens", "tan_slant", [-2.0, 2.0], [-2.0001, 2.0001]),
+        ("lens", "offset", [-1000.0, 1000.0], [-1000.5, 1000.5]),
+        ("views", "count", [1, 128], [0, 129]),
+        ("depth", "max_disparity", [0.0, 2048.0], [-0.5, 2048.5]),
+        ("depth", "convergence", [0.0, 1.0], [-0.01, 1.01]),
+    ],
+)
+def test_every_bound_holds_at_its_limit(
+    table: str, key: str, accepted: list[float], refused: list[float]
+) -> None:
+    for value in accepted:
+        profile = parse_profile({"name": "p", table: {key: value}}, "panel.toml")
+        assert getattr(getattr(profile, table), key) == value
+    for value in refused:
+        with pytest.raises(ProfileError, match=rf"panel.toml: {table}\.{key}: "):
+            parse_profile({"name": "p", table: {key: value}}, "panel.toml")
+
+
 def test_a_misspelt_key_is_told_with_the_nearest_field() -> None:
     with pytest.raises(ProfileError) as error:
         parse_profile({"name": "p", "lens": {"ofset": 0.0}, "nmae": "q", "zzz": 1}, "panel.toml")

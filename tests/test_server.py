@@ -19,7 +19,7 @@ from fastapi.testclient import TestClient
 from pydantic import ValidationError
 
 from renderer import io
-from renderer.errors import GPUError
+from renderer.errors import GPUError, LentimuxError
 from renderer.scenes import make_scene
 from server.app import create_app
 from server.settings import ServerSettings
@@ -572,6 +572,51 @@ def test_an_unexpected_error_is_a_bare_500_and_its_traceback_is_logged(
     assert logged, "the failure left no trace in the server's log"
     assert "encoder exploded" in caplog.text and "broken_encode" in caplog.text
     assert client.get("/healthz").status_code == 200
+
+
+@pytest.mark.parametrize(
+    ("failure", "status", "code", "retry_after"),
+    [
+        (GPUError("the GL context was lost"), 503, "gpu_unavailable", "5"),
+        (LentimuxError("the render went wrong"), 500, "render_failed", None),
+    ],
+)
+def test_a_render_that_fails_is_answered_by_its_kind_and_the_worker_goes_on(
+    client: TestClient,
+    frame_files: dict[str, bytes],
+    monkeypatch: pytest.MonkeyPatch,
+    failure: Exception,
+    status: int,
+    code: str,
+    retry_after: str | None,
+) -> None:
+    from renderer.pipeline import Renderer
+
+    render = Renderer.render
+    failures = [failure]
+
+    def fails_once(self: Renderer, *args: object, **kwargs: object) -> object:
+        if failures:
+            raise failures.pop()
+        return render(self, *args, **kwargs)
+
+    monkeypatch.setattr(Renderer, "render", fails_once)
+    files = {"color": frame_files["color"], "depth": frame_files["depth"]}
+    failed = _render(client, files)
+    assert _error(failed, status, code) == str(failure)
+    assert failed.headers.get("retry-after") == retry_after
+    assert _render(client, files).status_code == 200  # the worker went on
+    assert _job_counts(client.get("/metrics").text) == {"done": 1, "failed": 1, "skipped": 0}
+
+
+def test_readyz_is_503_once_the_worker_is_gone(tmp_path: Path) -> None:
+    with TestClient(create_app(ServerSettings(profiles_dir=tmp_path))) as server:
+        assert server.get("/readyz").status_code == 200
+        server.app.state.worker.stop()
+        assert _error(server.get("/readyz"), 503, "not_ready")
+        probe = server.head("/readyz")
+        assert probe.status_code == 503 and probe.content == b""
+        assert server.get("/healthz").status_code == 200  # the process is still up
 
 
 def test_a_full_queue_answers_503_and_the_worker_survives(
