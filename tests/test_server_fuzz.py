@@ -167,7 +167,8 @@ def post(client: TestClient, files: object = None, data: object = None, **kwargs
 def check_answer(response, image_format: str | None = "png") -> None:
     """The invariants every answer of /v1/render keeps."""
     status = response.status_code
-    assert status < 500 or status == 503, (status, response.content[:300])
+    # One client at a time and a queue of 4: no 503 is the load's; any is a fault.
+    assert status < 500, (status, response.content[:300])
     if status == 200:
         if image_format is not None:
             assert response.content.startswith(FORMAT_MAGIC[image_format]), response.headers
@@ -178,8 +179,6 @@ def check_answer(response, image_format: str | None = "png") -> None:
     assert isinstance(body, dict) and set(body) >= {"error", "detail"}, body
     assert isinstance(body["error"], str) and body["error"], body
     assert isinstance(body["detail"], str) and body["detail"].strip(), body
-    if status == 503:
-        assert response.headers.get("retry-after", "").isdigit(), response.headers
 
 
 def worker_alive(client: TestClient) -> bool:

@@ -13,6 +13,7 @@ keep growing from the first round to the second.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -49,12 +50,6 @@ RSS_SLACK_BYTES = 30 * 1024 * 1024
 RSS_SLACK_RATIO = 0.20
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
 @dataclass
 class Server:
     process: subprocess.Popen[bytes]
@@ -84,8 +79,10 @@ def server(tmp_path: Path) -> Iterator[Server]:
 
 @contextmanager
 def running_server(tmp_path: Path, **settings: str) -> Iterator[Server]:
-    """A ``lentimux serve`` process, ready; ``settings`` are LENTIMUX_* variables."""
-    port = free_port()
+    """A ``lentimux serve`` process, ready; ``settings`` are LENTIMUX_* variables. On a
+    port of the system's choosing, read from its log: a port chosen here and then
+    bound by the server could be taken in between, by another server the test would
+    then talk to."""
     log = tmp_path / "server.log"
     env = {
         **os.environ,
@@ -94,21 +91,33 @@ def running_server(tmp_path: Path, **settings: str) -> Iterator[Server]:
         "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
     }
     command = [sys.executable, "-m", "server.cli", "serve", "--host", "127.0.0.1"]
-    command += ["--port", str(port), "--profiles-dir", str(tmp_path / "profiles")]
+    command += ["--port", "0", "--profiles-dir", str(tmp_path / "profiles")]
     with log.open("wb") as sink:
         process = subprocess.Popen(
             command, cwd=REPO, env=env, stdout=sink, stderr=subprocess.STDOUT
         )
     try:
-        url = f"http://127.0.0.1:{port}"
-        wait_ready(process, url, log)
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        url = bound_url(process, log, deadline)
+        wait_ready(process, url, log, deadline)
         yield Server(process, url, log)
     finally:
         stop(process)
 
 
-def wait_ready(process: subprocess.Popen[bytes], url: str, log: Path) -> None:
-    deadline = time.monotonic() + READY_TIMEOUT_S
+def bound_url(process: subprocess.Popen[bytes], log: Path, deadline: float) -> str:
+    """The address the server listens on, once uvicorn has logged it."""
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            pytest.fail(f"server exited with {process.returncode}:\n{log.read_text()}")
+        bound = re.search(r"Uvicorn running on (http://127\.0\.0\.1:\d+)", log.read_text())
+        if bound:
+            return bound.group(1)
+        time.sleep(0.1)
+    pytest.fail(f"server not listening after {READY_TIMEOUT_S:.0f} s:\n{log.read_text()}")
+
+
+def wait_ready(process: subprocess.Popen[bytes], url: str, log: Path, deadline: float) -> None:
     with httpx.Client(base_url=url, timeout=2.0) as client:
         while time.monotonic() < deadline:
             if process.poll() is not None:
@@ -193,6 +202,8 @@ def check(request_id: int, response: httpx.Response) -> Outcome:
         body = response.json()
         if not retry.isdigit() or not body.get("error") or not body.get("detail"):
             return Outcome(request_id, status, f"503 without Retry-After/JSON: {response.text}")
+        if body["error"] != "queue_full":  # the load's only 503: others are faults
+            return Outcome(request_id, status, f"503 not for a full queue: {response.text}")
         return Outcome(request_id, status)
     if status != 200:
         return Outcome(request_id, status, f"unexpected {status}: {response.text[:300]}")
@@ -258,6 +269,18 @@ def test_concurrent_clients_get_their_own_frames_and_memory_stays_flat(server: S
     assert server.process.poll() is None, server.log_text()
     with httpx.Client(base_url=server.url, timeout=REQUEST_TIMEOUT) as client:
         assert client.get("/readyz").status_code == 200
+        metrics = client.get("/metrics").text
+    # Every job the worker took rendered, and every 503 the clients saw was counted.
+    assert 'lentimux_render_jobs_total{outcome="failed"} 0.0' in metrics, metrics
+    counted = [
+        float(line.rsplit(" ", 1)[1])
+        for line in metrics.splitlines()
+        if line.startswith("lentimux_http_requests_total{")
+        and 'route="/v1/render"' in line
+        and 'status="503"' in line
+    ]
+    refused = sum(round_statuses[503] for round_statuses in statuses)
+    assert sum(counted) == refused, metrics
     grown = rss[1] - rss[0]
     # Shown with -s or on failure: the load the test really made.
     print(f"statuses per round {statuses}; RSS {[f'{r / 2**20:.0f} MiB' for r in rss]}")
@@ -336,16 +359,25 @@ def test_a_client_that_gives_up_leaves_no_work_behind(server: Server, tmp_path: 
     assert 'status="499"' in metrics, "the abandoned request was answered as client-gone"
 
 
-def test_a_client_gone_mid_upload_is_counted_as_gone(server: Server) -> None:
+def test_a_client_gone_mid_upload_is_counted_as_gone(tmp_path: Path) -> None:
     """Half a body, then the connection closed: counted 499 (client gone), not 500."""
-    port = int(server.url.rsplit(":", 1)[1])
-    for _ in range(3):
-        with socket.create_connection(("127.0.0.1", port), timeout=5) as connection:
-            connection.sendall(HALF_UPLOAD)
-            time.sleep(0.2)  # the app is reading the body when the client leaves
-    time.sleep(0.5)
-    with httpx.Client(base_url=server.url, timeout=10.0) as client:
-        metrics = client.get("/metrics").text
+    # One place in the queue: a request being read holds it, so /readyz tells when the
+    # app is reading the body (and when it has let the request go).
+    with (
+        running_server(tmp_path, queue_size="1") as server,
+        httpx.Client(base_url=server.url, timeout=10.0) as client,
+    ):
+        port = int(server.url.rsplit(":", 1)[1])
+        deadline = time.monotonic() + 60
+        for gone in range(1, 4):
+            with socket.create_connection(("127.0.0.1", port), timeout=5) as connection:
+                connection.sendall(HALF_UPLOAD)
+                while client.get("/readyz").status_code != 503:
+                    assert time.monotonic() < deadline, "the upload never took its place"
+                    time.sleep(0.05)
+            while f'status="499"}} {float(gone)}' not in (metrics := client.get("/metrics").text):
+                assert time.monotonic() < deadline, metrics
+                time.sleep(0.05)
         assert client.get("/readyz").status_code == 200
     counted = [line for line in metrics.splitlines() if 'route="/v1/render"' in line]
     assert any('status="499"' in line and line.endswith(" 3.0") for line in counted), counted
