@@ -291,18 +291,26 @@ def test_the_pipeline_overlaps_its_stages_within_bounded_queues(
     read_during_a_write = [False]
     writing = [0]
     real_read, real_write = batch._Reader.__call__, batch._Writer.__call__
+    # The encoder stalls until reading has run ahead as far as the queues let it, however
+    # long that takes on a loaded machine; then a moment more, for a read past the bound
+    # to show, before it goes on.
+    ahead = threading.Event()
 
     def read(self: batch._Reader, inputs: batch.FrameInputs) -> object:
         with lock:
             held.add(inputs.frame)
             most[0] = max(most[0], len(held))
             read_during_a_write[0] |= writing[0] > 0
+            if most[0] >= 2 * queue:
+                ahead.set()
         return real_read(self, inputs)
 
     def write(self: batch._Writer, frame: int, result: object) -> list[str]:
         with lock:
             writing[0] += 1
-        time.sleep(0.2)  # an encoder slower than everything else, a render included
+        if not ahead.is_set():
+            assert ahead.wait(60), f"reading never ran {2 * queue} frames ahead of writing"
+            time.sleep(0.2)
         try:
             return real_write(self, frame, result)
         finally:
