@@ -107,6 +107,14 @@ def test_patterns_simulate_back_to_their_view(tmp_path: Path) -> None:
         np.testing.assert_allclose(np.median(corner, axis=0), colours[view], atol=2 / 255)
     single = lentimux("pattern", "single", "--view", 3, "-o", tmp_path / "single.png")
     assert single.returncode == 0
+    # Lit exactly at the subpixels whose lens shows view 3 (the numpy weave's formula).
+    from renderer.profiles import load_profile
+    from renderer.weave import LensGeometry, nearest_views, view_positions
+
+    geometry = LensGeometry.from_profile(load_profile("default"))
+    shown = nearest_views(view_positions(geometry), geometry.views, geometry.invert)
+    lit = io.read_color(tmp_path / "single.png")
+    np.testing.assert_array_equal(lit, np.where(shown == 3, 255, 0).astype(np.uint8))
     bad = lentimux("pattern", "single", "--view", 99, "-o", tmp_path / "x.png")
     assert bad.returncode == 2
     ignored = lentimux("pattern", "ramp", "--view", 3, "-o", tmp_path / "ramp.png")
