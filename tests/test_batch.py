@@ -616,6 +616,46 @@ def test_batch_output_is_lentimux_render_output_byte_for_byte(shot: Path, tmp_pa
     assert (tmp_path / "woven.png").read_bytes() == (tmp_path / "panel_0002.png").read_bytes()
 
 
+@pytest.mark.parametrize(
+    "options",
+    [
+        ("--method", "sweep"),
+        ("--method", "mesh", "--grid", "80x45"),
+        ("--method", "mrt", "--views-per-pass", 2),
+        ("--holes", "stretch", "--prefilter", "--depth-edges", "align"),
+        ("--views", 5, "--quilt", "5x1", "--depth-kind", "farness", "--disparity", 6),
+    ],
+    ids=lambda options: " ".join(map(str, options)),
+)
+def test_batch_renders_every_option_as_render_does(
+    shot: Path, tmp_path: Path, options: tuple[object, ...]
+) -> None:
+    batch = _batch(
+        shot, tmp_path, "--frames", "2", "--atlas", tmp_path / "atlas_%04d.png", *options
+    )
+    assert batch.returncode == 0, batch.stderr
+    frame = ["--color", shot / "color_0002.png", "--depth", shot / "depth_0002.png"]
+    alone = lentimux(
+        "render",
+        *frame,
+        "--profile",
+        shot / "small.toml",
+        *options,
+        "-o",
+        tmp_path / "panel.png",
+        "--atlas",
+        tmp_path / "atlas.png",
+    )
+    assert alone.returncode == 0, alone.stderr
+    assert (tmp_path / "panel_0002.png").read_bytes() == (tmp_path / "panel.png").read_bytes()
+    (atlas,) = tmp_path.glob("atlas_qs*.png")
+    assert (tmp_path / "atlas_0002.png").read_bytes() == atlas.read_bytes()
+    # Not the default's pixels: the options took effect in both.
+    default = lentimux("render", *frame, "--profile", shot / "small.toml", "-o", tmp_path / "d.png")
+    assert default.returncode == 0, default.stderr
+    assert (tmp_path / "d.png").read_bytes() != (tmp_path / "panel.png").read_bytes()
+
+
 def test_a_pattern_that_matches_nothing_is_one_error(shot: Path, tmp_path: Path) -> None:
     typo = lentimux(
         "batch",
