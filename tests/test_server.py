@@ -77,7 +77,7 @@ def _worker_held(worker: RenderWorker) -> Iterator[None]:
         release.wait(30)
 
     held = worker.submit(hold)
-    running.wait(10)
+    assert running.wait(10), "the holding job never started"
     try:
         yield
     finally:
@@ -637,7 +637,7 @@ def test_a_full_queue_answers_503_and_the_worker_survives(
             raise RuntimeError("a job that breaks")
 
         held = worker.submit(hold)
-        running.wait(10)
+        assert running.wait(10), "the holding job never started"
         queued = worker.submit(fail)  # fills the one queue slot
         response = _render(busy, {"packed": frame_files["packed"]})
         assert _error(response, 503, "queue_full") == "the render queue is full; retry shortly"
@@ -675,7 +675,7 @@ def test_stopping_the_worker_cancels_what_is_queued_and_closes_the_renderer() ->
         return lambda _renderer: rendered.append(number)
 
     held = worker.submit(hold)
-    running.wait(10)
+    assert running.wait(10), "the holding job never started"
     queued = [worker.submit(job(number)) for number in range(4)]  # the queue is full
     stopper = threading.Thread(target=worker.stop)
     stopper.start()
@@ -770,7 +770,8 @@ def test_a_request_whose_job_the_stopping_worker_cancels_is_told(
         with _worker_held(worker):
             asking.start()
             deadline = time.monotonic() + 10
-            while worker.depth == 0 and time.monotonic() < deadline:  # the request's job queued
+            while worker.depth == 0:  # the request's job queued
+                assert time.monotonic() < deadline, "the request's job never queued"
                 time.sleep(0.01)
             stopper.start()
             asking.join(10)
@@ -1070,7 +1071,7 @@ def test_serve_names_the_flag_or_variable_at_fault() -> None:
     assert port.returncode == 2 and port.stderr.strip() == (
         "lentimux: error: --port: Input should be less than or equal to 65535"
     )
-    queue = lentimux("serve", env={"LENTIMUX_QUEUE_SIZE": "abc"})
+    queue = lentimux("serve", "--port", "0", env={"LENTIMUX_QUEUE_SIZE": "abc"})
     assert queue.returncode == 2 and "LENTIMUX_QUEUE_SIZE: Input should be a valid integer" in (
         queue.stderr
     )
@@ -1080,12 +1081,12 @@ def test_serve_names_the_flag_or_variable_at_fault() -> None:
         busy = lentimux("serve", "--port", taken.getsockname()[1])
     assert busy.returncode == 2 and "cannot listen on 127.0.0.1" in busy.stderr
     assert len(busy.stderr.strip().splitlines()) == 1, busy.stderr
-    open_renders = lentimux("serve", env={"LENTIMUX_TOKEN_FOR_RENDER": "1"})
+    open_renders = lentimux("serve", "--port", "0", env={"LENTIMUX_TOKEN_FOR_RENDER": "1"})
     assert open_renders.returncode == 2 and open_renders.stderr.strip() == (
         "lentimux: error: LENTIMUX_TOKEN_FOR_RENDER asks renders for a token, "
         "but LENTIMUX_TOKEN sets none: renders would be open to anyone"
     )
-    grace = lentimux("serve", env={"LENTIMUX_SHUTDOWN_GRACE_S": "-1"})
+    grace = lentimux("serve", "--port", "0", env={"LENTIMUX_SHUTDOWN_GRACE_S": "-1"})
     assert grace.returncode == 2 and "LENTIMUX_SHUTDOWN_GRACE_S: Input should be greater" in (
         grace.stderr
     )

@@ -46,6 +46,9 @@ FUZZ = settings(
     max_examples=int(os.environ.get("FUZZ_EXAMPLES", "60")),
     deadline=None,
     database=None,
+    # The same examples on every run, so that a failure CI finds comes back when rerun;
+    # FUZZ_RANDOM=1 draws new ones.
+    derandomize=not os.environ.get("FUZZ_RANDOM"),
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
