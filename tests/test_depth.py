@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 import pytest
 from hypothesis import event, given, settings
@@ -293,7 +291,6 @@ FINITE = {  # values each kind holds: its own range (a nearness map is refused o
 }
 HOLES = st.sampled_from([np.nan, np.inf, -np.inf])
 METRIC_HOLES = st.sampled_from([np.nan, -np.inf, 0.0, -1.0])  # +inf: infinitely far, no hole
-REFUSALS = r"no valid pixels|metric depth is constant|infinitely far everywhere|all zero"
 
 
 def depth_maps(kind: str) -> st.SearchStrategy[np.ndarray]:
@@ -303,18 +300,37 @@ def depth_maps(kind: str) -> st.SearchStrategy[np.ndarray]:
     return hnp.arrays(np.float32, SHAPES, elements=st.one_of(finite, finite, finite, holes))
 
 
+def refused_because(values: np.ndarray, kind: str) -> str | None:
+    """Why a map cannot be converted, by the README's rules, from the values alone:
+    every pixel a hole; a metric map with no finite distance, or one distance only (and
+    no sky at infinity to be the far plane); a disparity map all zero. None: it converts."""
+    valid = ~hole_mask(image(values), DepthSpec(kind=kind))
+    if not valid.any():
+        return "no valid pixels"
+    kept = values[valid].astype(np.float64)
+    finite = kept[np.isfinite(kept)]
+    if kind == "metric" and finite.size == 0:
+        return "infinitely far everywhere"
+    if kind == "metric" and finite.size == kept.size and finite.min() == finite.max():
+        return "metric depth is constant"
+    if kind == "disparity" and not kept.any():
+        return "all zero"
+    return None
+
+
 @settings(max_examples=150, deadline=None)
 @given(data=st.data(), kind=st.sampled_from(["nearness", "farness", "metric"]))
 def test_property_output_in_unit_range_or_nan(data, kind):
     values = data.draw(depth_maps(kind))
     depth = image(values)
     spec = DepthSpec(kind=kind)
-    try:
-        out = to_nearness(depth, spec).nearness
-    except InputError as exc:  # all holes, a constant metric map: refused, never garbage
-        assert re.search(REFUSALS, str(exc)), exc
+    reason = refused_because(values, kind)
+    if reason is not None:  # refused, never garbage
+        with pytest.raises(InputError, match=reason):
+            to_nearness(depth, spec)
         event("refused")
         return
+    out = to_nearness(depth, spec).nearness
     event("converted")
     assert out.shape == values.shape and out.dtype == np.float32
     finite = ~np.isnan(out)
@@ -325,12 +341,13 @@ def test_property_output_in_unit_range_or_nan(data, kind):
 @settings(max_examples=100, deadline=None)
 @given(values=depth_maps("disparity"))
 def test_property_disparity_within_unit_magnitude(values):
-    try:
-        out = to_nearness(image(values), DepthSpec(kind="disparity"))
-    except InputError as exc:
-        assert re.search(REFUSALS, str(exc)), exc
+    reason = refused_because(values, "disparity")
+    if reason is not None:
+        with pytest.raises(InputError, match=reason):
+            to_nearness(image(values), DepthSpec(kind="disparity"))
         event("refused")
         return
+    out = to_nearness(image(values), DepthSpec(kind="disparity"))
     event("converted")
     finite = out.nearness[~np.isnan(out.nearness)]
     assert np.abs(finite).max() == pytest.approx(1.0)
