@@ -377,11 +377,20 @@ def test_profiles_resource(client: TestClient, tmp_path: Path) -> None:
     _error(client.delete("/v1/profiles/small"), 404, "profile_not_found")
 
 
-@pytest.mark.parametrize("name", [".hidden", "..", "a b", "x" * 80, "%2e%2e%2fetc"])
-def test_profile_names_are_checked(client: TestClient, name: str) -> None:
-    response = client.put(f"/v1/profiles/{name}", json={})
-    assert response.status_code in (400, 404), response.text
-    assert response.json()["error"] in ("bad_name", "not_found")
+@pytest.mark.parametrize(
+    ("name", "status", "code"),
+    [
+        (".hidden", 400, "bad_name"),
+        ("a b", 400, "bad_name"),
+        ("x" * 80, 400, "bad_name"),
+        ("..", 404, "not_found"),  # the URL itself goes up a level: no route there
+        ("%2e%2e%2fetc", 404, "not_found"),  # ../etc: a slash in it, no profile route
+    ],
+)
+def test_profile_names_are_checked(client: TestClient, name: str, status: int, code: str) -> None:
+    detail = _error(client.put(f"/v1/profiles/{name}", json={}), status, code)
+    if code == "bad_name":
+        assert "is not a profile name (1-64 letters" in detail
 
 
 def test_a_name_ending_in_toml_never_reads_a_file_of_the_server(
