@@ -1431,23 +1431,46 @@ def test_outputs_never_go_into_a_folder_read_for_frames(shot: Path, tmp_path: Pa
     assert _digests(colours) == before
 
 
-@pytest.mark.parametrize("attempt", range(3))
 def test_a_write_that_fails_under_stop_loses_no_record(
-    shot: Path, tmp_path: Path, attempt: int
+    shot: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    # Frame 2's output cannot be written (a folder has its name). Frame 1's
-    # write often finishes at the same moment, as the run drains: it is still
-    # recorded, and the stop still reported, so what is on disk is what the
-    # manifest and the summary say. (The timing varies: a few runs.)
+    # Frame 2's output cannot be written (a folder has its name). Frame 1's write is
+    # held until frame 2's has failed, so that it lands while the run drains: it is
+    # still recorded, and the stop still reported, so what is on disk is what the
+    # manifest and the summary say.
+    import threading
+
+    from server import batch
+
     (tmp_path / "panel_0002.png").mkdir()
-    done = _batch(shot, tmp_path, "--writers", 2, "--frames", "1-2")
-    assert done.returncode == 2
-    assert "frame 2 failed" in done.stderr and "lentimux: error: frame 2" in done.stderr
+    real_write = batch._Writer.__call__
+    failed = threading.Event()
+
+    def write(self: batch._Writer, frame: int, result: object) -> list[str]:
+        if frame == 1:
+            assert failed.wait(60), "frame 2's write never failed"
+            return real_write(self, frame, result)
+        try:
+            return real_write(self, frame, result)
+        finally:
+            failed.set()
+
+    monkeypatch.setattr(batch._Writer, "__call__", write)
+    job = batch.BatchJob(
+        color=str(shot / "color_%04d.png"),
+        depth=str(shot / "depth_####.png"),
+        panel=str(tmp_path / "panel_%04d.png"),
+        options=batch.RenderOptions(profile=str(shot / "small.toml")),
+        frames=[1, 2],
+        writers=2,
+    )
+    summary = batch.run_batch(job, quiet=True, log=lambda message: None)
+    assert summary.stopped is not None and summary.stopped.startswith("frame 2: ")
+    assert summary.done == [1] and list(summary.failed) == [2]
     on_disk = {int(p.stem[-4:]) for p in tmp_path.glob("panel_*.png") if p.is_file()}
     records = json.loads((tmp_path / "lentimux-manifest.json").read_text())["frames"]
     recorded = {int(n) for n, record in records.items() if record["status"] == "done"}
-    assert on_disk == recorded
-    assert _summary(done)[0] == len(recorded)
+    assert on_disk == recorded == {1}
 
 
 def test_direct_with_an_atlas_is_refused_before_anything_starts(shot: Path, tmp_path: Path) -> None:
