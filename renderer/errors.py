@@ -6,7 +6,7 @@ place each; nothing below them formats messages for a particular front end.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 
@@ -56,23 +56,62 @@ def describe_validation(
     return "; ".join(problems)
 
 
-def _unknown_field(model: Any, loc: tuple[Any, ...], named: Callable[[str], str] | None) -> str:
-    """``unknown setting (did you mean lens.offset?)`` for the field at ``loc`` that the
-    model (or its sub-model there) does not know; the words of a job file's typo."""
-    import difflib
-
-    for part in loc[:-1]:  # down to the table the unknown key is in
-        fields = getattr(model, "model_fields", {})
-        model = fields[part].annotation if part in fields else None
-    known = list(getattr(model, "model_fields", {}))
-    close = difflib.get_close_matches(str(loc[-1]).replace("-", "_"), known, n=1)
-    if not close:
-        return "unknown setting"
-    suggestion = ".".join([*map(str, loc[:-1]), close[0]])
-    return f"unknown setting (did you mean {named(suggestion) if named else suggestion}?)"
-
-
 def validation_message(item: Any) -> str:
     """One pydantic problem's message, without the "Value error, " that pydantic puts
     before the messages of the project's own validators."""
     return str(item["msg"]).removeprefix("Value error, ")
+
+
+def did_you_mean(word: str, choices: Iterable[str]) -> str:
+    """`` (did you mean NAME?)`` for the choice nearest a misspelt ``word`` (``-`` read as
+    ``_``), or "" when none is near: the one wording of every front end's typo."""
+    import difflib
+
+    names = list(choices)
+    close = difflib.get_close_matches(word, names, n=1) or difflib.get_close_matches(
+        word.replace("-", "_"), names, n=1
+    )
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
+def _sub_model(annotation: Any) -> Any:
+    """The pydantic model a field holds (behind ``X | None`` too), or None."""
+    import typing
+
+    for kind in (annotation, *typing.get_args(annotation)):
+        if isinstance(kind, type) and hasattr(kind, "model_fields"):
+            return kind
+    return None
+
+
+def _qualified_fields(model: Any, prefix: tuple[str, ...] = ()) -> list[tuple[str, ...]]:
+    """Every field of ``model`` and of its sub-models, as paths (``("panel", "width")``)."""
+    paths = []
+    for name, info in getattr(model, "model_fields", {}).items():
+        paths.append((*prefix, name))
+        sub = _sub_model(info.annotation)
+        if sub is not None:
+            paths.extend(_qualified_fields(sub, (*prefix, name)))
+    return paths
+
+
+def _unknown_field(model: Any, loc: tuple[Any, ...], named: Callable[[str], str] | None) -> str:
+    """``unknown setting (did you mean lens.offset?)`` for the field at ``loc`` that the
+    model does not know. A key in the wrong table is sent to the table that has it
+    (``width`` at the top: ``panel.width``); else the nearest name in its own table,
+    else the nearest anywhere."""
+    paths = _qualified_fields(model)
+    key, table = str(loc[-1]).replace("-", "_"), tuple(map(str, loc[:-1]))
+    elsewhere = [path for path in paths if path[-1] == key and path[:-1] != table]
+    if elsewhere:
+        suggestion = ".".join(elsewhere[0])
+    else:
+        here = {path[-1]: path for path in paths if path[:-1] == table}
+        anywhere = {".".join(path): path for path in paths}
+        nearest = did_you_mean(key, here) or did_you_mean(".".join(loc), anywhere)
+        if not nearest:
+            return "unknown setting"
+        suggestion = nearest.removeprefix(" (did you mean ").removesuffix("?)")
+        if suggestion in here:
+            suggestion = ".".join(here[suggestion])
+    return f"unknown setting (did you mean {named(suggestion) if named else suggestion}?)"

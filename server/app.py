@@ -39,7 +39,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from renderer import __version__, io
 from renderer.atlas import compose, panel_layout
 from renderer.color import is_srgb
-from renderer.errors import InputError, ProfileError
+from renderer.errors import InputError, ProfileError, did_you_mean
 from renderer.io import stores_srgb
 from renderer.lookingglass import parse_visual_json, profile_from_calibration
 from renderer.patterns import PATTERNS, pattern_views
@@ -80,6 +80,8 @@ from server.settings import ServerSettings
 from server.worker import QueueFull, RenderWorker, Reservation
 
 OUTPUTS = ("panel", "atlas")
+FORM_FIELDS = ("output", "format", "bit_depth")
+"""The render form's text fields that are not render options: what the answer is."""
 FORMATS = ("png", "tiff", "exr")
 LOSSY_FORMATS = ("jpeg", "jpg", "webp")
 
@@ -486,6 +488,13 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
             raise OptionsError(f"format: {image_format!r} is not one of png, tiff, exr")
         if image_format == "exr" and bit_depth == 8:
             raise OptionsError("bit_depth: EXR is written as 16-bit half or float, not 8")
+        form_fields = [*FORM_FIELDS, *RenderOptions.model_fields]
+        if unknown := sorted(fields.keys() - set(form_fields)):  # told with the answer's own
+            raise OptionsError(
+                "; ".join(
+                    f"{name}: unknown setting{did_you_mean(name, form_fields)}" for name in unknown
+                )
+            )
         for name in ("quilt", "grid", "view_size"):
             if name in fields:
                 fields[name] = _pair(name, fields[name])  # type: ignore[assignment]
@@ -746,7 +755,8 @@ async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]
                 raise twice(f"{name}: given more than once")
             if isinstance(value, UploadFile):
                 if name not in INPUT_FIELDS:
-                    raise OptionsError(f"{name}: unexpected file field")
+                    hint = did_you_mean(name, INPUT_FIELDS)
+                    raise OptionsError(f"{name}: unexpected file field{hint}")
                 files[name] = await value.read()
             elif name in INPUT_FIELDS:
                 raise InputError(f"{name}: expected a file upload")

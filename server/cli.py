@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from renderer import __version__
-from renderer.errors import GPUError, InputError, LentimuxError, describe_validation
+from renderer.errors import GPUError, InputError, LentimuxError, describe_validation, did_you_mean
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_INPUT, EXIT_GPU = 0, 1, 2, 3
 
@@ -990,13 +990,16 @@ def _read_job_file(path: Path) -> dict[str, object]:
         set(settings) - set(RenderOptions.model_fields) - set(JobSettings.model_fields)
     )
     if unknown:
-        import difflib
+        from renderer.profiles import Profile
 
         known = [*RenderOptions.model_fields, *JobSettings.model_fields]
-        told = []
-        for key in unknown:
-            close = difflib.get_close_matches(key.replace("-", "_"), known, n=1)
-            told.append(f"{key} (did you mean {close[0]}?)" if close else key)
+        told = [
+            # A profile's table or field: it belongs in the profile the job names.
+            f'{key} (a profile setting: put it in a profile file, profile = "my.toml")'
+            if key in Profile.model_fields and key not in known
+            else key + did_you_mean(key, known)
+            for key in unknown
+        ]
         raise InputError(f"{path}: unknown setting(s) {', '.join(told)}")
     for key in ("grid", "quilt", "view_size"):
         value = settings.get(key)
@@ -1134,14 +1137,12 @@ class _Parser(argparse.ArgumentParser):
     ) -> tuple[argparse.Namespace, list[str]]:
         parsed, unknown = super().parse_known_args(args, namespace)
         if unknown:
-            import difflib
-
             flags = [flag for action in self._actions for flag in action.option_strings]
             message = f"unrecognized arguments: {' '.join(unknown)}"
             for word in unknown:
-                close = difflib.get_close_matches(word.split("=")[0], flags, n=1)
-                if word.startswith("--") and close:
-                    message += f" (did you mean {close[0]}?)"
+                hint = did_you_mean(word.split("=")[0], flags) if word.startswith("--") else ""
+                if hint:
+                    message += hint
                     break
             self.error(message)
         return parsed, unknown
@@ -1154,13 +1155,10 @@ class _Parser(argparse.ArgumentParser):
         )
         if commands and message.endswith("required: COMMAND"):
             message += f" (one of {', '.join(commands)}; lentimux COMMAND --help for each)"
-        elif commands and (typed := re.search(r"invalid choice: '([^']*)'", message)):
-            import difflib
-
-            close = difflib.get_close_matches(typed.group(1), commands, n=1)
-            message = f"unknown command '{typed.group(1)}'" + (
-                f" (did you mean {close[0]}?)" if close else f" (one of {', '.join(commands)})"
-            )
+        elif commands and (typed := re.search(r"invalid choice: (['\"])(.*?)\1 \(", message)):
+            word = typed.group(2)
+            hint = did_you_mean(word, commands) or f" (one of {', '.join(commands)})"
+            message = f"unknown command {word!r}{hint}"
         super().error(message)
 
 

@@ -829,9 +829,12 @@ def test_job_file(shot: Path, tmp_path: Path) -> None:
     assert (
         frame.returncode == 2 and "color_0001.png: is a frame, not a TOML job file" in frame.stderr
     )
-    (tmp_path / "bad.toml").write_text('colour = "x"\n')
+    (tmp_path / "bad.toml").write_text('colour = "x"\n[lens]\npitch = 3\n')
     refused = lentimux("batch", tmp_path / "bad.toml")
-    assert refused.returncode == 2 and "unknown setting(s) colour" in refused.stderr
+    assert refused.returncode == 2, refused.stderr
+    assert "unknown setting(s) colour (did you mean color?), lens (a profile setting" in (
+        refused.stderr
+    )
 
 
 def test_lossy_or_unnumbered_outputs_are_refused(shot: Path, tmp_path: Path) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import tomllib
 from pathlib import Path
 
@@ -91,6 +92,14 @@ def test_a_misspelt_key_is_told_with_the_nearest_field() -> None:
     assert "lens.ofset: unknown setting (did you mean lens.offset?)" in told
     assert "nmae: unknown setting (did you mean name?)" in told
     assert "zzz: unknown setting" in told and "zzz: unknown setting (" not in told
+    # A key in the wrong table is sent to the table that has it.
+    for data, meant in [
+        ({"width": 640}, "width: unknown setting (did you mean panel.width?)"),
+        ({"views": {"invert_views": True}}, "(did you mean lens.invert_views?)"),
+        ({"panel": {"count": 4}}, "panel.count: unknown setting (did you mean views.count?)"),
+    ]:
+        with pytest.raises(ProfileError, match=re.escape(meant)):
+            parse_profile({"name": "p", **data}, "panel.toml")
 
 
 def test_atlas_must_hold_the_views() -> None:

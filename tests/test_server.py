@@ -269,6 +269,12 @@ def test_a_misspelt_field_is_told_with_the_nearest(
 ) -> None:
     answer = _render(client, {"packed": frame_files["packed"]}, viewz=9)
     assert _error(answer, 422, "invalid_option") == "viewz: unknown setting (did you mean views?)"
+    # The fields that say what the answer is are fields of the form too.
+    outpt = _render(client, {"packed": frame_files["packed"]}, outpt="atlas")
+    assert _error(outpt, 422, "invalid_option") == "outpt: unknown setting (did you mean output?)"
+    colour = client.post("/v1/render", files={"colour": ("c.png", frame_files["color"])})
+    detail = _error(colour, 422, "invalid_option")
+    assert detail == "colour: unexpected file field (did you mean color?)"
 
 
 def test_a_disparity_scale_may_be_a_fraction(
