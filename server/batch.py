@@ -22,6 +22,7 @@ import hashlib
 import json
 import os
 import re
+import shlex
 import shutil
 import sys
 import time
@@ -1390,13 +1391,16 @@ class _Writer:
                 video.abandon()
 
 
-def quilt_told(layout: AtlasLayout) -> str:
-    """What a shot's quilt frames are, and how to weave one: told when its layout is known."""
+def quilt_layout_line(layout: AtlasLayout, job: BatchJob) -> str:
+    """What a shot's quilt frames are, and the command that weaves one (its profile
+    named): told once their layout is known. A video's frames are no files to weave."""
     columns_rows = f"{layout.columns}x{layout.rows}"
-    return (
-        f"quilt {columns_rows} of {layout.tile_width}x{layout.tile_height} ({layout.suffix}); "
-        f"weave one with lentimux render --from-quilt FILE --quilt {columns_rows}"
-    )
+    line = f"quilt {columns_rows} of {layout.tile_width}x{layout.tile_height} ({layout.suffix})"
+    if job.atlas is not None and is_video(job.atlas):
+        return f"{line}, each frame of {job.atlas}"
+    profile = job.options.profile
+    named = f" --profile {shlex.quote(str(profile))}" if profile not in (None, "default") else ""
+    return f"{line}; weave one with lentimux render --from-quilt FILE --quilt {columns_rows}{named}"
 
 
 def _pipeline(
@@ -1583,7 +1587,7 @@ def _run(
                         note_video_depth(inputs.frame, loaded.frame.color.dtype, result)
                     if job.atlas is not None:
                         quilt_suffixes[inputs.frame] = result.layout.suffix
-                        told = quilt_told(result.layout)
+                        told = quilt_layout_line(result.layout, job)
                         if told not in said:
                             said.add(told)
                             log(f"batch: frame {inputs.frame}: {told}")

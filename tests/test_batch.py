@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shlex
 import shutil
 import signal
 import subprocess
@@ -598,20 +599,13 @@ def test_batch_output_is_lentimux_render_output_byte_for_byte(shot: Path, tmp_pa
         suffix = atlas.stem.removeprefix("atlas")
         manifest = json.loads((tmp_path / "lentimux-manifest.json").read_text())
         assert manifest["frames"][str(frame)]["quilt"] == suffix
-    columns_rows = suffix.removeprefix("_qs").partition("a")[0]
-    told = f"lentimux render --from-quilt FILE --quilt {columns_rows}"
-    assert batch.stderr.count(told) == 1 and f"({suffix})" in batch.stderr
-    woven = lentimux(
-        "render",
-        "--from-quilt",
-        tmp_path / "atlas_0002.png",
-        "--quilt",
-        columns_rows,
-        "--profile",
-        shot / "small.toml",
-        "-o",
-        tmp_path / "woven.png",
-    )
+    # The command told, run as told (FILE one of the quilts), weaves the batch's panel.
+    (told,) = [line for line in batch.stderr.splitlines() if "--from-quilt FILE" in line]
+    assert batch.stderr.count("--from-quilt FILE") == 1 and f"({suffix})" in told
+    command = shlex.split(told.partition("weave one with ")[2])
+    assert command[:2] == ["lentimux", "render"]
+    arguments = [str(tmp_path / "atlas_0002.png") if word == "FILE" else word for word in command]
+    woven = lentimux(*arguments[1:], "-o", tmp_path / "woven.png")
     assert woven.returncode == 0, woven.stderr
     assert (tmp_path / "woven.png").read_bytes() == (tmp_path / "panel_0002.png").read_bytes()
 
@@ -1627,7 +1621,11 @@ def test_a_write_that_failed_claims_nothing_and_videos_of_one_name_keep_to_their
     panels.mkdir()
     quilts.mkdir()
     two = ("--frames", "1-2", "--atlas", quilts / "shot.mkv")
-    assert _batch(shot, panels, *two, panel="shot.mkv").returncode == 0
+    videos = _batch(shot, panels, *two, panel="shot.mkv")
+    assert videos.returncode == 0, videos.stderr
+    # A video's frames are no files to weave: its layout, without a command.
+    assert f", each frame of {quilts / 'shot.mkv'}" in videos.stderr
+    assert "--from-quilt" not in videos.stderr
     again = _batch(shot, panels, *two, "--disparity", 3, panel="shot.mkv")
     assert again.returncode == 0, again.stderr
 
