@@ -196,7 +196,8 @@ def _check_job(job: BatchJob) -> None:
     if not single and (job.color is None or job.depth is None):
         raise InputError(
             "input: give --color and --depth patterns, --packed or --declipse "
-            "(or a job file: lentimux batch JOB.toml)"
+            "(in a job file, lentimux batch JOB.toml: color = ... and depth = ..., "
+            "or packed = ...)"
         )
     if len(single) > 1 or (single and (job.color is not None or job.depth is not None)):
         raise InputError("input: give --packed or --declipse alone, or --color with --depth")

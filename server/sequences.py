@@ -12,7 +12,6 @@ second frame), ``7``, and lists of those (``1-10,20-30``).
 from __future__ import annotations
 
 import re
-import shlex
 from pathlib import Path
 
 from renderer.errors import InputError
@@ -155,13 +154,21 @@ def _listing(source: str, directory: Path) -> list[Path]:
         raise InputError(f"{source}: cannot list {directory}: {exc.strerror}") from None
 
 
-def _pattern_of(frame: Path) -> str:
-    """The printf pattern of a frame file's sequence: ``shot/color_0001.png`` ->
-    ``shot/color_%04d.png`` (its last number, at its width)."""
+def _pattern_of(frame: Path) -> str | None:
+    """The pattern of a frame file's sequence, its last number as the placeholder at its
+    width (``shot/color_0001.png`` -> ``shot/color_%04d.png``); None when that pattern
+    would not name the file (a ``#`` or ``%`` of its own in the name)."""
     number = _LAST_NUMBER.search(frame.stem)
-    assert number is not None  # a frame file found by its number
-    stem = f"{frame.stem[: number.start()]}%0{len(number.group(1))}d{frame.stem[number.end() :]}"
-    return str(frame.with_name(stem + frame.suffix))
+    if number is None:
+        return None
+    digits = number.group(1)
+    stem = f"{frame.stem[: number.start()]}{'#' * len(digits)}{frame.stem[number.end() :]}"
+    pattern = canonical_pattern(str(frame.with_name(stem + frame.suffix)))
+    try:
+        named = format_frame(pattern, int(digits))
+    except InputError:
+        return None
+    return pattern if named == frame else None
 
 
 def frames_on_disk(source: str) -> dict[int, Path]:
@@ -178,11 +185,12 @@ def frames_on_disk(source: str) -> dict[int, Path]:
                 number = int(match.group(1))
                 if number in found:
                     first, second = found[number], item
+                    patterns = [_pattern_of(first), _pattern_of(second)]
+                    such_as = f", such as {patterns[0]} and {patterns[1]}" if all(patterns) else ""
                     raise InputError(
                         f"{source}: frame {number} is both {first.name} and {second.name}; "
                         "a folder holds one sequence: for two in one folder give a pattern "
-                        f"each, such as {shlex.quote(_pattern_of(first))} and "
-                        f"{shlex.quote(_pattern_of(second))}"
+                        f"each{such_as}"
                     )
                 found[number] = item
         return found

@@ -117,6 +117,12 @@ def test_frames_on_disk_and_missing(tmp_path: Path) -> None:
         frames_on_disk(str(tmp_path))  # a directory: c_01.png and c_0001.png collide
     # Each file's own pattern, its number at its width: what to give instead.
     assert f"such as {tmp_path / 'c_%04d.png'} and {tmp_path / 'c_%02d.png'}" in str(both.value)
+    takes = tmp_path / "takes"  # names with a '#' of their own: no pattern names them
+    takes.mkdir()
+    for take in (1, 2):
+        (takes / f"take#{take}_0001.png").write_bytes(b"x")
+    with pytest.raises(InputError, match=r"give a pattern each$"):
+        frames_on_disk(str(takes))
     found, missing = resolve(str(tmp_path / "c_####.png"), [1, 2, 3, 4])
     assert sorted(found) == [1, 2, 4] and missing == [3]
     # Hidden files in a folder are no frames (macOS's ._ companions, temporaries).
@@ -837,7 +843,7 @@ def test_lossy_or_unnumbered_outputs_are_refused(shot: Path, tmp_path: Path) -> 
     flat = lentimux("batch", "--packed", shot, "-o", tmp_path / "p.png")
     assert flat.returncode == 2 and "placeholder" in flat.stderr and ".mkv" in flat.stderr
     nothing = lentimux("batch")
-    assert nothing.returncode == 2 and "lentimux batch JOB.toml" in nothing.stderr
+    assert nothing.returncode == 2 and "lentimux batch JOB.toml: color = ..." in nothing.stderr
     numbered_video = lentimux("batch", "--packed", shot, "-o", tmp_path / "p_%04d.mkv")
     assert numbered_video.returncode == 2 and "a video is one file" in numbered_video.stderr
     assert list(tmp_path.iterdir()) == []
