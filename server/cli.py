@@ -328,14 +328,14 @@ def cmd_render(args: argparse.Namespace) -> int:
         profile, settings.views, frame.width / frame.height
     )
     atlas_path = quilt_path(args.atlas, layout) if args.atlas is not None else None
-    if (
-        atlas_path is not None
-        and atlas_path.name != args.atlas.name
-        and (parse_quilt_name(args.atlas) is not None)
-    ):  # a name for another layout: written under this one's, not the name given
+    given = parse_quilt_name(args.atlas) if args.atlas is not None else None
+    if atlas_path is not None and given is not None and atlas_path.name != args.atlas.name:
+        # A _qs name for another layout (or this one's aspect spelt otherwise): the
+        # quilt is written under the name of the layout it has.
         print(
-            f"lentimux: note: --atlas {args.atlas}: this quilt is {layout.suffix.removeprefix('_qs')}"
-            f", so it is written as {atlas_path.name}",
+            f"lentimux: note: --atlas {args.atlas}: the quilt is {layout.columns}x{layout.rows} "
+            f"of {layout.tile_width}x{layout.tile_height} ({layout.suffix}), so it is written "
+            f"as {atlas_path.name}",
             file=sys.stderr,
         )
     if atlas_path is not None:  # the name the quilt really gets, checked before the render
@@ -754,9 +754,13 @@ def cmd_profiles(args: argparse.Namespace) -> int:
             )
         )
     # Columns as wide as their widest entry, so that a long name shifts them all alike.
+    # The view counts are right-aligned, as numbers are.
     widths = [max((len(row[i]) for row in rows if len(row) > i + 1), default=0) for i in range(4)]
     for row in rows:
-        cells = [cell.ljust(width) for cell, width in zip(row[:-1], widths, strict=False)]
+        cells = [
+            cell.rjust(width) if column == 2 else cell.ljust(width)
+            for column, (cell, width) in enumerate(zip(row[:-1], widths, strict=False))
+        ]
         print("  ".join([*cells, row[-1]]).rstrip())
     if args.profiles_dir.is_dir():
         for path in sorted(args.profiles_dir.glob("*.toml")):

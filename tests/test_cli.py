@@ -113,7 +113,8 @@ def test_render_writes_panel_and_named_quilt(sample: Path, tmp_path: Path) -> No
     assert other.returncode == 0, other.stderr
     assert (tmp_path / "q_qs3x3a1.7778.png").is_file()
     assert not (tmp_path / "q_qs5x5a1.7778.png").exists()
-    assert "this quilt is 3x3a1.7778, so it is written as q_qs3x3a1.7778.png" in other.stderr
+    told = "the quilt is 3x3 of 640x360 (_qs3x3a1.7778), so it is written as q_qs3x3a1.7778.png"
+    assert told in other.stderr
 
 
 def test_render_packed_frame_with_options(sample: Path, tmp_path: Path) -> None:
@@ -159,7 +160,8 @@ def test_profiles_list_and_show() -> None:
 
 def test_profiles_list_keeps_its_columns_for_long_names(tmp_path: Path) -> None:
     long_name = "a-profile-name-longer-than-the-others-by-far"
-    (tmp_path / f"{long_name}.toml").write_text("[panel]\nwidth = 320\nheight = 180\n")
+    panel = "[panel]\nwidth = 320\nheight = 180\n[views]\ncount = 45\n"  # 45 under 8 and 9
+    (tmp_path / f"{long_name}.toml").write_text(panel)
     (tmp_path / "broken.toml").write_text("[lens]\npitch = -3\n")
     listed = lentimux("profiles", "--profiles-dir", tmp_path)
     assert listed.returncode == 0, listed.stderr
