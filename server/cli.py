@@ -1453,7 +1453,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=["raymarch", "sweep", "mesh", "direct"],
         choices=("raymarch", "mesh", "mrt", "direct", "sweep"),
         help="methods to time (default raymarch sweep mesh direct; mesh at one node per "
-        "source pixel takes a few seconds a frame on llvmpipe: the whole run about 2-3 minutes)",
+        "source pixel takes a few seconds a frame on llvmpipe: the whole run a minute or two)",
     )
     bench.add_argument("--profile", default="default", help="lens profile (default default)")
     bench.add_argument("--profiles-dir", type=Path, help=PROFILES_DIR_HELP)
