@@ -50,7 +50,7 @@ def describe_validation(
         if field and named is not None:
             field = named(field)
         if item["type"] == "extra_forbidden" and model is not None:
-            problems.append(f"{field}: {_unknown_field(model, item['loc'], named)}")
+            problems.append(f"{field}: {_unknown_setting(model, item['loc'], named)}")
             continue
         problems.append(f"{field or whole}: {validation_message(item)}")
     return "; ".join(problems)
@@ -95,7 +95,7 @@ def _qualified_fields(model: Any, prefix: tuple[str, ...] = ()) -> list[tuple[st
     return paths
 
 
-def _unknown_field(model: Any, loc: tuple[Any, ...], named: Callable[[str], str] | None) -> str:
+def _unknown_setting(model: Any, loc: tuple[Any, ...], named: Callable[[str], str] | None) -> str:
     """``unknown setting (did you mean lens.offset?)`` for the field at ``loc`` that the
     model does not know. A key in the wrong table is sent to the table that has it
     (``width`` at the top: ``panel.width``); else the nearest name in its own table,

@@ -32,7 +32,7 @@ BACKGROUND_IN_FRONT_SHARE = 0.25
 """The share of the picture over which a background in front suggests a wrong input."""
 
 
-def background_in_front(frame: Frame) -> float:
+def background_in_front_share(frame: Frame) -> float:
     """The share of the pixels (of those with both depths known) where the background
     layer lies nearer than the picture's own surface by more than
     ``BACKGROUND_IN_FRONT_MARGIN``; 0 for a frame without one.

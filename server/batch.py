@@ -1521,15 +1521,10 @@ def _run(
             # By role, not by name: the names are relative to where the job was run from.
             files = _outputs(job, inputs.frame).items()
             written = {role: _file_signature(path) for role, path in files}
-            quilt = {"quilt": suffix} if (suffix := quilt_suffixes.pop(inputs.frame, None)) else {}
-            manifest.record(
-                inputs.frame,
-                status,
-                outputs=outputs,
-                inputs=inputs.signature(),
-                written=written,
-                **quilt,
-            )
+            details: dict[str, Any] = {"outputs": outputs, "inputs": inputs.signature()}
+            if inputs.frame in quilt_suffixes:  # quilt frames: their layout
+                details["quilt"] = quilt_suffixes.pop(inputs.frame)
+            manifest.record(inputs.frame, status, written=written, **details)
             summary.done.append(inputs.frame)
             progress.advance()
         if stop is not None:

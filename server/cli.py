@@ -1155,7 +1155,8 @@ class _Parser(argparse.ArgumentParser):
         # The top level's own words for a missing or misspelt command name no command
         # to use: list them, and suggest the nearest.
         commands = next(
-            (list(action.choices) for action in self._actions if action.dest == "command"), []
+            (list(action.choices or ()) for action in self._actions if action.dest == "command"),
+            [],
         )
         if commands and message.endswith("required: COMMAND"):
             message += f" (one of {', '.join(commands)}; lentimux COMMAND --help for each)"

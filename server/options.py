@@ -18,7 +18,7 @@ from renderer.depth import DepthSpec
 from renderer.errors import InputError, describe_validation
 from renderer.frame import Frame
 from renderer.io import PackedHalves
-from renderer.loading import BACKGROUND_IN_FRONT_SHARE, LoadedFrame, background_in_front
+from renderer.loading import BACKGROUND_IN_FRONT_SHARE, LoadedFrame, background_in_front_share
 from renderer.profiles import FractionFloat, Profile
 from renderer.views import METHODS, PANEL_ONLY_METHODS, Method, SynthesisSettings, grid_nodes
 
@@ -59,8 +59,8 @@ def flags_as_fields(message: str) -> str:
 
 def background_in_front_note(loaded: LoadedFrame) -> str | None:
     """A note when the frame's background layer lies in front of its picture over much
-    of it (:func:`renderer.loading.background_in_front`): a 2D+Z frame given as Declipse."""
-    if background_in_front(loaded.frame) <= BACKGROUND_IN_FRONT_SHARE:
+    of it (:func:`renderer.loading.background_in_front_share`): a 2D+Z frame given as Declipse."""
+    if background_in_front_share(loaded.frame) <= BACKGROUND_IN_FRONT_SHARE:
         return None
     return (
         f"the background layer lies in front of the picture over more than "

@@ -202,3 +202,51 @@ def test_a_plain_2dz_frame_given_as_declipse_is_noted(tmp_path: Path) -> None:
     assert batch.returncode == 0, batch.stderr
     # Told once, for the first frame that shows it, not once a frame.
     assert batch.stderr.count(note) == 1 and f"frame 1: {note}" in batch.stderr
+
+
+@pytest.mark.parametrize("scene_name", ["layers", "text"])
+def test_a_real_declipse_frame_has_its_background_behind(tmp_path: Path, scene_name: str) -> None:
+    # The scene's own background layer, as a Declipse frame: no pixel of it in front.
+    from renderer.loading import background_in_front_share
+    from renderer.scenes import make_scene
+
+    scene = make_scene(scene_name, 64, 36)
+    color, nearness = scene.frame()
+    behind_color, behind_nearness = scene.behind_top_layer().frame()
+    grey = [np.repeat(n[..., None], 3, axis=2) for n in (nearness, behind_nearness)]
+    top = np.concatenate([color, grey[0]], axis=1)
+    bottom = np.concatenate([behind_color, grey[1]], axis=1)
+    io.write_image(tmp_path / "frame.png", np.concatenate([top, bottom], axis=0), 16)
+    frame = load_frame(declipse=tmp_path / "frame.png", packed_halves="full").frame
+    assert background_in_front_share(frame) == 0.0
+    done = lentimux(
+        "render", "--declipse", tmp_path / "frame.png", "--views", 4, "-o", tmp_path / "p.png"
+    )
+    assert done.returncode == 0 and "note:" not in done.stderr, done.stderr
+
+
+def test_a_background_in_front_counts_past_its_margin_and_its_share() -> None:
+    from renderer.frame import Frame
+    from renderer.loading import BACKGROUND_IN_FRONT_MARGIN, LoadedFrame, background_in_front_share
+    from server.options import background_in_front_note
+
+    color = np.zeros((10, 10, 3), np.float32)
+    nearness = np.full((10, 10), 0.5, np.float32)
+
+    def share(ahead: np.ndarray) -> float:
+        frame = Frame(color, nearness, color, (nearness + ahead).astype(np.float32))
+        return background_in_front_share(frame)
+
+    # Within the margin (rounding, noise): not in front, however much of the picture.
+    assert share(np.full((10, 10), 0.9 * BACKGROUND_IN_FRONT_MARGIN)) == 0.0
+    ahead = np.zeros((10, 10))
+    ahead.flat[:24] = 0.2
+    assert share(ahead) == pytest.approx(0.24)
+    ahead.flat[:26] = 0.2
+    assert share(ahead) == pytest.approx(0.26)
+    # The note from a quarter on: 24 % is told nothing, 26 % is.
+    for count, told in ((24, False), (26, True)):
+        ahead = np.zeros((10, 10))
+        ahead.flat[:count] = 0.2
+        frame = Frame(color, nearness, color, (nearness + ahead).astype(np.float32))
+        assert (background_in_front_note(LoadedFrame(frame)) is not None) == told
