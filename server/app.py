@@ -195,15 +195,16 @@ HTTP_METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "DELETE", "OPTIONS", "PA
 
 class BodyLimit:
     """Refuses request bodies over ``limit`` bytes with 413, declared or streamed, and
-    bodies that stop arriving (no byte for ``idle_s`` seconds) with 408.
+    bodies that stop arriving (no byte for ``idle_s`` seconds) or are not whole
+    ``total_s`` seconds after the app first asked for them with 408.
 
     Either ends the request's input; whatever the app then raises (it may arrive
     wrapped by other middleware), the answer is this 413 or 408, unless a
     response had already begun.
     """
 
-    def __init__(self, app: ASGIApp, limit: int, idle_s: float) -> None:
-        self.app, self.limit, self.idle_s = app, limit, idle_s
+    def __init__(self, app: ASGIApp, limit: int, idle_s: float, total_s: float) -> None:
+        self.app, self.limit, self.idle_s, self.total_s = app, limit, idle_s, total_s
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -224,17 +225,27 @@ class BodyLimit:
             f"no part of the request body came for {self.idle_s:g} s",
             closing,
         )
+        too_slow = error_response(
+            408,
+            "upload_too_slow",
+            f"the request body was not whole after {self.total_s:g} s",
+            closing,
+        )
         seen, refusal, body_done, started = 0, None, False, False
+        deadline: float | None = None  # for the whole body, from the first read
 
         async def counted() -> Message:
-            nonlocal seen, refusal, body_done
+            nonlocal seen, refusal, body_done, deadline
             if body_done:  # after the body only a disconnect comes, whenever it does
                 return await receive()
+            now = asyncio.get_running_loop().time()
+            deadline = now + self.total_s if deadline is None else deadline
+            overall = deadline - now < self.idle_s  # the whole body's time ends first
             try:
-                async with asyncio.timeout(self.idle_s):
+                async with asyncio.timeout(min(self.idle_s, max(deadline - now, 0.0))):
                     message = await receive()
             except TimeoutError:
-                refusal = stalled
+                refusal = too_slow if overall else stalled
                 raise ServiceError(408, "upload_stalled", "the request body stopped") from None
             body_done = message["type"] != "http.request" or not message.get("more_body")
             seen += len(message.get("body", b""))
@@ -291,7 +302,10 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
 
     # The last added runs first: the counter sees every answer, the body limit's too.
     app.add_middleware(
-        BodyLimit, limit=settings.max_upload_bytes, idle_s=settings.upload_idle_timeout_s
+        BodyLimit,
+        limit=settings.max_upload_bytes,
+        idle_s=settings.upload_idle_timeout_s,
+        total_s=settings.upload_timeout_s,
     )
     routers = [
         _render_router(settings, worker),

@@ -40,6 +40,9 @@ class ServerSettings(BaseSettings):
     upload_idle_timeout_s: float = Field(30.0, gt=0.0, le=3600.0)
     """A request body of which no byte came for this long is answered 408 and dropped:
     a client stalled mid-upload holds no connection for ever."""
+    upload_timeout_s: float = Field(300.0, gt=0.0, le=86400.0)
+    """A request body not whole this long after its first part is answered 408 and
+    dropped, however steadily it trickles: a slow client holds a queue place no longer."""
     max_upload_bytes: int = Field(256 * 1024 * 1024, ge=1024)
     """Largest request body."""
     max_pixels: int = Field(64 * 1024 * 1024, ge=1)

@@ -1296,6 +1296,7 @@ def test_a_profile_name_that_differs_only_in_case_is_refused(client: TestClient)
         ("LENTIMUX_REQUEST_TIMEOUT_S", "2.5", "request_timeout_s", 2.5),
         ("LENTIMUX_SHUTDOWN_GRACE_S", "4", "shutdown_grace_s", 4),
         ("LENTIMUX_UPLOAD_IDLE_TIMEOUT_S", "7", "upload_idle_timeout_s", 7.0),
+        ("LENTIMUX_UPLOAD_TIMEOUT_S", "90", "upload_timeout_s", 90.0),
         ("LENTIMUX_MAX_UPLOAD_BYTES", "4096", "max_upload_bytes", 4096),
         ("LENTIMUX_MAX_PIXELS", "1000", "max_pixels", 1000),
         ("LENTIMUX_MAX_PANEL_PIXELS", "2000", "max_panel_pixels", 2000),

@@ -469,6 +469,37 @@ def test_an_upload_that_stops_arriving_is_answered_408_and_let_go(tmp_path: Path
         assert "Traceback" not in server.log_text(), server.log_text()[-3000:]
 
 
+def test_an_upload_that_trickles_is_answered_408_when_its_time_is_up(tmp_path: Path) -> None:
+    """A body sent a few bytes at a time, never idle for long: after
+    LENTIMUX_UPLOAD_TIMEOUT_S the server answers 408 upload_too_slow and closes the
+    connection, and the queue place it held is free."""
+    with running_server(tmp_path, upload_timeout_s="1.5", queue_size="1") as server:
+        port = int(server.url.rsplit(":", 1)[1])
+        with socket.create_connection(("127.0.0.1", port), timeout=15) as connection:
+            connection.sendall(HALF_UPLOAD)
+            connection.settimeout(0.2)
+            answer = b""
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline:
+                try:
+                    chunk = connection.recv(65536)
+                except TimeoutError:  # nothing yet: a few more bytes, well inside the idle limit
+                    connection.sendall(b"x" * 16)
+                    continue
+                if not chunk:
+                    break  # the server closed it
+                answer += chunk
+        status_line, _, rest = answer.partition(b"\r\n")
+        assert status_line == b"HTTP/1.1 408 Request Timeout", answer[:300]
+        assert b"connection: close" in rest.lower(), rest[:300]
+        assert rest.endswith(
+            b'{"error":"upload_too_slow","detail":"the request body was not whole after 1.5 s"}'
+        ), rest[-300:]
+        with httpx.Client(base_url=server.url, timeout=10.0) as client:
+            assert client.get("/readyz").status_code == 200  # its place given back
+        assert "Traceback" not in server.log_text(), server.log_text()[-3000:]
+
+
 def test_an_upload_being_read_holds_its_place_and_every_answer_is_counted(
     tmp_path: Path,
 ) -> None:
