@@ -373,7 +373,8 @@ RENDER_HEADERS: dict[str, dict[str, Any]] = {
         ("Tile", "a quilt tile's width x height (px)"),
         ("Quilt-Suffix", "the quilt's file-name suffix (_qsCxRaA)"),
         ("GL-Renderer", "the GL renderer that drew it"),
-        ("Decode-Ms", "time decoding the upload"),
+        ("Upload-Ms", "time reading the request body"),
+        ("Decode-Ms", "time decoding the images and checking the options"),
         ("Queue-Ms", "time waiting for the render worker"),
         ("Render-Ms", "time rendering"),
         ("Encode-Ms", "time encoding the answer"),
@@ -485,6 +486,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
     async def _render(request: Request, place: Reservation) -> Response:
         started = time.perf_counter()
         files, fields = await _read_form(request)
+        received = time.perf_counter()
         output = fields.pop("output", "panel")
         image_format = fields.pop("format", "png").lower()
         bit_depth = _bit_depth(fields.pop("bit_depth", None))
@@ -583,7 +585,8 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
             headers["X-Lentimux-Quilt-Suffix"] = quilt.suffix
         headers |= {
             "X-Lentimux-GL-Renderer": worker.gl_renderer,
-            "X-Lentimux-Decode-Ms": f"{(decoded - started) * 1000:.1f}",
+            "X-Lentimux-Upload-Ms": f"{(received - started) * 1000:.1f}",
+            "X-Lentimux-Decode-Ms": f"{(decoded - received) * 1000:.1f}",
             "X-Lentimux-Render-Ms": f"{render_seconds * 1000:.1f}",
             "X-Lentimux-Queue-Ms": f"{(rendered - decoded - render_seconds) * 1000:.1f}",
             "X-Lentimux-Encode-Ms": f"{(finished - rendered) * 1000:.1f}",

@@ -6,7 +6,8 @@ Starts ``lentimux serve`` on a free loopback port, makes a 1920x1080 frame of
 the ``layers`` scene (8-bit PNG colour, 16-bit PNG depth) and times
 ``POST /v1/render`` -> PNG panel image (default profile) with 1 and with 4
 concurrent clients: latency p50/p95, throughput, and the server's own split
-from the ``X-Lentimux-{Decode,Queue,Render,Encode}-Ms`` headers. Then it runs
+from the ``X-Lentimux-{Upload,Decode,Queue,Render,Encode}-Ms`` headers (upload and decode
+taken together). Then it runs
 the same steps in this process (``io.read_color`` + ``io.read_depth`` +
 ``frame_from_arrays``, ``Renderer.render``, ``io.write_image`` to PNG),
 alternating frame by frame with the 1-client HTTP run so both see the same
@@ -144,6 +145,8 @@ def post_frame(
         if not response.content.startswith(b"\x89PNG"):
             raise RuntimeError("the answer is not a PNG")
         stages = {s: float(response.headers[f"x-lentimux-{s}-ms"]) for s in STAGES}
+        # The body's reading counted with its decoding, as the in-process column has it.
+        stages["decode"] += float(response.headers["x-lentimux-upload-ms"])
         return seconds, stages, rejected
 
 

@@ -109,7 +109,7 @@ def test_render_panel_png(
     assert response.headers["x-lentimux-quilt"] == "2x2"
     assert response.headers["content-disposition"] == 'inline; filename="panel.png"'
     assert "x-lentimux-gl-renderer" in response.headers
-    for stage in ("decode", "render", "encode"):
+    for stage in ("upload", "decode", "render", "encode"):
         assert float(response.headers[f"x-lentimux-{stage}-ms"]) >= 0.0
     panel = _decode(response.content, ".png", tmp_path)
     assert panel.shape == (180, 320, 3) and panel.dtype == np.uint8
