@@ -1139,6 +1139,7 @@ class _Parser(argparse.ArgumentParser):
     def parse_known_args(  # type: ignore[override]
         self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
     ) -> tuple[argparse.Namespace, list[str]]:
+        self._given = list(sys.argv[1:] if args is None else args)
         parsed, unknown = super().parse_known_args(args, namespace)
         if unknown:
             flags = [flag for action in self._actions for flag in action.option_strings]
@@ -1158,7 +1159,13 @@ class _Parser(argparse.ArgumentParser):
             (list(action.choices or ()) for action in self._actions if action.dest == "command"),
             [],
         )
-        if commands and message.endswith("required: COMMAND"):
+        flags = [flag for action in self._actions for flag in action.option_strings]
+        strays = [word for word in getattr(self, "_given", []) if word.startswith("-")]
+        if commands and message.endswith("required: COMMAND") and strays:
+            # `lentimux --versoin`: the flag, not a command, is what went wrong.
+            stray = next((word for word in strays if word.split("=")[0] not in flags), strays[0])
+            message = f"unrecognized arguments: {stray}{did_you_mean(stray.split('=')[0], flags)}"
+        elif commands and message.endswith("required: COMMAND"):
             message += f" (one of {', '.join(commands)}; lentimux COMMAND --help for each)"
         elif commands and (typed := re.search(r"invalid choice: (['\"])(.*?)\1 \(", message)):
             word = typed.group(2)

@@ -515,6 +515,11 @@ def test_a_missing_or_misspelt_command_is_named_with_the_commands() -> None:
     )
     far = lentimux("xyzzy")
     assert far.returncode == 2 and "unknown command 'xyzzy' (one of render, " in far.stderr
+    flag = lentimux("--versoin")  # a misspelt flag before any command: the flag is told
+    assert flag.returncode == 2
+    assert flag.stderr.splitlines()[-1] == (
+        "lentimux: error: unrecognized arguments: --versoin (did you mean --version?)"
+    )
 
 
 def test_ctrl_c_stops_a_command_with_130_and_leaves_no_temporary(tmp_path: Path) -> None:
