@@ -2,8 +2,8 @@
 
 Input: one stream whose frames hold the image on the left and the depth
 (grey, white = near) on the right, as ``--packed`` image frames do. Frames
-are numbered from 1 in presentation order (as a player shows them) and read
-sequentially.
+are numbered from 1 in presentation order (as a player shows them), matched
+to the decoder's pictures by their times, and read sequentially.
 
 Output: FFV1 in Matroska, lossless RGB, 8 bits a channel or 16 (as its first
 frame is), written as archives of FFV1 are (RFC 9043): version 3, every frame
@@ -40,7 +40,14 @@ def holds_deep_color(video_format: Any) -> bool:
 
 
 class PackedVideoReader:
-    """Sequential access to the frames of a 2D+Z video: ask for increasing frame numbers."""
+    """Sequential access to the frames of a 2D+Z video: ask for increasing frame numbers.
+
+    Frame n is the n-th picture a player shows: the n-th presentation time of the
+    stream's packets. Pictures are matched to their frames by their times, not by
+    counting what the decoder gives back, since a decoder of B-frames gives pictures
+    back some packets after their own (and gives none for a packet it refused): a
+    count would shift every frame after a lost one onto its neighbour.
+    """
 
     def __init__(self, path: Path) -> None:
         import av
@@ -50,83 +57,159 @@ class PackedVideoReader:
             self._container = av.open(str(path))
         except (av.FFmpegError, OSError) as exc:
             raise InputError(f"{path}: cannot read video ({exc})") from None
-        if not self._container.streams.video:
+        streams = [
+            stream
+            for stream in self._container.streams.video
+            if not stream.disposition & av.stream.Disposition.attached_pic  # cover art
+        ]
+        if not streams:
             self._container.close()
             raise InputError(f"{path}: cannot read video (it holds no video stream)")
-        self._stream = self._container.streams.video[0]
+        self._stream = streams[0]
         video_format = self._stream.codec_context.format
         self._rgb = "rgb48le" if video_format and holds_deep_color(video_format) else "rgb24"
         self.rate = self._stream.average_rate or DEFAULT_RATE
-        self._frames = self._container.decode(self._stream)
+        try:
+            self._frame_of = self._index()
+        except av.FFmpegError as exc:
+            self._container.close()
+            raise InputError(f"{path}: cannot read video ({exc})") from None
+        except InputError:
+            self._container.close()
+            raise
+        self._time_of_frame = sorted(self._frame_of)
+        self._spoiled: dict[int | None, str] = {}  # packet time -> why its picture is wrong
+        self._pictures = self._decoded()
         self._position = 0
-        # After a frame that did not decode, the frames that depend on it (every one
-        # up to the next key frame) decode without an error, but wrong.
-        self._damaged = False
+        self._ahead: tuple[int, Any, str | None] | None = None  # a picture past the one asked
 
-    def count(self) -> int:
-        """Number of frames (from the container, or by counting packets when it does not say)."""
+    def _index(self) -> dict[int, int]:
+        """Presentation time -> frame number (1-based), from the stream's packets."""
         import av
 
-        if self._stream.frames:
-            return int(self._stream.frames)
         with av.open(str(self.path)) as probe:
-            return sum(1 for packet in probe.demux(probe.streams.video[0]) if packet.size)
+            packets = probe.demux(probe.streams[self._stream.index])
+            times = [_time_of(packet) for packet in packets if packet.size]
+        if None in times:
+            raise InputError(
+                f"{self.path}: its packets carry no times to order its frames by; "
+                "remux it (ffmpeg -i IN -c copy OUT.mkv)"
+            )
+        known = sorted({time for time in times if time is not None})
+        return {time: number for number, time in enumerate(known, start=1)}
+
+    def count(self) -> int:
+        """Number of frames: the pictures the stream's packets hold."""
+        return len(self._frame_of)
+
+    def _decoded(self) -> Iterator[tuple[int, Any, str | None]]:
+        """(frame number, picture, why it is wrong or None), in the decoder's order.
+
+        A packet the decoder refuses, or one it logs damage for (FFV1's slice CRCs,
+        H.264's concealed macroblocks: the picture comes back, concealed), spoils its
+        picture and every picture decoded after it up to the next key packet, as they
+        are predicted from it; and the pictures shown before that key frame but
+        decoded after it (an open GOP's leading pictures). A picture is judged by its
+        own packet, whenever the decoder gives it back.
+        """
+        import av
+
+        damage: str | None = None  # what spoils the packets decoded from now on
+        damage_before_key: str | None = None  # for a key frame's leading pictures
+        key_time: int | None = None
+        for packet in self._container.demux(self._stream):
+            if not packet.size:
+                continue  # the demuxer's end marker: flushed below
+            time = _time_of(packet)
+            if packet.is_keyframe:
+                damage_before_key, damage, key_time = damage, None, time
+            with _decoder_errors() as errors:
+                try:
+                    pictures = list(self._stream.decode(packet))
+                    refused = None
+                except av.FFmpegError as exc:
+                    pictures, refused = [], exc
+            told = [message for message in errors if _is_damage(message)]
+            frame = self._frame_of.get(time, "?") if time is not None else "?"
+            if refused is not None:
+                damage = f"frame {frame} does not decode ({refused})"
+            elif told:
+                damage = f"frame {frame} is damaged ({told[0].strip()})"
+            leading = key_time is not None and time is not None and time < key_time
+            own = (damage_before_key or damage) if leading else damage
+            if own is not None:
+                self._spoiled[time] = own
+            yield from self._numbered(pictures)
+        with contextlib.suppress(av.FFmpegError):
+            yield from self._numbered(self._stream.decode(None))  # the pictures held back
+
+    def _numbered(self, pictures: Any) -> Iterator[tuple[int, Any, str | None]]:
+        """Each picture with its frame number and what spoils it (see _decoded)."""
+        for picture in pictures:
+            time = _time_of(picture)
+            number = self._frame_of.get(time) if time is not None else None
+            if number is None:
+                continue  # a picture of no packet's time: none of the frames counted
+            damage = self._spoiled.pop(time, None)
+            if damage is None and picture.is_corrupt:
+                damage = f"frame {number} is damaged (the decoder marks it corrupt)"
+            yield number, picture, damage
 
     def read(self, frame: int) -> np.ndarray:
         """The RGB image of frame ``frame`` (1-based); frames must be asked in order.
         8-bit, or 16-bit for a video of more than 8 bits a component.
 
-        A frame that does not decode, or whose checksums fail (FFV1's slice
-        CRCs: the decoder conceals the damage and only logs it), raises
-        InputError, and reading goes on with the next (a frame skipped on the
-        way that does not decode is passed over: only the frames asked for
-        count). The frames after it that are predicted from it, up to the next
-        key frame, raise InputError too: decoded, they would be wrong without
-        a word.
+        A frame that does not decode, or whose decoder logs damage, raises
+        InputError, and reading goes on with the next; so do the frames predicted
+        from it, up to the next key frame: decoded, they would be wrong without a
+        word.
         """
-        import av
-
         if frame <= self._position:
             raise InputError(f"{self.path}: frame {frame} asked after frame {self._position}")
-        picture = None
-        while self._position < frame:
-            try:
-                with _decoder_errors() as errors:
-                    picture = next(self._frames)
-                damage = next((message for message in errors if "CRC mismatch" in message), None)
-                if damage is not None:
-                    self._damaged = True
-                    if self._position + 1 == frame:
-                        self._position = frame
-                        raise InputError(
-                            f"{self.path}: frame {frame} is damaged ({damage.strip()})"
-                        )
-            except StopIteration:
-                raise InputError(f"{self.path}: has no frame {frame}") from None
-            except av.FFmpegError as exc:
-                # The decoder gave up on one packet, one frame; a new decode
-                # goes on from the packet after it.
-                self._frames = self._container.decode(self._stream)
-                self._damaged = True
-                picture = None
-                if self._position + 1 == frame:
-                    self._position = frame
-                    raise InputError(
-                        f"{self.path}: frame {frame} does not decode ({exc})"
-                    ) from None
-            self._position += 1
-            if picture is not None and picture.key_frame:
-                self._damaged = False
-        assert picture is not None
-        if self._damaged:
-            raise InputError(
-                f"{self.path}: frame {frame} follows a frame that does not decode, and is "
-                "predicted from it (the video has no key frame between them)"
-            )
-        return np.asarray(picture.to_ndarray(format=self._rgb))
+        self._position = frame
+        if frame > len(self._frame_of):
+            raise InputError(f"{self.path}: has no frame {frame}")
+        while True:
+            found = self._ahead if self._ahead is not None else next(self._pictures, None)
+            self._ahead = None
+            if found is None or found[0] > frame:  # shown in order: this one never came
+                self._ahead = found
+                why = self._spoiled.pop(self._time_of_frame[frame - 1], None)
+                raise InputError(f"{self.path}: {why or f'frame {frame} does not decode'}")
+            number, picture, damage = found
+            if number < frame:
+                continue  # a frame not asked for
+            if damage is not None and damage.startswith(f"frame {frame} "):
+                raise InputError(f"{self.path}: {damage}")
+            if damage is not None:
+                raise InputError(
+                    f"{self.path}: frame {frame} is predicted from a damaged one ({damage}; "
+                    "the video has no key frame between them)"
+                )
+            return np.asarray(picture.to_ndarray(format=self._rgb))
 
     def close(self) -> None:
         self._container.close()
+
+
+def _time_of(item: Any) -> int | None:
+    """A packet's or picture's presentation time (its decoding time where it has none)."""
+    time = item.pts if item.pts is not None else item.dts
+    return int(time) if time is not None else None
+
+
+DAMAGE_MESSAGES = (
+    "CRC mismatch",  # FFV1's slice checksums
+    "error while decoding",  # H.264 / HEVC: a macroblock or slice that failed
+    "concealing",  # ... and the decoder's cover-up of it
+    "Invalid NAL unit",
+    "corrupt",
+)
+"""What decoders log, at error level, when the picture they give back is not the one coded."""
+
+
+def _is_damage(message: str) -> bool:
+    return any(words in message for words in DAMAGE_MESSAGES)
 
 
 @contextlib.contextmanager

@@ -1929,9 +1929,63 @@ def test_frames_predicted_from_an_undecodable_one_are_refused_too(tmp_path: Path
             image = reader.read(number)
             outcome.append("ok" if image[0, 0, 0] == 15 * number + texture[0, 0, 0] else "wrong")
         except InputError as exc:
-            outcome.append("predicted" if "follows a frame" in str(exc) else "does not decode")
+            outcome.append(
+                "predicted" if "predicted from a damaged one" in str(exc) else "does not decode"
+            )
     reader.close()
     assert outcome == ["ok", "ok", "does not decode", *["predicted"] * 9, "ok", "ok"]
+
+
+def test_a_lost_packet_of_a_video_with_b_frames_fails_its_own_frames(tmp_path: Path) -> None:
+    """H.264 as libx264 writes it (B-frames: pictures come back from the decoder some
+    packets after their own): a packet that does not decode fails its own frame and
+    the frames predicted from it, and every other frame keeps its number."""
+    import av
+
+    from server.video import PackedVideoReader
+
+    video = tmp_path / "in.mp4"
+    options = {"g": "6", "bf": "3", "keyint_min": "1", "sc_threshold": "0", "qp": "10"}
+    with av.open(str(video), "w") as container:
+        stream = container.add_stream("libx264", rate=24, options=options)
+        stream.width, stream.height, stream.pix_fmt = 64, 32, "yuv420p"
+        for number in range(1, 25):
+            packed = np.full((32, 64, 3), 128, np.uint8)
+            packed[:, :32] = 10 * number  # the frame's number, as its grey level
+            container.mux(stream.encode(av.VideoFrame.from_ndarray(packed, format="rgb24")))
+        container.mux(stream.encode())
+    with av.open(str(video)) as container:
+        packets = [p for p in container.demux(video=0) if p.size]
+        times = sorted(p.pts for p in packets)
+        # Each packet's frame and whether it is a key frame, in the file's (decoding) order.
+        order = [(times.index(p.pts) + 1, p.is_keyframe) for p in packets]
+        positions = [p.pos for p in packets]
+    # The packet to lose: one whose next packet is a frame shown before it (a B-frame
+    # decoded after the frame it is predicted from).
+    at = next(k for k in range(len(order) - 1) if order[k + 1][0] < order[k][0])
+    lost = order[at][0]
+    predicted = []  # decoded after it, up to the next key frame: predicted from it
+    for frame, key in order[at + 1 :]:
+        if key:
+            break
+        predicted.append(frame)
+    assert predicted and min(predicted) < lost  # a frame shown before it among them
+    data = bytearray(video.read_bytes())
+    data[positions[at] : positions[at] + 4] = (0x7FFFFFFF).to_bytes(4, "big")  # NAL past the end
+    video.write_bytes(bytes(data))
+    reader = PackedVideoReader(video)
+    outcome = {}
+    for number in range(1, 25):
+        try:
+            grey = float(reader.read(number)[4:28, 4:28].mean())
+            outcome[number] = "ok" if abs(grey - 10 * number) < 3 else f"frame {grey / 10:.1f}"
+        except InputError as exc:
+            told = str(exc)
+            outcome[number] = "predicted" if "predicted from a damaged one" in told else told
+    reader.close()
+    assert outcome.pop(lost).startswith(f"{video}: frame {lost} does not decode ("), outcome
+    expected = {n: "predicted" if n in predicted else "ok" for n in range(1, 25) if n != lost}
+    assert outcome == expected
 
 
 def test_frames_missing_from_a_range_keep_their_places_in_a_video(
