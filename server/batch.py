@@ -308,18 +308,30 @@ def _check_range(job: BatchJob, present: list[int], missing: int) -> None:
     )
 
 
-def gather_inputs(job: BatchJob) -> tuple[list[FrameInputs], dict[int, str]]:
+def gather_inputs(
+    job: BatchJob, log: Callable[[str], None] | None = None
+) -> tuple[list[FrameInputs], dict[int, str]]:
     """The frames to consider, and those that are missing (frame -> reason); a range
-    that names far more frames than the inputs have is refused (see _check_range)."""
+    that names far more frames than the inputs have is refused (see _check_range).
+    ``log`` is told of a video that holds far fewer frames than its container says."""
     if job.packed is not None and is_video(job.packed):
         video = Path(job.packed)
+        if video.is_dir():
+            raise InputError(f"{video}: is a folder, not a video file")
         if not video.is_file():
             raise InputError(f"{video}: no such file")
         reader = PackedVideoReader(video)
         try:
-            count = reader.count()
+            count, declared = reader.count(), reader.declared_frames()
         finally:
             reader.close()
+        if count == 0:
+            raise InputError(f"{video}: holds no frame (cut short, or not a video?)")
+        if log is not None and declared is not None and count < 0.9 * declared - 1:
+            log(
+                f"batch: note: {video}: its container says {declared} frames, its stream "
+                f"holds {count}: cut short? (the {count} are its frames here)"
+            )
         # In order, however --frames lists them: a video is read forwards.
         wanted = sorted(job.frames) if job.frames is not None else list(range(1, count + 1))
         present = [FrameInputs(n, {"packed": video}) for n in wanted if 1 <= n <= count]
@@ -1074,7 +1086,7 @@ def run_batch(
     layer_note = job.options.background_layer_note()
     if job.declipse is not None and layer_note:
         log(f"batch: note: {layer_note}")
-    frames, missing = gather_inputs(job)
+    frames, missing = gather_inputs(job, log)
     _check_outputs(job, frames)
     if job.frames is None and not (job.packed is not None and is_video(job.packed)):
         # Every frame found is the job; a hole in the shot may still be a mistake.
@@ -1316,6 +1328,7 @@ class _Reader:
         self.job, self.spec = job, job.options.depth_spec(profile)
         video = job.packed is not None and is_video(job.packed)
         self.video = PackedVideoReader(Path(str(job.packed))) if video else None
+        self.video_size: tuple[int, int] | None = None  # of the first video frame read
         self.shot_size = shot_size
 
     def __call__(self, inputs: FrameInputs) -> LoadedFrame:
@@ -1325,6 +1338,16 @@ class _Reader:
             # Split as a --packed image is, its WOWvx header read and its row blanked.
             image = self.video.read(inputs.frame)
             source = f"{self.video.path}#{inputs.frame}"
+            # A stream may change its size mid-way (two takes spliced): a bad frame,
+            # as a stray file of another size is in a numbered shot.
+            size = (image.shape[1], image.shape[0])
+            self.video_size = self.video_size or size
+            if size != self.video_size:
+                width, height = self.video_size
+                raise InputError(
+                    f"{source}: {size[0]}x{size[1]}, the video's first frame read is "
+                    f"{width}x{height}"
+                )
             return packed_from_image(image, self.spec, source, self.job.options.packed_halves)
         paths = inputs.paths
         return load_frame(

@@ -102,6 +102,20 @@ class PackedVideoReader:
         """Number of frames: the pictures the stream's packets hold."""
         return len(self._frame_of)
 
+    def declared_frames(self) -> int | None:
+        """The frames the container's header gives the stream: its count, or its
+        length at its rate (None when it says neither). More than :meth:`count` in a
+        file cut short."""
+        if self._stream.frames:
+            return int(self._stream.frames)
+        if self._stream.duration and self._stream.time_base:
+            seconds = float(self._stream.duration * self._stream.time_base)
+        elif self._container.duration:
+            seconds = self._container.duration / 1_000_000  # AV_TIME_BASE
+        else:
+            return None
+        return round(seconds * float(self.rate))
+
     def _decoded(self) -> Iterator[tuple[int, Any, str | None]]:
         """(frame number, picture, why it is wrong or None), in the decoder's order.
 

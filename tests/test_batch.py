@@ -1221,6 +1221,77 @@ def test_a_16_bit_2dz_video_is_read_at_16_bits(shot: Path, tmp_path: Path) -> No
         np.testing.assert_array_equal(from_video, io.read_color(tmp_path / f"i/p_{number:04d}.png"))
 
 
+def test_a_video_cut_short_is_noted_and_one_with_no_frame_refused(
+    shot: Path, tmp_path: Path
+) -> None:
+    from server.video import LosslessVideoWriter
+
+    writer = LosslessVideoWriter(tmp_path / "whole.mkv")
+    for number in range(1, 13):
+        color = io.read_color(shot / f"color_{(number - 1) % 6 + 1:04d}.png")
+        writer.write(np.concatenate([color, np.full_like(color, 128)], axis=1))
+    writer.finish()
+    whole = (tmp_path / "whole.mkv").read_bytes()
+    (tmp_path / "half.mkv").write_bytes(whole[: len(whole) // 2])  # a copy stopped half-way
+    (tmp_path / "out").mkdir()
+    small = ("--profile", shot / "small.toml")
+    half = lentimux(
+        "batch", "--packed", tmp_path / "half.mkv", "-o", tmp_path / "out/p_%04d.png", *small
+    )
+    assert half.returncode == 0, half.stderr
+    kept = len(list((tmp_path / "out").glob("p_*.png")))
+    assert 0 < kept < 12
+    assert f"its container says 12 frames, its stream holds {kept}: cut short?" in half.stderr
+    intact = lentimux(
+        "batch", "--packed", tmp_path / "whole.mkv", "-o", tmp_path / "w_%04d.png", *small
+    )
+    assert intact.returncode == 0 and "cut short" not in intact.stderr, intact.stderr
+    (tmp_path / "head.mkv").write_bytes(whole[:600])  # its header, and no frame
+    empty = lentimux(
+        "batch", "--packed", tmp_path / "head.mkv", "-o", tmp_path / "e_%04d.png", *small
+    )
+    assert empty.returncode == 2
+    assert "head.mkv: holds no frame (cut short, or not a video?)" in empty.stderr
+    folder = tmp_path / "take.mp4"
+    folder.mkdir()
+    named = lentimux("batch", "--packed", folder, "-o", tmp_path / "f_%04d.png", *small)
+    assert named.returncode == 2 and "take.mp4: is a folder, not a video file" in named.stderr
+
+
+def test_a_video_that_changes_its_size_fails_the_frames_of_the_other_size(
+    shot: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Two takes spliced into one stream: the frames of the second size are bad frames.
+    from server import batch
+    from server.video import LosslessVideoWriter, PackedVideoReader
+
+    writer = LosslessVideoWriter(tmp_path / "v.mkv")
+    for number in range(1, 5):
+        color = io.read_color(shot / f"color_{number:04d}.png")
+        writer.write(np.concatenate([color, np.full_like(color, 128)], axis=1))
+    writer.finish()
+    real_read = PackedVideoReader.read
+
+    def spliced(self: PackedVideoReader, frame: int) -> np.ndarray:
+        image = real_read(self, frame)
+        return image[: image.shape[0] // 2] if frame >= 3 else image  # the second take
+
+    monkeypatch.setattr(PackedVideoReader, "read", spliced)
+    job = batch.BatchJob(
+        packed=str(tmp_path / "v.mkv"),
+        panel=str(tmp_path / "p_%04d.png"),
+        options=batch.RenderOptions(profile=str(shot / "small.toml")),
+        on_error="skip",
+    )
+    summary = batch.run_batch(job, quiet=True, log=lambda message: None)
+    assert summary.done == [1, 2] and sorted(summary.failed) == [3, 4]
+    width, height = 2 * 160, 90  # the shot's colour beside its depth
+    told = summary.failed[3]
+    assert told.endswith(
+        f"v.mkv#3: {width}x{height // 2}, the video's first frame read is {width}x{height}"
+    )
+
+
 def test_a_videos_frame_rate_and_a_quiet_job(shot: Path, tmp_path: Path) -> None:
     import av
 
