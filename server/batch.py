@@ -323,8 +323,14 @@ def gather_inputs(
         reader = PackedVideoReader(video)
         try:
             count, declared = reader.count(), reader.declared_frames()
+            turned = reader.display_rotation() if log is not None else 0
         finally:
             reader.close()
+        if turned and log is not None:
+            log(
+                f"batch: note: {video}: a player shows its pictures turned {turned} degrees "
+                "(its display matrix); lentimux reads them as stored, not turned"
+            )
         if count == 0:
             raise InputError(f"{video}: holds no frame (cut short, or not a video?)")
         if log is not None and declared is not None and count < 0.9 * declared - 1:

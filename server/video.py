@@ -102,6 +102,16 @@ class PackedVideoReader:
         """Number of frames: the pictures the stream's packets hold."""
         return len(self._frame_of)
 
+    def display_rotation(self) -> int:
+        """Degrees a player turns the pictures by (the stream's display matrix, as
+        phones store portrait video), 0 when it turns nothing."""
+        import av
+
+        with av.open(str(self.path)) as probe, contextlib.suppress(av.FFmpegError):
+            for picture in probe.decode(probe.streams[self._stream.index]):
+                return int(getattr(picture, "rotation", 0) or 0)
+        return 0
+
     def declared_frames(self) -> int | None:
         """The frames the container's header gives the stream: its count, or its
         length at its rate (None when it says neither). More than :meth:`count` in a

@@ -1258,6 +1258,24 @@ def test_a_video_cut_short_is_noted_and_one_with_no_frame_refused(
     assert named.returncode == 2 and "take.mp4: is a folder, not a video file" in named.stderr
 
 
+def test_a_video_a_player_shows_turned_is_noted(shot: Path, tmp_path: Path) -> None:
+    import av
+
+    video = tmp_path / "portrait.mp4"
+    with av.open(str(video), "w") as container:
+        stream = container.add_stream("libx264", rate=24, options={"qp": "0"})
+        stream.width, stream.height, stream.pix_fmt = 64, 32, "yuv444p"
+        stream.set_display_rotation(90)  # as a phone stores portrait video
+        packed = np.full((32, 64, 3), 128, np.uint8)
+        for _ in range(2):
+            container.mux(stream.encode(av.VideoFrame.from_ndarray(packed, format="rgb24")))
+        container.mux(stream.encode())
+    done = lentimux("batch", "--packed", video, "-o", tmp_path / "p_%04d.png", "--views", 4)
+    assert done.returncode == 0, done.stderr
+    assert "a player shows its pictures turned 90 degrees" in done.stderr
+    assert "lentimux reads them as stored, not turned" in done.stderr
+
+
 def test_a_video_that_changes_its_size_fails_the_frames_of_the_other_size(
     shot: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
