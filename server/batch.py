@@ -226,6 +226,8 @@ def _check_job(job: BatchJob) -> None:
                 raise InputError(
                     f"{name} {pattern}: directory {Path(pattern).parent} does not exist"
                 )
+            if Path(pattern).is_dir():  # told now, not after every frame is rendered
+                raise InputError(f"{name} {pattern}: is a folder; a video output is a file")
             continue
         if not has_placeholder(pattern):
             raise InputError(

@@ -846,6 +846,12 @@ def test_lossy_or_unnumbered_outputs_are_refused(shot: Path, tmp_path: Path) -> 
     assert nothing.returncode == 2 and "lentimux batch JOB.toml: color = ..." in nothing.stderr
     numbered_video = lentimux("batch", "--packed", shot, "-o", tmp_path / "p_%04d.mkv")
     assert numbered_video.returncode == 2 and "a video is one file" in numbered_video.stderr
+    (tmp_path / "dir.mkv").mkdir()
+    folder = lentimux("batch", "--packed", shot, "-o", tmp_path / "dir.mkv")
+    assert folder.returncode == 2 and "dir.mkv: is a folder; a video output is a file" in (
+        folder.stderr
+    )
+    (tmp_path / "dir.mkv").rmdir()
     assert list(tmp_path.iterdir()) == []
     assert has_placeholder("take#2.mkv") and not has_printf_placeholder("take#2.mkv")
 
