@@ -269,7 +269,11 @@ class LosslessVideoWriter:
         self.path = path
         self._temporary = path.with_name(f".{path.stem}.{secrets.token_hex(6)}{path.suffix}")
         try:
-            self._container = av.open(str(self._temporary), "w", format="matroska")
+            # Bit-exact: no date or random segment id, so that the same frames make the
+            # same file, run after run (an archive's checksums, a rerun that confirms one).
+            self._container = av.open(
+                str(self._temporary), "w", format="matroska", options={"fflags": "+bitexact"}
+            )
         except (av.FFmpegError, OSError) as exc:  # nothing is on disk before the first packet
             raise InputError(f"{path}: cannot write video ({exc})") from None
         try:

@@ -1323,6 +1323,10 @@ def test_a_videos_frame_rate_and_a_quiet_job(shot: Path, tmp_path: Path) -> None
     common += ["--profile", shot / "small.toml", "--frames", "1-2"]
     made = lentimux("batch", *common, "-o", tmp_path / "v.mkv", "--fps", "30000/1001", "--quiet")
     assert made.returncode == 0 and made.stderr == "", made.stderr
+    again = lentimux("batch", *common, "-o", tmp_path / "w.mkv", "--fps", "30000/1001", "--quiet")
+    assert again.returncode == 0, again.stderr
+    # The same frames make the same file: no date or random id in it.
+    assert (tmp_path / "w.mkv").read_bytes() == (tmp_path / "v.mkv").read_bytes()
     with av.open(str(tmp_path / "v.mkv")) as container:
         assert container.streams.video[0].average_rate == Fraction(30000, 1001)
     lapse = lentimux("batch", *common, "-o", tmp_path / "l.mkv", "--fps", "1/3600", "--quiet")
