@@ -326,8 +326,19 @@ def gather_inputs(
         try:
             count, declared = reader.count(), reader.declared_frames()
             turned = reader.display_rotation() if log is not None else 0
+            shortest, longest = reader.frame_spacing()
+            streams, stream_read, rate = reader.streams, reader.stream_read(), reader.rate
         finally:
             reader.close()
+        if streams > 1 and log is not None:
+            log(f"batch: note: {video} has {streams} video streams: reading {stream_read}")
+        if log is not None and _video_outputs(job) and shortest > 0 and longest > 1.25 * shortest:
+            # Frames are written at one rate: their times in the source are not kept.
+            log(
+                f"batch: note: {video} has a variable frame rate (frames {shortest:.3g} to "
+                f"{longest:.3g} s apart); a video output has a constant {float(rate):g} "
+                "frames/s, so its frames' times differ from the source's"
+            )
         if turned and log is not None:
             log(
                 f"batch: note: {video}: a player shows its pictures turned {turned} degrees "

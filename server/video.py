@@ -65,7 +65,15 @@ class PackedVideoReader:
         if not streams:
             self._container.close()
             raise InputError(f"{path}: cannot read video (it holds no video stream)")
-        self._stream = streams[0]
+        # As players and ffmpeg choose: the default stream, else the largest picture.
+        self._stream = max(
+            streams,
+            key=lambda stream: (
+                bool(stream.disposition & av.stream.Disposition.default),
+                (stream.codec_context.width or 0) * (stream.codec_context.height or 0),
+            ),
+        )
+        self.streams = len(streams)
         video_format = self._stream.codec_context.format
         self._rgb = "rgb48le" if video_format and holds_deep_color(video_format) else "rgb24"
         self.rate = self._stream.average_rate or DEFAULT_RATE
@@ -101,6 +109,21 @@ class PackedVideoReader:
     def count(self) -> int:
         """Number of frames: the pictures the stream's packets hold."""
         return len(self._frame_of)
+
+    def stream_read(self) -> str:
+        """Which stream is read: ``#1 640x360``."""
+        context = self._stream.codec_context
+        return f"#{self._stream.index} {context.width}x{context.height}"
+
+    def frame_spacing(self) -> tuple[float, float]:
+        """The shortest and the longest time between two frames, in seconds (0, 0 for
+        a single frame)."""
+        times = self._time_of_frame
+        steps = [later - earlier for earlier, later in zip(times, times[1:], strict=False)]
+        if not steps or not self._stream.time_base:
+            return 0.0, 0.0
+        base = float(self._stream.time_base)
+        return min(steps) * base, max(steps) * base
 
     def display_rotation(self) -> int:
         """Degrees a player turns the pictures by (the stream's display matrix, as

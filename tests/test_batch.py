@@ -1282,6 +1282,49 @@ def test_a_video_a_player_shows_turned_is_noted(shot: Path, tmp_path: Path) -> N
     assert "lentimux reads them as stored, not turned" in done.stderr
 
 
+def test_a_video_of_two_streams_reads_the_larger_and_a_variable_rate_is_noted(
+    tmp_path: Path,
+) -> None:
+    import av
+
+    video = tmp_path / "two.mkv"
+    with av.open(str(video), "w") as container:
+        proxy = container.add_stream("ffv1", rate=24)  # a small preview first, as editors add
+        proxy.width, proxy.height, proxy.pix_fmt = 32, 16, "bgr0"
+        main = container.add_stream("ffv1", rate=24)
+        main.width, main.height, main.pix_fmt = 64, 32, "bgr0"
+        for _ in range(2):
+            for stream, grey in ((proxy, 50), (main, 200)):
+                packed = np.full((stream.height, stream.width, 3), 128, np.uint8)
+                packed[:, : stream.width // 2] = grey
+                picture = av.VideoFrame.from_ndarray(packed, format="rgb24")
+                container.mux(stream.encode(picture))
+        for stream in (proxy, main):
+            container.mux(stream.encode())
+    done = lentimux("batch", "--packed", video, "-o", tmp_path / "p_%04d.png", "--views", 4)
+    assert done.returncode == 0, done.stderr
+    assert f"note: {video} has 2 video streams: reading #1 64x32" in done.stderr
+    assert io.image_size(tmp_path / "p_0001.png") == (1920, 1080)
+    # A phone's variable rate: 10 frames 1/30 s apart, then 10 at 1/15 s.
+    phone = tmp_path / "phone.mp4"
+    with av.open(str(phone), "w") as container:
+        stream = container.add_stream("libx264", rate=30, options={"qp": "0"})
+        stream.width, stream.height, stream.pix_fmt = 64, 32, "yuv444p"
+        stream.codec_context.time_base = Fraction(1, 90000)
+        time = 0
+        for number in range(20):
+            picture = av.VideoFrame.from_ndarray(np.full((32, 64, 3), 128, np.uint8), "rgb24")
+            picture.pts, picture.time_base = time, Fraction(1, 90000)
+            time += 3000 if number < 10 else 6000
+            container.mux(stream.encode(picture))
+        container.mux(stream.encode())
+    varied = lentimux("batch", "--packed", phone, "-o", tmp_path / "v.mkv", "--views", 4)
+    assert varied.returncode == 0, varied.stderr
+    assert "has a variable frame rate (frames 0.0333 to 0.0667 s apart)" in varied.stderr
+    images = lentimux("batch", "--packed", phone, "-o", tmp_path / "i_%04d.png", "--views", 4)
+    assert images.returncode == 0 and "variable frame rate" not in images.stderr  # no times
+
+
 def test_a_video_that_changes_its_size_fails_the_frames_of_the_other_size(
     shot: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
