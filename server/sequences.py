@@ -21,7 +21,10 @@ _PRINTF = re.compile(r"%(0?)(\d*)d")
 _HASHES = re.compile(r"#+")
 _PLACEHOLDER = re.compile(r"(%0?\d*d|#+)")  # either kind, one group: split keeps it
 _LAST_NUMBER = re.compile(r"(\d+)(?!.*\d)")
-VIDEO_EXTENSIONS = (".mp4", ".mkv", ".mov", ".avi", ".webm")
+VIDEO_EXTENSIONS = (
+    *(".mp4", ".m4v", ".mkv", ".mov", ".avi", ".webm"),
+    *(".mxf", ".ts", ".m2ts", ".mts", ".mpg", ".mpeg"),  # broadcast and camera files
+)
 MAX_FRAMES = 10_000_000
 """More frames than one job should hold (a day at 100 fps): a typo, not a shot."""
 

@@ -1325,6 +1325,30 @@ def test_a_video_of_two_streams_reads_the_larger_and_a_variable_rate_is_noted(
     assert images.returncode == 0 and "variable frame rate" not in images.stderr  # no times
 
 
+@pytest.mark.parametrize(("suffix", "container_format"), [(".ts", "mpegts"), (".m4v", "mp4")])
+def test_broadcast_and_camera_containers_are_videos(
+    tmp_path: Path, suffix: str, container_format: str
+) -> None:
+    import av
+
+    video = tmp_path / f"clip{suffix}"
+    with av.open(str(video), "w", format=container_format) as container:
+        stream = container.add_stream("libx264", rate=25, options={"qp": "0"})
+        stream.width, stream.height, stream.pix_fmt = 64, 32, "yuv444p"
+        for number in range(1, 4):
+            packed = np.full((32, 64, 3), 128, np.uint8)
+            packed[:, :32] = 60 * number
+            container.mux(stream.encode(av.VideoFrame.from_ndarray(packed, format="rgb24")))
+        container.mux(stream.encode())
+    done = lentimux("batch", "--packed", video, "-o", tmp_path / "p_%04d.png", "--views", 4)
+    assert done.returncode == 0, done.stderr
+    assert sorted(path.name for path in tmp_path.glob("p_*.png")) == [
+        "p_0001.png",
+        "p_0002.png",
+        "p_0003.png",
+    ]
+
+
 def test_a_video_that_changes_its_size_fails_the_frames_of_the_other_size(
     shot: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
