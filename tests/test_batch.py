@@ -1334,10 +1334,10 @@ def test_broadcast_and_camera_containers_are_videos(
     video = tmp_path / f"clip{suffix}"
     with av.open(str(video), "w", format=container_format) as container:
         stream = container.add_stream("libx264", rate=25, options={"qp": "0"})
-        stream.width, stream.height, stream.pix_fmt = 64, 32, "yuv444p"
+        stream.width, stream.height, stream.pix_fmt = 320, 180, "yuv420p"
         for number in range(1, 4):
-            packed = np.full((32, 64, 3), 128, np.uint8)
-            packed[:, :32] = 60 * number
+            packed = np.full((180, 320, 3), 128, np.uint8)
+            packed[:, :160] = 60 * number
             container.mux(stream.encode(av.VideoFrame.from_ndarray(packed, format="rgb24")))
         container.mux(stream.encode())
     done = lentimux("batch", "--packed", video, "-o", tmp_path / "p_%04d.png", "--views", 4)
