@@ -328,8 +328,14 @@ def gather_inputs(
             turned = reader.display_rotation() if log is not None else 0
             shortest, longest = reader.frame_spacing()
             streams, stream_read, rate = reader.streams, reader.stream_read(), reader.rate
+            hdr = reader.hdr_transfer()
         finally:
             reader.close()
+        if hdr is not None and log is not None:
+            log(
+                f"batch: note: {video} is coded with the {hdr} HDR curve; its codes are read "
+                "as sRGB codes, so its colours come out flat (convert it to SDR first)"
+            )
         if streams > 1 and log is not None:
             log(f"batch: note: {video} has {streams} video streams: reading {stream_read}")
         if log is not None and _video_outputs(job) and shortest > 0 and longest > 1.25 * shortest:

@@ -29,6 +29,9 @@ import numpy as np
 from renderer.errors import InputError
 
 DEFAULT_RATE = Fraction(24, 1)
+# FFmpeg's colour tags (libavutil/pixfmt.h), those of the sRGB codes lentimux writes.
+SRGB_PRIMARIES, SRGB_TRANSFER, RGB_MATRIX, FULL_RANGE = 1, 13, 0, 2
+HDR_TRANSFERS = {16: "PQ (SMPTE 2084)", 18: "HLG (ARIB STD-B67)"}
 FFV1_OPTIONS = {"level": "3", "slicecrc": "1", "g": "1"}
 """Version 3 (slices, each with its CRC), and a key frame every frame."""
 
@@ -109,6 +112,10 @@ class PackedVideoReader:
     def count(self) -> int:
         """Number of frames: the pictures the stream's packets hold."""
         return len(self._frame_of)
+
+    def hdr_transfer(self) -> str | None:
+        """The HDR transfer curve the stream says it is coded with (PQ, HLG), or None."""
+        return HDR_TRANSFERS.get(int(self._stream.codec_context.color_trc or 0))
 
     def stream_read(self) -> str:
         """Which stream is read: ``#1 640x360``."""
@@ -335,6 +342,11 @@ class LosslessVideoWriter:
         if not self.frames:
             self._stream.width, self._stream.height = image.shape[1], image.shape[0]
             self._stream.pix_fmt = "gbrp16le" if deep else "bgr0"
+            # Said in the file, so that players and editors do not guess: sRGB codes
+            # (BT.709 primaries, the sRGB curve), RGB, full range.
+            context = self._stream.codec_context
+            context.color_primaries, context.color_trc = SRGB_PRIMARIES, SRGB_TRANSFER
+            context.colorspace, context.color_range = RGB_MATRIX, FULL_RANGE
         picture = av.VideoFrame.from_ndarray(
             np.ascontiguousarray(image), format="rgb48le" if deep else "rgb24"
         )

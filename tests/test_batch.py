@@ -1349,6 +1349,26 @@ def test_broadcast_and_camera_containers_are_videos(
     ]
 
 
+def test_an_hdr_video_is_noted(tmp_path: Path) -> None:
+    import av
+
+    video = tmp_path / "hlg.mp4"
+    with av.open(str(video), "w") as container:
+        stream = container.add_stream("libx264", rate=24, options={"qp": "0"})
+        stream.width, stream.height, stream.pix_fmt = 320, 180, "yuv420p"
+        stream.codec_context.color_trc = 18  # HLG, as phones record by default
+        for _ in range(2):
+            picture = av.VideoFrame.from_ndarray(np.full((180, 320, 3), 128, np.uint8), "rgb24")
+            picture.color_trc = 18
+            container.mux(stream.encode(picture))
+        container.mux(stream.encode())
+    done = lentimux("batch", "--packed", video, "-o", tmp_path / "p_%04d.png", "--views", 4)
+    assert done.returncode == 0, done.stderr
+    assert "is coded with the HLG (ARIB STD-B67) HDR curve; its codes are read as sRGB" in (
+        done.stderr
+    )
+
+
 def test_a_video_that_changes_its_size_fails_the_frames_of_the_other_size(
     shot: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -1394,6 +1414,15 @@ def test_a_videos_frame_rate_and_a_quiet_job(shot: Path, tmp_path: Path) -> None
     assert again.returncode == 0, again.stderr
     # The same frames make the same file: no date or random id in it.
     assert (tmp_path / "w.mkv").read_bytes() == (tmp_path / "v.mkv").read_bytes()
+    with av.open(str(tmp_path / "v.mkv")) as container:  # tagged as what it holds: sRGB codes
+        tags = container.streams.video[0].codec_context
+        # BT.709 primaries, the sRGB curve (IEC 61966-2-1), RGB, full range (pixfmt.h)
+        assert (tags.color_primaries, tags.color_trc, tags.colorspace, tags.color_range) == (
+            1,
+            13,
+            0,
+            2,
+        )
     with av.open(str(tmp_path / "v.mkv")) as container:
         assert container.streams.video[0].average_rate == Fraction(30000, 1001)
     lapse = lentimux("batch", *common, "-o", tmp_path / "l.mkv", "--fps", "1/3600", "--quiet")
