@@ -229,7 +229,12 @@ class PackedVideoReader:
             if found is None or found[0] > frame:  # shown in order: this one never came
                 self._ahead = found
                 why = self._spoiled.pop(self._time_of_frame[frame - 1], None)
-                raise InputError(f"{self.path}: {why or f'frame {frame} does not decode'}")
+                why = why or (
+                    f"frame {frame} does not decode: the decoder gives back no picture for it "
+                    "(one that refers to pictures before a cut, as a clip cut at an open GOP's "
+                    "key frame begins with)"
+                )
+                raise InputError(f"{self.path}: {why}")
             number, picture, damage = found
             if number < frame:
                 continue  # a frame not asked for
