@@ -89,7 +89,12 @@ class PackedVideoReader:
             self._container.close()
             raise
         self._time_of_frame = sorted(self._frame_of)
-        self._spoiled: dict[int | None, str] = {}  # packet time -> why its picture is wrong
+        self._spoiled: dict[int, str] = {}  # frame number -> why its picture is wrong
+        # AVI keeps no presentation times (its demuxer makes them up in decoding
+        # order): its pictures are numbered by counting what the decoder gives back,
+        # which it gives in the order they are shown.
+        self._counted = "avi" in self._container.format.name.split(",")
+        self._output_count = 0
         self._pictures = self._decoded()
         self._position = 0
         self._ahead: tuple[int, Any, str | None] | None = None  # a picture past the one asked
@@ -100,7 +105,8 @@ class PackedVideoReader:
 
         with av.open(str(self.path)) as probe:
             packets = probe.demux(probe.streams[self._stream.index])
-            times = [_time_of(packet) for packet in packets if packet.size]
+            # Not the pictures of packets a cut's edit list leaves out (decoded, not shown).
+            times = [_time_of(p) for p in packets if p.size and not p.is_discard]
         if None in times:
             raise InputError(
                 f"{self.path}: its packets carry no times to order its frames by; "
@@ -171,10 +177,12 @@ class PackedVideoReader:
         damage: str | None = None  # what spoils the packets decoded from now on
         damage_before_key: str | None = None  # for a key frame's leading pictures
         key_time: int | None = None
+        decoded = 0  # packets sent, for a stream numbered by counting
         for packet in self._container.demux(self._stream):
             if not packet.size:
                 continue  # the demuxer's end marker: flushed below
             time = _time_of(packet)
+            decoded += 0 if packet.is_discard else 1
             if packet.is_keyframe:
                 damage_before_key, damage, key_time = damage, None, time
             with _decoder_errors() as errors:
@@ -184,15 +192,17 @@ class PackedVideoReader:
                 except av.FFmpegError as exc:
                     pictures, refused = [], exc
             told = [message for message in errors if _is_damage(message)]
-            frame = self._frame_of.get(time, "?") if time is not None else "?"
+            frame = decoded if self._counted else self._frame_of.get(time)  # type: ignore[arg-type]
+            if refused is not None and self._counted:
+                self._output_count += 1  # its place, as it gives back no picture
             if refused is not None:
                 damage = f"frame {frame} does not decode ({refused})"
             elif told:
                 damage = f"frame {frame} is damaged ({told[0].strip()})"
             leading = key_time is not None and time is not None and time < key_time
             own = (damage_before_key or damage) if leading else damage
-            if own is not None:
-                self._spoiled[time] = own
+            if own is not None and frame is not None and not packet.is_discard:
+                self._spoiled[frame] = own
             yield from self._numbered(pictures)
         with contextlib.suppress(av.FFmpegError):
             yield from self._numbered(self._stream.decode(None))  # the pictures held back
@@ -200,11 +210,15 @@ class PackedVideoReader:
     def _numbered(self, pictures: Any) -> Iterator[tuple[int, Any, str | None]]:
         """Each picture with its frame number and what spoils it (see _decoded)."""
         for picture in pictures:
-            time = _time_of(picture)
-            number = self._frame_of.get(time) if time is not None else None
+            if self._counted:
+                self._output_count += 1
+                number: int | None = self._output_count
+            else:
+                time = _time_of(picture)
+                number = self._frame_of.get(time) if time is not None else None
             if number is None:
                 continue  # a picture of no packet's time: none of the frames counted
-            damage = self._spoiled.pop(time, None)
+            damage = self._spoiled.pop(number, None)
             if damage is None and picture.is_corrupt:
                 damage = f"frame {number} is damaged (the decoder marks it corrupt)"
             yield number, picture, damage
@@ -228,11 +242,11 @@ class PackedVideoReader:
             self._ahead = None
             if found is None or found[0] > frame:  # shown in order: this one never came
                 self._ahead = found
-                why = self._spoiled.pop(self._time_of_frame[frame - 1], None)
+                why = self._spoiled.pop(frame, None)
                 why = why or (
                     f"frame {frame} does not decode: the decoder gives back no picture for it "
-                    "(one that refers to pictures before a cut, as a clip cut at an open GOP's "
-                    "key frame begins with)"
+                    "(as for a picture that refers to pictures before a cut: a clip cut at an "
+                    "open GOP's key frame begins with some)"
                 )
                 raise InputError(f"{self.path}: {why}")
             number, picture, damage = found

@@ -2183,6 +2183,63 @@ def test_a_lost_packet_of_a_video_with_b_frames_fails_its_own_frames(tmp_path: P
     assert outcome == expected
 
 
+def test_videos_without_times_or_cut_by_stream_copy_keep_their_frames_in_order(
+    tmp_path: Path,
+) -> None:
+    """H.264 with B-frames remuxed into AVI (which keeps no presentation times), and
+    cut as `ffmpeg -ss T -c copy` cuts it (from the key frame before the cut, an edit
+    list hiding the pictures before it): frame n is the n-th picture a player shows."""
+    import av
+
+    from server.video import PackedVideoReader
+
+    def encoded(video: Path) -> Path:
+        options = {"g": "8", "bf": "3", "keyint_min": "1", "sc_threshold": "0", "qp": "10"}
+        with av.open(str(video), "w") as container:
+            stream = container.add_stream("libx264", rate=24, options=options)
+            stream.width, stream.height, stream.pix_fmt = 64, 32, "yuv420p"
+            for number in range(1, 25):
+                packed = np.full((32, 64, 3), 128, np.uint8)
+                packed[:, :32] = 10 * number  # the frame's number, as its grey level
+                container.mux(stream.encode(av.VideoFrame.from_ndarray(packed, format="rgb24")))
+            container.mux(stream.encode())
+        return video
+
+    source = encoded(tmp_path / "source.mp4")
+
+    def remuxed(name: str, first: int, cut: int) -> Path:
+        """The source's packets from frame ``first`` on, its times moved so that frame
+        ``cut`` is shown at 0."""
+        with av.open(str(source)) as reading, av.open(str(tmp_path / name), "w") as writing:
+            stream = reading.streams.video[0]
+            copy = writing.add_stream_from_template(stream)
+            step = int(1 / (24 * stream.time_base))
+            started = False
+            for packet in reading.demux(stream):
+                if not packet.size:
+                    continue
+                started = started or (packet.is_keyframe and packet.pts == (first - 1) * step)
+                if started:
+                    packet.pts -= (cut - 1) * step
+                    packet.dts -= (cut - 1) * step
+                    packet.stream = copy
+                    writing.mux(packet)
+        return tmp_path / name
+
+    def greys(video: Path) -> list[int]:
+        reader = PackedVideoReader(video)
+        try:
+            return [
+                round(float(reader.read(n)[4:28, 4:28].mean()) / 10)
+                for n in range(1, reader.count() + 1)
+            ]
+        finally:
+            reader.close()
+
+    assert greys(encoded(tmp_path / "whole.avi")) == list(range(1, 25))
+    assert greys(remuxed("cut.mp4", 9, 11)) == list(range(11, 25))  # key frame 9, cut at 11
+
+
 def test_frames_missing_from_a_range_keep_their_places_in_a_video(
     shot: Path, tmp_path: Path
 ) -> None:
