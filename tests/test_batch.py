@@ -2131,6 +2131,23 @@ def test_frames_predicted_from_an_undecodable_one_are_refused_too(tmp_path: Path
     assert outcome == ["ok", "ok", "does not decode", *["predicted"] * 9, "ok", "ok"]
 
 
+def _numbered_h264(video: Path, key_every: int) -> Path:
+    """24 frames of H.264 as libx264 writes it (up to 3 B-frames, a key frame every
+    ``key_every``), 64x32 2D+Z, each frame's number in its colour half as grey 10 n."""
+    import av
+
+    options = {"g": str(key_every), "bf": "3", "keyint_min": "1", "sc_threshold": "0", "qp": "10"}
+    with av.open(str(video), "w") as container:
+        stream = container.add_stream("libx264", rate=24, options=options)
+        stream.width, stream.height, stream.pix_fmt = 64, 32, "yuv420p"
+        for number in range(1, 25):
+            packed = np.full((32, 64, 3), 128, np.uint8)
+            packed[:, :32] = 10 * number
+            container.mux(stream.encode(av.VideoFrame.from_ndarray(packed, format="rgb24")))
+        container.mux(stream.encode())
+    return video
+
+
 def test_a_lost_packet_of_a_video_with_b_frames_fails_its_own_frames(tmp_path: Path) -> None:
     """H.264 as libx264 writes it (B-frames: pictures come back from the decoder some
     packets after their own): a packet that does not decode fails its own frame and
@@ -2139,16 +2156,7 @@ def test_a_lost_packet_of_a_video_with_b_frames_fails_its_own_frames(tmp_path: P
 
     from server.video import PackedVideoReader
 
-    video = tmp_path / "in.mp4"
-    options = {"g": "6", "bf": "3", "keyint_min": "1", "sc_threshold": "0", "qp": "10"}
-    with av.open(str(video), "w") as container:
-        stream = container.add_stream("libx264", rate=24, options=options)
-        stream.width, stream.height, stream.pix_fmt = 64, 32, "yuv420p"
-        for number in range(1, 25):
-            packed = np.full((32, 64, 3), 128, np.uint8)
-            packed[:, :32] = 10 * number  # the frame's number, as its grey level
-            container.mux(stream.encode(av.VideoFrame.from_ndarray(packed, format="rgb24")))
-        container.mux(stream.encode())
+    video = _numbered_h264(tmp_path / "in.mp4", key_every=6)
     with av.open(str(video)) as container:
         packets = [p for p in container.demux(video=0) if p.size]
         times = sorted(p.pts for p in packets)
@@ -2193,19 +2201,7 @@ def test_videos_without_times_or_cut_by_stream_copy_keep_their_frames_in_order(
 
     from server.video import PackedVideoReader
 
-    def encoded(video: Path) -> Path:
-        options = {"g": "8", "bf": "3", "keyint_min": "1", "sc_threshold": "0", "qp": "10"}
-        with av.open(str(video), "w") as container:
-            stream = container.add_stream("libx264", rate=24, options=options)
-            stream.width, stream.height, stream.pix_fmt = 64, 32, "yuv420p"
-            for number in range(1, 25):
-                packed = np.full((32, 64, 3), 128, np.uint8)
-                packed[:, :32] = 10 * number  # the frame's number, as its grey level
-                container.mux(stream.encode(av.VideoFrame.from_ndarray(packed, format="rgb24")))
-            container.mux(stream.encode())
-        return video
-
-    source = encoded(tmp_path / "source.mp4")
+    source = _numbered_h264(tmp_path / "source.mp4", key_every=8)
 
     def remuxed(name: str, first: int, cut: int) -> Path:
         """The source's packets from frame ``first`` on, its times moved so that frame
@@ -2236,7 +2232,7 @@ def test_videos_without_times_or_cut_by_stream_copy_keep_their_frames_in_order(
         finally:
             reader.close()
 
-    assert greys(encoded(tmp_path / "whole.avi")) == list(range(1, 25))
+    assert greys(_numbered_h264(tmp_path / "whole.avi", key_every=8)) == list(range(1, 25))
     assert greys(remuxed("cut.mp4", 9, 11)) == list(range(11, 25))  # key frame 9, cut at 11
 
 
