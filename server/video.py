@@ -49,7 +49,8 @@ class PackedVideoReader:
     stream's packets. Pictures are matched to their frames by their times, not by
     counting what the decoder gives back, since a decoder of B-frames gives pictures
     back some packets after their own (and gives none for a packet it refused): a
-    count would shift every frame after a lost one onto its neighbour.
+    count would shift every frame after a lost one onto its neighbour. AVI, which
+    keeps no presentation times, is the exception: there pictures are counted.
     """
 
     def __init__(self, path: Path) -> None:
@@ -80,6 +81,11 @@ class PackedVideoReader:
         video_format = self._stream.codec_context.format
         self._rgb = "rgb48le" if video_format and holds_deep_color(video_format) else "rgb24"
         self.rate = self._stream.average_rate or DEFAULT_RATE
+        # AVI keeps no presentation times (its demuxer makes them up in decoding
+        # order): its pictures are numbered by counting what the decoder gives back,
+        # which it gives in the order they are shown.
+        self._counted = "avi" in self._container.format.name.split(",")
+        self._output_count = 0
         try:
             self._frame_of = self._index()
         except av.FFmpegError as exc:
@@ -90,11 +96,6 @@ class PackedVideoReader:
             raise
         self._time_of_frame = sorted(self._frame_of)
         self._spoiled: dict[int, str] = {}  # frame number -> why its picture is wrong
-        # AVI keeps no presentation times (its demuxer makes them up in decoding
-        # order): its pictures are numbered by counting what the decoder gives back,
-        # which it gives in the order they are shown.
-        self._counted = "avi" in self._container.format.name.split(",")
-        self._output_count = 0
         self._pictures = self._decoded()
         self._position = 0
         self._ahead: tuple[int, Any, str | None] | None = None  # a picture past the one asked
@@ -107,6 +108,8 @@ class PackedVideoReader:
             packets = probe.demux(probe.streams[self._stream.index])
             # Not the pictures of packets a cut's edit list leaves out (decoded, not shown).
             times = [_time_of(p) for p in packets if p.size and not p.is_discard]
+        if self._counted:  # by their order (see __init__)
+            times = list(range(len(times)))
         if None in times:
             raise InputError(
                 f"{self.path}: its packets carry no times to order its frames by; "
