@@ -107,7 +107,9 @@ class PackedVideoReader:
         with av.open(str(self.path)) as probe:
             packets = probe.demux(probe.streams[self._stream.index])
             # Not the pictures of packets a cut's edit list leaves out (decoded, not shown).
-            times = [_time_of(p) for p in packets if p.size and not p.is_discard]
+            sized = [packet for packet in packets if packet.size]
+            times = [_time_of(packet) for packet in sized if not packet.is_discard]
+        self._hidden = len(sized) - len(times)
         if self._counted:  # by their order (see __init__)
             times = list(range(len(times)))
         if None in times:
@@ -155,8 +157,8 @@ class PackedVideoReader:
         """The frames the container's header gives the stream: its count, or its
         length at its rate (None when it says neither). More than :meth:`count` in a
         file cut short."""
-        if self._stream.frames:
-            return int(self._stream.frames)
+        if self._stream.frames:  # counting the pictures an edit list hides
+            return int(self._stream.frames) - self._hidden
         if self._stream.duration and self._stream.time_base:
             seconds = float(self._stream.duration * self._stream.time_base)
         elif self._container.duration:

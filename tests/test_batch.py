@@ -2233,7 +2233,11 @@ def test_videos_without_times_or_cut_by_stream_copy_keep_their_frames_in_order(
             reader.close()
 
     assert greys(_numbered_h264(tmp_path / "whole.avi", key_every=8)) == list(range(1, 25))
-    assert greys(remuxed("cut.mp4", 9, 11)) == list(range(11, 25))  # key frame 9, cut at 11
+    cut = remuxed("cut.mp4", 9, 11)
+    assert greys(cut) == list(range(11, 25))  # key frame 9, cut at 11
+    reader = PackedVideoReader(cut)  # the hidden pictures make it no copy cut short
+    assert reader.declared_frames() == reader.count() == 14
+    reader.close()
 
 
 def test_frames_missing_from_a_range_keep_their_places_in_a_video(
