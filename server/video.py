@@ -17,6 +17,7 @@ frame by frame the way a numbered sequence can).
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import secrets
 from collections.abc import Iterator
@@ -102,14 +103,11 @@ class PackedVideoReader:
 
     def _index(self) -> dict[int, int]:
         """Presentation time -> frame number (1-based), from the stream's packets."""
-        import av
-
-        with av.open(str(self.path)) as probe:
-            packets = probe.demux(probe.streams[self._stream.index])
-            # Not the pictures of packets a cut's edit list leaves out (decoded, not shown).
-            sized = [packet for packet in packets if packet.size]
-            times = [_time_of(packet) for packet in sized if not packet.is_discard]
-        self._hidden = len(sized) - len(times)
+        stat = self.path.stat()  # the file as it is now: a changed file is indexed anew
+        shown, self._hidden = _packet_times(
+            str(self.path), stat.st_size, stat.st_mtime_ns, self._stream.index
+        )
+        times = list(shown)
         if self._counted:  # by their order (see __init__)
             times = list(range(len(times)))
         if None in times:
@@ -268,6 +266,22 @@ class PackedVideoReader:
 
     def close(self) -> None:
         self._container.close()
+
+
+@functools.lru_cache(maxsize=4)
+def _packet_times(
+    path: str, size: int, mtime_ns: int, stream_index: int
+) -> tuple[tuple[int | None, ...], int]:
+    """The times of the pictures a stream's packets hold, in file order, and how many
+    packets an edit list hides (a cut's, decoded and not shown). One read of the whole
+    file, kept for the next reader of the file as it is (its size and modification
+    time are part of the key): a batch counts the frames, then reads them."""
+    import av
+
+    with av.open(path) as probe:
+        sized = [packet for packet in probe.demux(probe.streams[stream_index]) if packet.size]
+    shown = tuple(_time_of(packet) for packet in sized if not packet.is_discard)
+    return shown, len(sized) - len(shown)
 
 
 def _time_of(item: Any) -> int | None:

@@ -2238,6 +2238,12 @@ def test_videos_without_times_or_cut_by_stream_copy_keep_their_frames_in_order(
     reader = PackedVideoReader(cut)  # the hidden pictures make it no copy cut short
     assert reader.declared_frames() == reader.count() == 14
     reader.close()
+    # A second reader of the file (a batch counts, then reads) does not index it again.
+    from server.video import _packet_times
+
+    hits = _packet_times.cache_info().hits
+    PackedVideoReader(cut).close()
+    assert _packet_times.cache_info().hits == hits + 1
 
 
 def test_frames_missing_from_a_range_keep_their_places_in_a_video(
