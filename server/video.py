@@ -95,7 +95,6 @@ class PackedVideoReader:
         except InputError:
             self._container.close()
             raise
-        self._time_of_frame = sorted(self._frame_of)
         self._spoiled: dict[int, str] = {}  # frame number -> why its picture is wrong
         self._pictures = self._decoded()
         self._position = 0
@@ -134,7 +133,7 @@ class PackedVideoReader:
     def frame_spacing(self) -> tuple[float, float]:
         """The shortest and the longest time between two frames, in seconds (0, 0 for
         a single frame)."""
-        times = self._time_of_frame
+        times = sorted(self._frame_of)  # the frames' times, in the order they are shown
         steps = [later - earlier for earlier, later in zip(times, times[1:], strict=False)]
         if not steps or not self._stream.time_base:
             return 0.0, 0.0

@@ -1227,17 +1227,22 @@ def test_a_16_bit_2dz_video_is_read_at_16_bits(shot: Path, tmp_path: Path) -> No
         np.testing.assert_array_equal(from_video, io.read_color(tmp_path / f"i/p_{number:04d}.png"))
 
 
-def test_a_video_cut_short_is_noted_and_one_with_no_frame_refused(
-    shot: Path, tmp_path: Path
-) -> None:
+def _flat_depth_video(shot: Path, video: Path, frames: int) -> Path:
+    """An FFV1 2D+Z video of the shot's colour frames (in turn) beside a flat mid-grey depth."""
     from server.video import LosslessVideoWriter
 
-    writer = LosslessVideoWriter(tmp_path / "whole.mkv")
-    for number in range(1, 13):
+    writer = LosslessVideoWriter(video)
+    for number in range(1, frames + 1):
         color = io.read_color(shot / f"color_{(number - 1) % 6 + 1:04d}.png")
         writer.write(np.concatenate([color, np.full_like(color, 128)], axis=1))
     writer.finish()
-    whole = (tmp_path / "whole.mkv").read_bytes()
+    return video
+
+
+def test_a_video_cut_short_is_noted_and_one_with_no_frame_refused(
+    shot: Path, tmp_path: Path
+) -> None:
+    whole = _flat_depth_video(shot, tmp_path / "whole.mkv", 12).read_bytes()
     (tmp_path / "half.mkv").write_bytes(whole[: len(whole) // 2])  # a copy stopped half-way
     (tmp_path / "out").mkdir()
     small = ("--profile", shot / "small.toml")
@@ -1374,13 +1379,9 @@ def test_a_video_that_changes_its_size_fails_the_frames_of_the_other_size(
 ) -> None:
     # Two takes spliced into one stream: the frames of the second size are bad frames.
     from server import batch
-    from server.video import LosslessVideoWriter, PackedVideoReader
+    from server.video import PackedVideoReader
 
-    writer = LosslessVideoWriter(tmp_path / "v.mkv")
-    for number in range(1, 5):
-        color = io.read_color(shot / f"color_{number:04d}.png")
-        writer.write(np.concatenate([color, np.full_like(color, 128)], axis=1))
-    writer.finish()
+    _flat_depth_video(shot, tmp_path / "v.mkv", 4)
     real_read = PackedVideoReader.read
 
     def spliced(self: PackedVideoReader, frame: int) -> np.ndarray:
