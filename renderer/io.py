@@ -1,6 +1,6 @@
 """Reading colour and depth images, packed 2D+Z frames; writing images atomically.
 
-All pixel I/O goes through OpenImageIO (PNG, TIFF, JPEG, EXR; WebP read). EXR channel
+All pixel I/O goes through OpenImageIO (PNG, TIFF, JPEG, EXR; WebP and PFM read). EXR channel
 names (``Z``, ``depth.Z``, ...) come from OIIO's ``spec.channelnames``, which
 lists the channels of one part (subimage): colour is read from an EXR's first
 part, depth from the part that holds it. An EXR's picture is its display
@@ -29,7 +29,16 @@ from .errors import InputError
 # Extensions the project reads and writes. Reading detects the format from
 # the file's content (OIIO), so a misnamed file still reads; a file in any
 # other format OIIO knows (BMP, GIF, ...) is refused.
-READ_EXTENSIONS: tuple[str, ...] = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".exr", ".webp")
+READ_EXTENSIONS: tuple[str, ...] = (
+    ".png",
+    ".tif",
+    ".tiff",
+    ".jpg",
+    ".jpeg",
+    ".exr",
+    ".webp",
+    ".pfm",
+)
 PNG_COMPRESSION_LEVEL = 1
 PNG_FILTER_UP = 0x20
 """libpng's PNG_FILTER_UP bit, for OIIO's ``png:filter``."""
@@ -37,10 +46,11 @@ LOSSLESS_EXTENSIONS: tuple[str, ...] = (".png", ".tif", ".tiff", ".exr")
 """What woven images may be written as: lossy coding destroys the subpixel pattern."""
 WRITE_EXTENSIONS: tuple[str, ...] = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".exr")
 
-# OIIO format names accepted on read.
-_READ_FORMATS = ("png", "tiff", "jpeg", "openexr", "webp")  # WebP: Looking Glass quilts
+# OIIO format names accepted on read. WebP: Looking Glass's quilts; "pnm" for its
+# float member PFM alone (Middlebury's disparity maps), not PPM/PGM.
+_READ_FORMATS = ("png", "tiff", "jpeg", "openexr", "webp", "pnm")
 
-_CORRUPT = "cannot read image (not a PNG/TIFF/JPEG/EXR/WebP file or truncated)"
+_CORRUPT = "cannot read image (not a PNG/TIFF/JPEG/EXR/WebP/PFM file or truncated)"
 
 
 # --------------------------------------------------------------------------- reading
@@ -70,7 +80,7 @@ def _corrupt(path: str | os.PathLike[str], detail: str = "") -> InputError:
 def _open(path: str | os.PathLike[str]) -> oiio.ImageInput:
     """Open ``path`` for reading; InputError if missing, empty, unreadable or not an image.
 
-    Only PNG, TIFF, JPEG and EXR are accepted (detected from the content).
+    Only PNG, TIFF, JPEG, EXR, WebP and PFM are accepted (detected from the content).
     """
     p = Path(path)
     if not p.exists():
@@ -90,14 +100,19 @@ def _open(path: str | os.PathLike[str]) -> oiio.ImageInput:
     # on read, which would darken the colour of a (partly) transparent pixel.
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
+    # PFM stores its bottom row first (netpbm's and Debevec's descriptions, and
+    # Middlebury's maps): turned upright, as row 0 is the top everywhere here.
+    # Named, not left to OIIO's default, which differs with and without a config.
+    config.attribute("pnm:pfmflip", 1)
     inp = oiio.ImageInput.open(str(p), config)
     if inp is None:
         raise _corrupt(path, _error_text(oiio))
     fmt = inp.format_name()
     spec = inp.spec()
     problem = None
-    if fmt not in _READ_FORMATS:
-        problem = f"unsupported image format {fmt!r} (expected PNG, TIFF, JPEG, EXR or WebP)"
+    if fmt not in _READ_FORMATS or (fmt == "pnm" and spec.format != oiio.FLOAT):
+        kind = "PPM/PGM/PBM" if fmt == "pnm" else repr(fmt)
+        problem = f"unsupported image format {kind} (expected PNG, TIFF, JPEG, EXR, WebP or PFM)"
     elif spec.deep:
         problem = "deep EXR images are not supported"
     elif spec.width <= 0 or spec.height <= 0 or spec.nchannels <= 0:

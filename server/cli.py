@@ -77,7 +77,9 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
     source.add_argument(
         "--color", type=Path, help="colour image (PNG, TIFF, JPEG, EXR, WebP; 8/16-bit or float)"
     )
-    source.add_argument("--depth", type=Path, help="depth map (8/16-bit grey PNG/TIFF, float EXR)")
+    source.add_argument(
+        "--depth", type=Path, help="depth map (8/16-bit grey PNG/TIFF, float EXR/TIFF/PFM)"
+    )
     source.add_argument(
         "--packed", type=Path, help="2D+Z side-by-side image: colour left, depth right"
     )

@@ -91,7 +91,7 @@ def _image_suffixes() -> frozenset[str]:
         for entry in listed.split(";")
         for extension in entry.partition(":")[2].split(",")
         if extension
-    ) | {".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".webp"}
+    ) | {".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".webp", ".pfm"}
 
 
 def _error_image_paths(path: Path | None, count: int) -> list[Path | None]:

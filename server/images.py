@@ -28,19 +28,23 @@ _MAGIC = (
     (b"v/1\x01", ".exr"),
 )
 _WEBP = (b"RIFF", b"WEBP")  # bytes 0-3 and 8-11
+_PFM = (b"Pf", b"PF")  # then whitespace: grey and RGB float maps
 MEDIA_TYPES = {"png": "image/png", "tiff": "image/tiff", "exr": "image/x-exr"}
 EXTENSIONS = {"png": ".png", "tiff": ".tif", "exr": ".exr"}
 
 
 def sniff(data: bytes, field: str) -> str:
-    """The extension for ``data``'s format; 415 when it is none of PNG, TIFF, JPEG, EXR, WebP."""
+    """The extension for ``data``'s format; 415 when it is none of PNG, TIFF, JPEG, EXR,
+    WebP, PFM."""
     for magic, extension in _MAGIC:
         if data.startswith(magic):
             return extension
     if data[:4] == _WEBP[0] and data[8:12] == _WEBP[1]:
         return ".webp"
+    if data[:2] in _PFM and data[2:3].isspace():
+        return ".pfm"
     raise ServiceError(
-        415, "unsupported_media_type", f"{field}: not a PNG, TIFF, JPEG, EXR or WebP image"
+        415, "unsupported_media_type", f"{field}: not a PNG, TIFF, JPEG, EXR, WebP or PFM image"
     )
 
 

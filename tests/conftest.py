@@ -56,6 +56,24 @@ def write_webp() -> Callable[[Path, np.ndarray], Path]:
     return write
 
 
+@pytest.fixture
+def write_pfm() -> Callable[..., Path]:
+    """A writer of PFM files by the format's own description (netpbm, Debevec), not
+    through OpenImageIO: a header ``Pf`` (grey) or ``PF`` (RGB), the size, a scale
+    whose sign gives the byte order (negative: little-endian), then float32 rows
+    from the bottom of the picture to its top, as Middlebury's disparity maps are."""
+
+    def write(path: Path, pixels: np.ndarray, scale: float = -1.0) -> Path:
+        magic = b"PF" if pixels.ndim == 3 else b"Pf"
+        order = "<f4" if scale < 0 else ">f4"
+        rows = np.ascontiguousarray(pixels[::-1].astype(order))
+        header = b"%s\n%d %d\n%r\n" % (magic, pixels.shape[1], pixels.shape[0], scale)
+        path.write_bytes(header + rows.tobytes())
+        return path
+
+    return write
+
+
 RENDERS = ("Renderer", "lentimux", "create_app", "RenderWorker")
 """Names a test module imports to render: a Renderer of its own, a real ``lentimux``
 process, the HTTP app or its worker."""

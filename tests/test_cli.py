@@ -401,7 +401,7 @@ def test_a_truncated_png_is_one_line_of_ours(tmp_path: Path, sample: Path) -> No
     done = lentimux(*_render(cut, sample / "depth_0001.png", tmp_path / "p.png"))
     assert done.returncode == 2
     assert done.stderr.strip().splitlines() == [
-        f"lentimux: error: {cut}: cannot read image (not a PNG/TIFF/JPEG/EXR/WebP file or truncated): "
+        f"lentimux: error: {cut}: cannot read image (not a PNG/TIFF/JPEG/EXR/WebP/PFM file or truncated): "
         "truncated (no IEND chunk)"
     ]
 

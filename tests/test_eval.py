@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -547,6 +548,25 @@ def test_pixels_of_unknown_depth_are_not_scored_as_visible(
     # ... and what stays visible is judged on known depth: within a dB of the whole map.
     assert row["psnr_visible"] > whole_row["psnr_visible"] - 1.0
     assert row["psnr_all"] < whole_row["psnr_all"] - 3.0  # the fill itself is far off
+
+
+def test_a_middlebury_pfm_disparity_map_scores_as_the_same_map_in_exr(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], write_pfm: Callable[..., Path]
+) -> None:
+    left, right, disparity, _ = _stereo_pair(tmp_path, 16.0)
+    pixels = io.read_depth(disparity).values.astype(np.float32) / 256.0
+    pixels[30:50, 60:90] = np.inf  # Middlebury's unknown
+    pair = ["--left", left, "--right", right]
+    exr = _eval_json(
+        capsys, *pair, "--disparity-map", io.write_image(tmp_path / "d.exr", pixels, 32)
+    )
+    pfm = _eval_json(capsys, *pair, "--disparity-map", write_pfm(tmp_path / "disp0.pfm", pixels))
+    assert pfm["views"] == exr["views"]
+    assert pfm["depth_unknown_fraction"] == pytest.approx(20 * 30 / (SIZE[0] * SIZE[1]))
+    # Upside down, the same map would score far worse.
+    flipped = write_pfm(tmp_path / "flipped.pfm", np.ascontiguousarray(pixels[::-1]))
+    upside_down = _eval_json(capsys, *pair, "--disparity-map", flipped)
+    assert upside_down["views"][0]["psnr_visible"] < pfm["views"][0]["psnr_visible"] - 3.0
 
 
 def test_a_disparity_map_stored_scaled_names_the_map(

@@ -68,6 +68,30 @@ def test_exr_half_round_trip(tmp_path):
     np.testing.assert_array_equal(back, img)
 
 
+def test_pfm_rows_are_read_from_the_bottom_up_and_its_scale_applied(tmp_path, write_pfm):
+    ramp = np.arange(12, dtype=np.float32).reshape(3, 4)
+    ramp[0, 0] = np.inf  # Middlebury's unknown disparity
+    little = io.read_depth(write_pfm(tmp_path / "disp0.pfm", ramp))
+    np.testing.assert_array_equal(little.values, ramp)  # row 0 is the top, inf kept
+    assert little.integer_max is None
+    big = io.read_depth(write_pfm(tmp_path / "big.pfm", ramp, scale=2.0))
+    np.testing.assert_array_equal(big.values, 2.0 * ramp)  # the samples times |scale|
+    rgb = RNG.random((5, 7, 3), dtype=np.float32)
+    np.testing.assert_array_equal(io.read_color(write_pfm(tmp_path / "c.pfm", rgb)), rgb)
+
+
+def test_pfm_truncated_and_the_other_pnm_kinds_are_refused(tmp_path, write_pfm):
+    whole = write_pfm(tmp_path / "whole.pfm", np.ones((6, 6), np.float32)).read_bytes()
+    cut = tmp_path / "cut.pfm"
+    cut.write_bytes(whole[: len(whole) // 2])
+    with pytest.raises(InputError, match=r"cut\.pfm: cannot read image .*truncated"):
+        io.read_depth(cut)
+    grey = tmp_path / "grey.pgm"
+    grey.write_bytes(b"P5\n2 2\n255\n\x01\x02\x03\x04")
+    with pytest.raises(InputError, match=r"grey\.pgm: unsupported image format PPM/PGM/PBM"):
+        io.read_depth(grey)
+
+
 def test_exr_float_round_trip_keeps_out_of_range_values(tmp_path):
     img = (RNG.standard_normal((6, 5, 3)) * 10).astype(np.float32)
     back = io.read_color(io.write_image(tmp_path / "c.exr", img, bit_depth=32))
@@ -464,7 +488,7 @@ def test_random_bytes(tmp_path, reader):
     path.write_bytes(np.random.default_rng(5).bytes(2000))
     with pytest.raises(
         InputError,
-        match=r"noise\.png: cannot read image \(not a PNG/TIFF/JPEG/EXR/WebP file or truncated\)",
+        match=r"noise\.png: cannot read image \(not a PNG/TIFF/JPEG/EXR/WebP/PFM file or truncated\)",
     ):
         reader(path)
 

@@ -365,6 +365,20 @@ def test_a_webp_colour_is_read(
     assert as_webp.content == as_png.content
 
 
+def test_a_pfm_depth_map_is_read_upright(
+    client: TestClient, frame_files: dict[str, bytes], tmp_path: Path, write_pfm: Callable
+) -> None:
+    png = tmp_path / "d.png"
+    png.write_bytes(frame_files["depth"])
+    nearness = io.read_depth(png).values.astype(np.float32) / 65535.0
+    exr = io.write_image(tmp_path / "d.exr", nearness, 32)
+    pfm = write_pfm(tmp_path / "d.pfm", nearness)
+    as_exr = _render(client, {"color": frame_files["color"], "depth": exr.read_bytes()})
+    as_pfm = _render(client, {"color": frame_files["color"], "depth": pfm.read_bytes()})
+    assert as_pfm.status_code == 200, as_pfm.text
+    assert as_pfm.content == as_exr.content
+
+
 def test_limits(tmp_path: Path, frame_files: dict[str, bytes]) -> None:
     settings = ServerSettings(
         profiles_dir=tmp_path, max_pixels=100 * 100, max_upload_bytes=64 * 1024
