@@ -225,13 +225,13 @@ def _metric_to_nearness(z: np.ndarray, spec: DepthSpec, source: str) -> np.ndarr
     if spec.near is None and spec.far is None and near == far:
         raise InputError(
             f"{source}: metric depth is constant ({near:g}); give its near and far planes "
-            "(--near and --far, near and far over HTTP, or the profile's depth.near and depth.far)"
+            "(--near and --far, or the profile's depth.near and depth.far)"
         )
     if not near < far:
         raise InputError(
             f"{source}: metric near plane {near:g} is not closer than far plane {far:g};"
-            " give its near and far planes (--near and --far, near and far over HTTP, or the profile's"
-            " depth.near and depth.far)"
+            " give its near and far planes (--near and --far, or the profile's depth.near and"
+            " depth.far)"
         )
     n = (1.0 / z - 1.0 / far) / (1.0 / near - 1.0 / far)
     return np.clip(n, 0.0, 1.0)

@@ -8,6 +8,8 @@ responses in ``server/errors.py`` only.
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import re
 import secrets
 import time
 from collections.abc import AsyncIterator
@@ -17,6 +19,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, FastAPI, Query, Request, Response
+from fastapi import Path as PathParameter
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 from fastapi.security import HTTPBearer
@@ -69,7 +72,7 @@ from server.errors import (
     log,
     response_for,
 )
-from server.images import EXTENSIONS, MEDIA_TYPES, decode_frame, encode
+from server.images import EXTENSIONS, MEDIA_TYPES, DecodeBudget, decode_frame, encode
 from server.options import (
     INPUT_FIELDS,
     OptionsError,
@@ -162,6 +165,12 @@ class CountRequests:
             nonlocal status, started
             if message["type"] == "http.response.start":
                 status, started = int(message["status"]), True
+                headers = list(message.get("headers", []))
+                if not any(name.lower() == b"cache-control" for name, _ in headers):
+                    # Renders, patterns and profiles change with the profile a PUT
+                    # replaces; probes and errors are of the moment: nothing is kept.
+                    headers.append((b"cache-control", b"no-store"))
+                    message = {**message, "headers": headers}
             await send(message)
 
         try:
@@ -300,6 +309,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         lifespan=lifespan,
         description="V+D frames to quilt atlases and woven lenticular panel images.",
         responses=ERROR_RESPONSES,
+        # /v1/render/ is no route: a 404 in JSON, not a redirect built from the Host header.
+        redirect_slashes=False,
     )
     app.state.settings, app.state.worker, app.state.metrics = settings, worker, metrics
     install_error_handlers(app)
@@ -345,10 +356,13 @@ def _require_token(settings: ServerSettings, request: Request) -> None:
         )
 
 
-async def _await_job(request: Request, future: Future[Any], timeout: float) -> Any:
-    """Wait for a render job; abandon it when the client leaves or the time is up."""
+async def _await_job(
+    request: Request, future: Future[Any], timeout: float, since: float | None = None
+) -> Any:
+    """Wait for a render job; abandon it when the client leaves or the time is up:
+    ``timeout`` seconds after ``since`` (``time.monotonic()``; default now)."""
     waiting = asyncio.wrap_future(future)
-    deadline = time.monotonic() + timeout
+    deadline = (time.monotonic() if since is None else since) + timeout
     try:
         while True:
             done, _ = await asyncio.wait({waiting}, timeout=0.2)
@@ -445,8 +459,33 @@ def _render_form_schema() -> dict[str, Any]:
     return {"type": "object", "properties": properties}
 
 
+REFUSED_BODY_READ_BYTES = 16 * 1024 * 1024
+REFUSED_BODY_READ_S = 5.0
+
+
+async def _discard_body(request: Request) -> None:
+    """Read and drop a refused request's body, up to REFUSED_BODY_READ_BYTES in
+    REFUSED_BODY_READ_S seconds, before the answer closes the connection.
+
+    Closing a socket with bytes of the body still unread makes the kernel reset the
+    connection, and a client that sends its whole body before it reads (httpx does;
+    curl waits for 100 Continue) then sees the reset, not the 503 and its
+    Retry-After. Larger or slower bodies are left: the connection closes under them.
+    """
+    seen = 0
+    with contextlib.suppress(TimeoutError, ClientDisconnect, ServiceError):
+        async with asyncio.timeout(REFUSED_BODY_READ_S):
+            async for chunk in request.stream():
+                seen += len(chunk)
+                if seen > REFUSED_BODY_READ_BYTES:
+                    break
+
+
 def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
     router = APIRouter(tags=["render"])
+    # Two pictures at the pixel limit at once (one request's colour and depth): a
+    # burst of such uploads decodes in turn, while frames of panel size share it freely.
+    decoding = DecodeBudget(2 * settings.max_pixels)
 
     @router.post(
         "/v1/render",
@@ -488,8 +527,8 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
         try:  # a place held before the upload is read and decoded, not after
             place = worker.reserve()
         except QueueFull:
-            # The body left unread, the connection cannot carry another request.
-            raise ServiceError(
+            await _discard_body(request)
+            raise ServiceError(  # closed: a large body may be left unread
                 503,
                 "queue_full",
                 "the render queue is full; retry shortly",
@@ -504,6 +543,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
         started = time.perf_counter()
         files, fields = await _read_form(request)
         received = time.perf_counter()
+        timed_from = time.monotonic()  # LENTIMUX_REQUEST_TIMEOUT_S: decoding counts too
         output = fields.pop("output", "panel")
         image_format = fields.pop("format", "png").lower()
         bit_depth = _bit_depth(fields.pop("bit_depth", None))
@@ -550,6 +590,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
             options.depth_spec(profile),
             options.depth_channel,
             settings.max_pixels,
+            decoding,
             options.packed_halves,
         )
         field = next(name for name in ("color", "packed", "declipse") if name in files)
@@ -580,7 +621,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
             return result, time.perf_counter() - begin
 
         result, render_seconds = await _await_job(
-            request, worker.submit(job, place), settings.request_timeout_s
+            request, worker.submit(job, place), settings.request_timeout_s, timed_from
         )
         rendered = time.perf_counter()
         image = result.panel if output == "panel" else result.atlas
@@ -655,7 +696,8 @@ def _check_render_size(
         raise ServiceError(
             413,
             "too_large",
-            f"view_size: {views} views of {view_size[0]}x{view_size[1]} exceed the limit of "
+            f"view_size: {views} view{'s' if views != 1 else ''} of {view_size[0]}x{view_size[1]} "
+            f"exceed{'s' if views == 1 else ''} the limit of "
             f"{max_pixels} pixels",
         )
 
@@ -675,7 +717,10 @@ def _named_profile(settings: ServerSettings, name: str) -> Profile:
 def _json_object(raw: bytes, content_type: str) -> dict[str, Any]:
     """A request body that must be one JSON object."""
     required = "body: a JSON object is required (Content-Type: application/json)"
-    if not content_type.split(";")[0].strip().lower().endswith("json"):
+    media_type = content_type.split(";")[0].strip().lower()
+    if not (
+        media_type == "application/json" or re.fullmatch(r"application/[\w.+-]+\+json", media_type)
+    ):
         raise ServiceError(422, "invalid_request", required)
     try:
         body = loads_json(raw)  # as strict as a TOML file: no key twice
@@ -820,10 +865,9 @@ WHOLE_NUMBER_OPTIONS = {
 def _whole_number(name: str, raw: str) -> int:
     """A form field as ``int()`` reads it, as the command line does: pydantic, given the
     text, takes ``9.0`` for 9 where ``--views 9.0`` is refused."""
-    try:
-        return int(raw)
-    except ValueError:
-        raise OptionsError(f"{name}: {raw!r} is not a whole number") from None
+    if not re.fullmatch(r"\s*[+-]?[0-9]+\s*", raw):  # int() takes "1_0" and other digits too
+        raise OptionsError(f"{name}: {raw!r} is not a whole number")
+    return int(raw)
 
 
 def _pair(name: str, raw: str) -> tuple[int, int]:
@@ -850,7 +894,9 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
     def require_write(request: Request) -> None:
         _require_token(settings, request)
 
-    guarded = [Depends(require_write), Depends(BEARER)]
+    # BEARER only describes the token in the OpenAPI document: where the server has none,
+    # generated clients are not told to send one.
+    guarded = [Depends(require_write), *([Depends(BEARER)] if settings.token else [])]
 
     @router.get("", summary="List shipped and user profiles", dependencies=reads_no_query)
     def list_profiles() -> list[dict[str, Any]]:
@@ -917,6 +963,16 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         summary="Create a user profile from a Looking Glass visual.json calibration",
         dependencies=guarded,
         responses={200: {"description": "Replaced (with replace=true)"}},
+        # Read by the route as it is, whatever its content type (see below).
+        openapi_extra={
+            "requestBody": {
+                "required": True,
+                "content": {
+                    "application/json": {"schema": {"type": "object"}},
+                    "*/*": {"schema": {"type": "string", "format": "binary"}},
+                },
+            }
+        },
     )
     async def import_visual_json(
         name: str,
@@ -1022,14 +1078,20 @@ def _patterns_router(settings: ServerSettings, worker: RenderWorker) -> APIRoute
         summary="A woven calibration pattern (views, single, sweep, ramp) for a profile, as PNG",
         response_class=Response,
         responses={200: {"content": {"image/png": {}}, "headers": PATTERN_HEADERS}},
-        dependencies=[Depends(render_token)],
+        dependencies=[
+            Depends(render_token),
+            *([Depends(BEARER)] if settings.token and settings.token_for_render else []),
+        ],
     )
     async def pattern(
         request: Request,
-        kind: str,
+        # Described, and checked below in the CLI's words (an unknown kind is a 404).
+        kind: Annotated[str, PathParameter(json_schema_extra={"enum": list(PATTERNS)})],
         profile: str = "default",
         view: int | None = None,
-        views: int | None = None,
+        views: Annotated[
+            int | None, Query(json_schema_extra={"minimum": 1, "maximum": MAX_VIEWS})
+        ] = None,
     ) -> Response:
         """``views``: the number of views the pattern is woven for (as ``--views``;
         default the profile's); notes, as the CLI's, in ``X-Lentimux-Notes``."""
@@ -1099,13 +1161,15 @@ def _ops_router(worker: RenderWorker, metrics: Metrics) -> APIRouter:
     # no body. Kept out of the schema, where it would repeat the GET.
     @router.head("/healthz", include_in_schema=False)
     def healthz_head() -> Response:
-        return Response()
+        return Response(media_type="application/json")
 
     @router.head("/readyz", include_in_schema=False)
     def readyz_head() -> Response:
         answer = readyz()
         headers = {k: v for k, v in answer.headers.items() if k.lower() == "retry-after"}
-        return Response(status_code=answer.status_code, headers=headers)
+        return Response(
+            status_code=answer.status_code, headers=headers, media_type="application/json"
+        )
 
     @router.get(
         "/metrics",
@@ -1115,5 +1179,9 @@ def _ops_router(worker: RenderWorker, metrics: Metrics) -> APIRouter:
     )
     def prometheus() -> Response:
         return Response(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)
+
+    @router.head("/metrics", include_in_schema=False)
+    def prometheus_head() -> Response:
+        return Response(media_type=CONTENT_TYPE_LATEST)
 
     return router

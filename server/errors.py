@@ -79,12 +79,18 @@ _HTTP_CODES = {
 }
 
 
+MAX_DETAIL_CHARS = 2000
+"""The longest ``detail`` sent; a longer one (it quotes the request) is cut."""
+
+
 def error_response(
     status: int, code: str, detail: str, headers: dict[str, str] | None = None
 ) -> JSONResponse:
     headers = dict(headers or {})
     if code in _RETRY:
         headers.setdefault("Retry-After", _RETRY[code])
+    if len(detail) > MAX_DETAIL_CHARS:  # a message quoting what a client sent: a megabyte, say
+        detail = detail[:MAX_DETAIL_CHARS] + " … (cut)"
     return JSONResponse({"error": code, "detail": detail}, status_code=status, headers=headers)
 
 
@@ -124,6 +130,11 @@ def install_error_handlers(app: FastAPI) -> None:
     async def handle_validation(_: Request, exc: Exception) -> JSONResponse:
         assert isinstance(exc, RequestValidationError)
         problems = []
+        # A query parameter is an option of the route, as a form field is of a render:
+        # the same code for the same mistake, whichever check caught it.
+        all_query = bool(exc.errors()) and all(
+            tuple(item.get("loc", ()))[:1] == ("query",) for item in exc.errors()
+        )
         for item in exc.errors():
             location = tuple(item.get("loc", ()))
             if item.get("type") == "json_invalid":  # pydantic's "0: JSON decode error"
@@ -139,7 +150,8 @@ def install_error_handlers(app: FastAPI) -> None:
                 location = location[1:]
             field = ".".join(str(part) for part in location) or "request"
             problems.append(f"{field}: {item.get('msg', 'invalid')}")
-        return error_response(422, "invalid_request", "; ".join(problems))
+        code = "invalid_option" if all_query else "invalid_request"
+        return error_response(422, code, "; ".join(problems))
 
     async def handle_http(request: Request, exc: Exception) -> JSONResponse:
         assert isinstance(exc, StarletteHTTPException)

@@ -2,13 +2,18 @@
 
 Formats are told by the bytes (magic numbers), never by a file name or a
 Content-Type. Sizes are read from the header and checked against the pixel
-limit before anything is decoded (decompression bombs).
+limit before anything is decoded (decompression bombs), and decodes share a
+budget of pixels (DecodeBudget), so that many small uploads of large pictures
+cannot each hold a large picture's memory at once.
 """
 
 from __future__ import annotations
 
 import re
 import tempfile
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -55,7 +60,35 @@ def _png_size(data: bytes) -> tuple[int, int] | None:
     return None
 
 
-def _stage(directory: Path, field: str, data: bytes, max_pixels: int) -> Path:
+class DecodeBudget:
+    """The pixels of the uploads being decoded at once, across requests.
+
+    A PNG of 8000x8000 zeros is a megabyte on the wire and gigabytes once decoded; every
+    queue place may be decoding one. A decode waits (in its worker thread) until its
+    uploads' pixels fit in what the others leave; one larger than the whole budget
+    waits for it to be whole.
+    """
+
+    def __init__(self, pixels: int) -> None:
+        self.capacity = self.free = pixels
+        self._changed = threading.Condition()
+
+    @contextmanager
+    def held(self, pixels: int) -> Iterator[None]:
+        pixels = min(pixels, self.capacity)
+        with self._changed:
+            self._changed.wait_for(lambda: self.free >= pixels)
+            self.free -= pixels
+        try:
+            yield
+        finally:
+            with self._changed:
+                self.free += pixels
+                self._changed.notify_all()
+
+
+def _stage(directory: Path, field: str, data: bytes, max_pixels: int) -> tuple[Path, int]:
+    """The upload written to ``directory`` under its field's name, and its pixel count."""
     if not data:
         raise InputError(f"{field}: empty upload")
     extension = sniff(data, field)
@@ -78,7 +111,7 @@ def _stage(directory: Path, field: str, data: bytes, max_pixels: int) -> Path:
         raise ServiceError(
             413, "too_large", f"{field}: {width}x{height} exceeds the limit of {max_pixels} pixels"
         )
-    return path
+    return path, width * height
 
 
 def decode_frame(
@@ -86,13 +119,15 @@ def decode_frame(
     spec: DepthSpec,
     depth_channel: str | None,
     max_pixels: int,
+    budget: DecodeBudget,
     packed_halves: PackedHalves = "squeezed",
 ) -> LoadedFrame:
-    """Decode ``color`` + ``depth`` or ``packed`` uploads into a frame (messages name the field)."""
+    """Decode ``color`` + ``depth`` or ``packed`` uploads into a frame (messages name the
+    field), within ``budget`` once their sizes are known."""
     with tempfile.TemporaryDirectory(prefix="lentimux-") as scratch:
         directory = Path(scratch)
         try:
-            return _decode(directory, files, spec, depth_channel, max_pixels, packed_halves)
+            return _decode(directory, files, spec, depth_channel, max_pixels, budget, packed_halves)
         except InputError as exc:  # name the form field, not the scratch file
             raise type(exc)(_field_names(str(exc), directory)) from None
 
@@ -108,24 +143,34 @@ def _decode(
     spec: DepthSpec,
     depth_channel: str | None,
     max_pixels: int,
+    budget: DecodeBudget,
     packed_halves: PackedHalves,
 ) -> LoadedFrame:
     single = [name for name in ("packed", "declipse") if name in files]
     if single:
         if len(single) > 1 or "color" in files or "depth" in files:
             raise InputError("send one of packed, declipse, or color with depth")
-        path = _stage(directory, single[0], files[single[0]], max_pixels)
-        # As from the command line, including a WOWvx header on the top line.
-        if single[0] == "packed":
-            return load_frame(packed=path, spec=spec, packed_halves=packed_halves)
-        return load_frame(declipse=path, spec=spec, packed_halves=packed_halves)
+        path, pixels = _stage(directory, single[0], files[single[0]], max_pixels)
+        with budget.held(pixels):
+            # As from the command line, including a WOWvx header on the top line.
+            if single[0] == "packed":
+                return load_frame(packed=path, spec=spec, packed_halves=packed_halves)
+            return load_frame(declipse=path, spec=spec, packed_halves=packed_halves)
     if "color" in files and "depth" in files:
-        rgb = io.read_color(_stage(directory, "color", files["color"], max_pixels))
-        raw = io.read_depth(_stage(directory, "depth", files["depth"], max_pixels), depth_channel)
+        color, color_pixels = _stage(directory, "color", files["color"], max_pixels)
+        depth, depth_pixels = _stage(directory, "depth", files["depth"], max_pixels)
+        with budget.held(color_pixels + depth_pixels):
+            rgb = io.read_color(color)
+            raw = io.read_depth(depth, depth_channel)
+            raw = DepthImage(raw.values, raw.integer_max, _field_names(raw.source, directory))
+            return frame_from_arrays(rgb, raw, spec, "color")
+    elif "color" in files or "depth" in files:
+        missing, given = ("depth", "color") if "color" in files else ("color", "depth")
+        raise InputError(
+            f"{missing}: missing (a {given} needs its {missing}; or send packed, or declipse)"
+        )
     else:
         raise InputError("send the fields color and depth, or packed, or declipse")
-    raw = DepthImage(raw.values, raw.integer_max, _field_names(raw.source, directory))
-    return frame_from_arrays(rgb, raw, spec, "color")
 
 
 def encode(

@@ -31,16 +31,18 @@ class ServerSettings(BaseSettings):
     """Allow a non-loopback address without a token."""
     queue_size: int = Field(8, ge=1, le=1024)
     """Render jobs waiting at most; beyond that requests get 503 with Retry-After."""
-    request_timeout_s: float = Field(60.0, gt=0.0, le=3600.0)
-    """After this long a render's client gets 503; its job is dropped if it has not begun
-    (one already on the GL thread runs to its end: a draw cannot be interrupted)."""
+    request_timeout_s: float = Field(60.0, gt=0.0, le=3600.0, allow_inf_nan=False)
+    """This long after its body has come, a render's client gets 503 (decoding and the
+    wait for the GL count); its job is dropped if it has not begun (one already on the GL
+    thread runs to its end: a draw cannot be interrupted; encoding its answer is not
+    counted)."""
     shutdown_grace_s: int = Field(10, ge=0, le=3600)
     """On SIGTERM, how many seconds requests in flight may go on; those still open then are
     answered 503 shutting_down (a render already on the GL thread runs to its end)."""
-    upload_idle_timeout_s: float = Field(30.0, gt=0.0, le=3600.0)
+    upload_idle_timeout_s: float = Field(30.0, gt=0.0, le=3600.0, allow_inf_nan=False)
     """A request body of which no byte came for this long is answered 408 and dropped:
     a client stalled mid-upload holds no connection for ever."""
-    upload_timeout_s: float = Field(300.0, gt=0.0, le=86400.0)
+    upload_timeout_s: float = Field(300.0, gt=0.0, le=86400.0, allow_inf_nan=False)
     """A request body not whole this long after its first part is answered 408 and
     dropped, however steadily it trickles: a slow client holds a queue place no longer."""
     max_upload_bytes: int = Field(256 * 1024 * 1024, ge=1024)

@@ -22,6 +22,7 @@ from renderer import io
 from renderer.errors import GPUError, LentimuxError
 from renderer.scenes import make_scene
 from server.app import create_app
+from server.images import DecodeBudget
 from server.settings import ServerSettings
 from server.worker import RenderWorker
 
@@ -309,7 +310,7 @@ def test_option_combinations_are_422_before_any_render(
         typo = server.get("/v1/patterns/views", params={"profile": "small", "veiw": 3})
         assert "unknown query parameter(s) veiw" in _error(typo, 422, "invalid_option")
         bad_views = server.post("/v1/profiles/lkg/from-visual-json?views=0", content=b"{}")
-        _error(bad_views, 422, "invalid_request")
+        _error(bad_views, 422, "invalid_option")  # a query parameter, as a form field is
         fraction = server.post("/v1/profiles/lkg/from-visual-json?views=9.0", content=b"{}")
         assert "views: '9.0' is not a whole number" in _error(fraction, 422, "invalid_option")
         typo_views = server.post("/v1/profiles/lkg/from-visual-json?view=4", content=b"{}")
@@ -516,16 +517,23 @@ def test_ops_endpoints(client: TestClient, frame_files: dict[str, bytes]) -> Non
     rendered = _render(client, {"packed": frame_files["packed"]})
     sent = {name for name in rendered.headers if name.lower().startswith("x-lentimux-")}
     assert {name.lower() for name in declared} >= sent, "every header sent is declared"
-    # The token, where a route needs one: bearer, on the profile writes.
-    (scheme,) = spec["components"]["securitySchemes"].values()
-    assert scheme["scheme"] == "bearer"
-    for path, method in (
-        ("/v1/profiles/{name}", "put"),
-        ("/v1/profiles/{name}", "delete"),
-        ("/v1/profiles/{name}/from-visual-json", "post"),
-    ):
-        assert spec["paths"][path][method]["security"], (path, method)
-    assert "security" not in render, "renders need no token unless LENTIMUX_TOKEN_FOR_RENDER"
+    # A server without a token asks for none: generated clients are not told to send one.
+    assert "securitySchemes" not in spec.get("components", {})
+    assert all("security" not in op for ops in spec["paths"].values() for op in ops.values())
+    # Described as the route reads them: a visual.json body, the pattern kinds, views.
+    visual = spec["paths"]["/v1/profiles/{name}/from-visual-json"]["post"]
+    assert (
+        visual["requestBody"]["required"] and "application/json" in visual["requestBody"]["content"]
+    )
+    parameters = {
+        p["name"]: p["schema"] for p in spec["paths"]["/v1/patterns/{kind}"]["get"]["parameters"]
+    }
+    assert parameters["kind"]["enum"] == ["views", "single", "sweep", "ramp"]
+    assert parameters["views"]["anyOf"][0] == {"type": "integer", "minimum": 1, "maximum": 128} or (
+        parameters["views"].get("minimum") == 1 and parameters["views"].get("maximum") == 128
+    ), parameters["views"]
+    assert client.head("/metrics").status_code == 200
+    assert client.get("/healthz").headers["cache-control"] == "no-store"
     metrics_media = spec["paths"]["/metrics"]["get"]["responses"]["200"]["content"]
     assert list(metrics_media) == ["text/plain"]
     assert client.get("/metrics").headers["content-type"].startswith("text/plain")
@@ -897,6 +905,19 @@ def test_patterns_take_a_profile_name_and_the_render_token(
     (tmp_path / "small.toml").write_text("[panel]\nwidth = 320\nheight = 180\n[views]\ncount = 4\n")
     with TestClient(create_app(settings)) as guarded:
         bearer = {"Authorization": "Bearer s3cret"}
+        # The OpenAPI document asks for the token wherever the server does: bearer.
+        spec = guarded.get("/openapi.json").json()
+        (scheme,) = spec["components"]["securitySchemes"].values()
+        assert scheme["scheme"] == "bearer"
+        for path, method in (
+            ("/v1/profiles/{name}", "put"),
+            ("/v1/profiles/{name}", "delete"),
+            ("/v1/profiles/{name}/from-visual-json", "post"),
+            ("/v1/render", "post"),
+            ("/v1/patterns/{kind}", "get"),
+        ):
+            assert spec["paths"][path][method]["security"], (path, method)
+        assert "security" not in spec["paths"]["/v1/profiles"]["get"]
         _error(guarded.get("/v1/patterns/views?profile=small"), 401, "unauthorized")
         # The token first: a stranger's bad query is told nothing about it.
         _error(guarded.get("/v1/patterns/single?view=abc"), 401, "unauthorized")
@@ -964,10 +985,17 @@ def test_a_streamed_body_over_the_limit_is_413_for_profiles_too(tmp_path: Path) 
 
 def test_a_query_parameter_of_the_wrong_type_is_named_as_sent(client: TestClient) -> None:
     bad = client.get("/v1/patterns/single", params={"profile": "small", "view": "NaN"})
-    detail = _error(bad, 422, "invalid_request")
+    detail = _error(bad, 422, "invalid_option")
     assert detail.startswith("view: "), detail
     views = client.post("/v1/profiles/lkg/from-visual-json?views=zero", content=b"{}")
-    assert _error(views, 422, "invalid_request").startswith("views: ")
+    assert _error(views, 422, "invalid_option").startswith("views: ")
+    # Whole numbers in ASCII digits, as a client writes them: int() reads more.
+    for odd in ("1_0", "\u0669"):
+        refused = client.get("/v1/patterns/views", params={"profile": "small", "views": odd})
+        assert _error(refused, 422, "invalid_option").startswith("views: "), odd
+    # What a message quotes of the request is cut: a megabyte of it is not sent back.
+    long = client.get("/v1/patterns/views", params={"profile": "small", "views": "9" * 5000})
+    assert len(_error(long, 422, "invalid_option")) < 2100
 
 
 def test_a_frame_wider_than_the_gl_textures_is_refused_before_it_is_queued(
@@ -1384,3 +1412,40 @@ def test_the_token_variables_guard_what_they_say(
         rendered = guarded.post("/v1/render", files=upload, data={"profile": "small"}, headers=auth)
         assert rendered.status_code == 200, rendered.text
         assert "access-control-allow-origin" not in rendered.headers  # no CORS headers
+
+
+def test_decodes_share_a_budget_of_pixels() -> None:
+    budget = DecodeBudget(100)
+    inside: list[str] = []
+    first_in, let_first_go = threading.Event(), threading.Event()
+
+    def first() -> None:
+        with budget.held(80):
+            inside.append("first")
+            first_in.set()
+            let_first_go.wait(10)
+
+    def second() -> None:
+        with budget.held(500):  # more than the whole budget: waits for all of it
+            inside.append("second")
+
+    one = threading.Thread(target=first)
+    one.start()
+    assert first_in.wait(10)
+    two = threading.Thread(target=second)
+    two.start()
+    two.join(0.2)
+    assert inside == ["first"] and two.is_alive()  # 80 of 100 held: no room for it
+    let_first_go.set()
+    one.join(10)
+    two.join(10)
+    assert inside == ["first", "second"] and budget.free == 100
+
+
+def test_a_missing_part_and_a_trailing_slash_are_named(
+    client: TestClient, frame_files: dict[str, bytes]
+) -> None:
+    alone = _render(client, {"color": frame_files["color"]})
+    assert _error(alone, 400, "bad_input").startswith("depth: missing")
+    slash = client.post("/v1/render/", follow_redirects=False)
+    _error(slash, 404, "not_found")  # no redirect built from the client's Host header

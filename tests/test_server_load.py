@@ -516,13 +516,22 @@ def test_an_upload_being_read_holds_its_place_and_every_answer_is_counted(
                 while (ready := client.get("/readyz")).status_code != 503:
                     assert time.monotonic() < deadline, ready.text
                     time.sleep(0.05)
-                refused = client.post(
-                    "/v1/render",
-                    files={"packed": ("p.png", b"x" * 100_000)},
-                    data={"profile": "default"},
-                )
-                assert refused.status_code == 503, refused.text
-                assert refused.json()["error"] == "queue_full"
+                # Clients that send their whole body before reading (httpx does) get the
+                # answer, not a reset: the server reads and drops what they send.
+                def refused_upload(_: int) -> httpx.Response:
+                    with httpx.Client(base_url=server.url, timeout=10.0) as own:
+                        return own.post(
+                            "/v1/render",
+                            files={"packed": ("p.png", b"x" * 4_000_000)},
+                            data={"profile": "default"},
+                        )
+
+                with ThreadPoolExecutor(4) as pool:
+                    answers = list(pool.map(refused_upload, range(4)))
+                for refused in answers:
+                    assert refused.status_code == 503, refused.text
+                    assert refused.json()["error"] == "queue_full"
+                    assert refused.headers["retry-after"]
             deadline = time.monotonic() + 10  # the first client gone: its place given back
             while client.get("/readyz").status_code != 200:
                 assert time.monotonic() < deadline
@@ -535,6 +544,6 @@ def test_an_upload_being_read_holds_its_place_and_every_answer_is_counted(
                 )
                 assert connection.recv(65536).startswith(b"HTTP/1.1 413 ")
             metrics = client.get("/metrics").text
-        assert 'route="/v1/render",status="503"} 1.0' in metrics, metrics
+        assert 'route="/v1/render",status="503"} 4.0' in metrics, metrics
         assert 'route="/v1/render",status="413"} 1.0' in metrics, metrics
         assert "Traceback" not in server.log_text(), server.log_text()[-3000:]
