@@ -260,7 +260,14 @@ def _check_outputs(job: BatchJob, frames: list[FrameInputs]) -> None:
     """Refuse a job that would write any output over any of its inputs or over another
     of its outputs, or into a folder it reads as an input (its numbered outputs would
     be taken for frames next run)."""
-    inputs = {path.resolve(): path for inputs in frames for path in inputs.paths.values()}
+    # By what each name reaches and by the name itself in its folder: an output
+    # renamed over a link to an input replaces the link, the shot's frame there.
+    inputs = {
+        place: path
+        for inputs in frames
+        for path in inputs.paths.values()
+        for place in (path.resolve(), path.parent.resolve() / path.name)
+    }
     folders = {
         Path(source).resolve(): (role, source)
         for role, source in _inputs(job).items()
@@ -277,7 +284,7 @@ def _check_outputs(job: BatchJob, frames: list[FrameInputs]) -> None:
             )
         targets = _targets(pattern, frames)
         for target in targets:
-            source = inputs.get(target)
+            source = inputs.get(target) or inputs.get(target.resolve())
             if source is not None:
                 raise InputError(f"{flag} {pattern}: would overwrite the input {source}")
         if targets:  # told now, not after each frame is rendered
@@ -1355,8 +1362,13 @@ class _Reader:
         self.video = PackedVideoReader(Path(str(job.packed))) if video else None
         self.video_size: tuple[int, int] | None = None  # of the first video frame read
         self.shot_size = shot_size
+        # Each frame's inputs as they were before it was read, for its record: a file
+        # replaced while the run goes on (a re-export) then differs from its record,
+        # and the next run renders the frame again instead of keeping the old render.
+        self.signatures: dict[int, dict[str, list[int] | None]] = {}
 
     def __call__(self, inputs: FrameInputs) -> LoadedFrame:
+        self.signatures[inputs.frame] = inputs.signature()
         if self.shot_size is not None:
             self.shot_size.check(inputs)
         if self.video is not None:
@@ -1569,7 +1581,8 @@ def _run(
             # By role, not by name: the names are relative to where the job was run from.
             files = _outputs(job, inputs.frame).items()
             written = {role: _file_signature(path) for role, path in files}
-            details: dict[str, Any] = {"outputs": outputs, "inputs": inputs.signature()}
+            read_as = read.signatures.pop(inputs.frame, None)
+            details: dict[str, Any] = {"outputs": outputs, "inputs": read_as or inputs.signature()}
             if inputs.frame in quilt_suffixes:  # quilt frames: their layout
                 details["quilt"] = quilt_suffixes.pop(inputs.frame)
             manifest.record(inputs.frame, status, written=written, **details)

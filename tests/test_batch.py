@@ -1616,6 +1616,52 @@ def test_an_output_over_an_input_is_refused(tmp_path: Path, output: str) -> None
     assert _digests(shot) == before
 
 
+def test_an_output_over_a_link_to_an_input_is_refused_even_with_force(tmp_path: Path) -> None:
+    shot, links = tmp_path / "shot", tmp_path / "links"
+    assert lentimux("sample", "--frames", 2, "--size", "64x36", shot).returncode == 0
+    links.mkdir()
+    for path in shot.glob("*_000?.png"):
+        (links / path.name).symlink_to(path)
+    before = {path.name: os.readlink(path) for path in links.iterdir()}
+    pattern = ["--color", links / "color_%04d.png", "--depth", links / "depth_%04d.png"]
+    done = lentimux("batch", *pattern, "-o", links / "color_%04d.png", "--force")
+    assert done.returncode == 2, done.stderr
+    assert f"would overwrite the input {links / 'color_0001.png'}" in done.stderr, done.stderr
+    assert {path.name: os.readlink(path) for path in links.iterdir()} == before
+
+
+def test_an_input_replaced_during_the_run_is_rendered_again_next_run(
+    shot: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from server import batch
+
+    source = tmp_path / "source"
+    shutil.copytree(shot, source)
+    real_read = batch._Reader.__call__
+
+    def read_then_replace(self: batch._Reader, inputs: batch.FrameInputs) -> object:
+        loaded = real_read(self, inputs)
+        if inputs.frame == 2:  # re-exported while the run goes on, after its read
+            replacement = source / "new.png"
+            shutil.copyfile(source / "color_0005.png", replacement)
+            os.replace(replacement, source / "color_0002.png")
+        return loaded
+
+    monkeypatch.setattr(batch._Reader, "__call__", read_then_replace)
+    job = batch.BatchJob(
+        color=str(source / "color_%04d.png"),
+        depth=str(source / "depth_%04d.png"),
+        panel=str(tmp_path / "out" / "p_%04d.png"),
+        frames=[1, 2, 3],
+    )
+    (tmp_path / "out").mkdir()
+    first = batch.run_batch(job, quiet=True, log=lambda message: None)
+    assert sorted(first.done) == [1, 2, 3]
+    monkeypatch.setattr(batch._Reader, "__call__", real_read)
+    again = batch.run_batch(job, quiet=True, log=lambda message: None)
+    assert again.done == [2] and sorted(again.skipped) == [1, 3]
+
+
 def test_outputs_never_go_into_a_folder_read_for_frames(shot: Path, tmp_path: Path) -> None:
     colours = tmp_path / "colours"
     colours.mkdir()
