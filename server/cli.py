@@ -654,7 +654,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
     from renderer.scenes import DEFAULT_SCENE, camera_positions, make_scene
 
     profile = load_profile(args.profile, args.profiles_dir)
-    views = args.views if args.views is not None else profile.views.count
+    views = _views_for(args.views, profile)  # 1..128, as every command takes it
     width, height = args.size
     disparity = args.disparity if args.disparity is not None else profile.depth.max_disparity
     convergence = args.convergence if args.convergence is not None else profile.depth.convergence
@@ -750,7 +750,9 @@ def cmd_sample(args: argparse.Namespace) -> int:
     )
     print(
         f"try: lentimux render --color {shlex.quote(str(color_path))} "
-        f"--depth {shlex.quote(str(depth_path))} -o panel.png --atlas quilt.png"
+        f"--depth {shlex.quote(str(depth_path))} "
+        f"-o {shlex.quote(str(args.directory / 'panel.png'))} "
+        f"--atlas {shlex.quote(str(args.directory / 'quilt.png'))}"
     )
     return EXIT_OK
 
@@ -801,7 +803,8 @@ def cmd_profiles(args: argparse.Namespace) -> int:
     ]
     if import_only:
         print(
-            f"lentimux: note: {' and '.join(import_only)} only matter to `profiles import`",
+            f"lentimux: note: {' and '.join(import_only)} only "
+            f"matter{'s' if len(import_only) == 1 else ''} to `profiles import`",
             file=sys.stderr,
         )
     if args.name:
@@ -1071,8 +1074,12 @@ def _read_job_file(path: Path) -> dict[str, object]:
 
         known = [*RenderOptions.model_fields, *JobSettings.model_fields]
         told = [
+            # --force stays on the command line: a job file cannot replace foreign files.
+            "force (a command-line flag only, --force, never a job key: a job file "
+            "cannot vouch for files no batch wrote)"
+            if key == "force"
             # A profile's table or field: it belongs in the profile the job names.
-            f'{key} (a profile setting: put it in a profile file, profile = "my.toml")'
+            else f'{key} (a profile setting: put it in a profile file, profile = "my.toml")'
             if key in Profile.model_fields and key not in known
             else key + did_you_mean(key, known)
             for key in unknown
@@ -1413,7 +1420,10 @@ def build_parser() -> argparse.ArgumentParser:
         "file", nargs="?", type=Path, help="import: the visual.json calibration file"
     )
     profiles.add_argument(
-        "--name", dest="name_as", help="import: name of the new profile (default lkg-<serial>)"
+        "--name",
+        dest="name_as",
+        metavar="NAME",
+        help="import: name of the new profile (default lkg-<serial>)",
     )
     profiles.add_argument(
         "--views",

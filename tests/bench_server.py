@@ -345,8 +345,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--frames",
         type=int,
-        default=10,
-        help="timed frames per client, and in-process (default 10)",
+        default=20,
+        help="timed frames per client, and in-process (default 20, as the README's table)",
     )
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     args = parser.parse_args(argv)

@@ -835,6 +835,10 @@ def test_job_file(shot: Path, tmp_path: Path) -> None:
     assert "unknown setting(s) colour (did you mean color?), lens (a profile setting" in (
         refused.stderr
     )
+    (tmp_path / "forced.toml").write_text('color = "c_%04d.png"\nforce = true\n')
+    forced = lentimux("batch", tmp_path / "forced.toml")
+    assert forced.returncode == 2
+    assert "force (a command-line flag only, --force, never a job key" in forced.stderr
 
 
 def test_lossy_or_unnumbered_outputs_are_refused(shot: Path, tmp_path: Path) -> None:

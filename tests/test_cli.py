@@ -63,7 +63,8 @@ def test_sample_keeps_what_is_there_unless_forced(tmp_path: Path) -> None:
 
 def test_sample_checks_everything_before_it_writes(tmp_path: Path) -> None:
     for options, message in (
-        (("--views", 0), "views: 0 must be a positive integer"),
+        (("--views", 0), "--views: 0 is out of range 1..128"),
+        (("--views", 200), "--views: 200 is out of range 1..128"),  # as render says
         (("--size", "10x10"), "; lower the disparity (--disparity), or make the frame larger"),
         # A sequence's disparity is fixed: only the size is named.
         (("--size", "10x10", "--frames", 3), "keeps it whole); make the frame larger (--size)"),

@@ -665,6 +665,8 @@ def test_profiles_listing_keeps_one_line_each_and_notes_import_flags(tmp_path: P
     shown = lentimux("profiles", "default", "--views", 5, "--force")
     assert shown.returncode == 0 and 'name = "default"' in shown.stdout
     assert "--views and --force only matter to `profiles import`" in shown.stderr
+    alone = lentimux("profiles", "default", "--force")
+    assert "--force only matters to `profiles import`" in alone.stderr
 
 
 def test_2dz_from_a_linear_frame_holds_srgb_codes(tmp_path: Path) -> None:

@@ -516,6 +516,7 @@ def test_an_upload_being_read_holds_its_place_and_every_answer_is_counted(
                 while (ready := client.get("/readyz")).status_code != 503:
                     assert time.monotonic() < deadline, ready.text
                     time.sleep(0.05)
+
                 # Clients that send their whole body before reading (httpx does) get the
                 # answer, not a reset: the server reads and drops what they send.
                 def refused_upload(_: int) -> httpx.Response:
