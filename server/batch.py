@@ -183,6 +183,32 @@ def _file_signature(path: Path) -> list[int] | None:
     return [stat.st_size, stat.st_mtime_ns] if S_ISREG(stat.st_mode) else None
 
 
+def _same_file(recorded: object, now: list[int] | None) -> bool:
+    """Whether a file's signature now is the one recorded: the same size and mtime, or
+    the same size and mtimes that agree to the second where one of them is a whole
+    second. tar, zip and many copies keep whole seconds only: a shot restored so is
+    still the shot its records describe, and its outputs still this batch's."""
+    if now is None or not isinstance(recorded, list) or len(recorded) != 2:
+        return False
+    if recorded == now:
+        return True
+    (size, mtime), (size_now, mtime_now) = recorded, now
+    whole = mtime % 1_000_000_000 == 0 or mtime_now % 1_000_000_000 == 0
+    return size == size_now and whole and mtime // 1_000_000_000 == mtime_now // 1_000_000_000
+
+
+def _same_inputs(recorded: object, now: dict[str, list[int] | None]) -> bool:
+    """:func:`_same_file` for every input of a frame, by role."""
+    return (
+        isinstance(recorded, dict)
+        and recorded.keys() == now.keys()
+        and all(
+            (recorded[role] is None and signature is None) or _same_file(recorded[role], signature)
+            for role, signature in now.items()
+        )
+    )
+
+
 def _check_job(job: BatchJob) -> None:
     single = [
         flag for flag, value in (("--packed", job.packed), ("--declipse", job.declipse)) if value
@@ -642,7 +668,7 @@ class Manifest:
         self.files = {
             name: signature
             for name, signature in self.files.items()
-            if _file_signature(self.path.parent / name) == signature
+            if _same_file(signature, _file_signature(self.path.parent / name))
         }
         self.run: dict[str, Any] = {
             # Past every run known or named: a lost entry never lends its number twice.
@@ -741,10 +767,13 @@ class Manifest:
         return (
             record.get("status") == "done"
             and record.get("params") == self.params_hash
-            and record.get("inputs") == inputs.signature()
+            and _same_inputs(record.get("inputs"), inputs.signature())
             and isinstance(written, dict)
             # Each output there (a signature at all), and as written where recorded.
-            and all(sig is not None and written.get(role, sig) == sig for role, sig in now.items())
+            and all(
+                sig is not None and (role not in written or _same_file(written[role], sig))
+                for role, sig in now.items()
+            )
         )
 
     def wrote(self, path: Path, frame: int | None = None, role: str | None = None) -> bool:
@@ -754,12 +783,13 @@ class Manifest:
         now = _file_signature(path)
         if now is None:
             return False
-        if path.parent.resolve() == self.path.parent.resolve() and self.files.get(path.name) == now:
+        here = path.parent.resolve() == self.path.parent.resolve()
+        if here and _same_file(self.files.get(path.name), now):
             return True
         record = self.frames.get(str(frame)) if frame is not None else None
         for made in (record, record.get("done_before") if isinstance(record, dict) else None):
             written = made.get("written") if isinstance(made, dict) else None
-            if isinstance(written, dict) and written.get(role) == now:
+            if isinstance(written, dict) and _same_file(written.get(role), now):
                 return True
         return False
 

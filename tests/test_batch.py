@@ -496,6 +496,28 @@ def _summary(done: subprocess.CompletedProcess[str]) -> tuple[int, int, int]:
     return numbers[0], numbers[1], numbers[2]
 
 
+def test_a_shot_restored_with_whole_second_times_is_still_done(
+    shot: Path, tmp_path: Path
+) -> None:
+    source, out = tmp_path / "shot", tmp_path / "out"
+    shutil.copytree(shot, source, copy_function=shutil.copy2)
+    out.mkdir()
+    assert _summary(_batch(source, out)) == (6, 0, 0)
+
+    def as_tar_restores(path: Path) -> None:  # whole seconds: tar, zip, many copies
+        stat = path.stat()
+        whole = stat.st_mtime_ns // 1_000_000_000 * 1_000_000_000
+        os.utime(path, ns=(stat.st_atime_ns, whole))
+
+    for path in [*source.glob("*_000?.png"), *out.glob("panel_*.png")]:
+        as_tar_restores(path)
+    assert _summary(_batch(source, out)) == (0, 6, 0)
+    # Another second, the same size: another file.
+    stat = (source / "color_0003.png").stat()
+    os.utime(source / "color_0003.png", ns=(stat.st_atime_ns, stat.st_mtime_ns + 2_000_000_000))
+    assert _summary(_batch(source, out)) == (1, 5, 0)
+
+
 def test_batch_renders_skips_and_redoes(shot: Path, tmp_path: Path) -> None:
     first = _batch(shot, tmp_path)
     assert first.returncode == 0, first.stderr
