@@ -308,7 +308,10 @@ def _check_outputs(job: BatchJob, frames: list[FrameInputs]) -> None:
                 f"{flag} {pattern}: writes into {read[1]}, which --{read[0]} reads frames from; "
                 "give the outputs another folder"
             )
-        targets = _targets(pattern, frames)
+        try:
+            targets = _targets(pattern, frames)
+        except InputError as exc:  # a pattern format_frame cannot fill: named by its flag
+            raise InputError(f"{flag} {exc}") from None
         for target in targets:
             source = inputs.get(target) or inputs.get(target.resolve())
             if source is not None:
@@ -1193,6 +1196,10 @@ def _output_lock(directory: Path) -> Iterator[None]:
 
     try:
         handle = open(directory / LOCK_NAME, "a")  # noqa: SIM115 - held for the run
+    except IsADirectoryError:
+        raise InputError(
+            f"{directory / LOCK_NAME}: is a folder, where lentimux batch keeps its lock file"
+        ) from None
     except OSError as exc:
         raise InputError(f"{directory}: cannot write there: {exc.strerror}") from None
     with handle:

@@ -1048,6 +1048,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
             )
         print(f"lentimux: error: {summary.stopped}", file=sys.stderr)
         return EXIT_INPUT
+    if summary.whole_video and summary.failed and not summary.done:
+        # Nothing to write: what was at the video's name is left as it was.
+        print("batch: every frame failed; no video was written", file=sys.stderr)
     return EXIT_INPUT if summary.failed else EXIT_OK
 
 

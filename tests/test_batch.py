@@ -496,9 +496,7 @@ def _summary(done: subprocess.CompletedProcess[str]) -> tuple[int, int, int]:
     return numbers[0], numbers[1], numbers[2]
 
 
-def test_a_shot_restored_with_whole_second_times_is_still_done(
-    shot: Path, tmp_path: Path
-) -> None:
+def test_a_shot_restored_with_whole_second_times_is_still_done(shot: Path, tmp_path: Path) -> None:
     source, out = tmp_path / "shot", tmp_path / "out"
     shutil.copytree(shot, source, copy_function=shutil.copy2)
     out.mkdir()
@@ -1227,6 +1225,11 @@ def test_a_2dz_video_frame_whose_crc_fails_is_reported(shot: Path, tmp_path: Pat
         "p_0003.png",
         "p_0004.png",
     ]
+    # Into a video, of no frame that renders: none written, and said so.
+    only_damaged = lentimux(*common, "-o", tmp_path / "v.mkv", "--frames", 2, "--on-error", "skip")
+    assert only_damaged.returncode == 2
+    assert "every frame failed; no video was written" in only_damaged.stderr
+    assert not (tmp_path / "v.mkv").exists()
 
 
 def test_a_16_bit_2dz_video_is_read_at_16_bits(shot: Path, tmp_path: Path) -> None:
@@ -2585,3 +2588,15 @@ def test_a_frame_whose_files_fail_keeps_its_place_in_the_video(shot: Path, tmp_p
     assert len(frames) == 3
     np.testing.assert_array_equal(frames[1], frames[0])
     assert not np.array_equal(frames[2], frames[1])
+
+
+def test_a_pattern_of_two_placeholders_and_a_lock_folder_are_named(
+    shot: Path, tmp_path: Path
+) -> None:
+    twice = _batch(shot, tmp_path, panel="p_%04d_%04d.png")
+    assert twice.returncode == 2
+    assert f"-o {tmp_path}/p_%04d_%04d.png: a frame pattern needs exactly one" in twice.stderr
+    (tmp_path / ".lentimux-batch.lock").mkdir()
+    locked = _batch(shot, tmp_path)
+    assert locked.returncode == 2
+    assert f"{tmp_path}/.lentimux-batch.lock: is a folder" in locked.stderr, locked.stderr
