@@ -524,6 +524,16 @@ def _decided_by(job: BatchJob, profile: Profile, output_dir: Path) -> dict[str, 
     return decided_by
 
 
+def _role_hashes(decided_by: dict[str, Any]) -> dict[str, str]:
+    """Per output role (``panel``, ``atlas``) the job's hash as if it wrote that one alone."""
+    outputs = decided_by.get("outputs", {})
+    return {
+        role: _hash_of({**decided_by, "outputs": {role: name}})
+        for role, name in outputs.items()
+        if name is not None
+    }
+
+
 def _note_other_settings(
     manifest: Manifest,
     todo: list[FrameInputs],
@@ -597,6 +607,10 @@ class Manifest:
         decided_by: dict[str, Any] | None = None,
     ) -> None:
         self.path, self.params_hash, self.job = path, params_hash, job
+        # Each output's own hash, with the other output's name left out: a frame whose
+        # panel this job's settings made is done for a job of that panel alone (the
+        # same shot, --atlas dropped), and the reverse.
+        self.role_hashes = _role_hashes(decided_by) if decided_by is not None else {}
         self.journal_path = path.with_name(JOURNAL_NAME)
         self._journal: Any = None  # the open journal, appended to
         self._journaled = 0  # records in the journal, not yet in the manifest
@@ -767,9 +781,15 @@ class Manifest:
             return False
         written = record.get("written", {})
         now = {role: _file_signature(path) for role, path in outputs.items()}
+        roles = record.get("roles")
+        same_job = record.get("params") == self.params_hash or (
+            isinstance(roles, dict)
+            and all(role in self.role_hashes for role in outputs)
+            and all(roles.get(role) == self.role_hashes[role] for role in outputs)
+        )
         return (
             record.get("status") == "done"
-            and record.get("params") == self.params_hash
+            and same_job
             and _same_inputs(record.get("inputs"), inputs.signature())
             and isinstance(written, dict)
             # Each output there (a signature at all), and as written where recorded.
@@ -827,6 +847,8 @@ class Manifest:
         ``written`` signatures (by role) that lie in this manifest's folder are vouched
         for by name (see wrote)."""
         record = {"status": status, "params": self.params_hash, "run": self.run["run"], **details}
+        if self.role_hashes:
+            record["roles"] = self.role_hashes
         self.frames[str(frame)] = record
         folder = self.path.parent.resolve()
         written = details.get("written") or {}

@@ -1773,6 +1773,20 @@ def test_a_gap_in_the_frames_found_is_noted(shot: Path, tmp_path: Path) -> None:
     assert "note: no frame 3-4, 7-20240100 between 1 and 20240101" in stray.stderr
 
 
+def test_dropping_or_adding_back_the_atlas_keeps_the_frames_done(
+    shot: Path, tmp_path: Path
+) -> None:
+    atlas = ("--atlas", tmp_path / "q_%04d.png")
+    assert _summary(_batch(shot, tmp_path, *atlas, "--frames", "1-3")) == (3, 0, 0)
+    panels = {path.name: path.read_bytes() for path in tmp_path.glob("panel_*.png")}
+    assert _summary(_batch(shot, tmp_path, "--frames", "1-3")) == (0, 3, 0)  # panels alone
+    assert _summary(_batch(shot, tmp_path, *atlas, "--frames", "1-3")) == (0, 3, 0)
+    assert {path.name: path.read_bytes() for path in tmp_path.glob("panel_*.png")} == panels
+    # A quilt of another name is another output: those frames are made again.
+    other = ("--atlas", tmp_path / "quilt_%04d.png")
+    assert _summary(_batch(shot, tmp_path, *other, "--frames", "1-3")) == (3, 0, 0)
+
+
 def test_panel_and_atlas_cannot_share_files(shot: Path, tmp_path: Path) -> None:
     done = _batch(shot, tmp_path, "--atlas", tmp_path / "panel_####.png")
     assert done.returncode == 2
