@@ -69,6 +69,8 @@ JOURNAL_NAME = "lentimux-manifest.journal"
 """Each frame's record, a JSON line appended as it is made: rewriting a shot's whole
 manifest for every frame costs more than rendering it by the ten-thousandth."""
 JOURNAL_FOLD_MIN = 1000  # records a journal takes before it is folded in, at least
+ENCODED = "encoded"
+"""A frame's status once it is in a video being written, until the video is in place."""
 MISSING_SHOWN = 5  # missing frames named one per line; the rest as ranges
 RANGE_TYPO_MISSING = 1000
 """Frames of a --frames range that may be missing before the range is taken for a typo
@@ -615,6 +617,7 @@ class Manifest:
         self._journal: Any = None  # the open journal, appended to
         self._journaled = 0  # records in the journal, not yet in the manifest
         self.frames: dict[str, dict[str, Any]] = {}
+        self._encoded: dict[str, dict[str, Any]] = {}  # frames in a video being written
         # The runs that made the frames, by number (each frame record names its run):
         # what made a frame stays known when later runs, on other versions, skip it.
         self.runs: dict[int, dict[str, Any]] = {}
@@ -849,6 +852,11 @@ class Manifest:
         record = {"status": status, "params": self.params_hash, "run": self.run["run"], **details}
         if self.role_hashes:
             record["roles"] = self.role_hashes
+        if status == ENCODED:
+            # Into a video not yet written: the records of the video there stand until
+            # this one replaces it (a run interrupted or stopped writes none).
+            self._encoded[str(frame)] = record
+            return
         self.frames[str(frame)] = record
         folder = self.path.parent.resolve()
         written = details.get("written") or {}
@@ -898,8 +906,11 @@ class Manifest:
     def mark_done(self, status: str) -> None:
         """Every frame recorded as ``status`` is done (the video they went into is written)."""
         for record in self.frames.values():
-            if record.get("status") == status:
+            if record.get("status") == status:  # a manifest of before records were held
                 record["status"] = "done"
+        for frame, record in self._encoded.items():
+            self.frames[frame] = {**record, "status": "done"}
+        self._encoded.clear()
         self.save()
 
     def record_failure(
@@ -1574,7 +1585,7 @@ def _pipeline(
             for video in write.videos.values():
                 if video.frames:  # written: a video of no frame left what was there
                     manifest.wrote_video(video.path)
-            manifest.mark_done("encoded")
+            manifest.mark_done(ENCODED)
     finally:
         read.close()
 
@@ -1636,7 +1647,7 @@ def _run(
                     stop = stop or raised
                 continue
             # Into a video, a frame is done once the video is (see _pipeline).
-            status = "encoded" if write.videos else "done"
+            status = ENCODED if write.videos else "done"
             # By role, not by name: the names are relative to where the job was run from.
             files = _outputs(job, inputs.frame).items()
             written = {role: _file_signature(path) for role, path in files}

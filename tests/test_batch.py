@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 import tomllib
+from collections.abc import Callable
 from fractions import Fraction
 from pathlib import Path
 
@@ -460,10 +461,15 @@ def test_a_profile_from_profiles_dir(shot: Path, tmp_path: Path) -> None:
 
 
 def _signal_once_recorded(
-    args: list[object], journal: Path, stop: signal.Signals, records: int = 2
+    args: list[object],
+    journal: Path,
+    stop: signal.Signals,
+    records: int = 2,
+    progressed: Callable[[], bool] | None = None,
 ) -> tuple[int, str]:
     """Run ``lentimux ARGS``, send it ``stop`` once its journal holds ``records`` frame
-    records (part-way), and return its exit code and stderr."""
+    records (part-way), or once ``progressed()`` says so, and return its exit code and
+    stderr."""
     process = subprocess.Popen(
         [sys.executable, "-m", "server.cli", *map(str, args)],
         cwd=REPO,
@@ -478,7 +484,7 @@ def _signal_once_recorded(
             made = journal.read_bytes().count(b'"status": "done"') if journal.exists() else 0
             if journal.exists():
                 made += journal.read_bytes().count(b'"status": "encoded"')
-            if made >= records:
+            if progressed() if progressed is not None else made >= records:
                 break
             time.sleep(0.02)
         assert process.poll() is None, "the job ended before it could be interrupted"
@@ -2421,12 +2427,24 @@ def test_an_interrupted_video_job_claims_no_frame(tmp_path: Path) -> None:
     manifest = tmp_path / "lentimux-manifest.json"
     journal = tmp_path / "lentimux-manifest.journal"
     args = ["batch", "--packed", video, "-o", out, "--quiet"]
-    returncode, errors = _signal_once_recorded(args, journal, signal.SIGINT)
+
+    def encoding() -> bool:  # frames in the video being written
+        return any(part.stat().st_size > 200_000 for part in tmp_path.glob(".out.*.mkv"))
+
+    returncode, errors = _signal_once_recorded(args, journal, signal.SIGINT, progressed=encoding)
     assert returncode == 130, errors
     assert "no video was written" in errors and not out.exists()
     assert re.search(r"batch: \d+ rendered, not kept, 0 skipped", errors), errors
-    statuses = {r["status"] for r in json.loads(manifest.read_text())["frames"].values()}
-    assert statuses and "done" not in statuses, statuses
+    assert json.loads(manifest.read_text())["frames"] == {}, "no frame recorded"
+    # Over a video written whole, an interrupted run leaves it and its records as they were.
+    first = lentimux(*args)
+    assert first.returncode == 0, first.stderr
+    video_bytes, records = out.read_bytes(), json.loads(manifest.read_text())["frames"]
+    assert len(records) == 40 and {r["status"] for r in records.values()} == {"done"}
+    returncode, errors = _signal_once_recorded(args, journal, signal.SIGINT, progressed=encoding)
+    assert returncode == 130, errors
+    assert out.read_bytes() == video_bytes
+    assert json.loads(manifest.read_text())["frames"] == records
 
 
 def test_a_range_far_past_the_inputs_is_refused_at_once(shot: Path, tmp_path: Path) -> None:
