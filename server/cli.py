@@ -10,6 +10,7 @@ import argparse
 import dataclasses
 import itertools
 import json
+import math
 import re
 import shlex
 import sys
@@ -224,8 +225,8 @@ def _as_flags(message: str) -> str:
 
 
 def _views_for(views: int | None, profile) -> int:  # noqa: ANN001 - Profile
-    """``--views`` of pattern and simulate, checked as render checks it; the profile's
-    count without it."""
+    """``--views`` of pattern, simulate, sample and profiles import, checked as render
+    checks it; the profile's count without it."""
     from renderer.views import MAX_VIEWS
 
     if views is None:
@@ -605,7 +606,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from renderer import io
     from renderer.frame import bit_depth_of
     from renderer.profiles import load_profile
-    from renderer.simulate import simulate_view
+    from renderer.simulate import MIN_WIDTH, simulate_view
     from renderer.weave import LensGeometry
 
     _check_output(args.output, "the simulated view")
@@ -616,7 +617,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     profile = profile.with_views(_views_for(args.views, profile))
     geometry = LensGeometry.from_profile(profile)
     if not 0.0 <= args.view <= geometry.views:
-        raise InputError(f"view: {args.view} is outside 0..{geometry.views}")
+        raise InputError(f"--view: {args.view:g} is outside 0..{geometry.views}")
     # The nearest kernel takes the subpixels whose nearest view it is: views a linear
     # blend only weighs are not among them.
     shown = shown_views(dataclasses.replace(geometry, blend="nearest"))
@@ -632,6 +633,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.width is not None and args.kernel != "gaussian":
         print("lentimux: note: --width has no effect with --kernel nearest", file=sys.stderr)
     width = args.width if args.width is not None else 0.5
+    if args.kernel == "gaussian" and not MIN_WIDTH <= width < math.inf:  # before any read
+        raise InputError(
+            f"--width: {width:g} views; give {MIN_WIDTH} or more, finite (narrower, an eye "
+            "is the nearest kernel: --kernel nearest)"
+        )
     panel = io.read_color(args.panel)
     srgb = is_srgb(args.color_encoding, panel.dtype)
     try:
@@ -864,6 +870,8 @@ def _import_visual_json(args: argparse.Namespace) -> int:
         raise InputError("profiles import: give the visual.json file")
     from renderer.profiles import PROFILE_NAME_RULE, is_profile_name
 
+    if args.views is not None:
+        _views_for(args.views, None)  # 1..128, named as the flag, before the file is read
     calibration = load_visual_json(args.file)
     serial = (calibration.serial or args.file.stem).lower()
     name = args.name_as or (serial if serial.startswith("lkg") else f"lkg-{serial}")

@@ -565,6 +565,23 @@ def test_simulate_never_writes_over_its_panel(tmp_path: Path, sample: Path) -> N
     assert panel.read_bytes() == before
 
 
+def test_simulate_names_the_flag_of_a_view_or_width_out_of_range(
+    tmp_path: Path, sample: Path
+) -> None:
+    panel = tmp_path / "p.png"
+    assert lentimux(*_sample_render(sample, panel)).returncode == 0
+    for flags, told in (
+        (("--view", 9.5), "--view: 9.5 is outside 0..9"),
+        (("--view", 4, "--kernel", "gaussian", "--width", -1), "--width: -1 views; give 0.01"),
+    ):
+        done = lentimux("simulate", panel, *flags, "-o", tmp_path / "s.png")
+        assert done.returncode == 2 and told in done.stderr, done.stderr
+    assert not (tmp_path / "s.png").exists()
+    visual = tmp_path / "visual.json"
+    imported = lentimux("profiles", "import", visual, "--views", 200, "--profiles-dir", tmp_path)
+    assert imported.returncode == 2 and "--views: 200 is out of range 1..128" in imported.stderr
+
+
 def test_a_reader_that_goes_away_is_no_error() -> None:
     """`lentimux profiles | head -1`: the pipe closed before lentimux writes."""
     import os
