@@ -1205,9 +1205,12 @@ def run_batch(
             )
     folders = _output_folders(job)
     with contextlib.ExitStack() as held:
+        unwritable: dict[Path, OSError] = {}
         for folder in folders:  # every folder written into: no other job writes there meanwhile
-            held.enter_context(_output_lock(folder))
-        return _run_locked(job, profile, frames, missing, folders, quiet, log)
+            reason = held.enter_context(_output_lock(folder))
+            if reason is not None:
+                unwritable[folder] = reason
+        return _run_locked(job, profile, frames, missing, folders, quiet, log, unwritable)
 
 
 def _output_folders(job: BatchJob) -> list[Path]:
@@ -1222,9 +1225,13 @@ def _output_folders(job: BatchJob) -> list[Path]:
 
 
 @contextlib.contextmanager
-def _output_lock(directory: Path) -> Iterator[None]:
+def _output_lock(directory: Path) -> Iterator[OSError | None]:
     """Hold the output folder for this run: two runs there would share one manifest
-    and take each other's half-written files for a killed run's leftovers."""
+    and take each other's half-written files for a killed run's leftovers.
+
+    Yields None, or why the folder cannot be written (read-only, not permitted): a
+    run with nothing to write there may still check that its frames are done."""
+    import errno
     import fcntl
 
     try:
@@ -1234,6 +1241,9 @@ def _output_lock(directory: Path) -> Iterator[None]:
             f"{directory / LOCK_NAME}: is a folder, where lentimux batch keeps its lock file"
         ) from None
     except OSError as exc:
+        if exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
+            yield exc
+            return
         raise InputError(f"{directory}: cannot write there: {exc.strerror}") from None
     with handle:
         try:
@@ -1243,7 +1253,7 @@ def _output_lock(directory: Path) -> Iterator[None]:
                 f"{directory}: another lentimux batch is writing there; "
                 "wait for it, or give this job another output folder"
             ) from None
-        yield
+        yield None
 
 
 def _run_locked(
@@ -1254,6 +1264,7 @@ def _run_locked(
     folders: list[Path],
     quiet: bool,
     log: Callable[[str], None],
+    unwritable: dict[Path, OSError] | None = None,
 ) -> BatchSummary:
     decided_by = _decided_by(job, profile, folders[0])
     params_hash = _hash_of(decided_by)
@@ -1269,6 +1280,18 @@ def _run_locked(
         if not whole_video and manifest.is_done(inputs, _outputs(job, inputs.frame)):
             continue
         todo.append(inputs)
+    if unwritable:
+        # A finished shot on read-only storage is checked, and nothing written; one
+        # with frames to render or to record is refused before anything is.
+        folder, refusal = next(iter(unwritable.items()))
+        if todo or missing:
+            undone = len(todo) + len(missing)
+            raise InputError(
+                f"{folder}: cannot write there: {refusal.strerror} "
+                f"({undone} of {len(frames) + len(missing)} frames are not done)"
+            )
+        log(f"batch: note: {folder}: cannot write there ({refusal.strerror}); every frame is done")
+        return BatchSummary(skipped=[inputs.frame for inputs in frames])
     if todo and not job.force:  # before anything is recorded or written
         _check_foreign_outputs(job, todo, manifest)
     for damaged in manifest.manifests:

@@ -2632,3 +2632,44 @@ def test_a_pattern_of_two_placeholders_and_a_lock_folder_are_named(
     locked = _batch(shot, tmp_path)
     assert locked.returncode == 2
     assert f"{tmp_path}/.lentimux-batch.lock: is a folder" in locked.stderr, locked.stderr
+
+
+def test_a_done_shot_on_read_only_storage_is_checked_and_nothing_written(
+    shot: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import builtins
+    import errno
+
+    from server import batch
+    from server.options import RenderOptions
+
+    job = batch.BatchJob(
+        color=str(shot / "color_%04d.png"),
+        depth=str(shot / "depth_%04d.png"),
+        panel=str(tmp_path / "p_%04d.png"),
+        frames=[1, 2],
+        options=RenderOptions(profile=str(shot / "small.toml")),
+    )
+    assert batch.run_batch(job, quiet=True, log=lambda message: None).done == [1, 2]
+    (tmp_path / batch.LOCK_NAME).unlink()
+    before = _digests(tmp_path)
+
+    def read_only(path: object, *args: object, **kwargs: object) -> object:
+        if str(path).endswith(batch.LOCK_NAME):  # the first write a run tries
+            raise OSError(errno.EROFS, "Read-only file system", str(path))
+        return builtins.open(path, *args, **kwargs)  # type: ignore[call-overload]
+
+    monkeypatch.setattr(batch, "open", read_only, raising=False)
+    told: list[str] = []
+    checked = batch.run_batch(job, quiet=True, log=told.append)
+    assert checked.skipped == [1, 2] and not checked.done and not checked.failed
+    assert told == [
+        f"batch: note: {tmp_path}: cannot write there (Read-only file system); every frame is done"
+    ]
+    assert _digests(tmp_path) == before
+    (tmp_path / "p_0002.png").unlink()
+    with pytest.raises(
+        InputError,
+        match=r"cannot write there: Read-only file system \(1 of 2 frames are not done\)",
+    ):
+        batch.run_batch(job, quiet=True, log=lambda message: None)
