@@ -1092,8 +1092,18 @@ class Manifests:
 class Progress:
     """A tqdm bar on a terminal, a log line every few seconds otherwise, nothing when quiet."""
 
-    def __init__(self, total: int, quiet: bool, stream: Any = None, label: str = "batch") -> None:
+    def __init__(
+        self,
+        total: int,
+        quiet: bool,
+        stream: Any = None,
+        label: str = "batch",
+        missing: int = 0,
+    ) -> None:
         self.total, self.quiet, self.count, self.label = total, quiet, 0, label
+        # Frames of the range with no input: failed before the run, and told beside
+        # the count, so that the bar's total and the summary's add up.
+        self.missing = f" ({missing} missing)" if missing else ""
         self.stream = stream or sys.stderr
         self.started = self.last_line = time.monotonic()
         self.bar = None
@@ -1101,6 +1111,8 @@ class Progress:
             from tqdm import tqdm
 
             self.bar = tqdm(total=total, unit="frame", file=self.stream, dynamic_ncols=True)
+            if missing:
+                self.bar.set_postfix_str(self.missing.strip(" ()"))
 
     def advance(self) -> None:
         self.count += 1
@@ -1114,7 +1126,8 @@ class Progress:
             fps = self.count / elapsed if elapsed > 0 else 0.0
             eta = (self.total - self.count) / fps if fps > 0 else float("inf")
             print(
-                f"{self.label}: {self.count}/{self.total} frames, {fps:.2f} frames/s, ETA {eta:.0f} s",
+                f"{self.label}: {self.count}/{self.total} frames{self.missing}, "
+                f"{fps:.2f} frames/s, ETA {eta:.0f} s",
                 file=self.stream,
                 flush=True,
             )
@@ -1320,7 +1333,7 @@ def _run_locked(
     summary.skipped = [inputs.frame for inputs in frames if inputs.frame not in pending]
     if not whole_video:  # a video is rendered whole each run anyway
         _note_other_settings(manifest.manifests[0], todo, decided_by, log)
-    progress = Progress(len(todo), quiet)
+    progress = Progress(len(todo), quiet, missing=len(missing))
     log = progress.around(log)
     started = time.monotonic()
     try:

@@ -410,6 +410,12 @@ def test_progress_lines_a_bar_on_a_terminal_and_quiet(shot: Path, tmp_path: Path
     logged = _batch(shot, tmp_path / "a")
     assert logged.returncode == 0, logged.stderr
     assert re.search(r"batch: 6/6 frames, [\d.]+ frames/s, ETA 0 s", logged.stderr), logged.stderr
+    # Frames of the range with no input are told beside the count: the two add up.
+    (tmp_path / "m").mkdir()
+    holes = _batch(shot, tmp_path / "m", "--frames", "5-8", "--on-error", "skip")
+    assert re.search(r"batch: 2/2 frames \(2 missing\), [\d.]+ frames/s", holes.stderr), (
+        holes.stderr
+    )
     (tmp_path / "q").mkdir()
     quiet = _batch(shot, tmp_path / "q", "--quiet")
     assert quiet.returncode == 0 and quiet.stderr == "", quiet.stderr
