@@ -58,6 +58,7 @@ from server.sequences import (
     names_regex,
     padding_hint,
     resolve,
+    unread_files_hint,
 )
 from server.video import DEFAULT_RATE, LosslessVideoWriter, PackedVideoReader
 
@@ -127,6 +128,18 @@ class JobSettings(BaseModel):
     writers: int = Field(2, ge=1, le=64)
     fps: FractionFloat | None = None
     quiet: bool = False
+
+    @field_validator("frames", mode="before")
+    @classmethod
+    def _a_range_or_a_frame(cls, frames: object) -> object:
+        # Said once, in the key's own terms, not as each member of the union refused it.
+        if frames is not None and (isinstance(frames, bool) or not isinstance(frames, str | int)):
+            shown = json.dumps(frames, default=str)  # as TOML writes it: true, not True
+            raise ValueError(
+                f'{shown} is no frames: give a range string such as "1-48" or "1-240:2", '
+                "or a frame number"
+            )
+        return frames
 
     @field_validator("fps")
     @classmethod
@@ -420,7 +433,8 @@ def gather_inputs(
         files, absent = resolve(source, job.frames)
         if not files:
             asked = f" for --frames {format_ranges(job.frames)}" if job.frames else ""
-            raise InputError(f"--{role} {source}: no file matches{asked}{padding_hint(source)}")
+            hints = padding_hint(source) + unread_files_hint(source)
+            raise InputError(f"--{role} {source}: no file matches{asked}{hints}")
         found[role] = files
         asked_for.update(absent)
     numbers = sorted(set().union(*(files.keys() for files in found.values())) | asked_for)

@@ -12,6 +12,7 @@ second frame), ``7``, and lists of those (``1-10,20-30``).
 from __future__ import annotations
 
 import re
+from collections import Counter
 from pathlib import Path
 
 from renderer.errors import InputError
@@ -87,6 +88,26 @@ def padding_hint(pattern: str) -> str:
                 return ""  # the padding is right: the frames asked for are not there
             return f" (the folder has {item.name}: give {padded})"
     return ""
+
+
+def unread_files_hint(folder: str) -> str:
+    """Where a folder given for frames has none lentimux reads, what it holds instead:
+    `` (it holds 24 .dpx files; frames are read from .png, .tif, ...)``, else ``""``."""
+    path = Path(folder)
+    if not path.is_dir():
+        return ""
+    others = Counter(
+        item.suffix.lower()
+        for item in _listing(folder, path)
+        if item.is_file() and not item.name.startswith(".") and item.suffix
+    )
+    if not others:
+        return ""
+    suffix, count = others.most_common(1)[0]
+    return (
+        f" (it holds {count} {suffix} file{'s' if count != 1 else ''}; frames are read from "
+        f"{', '.join(READ_EXTENSIONS)})"
+    )
 
 
 def format_frame(pattern: str, frame: int) -> Path:

@@ -717,6 +717,17 @@ def test_a_pattern_that_matches_nothing_is_one_error(shot: Path, tmp_path: Path)
         f"lentimux: error: --color {shot / 'color_%d.png'}: no file matches "
         f"(the folder has color_0001.png: give {shot / 'color_%04d.png'})"
     )
+    # A folder of frames in a format lentimux does not read: said so.
+    scans = tmp_path / "scans"
+    scans.mkdir()
+    for number in (1, 2, 3):
+        (scans / f"plate_{number:04d}.dpx").write_bytes(b"SDPX")
+    dpx = lentimux("batch", "--color", scans, "--depth", scans, "-o", tmp_path / "p_%04d.png")
+    assert dpx.returncode == 2
+    assert (
+        f"--color {scans}: no file matches (it holds 3 .dpx files; frames are read from .png"
+        in (dpx.stderr)
+    )
     beyond = _batch(shot, tmp_path, "--frames", "100-101")  # padding right, frames not there
     assert beyond.returncode == 2 and "(the folder has" not in beyond.stderr, beyond.stderr
     # %d names color_0001.png's neighbours of five digits too: no hint where it names them.
@@ -2052,6 +2063,7 @@ def test_only_this_jobs_leftovers_are_removed(shot: Path, tmp_path: Path) -> Non
         ('prefilter = "yes"', "prefilter: Input should be a valid boolean"),
         ("output = true", "output: Input should be a valid string"),
         ("device = -1", "device: Input should be greater than or equal to 0"),
+        ("frames = true", 'frames: true is no frames: give a range string such as "1-48"'),
         ('frames = "1-99999999999"', "spans more than"),
         ('frames = "5-2"', "frames: '5-2' ends before it begins (frames go forwards: 2-5)"),
         ('profile = "nope"', "profile: unknown profile 'nope'"),
