@@ -839,6 +839,10 @@ async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]
                 files[name] = await value.read()
             elif name in INPUT_FIELDS:
                 raise InputError(f"{name}: expected a file upload")
+            elif not value.strip():
+                # One rule for every field: an empty one is a mistake (a form's blank
+                # input), never a way to ask for the default.
+                raise OptionsError(f"{name}: empty; leave the field out for its default")
             else:
                 fields[name] = value
     finally:
@@ -847,7 +851,7 @@ async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]
 
 
 def _bit_depth(raw: str | None) -> int | None:
-    if raw is None or raw == "":
+    if raw is None:
         return None
     if raw not in ("8", "16"):
         raise OptionsError(f"bit_depth: {raw!r} is not 8 or 16")

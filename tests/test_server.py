@@ -256,6 +256,9 @@ def test_lossy_output_is_refused_with_the_reason(
         ({"bit_depth": 12}, 422, "invalid_option"),
         ({"quilt": "2x"}, 422, "invalid_option"),
         ({"colour": "typo"}, 422, "invalid_option"),
+        ({"bit_depth": ""}, 422, "invalid_option"),  # empty: never the default
+        ({"views": " "}, 422, "invalid_option"),
+        ({"depth_channel": ""}, 422, "invalid_option"),
         ({"profile": "nonesuch"}, 404, "profile_not_found"),
     ],
 )
