@@ -702,10 +702,23 @@ def _check_render_size(
         )
 
 
+def _link_out_problem(settings: ServerSettings, path: Path) -> str | None:
+    """Why the server does not serve the user profile file at ``path``: a link to a
+    file outside the profiles folder (its errors would quote that file to anyone)."""
+    folder = settings.profiles_dir.resolve()
+    if path.parent.resolve() != folder or path.resolve().is_relative_to(folder):
+        return None  # a shipped profile, or a file (or link) of the folder's own
+    return f"{path.name}: a link to a file outside the profiles folder; not served"
+
+
 def _named_profile(settings: ServerSettings, name: str) -> Profile:
     """The profile a client named: by name only, never a path on the server, its
     errors naming the file but not the folder the server keeps it in."""
     _profile_name(name)
+    path = available_profiles(settings.profiles_dir).get(name)
+    problem = _link_out_problem(settings, path) if path is not None else None
+    if problem is not None:
+        raise ProfileError(problem)
     try:
         return load_profile(name, settings.profiles_dir)
     except ProfileError as exc:
@@ -908,6 +921,10 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         served, so that one bad file neither hides the others nor fails the list."""
         listed = []
         for name, path in available_profiles(settings.profiles_dir).items():
+            problem = _link_out_problem(settings, path)
+            if problem is not None:
+                listed.append({"name": name, "source": "user", "error": problem})
+                continue
             try:
                 listed.append(describe(load_profile(path), path))
             except ProfileError as exc:

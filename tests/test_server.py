@@ -1452,3 +1452,22 @@ def test_a_missing_part_and_a_trailing_slash_are_named(
     assert _error(alone, 400, "bad_input").startswith("depth: missing")
     slash = client.post("/v1/render/", follow_redirects=False)
     _error(slash, 404, "not_found")  # no redirect built from the client's Host header
+
+
+def test_a_profile_linked_from_outside_the_folder_is_not_served(tmp_path: Path) -> None:
+    profiles, elsewhere = tmp_path / "profiles", tmp_path / "secret.toml"
+    profiles.mkdir()
+    elsewhere.write_text("token = hunter2 is no TOML\n")
+    (profiles / "link.toml").symlink_to(elsewhere)
+    (profiles / "inside.toml").symlink_to(profiles / "real.toml.bak")
+    (profiles / "real.toml.bak").write_text("[views]\ncount = 4\n")
+    with TestClient(create_app(ServerSettings(profiles_dir=profiles))) as client:
+        listed = {entry["name"]: entry for entry in client.get("/v1/profiles").json()}
+        assert "outside the profiles folder; not served" in listed["link"]["error"]
+        assert "hunter2" not in json.dumps(listed)
+        assert listed["inside"]["views"]["count"] == 4  # a link within the folder is served
+        refused = client.get("/v1/profiles/link")
+        assert "hunter2" not in refused.text
+        assert _error(refused, 422, "invalid_profile") == (
+            "link.toml: a link to a file outside the profiles folder; not served"
+        )
