@@ -70,6 +70,7 @@ JOURNAL_NAME = "lentimux-manifest.journal"
 """Each frame's record, a JSON line appended as it is made: rewriting a shot's whole
 manifest for every frame costs more than rendering it by the ten-thousandth."""
 JOURNAL_FOLD_MIN = 1000  # records a journal takes before it is folded in, at least
+NS_PER_S = 1_000_000_000
 ENCODED = "encoded"
 """A frame's status once it is in a video being written, until the video is in place."""
 MISSING_SHOWN = 5  # missing frames named one per line; the rest as ranges
@@ -201,15 +202,17 @@ def _file_signature(path: Path) -> list[int] | None:
 def _same_file(recorded: object, now: list[int] | None) -> bool:
     """Whether a file's signature now is the one recorded: the same size and mtime, or
     the same size and mtimes that agree to the second where one of them is a whole
-    second. tar, zip and many copies keep whole seconds only: a shot restored so is
+    second. tar (and copies that keep seconds only) do so: a shot restored so is
     still the shot its records describe, and its outputs still this batch's."""
     if now is None or not isinstance(recorded, list) or len(recorded) != 2:
+        return False
+    if not all(type(value) is int for value in recorded):  # a damaged record: no match
         return False
     if recorded == now:
         return True
     (size, mtime), (size_now, mtime_now) = recorded, now
-    whole = mtime % 1_000_000_000 == 0 or mtime_now % 1_000_000_000 == 0
-    return size == size_now and whole and mtime // 1_000_000_000 == mtime_now // 1_000_000_000
+    whole = mtime % NS_PER_S == 0 or mtime_now % NS_PER_S == 0
+    return size == size_now and whole and mtime // NS_PER_S == mtime_now // NS_PER_S
 
 
 def _same_inputs(recorded: object, now: dict[str, list[int] | None]) -> bool:
@@ -561,12 +564,10 @@ def _note_other_settings(
     changes: set[str] = set()
     unknown = again = 0
     for inputs in todo:
-        record = manifest.frames.get(str(inputs.frame))
-        if record is not None and record.get("status") != "done":
-            record = record.get("done_before")  # a later run failed without writing
-        if not isinstance(record, dict) or record.get("status") != "done":
+        record = manifest.done_record(inputs.frame)
+        if record is None:
             continue
-        if record.get("params") == manifest.params_hash:
+        if manifest.made_by_this_job(record, _outputs(manifest.job, inputs.frame)):
             continue  # the same job: its outputs changed or went, said otherwise
         again += 1
         number = _run_number(record)
@@ -580,9 +581,10 @@ def _note_other_settings(
     told = [f"changed: {', '.join(sorted(changes))}"] if changes else []
     if unknown:
         told.append("or made by a lentimux that kept no record of its settings")
+    were, they = ("was", "it is") if again == 1 else ("were", "they are")
     log(
-        f"batch: note: {_frames_count(again)} of this run were done by another job "
-        f"({'; '.join(told)}): they are rendered again"
+        f"batch: note: {_frames_count(again)} of this run {were} done by another job "
+        f"({'; '.join(told)}): {they} rendered again"
     )
 
 
@@ -621,6 +623,7 @@ class Manifest:
         profile: Profile,
         job: BatchJob,
         decided_by: dict[str, Any] | None = None,
+        writable: bool = True,
     ) -> None:
         self.path, self.params_hash, self.job = path, params_hash, job
         # Each output's own hash, with the other output's name left out: a frame whose
@@ -723,7 +726,9 @@ class Manifest:
             "inputs": _inputs(job),
             "outputs": {"panel": job.panel, "atlas": job.atlas},
         }
-        if replayed:  # a killed run's records: into the manifest, the journal started afresh
+        # A killed run's records: into the manifest, the journal started afresh (on
+        # storage that cannot be written, read only: the run writes nothing there).
+        if replayed and writable:
             self.save()
 
     def _replay_journal(self) -> bool:
@@ -748,6 +753,11 @@ class Manifest:
                 if "unclaim" in entry:  # ... and then did not (none of them changed)
                     if isinstance(entry["unclaim"], list):
                         self.claims.difference_update(entry["unclaim"])
+                    continue
+                if "frame" not in entry:  # files written beside a video (see record)
+                    self._add_files(entry["files"])
+                    if isinstance(entry["files"], dict):
+                        self.claims.difference_update(entry["files"])
                     continue
                 number, record = entry["frame"], entry["record"]
             except (ValueError, KeyError, TypeError):
@@ -788,25 +798,36 @@ class Manifest:
         named = self._runs_named()
         return [self.runs[number] for number in sorted(self.runs) if number in named]
 
-    def is_done(self, inputs: FrameInputs, outputs: dict[str, Path]) -> bool:
-        """Done with this job's hash, from these inputs, its outputs (by role) as written:
-        one cut short or replaced since is made again."""
-        record = self.frames.get(str(inputs.frame))
-        if record is not None and record.get("status") != "done":
-            record = record.get("done_before")  # a later run failed without writing
-        if not isinstance(record, dict):
-            return False
-        written = record.get("written", {})
-        now = {role: _file_signature(path) for role, path in outputs.items()}
+    def done_record(self, frame: int) -> dict[str, Any] | None:
+        """The record of the run that made frame ``frame``'s outputs, if one did: its own,
+        or the one a later run that failed without writing kept (``done_before``)."""
+        record = self.frames.get(str(frame))
+        if isinstance(record, dict) and record.get("status") != "done":
+            record = record.get("done_before")
+        return record if isinstance(record, dict) and record.get("status") == "done" else None
+
+    def made_by_this_job(self, record: dict[str, Any], outputs: dict[str, Path]) -> bool:
+        """Whether this job's settings made ``record``'s outputs of these roles: its whole
+        hash, or each role's own (see role_hashes)."""
+        if record.get("params") == self.params_hash:
+            return True
         roles = record.get("roles")
-        same_job = record.get("params") == self.params_hash or (
+        return (
             isinstance(roles, dict)
             and all(role in self.role_hashes for role in outputs)
             and all(roles.get(role) == self.role_hashes[role] for role in outputs)
         )
+
+    def is_done(self, inputs: FrameInputs, outputs: dict[str, Path]) -> bool:
+        """Done with this job's hash, from these inputs, its outputs (by role) as written:
+        one cut short or replaced since is made again."""
+        record = self.done_record(inputs.frame)
+        if record is None:
+            return False
+        written = record.get("written", {})
+        now = {role: _file_signature(path) for role, path in outputs.items()}
         return (
-            record.get("status") == "done"
-            and same_job
+            self.made_by_this_job(record, outputs)
             and _same_inputs(record.get("inputs"), inputs.signature())
             and isinstance(written, dict)
             # Each output there (a signature at all), and as written where recorded.
@@ -866,12 +887,6 @@ class Manifest:
         record = {"status": status, "params": self.params_hash, "run": self.run["run"], **details}
         if self.role_hashes:
             record["roles"] = self.role_hashes
-        if status == ENCODED:
-            # Into a video not yet written: the records of the video there stand until
-            # this one replaces it (a run interrupted or stopped writes none).
-            self._encoded[str(frame)] = record
-            return
-        self.frames[str(frame)] = record
         folder = self.path.parent.resolve()
         written = details.get("written") or {}
         here = {
@@ -881,6 +896,16 @@ class Manifest:
         }
         self.files.update(here)
         self.claims.difference_update(here)
+        if status == ENCODED:
+            # Into a video not yet written: the records of the video there stand until
+            # this one replaces it (a run interrupted or stopped writes none). The
+            # frame's numbered files beside it (-o shot.mkv --atlas q_%04d.png) are in
+            # place, and vouched for at once.
+            self._encoded[str(frame)] = record
+            if journal and here:
+                self._write_journal({"files": here})
+            return
+        self.frames[str(frame)] = record
         if not journal:
             return
         # Folded in once it holds as many records as the manifest does: the manifest
@@ -1261,6 +1286,7 @@ def _output_lock(directory: Path) -> Iterator[OSError | None]:
     import errno
     import fcntl
 
+    unwritable: OSError | None = None
     try:
         handle = open(directory / LOCK_NAME, "a")  # noqa: SIM115 - held for the run
     except IsADirectoryError:
@@ -1268,10 +1294,12 @@ def _output_lock(directory: Path) -> Iterator[OSError | None]:
             f"{directory / LOCK_NAME}: is a folder, where lentimux batch keeps its lock file"
         ) from None
     except OSError as exc:
-        if exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
-            yield exc
-            return
-        raise InputError(f"{directory}: cannot write there: {exc.strerror}") from None
+        if exc.errno not in (errno.EROFS, errno.EACCES, errno.EPERM):
+            raise InputError(f"{directory}: cannot write there: {exc.strerror}") from None
+        unwritable = exc
+    if unwritable is not None:  # out of the except: the run's errors chain to nothing
+        yield unwritable
+        return
     with handle:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -1295,9 +1323,17 @@ def _run_locked(
 ) -> BatchSummary:
     decided_by = _decided_by(job, profile, folders[0])
     params_hash = _hash_of(decided_by)
+    unwritable = unwritable or {}
     manifest = Manifests(
         [
-            Manifest(folder / MANIFEST_NAME, params_hash, profile, job, decided_by)
+            Manifest(
+                folder / MANIFEST_NAME,
+                params_hash,
+                profile,
+                job,
+                decided_by,
+                writable=folder not in unwritable,
+            )
             for folder in folders
         ]
     )

@@ -2691,3 +2691,34 @@ def test_a_done_shot_on_read_only_storage_is_checked_and_nothing_written(
         match=r"cannot write there: Read-only file system \(1 of 2 frames are not done\)",
     ):
         batch.run_batch(job, quiet=True, log=lambda message: None)
+
+
+def test_quilt_files_beside_a_video_are_vouched_for_as_written(shot: Path, tmp_path: Path) -> None:
+    args = ["--frames", "1-2", "--atlas", tmp_path / "q_%04d.png"]
+    assert _batch(shot, tmp_path, *args, panel="shot.mkv").returncode == 0
+    quilt = tmp_path / "q_0001.png"
+    graded = quilt.read_bytes() + b"graded"  # changed since: another program's file now
+    quilt.write_bytes(graded)
+    again = _batch(shot, tmp_path, *args, panel="shot.mkv")
+    assert again.returncode == 2 and "that no batch into this folder wrote" in again.stderr
+    assert quilt.read_bytes() == graded
+
+
+def test_a_damaged_signature_is_no_match() -> None:
+    from server import batch
+
+    assert not batch._same_file([5, "12"], [5, 12])
+    assert not batch._same_file([5, 12.0], [5, 12])
+    assert batch._same_file([5, 12_000_000_000], [5, 12_345_678_901])  # a whole second
+    assert not batch._same_file([5, 12_100_000_000], [5, 12_345_678_901])
+
+
+def test_a_panel_lost_from_a_panel_and_quilt_job_is_not_told_as_another_job(
+    shot: Path, tmp_path: Path
+) -> None:
+    atlas = ("--atlas", tmp_path / "q_%04d.png")
+    assert _summary(_batch(shot, tmp_path, *atlas, "--frames", "1-2")) == (2, 0, 0)
+    (tmp_path / "panel_0001.png").unlink()
+    alone = _batch(shot, tmp_path, "--frames", "1-2")
+    assert _summary(alone) == (1, 1, 0)
+    assert "another job" not in alone.stderr, alone.stderr
