@@ -660,7 +660,6 @@ def cmd_sample(args: argparse.Namespace) -> int:
     from renderer.scenes import DEFAULT_SCENE, camera_positions, make_scene
 
     profile = load_profile(args.profile, args.profiles_dir)
-    views = _views_for(args.views, profile)  # 1..128, as every command takes it
     width, height = args.size
     disparity = args.disparity if args.disparity is not None else profile.depth.max_disparity
     convergence = args.convergence if args.convergence is not None else profile.depth.convergence
@@ -728,6 +727,7 @@ def cmd_sample(args: argparse.Namespace) -> int:
             f"--depth {depth_pattern} -o out/panel_%04d.png"
         )
         return EXIT_OK
+    views = _views_for(args.views, profile)  # 1..128, as every command takes it
     scene = make_scene(args.scene, width, height)
     color, nearness = scene.frame()
     positions = camera_positions(views)  # a view count it refuses is refused before any file
@@ -735,8 +735,10 @@ def cmd_sample(args: argparse.Namespace) -> int:
     make_room()
     color_path = io.write_image(args.directory / "color_0001.png", color, 8)
     depth_path = io.write_image(args.directory / "depth_0001.png", nearness, 16)
+    digits = max(2, len(str(views - 1)))
     exact = [
-        str(io.write_image(args.directory / f"view_0001_{view:02d}.png", image, 8).name)
+        # Two digits, or as many as the last view needs: the names sort in view order.
+        str(io.write_image(args.directory / f"view_0001_{view:0{digits}d}.png", image, 8).name)
         for view, image in enumerate(views_seen)
     ]
     meta = {

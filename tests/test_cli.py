@@ -61,6 +61,14 @@ def test_sample_keeps_what_is_there_unless_forced(tmp_path: Path) -> None:
     ]
 
 
+def test_sample_view_names_sort_in_view_order(tmp_path: Path) -> None:
+    done = lentimux("sample", tmp_path, "--size", "64x36", "--views", 101)
+    assert done.returncode == 0, done.stderr
+    names = json.loads((tmp_path / "sample.json").read_text())["exact_views"]
+    assert names[0] == "view_0001_000.png" and names[-1] == "view_0001_100.png"
+    assert sorted(names) == names == sorted(p.name for p in tmp_path.glob("view_*.png"))
+
+
 def test_sample_checks_everything_before_it_writes(tmp_path: Path) -> None:
     for options, message in (
         (("--views", 0), "--views: 0 is out of range 1..128"),
