@@ -592,6 +592,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
             settings.max_pixels,
             decoding,
             options.packed_halves,
+            timed_from + settings.request_timeout_s,
         )
         field = next(name for name in ("color", "packed", "declipse") if name in files)
         check_texture_limit(loaded.frame, worker.gl_info.get("max_texture_size"), field)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import re
 import tempfile
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -74,10 +75,16 @@ class DecodeBudget:
         self._changed = threading.Condition()
 
     @contextmanager
-    def held(self, pixels: int) -> Iterator[None]:
+    def held(self, pixels: int, deadline: float | None = None) -> Iterator[None]:
+        """Hold ``pixels`` of the budget for the block; 503 ``timeout`` where they are not
+        free by ``deadline`` (``time.monotonic()``; None: no end)."""
         pixels = min(pixels, self.capacity)
         with self._changed:
-            self._changed.wait_for(lambda: self.free >= pixels)
+            left = None if deadline is None else max(deadline - time.monotonic(), 0.0)
+            if not self._changed.wait_for(lambda: self.free >= pixels, timeout=left):
+                raise ServiceError(
+                    503, "timeout", "the request's time ran out waiting to decode its images"
+                )
             self.free -= pixels
         try:
             yield
@@ -121,13 +128,17 @@ def decode_frame(
     max_pixels: int,
     budget: DecodeBudget,
     packed_halves: PackedHalves = "squeezed",
+    deadline: float | None = None,
 ) -> LoadedFrame:
     """Decode ``color`` + ``depth`` or ``packed`` uploads into a frame (messages name the
-    field), within ``budget`` once their sizes are known."""
+    field), within ``budget`` once their sizes are known, waiting for it until
+    ``deadline`` at most."""
     with tempfile.TemporaryDirectory(prefix="lentimux-") as scratch:
         directory = Path(scratch)
         try:
-            return _decode(directory, files, spec, depth_channel, max_pixels, budget, packed_halves)
+            return _decode(
+                directory, files, spec, depth_channel, max_pixels, budget, packed_halves, deadline
+            )
         except InputError as exc:  # name the form field, not the scratch file
             raise type(exc)(_field_names(str(exc), directory)) from None
 
@@ -145,13 +156,14 @@ def _decode(
     max_pixels: int,
     budget: DecodeBudget,
     packed_halves: PackedHalves,
+    deadline: float | None,
 ) -> LoadedFrame:
     single = [name for name in ("packed", "declipse") if name in files]
     if single:
         if len(single) > 1 or "color" in files or "depth" in files:
             raise InputError("send one of packed, declipse, or color with depth")
         path, pixels = _stage(directory, single[0], files[single[0]], max_pixels)
-        with budget.held(pixels):
+        with budget.held(pixels, deadline):
             # As from the command line, including a WOWvx header on the top line.
             if single[0] == "packed":
                 return load_frame(packed=path, spec=spec, packed_halves=packed_halves)
@@ -159,7 +171,7 @@ def _decode(
     if "color" in files and "depth" in files:
         color, color_pixels = _stage(directory, "color", files["color"], max_pixels)
         depth, depth_pixels = _stage(directory, "depth", files["depth"], max_pixels)
-        with budget.held(color_pixels + depth_pixels):
+        with budget.held(color_pixels + depth_pixels, deadline):
             rgb = io.read_color(color)
             raw = io.read_depth(depth, depth_channel)
             raw = DepthImage(raw.values, raw.integer_max, _field_names(raw.source, directory))

@@ -22,6 +22,7 @@ from renderer import io
 from renderer.errors import GPUError, LentimuxError
 from renderer.scenes import make_scene
 from server.app import create_app
+from server.errors import ServiceError
 from server.images import DecodeBudget
 from server.settings import ServerSettings
 from server.worker import RenderWorker
@@ -1439,6 +1440,13 @@ def test_decodes_share_a_budget_of_pixels() -> None:
     two.start()
     two.join(0.2)
     assert inside == ["first"] and two.is_alive()  # 80 of 100 held: no room for it
+    # One whose request's time runs out while it waits is answered 503, holding nothing.
+    with (
+        pytest.raises(ServiceError, match="time ran out") as late,
+        budget.held(50, deadline=time.monotonic() + 0.05),
+    ):
+        pass
+    assert late.value.status == 503 and late.value.code == "timeout"
     let_first_go.set()
     one.join(10)
     two.join(10)
