@@ -389,7 +389,7 @@ def _grey_of(path: str | os.PathLike[str], rgb: np.ndarray) -> np.ndarray:
 def read_depth(path: str | os.PathLike[str], channel: str | None = None) -> DepthImage:
     """Read a depth map's raw values (see DepthImage), row 0 = top.
 
-    Accepts 1-channel grey 8/16-bit PNG/TIFF, float EXR/TIFF, and multichannel
+    Accepts 1-channel grey 8/16-bit PNG/TIFF, float EXR/TIFF/PFM, and multichannel
     files:
     - ``channel`` given: that channel by name (e.g. ``"Z"``, ``"depth.Z"``,
       ``"R"``; PNG/TIFF channels are named R, G, B, A, or Y for grey), in an

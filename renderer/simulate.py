@@ -62,10 +62,15 @@ def cyclic_distance(positions: np.ndarray, position: float, views: int) -> np.nd
 MIN_WIDTH = 0.01
 """The narrowest Gaussian, in views: narrower, the weights of every subpixel but a
 few underflow, and the picture would be reconstructed from almost nothing."""
+DEFAULT_EYE_WIDTH = 0.5
+"""The Gaussian eye's standard deviation, in views, where none is given."""
 
 
 def view_weights(
-    geometry: LensGeometry, position: float, kernel: str = "nearest", width: float = 0.5
+    geometry: LensGeometry,
+    position: float,
+    kernel: str = "nearest",
+    width: float = DEFAULT_EYE_WIDTH,
 ) -> np.ndarray:
     """(H, W, 3) float64 weight of every subpixel for an eye at view position ``position``."""
     if kernel not in KERNELS:
@@ -145,7 +150,7 @@ def simulate_view(
     geometry: LensGeometry,
     position: float,
     kernel: str = "nearest",
-    width: float = 0.5,
+    width: float = DEFAULT_EYE_WIDTH,
     sigma: float | None = None,
     srgb: bool = False,
 ) -> np.ndarray:

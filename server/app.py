@@ -1000,7 +1000,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         name: str,
         request: Request,
         response: Response,
-        views: Annotated[int | None, Query(ge=1, le=128)] = None,
+        views: Annotated[int | None, Query(ge=1, le=MAX_VIEWS)] = None,
         replace: bool = False,
     ) -> dict[str, Any]:
         """The body is the visual.json file as it is, whatever its content type says
@@ -1059,12 +1059,13 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
                 409, "shipped_profile", f"{name}: shipped profiles cannot be deleted"
             )
         target = settings.profiles_dir / f"{name}.toml"
+        gone = ServiceError(404, "profile_not_found", f"no user profile {name!r}")
+        if not target.is_file():
+            raise gone
         try:
-            if not target.is_file():
-                raise FileNotFoundError(target)
             target.unlink()
-        except FileNotFoundError:  # never there, or another request deleted it first
-            raise ServiceError(404, "profile_not_found", f"no user profile {name!r}") from None
+        except FileNotFoundError:  # another request deleted it first
+            raise gone from None
         return Response(status_code=204)
 
     def _store(target: Path, profile: Profile) -> None:

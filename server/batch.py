@@ -7,12 +7,14 @@ every queue between them is bounded, so memory stays flat on long shots.
 Resume: every output is written atomically (temporary file, then rename) and
 a manifest beside the outputs records, per frame, the hash of everything
 that decides its pixels (the render options that have an effect, the profile
-but for its name and description, input and output names) and the size and
-mtime of its input and output files, in each folder it writes into. Each
-finished frame's record is appended to a journal beside it at once (see
-:class:`Manifest`), so a run killed at any moment leaves only frames that
-were in flight to redo. A rerun skips frames recorded as done
-with the same hash whose outputs are as they were written, and renders the rest.
+but for its name and description, input and output names; and the same per
+output, without the other's name) and the size and mtime of its input and
+output files, in each folder it writes into. Each finished frame's record is
+appended to a journal beside it at once (see :class:`Manifest`), so a run
+killed at any moment leaves only frames that were in flight to redo. A rerun
+skips frames recorded as done with the same hash, or each output's own,
+whose inputs and outputs are as they were (times to the second where one is
+whole), and renders the rest.
 """
 
 from __future__ import annotations
@@ -306,7 +308,7 @@ def _check_outputs(job: BatchJob, frames: list[FrameInputs]) -> None:
     be taken for frames next run)."""
     # By what each name reaches and by the name itself in its folder: an output
     # renamed over a link to an input replaces the link, the shot's frame there.
-    inputs = {
+    input_at = {
         place: path
         for inputs in frames
         for path in inputs.paths.values()
@@ -331,7 +333,7 @@ def _check_outputs(job: BatchJob, frames: list[FrameInputs]) -> None:
         except InputError as exc:  # a pattern format_frame cannot fill: named by its flag
             raise InputError(f"{flag} {exc}") from None
         for target in targets:
-            source = inputs.get(target) or inputs.get(target.resolve())
+            source = input_at.get(target) or input_at.get(target.resolve())
             if source is not None:
                 raise InputError(f"{flag} {pattern}: would overwrite the input {source}")
         if targets:  # told now, not after each frame is rendered
@@ -945,7 +947,7 @@ class Manifest:
     def mark_done(self, status: str) -> None:
         """Every frame recorded as ``status`` is done (the video they went into is written)."""
         for record in self.frames.values():
-            if record.get("status") == status:  # a manifest of before records were held
+            if record.get("status") == status:  # from a run before such records were held
                 record["status"] = "done"
         for frame, record in self._encoded.items():
             self.frames[frame] = {**record, "status": "done"}
@@ -1324,7 +1326,7 @@ def _run_locked(
     decided_by = _decided_by(job, profile, folders[0])
     params_hash = _hash_of(decided_by)
     unwritable = unwritable or {}
-    manifest = Manifests(
+    manifests = Manifests(
         [
             Manifest(
                 folder / MANIFEST_NAME,
@@ -1340,7 +1342,7 @@ def _run_locked(
     todo = []
     whole_video = bool(_video_outputs(job))  # a video is rewritten whole: nothing to skip
     for inputs in frames:
-        if not whole_video and manifest.is_done(inputs, _outputs(job, inputs.frame)):
+        if not whole_video and manifests.is_done(inputs, _outputs(job, inputs.frame)):
             continue
         todo.append(inputs)
     if unwritable:
@@ -1356,21 +1358,22 @@ def _run_locked(
         log(f"batch: note: {folder}: cannot write there ({refusal.strerror}); every frame is done")
         return BatchSummary(skipped=[inputs.frame for inputs in frames])
     if todo and not job.force:  # before anything is recorded or written
-        _check_foreign_outputs(job, todo, manifest)
-    for damaged in manifest.manifests:
-        if damaged.damaged is not None:
+        _check_foreign_outputs(job, todo, manifests)
+    for folder_manifest in manifests.manifests:
+        if folder_manifest.damaged is not None:
             log(
-                f"batch: note: {damaged.path}: damaged ({damaged.damaged}); kept as "
-                f"{damaged.path.name}.damaged, and the frames it lost are rendered again"
+                f"batch: note: {folder_manifest.path}: damaged ({folder_manifest.damaged}); "
+                f"kept as {folder_manifest.path.name}.damaged, and the frames it lost are "
+                "rendered again"
             )
     summary = BatchSummary()
     for index, (frame, reason) in enumerate(sorted(missing.items())):
         summary.failed[frame] = reason
         if index < MISSING_SHOWN:  # then one line for the rest
             log(f"batch: frame {frame}: {reason}")
-        manifest.record_failure(frame, reason, outputs_untouched=True, journal=False)
+        manifests.record_failure(frame, reason, outputs_untouched=True, journal=False)
     if missing:
-        manifest.save()  # all at once: a range typed too long may miss a million frames
+        manifests.save()  # all at once: a range typed too long may miss a million frames
     if len(missing) > MISSING_SHOWN:
         rest = sorted(missing)[MISSING_SHOWN:]
         log(f"batch: {len(rest)} more frames missing: {format_ranges(rest)}")
@@ -1382,13 +1385,13 @@ def _run_locked(
     pending = {inputs.frame for inputs in todo}
     summary.skipped = [inputs.frame for inputs in frames if inputs.frame not in pending]
     if not whole_video:  # a video is rendered whole each run anyway
-        _note_other_settings(manifest.manifests[0], todo, decided_by, log)
+        _note_other_settings(manifests.manifests[0], todo, decided_by, log)
     progress = Progress(len(todo), quiet, missing=len(missing))
     log = progress.around(log)
     started = time.monotonic()
     try:
         shot_size = _shot_size(frames)
-        _pipeline(job, profile, todo, manifest, summary, progress, log, shot_size)
+        _pipeline(job, profile, todo, manifests, summary, progress, log, shot_size)
     except StopBatch as stop:
         summary.stopped = str(stop)
     except KeyboardInterrupt:
@@ -1396,8 +1399,8 @@ def _run_locked(
     finally:
         progress.close()
         summary.seconds = time.monotonic() - started
-        manifest.close()  # on an error as well: its journal is kept for the next run
-    manifest.save()  # the journal folded into the manifest
+        manifests.close()  # on an error as well: its journal is kept for the next run
+    manifests.save()  # the journal folded into each manifest
     return summary
 
 

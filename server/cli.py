@@ -23,6 +23,7 @@ from renderer import __version__
 from renderer.errors import GPUError, InputError, LentimuxError, describe_validation, did_you_mean
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_INPUT, EXIT_GPU = 0, 1, 2, 3
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a command Ctrl-C stopped
 
 
 def _size(text: str, form: str = "WIDTHxHEIGHT, e.g. 1920x1080") -> tuple[int, int]:
@@ -606,7 +607,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from renderer import io
     from renderer.frame import bit_depth_of
     from renderer.profiles import load_profile
-    from renderer.simulate import MIN_WIDTH, simulate_view
+    from renderer.simulate import DEFAULT_EYE_WIDTH, MIN_WIDTH, simulate_view
     from renderer.weave import LensGeometry
 
     _check_output(args.output, "the simulated view")
@@ -632,7 +633,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     if args.width is not None and args.kernel != "gaussian":
         print("lentimux: note: --width has no effect with --kernel nearest", file=sys.stderr)
-    width = args.width if args.width is not None else 0.5
+    width = args.width if args.width is not None else DEFAULT_EYE_WIDTH
     if args.kernel == "gaussian" and not MIN_WIDTH <= width < math.inf:  # before any read
         raise InputError(
             f"--width: {width:g} views; give {MIN_WIDTH} or more, finite (narrower, an eye "
@@ -1023,7 +1024,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
                 )
             raise type(exc)(f"{args.job}: profile: {exc}{hint}") from None
     # SIGTERM stops like Ctrl-C: finish the frames being written, save the manifest.
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    signal.signal(signal.SIGTERM, _interrupt)
     summary = run_batch(job, quiet=quiet)
     if not quiet or summary.failed or summary.interrupted:
         # Into a video that was then not written, no frame is done: they went nowhere.
@@ -1048,7 +1049,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
             )
         else:
             print("batch: interrupted; rerun the same command to continue", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     if summary.stopped:
         if summary.whole_video:
             print(
@@ -1062,6 +1063,11 @@ def cmd_batch(args: argparse.Namespace) -> int:
         # Nothing to write: what was at the video's name is left as it was.
         print("batch: every frame failed; no video was written", file=sys.stderr)
     return EXIT_INPUT if summary.failed else EXIT_OK
+
+
+def _interrupt(*_: object) -> None:
+    """SIGTERM's handler: stop as Ctrl-C stops."""
+    raise KeyboardInterrupt
 
 
 def _read_job_file(path: Path) -> dict[str, object]:
@@ -1609,7 +1615,7 @@ def _guarded(run: Callable[[argparse.Namespace], int], args: argparse.Namespace)
         return EXIT_UNEXPECTED
     except KeyboardInterrupt:
         print("lentimux: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         # The reader went away (`lentimux eval --json | head`): what it read was the
         # output, the rest has no one to go to. Point stdout at nothing so that the
