@@ -347,6 +347,13 @@ class Renderer:
         for key in stale:
             self._framebuffers.pop(key).release()
 
+    def _release_bound(self, framebuffer: moderngl.Framebuffer) -> None:
+        """Release a framebuffer that may be the bound one (attach_layers binds it):
+        parked first, as in _drop_framebuffers_using, or the next draw's bind of the
+        released one is GL_INVALID_OPERATION."""
+        self._parking_framebuffer().use()
+        framebuffer.release()
+
     def _parking_framebuffer(self) -> moderngl.Framebuffer:
         if "parking" not in self._textures:
             self._textures["parking"] = self.ctx.texture((1, 1), 4)
@@ -931,7 +938,7 @@ class Renderer:
             mrt.attach_layers(framebuffer, array.glo, step.layers, depth.glo)
         except (moderngl.Error, GPUError) as exc:
             if framebuffer is not None:  # incomplete: never kept for the next call
-                framebuffer.release()
+                self._release_bound(framebuffer)
             # Only an incomplete framebuffer is the size's doing (what the GL could not
             # allocate); a missing entry point or format is the GL's.
             if settings.view_size is None or "complete" not in str(exc):
@@ -942,7 +949,7 @@ class Renderer:
             ) from None
         except BaseException:
             if framebuffer is not None:
-                framebuffer.release()
+                self._release_bound(framebuffer)
             raise
         return framebuffer
 

@@ -377,11 +377,12 @@ class LosslessVideoWriter:
 
         deep = image.dtype == np.uint16
         if not self.frames:
-            self._stream.width, self._stream.height = image.shape[1], image.shape[0]
-            self._stream.pix_fmt = "gbrp16le" if deep else "bgr0"
+            # On the codec context: PyAV 19 deprecates the stream's own attributes.
+            context = self._stream.codec_context
+            context.width, context.height = image.shape[1], image.shape[0]
+            context.pix_fmt = "gbrp16le" if deep else "bgr0"
             # Said in the file, so that players and editors do not guess: sRGB codes
             # (BT.709 primaries, the sRGB curve), RGB, full range.
-            context = self._stream.codec_context
             context.color_primaries, context.color_trc = SRGB_PRIMARIES, SRGB_TRANSFER
             context.colorspace, context.color_range = RGB_MATRIX, FULL_RANGE
         picture = av.VideoFrame.from_ndarray(

@@ -15,6 +15,7 @@ import tomllib
 from collections.abc import Callable
 from fractions import Fraction
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -464,6 +465,13 @@ def test_a_profile_from_profiles_dir(shot: Path, tmp_path: Path) -> None:
         tmp_path / "out/panel_%04d.png",
     )
     assert refused.returncode == 2 and "nope" in refused.stderr
+
+
+def _set_format(stream: Any, width: int, height: int, pix_fmt: str) -> None:
+    """A video stream's size and pixel format, set on its codec context (PyAV 19
+    deprecates the stream's own attributes)."""
+    context = stream.codec_context
+    context.width, context.height, context.pix_fmt = width, height, pix_fmt
 
 
 def _signal_once_recorded(
@@ -1327,7 +1335,7 @@ def test_a_video_a_player_shows_turned_is_noted(shot: Path, tmp_path: Path) -> N
     video = tmp_path / "portrait.mp4"
     with av.open(str(video), "w") as container:
         stream = container.add_stream("libx264", rate=24, options={"qp": "0"})
-        stream.width, stream.height, stream.pix_fmt = 64, 32, "yuv444p"
+        _set_format(stream, 64, 32, "yuv444p")
         stream.set_display_rotation(90)  # as a phone stores portrait video
         packed = np.full((32, 64, 3), 128, np.uint8)
         for _ in range(2):
@@ -1347,13 +1355,15 @@ def test_a_video_of_two_streams_reads_the_larger_and_a_variable_rate_is_noted(
     video = tmp_path / "two.mkv"
     with av.open(str(video), "w") as container:
         proxy = container.add_stream("ffv1", rate=24)  # a small preview first, as editors add
-        proxy.width, proxy.height, proxy.pix_fmt = 32, 16, "bgr0"
+        _set_format(proxy, 32, 16, "bgr0")
         main = container.add_stream("ffv1", rate=24)
-        main.width, main.height, main.pix_fmt = 64, 32, "bgr0"
+        _set_format(main, 64, 32, "bgr0")
         for _ in range(2):
             for stream, grey in ((proxy, 50), (main, 200)):
-                packed = np.full((stream.height, stream.width, 3), 128, np.uint8)
-                packed[:, : stream.width // 2] = grey
+                packed = np.full(
+                    (stream.codec_context.height, stream.codec_context.width, 3), 128, np.uint8
+                )
+                packed[:, : stream.codec_context.width // 2] = grey
                 picture = av.VideoFrame.from_ndarray(packed, format="rgb24")
                 container.mux(stream.encode(picture))
         for stream in (proxy, main):
@@ -1366,7 +1376,7 @@ def test_a_video_of_two_streams_reads_the_larger_and_a_variable_rate_is_noted(
     phone = tmp_path / "phone.mp4"
     with av.open(str(phone), "w") as container:
         stream = container.add_stream("libx264", rate=30, options={"qp": "0"})
-        stream.width, stream.height, stream.pix_fmt = 64, 32, "yuv444p"
+        _set_format(stream, 64, 32, "yuv444p")
         stream.codec_context.time_base = Fraction(1, 90000)
         time = 0
         for number in range(20):
@@ -1391,7 +1401,7 @@ def test_broadcast_and_camera_containers_are_videos(
     video = tmp_path / f"clip{suffix}"
     with av.open(str(video), "w", format=container_format) as container:
         stream = container.add_stream("libx264", rate=25, options={"qp": "0"})
-        stream.width, stream.height, stream.pix_fmt = 320, 180, "yuv420p"
+        _set_format(stream, 320, 180, "yuv420p")
         for number in range(1, 4):
             packed = np.full((180, 320, 3), 128, np.uint8)
             packed[:, :160] = 60 * number
@@ -1412,7 +1422,7 @@ def test_an_hdr_video_is_noted(tmp_path: Path) -> None:
     video = tmp_path / "hlg.mp4"
     with av.open(str(video), "w") as container:
         stream = container.add_stream("libx264", rate=24, options={"qp": "0"})
-        stream.width, stream.height, stream.pix_fmt = 320, 180, "yuv420p"
+        _set_format(stream, 320, 180, "yuv420p")
         stream.codec_context.color_trc = 18  # HLG, as phones record by default
         for _ in range(2):
             picture = av.VideoFrame.from_ndarray(np.full((180, 320, 3), 128, np.uint8), "rgb24")
@@ -1533,7 +1543,7 @@ def test_an_h264_mp4_2dz_video_renders_as_its_decoded_frames(shot: Path, tmp_pat
     video = tmp_path / "shot_2dz.mp4"
     with av.open(str(video), "w") as container:
         stream = container.add_stream("libx264", rate=24)
-        stream.width, stream.height, stream.pix_fmt = 320, 90, "yuv420p"
+        _set_format(stream, 320, 90, "yuv420p")
         for number in range(1, 5):
             color = io.read_color(shot / f"color_{number:04d}.png")
             depth = io.read_color(shot / f"depth_{number:04d}.png")
@@ -2117,7 +2127,7 @@ def test_a_file_without_a_video_stream_is_named(tmp_path: Path) -> None:
     sound = tmp_path / "sound.mkv"
     with av.open(str(sound), "w", format="matroska") as container:
         stream = container.add_stream("pcm_s16le", rate=8000)
-        stream.layout = "mono"
+        stream.codec_context.layout = "mono"
         silence = av.AudioFrame.from_ndarray(
             np.zeros((1, 800), np.int16), format="s16", layout="mono"
         )
@@ -2138,7 +2148,7 @@ def test_a_frame_that_does_not_decode_fails_alone(tmp_path: Path) -> None:
     video = tmp_path / "damaged.mov"
     with av.open(str(video), "w", format="mov") as container:
         stream = container.add_stream("png", rate=24)
-        stream.width, stream.height, stream.pix_fmt = 64, 18, "rgb24"
+        _set_format(stream, 64, 18, "rgb24")
         for number in range(1, 6):
             packed = np.zeros((18, 64, 3), np.uint8)
             packed[:, :32] = 40 * number
@@ -2216,7 +2226,7 @@ def test_frames_predicted_from_an_undecodable_one_are_refused_too(tmp_path: Path
     texture = np.random.default_rng(0).integers(0, 20, (18, 32, 1), dtype=np.uint8)
     with av.open(str(video), "w", format="matroska") as container:
         stream = container.add_stream("ffv1", rate=24)
-        stream.pix_fmt, stream.width, stream.height = "bgr0", 64, 18
+        _set_format(stream, 64, 18, "bgr0")
         for number in range(1, 15):
             packed = np.full((18, 64, 3), 128, np.uint8)
             packed[:, :32] = 15 * number + texture
@@ -2253,7 +2263,7 @@ def _numbered_h264(video: Path, key_every: int) -> Path:
     options = {"g": str(key_every), "bf": "3", "keyint_min": "1", "sc_threshold": "0", "qp": "10"}
     with av.open(str(video), "w") as container:
         stream = container.add_stream("libx264", rate=24, options=options)
-        stream.width, stream.height, stream.pix_fmt = 64, 32, "yuv420p"
+        _set_format(stream, 64, 32, "yuv420p")
         for number in range(1, 25):
             packed = np.full((32, 64, 3), 128, np.uint8)
             packed[:, :32] = 10 * number

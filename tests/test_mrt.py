@@ -384,3 +384,30 @@ def test_the_seed_table_draws_its_brute_force_as_the_seed_did(
     meshes = [settings for settings in timed if settings.method == "mesh"]
     assert {settings.mesh_draw for settings in meshes} == {"passes", "instanced"}
     assert all(settings.holes == "stretch" for settings in meshes)
+
+
+def test_a_view_size_the_gl_cannot_draw_into_is_refused_and_the_next_render_works(
+    gpu: Renderer, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from renderer.errors import GPUError
+
+    real_attach = mrt.attach_layers
+
+    def incomplete_at_that_size(framebuffer, *args, **kwargs):  # noqa: ANN001, ANN202
+        real_attach(framebuffer, *args, **kwargs)  # bound, as the real one leaves it
+        if framebuffer.size == (32, 20):  # what a GL short of memory says of it
+            raise GPUError("mrt: pass framebuffer incomplete (GL_FRAMEBUFFER_INCOMPLETE)")
+
+    monkeypatch.setattr(mrt, "attach_layers", incomplete_at_that_size)
+    rng = np.random.default_rng(3)
+    frame = Frame(
+        (rng.random((40, 64, 3)) * 255).astype(np.uint8), rng.random((40, 64), np.float32)
+    )
+    profile = load_profile("default").with_panel_size(160, 90)
+    too_large = SynthesisSettings(views=9, method="mrt", views_per_pass=2, view_size=(32, 20))
+    with pytest.raises(InputError, match=r"view_size: 32x20 render targets could not be made"):
+        gpu.render(frame, profile, too_large, atlas=True)
+    # The framebuffer refused was the bound one: released after parking, so the next
+    # render binds nothing released.
+    fine = SynthesisSettings(views=9, method="mrt", views_per_pass=2)
+    assert gpu.render(frame, profile, fine, atlas=True).atlas is not None
