@@ -7,7 +7,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 DEMO   := demo
-EGL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri
+EGL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1
 
 .PHONY: demo test lint bench gpu-bundle gpu-check egl venv clean
 
@@ -51,19 +51,32 @@ egl:
 		echo "no libEGL.so.1 found: install your distribution's Mesa EGL packages (Debian: $(EGL_PACKAGES))"; exit 1; \
 	fi
 
-# A folder to carry to a GPU host without network: wheels for Python 3.12 and
-# the Debian EGL loader packages. Then on that host: `make gpu-check`.
+# A folder to carry to a GPU host without network (under 64 MiB): wheels of the
+# packages its image lacks, for its Python 3.12, at the versions this virtual
+# environment holds (the image's numpy, pytest, hypothesis, psutil, tqdm, ... are
+# used as they are), and the glvnd EGL/GL loader packages, unpacked there by
+# .ci/gpu-check where the image has none. The NVIDIA driver's own EGL library
+# comes from the host. Then on that host: `make gpu-check` (or `bash .ci/gpu-check DIR`).
+GPU_HOST_WHEELS := annotated-types av fastapi glcontext httpcore2 httpx2 moderngl OpenEXR \
+	OpenImageIO opentelemetry-api pydantic pydantic-core pydantic-settings python-dotenv \
+	python-multipart starlette truststore typing-inspection uvicorn
+GL_LOADER_DEBS := libegl1 libglvnd0 libopengl0 libgl1 libglx0 libgles2
 gpu-bundle: venv
-	rm -rf gpu-bundle && mkdir -p gpu-bundle/wheels gpu-bundle/debs
-	$(BIN)/pip wheel --quiet --no-deps -w gpu-bundle/wheels .
-	$(BIN)/pip download --quiet -d gpu-bundle/wheels --only-binary=:all: --python-version 3.12 \
-		--platform manylinux2014_x86_64 --platform manylinux_2_28_x86_64 --platform manylinux_2_17_x86_64 \
-		moderngl numpy OpenImageIO OpenEXR pydantic pydantic-settings fastapi uvicorn python-multipart \
-		prometheus-client tqdm av pytest hypothesis httpx2 psutil
-	cd gpu-bundle/debs && apt-get download libegl1 libglvnd0 2>/dev/null || echo "(no apt: EGL loader debs not bundled)"
+	rm -rf gpu-bundle && mkdir -p gpu-bundle/wheels gpu-bundle/gl
+	$(BIN)/pip freeze --exclude-editable > gpu-bundle/constraints.txt
+	$(BIN)/pip download --quiet --no-deps -d gpu-bundle/wheels --only-binary=:all: \
+		--python-version 3.12 --implementation cp --platform manylinux_2_28_x86_64 \
+		--platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 \
+		--platform manylinux2014_x86_64 --platform manylinux1_x86_64 \
+		-c gpu-bundle/constraints.txt $(GPU_HOST_WHEELS)
+	mkdir -p /tmp/lentimux-apt/partial && cd gpu-bundle/gl && \
+		apt-get -oAPT::Architecture=amd64 -oDir::State::Lists=/tmp/lentimux-apt update -qq && \
+		apt-get -oAPT::Architecture=amd64 -oDir::State::Lists=/tmp/lentimux-apt download $(GL_LOADER_DEBS) \
+		|| echo "(no apt: the GL loader packages are not bundled)"
+	du -sh gpu-bundle
 
 gpu-check:
-	.ci/gpu-check $(or $(OUT),gpu-results)
+	bash .ci/gpu-check $(or $(OUT),gpu-results)
 
 clean:
 	rm -rf $(VENV) $(DEMO) eval-demo gpu-bundle gpu-results .pytest_cache

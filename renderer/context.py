@@ -20,7 +20,9 @@ from .errors import GPUError, InputError
 
 REQUIRED_GL = 430
 DEVICE_ENV = "LENTIMUX_DEVICE"
-MESA_PACKAGES = "libegl1 libegl-mesa0 libgl1-mesa-dri"
+MESA_PACKAGES = "libegl1 libegl-mesa0 libgl1-mesa-dri libgl1"
+DEVICE_INDEX_ENV = "GLCONTEXT_DEVICE_INDEX"
+"""glcontext's own variable: where set, it overrides the index a program asks for."""
 _SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "lavapipe")
 
 
@@ -44,13 +46,21 @@ def device_from_env(device: int | None = None) -> int | None:
 
 def create_context(device: int | None = None) -> moderngl.Context:
     """Create a standalone EGL context; raise :class:`GPUError` naming the fix when that fails."""
-    if ctypes.util.find_library("EGL") is None:
-        raise GPUError(
-            "no EGL library (libEGL.so.1) found; install the Debian packages "
-            f"{MESA_PACKAGES} (apt-get install {MESA_PACKAGES}), or your GPU vendor's EGL driver"
-        )
+    # glcontext's EGL backend loads both: EGL for the context, libGL for the GL calls.
+    for library, what in (("EGL", "libEGL.so.1"), ("GL", "libGL.so.1")):
+        if ctypes.util.find_library(library) is None:
+            raise GPUError(
+                f"no {what} found; install the Debian packages {MESA_PACKAGES} "
+                f"(apt-get install {MESA_PACKAGES}), or your GPU vendor's EGL and GL libraries"
+            )
     kwargs: dict[str, Any] = {"backend": "egl", "require": REQUIRED_GL}
     index = device_from_env(device)
+    overriding = os.environ.get(DEVICE_INDEX_ENV, "").strip()
+    if index is not None and overriding and overriding != str(index):
+        raise InputError(
+            f"device: {index} asked for, but {DEVICE_INDEX_ENV}={overriding} is set, and "
+            f"glcontext would use that; unset it, or give --device {overriding}"
+        )
     if index is not None:
         kwargs["device_index"] = index
     try:
@@ -58,7 +68,7 @@ def create_context(device: int | None = None) -> moderngl.Context:
     except Exception as exc:  # glcontext raises bare Exception/OSError subclasses
         where = f"EGL device {index}" if index is not None else "the default EGL device"
         found = re.search(r"found (\d+) devices", str(exc))
-        if index is not None and found:  # a wrong index, not a broken driver
+        if index is not None and found and int(found.group(1)) > 0:  # a wrong index
             raise InputError(
                 f"device: there is no {where}; this host has {found.group(1)} "
                 f"(indices 0 to {int(found.group(1)) - 1})"

@@ -141,11 +141,12 @@ def run_bench(
                     passes["overlapped_chain_ms"] / ours["overlapped_chain_ms"], 2
                 ),
             }
-    report["text"] = _format(report)
+    report["text"] = format_report(report)
     return report
 
 
-def _format(report: dict[str, Any]) -> str:
+def format_report(report: dict[str, Any]) -> str:
+    """The table ``lentimux bench`` prints, from its figures (as ``--json`` gives them)."""
     lines = [
         f"lentimux bench: {report['views']} views, {report['size']} frame/atlas/panel, quilt {report['quilt']}",
         f"GL renderer: {report['gl_renderer']}",

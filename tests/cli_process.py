@@ -14,6 +14,13 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
+def child_env(**extra: str) -> dict[str, str]:
+    """The environment for a ``python -m server.cli`` child: the checkout first on its
+    path, then whatever path this process was given (a GPU host's carried packages)."""
+    path = os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))
+    return {**os.environ, "PYTHONPATH": path, **extra}
+
+
 def lentimux(
     *args: object,
     timeout: float = 120,
@@ -21,12 +28,11 @@ def lentimux(
     cwd: Path = REPO,
 ) -> subprocess.CompletedProcess[str]:
     """Run ``lentimux ARGS...`` (in ``cwd``) to the end; output captured as text."""
-    path = os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))
     return subprocess.run(
         [sys.executable, "-m", "server.cli", *map(str, args)],
         cwd=cwd,
         capture_output=True,
         text=True,
         timeout=timeout,
-        env={**os.environ, "PYTHONPATH": path, **(env or {})},
+        env=child_env(**(env or {})),
     )

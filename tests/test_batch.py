@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from cli_process import lentimux
+from cli_process import child_env, lentimux
 
 from renderer import io
 from renderer.errors import InputError
@@ -387,7 +387,7 @@ def _on_a_terminal(args: list[object]) -> tuple[int, str]:
         cwd=REPO,
         stdout=subprocess.DEVNULL,
         stderr=follower,
-        env={**os.environ, "PYTHONPATH": str(REPO)},
+        env=child_env(),
     )
     os.close(follower)
     seen = b""

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_process import REPO, lentimux
+from cli_process import REPO, child_env, lentimux
 
 from renderer import io
 
@@ -352,6 +352,15 @@ def test_a_device_index_that_does_not_exist_is_bad_input(
     _bad(tmp_path, *_sample_render(sample, tmp_path / "p.png"), env=env, code=2, expect="device")
 
 
+def test_glcontexts_own_device_variable_is_refused_where_it_would_override(
+    tmp_path: Path, sample: Path
+) -> None:
+    # glcontext takes GLCONTEXT_DEVICE_INDEX over the index it is given: told, not obeyed.
+    env = {"LENTIMUX_DEVICE": "0", "GLCONTEXT_DEVICE_INDEX": "1"}
+    args = _sample_render(sample, tmp_path / "p.png")
+    _bad(tmp_path, *args, env=env, code=2, expect="GLCONTEXT_DEVICE_INDEX=1 is set")
+
+
 def test_existing_output_survives_a_failed_run(tmp_path: Path, sample: Path) -> None:
     keep = tmp_path / "p.png"
     keep.write_bytes(b"precious")
@@ -535,7 +544,7 @@ def test_a_missing_or_misspelt_command_is_named_with_the_commands() -> None:
 def test_ctrl_c_stops_a_command_with_130_and_leaves_no_temporary(tmp_path: Path) -> None:
     # A command other than batch (which has its own handling): sample, CPU-bound, so
     # the signal lands mid-run on any machine. Signalled once its first frame is there.
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    env = child_env()
     command = [
         sys.executable,
         "-m",
@@ -592,13 +601,10 @@ def test_simulate_names_the_flag_of_a_view_or_width_out_of_range(
 
 def test_a_reader_that_goes_away_is_no_error() -> None:
     """`lentimux profiles | head -1`: the pipe closed before lentimux writes."""
-    import os
     import subprocess
     import sys
 
-    from cli_process import REPO
-
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    env = child_env()
     process = subprocess.Popen(
         [sys.executable, "-m", "server.cli", "profiles", "default"],
         cwd=REPO,

@@ -393,6 +393,8 @@ def test_reading_depth_at_row_centres_changes_nothing_on_llvmpipe(gpu: Renderer)
     """EXACT_ROWS (on GPUs) reads depth where llvmpipe's NEAREST already does: the row
     the search counted. Here both must render the same pixels, views falling on row
     boundaries (a 360-row source under a 180-row panel) and between them alike."""
+    if not gpu.info["software"]:  # a GPU rounds texel coordinates: off, rows may differ
+        pytest.skip("a claim about llvmpipe's NEAREST reads; a GPU renders with EXACT_ROWS")
     scene = make_scene("layers", 640, 360)
     color, nearness = scene.frame()
     behind = scene.behind_top_layer().frame()
