@@ -56,9 +56,23 @@ def describe_validation(
     return "; ".join(problems)
 
 
+_BOUNDS = {
+    "greater_than": "greater than",
+    "greater_than_equal": "greater than or equal to",
+    "less_than": "less than",
+    "less_than_equal": "less than or equal to",
+}
+
+
 def validation_message(item: Any) -> str:
     """One pydantic problem's message, without the "Value error, " that pydantic puts
-    before the messages of the project's own validators."""
+    before the messages of the project's own validators, and a float bound written as
+    a number is (3.4e+38, where pydantic writes out all 39 digits)."""
+    limits = item.get("ctx") or {}
+    if item["type"] in _BOUNDS and len(limits) == 1:
+        (value,) = limits.values()
+        if isinstance(value, float):
+            return f"Input should be {_BOUNDS[item['type']]} {value:g}"
     return str(item["msg"]).removeprefix("Value error, ")
 
 

@@ -2073,6 +2073,7 @@ def test_only_this_jobs_leftovers_are_removed(shot: Path, tmp_path: Path) -> Non
         ('prefilter = "yes"', "prefilter: Input should be a valid boolean"),
         ("output = true", "output: Input should be a valid string"),
         ("device = -1", "device: Input should be greater than or equal to 0"),
+        ("depth_unknown = 1e39", "depth_unknown: Input should be less than or equal to 3.4e+38"),
         ("frames = true", 'frames: true is no frames: give a range string such as "1-48"'),
         ('frames = "1-99999999999"', "spans more than"),
         ('frames = "5-2"', "frames: '5-2' ends before it begins (frames go forwards: 2-5)"),

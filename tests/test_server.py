@@ -258,6 +258,7 @@ def test_lossy_output_is_refused_with_the_reason(
         ({"quilt": "2x"}, 422, "invalid_option"),
         ({"colour": "typo"}, 422, "invalid_option"),
         ({"bit_depth": ""}, 422, "invalid_option"),  # empty: never the default
+        ({"depth_unknown": "1e39"}, 422, "invalid_option"),
         ({"views": " "}, 422, "invalid_option"),
         ({"depth_channel": ""}, 422, "invalid_option"),
         ({"profile": "nonesuch"}, 404, "profile_not_found"),
