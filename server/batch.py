@@ -545,14 +545,16 @@ def _decided_by(job: BatchJob, profile: Profile, output_dir: Path) -> dict[str, 
     return decided_by
 
 
-def _role_hashes(decided_by: dict[str, Any]) -> dict[str, str]:
-    """Per output role (``panel``, ``atlas``) the job's hash as if it wrote that one alone."""
-    outputs = decided_by.get("outputs", {})
-    return {
-        role: _hash_of({**decided_by, "outputs": {role: name}})
-        for role, name in outputs.items()
-        if name is not None
-    }
+def _role_hashes(job: BatchJob, profile: Profile) -> dict[str, str]:
+    """Per output role (``panel``, ``atlas``) the job's hash as if it wrote that one
+    alone, its paths counted from that output's own folder (a panel-only job counts
+    from the panels' folder, a quilt-only one from the quilts')."""
+    hashes = {}
+    for role, pattern in (("panel", job.panel), ("atlas", job.atlas)):
+        if pattern is not None:
+            decided_by = _decided_by(job, profile, Path(pattern).parent)
+            hashes[role] = _hash_of({**decided_by, "outputs": {role: decided_by["outputs"][role]}})
+    return hashes
 
 
 def _note_other_settings(
@@ -626,12 +628,13 @@ class Manifest:
         job: BatchJob,
         decided_by: dict[str, Any] | None = None,
         writable: bool = True,
+        role_hashes: dict[str, str] | None = None,
     ) -> None:
         self.path, self.params_hash, self.job = path, params_hash, job
         # Each output's own hash, with the other output's name left out: a frame whose
         # panel this job's settings made is done for a job of that panel alone (the
-        # same shot, --atlas dropped), and the reverse.
-        self.role_hashes = _role_hashes(decided_by) if decided_by is not None else {}
+        # same shot, --atlas dropped), and the reverse (see _role_hashes).
+        self.role_hashes = role_hashes or {}
         self.journal_path = path.with_name(JOURNAL_NAME)
         self._journal: Any = None  # the open journal, appended to
         self._journaled = 0  # records in the journal, not yet in the manifest
@@ -1296,8 +1299,12 @@ def _output_lock(directory: Path) -> Iterator[OSError | None]:
             f"{directory / LOCK_NAME}: is a folder, where lentimux batch keeps its lock file"
         ) from None
     except OSError as exc:
-        if exc.errno not in (errno.EROFS, errno.EACCES, errno.EPERM):
-            raise InputError(f"{directory}: cannot write there: {exc.strerror}") from None
+        # Read-only storage, or a folder this user may not write: a finished shot
+        # there is still checked. A lock file alone that refuses (another user's)
+        # is no such folder: a run of theirs may be writing there.
+        read_only = exc.errno == errno.EROFS or not os.access(directory, os.W_OK)
+        if exc.errno not in (errno.EROFS, errno.EACCES, errno.EPERM) or not read_only:
+            raise InputError(f"{directory / LOCK_NAME}: cannot open: {exc.strerror}") from None
         unwritable = exc
     if unwritable is not None:  # out of the except: the run's errors chain to nothing
         yield unwritable
@@ -1326,6 +1333,7 @@ def _run_locked(
     decided_by = _decided_by(job, profile, folders[0])
     params_hash = _hash_of(decided_by)
     unwritable = unwritable or {}
+    role_hashes = _role_hashes(job, profile)
     manifests = Manifests(
         [
             Manifest(
@@ -1335,6 +1343,7 @@ def _run_locked(
                 job,
                 decided_by,
                 writable=folder not in unwritable,
+                role_hashes=role_hashes,
             )
             for folder in folders
         ]

@@ -1818,6 +1818,26 @@ def test_dropping_or_adding_back_the_atlas_keeps_the_frames_done(
     # A quilt of another name is another output: those frames are made again.
     other = ("--atlas", tmp_path / "quilt_%04d.png")
     assert _summary(_batch(shot, tmp_path, *other, "--frames", "1-3")) == (3, 0, 0)
+    # Quilts in a folder of their own: a job of the quilts alone counts its paths from
+    # there, as the job of both did for them.
+    panels, quilts = tmp_path / "panels", tmp_path / "quilts"
+    panels.mkdir(), quilts.mkdir()
+    both = ("--atlas", quilts / "q_%04d.png", "--frames", "1-2")
+    assert _summary(_batch(shot, panels, *both)) == (2, 0, 0)
+    quilts_alone = lentimux(
+        "batch",
+        "--color",
+        shot / "color_%04d.png",
+        "--depth",
+        shot / "depth_####.png",
+        "--atlas",
+        quilts / "q_%04d.png",
+        "--profile",
+        shot / "small.toml",
+        "--frames",
+        "1-2",
+    )
+    assert _summary(quilts_alone) == (0, 2, 0), quilts_alone.stderr
 
 
 def test_panel_and_atlas_cannot_share_files(shot: Path, tmp_path: Path) -> None:
@@ -2695,6 +2715,25 @@ def test_a_done_shot_on_read_only_storage_is_checked_and_nothing_written(
     assert told == [
         f"batch: note: {tmp_path}: cannot write there (Read-only file system); every frame is done"
     ]
+    assert _digests(tmp_path) == before
+    # A killed run's journal there is read, not folded into the manifest: nothing is
+    # written, and the frames it records count as done.
+    manifest = tmp_path / batch.MANIFEST_NAME
+    records = json.loads(manifest.read_text())["frames"]
+    journal = tmp_path / batch.JOURNAL_NAME
+    journal.write_text(json.dumps({"frame": "2", "record": records["2"]}) + "\n")
+    del records["2"]
+    body = json.loads(manifest.read_text())
+    body["frames"] = records
+    manifest.write_text(json.dumps(body))
+    before = _digests(tmp_path)
+
+    def no_write(path: object, *args: object, **kwargs: object) -> None:
+        raise OSError(errno.EROFS, "Read-only file system", str(path))
+
+    monkeypatch.setattr(batch.io, "write_text", no_write)
+    replayed = batch.run_batch(job, quiet=True, log=lambda message: None)
+    assert replayed.skipped == [1, 2] and not replayed.done
     assert _digests(tmp_path) == before
     (tmp_path / "p_0002.png").unlink()
     with pytest.raises(
