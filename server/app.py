@@ -185,13 +185,13 @@ class CountRequests:
                 raise
             response = error_response(503, "shutting_down", "the server is shutting down")
             status = response.status_code
-            await response(scope, receive, send)
+            await response(scope, receive, observed)  # observed: its headers as every answer's
         except Exception as exc:  # mapped like every other error; never a bare 500 page
             if started:
                 raise
             response = response_for(exc)
             status = response.status_code
-            await response(scope, receive, send)
+            await response(scope, receive, observed)
         finally:
             path = self._route_path(scope)
             method = scope.get("method", "")
@@ -356,6 +356,11 @@ def _require_token(settings: ServerSettings, request: Request) -> None:
         )
 
 
+def _timed_out(timeout: float, since: float | None) -> ServiceError:
+    what = "render" if since is None else "request (decoding and render)"
+    return ServiceError(503, "timeout", f"the {what} took longer than {timeout:g} s")
+
+
 async def _await_job(
     request: Request, future: Future[Any], timeout: float, since: float | None = None
 ) -> Any:
@@ -375,7 +380,7 @@ async def _await_job(
                 raise ServiceError(499, "client_gone", "the client disconnected")
             if time.monotonic() > deadline:
                 future.cancel()
-                raise ServiceError(503, "timeout", f"the render took longer than {timeout:g} s")
+                raise _timed_out(timeout, since)
     except asyncio.CancelledError:  # the request itself was cancelled (a server shutting down)
         future.cancel()
         raise
@@ -468,10 +473,13 @@ async def _discard_body(request: Request) -> None:
     REFUSED_BODY_READ_S seconds, before the answer closes the connection.
 
     Closing a socket with bytes of the body still unread makes the kernel reset the
-    connection, and a client that sends its whole body before it reads (httpx does;
-    curl waits for 100 Continue) then sees the reset, not the 503 and its
-    Retry-After. Larger or slower bodies are left: the connection closes under them.
+    connection, and a client that sends its whole body before it reads (httpx does)
+    then sees the reset, not the 503 and its Retry-After. A client that asked to be
+    told first (``Expect: 100-continue``, as curl does) is told no and sends nothing.
+    Larger or slower bodies are left: the connection closes under them.
     """
+    if request.headers.get("expect", "").lower() == "100-continue":
+        return  # it waits to be told to send: reading would tell it to (uvicorn's 100)
     seen = 0
     with contextlib.suppress(TimeoutError, ClientDisconnect, ServiceError):
         async with asyncio.timeout(REFUSED_BODY_READ_S):
@@ -621,6 +629,8 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
             )
             return result, time.perf_counter() - begin
 
+        if time.monotonic() > timed_from + settings.request_timeout_s:  # spent decoding
+            raise _timed_out(settings.request_timeout_s, timed_from)
         result, render_seconds = await _await_job(
             request, worker.submit(job, place), settings.request_timeout_s, timed_from
         )
@@ -1169,11 +1179,11 @@ def _ops_router(worker: RenderWorker, metrics: Metrics) -> APIRouter:
     router = APIRouter(tags=["ops"])
 
     @router.get("/healthz", summary="The process is up")
-    def healthz() -> dict[str, str]:
+    async def healthz() -> dict[str, str]:
         return {"status": "ok"}
 
     @router.get("/readyz", summary="The GL context is up and the queue has room")
-    def readyz() -> Response:
+    async def readyz() -> Response:
         if not worker.alive:
             return error_response(503, "not_ready", "the render worker is not running")
         if worker.saturated:
@@ -1183,12 +1193,12 @@ def _ops_router(worker: RenderWorker, metrics: Metrics) -> APIRouter:
     # HEAD as well (load balancers and probes often ask with it): the same status,
     # no body. Kept out of the schema, where it would repeat the GET.
     @router.head("/healthz", include_in_schema=False)
-    def healthz_head() -> Response:
+    async def healthz_head() -> Response:
         return Response(media_type="application/json")
 
     @router.head("/readyz", include_in_schema=False)
-    def readyz_head() -> Response:
-        answer = readyz()
+    async def readyz_head() -> Response:
+        answer = await readyz()
         headers = {k: v for k, v in answer.headers.items() if k.lower() == "retry-after"}
         return Response(
             status_code=answer.status_code, headers=headers, media_type="application/json"

@@ -539,6 +539,7 @@ def test_ops_endpoints(client: TestClient, frame_files: dict[str, bytes]) -> Non
     ), parameters["views"]
     assert client.head("/metrics").status_code == 200
     assert client.get("/healthz").headers["cache-control"] == "no-store"
+    assert client.get("/nowhere").headers["cache-control"] == "no-store"  # errors too
     metrics_media = spec["paths"]["/metrics"]["get"]["responses"]["200"]["content"]
     assert list(metrics_media) == ["text/plain"]
     assert client.get("/metrics").headers["content-type"].startswith("text/plain")
@@ -573,7 +574,7 @@ def test_a_render_past_its_time_is_503_and_dropped_unrun(
         with _worker_held(slow.app.state.worker):
             response = _render(slow, {"packed": frame_files["packed"]})  # queued behind it
             detail = _error(response, 503, "timeout")
-            assert detail == "the render took longer than 0.5 s"
+            assert detail == "the request (decoding and render) took longer than 0.5 s"
             assert response.headers["retry-after"]
         # The worker's own count: the held job ran, the dropped one was passed over.
         deadline = time.monotonic() + 10
@@ -629,6 +630,7 @@ def test_an_unexpected_error_is_a_bare_500_and_its_traceback_is_logged(
     with caplog.at_level("ERROR", logger="uvicorn.error"):
         response = _render(client, {"color": frame_files["color"], "depth": frame_files["depth"]})
     assert _error(response, 500, "internal") == "internal error"  # nothing of the bug leaks
+    assert response.headers["cache-control"] == "no-store"  # as every answer
     logged = [record for record in caplog.records if record.exc_info]
     assert logged, "the failure left no trace in the server's log"
     assert "encoder exploded" in caplog.text and "broken_encode" in caplog.text

@@ -533,6 +533,15 @@ def test_an_upload_being_read_holds_its_place_and_every_answer_is_counted(
                     assert refused.status_code == 503, refused.text
                     assert refused.json()["error"] == "queue_full"
                     assert refused.headers["retry-after"]
+                # One that waits to be told to send (curl) is told no, not to go ahead.
+                with socket.create_connection(("127.0.0.1", port), timeout=15) as waiting:
+                    waiting.sendall(
+                        b"POST /v1/render HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+                        b"Content-Type: multipart/form-data; boundary=XYZ\r\n"
+                        b"Expect: 100-continue\r\nContent-Length: 4000000\r\n\r\n"
+                    )
+                    answer = waiting.recv(65536)
+                    assert answer.startswith(b"HTTP/1.1 503 "), answer[:200]
             deadline = time.monotonic() + 10  # the first client gone: its place given back
             while client.get("/readyz").status_code != 200:
                 assert time.monotonic() < deadline
@@ -545,6 +554,6 @@ def test_an_upload_being_read_holds_its_place_and_every_answer_is_counted(
                 )
                 assert connection.recv(65536).startswith(b"HTTP/1.1 413 ")
             metrics = client.get("/metrics").text
-        assert 'route="/v1/render",status="503"} 4.0' in metrics, metrics
+        assert 'route="/v1/render",status="503"} 5.0' in metrics, metrics
         assert 'route="/v1/render",status="413"} 1.0' in metrics, metrics
         assert "Traceback" not in server.log_text(), server.log_text()[-3000:]
