@@ -57,7 +57,8 @@ egl:
 # used as they are), and the glvnd EGL/GL loader packages, unpacked there by
 # .ci/gpu-check where the image has none. The NVIDIA driver's own EGL library
 # comes from the host. Then on that host: `make gpu-check` (or `bash .ci/gpu-check DIR`).
-GPU_HOST_WHEELS := annotated-types av fastapi glcontext httpcore2 httpx2 moderngl OpenEXR \
+GPU_HOST_WHEELS := annotated-doc annotated-types anyio av click fastapi glcontext h11 httpcore2 \
+	httpx2 idna moderngl OpenEXR typing-extensions \
 	OpenImageIO opentelemetry-api pydantic pydantic-core pydantic-settings python-dotenv \
 	python-multipart starlette truststore typing-inspection uvicorn
 GL_LOADER_DEBS := libegl1 libglvnd0 libopengl0 libgl1 libglx0 libgles2
