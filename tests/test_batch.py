@@ -184,11 +184,7 @@ def test_a_new_pixels_revision_is_another_job(
     from renderer.profiles import load_profile
     from server import batch
 
-    job = batch.BatchJob(
-        color=str(shot / "color_%04d.png"),
-        depth=str(shot / "depth_%04d.png"),
-        panel=str(tmp_path / "p_%04d.png"),
-    )
+    job = _image_job(shot, tmp_path / "p_%04d.png")
     profile = load_profile()
     before = batch._params_hash(job, profile, tmp_path)
     assert batch._params_hash(job, profile, tmp_path) == before
@@ -329,12 +325,7 @@ def test_the_pipeline_overlaps_its_stages_within_bounded_queues(
 
     monkeypatch.setattr(batch._Reader, "__call__", read)
     monkeypatch.setattr(batch._Writer, "__call__", write)
-    job = batch.BatchJob(
-        color=str(source / "color_%04d.png"),
-        depth=str(source / "depth_%04d.png"),
-        panel=str(tmp_path / "out" / "p_%04d.png"),
-        queue=queue,
-    )
+    job = _image_job(source, tmp_path / "out" / "p_%04d.png", queue=queue)
     summary = batch.run_batch(job, quiet=True, log=lambda message: None)
     assert len(summary.done) == frames and not summary.failed
     assert read_during_a_write[0], "decoding overlaps encoding"
@@ -465,6 +456,14 @@ def test_a_profile_from_profiles_dir(shot: Path, tmp_path: Path) -> None:
         tmp_path / "out/panel_%04d.png",
     )
     assert refused.returncode == 2 and "nope" in refused.stderr
+
+
+def _image_job(shot: Path, panel: Path, **fields: Any) -> Any:
+    """A batch job of a shot's colour and depth sequences into the panels ``panel`` names."""
+    from server import batch
+
+    color, depth = str(shot / "color_%04d.png"), str(shot / "depth_%04d.png")
+    return batch.BatchJob(color=color, depth=depth, panel=str(panel), **fields)
 
 
 def _set_format(stream: Any, width: int, height: int, pix_fmt: str) -> None:
@@ -1710,12 +1709,7 @@ def test_an_input_replaced_during_the_run_is_rendered_again_next_run(
         return loaded
 
     monkeypatch.setattr(batch._Reader, "__call__", read_then_replace)
-    job = batch.BatchJob(
-        color=str(source / "color_%04d.png"),
-        depth=str(source / "depth_%04d.png"),
-        panel=str(tmp_path / "out" / "p_%04d.png"),
-        frames=[1, 2, 3],
-    )
+    job = _image_job(source, tmp_path / "out" / "p_%04d.png", frames=[1, 2, 3])
     (tmp_path / "out").mkdir()
     first = batch.run_batch(job, quiet=True, log=lambda message: None)
     assert sorted(first.done) == [1, 2, 3]
@@ -2692,10 +2686,9 @@ def test_a_done_shot_on_read_only_storage_is_checked_and_nothing_written(
     from server import batch
     from server.options import RenderOptions
 
-    job = batch.BatchJob(
-        color=str(shot / "color_%04d.png"),
-        depth=str(shot / "depth_%04d.png"),
-        panel=str(tmp_path / "p_%04d.png"),
+    job = _image_job(
+        shot,
+        tmp_path / "p_%04d.png",
         frames=[1, 2],
         options=RenderOptions(profile=str(shot / "small.toml")),
     )
