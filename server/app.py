@@ -183,7 +183,7 @@ class CountRequests:
             # The request ends here, answered: nothing above it waits for its result.
             if started:
                 raise
-            response = error_response(503, "shutting_down", "the server is shutting down")
+            response = error_response("shutting_down", "the server is shutting down")
             status = response.status_code
             await response(scope, receive, observed)  # observed: its headers as every answer's
         except Exception as exc:  # mapped like every other error; never a bare 500 page
@@ -225,21 +225,17 @@ class BodyLimit:
             return
         # The body is left unread: the connection cannot carry another request.
         closing = {"Connection": "close"}
-        too_large = error_response(
-            413, "too_large", f"request body exceeds {self.limit} bytes", closing
-        )
+        too_large = error_response("too_large", f"request body exceeds {self.limit} bytes", closing)
         declared = dict(scope.get("headers") or []).get(b"content-length")
         if declared is not None and declared.isdigit() and int(declared) > self.limit:
             await too_large(scope, receive, send)
             return
         stalled = error_response(
-            408,
             "upload_stalled",
             f"no part of the request body came for {self.idle_s:g} s",
             closing,
         )
         too_slow = error_response(
-            408,
             "upload_too_slow",
             f"the request body was not whole after {self.total_s:g} s",
             closing,
@@ -259,12 +255,12 @@ class BodyLimit:
                     message = await receive()
             except TimeoutError:
                 refusal = too_slow if overall else stalled
-                raise ServiceError(408, "upload_stalled", "the request body stopped") from None
+                raise ServiceError("upload_stalled", "the request body stopped") from None
             body_done = message["type"] != "http.request" or not message.get("more_body")
             seen += len(message.get("body", b""))
             if seen > self.limit:
                 refusal = too_large
-                raise ServiceError(413, "too_large", f"request body exceeds {self.limit} bytes")
+                raise ServiceError("too_large", f"request body exceeds {self.limit} bytes")
             return message
 
         async def tracked(message: Message) -> None:
@@ -352,13 +348,13 @@ def _require_token(settings: ServerSettings, request: Request) -> None:
         supplied.encode(), settings.token.encode()
     ):
         raise ServiceError(
-            401, "unauthorized", "a valid bearer token is required", {"WWW-Authenticate": "Bearer"}
+            "unauthorized", "a valid bearer token is required", {"WWW-Authenticate": "Bearer"}
         )
 
 
 def _timed_out(timeout: float, since: float | None) -> ServiceError:
     what = "render" if since is None else "request (decoding and render)"
-    return ServiceError(503, "timeout", f"the {what} took longer than {timeout:g} s")
+    return ServiceError("timeout", f"the {what} took longer than {timeout:g} s")
 
 
 async def _await_job(
@@ -373,11 +369,11 @@ async def _await_job(
             done, _ = await asyncio.wait({waiting}, timeout=0.2)
             if done:
                 if future.cancelled():  # by the worker: the server is stopping
-                    raise ServiceError(503, "shutting_down", "the server is shutting down")
+                    raise ServiceError("shutting_down", "the server is shutting down")
                 return waiting.result()
             if await request.is_disconnected():
                 future.cancel()
-                raise ServiceError(499, "client_gone", "the client disconnected")
+                raise ServiceError("client_gone", "the client disconnected")
             if time.monotonic() > deadline:
                 future.cancel()
                 raise _timed_out(timeout, since)
@@ -537,7 +533,6 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
         except QueueFull:
             await _discard_body(request)
             raise ServiceError(  # closed: a large body may be left unread
-                503,
                 "queue_full",
                 "the render queue is full; retry shortly",
                 {"Connection": "close"},
@@ -559,7 +554,6 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
             raise OptionsError(f"output: {output!r} is not one of panel, atlas")
         if image_format in LOSSY_FORMATS:
             raise ServiceError(
-                400,
                 "lossy_format",
                 f"format: {image_format} is lossy; lossy coding destroys the subpixel "
                 "pattern of a panel image and the detail a weave needs from an atlas; "
@@ -692,20 +686,17 @@ def _check_render_size(
     width, height = profile.panel.width, profile.panel.height
     if width * height > max_pixels:
         raise ServiceError(
-            413,
             "too_large",
             f"profile {profile.name}: panel {width}x{height} exceeds the limit of "
             f"{max_pixels} pixels",
         )
     if grid is not None and grid[0] * grid[1] > max_pixels:
         raise ServiceError(
-            413,
             "too_large",
             f"grid: {grid[0]}x{grid[1]} exceeds the limit of {max_pixels} nodes",
         )
     if view_size is not None and views * view_size[0] * view_size[1] > max_pixels:
         raise ServiceError(
-            413,
             "too_large",
             f"view_size: {views} view{'s' if views != 1 else ''} of {view_size[0]}x{view_size[1]} "
             f"exceed{'s' if views == 1 else ''} the limit of "
@@ -745,14 +736,14 @@ def _json_object(raw: bytes, content_type: str) -> dict[str, Any]:
     if not (
         media_type == "application/json" or re.fullmatch(r"application/[\w.+-]+\+json", media_type)
     ):
-        raise ServiceError(422, "invalid_request", required)
+        raise ServiceError("invalid_request", required)
     try:
         body = loads_json(raw)  # as strict as a TOML file: no key twice
     except (ValueError, RecursionError) as exc:  # UnicodeDecodeError is a ValueError
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ServiceError(422, "invalid_request", f"body: not valid JSON ({reason})") from None
+        raise ServiceError("invalid_request", f"body: not valid JSON ({reason})") from None
     if not isinstance(body, dict):
-        raise ServiceError(422, "invalid_request", required)
+        raise ServiceError("invalid_request", required)
     return body
 
 
@@ -780,7 +771,7 @@ async def _profile_body(request: Request) -> bytes:
         body += chunk
         if len(body) > PROFILE_BODY_LIMIT:
             raise ServiceError(
-                413, "too_large", f"body: a profile is at most {PROFILE_BODY_LIMIT} bytes"
+                "too_large", f"body: a profile is at most {PROFILE_BODY_LIMIT} bytes"
             )
     return bytes(body)
 
@@ -790,10 +781,10 @@ def _refuse_new_name(name: str, profiles_dir: Path) -> None:
     or a case twin of one stored (409)."""
     word = command_word_problem(name)
     if word is not None:
-        raise ServiceError(400, "bad_name", f"profile: {word}; choose another name")
+        raise ServiceError("bad_name", f"profile: {word}; choose another name")
     problem = case_twin_problem(name, profiles_dir)
     if problem is not None:
-        raise ServiceError(409, "profile_exists", f"{name}: {problem}; choose another name")
+        raise ServiceError("profile_exists", f"{name}: {problem}; choose another name")
 
 
 def _no_query(request: Request) -> None:
@@ -806,7 +797,7 @@ def _profile_name(name: str) -> str:
     """A profile named by a client: a name, never a path on the server."""
     if not is_profile_name(name):
         raise ServiceError(
-            400, "bad_name", f"profile: {name!r} is not a profile name ({PROFILE_NAME_RULE})"
+            "bad_name", f"profile: {name!r} is not a profile name ({PROFILE_NAME_RULE})"
         )
     return name
 
@@ -814,7 +805,7 @@ def _profile_name(name: str) -> str:
 async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]]:
     content_type = request.headers.get("content-type", "")
     if content_type.split(";")[0].strip().lower() != "multipart/form-data":  # any case (RFC 9110)
-        raise ServiceError(415, "unsupported_media_type", "send multipart/form-data")
+        raise ServiceError("unsupported_media_type", "send multipart/form-data")
     # The parser takes a body that stops before its closing delimiter for one with
     # fewer fields: watch for the delimiter as the body streams by (an epilogue
     # may follow it; it cannot occur inside a part).
@@ -838,15 +829,15 @@ async def _read_form(request: Request) -> tuple[dict[str, bytes], dict[str, str]
             max_files=len(INPUT_FIELDS), max_fields=64
         )
     except MultiPartException as exc:  # outside an app: the parser's own error
-        raise ServiceError(400, "bad_request", f"malformed multipart body: {exc.message}") from None
+        raise ServiceError("bad_request", f"malformed multipart body: {exc.message}") from None
     except StarletteHTTPException as exc:  # in an app, Starlette hands it over as a 400
         if exc.status_code != 400:
             raise
-        raise ServiceError(400, "bad_request", f"malformed multipart body: {exc.detail}") from None
+        raise ServiceError("bad_request", f"malformed multipart body: {exc.detail}") from None
     if not closed:
         await form.close()
         raise ServiceError(
-            400, "bad_request", "malformed multipart body: cut short (no closing boundary)"
+            "bad_request", "malformed multipart body: cut short (no closing boundary)"
         )
     files: dict[str, bytes] = {}
     fields: dict[str, str] = {}
@@ -970,12 +961,10 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         _profile_name(name)
         body = _json_object(await _profile_body(request), request.headers.get("content-type", ""))
         if is_shipped(name):
-            raise ServiceError(
-                409, "shipped_profile", f"{name}: shipped profiles cannot be overwritten"
-            )
+            raise ServiceError("shipped_profile", f"{name}: shipped profiles cannot be overwritten")
         if body.get("name", name) != name:
             raise ServiceError(
-                422, "invalid_profile", f"name: {body['name']!r} differs from the URL's {name!r}"
+                "invalid_profile", f"name: {body['name']!r} differs from the URL's {name!r}"
             )
         body.pop("source", None)
         check_sets_something(body, f"profile {name}")  # a ProfileError: 422 invalid_profile
@@ -1021,16 +1010,13 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
             _whole_number("views", request.query_params["views"])
         _profile_name(name)
         if is_shipped(name):
-            raise ServiceError(
-                409, "shipped_profile", f"{name}: shipped profiles cannot be overwritten"
-            )
+            raise ServiceError("shipped_profile", f"{name}: shipped profiles cannot be overwritten")
         raw = await _profile_body(request)
         if not raw.strip():
-            raise ServiceError(422, "invalid_request", "body: a JSON object is required")
+            raise ServiceError("invalid_request", "body: a JSON object is required")
         content_type = request.headers.get("content-type", "").lower()
         if content_type.startswith("multipart/"):
             raise ServiceError(
-                422,
                 "invalid_request",
                 "body: send the visual.json file as it is (curl --data-binary @visual.json), "
                 "not as a form upload (-F)",
@@ -1038,7 +1024,7 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
         try:
             text = raw.decode("utf-8-sig")  # a BOM, as Windows editors write
         except UnicodeDecodeError:
-            raise ServiceError(422, "invalid_request", "body: not UTF-8 text") from None
+            raise ServiceError("invalid_request", "body: not UTF-8 text") from None
         calibration = parse_visual_json(text, "visual.json")
         profile = profile_from_calibration(calibration, name, views)
         _check_render_size(profile, settings.max_panel_pixels)
@@ -1048,7 +1034,6 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
             existed = target.exists()
             if existed and not replace:
                 raise ServiceError(
-                    409,
                     "profile_exists",
                     f"{name}: a user profile of that name exists; ?replace=true",
                 )
@@ -1065,11 +1050,9 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
     def delete_profile(name: str) -> Response:
         _profile_name(name)
         if is_shipped(name):
-            raise ServiceError(
-                409, "shipped_profile", f"{name}: shipped profiles cannot be deleted"
-            )
+            raise ServiceError("shipped_profile", f"{name}: shipped profiles cannot be deleted")
         target = settings.profiles_dir / f"{name}.toml"
-        gone = ServiceError(404, "profile_not_found", f"no user profile {name!r}")
+        gone = ServiceError("profile_not_found", f"no user profile {name!r}")
         if not target.is_file():
             raise gone
         try:
@@ -1090,7 +1073,6 @@ def _profiles_router(settings: ServerSettings) -> APIRouter:
             if isinstance(exc, InputError):
                 reason = str(exc).rsplit(": ", 1)[-1]
             raise ServiceError(
-                500,
                 "profile_storage",
                 f"cannot store profile {profile.name} in the server's profile folder: {reason}",
             ) from None
@@ -1129,9 +1111,7 @@ def _patterns_router(settings: ServerSettings, worker: RenderWorker) -> APIRoute
         """``views``: the number of views the pattern is woven for (as ``--views``;
         default the profile's); notes, as the CLI's, in ``X-Lentimux-Notes``."""
         if kind not in PATTERNS:
-            raise ServiceError(
-                404, "not_found", f"no pattern {kind!r} (one of {', '.join(PATTERNS)})"
-            )
+            raise ServiceError("not_found", f"no pattern {kind!r} (one of {', '.join(PATTERNS)})")
         _check_query(request, {"profile", "view", "views"})
         for name in ("view", "views"):  # read as --view reads it: 3.0 is no view
             if name in request.query_params:
@@ -1185,9 +1165,9 @@ def _ops_router(worker: RenderWorker, metrics: Metrics) -> APIRouter:
     @router.get("/readyz", summary="The GL context is up and the queue has room")
     async def readyz() -> Response:
         if not worker.alive:
-            return error_response(503, "not_ready", "the render worker is not running")
+            return error_response("not_ready", "the render worker is not running")
         if worker.saturated:
-            return error_response(503, "queue_full", "the render queue is full")
+            return error_response("queue_full", "the render queue is full")
         return JSONResponse({"status": "ready", "gl_renderer": worker.gl_renderer})
 
     # HEAD as well (load balancers and probes often ask with it): the same status,

@@ -47,36 +47,75 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
 shape, ``{"detail": [...]}``, is never sent: install_error_handlers answers instead)."""
 
 
-class ServiceError(Exception):
-    """An error raised by the HTTP layer itself, with its status and code."""
+STATUS: dict[str, int] = {
+    # The request as sent
+    "bad_input": 400,  # an image or file that cannot be used (InputError)
+    "bad_request": 400,  # not HTTP or multipart as it should be
+    "bad_name": 400,  # a profile name that is no name
+    "lossy_format": 400,
+    "unauthorized": 401,
+    "forbidden": 403,
+    "not_found": 404,
+    "profile_not_found": 404,
+    "method_not_allowed": 405,
+    "upload_stalled": 408,
+    "upload_too_slow": 408,
+    "profile_exists": 409,
+    "shipped_profile": 409,
+    "too_large": 413,
+    "unsupported_media_type": 415,
+    "invalid_option": 422,
+    "invalid_profile": 422,
+    "invalid_request": 422,
+    "client_gone": 499,  # no one hears it: counted under it
+    # The server
+    "internal": 500,
+    "profile_storage": 500,
+    "render_failed": 500,
+    "shader_failed": 500,
+    "gpu_unavailable": 503,
+    "not_ready": 503,
+    "queue_full": 503,
+    "shutting_down": 503,
+    "timeout": 503,
+}
+"""Every error code the service answers with, and its HTTP status: the one table."""
 
-    def __init__(self, status: int, code: str, detail: str, headers: dict[str, str] | None = None):
+
+class ServiceError(Exception):
+    """An error raised by the HTTP layer itself, by its code (its status from STATUS)."""
+
+    def __init__(self, code: str, detail: str, headers: dict[str, str] | None = None):
         super().__init__(detail)
-        self.status, self.code, self.detail, self.headers = status, code, detail, headers
+        self.status, self.code, self.detail, self.headers = STATUS[code], code, detail, headers
 
 
 # Most specific first: the first matching row wins.
-ERROR_TABLE: list[tuple[type[BaseException], int, str]] = [
-    (UnknownProfileError, 404, "profile_not_found"),
-    (OptionsError, 422, "invalid_option"),
-    (ProfileError, 422, "invalid_profile"),
-    (InputError, 400, "bad_input"),
-    (QueueFull, 503, "queue_full"),
+ERROR_TABLE: list[tuple[type[BaseException], str]] = [
+    (UnknownProfileError, "profile_not_found"),
+    (OptionsError, "invalid_option"),
+    (ProfileError, "invalid_profile"),
+    (InputError, "bad_input"),
+    (QueueFull, "queue_full"),
     # A shader that does not compile stays broken: no Retry-After, unlike GPU trouble.
-    (ShaderError, 500, "shader_failed"),
-    (GPUError, 503, "gpu_unavailable"),
-    (LentimuxError, 500, "render_failed"),
+    (ShaderError, "shader_failed"),
+    (GPUError, "gpu_unavailable"),
+    (LentimuxError, "render_failed"),
 ]
 _RETRY = {"queue_full": "1", "gpu_unavailable": "5", "timeout": "1", "shutting_down": "5"}
 _HTTP_CODES = {
-    400: "bad_request",
-    401: "unauthorized",
-    403: "forbidden",
-    404: "not_found",
-    405: "method_not_allowed",
-    413: "too_large",
-    415: "unsupported_media_type",
+    STATUS[code]: code
+    for code in (
+        "bad_request",
+        "unauthorized",
+        "forbidden",
+        "not_found",
+        "method_not_allowed",
+        "too_large",
+        "unsupported_media_type",
+    )
 }
+"""Starlette's own answers (a route or method that is not there), by status."""
 
 
 MAX_DETAIL_CHARS = 2000
@@ -84,8 +123,11 @@ MAX_DETAIL_CHARS = 2000
 
 
 def error_response(
-    status: int, code: str, detail: str, headers: dict[str, str] | None = None
+    code: str, detail: str, headers: dict[str, str] | None = None, status: int | None = None
 ) -> JSONResponse:
+    """The answer for ``code`` (its status from STATUS, unless one of Starlette's own
+    is given), its body ``{"error": code, "detail": detail}``."""
+    status = STATUS[code] if status is None else status
     headers = dict(headers or {})
     if code in _RETRY:
         headers.setdefault("Retry-After", _RETRY[code])
@@ -101,15 +143,15 @@ def response_for(exc: BaseException) -> JSONResponse:
     if isinstance(exc, ServiceError):
         if exc.status == 500:  # the server's own trouble (its profile folder): the operator's
             log.error("%s: %s", exc.code, exc.detail)
-        return error_response(exc.status, exc.code, exc.detail, exc.headers)
-    for kind, status, code in ERROR_TABLE:
+        return error_response(exc.code, exc.detail, exc.headers)
+    for kind, code in ERROR_TABLE:
         if isinstance(exc, kind):
-            if status == 500:  # a fault of the installation or the renderer, not the request's
+            if STATUS[code] == 500:  # the installation's or the renderer's fault
                 log.error("%s: %s", code, exc, exc_info=exc)
-            return error_response(status, code, flags_as_fields(str(exc) or code))
+            return error_response(code, flags_as_fields(str(exc) or code))
     # A bug: the client learns only that; the traceback goes to the server's log.
     log.error("internal error answering a request", exc_info=exc)
-    return error_response(500, "internal", "internal error")
+    return error_response("internal", "internal error")
 
 
 def _methods_of(request: Request) -> list[str]:
@@ -151,7 +193,7 @@ def install_error_handlers(app: FastAPI) -> None:
             field = ".".join(str(part) for part in location) or "request"
             problems.append(f"{field}: {item.get('msg', 'invalid')}")
         code = "invalid_option" if all_query else "invalid_request"
-        return error_response(422, code, "; ".join(problems))
+        return error_response(code, "; ".join(problems))
 
     async def handle_http(request: Request, exc: Exception) -> JSONResponse:
         assert isinstance(exc, StarletteHTTPException)
@@ -159,7 +201,7 @@ def install_error_handlers(app: FastAPI) -> None:
         headers = dict(exc.headers or {})
         if exc.status_code == 405:
             headers["Allow"] = ", ".join(_methods_of(request))
-        return error_response(exc.status_code, code, str(exc.detail), headers)
+        return error_response(code, str(exc.detail), headers, status=exc.status_code)
 
     app.add_exception_handler(ServiceError, handle_known)
     app.add_exception_handler(LentimuxError, handle_known)

@@ -50,7 +50,7 @@ def sniff(data: bytes, field: str) -> str:
     if data[:2] in _PFM and data[2:3].isspace():
         return ".pfm"
     raise ServiceError(
-        415, "unsupported_media_type", f"{field}: not a PNG, TIFF, JPEG, EXR, WebP or PFM image"
+        "unsupported_media_type", f"{field}: not a PNG, TIFF, JPEG, EXR, WebP or PFM image"
     )
 
 
@@ -83,7 +83,7 @@ class DecodeBudget:
             left = None if deadline is None else max(deadline - time.monotonic(), 0.0)
             if not self._changed.wait_for(lambda: self.free >= pixels, timeout=left):
                 raise ServiceError(
-                    503, "timeout", "the request's time ran out waiting to decode its images"
+                    "timeout", "the request's time ran out waiting to decode its images"
                 )
             self.free -= pixels
         try:
@@ -102,7 +102,6 @@ def _stage(directory: Path, field: str, data: bytes, max_pixels: int) -> tuple[P
     declared = _png_size(data) if extension == ".png" else None
     if declared is not None and declared[0] * declared[1] > max_pixels:
         raise ServiceError(
-            413,
             "too_large",
             f"{field}: {declared[0]}x{declared[1]} exceeds the limit of {max_pixels} pixels",
         )
@@ -116,7 +115,7 @@ def _stage(directory: Path, field: str, data: bytes, max_pixels: int) -> tuple[P
         raise InputError(f"{field}: cannot read image header ({detail})") from None
     if width * height > max_pixels:
         raise ServiceError(
-            413, "too_large", f"{field}: {width}x{height} exceeds the limit of {max_pixels} pixels"
+            "too_large", f"{field}: {width}x{height} exceeds the limit of {max_pixels} pixels"
         )
     return path, width * height
 
