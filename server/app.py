@@ -570,7 +570,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
                     f"{name}: unknown setting{did_you_mean(name, form_fields)}" for name in unknown
                 )
             )
-        for name in ("quilt", "grid", "view_size"):
+        for name in PAIRS:
             if name in fields:
                 fields[name] = _pair(name, fields[name])  # type: ignore[assignment]
         for name in WHOLE_NUMBER_OPTIONS & fields.keys():

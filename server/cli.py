@@ -1076,7 +1076,7 @@ def _read_job_file(path: Path) -> dict[str, object]:
     from renderer.io import READ_EXTENSIONS
     from renderer.profiles import read_toml
     from server.batch import JOB_PATH_KEYS, JobSettings
-    from server.options import RenderOptions, option_named
+    from server.options import PAIR_PARTS, RenderOptions, option_named
     from server.sequences import is_video
 
     if path.suffix.lower() in READ_EXTENSIONS or is_video(str(path)):
@@ -1104,7 +1104,7 @@ def _read_job_file(path: Path) -> dict[str, object]:
             for key in unknown
         ]
         raise InputError(f"{path}: unknown setting(s) {', '.join(told)}")
-    for key in ("grid", "quilt", "view_size"):
+    for key in PAIR_PARTS:  # the options that are pairs: "5x9" or [5, 9] in a file
         value = settings.get(key)
         if isinstance(value, str):
             try:
