@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import secrets
 from collections.abc import Sequence
 from pathlib import Path
@@ -704,8 +705,21 @@ def write_image(
     return write_images([(path, image, bit_depth, srgb)])[0]
 
 
-TEMPORARY_NAME_EXTRA = 14
+TEMPORARY_HEX_DIGITS = 12
+TEMPORARY_NAME_EXTRA = 2 + TEMPORARY_HEX_DIGITS
 """Bytes a temporary file's name adds to its final one: ``.<stem>.<12 hex><suffix>``."""
+
+
+def temporary_path(final: Path) -> Path:
+    """Where a file that will be ``final`` is written first, beside it: hidden, its name
+    ``.<stem>.<12 hex digits><suffix>`` (temporary_name_pattern finds such leftovers)."""
+    token = secrets.token_hex(TEMPORARY_HEX_DIGITS // 2)
+    return final.with_name(f".{final.stem}.{token}{final.suffix}")
+
+
+def temporary_name_pattern(stem_regex: str, suffix: str) -> re.Pattern[str]:
+    """The names temporary_path gives for final names of ``stem_regex`` and ``suffix``."""
+    return re.compile(rf"\.{stem_regex}\.[0-9a-f]{{{TEMPORARY_HEX_DIGITS}}}{re.escape(suffix)}")
 
 
 def check_name_fits(path: str | os.PathLike[str]) -> None:
@@ -779,7 +793,7 @@ def _write_temporary(final: Path, image: np.ndarray, bit_depth: int | None) -> t
         raise InputError(f"{final}: directory {directory} does not exist")
     if final.is_dir():
         raise InputError(f"{final}: is a directory")
-    tmp = directory / f".{final.stem}.{secrets.token_hex(6)}{final.suffix}"
+    tmp = temporary_path(final)
     try:
         _oiio_write(tmp, final, pixels, sample)
         _fsync(tmp)

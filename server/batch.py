@@ -1456,13 +1456,13 @@ def _remove_stale_temporaries(job: BatchJob) -> None:
     for pattern in (job.panel, job.atlas):
         if pattern is None:
             continue
-        # io.write_image's temporaries: ".<output stem>.<12 hex digits><suffix>";
-        # only those of names this pattern makes, nothing else in the folder.
+        # io.temporary_path's names (images and videos alike), of names this pattern
+        # makes only: nothing else in the folder.
         path = Path(pattern)
         suffix = path.suffix
         stem = path.name[: -len(suffix)] if suffix else path.name
         stem_pattern = re.escape(stem) if is_video(pattern) else names_regex(stem)
-        temporary = re.compile(rf"\.{stem_pattern}\.[0-9a-f]{{12}}{re.escape(suffix)}")
+        temporary = io.temporary_name_pattern(stem_pattern, suffix)
         for leftover in path.parent.glob(f".*{suffix}"):
             if temporary.fullmatch(leftover.name):
                 leftover.unlink(missing_ok=True)

@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
-import secrets
 from collections.abc import Iterator
 from fractions import Fraction
 from pathlib import Path
@@ -27,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from renderer import io
 from renderer.errors import InputError
 
 DEFAULT_RATE = Fraction(24, 1)
@@ -334,7 +334,7 @@ class LosslessVideoWriter:
         import av
 
         self.path = path
-        self._temporary = path.with_name(f".{path.stem}.{secrets.token_hex(6)}{path.suffix}")
+        self._temporary = io.temporary_path(path)
         try:
             # Bit-exact: no date or random segment id, so that the same frames make the
             # same file, run after run (an archive's checksums, a rerun that confirms one).
