@@ -717,8 +717,10 @@ def _named_profile(settings: ServerSettings, name: str) -> Profile:
     """The profile a client named: by name only, never a path on the server, its
     errors naming the file but not the folder the server keeps it in."""
     _profile_name(name)
-    path = available_profiles(settings.profiles_dir).get(name)
-    problem = _link_out_problem(settings, path) if path is not None else None
+    # The user file of that name, where there is one and no shipped profile wins over it:
+    # looked at alone, not found by listing the folder, on every render.
+    path = settings.profiles_dir / f"{name}.toml"
+    problem = None if is_shipped(name) else _link_out_problem(settings, path)
     if problem is not None:
         raise ProfileError(problem)
     try:

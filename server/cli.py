@@ -225,16 +225,19 @@ def _as_flags(message: str) -> str:
     return "; ".join(flagged)
 
 
-def _views_for(views: int | None, profile) -> int:  # noqa: ANN001 - Profile
+def _checked_views(views: int) -> int:
     """``--views`` of pattern, simulate, sample and profiles import, checked as render
-    checks it; the profile's count without it."""
+    checks it."""
     from renderer.views import MAX_VIEWS
 
-    if views is None:
-        return profile.views.count
     if not 1 <= views <= MAX_VIEWS:
         raise InputError(f"--views: {views} is out of range 1..{MAX_VIEWS}")
     return views
+
+
+def _views_for(views: int | None, profile) -> int:  # noqa: ANN001 - Profile
+    """``--views`` checked, or the profile's count without it."""
+    return profile.views.count if views is None else _checked_views(views)
 
 
 def _count(number: int, noun: str) -> str:
@@ -874,7 +877,7 @@ def _import_visual_json(args: argparse.Namespace) -> int:
     from renderer.profiles import PROFILE_NAME_RULE, is_profile_name
 
     if args.views is not None:
-        _views_for(args.views, None)  # 1..128, named as the flag, before the file is read
+        _checked_views(args.views)  # named as the flag, before the file is read
     calibration = load_visual_json(args.file)
     serial = (calibration.serial or args.file.stem).lower()
     name = args.name_as or (serial if serial.startswith("lkg") else f"lkg-{serial}")
