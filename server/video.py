@@ -3,7 +3,9 @@
 Input: one stream whose frames hold the image on the left and the depth
 (grey, white = near) on the right, as ``--packed`` image frames do. Frames
 are numbered from 1 in presentation order (as a player shows them), matched
-to the decoder's pictures by their times, and read sequentially.
+to the decoder's pictures by their times, and read sequentially; a frame far
+ahead of the decoding is reached by seeking to its key frame (a resumed run,
+or ``--frames 5000-5100``, decodes no frame it passes over).
 
 Output: FFV1 in Matroska, lossless RGB, 8 bits a channel or 16 (as its first
 frame is), written as archives of FFV1 are (RFC 9043): version 3, every frame
@@ -16,10 +18,12 @@ frame by frame the way a numbered sequence can).
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import functools
+import itertools
 import os
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
@@ -35,6 +39,12 @@ SRGB_PRIMARIES, SRGB_TRANSFER, RGB_MATRIX, FULL_RANGE = 1, 13, 0, 2
 HDR_TRANSFERS = {16: "PQ (SMPTE 2084)", 18: "HLG (ARIB STD-B67)"}
 FFV1_OPTIONS = {"level": "3", "slicecrc": "1", "g": "1"}
 """Version 3 (slices, each with its CRC), and a key frame every frame."""
+SEEK_PAST_FRAMES = 24
+"""A reader seeks when the key frame a frame is decoded from lies more than this many
+frames past the decoding: decoding a second of video costs more than a seek and the
+check of where it landed, and a short step (``--frames 1-240:2``) decodes on."""
+SEEK_TRIES = 3
+"""Key frames tried, back from the one a frame needs, before reading from the start."""
 
 
 def holds_deep_color(video_format: Any) -> bool:
@@ -96,16 +106,22 @@ class PackedVideoReader:
             self._container.close()
             raise
         self._spoiled: dict[int, str] = {}  # frame number -> why its picture is wrong
-        self._pictures = self._decoded()
+        self._times = sorted(self._frame_of)  # frame n's presentation time: [n - 1]
+        self.packets_decoded = 0  # packets sent to the decoder (a reader that seeks sends fewer)
+        self._fed_key: int | None = None  # time of the last key packet sent to the decoder
+        self._fed_latest: int | None = None  # the latest time sent to the decoder
+        self._seekable = True  # until a seek lands where it should not
+        self._pictures = self._decoded(self._container.demux(self._stream))
         self._position = 0
         self._ahead: tuple[int, Any, str | None] | None = None  # a picture past the one asked
 
     def _index(self) -> dict[int, int]:
         """Presentation time -> frame number (1-based), from the stream's packets."""
         stat = self.path.stat()  # the file as it is now: a changed file is indexed anew
-        shown, self._hidden = _packet_times(
+        shown, self._hidden, keys = _packet_times(
             str(self.path), stat.st_size, stat.st_mtime_ns, self._stream.index
         )
+        self._key_times = sorted(keys)
         times = list(shown)
         if self._counted:  # by their order (see __init__)
             times = list(range(len(times)))
@@ -164,7 +180,9 @@ class PackedVideoReader:
             return None
         return round(seconds * float(self.rate))
 
-    def _decoded(self) -> Iterator[tuple[int, Any, str | None]]:
+    def _decoded(
+        self, packets: Iterator[Any], landed: int | None = None
+    ) -> Generator[tuple[int, Any, str | None], None, None]:
         """(frame number, picture, why it is wrong or None), in the decoder's order.
 
         A packet the decoder refuses, or one it logs damage for (FFV1's slice CRCs,
@@ -173,6 +191,10 @@ class PackedVideoReader:
         are predicted from it; and the pictures shown before that key frame but
         decoded after it (an open GOP's leading pictures). A picture is judged by its
         own packet, whenever the decoder gives it back.
+
+        ``landed``: the time of the key frame a seek landed on. Its leading pictures
+        refer to pictures before it, which were not decoded: they fail alone (no
+        frame after them is predicted from them, and none of them was asked for).
         """
         import av
 
@@ -180,13 +202,17 @@ class PackedVideoReader:
         damage_before_key: str | None = None  # for a key frame's leading pictures
         key_time: int | None = None
         decoded = 0  # packets sent, for a stream numbered by counting
-        for packet in self._container.demux(self._stream):
+        for packet in packets:
             if not packet.size:
                 continue  # the demuxer's end marker: flushed below
             time = _time_of(packet)
             decoded += 0 if packet.is_discard else 1
+            self.packets_decoded += 1
             if packet.is_keyframe:
                 damage_before_key, damage, key_time = damage, None, time
+                self._fed_key = time
+            if time is not None and (self._fed_latest is None or time > self._fed_latest):
+                self._fed_latest = time
             with _decoder_errors() as errors:
                 try:
                     pictures = list(self._stream.decode(packet))
@@ -197,10 +223,16 @@ class PackedVideoReader:
             frame = decoded if self._counted else self._frame_of.get(time)  # type: ignore[arg-type]
             if refused is not None and self._counted:
                 self._output_count += 1  # its place, as it gives back no picture
+            why = None
             if refused is not None:
-                damage = f"frame {frame} does not decode ({refused})"
+                why = f"frame {frame} does not decode ({refused})"
             elif told:
-                damage = f"frame {frame} is damaged ({told[0].strip()})"
+                why = f"frame {frame} is damaged ({told[0].strip()})"
+            unreferenced = landed is not None and time is not None and time < landed
+            if why is not None and unreferenced:
+                self._spoiled[frame] = why  # type: ignore[index]
+            elif why is not None:
+                damage = why
             leading = key_time is not None and time is not None and time < key_time
             own = (damage_before_key or damage) if leading else damage
             if own is not None and frame is not None and not packet.is_discard:
@@ -239,6 +271,7 @@ class PackedVideoReader:
         self._position = frame
         if frame > len(self._frame_of):
             raise InputError(f"{self.path}: has no frame {frame}")
+        self._seek_towards(frame)
         while True:
             found = self._ahead if self._ahead is not None else next(self._pictures, None)
             self._ahead = None
@@ -263,6 +296,64 @@ class PackedVideoReader:
                 )
             return np.asarray(picture.to_ndarray(format=self._rgb))
 
+    def _seek_towards(self, frame: int) -> None:
+        """Seek to the key frame that ``frame`` is decoded from, when decoding has not
+        reached it and it lies more than SEEK_PAST_FRAMES frames ahead; else decode on.
+
+        Where a seek lands is checked (the first key packet from there must be at or
+        before the frame): a container that keeps landing past it, or cannot seek,
+        is read again from its start, as a reader that never seeks reads it, and is
+        not sought in again.
+        """
+        if self._counted or not self._seekable:
+            return  # AVI: frames are counted from the start (see __init__)
+        wanted = self._times[frame - 1]
+        at = bisect.bisect_right(self._key_times, wanted) - 1
+        if at < 0:
+            return  # no key frame before it: decoding on is the only way there
+        key = self._key_times[at]
+        if self._fed_key is not None and key <= self._fed_key:
+            return  # the decoder is past that key frame already
+        # Frame numbers: the key frame's, and that of the latest picture sent to decode.
+        decoding = (
+            0 if self._fed_latest is None else bisect.bisect_right(self._times, self._fed_latest)
+        )
+        if bisect.bisect_right(self._times, key) - decoding <= SEEK_PAST_FRAMES:
+            return
+        import av
+
+        self._pictures.close()
+        self._spoiled.clear()
+        self._ahead = None
+        # A container may land past its target (MPEG-TS seeks by decoding times, in
+        # front of which a key frame's own packet lies): packets up to the first key
+        # frame are passed over, and a key frame past the frame asked for is a miss,
+        # tried again from the key frame before.
+        for target in reversed(self._key_times[max(0, at - SEEK_TRIES + 1) : at + 1]):
+            try:
+                self._container.seek(target, stream=self._stream, backward=True)
+                packets = self._container.demux(self._stream)
+                first = next(
+                    (packet for packet in packets if packet.size and packet.is_keyframe), None
+                )
+            except av.FFmpegError:
+                break
+            landed = _time_of(first) if first is not None else None
+            if first is not None and landed is not None and landed <= wanted:
+                self._fed_key = self._fed_latest = None
+                self._pictures = self._decoded(itertools.chain([first], packets), landed)
+                return
+        self._seekable = False
+        index = self._stream.index
+        self._container.close()
+        try:
+            self._container = av.open(str(self.path))
+        except (av.FFmpegError, OSError) as exc:
+            raise InputError(f"{self.path}: cannot read video ({exc})") from None
+        self._stream = next(s for s in self._container.streams.video if s.index == index)
+        self._fed_key = self._fed_latest = None
+        self._pictures = self._decoded(self._container.demux(self._stream))
+
     def close(self) -> None:
         self._container.close()
 
@@ -270,17 +361,23 @@ class PackedVideoReader:
 @functools.lru_cache(maxsize=4)
 def _packet_times(
     path: str, size: int, mtime_ns: int, stream_index: int
-) -> tuple[tuple[int | None, ...], int]:
-    """The times of the pictures a stream's packets hold, in file order, and how many
-    packets an edit list hides (a cut's, decoded and not shown). One read of the whole
-    file, kept for the next reader of the file as it is (its size and modification
-    time are part of the key): a batch counts the frames, then reads them."""
+) -> tuple[tuple[int | None, ...], int, tuple[int, ...]]:
+    """The times of the pictures a stream's packets hold, in file order; how many
+    packets an edit list hides (a cut's, decoded and not shown); and the times of its
+    key frames, to seek to. One read of the whole file, kept for the next reader of
+    the file as it is (its size and modification time are part of the key): a batch
+    counts the frames, then reads them."""
     import av
 
     with av.open(path) as probe:
         sized = [packet for packet in probe.demux(probe.streams[stream_index]) if packet.size]
-    shown = tuple(_time_of(packet) for packet in sized if not packet.is_discard)
-    return shown, len(sized) - len(shown)
+    shown = [packet for packet in sized if not packet.is_discard]
+    keys = (_time_of(packet) for packet in shown if packet.is_keyframe)
+    return (
+        tuple(_time_of(packet) for packet in shown),
+        len(sized) - len(shown),
+        tuple(time for time in keys if time is not None),
+    )
 
 
 def _time_of(item: Any) -> int | None:

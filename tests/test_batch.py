@@ -2330,6 +2330,146 @@ def test_a_lost_packet_of_a_video_with_b_frames_fails_its_own_frames(tmp_path: P
     assert outcome == expected
 
 
+def _long_h264(video: Path, frames: int, key_every: int) -> Path:
+    """``frames`` frames of H.264 with B-frames (as _numbered_h264), 64x32 2D+Z, each
+    frame's number n in its colour half: grey 10 (n % 25) on the left, 10 (n // 25)
+    on the right (read back by _frame_number)."""
+    import av
+
+    options = {"g": str(key_every), "bf": "3", "keyint_min": "1", "sc_threshold": "0", "qp": "10"}
+    with av.open(str(video), "w") as container:
+        stream = container.add_stream("libx264", rate=24, options=options)
+        _set_format(stream, 64, 32, "yuv420p")
+        for number in range(1, frames + 1):
+            packed = np.full((32, 64, 3), 128, np.uint8)
+            packed[:, :16] = 10 * (number % 25)
+            packed[:, 16:32] = 10 * (number // 25)
+            container.mux(stream.encode(av.VideoFrame.from_ndarray(packed, format="rgb24")))
+        container.mux(stream.encode())
+    return video
+
+
+def _frame_number(packed: np.ndarray) -> int:
+    units, tens = (round(float(packed[4:28, a : a + 12].mean()) / 10) for a in (2, 18))
+    return units + 25 * tens
+
+
+@pytest.mark.parametrize("name", ["in.mp4", "in.mkv", "in.ts"])
+def test_a_frame_far_into_a_video_is_reached_by_seeking_to_its_key_frame(
+    tmp_path: Path, name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A resumed run, or --frames 90-120, decodes from the key frame before its first
+    frame, not from the start, and gets the pictures that a reading from the start
+    gets; MPEG-TS, which lands past the key frame it seeks, included. A container
+    whose seeks all land wrong is read from its start."""
+    import server.video
+    from server.video import PackedVideoReader
+
+    video = _long_h264(tmp_path / name, 120, key_every=12)
+    asked = [3, 50, 51, 90, 118, 120]
+
+    def read() -> tuple[list[np.ndarray], int]:
+        reader = PackedVideoReader(video)
+        try:
+            return [reader.read(number) for number in asked], reader.packets_decoded
+        finally:
+            reader.close()
+
+    sought, sought_packets = read()
+    with monkeypatch.context() as never:
+        never.setattr(server.video, "SEEK_PAST_FRAMES", 10**9)
+        whole, whole_packets = read()
+    with monkeypatch.context() as missing:
+        missing.setattr(server.video, "SEEK_TRIES", 0)  # as if every seek landed past
+        again, again_packets = read()
+    assert [_frame_number(picture) for picture in whole] == asked
+    for reading in (sought, again):
+        for got, want in zip(reading, whole, strict=True):
+            np.testing.assert_array_equal(got, want)
+    assert whole_packets == 120
+    assert sought_packets < 60  # three key frames' stretches, and 3's
+    assert again_packets > 120  # the start again, after frame 3's
+
+
+def test_damage_past_a_seek_fails_its_frames_and_damage_passed_over_none(tmp_path: Path) -> None:
+    """After a seek, a lost packet fails its frame and those predicted from it, as
+    from the start; a lost packet the seek passed over fails nothing."""
+    import av
+
+    from server.video import PackedVideoReader
+
+    video = _long_h264(tmp_path / "in.mp4", 120, key_every=12)
+    with av.open(str(video)) as container:
+        packets = [p for p in container.demux(video=0) if p.size]
+        times = sorted(p.pts for p in packets)
+        order = [(times.index(p.pts) + 1, p.is_keyframe) for p in packets]
+        positions = [p.pos for p in packets]
+    keys = sorted(frame for frame, key in order if key)
+    target = max(key for key in keys if key < 100)  # the key frame frame 100 is decoded from
+    # Lost: a packet of the frame before the stretch read (passed over), and one after
+    # the target key frame whose next packet is shown before it (as in the B-frame test).
+    passed_over = next(k for k, (frame, _) in enumerate(order) if frame == 30)
+    at = next(
+        k
+        for k in range(len(order) - 1)
+        if order[k][0] > target and not order[k][1] and order[k + 1][0] < order[k][0]
+    )
+    lost = order[at][0]
+    predicted = []
+    for frame, key in order[at + 1 :]:
+        if key:
+            break
+        predicted.append(frame)
+    assert predicted and min(predicted) < lost
+    data = bytearray(video.read_bytes())
+    for k in (passed_over, at):
+        data[positions[k] : positions[k] + 4] = (0x7FFFFFFF).to_bytes(4, "big")
+    video.write_bytes(bytes(data))
+    reader = PackedVideoReader(video)
+    outcome = {}
+    for number in [3, *range(target, 121)]:
+        try:
+            got = _frame_number(reader.read(number))
+            outcome[number] = "ok" if got == number else f"frame {got}"
+        except InputError as exc:
+            told = str(exc)
+            outcome[number] = "predicted" if "predicted from a damaged one" in told else told
+    reader.close()
+    assert reader.packets_decoded < 60  # it did seek
+    assert outcome.pop(lost).startswith(f"{video}: frame {lost} does not decode ("), outcome
+    expected = {n: "predicted" if n in predicted else "ok" for n in outcome}
+    assert outcome == expected
+
+
+def test_a_run_from_far_into_a_video_renders_what_a_whole_run_does(
+    shot: Path, tmp_path: Path
+) -> None:
+    video = _long_h264(tmp_path / "in.mp4", 72, key_every=12)
+    for folder, frames in (("part", "60-72"), ("whole", "1-72")):
+        (tmp_path / folder).mkdir()
+        done = lentimux(
+            "batch",
+            "--packed",
+            video,
+            "-o",
+            tmp_path / folder / "p_%04d.png",
+            "--profile",
+            shot / "small.toml",
+            "--frames",
+            frames,
+            "--quiet",
+        )
+        assert done.returncode == 0, done.stderr
+    for number in range(60, 73):
+        name = f"p_{number:04d}.png"
+        np.testing.assert_array_equal(
+            io.read_color(tmp_path / "part" / name), io.read_color(tmp_path / "whole" / name)
+        )
+    assert not np.array_equal(
+        io.read_color(tmp_path / "part/p_0060.png"), io.read_color(tmp_path / "part/p_0061.png")
+    )
+
+
 def test_videos_without_times_or_cut_by_stream_copy_keep_their_frames_in_order(
     tmp_path: Path,
 ) -> None:
