@@ -41,8 +41,9 @@ FFV1_OPTIONS = {"level": "3", "slicecrc": "1", "g": "1"}
 """Version 3 (slices, each with its CRC), and a key frame every frame."""
 SEEK_PAST_FRAMES = 24
 """A reader seeks when the key frame a frame is decoded from lies more than this many
-frames past the decoding: decoding a second of video costs more than a seek and the
-check of where it landed, and a short step (``--frames 1-240:2``) decodes on."""
+frames past the decoding: decoding that many frames (a second at 24 frames/s) costs
+more than a seek and the check of where it landed, and a short step (``--frames
+1-240:2``) decodes on."""
 SEEK_TRIES = 3
 """Key frames tried, back from the one a frame needs, before reading from the start."""
 
@@ -325,10 +326,10 @@ class PackedVideoReader:
         self._pictures.close()
         self._spoiled.clear()
         self._ahead = None
-        # A container may land past its target (MPEG-TS seeks by decoding times, in
-        # front of which a key frame's own packet lies): packets up to the first key
-        # frame are passed over, and a key frame past the frame asked for is a miss,
-        # tried again from the key frame before.
+        # A container may land off its target (MPEG-TS, which has no index, lands a
+        # few packets past a key frame's): packets up to the first key frame are
+        # passed over, and a key frame past the frame asked for is a miss, tried
+        # again from the key frame before.
         for target in reversed(self._key_times[max(0, at - SEEK_TRIES + 1) : at + 1]):
             try:
                 self._container.seek(target, stream=self._stream, backward=True)
