@@ -74,7 +74,8 @@ def _at_least_one(text: str) -> int:
     return value
 
 
-def _add_render_options(parser: argparse.ArgumentParser) -> None:
+def _add_frame_options(parser: argparse.ArgumentParser) -> None:
+    """The V+D frame and how its depth is read: render's and budget's."""
     source = parser.add_argument_group("input (V+D frame)")
     source.add_argument(
         "--color", type=Path, help="colour image (PNG, TIFF, JPEG, EXR, WebP; 8/16-bit or float)"
@@ -131,7 +132,10 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
         type=_fraction,
         help="disparity: pixels per stored unit, a number or a fraction like 1/256 (default 1)",
     )
-    views = parser.add_argument_group("views")
+
+
+def _add_view_geometry(views: argparse._ArgumentGroup) -> None:
+    """The profile, and the view count and depth range that override it."""
     views.add_argument(
         "--profile", default="default", help="display profile name or .toml file (default default)"
     )
@@ -143,6 +147,16 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
     views.add_argument(
         "--views", type=int, help="number of views N, 1..128 (default: the profile's)"
     )
+    views.add_argument(
+        "--disparity", type=float, help="max disparity D in source pixels (default: the profile's)"
+    )
+    views.add_argument("--convergence", type=float, help="nearness of the screen plane c, 0..1")
+
+
+def _add_render_options(parser: argparse.ArgumentParser) -> None:
+    _add_frame_options(parser)
+    views = parser.add_argument_group("views")
+    _add_view_geometry(views)
     views.add_argument(
         "--method",
         choices=("raymarch", "mesh", "mrt", "direct", "sweep"),
@@ -162,10 +176,6 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
         help="raymarch, direct: blur content along x where it moves more than a pixel "
         "between neighbouring views (anti-aliasing between views; off by default)",
     )
-    views.add_argument(
-        "--disparity", type=float, help="max disparity D in source pixels (default: the profile's)"
-    )
-    views.add_argument("--convergence", type=float, help="nearness of the screen plane c, 0..1")
     views.add_argument(
         "--grid", type=_size, help="mesh, mrt: grid nodes COLSxROWS (default: one per source pixel)"
     )
@@ -290,10 +300,31 @@ def _check_outputs_apart(outputs: dict[str, Path | None], inputs: list[Path | No
         seen[target] = flag
 
 
+def _load_frame(args: argparse.Namespace, options, profile):  # noqa: ANN001, ANN202 - RenderOptions, Profile -> LoadedFrame, SynthesisSettings
+    """The V+D frame the flags name, and the settings it is rendered with, with the
+    notes on both."""
+    from renderer.loading import load_frame
+
+    for note in options.input_notes(args.packed is not None or args.declipse is not None):
+        print(f"lentimux: note: {note}", file=sys.stderr)
+    loaded = load_frame(
+        args.color,
+        args.depth,
+        args.packed,
+        options.depth_spec(profile),
+        options.depth_channel,
+        declipse=args.declipse,
+        packed_halves=options.packed_halves,
+    )
+    settings = options.synthesis(profile, loaded)
+    for note in options.frame_notes(loaded):
+        print(f"lentimux: note: {note}", file=sys.stderr)
+    return loaded, settings
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     from renderer import io
     from renderer.atlas import panel_layout, parse_quilt_name, quilt_path
-    from renderer.loading import load_frame
     from renderer.pipeline import Renderer
     from renderer.profiles import load_profile
     from server.options import check_texture_limit
@@ -326,21 +357,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.output is not None or args.atlas is not None:  # a quilt is made (not --2dz alone)
         for note in options.layout_notes(profile, panel=args.output is not None):
             print(f"lentimux: note: {note}", file=sys.stderr)
-    for note in options.input_notes(args.packed is not None or args.declipse is not None):
-        print(f"lentimux: note: {note}", file=sys.stderr)
-    loaded = load_frame(
-        args.color,
-        args.depth,
-        args.packed,
-        options.depth_spec(profile),
-        options.depth_channel,
-        declipse=args.declipse,
-        packed_halves=options.packed_halves,
-    )
-    settings = options.synthesis(profile, loaded)
+    loaded, settings = _load_frame(args, options, profile)
     frame = loaded.frame
-    for note in options.frame_notes(loaded):
-        print(f"lentimux: note: {note}", file=sys.stderr)
     if args.output is None and args.atlas is None:  # only the 2D+Z image: nothing to render
         print(f"2D+Z: {io.write_image(args.two_dz, _two_dz(frame, profile, options, settings))}")
         return EXIT_OK
@@ -406,6 +424,32 @@ def cmd_render(args: argparse.Namespace) -> int:
         f"{_count(settings.views, 'view')} ({settings.method}), {quilt}, profile {profile.name}, "
         f"{total:.0f} ms on {gl}"
     )
+    return EXIT_OK
+
+
+def cmd_budget(args: argparse.Namespace) -> int:
+    from renderer.budget import depth_budget, describe_budget
+    from renderer.edges import align_depth_edges
+    from renderer.profiles import load_profile
+
+    options = _options(args)
+    profile = load_profile(options.profile, args.profiles_dir)
+    loaded, settings = _load_frame(args, options, profile)
+    frame = loaded.frame
+    nearness = frame.nearness
+    if settings.depth_edges == "align":  # the depth the views are made from
+        nearness = align_depth_edges(nearness, frame.color)
+    budget = depth_budget(nearness, settings, profile)
+    picture = args.color or args.packed or args.declipse
+    if args.json:
+        print(json.dumps({"frame": str(picture), "profile": profile.name, **budget.as_dict()}))
+        return EXIT_OK
+    print(
+        f"{picture}: {frame.width}x{frame.height}, profile {profile.name} "
+        f"({profile.panel.width}x{profile.panel.height})"
+    )
+    for line in describe_budget(budget):
+        print(line)
     return EXIT_OK
 
 
@@ -1372,6 +1416,19 @@ def build_parser() -> argparse.ArgumentParser:
         "-o", "--output", type=Path, required=True, help="the woven pattern (PNG, TIFF or EXR)"
     )
     pattern.set_defaults(run=cmd_pattern)
+
+    budget = commands.add_parser(
+        "budget",
+        help="how far a frame's content moves between views, against the panel's depth of field",
+        description="The depth budget of a V+D frame on a profile's panel: how far its content "
+        "moves between neighbouring views, how much of it moves more than one lens (the "
+        "panel's depth of field: beyond it detail blurs or flickers between views), and the "
+        "--disparity and --convergence that keep it within.",
+    )
+    _add_frame_options(budget)
+    _add_view_geometry(budget.add_argument_group("views"))
+    budget.add_argument("--json", action="store_true", help="print the figures as JSON")
+    budget.set_defaults(run=cmd_budget)
 
     simulate = commands.add_parser(
         "simulate",

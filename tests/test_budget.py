@@ -1,0 +1,177 @@
+"""The depth budget (renderer/budget.py, ``lentimux budget``): its motions are those
+of the views the renderer makes, and its suggestions keep the picture within one
+lens a view."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from cli_process import lentimux
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from renderer import io
+from renderer.atlas import split
+from renderer.budget import FIT_PERCENTILES, depth_budget, step_per_nearness
+from renderer.frame import Frame
+from renderer.pipeline import Renderer
+from renderer.profiles import parse_profile
+from renderer.views import SynthesisSettings
+
+PANEL = {"panel": {"width": 384, "height": 216}, "lens": {"pitch": 4.5}, "views": {"count": 9}}
+BAR = (88, 104)  # the near bar's columns in the 192-pixel source
+LINE = (36, 40)  # the far line's
+
+
+def _bar_and_line() -> Frame:
+    """A grey wall at nearness 0 with a dark line on it, and a white bar at nearness 1
+    in front of it, 192x108."""
+    color = np.full((108, 192, 3), 128, np.uint8)
+    nearness = np.zeros((108, 192), np.float32)
+    color[:, LINE[0] : LINE[1]] = 0
+    color[:, BAR[0] : BAR[1]] = 255
+    nearness[:, BAR[0] : BAR[1]] = 1.0
+    return Frame(color=color, nearness=nearness)
+
+
+def _centre(row_mean: np.ndarray, start: int, stop: int, bright: bool) -> float:
+    """The centre of mass of a tile's row profile between two columns, weighing how
+    far each column is from the wall's grey (brighter or darker)."""
+    window = row_mean[start:stop] - 128.0
+    weights = np.clip(window if bright else -window, 0.0, None)
+    return start + float((weights * (np.arange(stop - start) + 0.5)).sum() / weights.sum())
+
+
+def test_the_motions_are_those_of_the_rendered_views(gpu: Renderer) -> None:
+    """Measured in the quilt raymarch renders, scaled to the panel: the bar and the
+    line move between views by what the budget says, each its own way."""
+    profile = parse_profile({"name": "budget", **PANEL}, "test")
+    synthesis = SynthesisSettings(views=9, max_disparity=24.0, convergence=0.5)
+    frame = _bar_and_line()
+    budget = depth_budget(frame.nearness, synthesis, profile)
+    result = gpu.render(frame, profile, synthesis, panel=False, atlas=True)
+    layout = result.layout
+    views = split(result.atlas, layout).astype(np.float64).mean(axis=(1, 3))  # (N, w) profiles
+    to_panel = profile.panel.width / layout.tile_width
+    to_tile = layout.tile_width / frame.width
+
+    def moved(v: int, w: int, columns: tuple[int, int], bright: bool) -> float:
+        start, stop = (int(c * to_tile) for c in columns)
+        margin = int(np.ceil(budget.cone_front / to_panel)) + 2
+        window = (max(start - margin, 0), min(stop + margin, layout.tile_width))
+        return (_centre(views[w], *window, bright) - _centre(views[v], *window, bright)) * to_panel
+
+    assert budget.front_step == pytest.approx(3.0 * 2)  # 2 D / (N - 1) |1 - c|, times 2
+    # Near content moves left from view to view (later views are to the right), far right.
+    assert -moved(0, 8, BAR, bright=True) == pytest.approx(budget.cone_front, abs=0.5)
+    assert moved(0, 8, LINE, bright=False) == pytest.approx(budget.cone_behind, abs=0.5)
+    assert -moved(4, 5, BAR, bright=True) == pytest.approx(budget.front_step, abs=0.25)
+    assert moved(3, 4, LINE, bright=False) == pytest.approx(budget.behind_step, abs=0.25)
+    # All of it lies at |n - c| = 1/2: 6 panel px a view, four lenses of 1.5.
+    assert budget.beyond_share == 1.0 and budget.worst_lenses == pytest.approx(4.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    views=st.integers(2, 64),
+    disparity=st.floats(0.5, 200.0),
+    convergence=st.floats(0.0, 1.0),
+    pitch=st.floats(1.5, 40.0),
+    panel_width=st.integers(64, 4096),
+)
+def test_the_suggestions_move_the_fitted_range_one_lens_a_view(
+    seed: int, views: int, disparity: float, convergence: float, pitch: float, panel_width: int
+) -> None:
+    rng = np.random.default_rng(seed)
+    nearness = rng.beta(0.7, 0.7, size=(24, 40)).astype(np.float32)
+    nearness[rng.random(nearness.shape) < 0.1] = np.nan  # holes are left out
+    profile = parse_profile(
+        {"name": "fit", "panel": {"width": panel_width}, "lens": {"pitch": pitch}}, "test"
+    )
+    synthesis = SynthesisSettings(views=views, max_disparity=disparity, convergence=convergence)
+    budget = depth_budget(nearness, synthesis, profile)
+    low, high = budget.fit_range
+    assert budget.farthest <= low <= high <= budget.nearest
+    assert budget.lens == pytest.approx(pitch / 3)
+    for d, c in (
+        (budget.fitting_disparity, convergence),
+        (budget.centred_disparity, budget.centred_convergence),
+    ):
+        assert d is not None
+        refit = depth_budget(
+            nearness, SynthesisSettings(views=views, max_disparity=d, convergence=c), profile
+        )
+        # The fitted range's far end moves exactly one lens a view; what lies beyond it
+        # is at most the share the percentiles leave out.
+        per_nearness = step_per_nearness(views, d, panel_width / 40)
+        assert per_nearness * max(high - c, c - low) == pytest.approx(refit.lens, rel=1e-6)
+        known = np.isfinite(nearness).sum()
+        assert refit.beyond_share <= 2 * FIT_PERCENTILES[0] / 100 + 2 / known
+    # Centred on the range, the screen plane allows the most disparity.
+    assert budget.centred_disparity >= budget.fitting_disparity * (1 - 1e-9)  # type: ignore[operator]
+    # The largest motion is that of the nearest or the farthest content.
+    assert budget.worst_lenses * budget.lens == pytest.approx(
+        max(budget.front_step, budget.behind_step), rel=1e-5, abs=1e-9
+    )
+
+
+def test_one_view_and_a_frame_of_holes() -> None:
+    profile = parse_profile({"name": "one"}, "test")
+    flat = np.full((8, 8), 0.7, np.float32)
+    one = depth_budget(flat, SynthesisSettings(views=1), profile)
+    assert one.front_step == one.behind_step == one.beyond_share == 0.0
+    assert one.fitting_disparity is None and one.centred_disparity is None
+    with pytest.raises(Exception, match="no known depth"):
+        depth_budget(np.full((8, 8), np.nan, np.float32), SynthesisSettings(), profile)
+
+
+@pytest.fixture(scope="module")
+def sample(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    directory = tmp_path_factory.mktemp("budget")
+    done = lentimux("sample", directory, "--size", "320x180")
+    assert done.returncode == 0, done.stderr
+    return directory
+
+
+def test_lentimux_budget_prints_the_figures_and_its_suggestion_fits(sample: Path) -> None:
+    frame = ("--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png")
+    told = lentimux("budget", *frame)
+    assert told.returncode == 0, told.stderr
+    assert "beyond the depth of field" in told.stdout, told.stdout
+    figures = json.loads(lentimux("budget", *frame, "--json").stdout)
+    assert figures["beyond_share"] > 0.1 and figures["panel_per_source"] == 6.0  # 1920 / 320
+    assert f"--disparity {figures['fitting_disparity']:.1f} would keep" in told.stdout
+    # The suggestion, taken: the picture within the depth of field but for its outliers.
+    fitted = lentimux(
+        "budget", *frame, "--disparity", f"{figures['fitting_disparity']:.3f}", "--json"
+    )
+    refit = json.loads(fitted.stdout)
+    assert refit["beyond_share"] <= 0.02 and refit["worst_lenses"] <= 1.01
+    assert (
+        "within the depth of field"
+        in lentimux(
+            "budget", *frame, "--disparity", f"{figures['fitting_disparity'] * 0.9:.3f}"
+        ).stdout
+    )
+    one = lentimux("budget", *frame, "--views", 1)
+    assert one.returncode == 0 and "one view: nothing moves" in one.stdout
+
+
+def test_lentimux_budget_errors_name_what_is_wrong(sample: Path, tmp_path: Path) -> None:
+    color = sample / "color_0001.png"
+    missing = lentimux("budget", "--color", color, "--depth", tmp_path / "nope.png")
+    assert missing.returncode == 2 and "nope.png" in missing.stderr, missing.stderr
+    bad = lentimux("budget", "--color", color, "--depth", sample / "depth_0001.png",
+                   "--convergence", 2)  # fmt: skip
+    assert bad.returncode == 2 and "--convergence" in bad.stderr, bad.stderr
+    holes = io.write_image(tmp_path / "holes.exr", np.full((180, 320), np.nan, np.float32))
+    empty = lentimux("budget", "--color", color, "--depth", holes, "--depth-kind", "metric",
+                     "--near", 1, "--far", 10)  # fmt: skip
+    assert empty.returncode == 2 and "holes.exr: depth map has no valid" in empty.stderr
+    unknown = lentimux("budget", "--color", color, "--depth", sample / "depth_0001.png",
+                       "--method", "mesh")  # fmt: skip
+    assert unknown.returncode == 2 and "--method" in unknown.stderr
