@@ -46,6 +46,8 @@ more than a seek and the check of where it landed, and a short step (``--frames
 1-240:2``) decodes on."""
 SEEK_TRIES = 3
 """Key frames tried, back from the one a frame needs, before reading from the start."""
+SEEK_MISSES = 3
+"""Seeks that end in reading from the start before a reader stops seeking in the file."""
 
 
 def holds_deep_color(video_format: Any) -> bool:
@@ -111,7 +113,8 @@ class PackedVideoReader:
         self.packets_decoded = 0  # packets sent to the decoder (a reader that seeks sends fewer)
         self._fed_key: int | None = None  # time of the last key packet sent to the decoder
         self._fed_latest: int | None = None  # the latest time sent to the decoder
-        self._seekable = True  # until a seek lands where it should not
+        self._seekable = True  # until seeks keep landing where they should not
+        self._seek_misses = 0
         self._pictures = self._decoded(self._container.demux(self._stream))
         self._position = 0
         self._ahead: tuple[int, Any, str | None] | None = None  # a picture past the one asked
@@ -182,7 +185,7 @@ class PackedVideoReader:
         return round(seconds * float(self.rate))
 
     def _decoded(
-        self, packets: Iterator[Any], landed: int | None = None
+        self, packets: Iterator[Any]
     ) -> Generator[tuple[int, Any, str | None], None, None]:
         """(frame number, picture, why it is wrong or None), in the decoder's order.
 
@@ -190,17 +193,19 @@ class PackedVideoReader:
         H.264's concealed macroblocks: the picture comes back, concealed), spoils its
         picture and every picture decoded after it up to the next key packet, as they
         are predicted from it; and the pictures shown before that key frame but
-        decoded after it (an open GOP's leading pictures). A picture is judged by its
-        own packet, whenever the decoder gives it back.
-
-        ``landed``: the time of the key frame a seek landed on. Its leading pictures
-        refer to pictures before it, which were not decoded: they fail alone (no
-        frame after them is predicted from them, and none of them was asked for).
+        decoded after it (an open GOP's leading pictures). A damaged leading picture
+        spoils itself and the leading pictures after it, not the pictures after the
+        key frame: those never refer to it (HEVC forbids it; x264's open GOPs keep to
+        it). By that rule, after a seek, the leading pictures of the key frame it
+        landed on, which refer to pictures never decoded, fail alone (and none of them
+        is asked for: they are shown before the frame sought). A picture is judged by
+        its own packet, whenever the decoder gives it back.
         """
         import av
 
         damage: str | None = None  # what spoils the packets decoded from now on
         damage_before_key: str | None = None  # for a key frame's leading pictures
+        leading_damage: str | None = None  # ... and a leading picture's, for those after it
         key_time: int | None = None
         decoded = 0  # packets sent, for a stream numbered by counting
         for packet in packets:
@@ -211,6 +216,7 @@ class PackedVideoReader:
             self.packets_decoded += 1
             if packet.is_keyframe:
                 damage_before_key, damage, key_time = damage, None, time
+                leading_damage = None
                 self._fed_key = time
             if time is not None and (self._fed_latest is None or time > self._fed_latest):
                 self._fed_latest = time
@@ -229,13 +235,13 @@ class PackedVideoReader:
                 why = f"frame {frame} does not decode ({refused})"
             elif told:
                 why = f"frame {frame} is damaged ({told[0].strip()})"
-            unreferenced = landed is not None and time is not None and time < landed
-            if why is not None and unreferenced:
-                self._spoiled[frame] = why  # type: ignore[index]
-            elif why is not None:
-                damage = why
             leading = key_time is not None and time is not None and time < key_time
-            own = (damage_before_key or damage) if leading else damage
+            if leading:
+                own = why or damage_before_key or leading_damage or damage
+                leading_damage = why or leading_damage
+            else:
+                damage = why or damage
+                own = damage
             if own is not None and frame is not None and not packet.is_discard:
                 self._spoiled[frame] = own
             yield from self._numbered(pictures)
@@ -303,8 +309,8 @@ class PackedVideoReader:
 
         Where a seek lands is checked (the first key packet from there must be at or
         before the frame): a container that keeps landing past it, or cannot seek,
-        is read again from its start, as a reader that never seeks reads it, and is
-        not sought in again.
+        is read again from its start, as a reader that never seeks reads it, and
+        after SEEK_MISSES such misses is not sought in again.
         """
         if self._counted or not self._seekable:
             return  # AVI: frames are counted from the start (see __init__)
@@ -315,6 +321,8 @@ class PackedVideoReader:
         key = self._key_times[at]
         if self._fed_key is not None and key <= self._fed_key:
             return  # the decoder is past that key frame already
+        if self._fed_key is None and at == 0:
+            return  # the first key frame: decoding on from here reaches it anyway
         # Frame numbers: the key frame's, and that of the latest picture sent to decode.
         decoding = (
             0 if self._fed_latest is None else bisect.bisect_right(self._times, self._fed_latest)
@@ -342,9 +350,10 @@ class PackedVideoReader:
             landed = _time_of(first) if first is not None else None
             if first is not None and landed is not None and landed <= wanted:
                 self._fed_key = self._fed_latest = None
-                self._pictures = self._decoded(itertools.chain([first], packets), landed)
+                self._pictures = self._decoded(itertools.chain([first], packets))
                 return
-        self._seekable = False
+        self._seek_misses += 1
+        self._seekable = self._seek_misses < SEEK_MISSES
         index = self._stream.index
         self._container.close()
         try:

@@ -2330,13 +2330,16 @@ def test_a_lost_packet_of_a_video_with_b_frames_fails_its_own_frames(tmp_path: P
     assert outcome == expected
 
 
-def _long_h264(video: Path, frames: int, key_every: int) -> Path:
+def _long_h264(video: Path, frames: int, key_every: int, open_gop: bool = False) -> Path:
     """``frames`` frames of H.264 with B-frames (as _numbered_h264), 64x32 2D+Z, each
     frame's number n in its colour half: grey 10 (n % 25) on the left, 10 (n // 25)
-    on the right (read back by _frame_number)."""
+    on the right (read back by _frame_number). ``open_gop``: key frames whose leading
+    B-frames, shown before them and decoded after them, refer across them."""
     import av
 
     options = {"g": str(key_every), "bf": "3", "keyint_min": "1", "sc_threshold": "0", "qp": "10"}
+    if open_gop:
+        options["x264-params"] = "open-gop=1"
     with av.open(str(video), "w") as container:
         stream = container.add_stream("libx264", rate=24, options=options)
         _set_format(stream, 64, 32, "yuv420p")
@@ -2439,6 +2442,103 @@ def test_damage_past_a_seek_fails_its_frames_and_damage_passed_over_none(tmp_pat
     assert outcome.pop(lost).startswith(f"{video}: frame {lost} does not decode ("), outcome
     expected = {n: "predicted" if n in predicted else "ok" for n in outcome}
     assert outcome == expected
+
+
+def test_a_damaged_leading_picture_of_an_open_gop_fails_alone_seeking_or_not(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A leading B-frame of an open GOP (shown before its key frame, decoded after it)
+    that does not decode fails itself, not the frames after the key frame (they never
+    refer to it): read from the start or after a seek, the same frames fail."""
+    import av
+
+    import server.video
+    from server.video import PackedVideoReader
+
+    video = _long_h264(tmp_path / "in.mp4", 120, key_every=12, open_gop=True)
+    with av.open(str(video)) as container:
+        packets = [p for p in container.demux(video=0) if p.size]
+        times = sorted(p.pts for p in packets)
+        order = [(times.index(p.pts) + 1, p.is_keyframe) for p in packets]
+        positions = [p.pos for p in packets]
+    # A key frame past frame 60 and the first leading picture decoded after it.
+    at_key = next(k for k, (frame, key) in enumerate(order) if key and frame > 60)
+    key = order[at_key][0]
+    at = at_key + 1
+    lost = order[at][0]
+    assert lost < key and not order[at][1], order[at_key : at_key + 4]
+    intact = PackedVideoReader(video)
+    pictures = {number: intact.read(number) for number in range(key, 121)}
+    intact.close()
+    data = bytearray(video.read_bytes())
+    data[positions[at] : positions[at] + 4] = (0x7FFFFFFF).to_bytes(4, "big")
+    video.write_bytes(bytes(data))
+
+    def outcome(first: int) -> dict[int, str]:
+        reader = PackedVideoReader(video)
+        told = {}
+        for number in [3, *range(first, 121)]:
+            try:
+                picture = reader.read(number)
+                same = number not in pictures or np.array_equal(picture, pictures[number])
+                told[number] = "ok" if same and _frame_number(picture) == number else "wrong"
+            except InputError as exc:
+                told[number] = str(exc)
+        reader.close()
+        return told
+
+    # The frames after the key frame decode as they do without the damage: they do
+    # not refer to the lost picture.
+    sought, sought_past = outcome(lost), outcome(key)  # the second passes it over
+    monkeypatch.setattr(server.video, "SEEK_PAST_FRAMES", 10**9)
+    assert outcome(lost) == sought and outcome(key) == sought_past
+    assert all(told == "ok" for told in sought_past.values()), sought_past
+    assert sought.pop(lost).startswith(f"{video}: frame {lost} does not decode ("), sought
+    assert all(sought[n] == "ok" for n in sought if n >= key), sought
+
+
+def test_a_video_cut_mid_gop_seeks_past_its_first_key_frame(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """MPEG-TS cut mid-GOP, as a stream copy cuts it (pictures before its first key
+    frame, which do not decode): the frames after that key frame are those a reading
+    from the start gives, and a frame far beyond is reached by seeking."""
+    import av
+
+    import server.video
+    from server.video import PackedVideoReader
+
+    whole = _long_h264(tmp_path / "whole.ts", 240, key_every=60)
+    cut = tmp_path / "cut.ts"
+    with av.open(str(whole)) as reading, av.open(str(cut), "w", format="mpegts") as writing:
+        stream = reading.streams.video[0]
+        copy = writing.add_stream_from_template(stream)
+        for index, packet in enumerate(p for p in reading.demux(stream) if p.size):
+            if index >= 30:  # from the middle of the first GOP
+                packet.stream = copy
+                writing.mux(packet)
+
+    with av.open(str(cut)) as container:
+        packets = [p for p in container.demux(video=0) if p.size]
+        times = sorted(p.pts for p in packets)
+        key = min(times.index(p.pts) + 1 for p in packets if p.is_keyframe)
+    assert key > 25  # far enough ahead for a seek to be tried
+    asked = [key + 1, key + 170]
+
+    def read() -> tuple[list[np.ndarray], int]:
+        reader = PackedVideoReader(cut)
+        try:
+            return [reader.read(number) for number in asked], reader.packets_decoded
+        finally:
+            reader.close()
+
+    sought, sought_packets = read()
+    monkeypatch.setattr(server.video, "SEEK_PAST_FRAMES", 10**9)
+    whole, whole_packets = read()
+    for got, want in zip(sought, whole, strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert _frame_number(whole[1]) - _frame_number(whole[0]) == 169
+    assert whole_packets > 200 and sought_packets < 110  # one GOP's stretch, then a seek
 
 
 def test_a_run_from_far_into_a_video_renders_what_a_whole_run_does(
