@@ -14,13 +14,21 @@ the views (it flickers as the eye moves); with it, it is blurred away.
 The motion follows the disparity model (README, Conventions): neighbouring
 cameras are ``2 / (N - 1)`` apart, so content of nearness ``n`` moves
 ``2 D |n - c| / (N - 1)`` source pixels between them, times the panel's width
-over the source's once the views are stretched to the panel.
+over the source's once the views are stretched to the panel. Where the lens
+shows fewer views than are rendered (25 views on a lens of 9 phases), the
+neighbours an eye sees are views the lens shows, up to ``gap`` rendered views
+apart, and move ``gap`` times as far.
+
+"Sharp" is the lens's sampling alone: crosstalk between neighbouring views
+softens any content off the screen plane a little (``lentimux simulate``
+shows it).
 
 Pure numpy: ``lentimux budget`` prints it, and so can anything holding a frame.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -29,6 +37,7 @@ import numpy as np
 from .errors import InputError
 from .profiles import Profile
 from .views import MAX_DISPARITY, SynthesisSettings
+from .weave import LensGeometry, shown_views
 
 FIT_PERCENTILES = (1.0, 99.0)
 """The nearness range a suggestion fits: all but the nearest and the farthest 1 % of
@@ -46,6 +55,9 @@ class DepthBudget:
     """Panel pixels per source pixel across: the views are stretched to the panel."""
     lens: float
     """The lens pitch across, in panel pixels: the panel's depth of field per view."""
+    view_gap: int
+    """Rendered views between neighbouring views the lens shows: 1 where it shows
+    every view, 0 where it shows only one (nothing then moves)."""
     nearest: float
     farthest: float
     fit_range: tuple[float, float]
@@ -61,7 +73,8 @@ class DepthBudget:
     """The largest motion between neighbouring views, in lenses."""
     fitting_disparity: float | None
     """The largest D at this convergence that keeps the fit range within one lens a
-    view (None: any, as with one view or a flat fit range at the screen plane)."""
+    view (None: any, as with one view shown or a fit range at the screen plane; it
+    may exceed MAX_DISPARITY, the most lentimux takes)."""
     centred_convergence: float
     """The convergence that halves the fit range about the screen plane."""
     centred_disparity: float | None
@@ -70,12 +83,23 @@ class DepthBudget:
 
     @property
     def cone_front(self) -> float:
-        """How far the nearest content moves from the first view to the last."""
-        return self.front_step * max(self.views - 1, 0)
+        """How far the nearest content moves from the first view to the last:
+        ``2 D (n - c)`` source pixels, in panel pixels."""
+        return (
+            2.0
+            * self.max_disparity
+            * max(self.nearest - self.convergence, 0.0)
+            * (self.panel_per_source)
+        )
 
     @property
     def cone_behind(self) -> float:
-        return self.behind_step * max(self.views - 1, 0)
+        return (
+            2.0
+            * self.max_disparity
+            * max(self.convergence - self.farthest, 0.0)
+            * (self.panel_per_source)
+        )
 
     def as_dict(self) -> dict[str, Any]:
         found = asdict(self)
@@ -85,23 +109,34 @@ class DepthBudget:
         return found
 
 
-def step_per_nearness(views: int, max_disparity: float, panel_per_source: float) -> float:
-    """Panel pixels that content at unit |n - c| moves between neighbouring views."""
+def step_per_nearness(
+    views: int, max_disparity: float, panel_per_source: float, view_gap: int = 1
+) -> float:
+    """Panel pixels that content at unit |n - c| moves between neighbouring views the
+    lens shows, ``view_gap`` rendered views apart."""
     if views < 2:
         return 0.0
-    return 2.0 * max_disparity / (views - 1) * panel_per_source
+    return 2.0 * max_disparity / (views - 1) * panel_per_source * view_gap
+
+
+def shown_view_gap(profile: Profile, views: int) -> int:
+    """The most rendered views between two neighbouring views the lens shows (1: it
+    shows them all; 0: it shows one). Across the cone only: the last view and the
+    first are not neighbours (the pseudoscopic edge)."""
+    if views < 2:
+        return 0
+    shown = np.flatnonzero(shown_views(LensGeometry.from_profile(profile.with_views(views))))
+    return int(np.diff(shown).max()) if shown.size > 1 else 0
 
 
 def _fitting_disparity(
-    views: int, lens: float, panel_per_source: float, spread: float
+    views: int, lens: float, panel_per_source: float, view_gap: int, spread: float
 ) -> float | None:
     """The D for which content ``spread`` of nearness from the screen plane moves one
-    lens between neighbouring views (None: any D lentimux takes, up to MAX_DISPARITY:
-    nothing there moves, or too little to matter)."""
-    if views < 2 or spread <= 0.0:
+    lens between neighbouring views (None: any D, nothing there moves)."""
+    if views < 2 or view_gap == 0 or spread <= 0.0:
         return None
-    fitting = lens * (views - 1) / (2.0 * panel_per_source * spread)
-    return fitting if fitting <= MAX_DISPARITY else None
+    return lens * (views - 1) / (2.0 * panel_per_source * view_gap * spread)
 
 
 def depth_budget(
@@ -120,51 +155,70 @@ def depth_budget(
         float(settings.max_disparity),
         float(settings.convergence),
     )
-    per_nearness = step_per_nearness(views, disparity, panel_per_source)
+    gap = shown_view_gap(profile, views)
+    per_nearness = step_per_nearness(views, disparity, panel_per_source, gap)
     nearest, farthest = float(known.max()), float(known.min())
     low, high = (float(value) for value in np.percentile(known, FIT_PERCENTILES))
     steps = per_nearness * np.abs(known - convergence)
     spread_here = max(high - convergence, convergence - low, 0.0)
-    centred = (low + high) / 2.0
     return DepthBudget(
         views=views,
         max_disparity=disparity,
         convergence=convergence,
         panel_per_source=panel_per_source,
         lens=lens,
+        view_gap=gap,
         nearest=nearest,
         farthest=farthest,
         fit_range=(low, high),
         front_step=per_nearness * max(nearest - convergence, 0.0),
         behind_step=per_nearness * max(convergence - farthest, 0.0),
-        beyond_share=float(np.count_nonzero(steps > lens)) / known.size,
+        # A motion of one lens within float rounding is within: a D suggested for
+        # exactly one lens must not put the depth piled at 8-bit extremes beyond.
+        beyond_share=float(np.count_nonzero(steps > lens * (1.0 + 1e-6))) / known.size,
         worst_lenses=float(steps.max()) / lens,
-        fitting_disparity=_fitting_disparity(views, lens, panel_per_source, spread_here),
-        centred_convergence=centred,
-        centred_disparity=_fitting_disparity(views, lens, panel_per_source, (high - low) / 2.0),
+        fitting_disparity=_fitting_disparity(views, lens, panel_per_source, gap, spread_here),
+        centred_convergence=(low + high) / 2.0,
+        centred_disparity=_fitting_disparity(
+            views, lens, panel_per_source, gap, (high - low) / 2.0
+        ),
     )
+
+
+def _down(value: float) -> str:
+    """A D to suggest, to 0.1 px rounded down: rounded up it would move a hair more
+    than a lens."""
+    return f"{math.floor(value * 10.0) / 10.0:.1f}"
 
 
 def describe_budget(budget: DepthBudget) -> list[str]:
     """The budget as ``lentimux budget`` prints it, a line each."""
+    fit_share = f"{100 - FIT_PERCENTILES[0] * 2:g} %"
     lines = [
         f"depth: nearness {budget.farthest:.2f}..{budget.nearest:.2f} "
-        f"({100 - FIT_PERCENTILES[0] * 2:g} % of the picture within {budget.fit_range[0]:.2f}.."
+        f"({fit_share} of the picture within {budget.fit_range[0]:.2f}.."
         f"{budget.fit_range[1]:.2f}); screen plane c = {budget.convergence:.2f}, "
         f"D = {budget.max_disparity:g} px, {budget.views} view{'s' if budget.views != 1 else ''}",
         f"panel: lenses {budget.lens:.2f} px apart: content that moves up to that far "
         "between neighbouring views stays sharp (its depth of field)",
     ]
-    if budget.views < 2:
-        lines.append("one view: nothing moves between views")
+    if budget.view_gap == 0:
+        lines.append(
+            "one view"
+            + (" shown by the lens" if budget.views > 1 else "")
+            + ": nothing moves between views"
+        )
         return lines
-    lines.append(
-        f"between neighbouring views: up to {budget.front_step:.2f} px in front of the screen, "
-        f"{budget.behind_step:.2f} px behind (first view to last: {budget.cone_front:.1f} px, "
-        f"{budget.cone_behind:.1f} px)"
+    shown = (
+        f" the lens shows (up to {budget.view_gap} rendered views apart)"
+        if budget.view_gap > 1
+        else ""
     )
-    share = 100.0 * budget.beyond_share
-    fit_share = f"{100 - FIT_PERCENTILES[0] * 2:g} %"
+    lines.append(
+        f"between neighbouring views{shown}: up to {budget.front_step:.2f} px in front of the "
+        f"screen, {budget.behind_step:.2f} px behind (first view to last: "
+        f"{budget.cone_front:.1f} px, {budget.cone_behind:.1f} px)"
+    )
     if budget.beyond_share == 0.0:
         lines.append(
             f"within the depth of field: all of the picture (up to {budget.worst_lenses:.2f} "
@@ -172,35 +226,41 @@ def describe_budget(budget: DepthBudget) -> list[str]:
         )
     else:
         lines.append(
-            f"beyond the depth of field: {share:.1f} % of the picture, up to "
-            f"{budget.worst_lenses:.2f} lenses a view (its detail shows "
+            f"beyond the depth of field: {100.0 * budget.beyond_share:.1f} % of the picture, "
+            f"up to {budget.worst_lenses:.2f} lenses a view (its detail shows "
             f"{max(budget.worst_lenses, 1.0):.1f} times coarser there; without --prefilter "
             "it flickers between views)"
         )
-    if budget.fitting_disparity is None:
+    fitting = budget.fitting_disparity
+    if fitting is None:
+        lines.append(f"{fit_share} of the picture lies at the screen plane: any --disparity fits")
+        return lines
+    if fitting > MAX_DISPARITY:
         lines.append(
-            f"{fit_share} of the picture lies at or near the screen plane: any --disparity fits"
+            f"any --disparity up to {MAX_DISPARITY:g} (the most lentimux takes) keeps "
+            f"{fit_share} of the picture within it"
         )
         return lines
-    fits = budget.fitting_disparity >= budget.max_disparity
+    fits = fitting >= budget.max_disparity
     lines.append(
         ("any --disparity up to" if fits else "--disparity")
-        + f" {budget.fitting_disparity:.1f} {'keeps' if fits else 'would keep'} {fit_share} of "
-        f"the picture within it at c = {budget.convergence:.2f}" + _centred_suggestion(budget)
+        + f" {_down(fitting)} {'keeps' if fits else 'would keep'} {fit_share} of "
+        f"the picture within it at c = {budget.convergence:.2f}"
+        + _centred_suggestion(budget, fitting)
     )
     return lines
 
 
-def _centred_suggestion(budget: DepthBudget) -> str:
+def _centred_suggestion(budget: DepthBudget, fitting: float) -> str:
     """The screen plane at the middle of the depth, where it allows more disparity."""
     centred = f"; --convergence {budget.centred_convergence:.2f}"
-    if budget.centred_disparity is None:  # the depth is flat: put it at the screen
+    if budget.centred_disparity is None:  # the fit range is flat: put it at the screen
         return f"{centred} puts it at the screen plane, for any --disparity"
-    if (
-        budget.fitting_disparity is None
-        or budget.centred_disparity <= budget.fitting_disparity * 1.01
-    ):
+    if budget.centred_disparity <= fitting * 1.01:
         return ""  # the screen plane is at the middle already
+    if budget.centred_disparity > MAX_DISPARITY:
+        return f"{centred} allows any --disparity up to {MAX_DISPARITY:g}"
     return (
-        f"{centred} --disparity {budget.centred_disparity:.1f} puts the screen plane at its middle"
+        f"{centred} --disparity {_down(budget.centred_disparity)} puts the screen plane "
+        "at its middle"
     )

@@ -134,8 +134,8 @@ def _add_frame_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_view_geometry(views: argparse._ArgumentGroup) -> None:
-    """The profile, and the view count and depth range that override it."""
+def _add_profile_and_views(views: argparse._ArgumentGroup) -> None:
+    """The profile, and the view count that overrides it."""
     views.add_argument(
         "--profile", default="default", help="display profile name or .toml file (default default)"
     )
@@ -147,6 +147,10 @@ def _add_view_geometry(views: argparse._ArgumentGroup) -> None:
     views.add_argument(
         "--views", type=int, help="number of views N, 1..128 (default: the profile's)"
     )
+
+
+def _add_depth_range(views: argparse._ArgumentGroup) -> None:
+    """D and c, which override the profile's (and a frame's own)."""
     views.add_argument(
         "--disparity", type=float, help="max disparity D in source pixels (default: the profile's)"
     )
@@ -156,7 +160,7 @@ def _add_view_geometry(views: argparse._ArgumentGroup) -> None:
 def _add_render_options(parser: argparse.ArgumentParser) -> None:
     _add_frame_options(parser)
     views = parser.add_argument_group("views")
-    _add_view_geometry(views)
+    _add_profile_and_views(views)
     views.add_argument(
         "--method",
         choices=("raymarch", "mesh", "mrt", "direct", "sweep"),
@@ -176,6 +180,7 @@ def _add_render_options(parser: argparse.ArgumentParser) -> None:
         help="raymarch, direct: blur content along x where it moves more than a pixel "
         "between neighbouring views (anti-aliasing between views; off by default)",
     )
+    _add_depth_range(views)
     views.add_argument(
         "--grid", type=_size, help="mesh, mrt: grid nodes COLSxROWS (default: one per source pixel)"
     )
@@ -434,6 +439,9 @@ def cmd_budget(args: argparse.Namespace) -> int:
 
     options = _options(args)
     profile = load_profile(options.profile, args.profiles_dir)
+    lens_note = options.lens_note(profile)  # the views an eye sees are those it shows
+    if lens_note is not None:
+        print(f"lentimux: note: {lens_note}", file=sys.stderr)
     loaded, settings = _load_frame(args, options, profile)
     frame = loaded.frame
     nearness = frame.nearness
@@ -441,6 +449,10 @@ def cmd_budget(args: argparse.Namespace) -> int:
         nearness = align_depth_edges(nearness, frame.color)
     budget = depth_budget(nearness, settings, profile)
     picture = args.color or args.packed or args.declipse
+    header_note = options.header_note(loaded, settings, profile)
+    if header_note is not None:  # as render tells it: whose D and c these are
+        level = "note" if loaded.header is not None and loaded.header.crc_ok else "warning"
+        print(f"lentimux: {level}: {args.packed or args.declipse}: {header_note}", file=sys.stderr)
     if args.json:
         print(json.dumps({"frame": str(picture), "profile": profile.name, **budget.as_dict()}))
         return EXIT_OK
@@ -1426,7 +1438,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--disparity and --convergence that keep it within.",
     )
     _add_frame_options(budget)
-    _add_view_geometry(budget.add_argument_group("views"))
+    budget_views = budget.add_argument_group("views")
+    _add_profile_and_views(budget_views)
+    _add_depth_range(budget_views)
     budget.add_argument("--json", action="store_true", help="print the figures as JSON")
     budget.set_defaults(run=cmd_budget)
 

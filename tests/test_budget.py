@@ -5,6 +5,7 @@ lens a view."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -107,7 +108,7 @@ def test_the_suggestions_move_the_fitted_range_one_lens_a_view(
         )
         # The fitted range's far end moves exactly one lens a view; what lies beyond it
         # is at most the share the percentiles leave out.
-        per_nearness = step_per_nearness(views, d, panel_width / 40)
+        per_nearness = step_per_nearness(views, d, panel_width / 40, budget.view_gap)
         assert per_nearness * max(high - c, c - low) == pytest.approx(refit.lens, rel=1e-6)
         known = np.isfinite(nearness).sum()
         assert refit.beyond_share <= 2 * FIT_PERCENTILES[0] / 100 + 2 / known
@@ -117,6 +118,20 @@ def test_the_suggestions_move_the_fitted_range_one_lens_a_view(
     assert budget.worst_lenses * budget.lens == pytest.approx(
         max(budget.front_step, budget.behind_step), rel=1e-5, abs=1e-9
     )
+
+
+def test_views_the_lens_never_shows_are_no_neighbours() -> None:
+    """25 views on the default lens, which shows 9 of them (up to 3 rendered views
+    apart): the views an eye sees move as 9 views do, and the same D fits."""
+    profile = parse_profile({"name": "default"}, "test")
+    nearness = np.linspace(0.0, 1.0, 64 * 36, dtype=np.float32).reshape(36, 64)
+    nine, many = (
+        depth_budget(nearness, SynthesisSettings(views=views), profile) for views in (9, 25)
+    )
+    assert nine.view_gap == 1 and many.view_gap == 3
+    assert many.front_step == pytest.approx(nine.front_step * 3 * 8 / 24)
+    assert many.cone_front == pytest.approx(nine.cone_front)  # the cone is the same
+    assert many.fitting_disparity == pytest.approx(nine.fitting_disparity)
 
 
 def test_one_view_and_a_frame_of_holes() -> None:
@@ -144,21 +159,24 @@ def test_lentimux_budget_prints_the_figures_and_its_suggestion_fits(sample: Path
     assert "beyond the depth of field" in told.stdout, told.stdout
     figures = json.loads(lentimux("budget", *frame, "--json").stdout)
     assert figures["beyond_share"] > 0.1 and figures["panel_per_source"] == 6.0  # 1920 / 320
-    assert f"--disparity {figures['fitting_disparity']:.1f} would keep" in told.stdout
-    # The suggestion, taken: the picture within the depth of field but for its outliers.
-    fitted = lentimux(
-        "budget", *frame, "--disparity", f"{figures['fitting_disparity']:.3f}", "--json"
-    )
-    refit = json.loads(fitted.stdout)
-    assert refit["beyond_share"] <= 0.02 and refit["worst_lenses"] <= 1.01
-    assert (
-        "within the depth of field"
-        in lentimux(
-            "budget", *frame, "--disparity", f"{figures['fitting_disparity'] * 0.9:.3f}"
-        ).stdout
-    )
+    suggested = re.search(r"^--disparity ([0-9.]+) would keep", told.stdout, re.MULTILINE)
+    assert suggested, told.stdout
+    assert float(suggested[1]) == pytest.approx(figures["fitting_disparity"], abs=0.1)
+    # The suggestion as printed, taken: the picture within the depth of field but for
+    # its outliers, and no suggestion of another D.
+    fitted = lentimux("budget", *frame, "--disparity", suggested[1])
+    refit = json.loads(lentimux("budget", *frame, "--disparity", suggested[1], "--json").stdout)
+    assert refit["beyond_share"] <= 0.02 and refit["worst_lenses"] <= 1.0, refit
+    assert "any --disparity up to" in fitted.stdout, fitted.stdout
     one = lentimux("budget", *frame, "--views", 1)
     assert one.returncode == 0 and "one view: nothing moves" in one.stdout
+    wide = sample / "wide.toml"
+    wide.write_text("[lens]\npitch = 1000\n")  # a lens far wider than any motion
+    told = lentimux("budget", *frame, "--profile", wide, "--views", 64)
+    assert "any --disparity up to 2048 (the most lentimux takes)" in told.stdout, told.stdout
+    many = lentimux("budget", *frame, "--views", 25)
+    assert "lens shows 9 of the 25 views" in many.stderr, many.stderr
+    assert "up to 3 rendered views apart" in many.stdout
 
 
 def test_lentimux_budget_errors_name_what_is_wrong(sample: Path, tmp_path: Path) -> None:
