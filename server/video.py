@@ -413,17 +413,22 @@ def _is_damage(message: str) -> bool:
 @contextlib.contextmanager
 def _decoder_errors() -> Iterator[list[str]]:
     """The messages FFmpeg logs at error level meanwhile: PyAV passes its log on only
-    when asked (the level is global: it is put back after)."""
+    when asked, and by default drops a message the same as the one before it, across
+    the process (a second damaged frame, or the same frame read by a second reader,
+    would go untold): both are set here and put back after, being global."""
     import av.logging
 
     level = av.logging.get_level()
+    skip_repeated = av.logging.get_skip_repeated()
     av.logging.set_level(av.logging.ERROR)
+    av.logging.set_skip_repeated(False)
     messages: list[str] = []
     try:
         with av.logging.Capture(local=False) as logs:
             yield messages
     finally:
         av.logging.set_level(level)
+        av.logging.set_skip_repeated(skip_repeated)
         messages.extend(message for _, _, message in logs)
 
 

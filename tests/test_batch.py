@@ -1262,6 +1262,70 @@ def test_a_2dz_video_frame_whose_crc_fails_is_reported(shot: Path, tmp_path: Pat
     assert not (tmp_path / "v.mkv").exists()
 
 
+def test_a_damage_logged_twice_alike_is_told_each_time(tmp_path: Path) -> None:
+    """Two frames damaged alike make H.264's decoder log the same message twice, and a
+    second reader of the file in the same process logs it again: each time the frame
+    and those predicted from it fail (FFmpeg's log drops a message that repeats the
+    one before unless told not to: they came back as good, and wrong)."""
+    import av
+    import av.logging
+
+    from server.video import PackedVideoReader
+
+    clean = tmp_path / "clean.mp4"
+    options = {"g": "12", "bf": "0", "qp": "10", "keyint_min": "1", "sc_threshold": "0"}
+    picture = np.random.default_rng(0).integers(0, 255, (32, 64, 3), dtype=np.uint8)
+    with av.open(str(clean), "w") as container:
+        stream = container.add_stream("libx264", rate=24, options=options)
+        _set_format(stream, 64, 32, "yuv420p")
+        for number in range(48):
+            moved = np.roll(picture, number % 12, axis=1)
+            container.mux(stream.encode(av.VideoFrame.from_ndarray(moved, format="rgb24")))
+        container.mux(stream.encode())
+    with av.open(str(clean)) as container:
+        packets = [(p.pos, p.size) for p in container.demux(video=0) if p.size]
+    video = tmp_path / "damaged.mp4"
+
+    def damaged_at(offset: int) -> list[str]:
+        """Damage packets 3 and 15 (frames 4 and 16) alike; what decoding them logs."""
+        data = bytearray(clean.read_bytes())
+        for packet in (3, 15):
+            position = packets[packet][0] + offset
+            data[position : position + 2] = b"\x00\x00"
+        video.write_bytes(bytes(data))
+        level, skip = av.logging.get_level(), av.logging.get_skip_repeated()
+        av.logging.set_level(av.logging.ERROR)
+        av.logging.set_skip_repeated(False)
+        try:
+            with av.logging.Capture(local=False) as logs, av.open(str(video)) as container:
+                for _ in container.decode(video=0):
+                    pass
+        finally:
+            av.logging.set_level(level)
+            av.logging.set_skip_repeated(skip)
+        return [message for _, _, message in logs]
+
+    offset = next(
+        offset
+        for offset in range(10, packets[3][1] - 4, 7)
+        # One message each, the same: the second repeats the one just before it.
+        if len(found := damaged_at(offset)) == 2
+        and found[0] == found[1]
+        and "error while decoding" in found[0]
+    )
+    damaged_at(offset)
+    for _ in range(2):
+        reader = PackedVideoReader(video)
+        failed = []
+        for number in range(1, 20):
+            try:
+                reader.read(number)
+            except InputError:
+                failed.append(number)
+        reader.close()
+        assert failed == [*range(4, 13), *range(16, 20)]  # each to its next key frame
+
+
 def test_a_16_bit_2dz_video_is_read_at_16_bits(shot: Path, tmp_path: Path) -> None:
     """A 2D+Z video of 16 bits a channel renders as its frames as 16-bit images do."""
     from server.video import LosslessVideoWriter
