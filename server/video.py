@@ -4,8 +4,8 @@ Input: one stream whose frames hold the image on the left and the depth
 (grey, white = near) on the right, as ``--packed`` image frames do. Frames
 are numbered from 1 in presentation order (as a player shows them), matched
 to the decoder's pictures by their times, and read sequentially; a frame far
-ahead of the decoding is reached by seeking to its key frame (a resumed run,
-or ``--frames 5000-5100``, decodes no frame it passes over).
+ahead of the decoding is reached by seeking to the key frame it is decoded
+from (a resumed run, or ``--frames 5000-5100``, decodes nothing before it).
 
 Output: FFV1 in Matroska, lossless RGB, 8 bits a channel or 16 (as its first
 frame is), written as archives of FFV1 are (RFC 9043): version 3, every frame
@@ -115,6 +115,7 @@ class PackedVideoReader:
         self._fed_latest: int | None = None  # the latest time sent to the decoder
         self._seekable = True  # until seeks keep landing where they should not
         self._seek_misses = 0
+        self._broken: str | None = None  # why no frame can be read any more
         self._pictures = self._decoded(self._container.demux(self._stream))
         self._position = 0
         self._ahead: tuple[int, Any, str | None] | None = None  # a picture past the one asked
@@ -122,10 +123,11 @@ class PackedVideoReader:
     def _index(self) -> dict[int, int]:
         """Presentation time -> frame number (1-based), from the stream's packets."""
         stat = self.path.stat()  # the file as it is now: a changed file is indexed anew
-        shown, self._hidden, keys = _packet_times(
+        shown, self._hidden, keys, self._open_keys = _packet_times(
             str(self.path), stat.st_size, stat.st_mtime_ns, self._stream.index
         )
         self._key_times = sorted(keys)
+        self._indexed = (stat.st_size, stat.st_mtime_ns)
         times = list(shown)
         if self._counted:  # by their order (see __init__)
             times = list(range(len(times)))
@@ -194,18 +196,14 @@ class PackedVideoReader:
         picture and every picture decoded after it up to the next key packet, as they
         are predicted from it; and the pictures shown before that key frame but
         decoded after it (an open GOP's leading pictures). A damaged leading picture
-        spoils itself and the leading pictures after it, not the pictures after the
-        key frame: those never refer to it (HEVC forbids it; x264's open GOPs keep to
-        it). By that rule, after a seek, the leading pictures of the key frame it
-        landed on, which refer to pictures never decoded, fail alone (and none of them
-        is asked for: they are shown before the frame sought). A picture is judged by
-        its own packet, whenever the decoder gives it back.
+        spoils the pictures decoded after it too: HEVC forbids the pictures after a
+        key frame to refer to its leading pictures, H.264 does not. A picture is
+        judged by its own packet, whenever the decoder gives it back.
         """
         import av
 
         damage: str | None = None  # what spoils the packets decoded from now on
         damage_before_key: str | None = None  # for a key frame's leading pictures
-        leading_damage: str | None = None  # ... and a leading picture's, for those after it
         key_time: int | None = None
         decoded = 0  # packets sent, for a stream numbered by counting
         for packet in packets:
@@ -216,7 +214,6 @@ class PackedVideoReader:
             self.packets_decoded += 1
             if packet.is_keyframe:
                 damage_before_key, damage, key_time = damage, None, time
-                leading_damage = None
                 self._fed_key = time
             if time is not None and (self._fed_latest is None or time > self._fed_latest):
                 self._fed_latest = time
@@ -235,13 +232,9 @@ class PackedVideoReader:
                 why = f"frame {frame} does not decode ({refused})"
             elif told:
                 why = f"frame {frame} is damaged ({told[0].strip()})"
+            damage = why or damage
             leading = key_time is not None and time is not None and time < key_time
-            if leading:
-                own = why or damage_before_key or leading_damage or damage
-                leading_damage = why or leading_damage
-            else:
-                damage = why or damage
-                own = damage
+            own = (why or damage_before_key or damage) if leading else damage
             if own is not None and frame is not None and not packet.is_discard:
                 self._spoiled[frame] = own
             yield from self._numbered(pictures)
@@ -273,6 +266,8 @@ class PackedVideoReader:
         from it, up to the next key frame: decoded, they would be wrong without a
         word.
         """
+        if self._broken is not None:
+            raise InputError(self._broken)
         if frame <= self._position:
             raise InputError(f"{self.path}: frame {frame} asked after frame {self._position}")
         self._position = frame
@@ -318,6 +313,12 @@ class PackedVideoReader:
         at = bisect.bisect_right(self._key_times, wanted) - 1
         if at < 0:
             return  # no key frame before it: decoding on is the only way there
+        if at > 0 and self._key_times[at] in self._open_keys:
+            # Its leading pictures refer to the pictures before it: decoded from the
+            # key frame before, they are judged by their own packets as a reading
+            # from the start judges them (the landing key frame's own leading
+            # pictures, which may not decode, are shown before anything asked).
+            at -= 1
         key = self._key_times[at]
         if self._fed_key is not None and key <= self._fed_key:
             return  # the decoder is past that key frame already
@@ -357,6 +358,11 @@ class PackedVideoReader:
         index = self._stream.index
         self._container.close()
         try:
+            stat = self.path.stat()
+            if (stat.st_size, stat.st_mtime_ns) != self._indexed:
+                # Its frames and key frames are those of the file as it was.
+                self._broken = f"{self.path}: changed while it was read; run again"
+                raise InputError(self._broken)
             self._container = av.open(str(self.path))
         except (av.FFmpegError, OSError) as exc:
             raise InputError(f"{self.path}: cannot read video ({exc})") from None
@@ -371,23 +377,30 @@ class PackedVideoReader:
 @functools.lru_cache(maxsize=4)
 def _packet_times(
     path: str, size: int, mtime_ns: int, stream_index: int
-) -> tuple[tuple[int | None, ...], int, tuple[int, ...]]:
+) -> tuple[tuple[int | None, ...], int, tuple[int, ...], frozenset[int]]:
     """The times of the pictures a stream's packets hold, in file order; how many
-    packets an edit list hides (a cut's, decoded and not shown); and the times of its
-    key frames, to seek to. One read of the whole file, kept for the next reader of
-    the file as it is (its size and modification time are part of the key): a batch
-    counts the frames, then reads them."""
+    packets an edit list hides (a cut's, decoded and not shown); the times of its key
+    frames, to seek to; and those of the key frames with leading pictures (an open
+    GOP's B-frames, decoded after the key frame and shown before it). One read of the
+    whole file, kept for the next reader of the file as it is (its size and
+    modification time are part of the key): a batch counts the frames, then reads
+    them."""
     import av
 
     with av.open(path) as probe:
         sized = [packet for packet in probe.demux(probe.streams[stream_index]) if packet.size]
     shown = [packet for packet in sized if not packet.is_discard]
-    keys = (_time_of(packet) for packet in shown if packet.is_keyframe)
-    return (
-        tuple(_time_of(packet) for packet in shown),
-        len(sized) - len(shown),
-        tuple(time for time in keys if time is not None),
-    )
+    times = tuple(_time_of(packet) for packet in shown)
+    keys: list[int] = []
+    open_keys: set[int] = set()
+    key: int | None = None
+    for packet, time in zip(shown, times, strict=True):
+        if packet.is_keyframe and time is not None:
+            key = time
+            keys.append(time)
+        elif key is not None and time is not None and time < key:
+            open_keys.add(key)
+    return times, len(sized) - len(shown), tuple(keys), frozenset(open_keys)
 
 
 def _time_of(item: Any) -> int | None:

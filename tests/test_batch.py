@@ -2508,12 +2508,13 @@ def test_damage_past_a_seek_fails_its_frames_and_damage_passed_over_none(tmp_pat
     assert outcome == expected
 
 
-def test_a_damaged_leading_picture_of_an_open_gop_fails_alone_seeking_or_not(
+def test_a_damaged_leading_picture_of_an_open_gop_fails_alike_seeking_or_not(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """A leading B-frame of an open GOP (shown before its key frame, decoded after it)
-    that does not decode fails itself, not the frames after the key frame (they never
-    refer to it): read from the start or after a seek, the same frames fail."""
+    that does not decode fails, and so do the frames decoded after it up to the next
+    key frame (H.264 lets them refer to it); read from the start or after a seek, even
+    one that passes over the lost frame, the same frames fail."""
     import av
 
     import server.video
@@ -2531,9 +2532,12 @@ def test_a_damaged_leading_picture_of_an_open_gop_fails_alone_seeking_or_not(
     at = at_key + 1
     lost = order[at][0]
     assert lost < key and not order[at][1], order[at_key : at_key + 4]
-    intact = PackedVideoReader(video)
-    pictures = {number: intact.read(number) for number in range(key, 121)}
-    intact.close()
+    # Predicted from it: the frames decoded after it up to the next key frame, and
+    # that key frame's own leading pictures (shown before it, they refer back).
+    after = next(k for k in range(at + 1, len(order)) if order[k][1])
+    leading = [frame for frame, _ in order[after + 1 : after + 4] if frame < order[after][0]]
+    predicted = [frame for frame, _ in order[at + 1 : after]] + leading
+    assert leading, order[after : after + 4]
     data = bytearray(video.read_bytes())
     data[positions[at] : positions[at] + 4] = (0x7FFFFFFF).to_bytes(4, "big")
     video.write_bytes(bytes(data))
@@ -2543,22 +2547,21 @@ def test_a_damaged_leading_picture_of_an_open_gop_fails_alone_seeking_or_not(
         told = {}
         for number in [3, *range(first, 121)]:
             try:
-                picture = reader.read(number)
-                same = number not in pictures or np.array_equal(picture, pictures[number])
-                told[number] = "ok" if same and _frame_number(picture) == number else "wrong"
+                got = _frame_number(reader.read(number))
+                told[number] = "ok" if got == number else f"frame {got}"
             except InputError as exc:
-                told[number] = str(exc)
+                told[number] = (
+                    "predicted" if "predicted from a damaged one" in str(exc) else str(exc)
+                )
         reader.close()
         return told
 
-    # The frames after the key frame decode as they do without the damage: they do
-    # not refer to the lost picture.
-    sought, sought_past = outcome(lost), outcome(key)  # the second passes it over
+    sought, sought_past = outcome(lost), outcome(key)  # the second passes the lost frame over
     monkeypatch.setattr(server.video, "SEEK_PAST_FRAMES", 10**9)
     assert outcome(lost) == sought and outcome(key) == sought_past
-    assert all(told == "ok" for told in sought_past.values()), sought_past
     assert sought.pop(lost).startswith(f"{video}: frame {lost} does not decode ("), sought
-    assert all(sought[n] == "ok" for n in sought if n >= key), sought
+    assert sought == {n: "predicted" if n in predicted else "ok" for n in sought}
+    assert sought_past == {n: sought[n] for n in sought_past}
 
 
 def test_a_video_cut_mid_gop_seeks_past_its_first_key_frame(
