@@ -224,12 +224,18 @@ def seed_view_matrix(
     return orthographic_matrix(-1.0, 1.0, -1.0, 1.0, -1.0, 0.0) @ shear
 
 
-def prefilter_step(settings: SynthesisSettings) -> float:
+def view_step(views: int, max_disparity: float) -> float:
     """Source pixels that content at unit |n - c| moves between neighbouring views:
-    neighbouring cameras are 2 / (N - 1) apart, so 2 D / (N - 1), unless given."""
+    neighbouring cameras are 2 / (N - 1) apart, so 2 D / (N - 1) (0 for one view)."""
+    return 2.0 / (views - 1) * max_disparity if views > 1 else 0.0
+
+
+def prefilter_step(settings: SynthesisSettings) -> float:
+    """The prefilter's width per unit |n - c|, source pixels: the view step (of two
+    views for one), unless given."""
     if settings.prefilter_step is not None:
         return float(settings.prefilter_step)
-    return 2.0 / max(settings.views - 1, 1) * settings.max_disparity
+    return view_step(max(settings.views, 2), settings.max_disparity)
 
 
 def grid_nodes(settings: SynthesisSettings, source_w: int, source_h: int) -> tuple[int, int]:

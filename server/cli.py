@@ -327,6 +327,15 @@ def _load_frame(args: argparse.Namespace, options, profile):  # noqa: ANN001, AN
     return loaded, settings
 
 
+def _print_header_note(args: argparse.Namespace, options, loaded, settings, profile) -> None:  # noqa: ANN001 - RenderOptions, LoadedFrame, SynthesisSettings, Profile
+    """What a WOWvx header did to the settings: a note, or a warning where its CRC
+    failed and it was ignored."""
+    header_note = options.header_note(loaded, settings, profile)
+    if header_note is not None:
+        level = "note" if loaded.header is not None and loaded.header.crc_ok else "warning"
+        print(f"lentimux: {level}: {args.packed or args.declipse}: {header_note}", file=sys.stderr)
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     from renderer import io
     from renderer.atlas import panel_layout, parse_quilt_name, quilt_path
@@ -410,10 +419,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         outputs.append(("atlas", atlas_path, result.atlas, result.srgb))
     # All or none, once the render has succeeded: a failed run writes nothing.
     written = io.write_images([(path, image, None, srgb) for _, path, image, srgb in outputs])
-    header_note = options.header_note(loaded, settings, profile)
-    if header_note is not None:
-        level = "note" if loaded.header is not None and loaded.header.crc_ok else "warning"
-        print(f"lentimux: {level}: {args.packed or args.declipse}: {header_note}", file=sys.stderr)
+    _print_header_note(args, options, loaded, settings, profile)
     for (what, _, _, _), path in zip(outputs, written, strict=True):
         print(f"{what}: {path}")
     total = sum(result.timings_ms.values())
@@ -439,6 +445,7 @@ def cmd_budget(args: argparse.Namespace) -> int:
 
     options = _options(args)
     profile = load_profile(options.profile, args.profiles_dir)
+    _note_unused(options, profile)
     lens_note = options.lens_note(profile)  # the views an eye sees are those it shows
     if lens_note is not None:
         print(f"lentimux: note: {lens_note}", file=sys.stderr)
@@ -449,10 +456,7 @@ def cmd_budget(args: argparse.Namespace) -> int:
         nearness = align_depth_edges(nearness, frame.color)
     budget = depth_budget(nearness, settings, profile)
     picture = args.color or args.packed or args.declipse
-    header_note = options.header_note(loaded, settings, profile)
-    if header_note is not None:  # as render tells it: whose D and c these are
-        level = "note" if loaded.header is not None and loaded.header.crc_ok else "warning"
-        print(f"lentimux: {level}: {args.packed or args.declipse}: {header_note}", file=sys.stderr)
+    _print_header_note(args, options, loaded, settings, profile)  # whose D and c these are
     if args.json:
         print(json.dumps({"frame": str(picture), "profile": profile.name, **budget.as_dict()}))
         return EXIT_OK

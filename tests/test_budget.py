@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 from renderer import io
 from renderer.atlas import split
 from renderer.budget import FIT_PERCENTILES, depth_budget, step_per_nearness
+from renderer.errors import InputError
 from renderer.frame import Frame
 from renderer.pipeline import Renderer
 from renderer.profiles import parse_profile
@@ -71,8 +72,10 @@ def test_the_motions_are_those_of_the_rendered_views(gpu: Renderer) -> None:
     assert moved(0, 8, LINE, bright=False) == pytest.approx(budget.cone_behind, abs=0.5)
     assert -moved(4, 5, BAR, bright=True) == pytest.approx(budget.front_step, abs=0.25)
     assert moved(3, 4, LINE, bright=False) == pytest.approx(budget.behind_step, abs=0.25)
-    # All of it lies at |n - c| = 1/2: 6 panel px a view, four lenses of 1.5.
-    assert budget.beyond_share == 1.0 and budget.worst_lenses == pytest.approx(4.0)
+    # All of it lies at |n - c| = 1/2: 6 panel px a view, three source pixels of 2
+    # (each wider than a lens of 1.5, so the frame has no finer detail to lose).
+    assert budget.sharp_step == 2.0 and budget.lens == 1.5
+    assert budget.beyond_share == 1.0 and budget.worst_ratio == pytest.approx(3.0)
 
 
 @settings(max_examples=60, deadline=None)
@@ -98,6 +101,7 @@ def test_the_suggestions_move_the_fitted_range_one_lens_a_view(
     low, high = budget.fit_range
     assert budget.farthest <= low <= high <= budget.nearest
     assert budget.lens == pytest.approx(pitch / 3)
+    assert budget.sharp_step == pytest.approx(max(pitch / 3, panel_width / 40))
     for d, c in (
         (budget.fitting_disparity, convergence),
         (budget.centred_disparity, budget.centred_convergence),
@@ -109,13 +113,17 @@ def test_the_suggestions_move_the_fitted_range_one_lens_a_view(
         # The fitted range's far end moves exactly one lens a view; what lies beyond it
         # is at most the share the percentiles leave out.
         per_nearness = step_per_nearness(views, d, panel_width / 40, budget.view_gap)
-        assert per_nearness * max(high - c, c - low) == pytest.approx(refit.lens, rel=1e-6)
+        assert per_nearness * max(high - c, c - low) == pytest.approx(refit.sharp_step, rel=1e-6)
         known = np.isfinite(nearness).sum()
         assert refit.beyond_share <= 2 * FIT_PERCENTILES[0] / 100 + 2 / known
-    # Centred on the range, the screen plane allows the most disparity.
-    assert budget.centred_disparity >= budget.fitting_disparity * (1 - 1e-9)  # type: ignore[operator]
+    # Centred on the range (to the 0.01 printed), the screen plane allows the most
+    # disparity.
+    half = (high - low) / 2
+    assert budget.centred_disparity is not None and budget.fitting_disparity is not None
+    rounding = half / (half + 0.005) * (1 - 1e-9)
+    assert budget.centred_disparity >= budget.fitting_disparity * rounding
     # The largest motion is that of the nearest or the farthest content.
-    assert budget.worst_lenses * budget.lens == pytest.approx(
+    assert budget.worst_ratio * budget.sharp_step == pytest.approx(
         max(budget.front_step, budget.behind_step), rel=1e-5, abs=1e-9
     )
 
@@ -140,7 +148,7 @@ def test_one_view_and_a_frame_of_holes() -> None:
     one = depth_budget(flat, SynthesisSettings(views=1), profile)
     assert one.front_step == one.behind_step == one.beyond_share == 0.0
     assert one.fitting_disparity is None and one.centred_disparity is None
-    with pytest.raises(Exception, match="no known depth"):
+    with pytest.raises(InputError, match="no known depth"):
         depth_budget(np.full((8, 8), np.nan, np.float32), SynthesisSettings(), profile)
 
 
@@ -166,8 +174,14 @@ def test_lentimux_budget_prints_the_figures_and_its_suggestion_fits(sample: Path
     # its outliers, and no suggestion of another D.
     fitted = lentimux("budget", *frame, "--disparity", suggested[1])
     refit = json.loads(lentimux("budget", *frame, "--disparity", suggested[1], "--json").stdout)
-    assert refit["beyond_share"] <= 0.02 and refit["worst_lenses"] <= 1.0, refit
+    assert refit["beyond_share"] <= 0.02 and refit["worst_ratio"] <= 1.0, refit
     assert "any --disparity up to" in fitted.stdout, fitted.stdout
+    # The centred suggestion, taken as printed, fits and is not made again.
+    off_centre = lentimux("budget", *frame, "--convergence", 0.2, "--disparity", 2).stdout
+    centred = re.search(r"; (--convergence [0-9.]+) (--disparity [0-9.]+) puts", off_centre)
+    assert centred, off_centre
+    taken = lentimux("budget", *frame, *centred[1].split(), *centred[2].split())
+    assert "within the depth of field" in taken.stdout and "; --convergence" not in taken.stdout
     one = lentimux("budget", *frame, "--views", 1)
     assert one.returncode == 0 and "one view: nothing moves" in one.stdout
     wide = sample / "wide.toml"
