@@ -34,6 +34,17 @@ def gpu(_session_renderer: Renderer) -> Iterator[Renderer]:
     assert _session_renderer.ctx.error == "GL_NO_ERROR"
 
 
+@pytest.fixture(scope="session")
+def sample(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``lentimux sample``'s frame at 320x180, written once: read, never written to."""
+    from cli_process import lentimux
+
+    directory = tmp_path_factory.mktemp("sample")
+    done = lentimux("sample", directory, "--size", "320x180")
+    assert done.returncode == 0, done.stderr
+    return directory
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)

@@ -2421,6 +2421,18 @@ def _frame_number(packed: np.ndarray) -> int:
     return units + 25 * tens
 
 
+def _read_frames(video: Path, asked: list[int]) -> tuple[list[np.ndarray], int]:
+    """The pictures of the frames asked, read in order by one reader, and the packets
+    it decoded for them."""
+    from server.video import PackedVideoReader
+
+    reader = PackedVideoReader(video)
+    try:
+        return [reader.read(number) for number in asked], reader.packets_decoded
+    finally:
+        reader.close()
+
+
 @pytest.mark.parametrize("name", ["in.mp4", "in.mkv", "in.ts"])
 def test_a_frame_far_into_a_video_is_reached_by_seeking_to_its_key_frame(
     tmp_path: Path, name: str, monkeypatch: pytest.MonkeyPatch
@@ -2430,25 +2442,17 @@ def test_a_frame_far_into_a_video_is_reached_by_seeking_to_its_key_frame(
     gets; MPEG-TS, which lands past the key frame it seeks, included. A container
     whose seeks all land wrong is read from its start."""
     import server.video
-    from server.video import PackedVideoReader
 
     video = _long_h264(tmp_path / name, 120, key_every=12)
     asked = [3, 50, 51, 90, 118, 120]
 
-    def read() -> tuple[list[np.ndarray], int]:
-        reader = PackedVideoReader(video)
-        try:
-            return [reader.read(number) for number in asked], reader.packets_decoded
-        finally:
-            reader.close()
-
-    sought, sought_packets = read()
+    sought, sought_packets = _read_frames(video, asked)
     with monkeypatch.context() as never:
         never.setattr(server.video, "SEEK_PAST_FRAMES", 10**9)
-        whole, whole_packets = read()
+        whole, whole_packets = _read_frames(video, asked)
     with monkeypatch.context() as missing:
         missing.setattr(server.video, "SEEK_TRIES", 0)  # as if every seek landed past
-        again, again_packets = read()
+        again, again_packets = _read_frames(video, asked)
     assert [_frame_number(picture) for picture in whole] == asked
     for reading in (sought, again):
         for got, want in zip(reading, whole, strict=True):
@@ -2573,7 +2577,6 @@ def test_a_video_cut_mid_gop_seeks_past_its_first_key_frame(
     import av
 
     import server.video
-    from server.video import PackedVideoReader
 
     whole = _long_h264(tmp_path / "whole.ts", 240, key_every=60)
     cut = tmp_path / "cut.ts"
@@ -2592,16 +2595,9 @@ def test_a_video_cut_mid_gop_seeks_past_its_first_key_frame(
     assert key > 25  # far enough ahead for a seek to be tried
     asked = [key + 1, key + 170]
 
-    def read() -> tuple[list[np.ndarray], int]:
-        reader = PackedVideoReader(cut)
-        try:
-            return [reader.read(number) for number in asked], reader.packets_decoded
-        finally:
-            reader.close()
-
-    sought, sought_packets = read()
+    sought, sought_packets = _read_frames(cut, asked)
     monkeypatch.setattr(server.video, "SEEK_PAST_FRAMES", 10**9)
-    whole, whole_packets = read()
+    whole, whole_packets = _read_frames(cut, asked)
     for got, want in zip(sought, whole, strict=True):
         np.testing.assert_array_equal(got, want)
     assert _frame_number(whole[1]) - _frame_number(whole[0]) == 169

@@ -152,15 +152,9 @@ def test_one_view_and_a_frame_of_holes() -> None:
         depth_budget(np.full((8, 8), np.nan, np.float32), SynthesisSettings(), profile)
 
 
-@pytest.fixture(scope="module")
-def sample(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    directory = tmp_path_factory.mktemp("budget")
-    done = lentimux("sample", directory, "--size", "320x180")
-    assert done.returncode == 0, done.stderr
-    return directory
-
-
-def test_lentimux_budget_prints_the_figures_and_its_suggestion_fits(sample: Path) -> None:
+def test_lentimux_budget_prints_the_figures_and_its_suggestion_fits(
+    sample: Path, tmp_path: Path
+) -> None:
     frame = ("--color", sample / "color_0001.png", "--depth", sample / "depth_0001.png")
     told = lentimux("budget", *frame)
     assert told.returncode == 0, told.stderr
@@ -184,7 +178,7 @@ def test_lentimux_budget_prints_the_figures_and_its_suggestion_fits(sample: Path
     assert "within the depth of field" in taken.stdout and "; --convergence" not in taken.stdout
     one = lentimux("budget", *frame, "--views", 1)
     assert one.returncode == 0 and "one view: nothing moves" in one.stdout
-    wide = sample / "wide.toml"
+    wide = tmp_path / "wide.toml"
     wide.write_text("[lens]\npitch = 1000\n")  # a lens far wider than any motion
     told = lentimux("budget", *frame, "--profile", wide, "--views", 64)
     assert "any --disparity up to 2048 (the most lentimux takes)" in told.stdout, told.stdout

@@ -17,14 +17,6 @@ from cli_process import REPO, child_env, lentimux
 from renderer import io
 
 
-@pytest.fixture(scope="module")
-def sample(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    directory = tmp_path_factory.mktemp("sample")
-    done = lentimux("sample", directory, "--size", "320x180")
-    assert done.returncode == 0, done.stderr
-    return directory
-
-
 def test_sample_writes_a_frame_and_its_exact_views(sample: Path) -> None:
     meta = json.loads((sample / "sample.json").read_text())
     assert meta["views"] == 9 and len(meta["exact_views"]) == 9
