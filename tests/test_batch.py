@@ -2433,6 +2433,24 @@ def _read_frames(video: Path, asked: list[int]) -> tuple[list[np.ndarray], int]:
         reader.close()
 
 
+def _outcomes(video: Path, asked: list[int]) -> tuple[dict[int, str], int]:
+    """How each frame asked of a _long_h264 video reads, in order by one reader: "ok",
+    "frame N" (another frame's picture), "predicted" (from a damaged one) or the
+    error; and the packets the reader decoded."""
+    from server.video import PackedVideoReader
+
+    reader = PackedVideoReader(video)
+    told = {}
+    for number in asked:
+        try:
+            got = _frame_number(reader.read(number))
+            told[number] = "ok" if got == number else f"frame {got}"
+        except InputError as exc:
+            told[number] = "predicted" if "predicted from a damaged one" in str(exc) else str(exc)
+    reader.close()
+    return told, reader.packets_decoded
+
+
 @pytest.mark.parametrize("name", ["in.mp4", "in.mkv", "in.ts"])
 def test_a_frame_far_into_a_video_is_reached_by_seeking_to_its_key_frame(
     tmp_path: Path, name: str, monkeypatch: pytest.MonkeyPatch
@@ -2467,8 +2485,6 @@ def test_damage_past_a_seek_fails_its_frames_and_damage_passed_over_none(tmp_pat
     from the start; a lost packet the seek passed over fails nothing."""
     import av
 
-    from server.video import PackedVideoReader
-
     video = _long_h264(tmp_path / "in.mp4", 120, key_every=12)
     with av.open(str(video)) as container:
         packets = [p for p in container.demux(video=0) if p.size]
@@ -2496,17 +2512,8 @@ def test_damage_past_a_seek_fails_its_frames_and_damage_passed_over_none(tmp_pat
     for k in (passed_over, at):
         data[positions[k] : positions[k] + 4] = (0x7FFFFFFF).to_bytes(4, "big")
     video.write_bytes(bytes(data))
-    reader = PackedVideoReader(video)
-    outcome = {}
-    for number in [3, *range(target, 121)]:
-        try:
-            got = _frame_number(reader.read(number))
-            outcome[number] = "ok" if got == number else f"frame {got}"
-        except InputError as exc:
-            told = str(exc)
-            outcome[number] = "predicted" if "predicted from a damaged one" in told else told
-    reader.close()
-    assert reader.packets_decoded < 60  # it did seek
+    outcome, packets = _outcomes(video, [3, *range(target, 121)])
+    assert packets < 60  # it did seek
     assert outcome.pop(lost).startswith(f"{video}: frame {lost} does not decode ("), outcome
     expected = {n: "predicted" if n in predicted else "ok" for n in outcome}
     assert outcome == expected
@@ -2522,7 +2529,6 @@ def test_a_damaged_leading_picture_of_an_open_gop_fails_alike_seeking_or_not(
     import av
 
     import server.video
-    from server.video import PackedVideoReader
 
     video = _long_h264(tmp_path / "in.mp4", 120, key_every=12, open_gop=True)
     with av.open(str(video)) as container:
@@ -2547,18 +2553,7 @@ def test_a_damaged_leading_picture_of_an_open_gop_fails_alike_seeking_or_not(
     video.write_bytes(bytes(data))
 
     def outcome(first: int) -> dict[int, str]:
-        reader = PackedVideoReader(video)
-        told = {}
-        for number in [3, *range(first, 121)]:
-            try:
-                got = _frame_number(reader.read(number))
-                told[number] = "ok" if got == number else f"frame {got}"
-            except InputError as exc:
-                told[number] = (
-                    "predicted" if "predicted from a damaged one" in str(exc) else str(exc)
-                )
-        reader.close()
-        return told
+        return _outcomes(video, [3, *range(first, 121)])[0]
 
     sought, sought_past = outcome(lost), outcome(key)  # the second passes the lost frame over
     monkeypatch.setattr(server.video, "SEEK_PAST_FRAMES", 10**9)
