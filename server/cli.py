@@ -1437,8 +1437,9 @@ def build_parser() -> argparse.ArgumentParser:
         "budget",
         help="how far a frame's content moves between views, against the panel's depth of field",
         description="The depth budget of a V+D frame on a profile's panel: how far its content "
-        "moves between neighbouring views, how much of it moves more than one lens (the "
-        "panel's depth of field: beyond it detail blurs or flickers between views), and the "
+        "moves between neighbouring views, how much of it moves more than the panel's depth "
+        "of field allows (one lens, or one of the frame's pixels where those are wider on the "
+        "panel; beyond it detail shows coarser, or flickers between views), and the "
         "--disparity and --convergence that keep it within.",
     )
     _add_frame_options(budget)
