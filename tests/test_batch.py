@@ -2480,6 +2480,22 @@ def test_a_frame_far_into_a_video_is_reached_by_seeking_to_its_key_frame(
     assert again_packets > 120  # the start again, after frame 3's
 
 
+def test_seeking_stops_after_three_misses(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A file whose seeks all land wrong is read again from its start after each of
+    three misses, then decoded on without seeking: the frames are right either way."""
+    import server.video
+
+    video = _long_h264(tmp_path / "in.mp4", 240, key_every=12)
+    asked = [3, 60, 110, 160, 210]
+    whole, _ = _outcomes(video, asked)
+    monkeypatch.setattr(server.video, "SEEK_TRIES", 0)  # every seek a miss
+    missed, packets = _outcomes(video, asked)
+    assert missed == whole == dict.fromkeys(asked, "ok")
+    # Rereads to 60, 110 and 160 (about 63 + 113 + 163 packets), then on to 210 (about
+    # 50 more); a fourth reread would have taken over 200.
+    assert 300 < packets < 480, packets
+
+
 def test_damage_past_a_seek_fails_its_frames_and_damage_passed_over_none(tmp_path: Path) -> None:
     """After a seek, a lost packet fails its frame and those predicted from it, as
     from the start; a lost packet the seek passed over fails nothing."""
