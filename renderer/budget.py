@@ -116,7 +116,6 @@ class DepthBudget:
 
     def as_dict(self) -> dict[str, Any]:
         found = asdict(self)
-        found["fit_range"] = list(self.fit_range)
         found["cone_front"] = self.cone_front
         found["cone_behind"] = self.cone_behind
         return found

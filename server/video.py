@@ -113,8 +113,7 @@ class PackedVideoReader:
         self.packets_decoded = 0  # packets sent to the decoder (a reader that seeks sends fewer)
         self._fed_key: int | None = None  # time of the last key packet sent to the decoder
         self._fed_latest: int | None = None  # the latest time sent to the decoder
-        self._seekable = True  # until seeks keep landing where they should not
-        self._seek_misses = 0
+        self._seek_misses = 0  # seeks that ended in reading from the start
         self._broken: str | None = None  # why no frame can be read any more
         self._pictures = self._decoded(self._container.demux(self._stream))
         self._position = 0
@@ -307,8 +306,8 @@ class PackedVideoReader:
         is read again from its start, as a reader that never seeks reads it, and
         after SEEK_MISSES such misses is not sought in again.
         """
-        if self._counted or not self._seekable:
-            return  # AVI: frames are counted from the start (see __init__)
+        if self._counted or self._seek_misses >= SEEK_MISSES:
+            return  # AVI counts frames from the start (see __init__); or seeks keep missing
         wanted = self._times[frame - 1]
         at = bisect.bisect_right(self._key_times, wanted) - 1
         if at < 0:
@@ -354,7 +353,6 @@ class PackedVideoReader:
                 self._pictures = self._decoded(itertools.chain([first], packets))
                 return
         self._seek_misses += 1
-        self._seekable = self._seek_misses < SEEK_MISSES
         index = self._stream.index
         self._container.close()
         try:
