@@ -17,8 +17,13 @@ demo: venv
 		-o $(DEMO)/panel.png --atlas $(DEMO)/quilt.png
 	@echo "demo: panel image and quilt atlas are in $(DEMO)/ (exact views: $(DEMO)/view_0001_*.png)"
 
+# One test process per logical CPU: many tests wait on a lentimux process or on llvmpipe's
+# threads, so two workers on two cores finish in about two thirds of the time of one.
+# TEST_WORKERS=0 runs the suite in this process (for a debugger).
+TEST_WORKERS ?= logical
+
 test: venv
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS)
 
 lint: venv
 	$(BIN)/ruff check renderer server tests
