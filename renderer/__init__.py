@@ -29,7 +29,14 @@ from .atlas import (  # noqa: E402
     quilt_path,
 )
 from .depth import DepthSpec  # noqa: E402
-from .errors import GPUError, InputError, LentimuxError, ProfileError, ShaderError  # noqa: E402
+from .errors import (  # noqa: E402
+    GPUError,
+    InputError,
+    LentimuxError,
+    ProfileError,
+    RenderInterrupted,
+    ShaderError,
+)
 from .frame import Frame  # noqa: E402
 from .loading import LoadedFrame, frame_from_arrays, load_frame  # noqa: E402
 from .pipeline import Renderer, RenderResult  # noqa: E402
@@ -46,6 +53,7 @@ __all__ = [
     "LoadedFrame",
     "Profile",
     "ProfileError",
+    "RenderInterrupted",
     "RenderResult",
     "Renderer",
     "ShaderError",

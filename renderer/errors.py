@@ -37,6 +37,11 @@ class ShaderError(GPUError):
     """A shader failed to compile or link; the message names file and line."""
 
 
+class RenderInterrupted(LentimuxError):
+    """A render stopped before its end because its caller no longer wanted it
+    (``Renderer.interruptible``); the renderer stays usable."""
+
+
 def describe_validation(
     error: Any, whole: str, named: Callable[[str], str] | None = None, model: Any = None
 ) -> str:

@@ -41,7 +41,7 @@ from .color import is_srgb
 from .context import create_context, gil_free_finish, gl_info
 from .depth import UNIT_RANGE_SLACK, check_unit_range
 from .edges import align_depth_edges
-from .errors import GPUError, InputError, ShaderError
+from .errors import GPUError, InputError, RenderInterrupted, ShaderError
 from .frame import Frame, bit_depth_of
 from .holes import fill_holes
 from .meshpass import MeshPass, column_major, mesh_passes
@@ -163,6 +163,7 @@ class Renderer:
         self._atlas_storage: AtlasStorage | None = None  # the views the last synthesis made
         self._panel_ready = False  # the panel texture holds this frame's (or quilt's) panel
         self._closed = False
+        self._interrupt: threading.Event | None = None  # see interruptible
         self.triangles_per_draw: int | None = TRIANGLES_PER_DRAW
         """mesh, instanced: the most triangles of one draw call; None draws every view
         in one call. moderngl holds Python's GIL through a call, and on llvmpipe a draw
@@ -238,6 +239,26 @@ class Renderer:
     @property
     def gl_renderer(self) -> str:
         return str(self.info["renderer"])
+
+    @contextmanager
+    def interruptible(self, stop: threading.Event) -> Iterator[None]:
+        """Renders inside this block end at their next stage or pass once ``stop`` is set,
+        from any thread, raising RenderInterrupted; the renderer stays usable.
+
+        For a render no one waits for any more (a server's client gone, its time up,
+        the server stopping): a draw cannot be interrupted, but a seed-style render is
+        a pass a view, ~0.3 s each for a fine mesh on llvmpipe, 48 views of them.
+        Whatever a stage stopped part-way was making is dropped, as by a failed one.
+        """
+        self._interrupt = stop
+        try:
+            yield
+        finally:
+            self._interrupt = None
+
+    def _check_interrupted(self) -> None:
+        if self._interrupt is not None and self._interrupt.is_set():
+            raise RenderInterrupted("the render was stopped before its end")
 
     # -- GL objects -------------------------------------------------------
 
@@ -407,6 +428,7 @@ class Renderer:
         Without one the GPU is left to overlap stages: only the readback waits (and on
         llvmpipe the weave, for the atlas it samples).
         """
+        self._check_interrupted()
         start = time.perf_counter()
         try:
             yield
@@ -790,6 +812,7 @@ class Renderer:
         """The seed's render loop (thesis §2.1.2.1): each pass binds, sets uniforms, clears, draws."""
         try:
             for step in passes:
+                self._check_interrupted()
                 step.framebuffer.use()
                 for name, value in step.uniforms.items():
                     if name not in step.program:
@@ -849,6 +872,7 @@ class Renderer:
             self.ctx.enable_direct(plane)
         try:
             for first in range(0, settings.views, chunk):
+                self._check_interrupted()
                 _set_uniforms(program, {"u_first_view": first})
                 for color, nearness in layers:
                     self._textures[color].use(0)
@@ -996,6 +1020,7 @@ class Renderer:
         self.ctx.depth_func = "<="  # nearness 0 lies on the far plane, the cleared depth
         try:
             for step in plan:
+                self._check_interrupted()
                 array = arrays[step.side]
                 key = f"mrt-{step.side}-{step.first_layer}-{len(step.views)}:mrt_{step.side}:True"
                 framebuffer = self._framebuffers.get(key)

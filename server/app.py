@@ -106,7 +106,8 @@ class Metrics:
         )
         self.render_seconds = Histogram(
             "lentimux_render_seconds",
-            "Time in the render worker per job that ran (done or failed, renders and patterns)",
+            "Time in the render worker per job that ran (done, failed or interrupted; renders "
+            "and patterns)",
             registry=self.registry,
             buckets=(0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30),
         )
@@ -120,15 +121,21 @@ class Metrics:
         self.busy.set_function(lambda: int(worker.busy))
         self.jobs = Counter(
             "lentimux_render_jobs",
-            "Render jobs by outcome: done, failed, or skipped (cancelled before they ran)",
+            "Render jobs by outcome: done, failed, skipped (dropped before they ran) or "
+            "interrupted (stopped at a pass: no one waited for them any more)",
             ["outcome"],
             registry=self.registry,
         )
-        for outcome in ("done", "failed", "skipped"):
+        for outcome in ("done", "failed", "skipped", "interrupted"):
             self.jobs.labels(outcome)  # listed at 0 from the start
-        worker.on_outcome = lambda outcome: self.jobs.labels(outcome).inc()
+        worker.on_outcome = self._job_ended
         worker.on_job_seconds = self.render_seconds.observe
         self.gl = Info("lentimux_gl", "GL renderer of the render worker", registry=self.registry)
+
+    def _job_ended(self, outcome: str) -> None:
+        self.jobs.labels(outcome).inc()
+        if outcome == "interrupted":
+            log.info("a render no one waited for any more was stopped at its next pass")
 
 
 class CountRequests:
@@ -358,12 +365,22 @@ def _timed_out(timeout: float, since: float | None) -> ServiceError:
 
 
 async def _await_job(
-    request: Request, future: Future[Any], timeout: float, since: float | None = None
+    request: Request,
+    worker: RenderWorker,
+    future: Future[Any],
+    timeout: float,
+    since: float | None = None,
 ) -> Any:
-    """Wait for a render job; abandon it when the client leaves or the time is up:
-    ``timeout`` seconds after ``since`` (``time.monotonic()``; default now)."""
+    """Wait for a render job; abandon it (dropped if queued, stopped at its next pass
+    if running) when the client leaves or the time is up: ``timeout`` seconds after
+    ``since`` (``time.monotonic()``; default now)."""
     waiting = asyncio.wrap_future(future)
     deadline = (time.monotonic() if since is None else since) + timeout
+
+    def let_go() -> None:
+        worker.abandon(future)
+        waiting.cancel()  # what the job ends with is no one's (no "never retrieved")
+
     try:
         while True:
             done, _ = await asyncio.wait({waiting}, timeout=0.2)
@@ -372,13 +389,13 @@ async def _await_job(
                     raise ServiceError("shutting_down", "the server is shutting down")
                 return waiting.result()
             if await request.is_disconnected():
-                future.cancel()
+                let_go()
                 raise ServiceError("client_gone", "the client disconnected")
             if time.monotonic() > deadline:
-                future.cancel()
+                let_go()
                 raise _timed_out(timeout, since)
     except asyncio.CancelledError:  # the request itself was cancelled (a server shutting down)
-        future.cancel()
+        let_go()
         raise
 
 
@@ -626,7 +643,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
         if time.monotonic() > timed_from + settings.request_timeout_s:  # spent decoding
             raise _timed_out(settings.request_timeout_s, timed_from)
         result, render_seconds = await _await_job(
-            request, worker.submit(job, place), settings.request_timeout_s, timed_from
+            request, worker, worker.submit(job, place), settings.request_timeout_s, timed_from
         )
         rendered = time.perf_counter()
         image = result.panel if output == "panel" else result.atlas
@@ -1143,7 +1160,7 @@ def _patterns_router(settings: ServerSettings, worker: RenderWorker) -> APIRoute
             renderer.weave(chosen, layout, 8)
             return renderer.read("panel")
 
-        panel = await _await_job(request, worker.submit(job), settings.request_timeout_s)
+        panel = await _await_job(request, worker, worker.submit(job), settings.request_timeout_s)
         body = await run_in_threadpool(encode, panel, "png", 8)
         headers = {
             "X-Lentimux-Profile": chosen.name,

@@ -20,6 +20,7 @@ from renderer.errors import (
     InputError,
     LentimuxError,
     ProfileError,
+    RenderInterrupted,
     ShaderError,
     UnknownProfileError,
 )
@@ -97,6 +98,8 @@ ERROR_TABLE: list[tuple[type[BaseException], str]] = [
     (ProfileError, "invalid_profile"),
     (InputError, "bad_input"),
     (QueueFull, "queue_full"),
+    # Interrupted only for a server that stops (a request that left is answered already).
+    (RenderInterrupted, "shutting_down"),
     # A shader that does not compile stays broken: no Retry-After, unlike GPU trouble.
     (ShaderError, "shader_failed"),
     (GPUError, "gpu_unavailable"),

@@ -4,9 +4,11 @@ Requests submit a job (a function of the :class:`Renderer`) and await its
 future. A full queue refuses at once (:class:`QueueFull`) instead of piling
 up; a request that must first read and decode its upload reserves its place
 before it does (:meth:`RenderWorker.reserve`), so that the uploads being read
-count against the queue too and a burst is refused before it is in memory; a job whose future was cancelled (timeout, client gone) is skipped, and
-gives its place in the queue back at once; a job that raises hands the
-exception to its caller and the worker goes on.
+count against the queue too and a burst is refused before it is in memory.
+A job no one waits for any more (timeout, client gone: :meth:`RenderWorker.abandon`)
+is skipped if it is still queued, and gives its place back at once, or stops at
+its next pass if it is running; a job that raises hands the exception to its
+caller and the worker goes on.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any
 
-from renderer.errors import GPUError
+from renderer.errors import GPUError, RenderInterrupted
 from renderer.pipeline import Renderer
 
 Job = Callable[[Renderer], Any]
@@ -56,6 +58,8 @@ class RenderWorker:
         self._jobs: queue.Queue[Future[Any] | None] = queue.Queue()
         self._queue_size = queue_size
         self._waiting: dict[Future[Any], Job] = {}
+        # The job on the GL thread, and the event that interrupts it (abandon, stop).
+        self._running: tuple[Future[Any], threading.Event] | None = None
         self._reserved = 0  # places held by requests still reading their uploads
         self.busy = False  # a job is running on the GL thread
         self._device = device
@@ -65,8 +69,9 @@ class RenderWorker:
         self.gl_info: dict[str, Any] = {}
         self._thread = threading.Thread(target=self._run, name="lentimux-render", daemon=True)
         self._stopping = False
-        # Told each job's outcome on the worker's thread: "done", "failed", or "skipped"
-        # (cancelled before it ran). The app counts them for /metrics.
+        # Told each job's outcome on the worker's thread: "done", "failed", "skipped"
+        # (cancelled before it ran) or "interrupted" (abandoned while it ran). The app
+        # counts them for /metrics.
         self.on_outcome: Callable[[str], None] = lambda _outcome: None
         # Told the seconds each job that ran took, done or failed, on the worker's thread.
         self.on_job_seconds: Callable[[float], None] = lambda _seconds: None
@@ -95,26 +100,47 @@ class RenderWorker:
         self._started.set()
         try:
             while (future := self._jobs.get()) is not None:
-                job = self._forget(future)
-                if job is None or not future.set_running_or_notify_cancel():
-                    self.on_outcome("skipped")  # abandoned while waiting
-                    continue
-                began = time.perf_counter()
-                self.busy = True
                 try:
-                    result = job(renderer)
-                except BaseException as exc:  # the caller maps it; the worker goes on
-                    self.busy = False
-                    self.on_job_seconds(time.perf_counter() - began)
-                    self.on_outcome("failed")
-                    future.set_exception(exc)
-                else:
-                    self.busy = False
-                    self.on_job_seconds(time.perf_counter() - began)
-                    self.on_outcome("done")
-                    future.set_result(result)
+                    self._run_job(renderer, future)
+                finally:
+                    with self._door:
+                        self._running = None
         finally:
             renderer.close()
+
+    def _run_job(self, renderer: Renderer, future: Future[Any]) -> None:
+        stop = threading.Event()
+        with self._door:
+            job = self._forget(future)
+            # Running from here for abandon: it interrupts, as cancel() no longer can.
+            self._running = (future, stop)
+        if job is None or not future.set_running_or_notify_cancel():
+            self.on_outcome("skipped")  # abandoned while waiting
+            return
+        began = time.perf_counter()
+        self.busy = True
+        try:
+            with renderer.interruptible(stop):
+                result = job(renderer)
+        except BaseException as exc:  # the caller maps it; the worker goes on
+            self.busy = False
+            self.on_job_seconds(time.perf_counter() - began)
+            self.on_outcome("interrupted" if isinstance(exc, RenderInterrupted) else "failed")
+            future.set_exception(exc)
+        else:
+            self.busy = False
+            self.on_job_seconds(time.perf_counter() - began)
+            self.on_outcome("done")
+            future.set_result(result)
+
+    def abandon(self, future: Future[Any]) -> None:
+        """Let go of a job no one waits for any more: dropped if it is still queued (its
+        place free at once), stopped at its next stage or pass if it is running."""
+        with self._door:
+            if self._running is not None and self._running[0] is future:
+                self._running[1].set()
+                return
+        future.cancel()
 
     def reserve(self) -> Reservation:
         """Hold a place in the queue for a job to be submitted once its input is read;
@@ -171,9 +197,10 @@ class RenderWorker:
 
     def stop(self, running_for: float = 30.0) -> None:
         """Cancel the jobs still queued (their callers are answered as cancelled, and
-        none is rendered for a server going away), let the one running end (waiting
-        up to ``running_for`` seconds: the longest a request waits for a render), and
-        close the renderer on its thread."""
+        none is rendered for a server going away), interrupt the one running at its
+        next pass (a server stops once its requests are answered or given up), wait
+        up to ``running_for`` seconds for it to end, and close the renderer on its
+        thread."""
         with self._door:  # no job comes in after this
             self._stopping = True
             while True:
@@ -183,6 +210,8 @@ class RenderWorker:
                     break
                 if item is not None:
                     item.cancel()
+            if self._running is not None:
+                self._running[1].set()
         if self._thread.is_alive():
             self._jobs.put(None)  # room now
             self._thread.join(timeout=running_for)

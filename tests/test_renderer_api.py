@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
+import threading
 
 import moderngl
 import numpy as np
@@ -10,7 +12,8 @@ import pytest
 
 from renderer import AtlasLayout, Frame, GPUError, InputError, Renderer, SynthesisSettings
 from renderer.atlas import panel_layout
-from renderer.pipeline import KEPT_GRIDS
+from renderer.errors import RenderInterrupted
+from renderer.pipeline import KEPT_GRIDS, TRIANGLES_PER_DRAW
 from renderer.profiles import load_profile
 from renderer.scenes import make_scene
 
@@ -383,3 +386,54 @@ def test_each_stage_names_an_argument_of_the_wrong_kind(
     for call, message in calls:
         with pytest.raises(InputError, match=re.escape(message)):
             call()
+
+
+class _SetAfter(threading.Event):
+    """An event that reads as set from its ``checks + 1``-th look on: a render's
+    interruption at a point of the test's choosing, with no thread racing it."""
+
+    def __init__(self, checks: int) -> None:
+        super().__init__()
+        self.looks = 0
+        self.checks = checks
+
+    def is_set(self) -> bool:
+        self.looks += 1
+        return self.looks > self.checks
+
+
+@pytest.mark.parametrize(
+    "method",
+    [
+        {"method": "mesh", "mesh_draw": "passes"},
+        {"method": "mesh", "mesh_draw": "instanced"},
+        {"method": "mrt", "views_per_pass": 1},
+    ],
+    ids=["mesh-passes", "mesh-instanced", "mrt"],
+)
+def test_an_interrupted_render_stops_at_a_pass_and_the_renderer_goes_on(
+    gpu: Renderer, frame: Frame, small_profile, method: dict[str, object]
+) -> None:
+    """A seed-style render looks at its event before every stage and pass: set, it ends
+    there, leaves no views behind, and the next render is as if none had stopped."""
+    settings = dataclasses.replace(SETTINGS, **method)
+    never = _SetAfter(checks=10**9)
+    try:
+        gpu.triangles_per_draw = 2 * 63 * 35  # instanced: one view a draw, as passes
+        with gpu.interruptible(never):
+            before = gpu.render(frame, small_profile, settings, atlas=True)
+        # The stages (prepare, upload, synthesis, weave, two readbacks), and a look a pass.
+        passes = never.looks - 6
+        assert passes == settings.views, never.looks
+        # Stopped before its second pass: after prepare, upload, synthesis and one pass.
+        stop = _SetAfter(checks=4)
+        with gpu.interruptible(stop), pytest.raises(RenderInterrupted, match="stopped"):
+            gpu.render(frame, small_profile, settings, atlas=True)
+        assert stop.looks == 5, "it stopped at the first look that saw the event set"
+        with pytest.raises(GPUError, match="no atlas rendered"):
+            gpu.read("atlas")  # the views it stopped making are not handed out
+        after = gpu.render(frame, small_profile, settings, atlas=True)  # not interruptible
+    finally:
+        gpu.triangles_per_draw = TRIANGLES_PER_DRAW
+    np.testing.assert_array_equal(after.atlas, before.atlas)
+    np.testing.assert_array_equal(after.panel, before.panel)

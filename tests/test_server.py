@@ -327,7 +327,12 @@ def test_option_combinations_are_422_before_any_render(
         none = server.get("/v1/patterns/views", params={"profile": "small", "views": 0})
         assert _error(none, 422, "invalid_option") == "views: 0 is out of range 1..128"
         assert not (tmp_path / "lkg.toml").exists()
-        assert _job_counts(server.get("/metrics").text) == {"done": 0, "failed": 0, "skipped": 0}
+        assert _job_counts(server.get("/metrics").text) == {
+            "done": 0,
+            "failed": 0,
+            "skipped": 0,
+            "interrupted": 0,
+        }
 
 
 def test_a_bad_quilt_is_told_in_the_clis_words(
@@ -581,7 +586,12 @@ def test_a_render_past_its_time_is_503_and_dropped_unrun(
         while _job_counts(slow.get("/metrics").text)["skipped"] == 0:
             assert time.monotonic() < deadline, "the dropped job was never passed over"
             time.sleep(0.05)
-        assert _job_counts(slow.get("/metrics").text) == {"done": 1, "failed": 0, "skipped": 1}
+        assert _job_counts(slow.get("/metrics").text) == {
+            "done": 1,
+            "failed": 0,
+            "skipped": 1,
+            "interrupted": 0,
+        }
 
 
 def test_importing_over_a_shipped_profile_or_not_text_is_refused(client: TestClient) -> None:
@@ -669,7 +679,12 @@ def test_a_render_that_fails_is_answered_by_its_kind_and_the_worker_goes_on(
     assert _error(failed, status, code) == str(failure)
     assert failed.headers.get("retry-after") == retry_after
     assert _render(client, files).status_code == 200  # the worker went on
-    assert _job_counts(client.get("/metrics").text) == {"done": 1, "failed": 1, "skipped": 0}
+    assert _job_counts(client.get("/metrics").text) == {
+        "done": 1,
+        "failed": 1,
+        "skipped": 0,
+        "interrupted": 0,
+    }
 
 
 def test_readyz_is_503_once_the_worker_is_gone(tmp_path: Path) -> None:
@@ -755,6 +770,62 @@ def test_stopping_the_worker_cancels_what_is_queued_and_closes_the_renderer() ->
             future.result(1)
     with pytest.raises(GPUError, match="not running"):
         worker.submit(job(9))
+
+
+def test_a_running_job_no_one_waits_for_stops_at_its_next_pass() -> None:
+    """abandon() drops a queued job and interrupts a running one; stop() interrupts the
+    one running. Either way the worker counts it, and renders on (abandon) or ends."""
+    from renderer.errors import RenderInterrupted
+    from renderer.frame import Frame
+    from renderer.profiles import load_profile
+    from renderer.views import SynthesisSettings
+
+    frame = Frame(*make_scene("layers", 64, 36).frame())
+    settings = SynthesisSettings(views=4, max_disparity=8.0, method="mesh", mesh_draw="passes")
+    worker = RenderWorker(queue_size=4)
+    worker.start()
+    outcomes: list[str] = []
+    worker.on_outcome = outcomes.append
+    began, go_on = threading.Event(), threading.Event()
+
+    def render_when_told(renderer: object) -> object:
+        # The render begins once the test has abandoned it: no race with its passes.
+        began.set()
+        assert go_on.wait(10)
+        return renderer.render(frame, load_profile("default"), settings)  # type: ignore[attr-defined]
+
+    try:
+        running = worker.submit(render_when_told)
+        assert began.wait(10), "the job never started"
+        queued = worker.submit(lambda _renderer: "rendered")
+        worker.abandon(queued)
+        worker.abandon(running)
+        go_on.set()
+        with pytest.raises(RenderInterrupted):
+            running.result(30)
+        assert queued.cancelled()
+        assert worker.submit(lambda _renderer: "rendered").result(10) == "rendered"
+        assert outcomes == ["interrupted", "skipped", "done"], outcomes
+        # The server going away: stop() interrupts the job running as it is called.
+        began.clear()
+        go_on.clear()
+        last = worker.submit(render_when_told)
+        assert began.wait(10)
+        stopper = threading.Thread(target=worker.stop)
+        stopper.start()
+        deadline = time.monotonic() + 10
+        while not worker._stopping:
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        go_on.set()
+        stopper.join(30)
+        assert not worker.alive
+        with pytest.raises(RenderInterrupted):
+            last.result(1)
+        assert outcomes[-1] == "interrupted"
+    finally:
+        go_on.set()
+        worker.stop()
 
 
 def test_a_job_cancelled_while_queued_gives_its_place_back_at_once() -> None:

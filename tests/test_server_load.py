@@ -320,9 +320,9 @@ def render_request(files: dict[str, tuple[str, bytes]], fields: dict[str, str]) 
 def test_a_client_that_gives_up_leaves_no_work_behind(server: Server, tmp_path: Path) -> None:
     """A request whose client leaves while it waits in the queue is dropped, not rendered."""
     big, depth_big, small, depth_small = blocker_and_small_frames()
-    # The blocker keeps the one render worker busy for seconds: 32 views, each a mesh of
-    # 4 million triangles (the grid at twice the frame), ~10 s on llvmpipe.
-    blocker_fields = {"method": "mesh", "views": "32", "grid": "1920x1080"}
+    # The blocker keeps the one render worker busy for seconds: 16 views, each a mesh of
+    # 4 million triangles (the grid at twice the frame), ~5 s on llvmpipe.
+    blocker_fields = {"method": "mesh", "views": "16", "grid": "1920x1080"}
     outcome: dict[str, int] = {}
 
     def block() -> None:
@@ -390,7 +390,8 @@ def test_a_client_gone_mid_upload_is_counted_as_gone(tmp_path: Path) -> None:
 def test_requests_open_when_the_shutdown_grace_ends_are_answered_503(tmp_path: Path) -> None:
     """SIGTERM with a long render running and a request queued behind it: when the grace
     (LENTIMUX_SHUTDOWN_GRACE_S) ends, both clients get a JSON 503 with Retry-After, not
-    uvicorn's bare 500, and the server exits once the render on the GL thread is done."""
+    uvicorn's bare 500, and the server exits once the render on the GL thread has
+    stopped at its next pass."""
     big, depth_big, small, depth_small = blocker_and_small_frames()
     answers: dict[str, httpx.Response] = {}
 
@@ -401,9 +402,9 @@ def test_requests_open_when_the_shutdown_grace_ends_are_answered_503(tmp_path: P
     with running_server(tmp_path, shutdown_grace_s="1") as server:
         with httpx.Client(base_url=server.url, timeout=10.0) as client:
             gl_renderer = client.get("/readyz").json()["gl_renderer"]
-        # The blocker keeps the one render worker busy for seconds: 48 views, each a mesh
-        # of 4 million triangles (the grid at twice the frame), ~15 s on llvmpipe; at the
-        # frame's own grid it could end within the grace on a quiet machine.
+        # The blocker would keep the one render worker busy for seconds: 48 views, each a
+        # mesh of 4 million triangles (the grid at twice the frame), ~15 s on llvmpipe; at
+        # the frame's own grid it could end within the grace on a quiet machine.
         blocker = threading.Thread(
             target=post,
             args=("blocker", {"color": ("b.png", big), "depth": ("d.png", depth_big)}),
@@ -443,6 +444,51 @@ def test_requests_open_when_the_shutdown_grace_ends_are_answered_503(tmp_path: P
     # uvicorn ends by raising the signal it was stopped with again: killed by SIGTERM.
     assert server.process.returncode in (0, -signal.SIGTERM), log[-3000:]
     assert "Traceback" not in log and "Application shutdown complete" in log, log[-3000:]
+    assert log.count(STOPPED_AT_A_PASS) == 1, log[-3000:]  # the blocker, not run to its end
+
+
+STOPPED_AT_A_PASS = "a render no one waited for any more was stopped at its next pass"
+
+
+def test_a_render_whose_client_left_or_whose_time_ran_out_stops_at_its_next_pass(
+    tmp_path: Path,
+) -> None:
+    """A client that leaves while its render runs, and a render that outlasts
+    LENTIMUX_REQUEST_TIMEOUT_S, free the worker at their next pass: each is counted
+    interrupted, and the next request is rendered."""
+    big, depth_big, small, depth_small = blocker_and_small_frames()
+    # 32 views of a mesh of 4 million triangles: ~10 s on llvmpipe if it ran to its end.
+    blocker_files = {"color": ("b.png", big), "depth": ("d.png", depth_big)}
+    blocker_fields = {"method": "mesh", "views": "32", "grid": "1920x1080"}
+    interrupted = 'lentimux_render_jobs_total{outcome="interrupted"}'
+
+    def wait_interrupted(client: httpx.Client, count: int, deadline: float) -> str:
+        while f"{interrupted} {float(count)}" not in (metrics := client.get("/metrics").text):
+            assert time.monotonic() < deadline, metrics
+            time.sleep(0.05)
+        return metrics
+
+    # The client leaves well within its 4 s (the server looks every 0.2 s).
+    with running_server(tmp_path, request_timeout_s="4") as server:
+        port = int(server.url.rsplit(":", 1)[1])
+        with httpx.Client(base_url=server.url, timeout=10.0) as client:
+            deadline = time.monotonic() + 30
+            with socket.create_connection(("127.0.0.1", port), timeout=15) as connection:
+                connection.sendall(render_request(blocker_files, blocker_fields))
+                wait_busy(client, deadline)  # rendering: the client goes now
+            metrics = wait_interrupted(client, 1, deadline)
+            assert 'status="499"' in metrics and 'status="503"' not in metrics, metrics
+            # The same render with its client waiting: its time runs out.
+            answer = client.post(
+                "/v1/render", files=blocker_files, data=blocker_fields, timeout=30.0
+            )
+            assert answer.status_code == 503 and answer.json()["error"] == "timeout", answer.text
+            metrics = wait_interrupted(client, 2, time.monotonic() + 30)
+            assert 'lentimux_render_jobs_total{outcome="done"} 0.0' in metrics, metrics
+            files = {"color": ("s.png", small), "depth": ("d.png", depth_small)}
+            assert client.post("/v1/render", files=files).status_code == 200
+        log = server.log_text()
+    assert log.count(STOPPED_AT_A_PASS) == 2 and "Traceback" not in log, log[-3000:]
 
 
 def test_an_upload_that_stops_arriving_is_answered_408_and_let_go(tmp_path: Path) -> None:
