@@ -38,7 +38,9 @@ from typing import Any
 
 import numpy as np
 
+from .edges import align_depth_edges
 from .errors import InputError
+from .frame import Frame
 from .profiles import Profile
 from .views import MAX_DISPARITY, SynthesisSettings, view_step
 from .weave import LensGeometry, shown_views
@@ -286,3 +288,12 @@ def _centred_suggestion(budget: DepthBudget, fitting: float) -> str:
         f"{centred} --disparity {_down(budget.centred_disparity)} puts the screen plane "
         "at its middle"
     )
+
+
+def frame_budget(frame: Frame, settings: SynthesisSettings, profile: Profile) -> DepthBudget:
+    """The depth budget of a frame, measured on the depth its views are made from (its
+    edges aligned with ``--depth-edges align``); a background layer is left out."""
+    nearness = frame.nearness
+    if settings.depth_edges == "align":
+        nearness = align_depth_edges(nearness, frame.color)
+    return depth_budget(nearness, settings, profile)

@@ -12,7 +12,7 @@ import contextlib
 import re
 import secrets
 import time
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Sequence
 from concurrent.futures import Future
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -41,6 +41,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from renderer import __version__, io
 from renderer.atlas import compose, panel_layout
+from renderer.budget import frame_budget
 from renderer.color import is_srgb
 from renderer.errors import InputError, ProfileError, did_you_mean
 from renderer.io import stores_srgb
@@ -74,6 +75,7 @@ from server.errors import (
 )
 from server.images import EXTENSIONS, MEDIA_TYPES, DecodeBudget, decode_frame, encode
 from server.options import (
+    BUDGET_OPTIONS,
     INPUT_FIELDS,
     OptionsError,
     RenderOptions,
@@ -446,6 +448,21 @@ PAIRS = {
 """The render options that are pairs of numbers, sent as text."""
 
 
+def _form_options(fields: dict[str, str], known: Sequence[str]) -> RenderOptions:
+    """The render options of a form's text fields, every one of them ``known`` to its
+    route (a route's own fields, read already, are known too: told apart from a typo)."""
+    if unknown := sorted(fields.keys() - set(known)):
+        raise OptionsError(
+            "; ".join(f"{name}: unknown setting{did_you_mean(name, known)}" for name in unknown)
+        )
+    values: dict[str, object] = dict(fields)
+    for name in PAIRS.keys() & values.keys():
+        values[name] = _pair(name, fields[name])
+    for name in WHOLE_NUMBER_OPTIONS & values.keys():
+        values[name] = _whole_number(name, fields[name])
+    return parse_options(values)
+
+
 def _render_form_schema() -> dict[str, Any]:
     """The render form as JSON schema: the input files, the answer's form and every
     render option (sent as text; pairs such as ``quilt`` as ``CxR``)."""
@@ -475,6 +492,13 @@ def _render_form_schema() -> dict[str, Any]:
             kind["default"] = option["default"]
         properties[name] = kind
     return {"type": "object", "properties": properties}
+
+
+def _budget_form_schema() -> dict[str, Any]:
+    """The budget form: the render form's input files and the options a budget reads."""
+    render = _render_form_schema()["properties"]
+    chosen = [*INPUT_FIELDS, *BUDGET_OPTIONS]
+    return {"type": "object", "properties": {name: render[name] for name in chosen}}
 
 
 REFUSED_BODY_READ_BYTES = 16 * 1024 * 1024
@@ -580,19 +604,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
             raise OptionsError(f"format: {image_format!r} is not one of png, tiff, exr")
         if image_format == "exr" and bit_depth == 8:
             raise OptionsError("bit_depth: EXR is written as 16-bit half or float, not 8")
-        form_fields = [*FORM_FIELDS, *RenderOptions.model_fields]
-        if unknown := sorted(fields.keys() - set(form_fields)):  # told with the answer's own
-            raise OptionsError(
-                "; ".join(
-                    f"{name}: unknown setting{did_you_mean(name, form_fields)}" for name in unknown
-                )
-            )
-        for name in PAIRS:
-            if name in fields:
-                fields[name] = _pair(name, fields[name])  # type: ignore[assignment]
-        for name in WHOLE_NUMBER_OPTIONS & fields.keys():
-            fields[name] = _whole_number(name, fields[name])  # type: ignore[assignment]
-        options = parse_options(fields)
+        options = _form_options(fields, [*FORM_FIELDS, *RenderOptions.model_fields])
         # Over HTTP a profile is a name, never a path on the server.
         profile = await run_in_threadpool(_named_profile, settings, options.profile)
         unused = options.without_effect(profile)  # what no method reads costs nothing
@@ -684,6 +696,74 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
         if notes:  # what the CLI prints as `note:` lines, naming form fields, not flags
             headers["X-Lentimux-Notes"] = "; ".join(flags_as_fields(note) for note in notes)
         return Response(body, media_type=MEDIA_TYPES[image_format], headers=headers)
+
+    @router.post(
+        "/v1/budget",
+        summary="The depth budget of a V+D frame on a profile's panel (lentimux budget --json)",
+        dependencies=[Depends(BEARER)] if settings.token_for_render else [],
+        responses={
+            200: {
+                "description": "The figures of renderer.budget.DepthBudget, and the profile",
+                "headers": {"X-Lentimux-Notes": RENDER_HEADERS["X-Lentimux-Notes"]},
+            }
+        },
+        openapi_extra={
+            "requestBody": {
+                "required": True,
+                "content": {"multipart/form-data": {"schema": _budget_form_schema()}},
+            }
+        },
+    )
+    async def budget(request: Request, response: Response) -> dict[str, Any]:
+        """Multipart fields: the frame as for ``/v1/render`` (``color`` + ``depth``,
+        ``packed`` or ``declipse``) and the render options that decide what the views
+        show (``profile``, ``views``, ``depth_kind``, ``disparity``, ``convergence``,
+        ``near``, ``far``, ``depth_unknown``, ``disparity_scale``, ``depth_channel``,
+        ``depth_edges``, ``color_encoding``, ``packed_halves``); a render's other
+        fields are checked and noted as without effect, so that one form serves both.
+        Nothing is rendered: the answer is measured on the depth map, off the render
+        queue."""
+        if settings.token_for_render:  # it decodes uploads, as a render does
+            _require_token(settings, request)
+        if request.query_params:
+            raise OptionsError(
+                f"unknown query parameter(s) {', '.join(sorted(request.query_params))}: "
+                "the budget's options are form fields",
+            )
+        files, fields = await _read_form(request)
+        timed_from = time.monotonic()
+        # A render's form is a budget's form too: the render options a budget does not
+        # read are checked as for a render, and told as without effect (as are output,
+        # format and bit_depth, which only a render's answer has).
+        not_read = [name for name in fields if name not in BUDGET_OPTIONS]
+        for name in FORM_FIELDS:
+            fields.pop(name, None)
+        options = _form_options(fields, [*FORM_FIELDS, *RenderOptions.model_fields])
+        profile = await run_in_threadpool(_named_profile, settings, options.profile)
+        loaded = await run_in_threadpool(
+            decode_frame,
+            files,
+            options.depth_spec(profile),
+            options.depth_channel,
+            settings.max_pixels,
+            decoding,
+            options.packed_halves,
+            timed_from + settings.request_timeout_s,
+        )
+        synthesis = options.synthesis(profile, loaded)
+        found = await run_in_threadpool(frame_budget, loaded.frame, synthesis, profile)
+        header_note = options.header_note(loaded, synthesis, profile)
+        notes = [
+            *(f"{name} has no effect on a depth budget" for name in not_read),
+            *options.unused(profile, told=not_read),
+            *([lens_note] if (lens_note := options.lens_note(profile)) else []),
+            *options.input_notes("packed" in files or "declipse" in files),
+            *options.frame_notes(loaded),
+            *([header_note] if header_note else []),
+        ]
+        if notes:
+            response.headers["X-Lentimux-Notes"] = "; ".join(flags_as_fields(n) for n in notes)
+        return {"profile": profile.name, **found.as_dict()}
 
     return router
 

@@ -439,8 +439,7 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_budget(args: argparse.Namespace) -> int:
-    from renderer.budget import depth_budget, describe_budget
-    from renderer.edges import align_depth_edges
+    from renderer.budget import describe_budget, frame_budget
     from renderer.profiles import load_profile
 
     options = _options(args)
@@ -451,10 +450,7 @@ def cmd_budget(args: argparse.Namespace) -> int:
         print(f"lentimux: note: {lens_note}", file=sys.stderr)
     loaded, settings = _load_frame(args, options, profile)
     frame = loaded.frame
-    nearness = frame.nearness
-    if settings.depth_edges == "align":  # the depth the views are made from
-        nearness = align_depth_edges(nearness, frame.color)
-    budget = depth_budget(nearness, settings, profile)
+    budget = frame_budget(frame, settings, profile)
     picture = args.color or args.packed or args.declipse
     _print_header_note(args, options, loaded, settings, profile)  # whose D and c these are
     if args.json:

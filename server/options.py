@@ -8,7 +8,7 @@ the loaded frame, into the renderer's own settings.
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from typing import Annotated, Literal
 
 import numpy as np
@@ -201,13 +201,14 @@ class RenderOptions(BaseModel):
                 found[name] = f"with {what} {current} (only with {', '.join(where)})"
         return found
 
-    def unused(self, profile: Profile) -> list[str]:
+    def unused(self, profile: Profile, told: Collection[str] = ()) -> list[str]:
         """Options given that change nothing for this method and depth kind, to be told
-        (a `--grid` with raymarch is a misunderstanding worth a line, not an error)."""
+        (a `--grid` with raymarch is a misunderstanding worth a line, not an error),
+        but those ``told`` already."""
         return [
             f"--{name.replace('_', '-')} has no effect {why}"
             for name, why in self.without_effect(profile).items()
-            if name in self.model_fields_set
+            if name in self.model_fields_set and name not in told
         ]
 
     def layout_notes(self, profile: Profile, panel: bool) -> list[str]:
@@ -382,6 +383,21 @@ class RenderOptions(BaseModel):
         except InputError as exc:  # the quilt was asked for: name the option
             raise OptionsError(str(exc).replace("atlas:", "quilt:", 1)) from None
 
+
+DRAWING_OPTIONS = (
+    "method",
+    "grid",
+    "holes",
+    "mesh_draw",
+    "prefilter",
+    "quilt",
+    "view_size",
+    "views_per_pass",
+)
+"""The render options of how views are drawn and stored, not of what they show: a
+depth budget reads none of them (``lentimux budget``, ``POST /v1/budget``)."""
+BUDGET_OPTIONS = tuple(name for name in RenderOptions.model_fields if name not in DRAWING_OPTIONS)
+"""The render options a depth budget takes: the frame's, the profile, views and depth."""
 
 PAIR_PARTS = {"quilt": ("columns", "rows"), "grid": ("width", "height")}
 PAIR_PARTS["view_size"] = PAIR_PARTS["grid"]

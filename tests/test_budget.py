@@ -201,3 +201,66 @@ def test_lentimux_budget_errors_name_what_is_wrong(sample: Path, tmp_path: Path)
     unknown = lentimux("budget", "--color", color, "--depth", sample / "depth_0001.png",
                        "--method", "mesh")  # fmt: skip
     assert unknown.returncode == 2 and "--method" in unknown.stderr
+
+
+def test_the_service_answers_a_budget_as_the_command_does(sample: Path, tmp_path: Path) -> None:
+    """POST /v1/budget: the figures of `lentimux budget --json` for the same frame and
+    options, its notes in X-Lentimux-Notes; a render's form is taken, its drawing
+    options checked and told, nothing rendered."""
+    from fastapi.testclient import TestClient
+
+    from server.app import create_app
+    from server.settings import ServerSettings
+
+    color, depth = sample / "color_0001.png", sample / "depth_0001.png"
+    command = lentimux(
+        "budget", "--color", color, "--depth", depth, "--views", 25, "--convergence", 0.4,
+        "--json",
+    )  # fmt: skip
+    assert command.returncode == 0, command.stderr
+    expected = {k: v for k, v in json.loads(command.stdout).items() if k != "frame"}
+    files = {"color": ("c.png", color.read_bytes()), "depth": ("d.png", depth.read_bytes())}
+    with TestClient(create_app(ServerSettings(profiles_dir=tmp_path))) as client:
+        answer = client.post("/v1/budget", files=files, data={"views": "25", "convergence": "0.4"})
+        assert answer.status_code == 200, answer.text
+        assert answer.json() == expected
+        assert "lens shows 9 of the 25 views" in answer.headers["x-lentimux-notes"]
+        form = {"method": "mesh", "grid": "40x20", "output": "atlas", "near": "1"}
+        told = client.post("/v1/budget", files=files, data=form)
+        assert told.status_code == 200, told.text
+        assert told.json()["views"] == 9 and told.json()["beyond_share"] > 0.1
+        notes = told.headers["x-lentimux-notes"].split("; ")
+        assert "method has no effect on a depth budget" in notes, notes
+        assert "output has no effect on a depth budget" in notes, notes
+        assert any(note.startswith("near has no effect with depth kind") for note in notes)
+        metrics = client.get("/metrics").text
+        assert 'lentimux_render_jobs_total{outcome="done"} 0.0' in metrics, "nothing rendered"
+
+        def refused(data: dict[str, str], status: int, code: str, **kwargs: object) -> str:
+            sent = kwargs.get("files", files)
+            answer = client.post("/v1/budget", files=sent, data=data, params=kwargs.get("params"))
+            assert answer.status_code == status, answer.text
+            assert answer.json()["error"] == code, answer.text
+            return answer.json()["detail"]
+
+        assert "grid" in refused({"grid": "40"}, 422, "invalid_option")
+        assert "did you mean method" in refused({"metod": "mesh"}, 422, "invalid_option")
+        assert "convergence" in refused({"convergence": "2"}, 422, "invalid_option")
+        assert "nope" in refused({"profile": "nope"}, 404, "profile_not_found")
+        assert "depth" in refused({}, 400, "bad_input", files={"color": files["color"]})
+        assert "views" in refused({}, 422, "invalid_option", params={"views": "5"})
+
+
+def test_the_command_and_the_service_take_the_same_options() -> None:
+    import argparse
+
+    from server.cli import build_parser
+    from server.options import BUDGET_OPTIONS, RenderOptions
+
+    (commands,) = (
+        action
+        for action in build_parser()._actions
+        if isinstance(action, argparse._SubParsersAction)
+    )
+    flags = {action.dest for action in commands.choices["budget"]._actions}
+    assert flags & set(RenderOptions.model_fields) == set(BUDGET_OPTIONS)
