@@ -1,4 +1,4 @@
-"""``POST /v1/render`` under hostile input: malformed multipart, broken images, bad options.
+"""``POST /v1/render`` (and ``/v1/budget``) under hostile input: malformed multipart, broken images, bad options.
 
 One app (one render worker, llvmpipe) serves the whole module. The properties:
 no answer is a 5xx except a deliberate 503 with Retry-After; every non-200 is
@@ -312,6 +312,33 @@ LABELS = st.sampled_from(
 @given(data=st.data())
 def test_fuzz_uploads(client: TestClient, blobs: dict[str, bytes], data: st.DataObject) -> None:
     """Broken, truncated, mislabelled, oversized and NaN images in every file field."""
+    files, fields = draw_upload(data, blobs)
+    response = post(client, files, fields)
+    event(f"HTTP {response.status_code}")
+    check_answer(response, requested_format(fields))
+    assert worker_alive(client)
+
+
+@FUZZ
+@given(data=st.data())
+def test_fuzz_budget(client: TestClient, blobs: dict[str, bytes], data: st.DataObject) -> None:
+    """/v1/budget under the same uploads and options: JSON, never a 5xx."""
+    files, fields = draw_upload(data, blobs)
+    response = client.post("/v1/budget", files=files, data=fields)
+    event(f"HTTP {response.status_code}")
+    assert response.status_code < 500, (response.status_code, response.content[:300])
+    body = response.json()
+    if response.status_code == 200:
+        assert body["profile"] == "small" and 0.0 <= body["beyond_share"] <= 1.0, body
+        assert body["sharp_step"] > 0 and body["worst_ratio"] >= 0, body
+    else:
+        assert isinstance(body["error"], str) and body["detail"].strip(), body
+
+
+def draw_upload(
+    data: st.DataObject, blobs: dict[str, bytes]
+) -> tuple[list[tuple[str, tuple[str, bytes, str]]], dict[str, str]]:
+    """Files, each perhaps broken, and the small profile with options, perhaps absurd."""
     files: list[tuple[str, tuple[str, bytes, str]]] = []
     layout = data.draw(st.sampled_from(["pair", "pair", "pair", "packed", "color_only", "all"]))
     names = {"pair": ["color", "depth"], "packed": ["packed"], "color_only": ["color"]}.get(
@@ -324,10 +351,7 @@ def test_fuzz_uploads(client: TestClient, blobs: dict[str, bytes], data: st.Data
     fields = {"profile": "small"}
     if data.draw(st.booleans()):
         fields |= data.draw(options())
-    response = post(client, files, fields)
-    event(f"HTTP {response.status_code}")
-    check_answer(response, requested_format(fields))
-    assert worker_alive(client)
+    return files, fields
 
 
 @FUZZ
