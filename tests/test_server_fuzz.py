@@ -1,4 +1,5 @@
-"""``POST /v1/render`` (and ``/v1/budget``) under hostile input: malformed multipart, broken images, bad options.
+"""``POST /v1/render`` and ``/v1/budget`` under hostile input: malformed multipart,
+broken images, bad options.
 
 One app (one render worker, llvmpipe) serves the whole module. The properties:
 no answer is a 5xx except a deliberate 503 with Retry-After; every non-200 is
