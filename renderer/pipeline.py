@@ -246,15 +246,17 @@ class Renderer:
         from any thread, raising RenderInterrupted; the renderer stays usable.
 
         For a render no one waits for any more (a server's client gone, its time up,
-        the server stopping): a draw cannot be interrupted, but a seed-style render is
-        a pass a view, ~0.3 s each for a fine mesh on llvmpipe, 48 views of them.
-        Whatever a stage stopped part-way was making is dropped, as by a failed one.
+        the server stopping): a draw cannot be interrupted, but a seed-style render
+        draws its views in passes, ~0.3 s a view for a fine mesh on llvmpipe, 48 views
+        of them. Stopped before the frame's upload, the renderer is as it was (as for
+        a refused frame); after it, the earlier frame's views and panel are gone, and
+        whatever the stage stopped part-way was making is dropped, as by a failed one.
         """
-        self._interrupt = stop
+        outer, self._interrupt = self._interrupt, stop
         try:
             yield
         finally:
-            self._interrupt = None
+            self._interrupt = outer
 
     def _check_interrupted(self) -> None:
         if self._interrupt is not None and self._interrupt.is_set():

@@ -124,7 +124,7 @@ class Metrics:
         self.jobs = Counter(
             "lentimux_render_jobs",
             "Render jobs by outcome: done, failed, skipped (dropped before they ran) or "
-            "interrupted (stopped at a pass: no one waited for them any more)",
+            "interrupted (stopped before their end: no one waited for them any more)",
             ["outcome"],
             registry=self.registry,
         )
@@ -137,7 +137,7 @@ class Metrics:
     def _job_ended(self, outcome: str) -> None:
         self.jobs.labels(outcome).inc()
         if outcome == "interrupted":
-            log.info("a render no one waited for any more was stopped at its next pass")
+            log.info("a render no one waited for any more was stopped before its end")
 
 
 class CountRequests:
@@ -373,8 +373,8 @@ async def _await_job(
     timeout: float,
     since: float | None = None,
 ) -> Any:
-    """Wait for a render job; abandon it (dropped if queued, stopped at its next pass
-    if running) when the client leaves or the time is up: ``timeout`` seconds after
+    """Wait for a render job; abandon it (dropped if queued, stopped at its next stage
+    or pass if running) when the client leaves or the time is up: ``timeout`` seconds after
     ``since`` (``time.monotonic()``; default now)."""
     waiting = asyncio.wrap_future(future)
     deadline = (time.monotonic() if since is None else since) + timeout

@@ -7,7 +7,7 @@ before it does (:meth:`RenderWorker.reserve`), so that the uploads being read
 count against the queue too and a burst is refused before it is in memory.
 A job no one waits for any more (timeout, client gone: :meth:`RenderWorker.abandon`)
 is skipped if it is still queued, and gives its place back at once, or stops at
-its next pass if it is running; a job that raises hands the exception to its
+its next stage or pass if it is running; a job that raises hands the exception to its
 caller and the worker goes on.
 """
 
@@ -73,7 +73,7 @@ class RenderWorker:
         # (cancelled before it ran) or "interrupted" (abandoned while it ran). The app
         # counts them for /metrics.
         self.on_outcome: Callable[[str], None] = lambda _outcome: None
-        # Told the seconds each job that ran took, done or failed, on the worker's thread.
+        # Told the seconds each job that ran took, whatever its end, on the worker's thread.
         self.on_job_seconds: Callable[[float], None] = lambda _seconds: None
         # submit's check and put, against stop's drain, and the waiting jobs; re-entrant,
         # as a job that stop() cancels forgets itself (_forget) under the same lock.
@@ -112,6 +112,9 @@ class RenderWorker:
         stop = threading.Event()
         with self._door:
             job = self._forget(future)
+            if self._stopping and job is not None:  # taken off the queue as stop() drained it
+                future.cancel()
+                job = None
             # Running from here for abandon: it interrupts, as cancel() no longer can.
             self._running = (future, stop)
         if job is None or not future.set_running_or_notify_cancel():
@@ -136,11 +139,11 @@ class RenderWorker:
     def abandon(self, future: Future[Any]) -> None:
         """Let go of a job no one waits for any more: dropped if it is still queued (its
         place free at once), stopped at its next stage or pass if it is running."""
-        with self._door:
+        with self._door:  # against the worker taking the job: one or the other
             if self._running is not None and self._running[0] is future:
                 self._running[1].set()
-                return
-        future.cancel()
+            else:
+                future.cancel()
 
     def reserve(self) -> Reservation:
         """Hold a place in the queue for a job to be submitted once its input is read;
@@ -198,7 +201,7 @@ class RenderWorker:
     def stop(self, running_for: float = 30.0) -> None:
         """Cancel the jobs still queued (their callers are answered as cancelled, and
         none is rendered for a server going away), interrupt the one running at its
-        next pass (a server stops once its requests are answered or given up), wait
+        next stage or pass (a server stops once its requests are answered or given up), wait
         up to ``running_for`` seconds for it to end, and close the renderer on its
         thread."""
         with self._door:  # no job comes in after this

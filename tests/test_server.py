@@ -814,8 +814,8 @@ def test_a_running_job_no_one_waits_for_stops_at_its_next_pass() -> None:
         stopper = threading.Thread(target=worker.stop)
         stopper.start()
         deadline = time.monotonic() + 10
-        while not worker._stopping:
-            assert time.monotonic() < deadline
+        while not (worker._running is not None and worker._running[1].is_set()):
+            assert time.monotonic() < deadline, "stop() never interrupted the running job"
             time.sleep(0.01)
         go_on.set()
         stopper.join(30)

@@ -444,10 +444,10 @@ def test_requests_open_when_the_shutdown_grace_ends_are_answered_503(tmp_path: P
     # uvicorn ends by raising the signal it was stopped with again: killed by SIGTERM.
     assert server.process.returncode in (0, -signal.SIGTERM), log[-3000:]
     assert "Traceback" not in log and "Application shutdown complete" in log, log[-3000:]
-    assert log.count(STOPPED_AT_A_PASS) == 1, log[-3000:]  # the blocker, not run to its end
+    assert log.count(STOPPED) == 1, log[-3000:]  # the blocker, not run to its end
 
 
-STOPPED_AT_A_PASS = "a render no one waited for any more was stopped at its next pass"
+STOPPED = "a render no one waited for any more was stopped before its end"
 
 
 def test_a_render_whose_client_left_or_whose_time_ran_out_stops_at_its_next_pass(
@@ -472,6 +472,9 @@ def test_a_render_whose_client_left_or_whose_time_ran_out_stops_at_its_next_pass
     with running_server(tmp_path, request_timeout_s="4") as server:
         port = int(server.url.rsplit(":", 1)[1])
         with httpx.Client(base_url=server.url, timeout=10.0) as client:
+            if "llvmpipe" not in client.get("/readyz").json()["gl_renderer"]:
+                # A GPU draws the 32 views within a blink: no render lasts long enough.
+                pytest.skip("the blocking render is seconds long on llvmpipe only")
             deadline = time.monotonic() + 30
             with socket.create_connection(("127.0.0.1", port), timeout=15) as connection:
                 connection.sendall(render_request(blocker_files, blocker_fields))
@@ -488,7 +491,7 @@ def test_a_render_whose_client_left_or_whose_time_ran_out_stops_at_its_next_pass
             files = {"color": ("s.png", small), "depth": ("d.png", depth_small)}
             assert client.post("/v1/render", files=files).status_code == 200
         log = server.log_text()
-    assert log.count(STOPPED_AT_A_PASS) == 2 and "Traceback" not in log, log[-3000:]
+    assert log.count(STOPPED) == 2 and "Traceback" not in log, log[-3000:]
 
 
 def test_an_upload_that_stops_arriving_is_answered_408_and_let_go(tmp_path: Path) -> None:
