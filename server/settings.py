@@ -26,19 +26,21 @@ class ServerSettings(BaseSettings):
     token: str | None = None
     """Bearer token; when set, every profile write needs it."""
     token_for_render: bool = False
-    """Also require the token for /v1/render."""
+    """Also require the token for what decodes or renders: /v1/render, /v1/budget and
+    /v1/patterns."""
     allow_open_bind: bool = False
     """Allow a non-loopback address without a token."""
     queue_size: int = Field(8, ge=1, le=1024)
     """Render jobs waiting at most; beyond that requests get 503 with Retry-After."""
     request_timeout_s: float = Field(60.0, gt=0.0, le=3600.0, allow_inf_nan=False)
     """This long after its body has come, a render's client gets 503 (decoding and the
-    wait for the GL count); its job is dropped if it has not begun (one already on the GL
-    thread runs to its end: a draw cannot be interrupted; encoding its answer is not
-    counted)."""
+    wait for the GL count); its job is dropped if it has not begun, and stopped at its
+    next stage or pass if it has (a draw cannot be interrupted; encoding its answer is
+    not counted)."""
     shutdown_grace_s: int = Field(10, ge=0, le=3600)
     """On SIGTERM, how many seconds requests in flight may go on; those still open then are
-    answered 503 shutting_down (a render already on the GL thread runs to its end)."""
+    answered 503 shutting_down (a render already on the GL thread stops at its next stage
+    or pass)."""
     upload_idle_timeout_s: float = Field(30.0, gt=0.0, le=3600.0, allow_inf_nan=False)
     """A request body of which no byte came for this long is answered 408 and dropped:
     a client stalled mid-upload holds no connection for ever."""

@@ -264,3 +264,22 @@ def test_the_command_and_the_service_take_the_same_options() -> None:
     )
     flags = {action.dest for action in commands.choices["budget"]._actions}
     assert flags & set(RenderOptions.model_fields) == set(BUDGET_OPTIONS)
+
+
+def test_a_budget_needs_the_token_when_renders_do(sample: Path, tmp_path: Path) -> None:
+    from fastapi.testclient import TestClient
+
+    from server.app import create_app
+    from server.settings import ServerSettings
+
+    files = {
+        "color": ("c.png", (sample / "color_0001.png").read_bytes()),
+        "depth": ("d.png", (sample / "depth_0001.png").read_bytes()),
+    }
+    guarded = ServerSettings(profiles_dir=tmp_path, token="s3cret", token_for_render=True)
+    with TestClient(create_app(guarded)) as client:
+        assert client.post("/v1/budget", files=files).status_code == 401
+        allowed = client.post("/v1/budget", files=files, headers={"Authorization": "Bearer s3cret"})
+        assert allowed.status_code == 200 and allowed.json()["views"] == 9, allowed.text
+    with TestClient(create_app(ServerSettings(profiles_dir=tmp_path, token="s3cret"))) as client:
+        assert client.post("/v1/budget", files=files).status_code == 200  # writes only
