@@ -663,6 +663,8 @@ def cmd_pattern(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from renderer import io
     from renderer.frame import bit_depth_of
     from renderer.profiles import load_profile
@@ -683,10 +685,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     shown = shown_views(dataclasses.replace(geometry, blend="nearest"))
     seen_view = min(int(args.view), geometry.views - 1)
     if args.kernel == "nearest" and not shown[seen_view]:
+        shown_list = [int(view) for view in np.flatnonzero(shown)]
+        closest = min(shown_list, key=lambda view: abs(view - seen_view))
+        listed = ", ".join(str(view) for view in shown_list[:24])
         raise InputError(
             f"--view {args.view:g}: profile {profile.name}'s lens never shows view {seen_view} "
-            f"of {geometry.views} (it shows {int(shown.sum())} of them); simulate one it shows, "
-            "or give --views as the panel was rendered"
+            f"of {geometry.views}; it shows views {listed}{', ...' if len(shown_list) > 24 else ''}"
+            f" (--view {closest + 0.5:g}, the centre of the closest), or give --views as the "
+            "panel was rendered"
         )
     from renderer.color import is_srgb
 
@@ -695,8 +701,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     width = args.width if args.width is not None else DEFAULT_EYE_WIDTH
     if args.kernel == "gaussian" and not MIN_WIDTH <= width < math.inf:  # before any read
         raise InputError(
-            f"--width: {width:g} views; give {MIN_WIDTH} or more, finite (narrower, an eye "
-            "is the nearest kernel: --kernel nearest)"
+            f"--width: {width:g} views; give a finite width of {MIN_WIDTH} views or more (an "
+            "eye narrower than that sees what --kernel nearest shows)"
         )
     panel = io.read_color(args.panel)
     srgb = is_srgb(args.color_encoding, panel.dtype)

@@ -581,7 +581,10 @@ def test_simulate_names_the_flag_of_a_view_or_width_out_of_range(
     assert lentimux(*_sample_render(sample, panel)).returncode == 0
     for flags, told in (
         (("--view", 9.5), "--view: 9.5 is outside 0..9"),
-        (("--view", 4, "--kernel", "gaussian", "--width", -1), "--width: -1 views; give 0.01"),
+        (
+            ("--view", 4, "--kernel", "gaussian", "--width", -1),
+            "--width: -1 views; give a finite width of 0.01",
+        ),
     ):
         done = lentimux("simulate", panel, *flags, "-o", tmp_path / "s.png")
         assert done.returncode == 2 and told in done.stderr, done.stderr

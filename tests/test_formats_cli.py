@@ -4,6 +4,7 @@ WOWvx 2D+Z out and in, calibration patterns, the simulated viewer."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -166,6 +167,15 @@ def test_pattern_and_simulate_take_the_view_count_of_the_panel(tmp_path: Path) -
     )
     assert refused.returncode == 2 and not (tmp_path / "n.png").exists()
     assert "--view 0.5: profile default's lens never shows view 0 of 25" in refused.stderr
+    # It says which it shows, and the closest of them, as a --view that simulate takes.
+    listed = re.search(r"it shows views ([0-9, ]+) \(--view ([0-9.]+), the centre", refused.stderr)
+    assert listed, refused.stderr
+    shown = [int(view) for view in listed[1].split(", ")]
+    assert len(shown) == 9 and 0 not in shown and float(listed[2]) - 0.5 in shown, shown
+    taken = lentimux(
+        "simulate", tmp_path / "b.png", "--views", 25, "--view", listed[2], "-o", tmp_path / "n.png"
+    )
+    assert taken.returncode == 0, taken.stderr
     # On a linearly blended lens a view may only be weighed, never the nearest of any
     # subpixel: the nearest kernel has nothing of it to show.
     linear = tmp_path / "lin.toml"
