@@ -82,6 +82,7 @@ from server.options import (
     check_texture_limit,
     flags_as_fields,
     lens_shows_note,
+    panel_aspect_note,
     parse_options,
     unshown_view_note,
 )
@@ -684,6 +685,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
             "X-Lentimux-Encode-Ms": f"{(finished - rendered) * 1000:.1f}",
         }
         header_note = options.header_note(loaded, synthesis, profile)
+        aspect_note = panel_aspect_note(loaded.frame, profile) if output == "panel" else None
         # numpy over the lens's phases, once per lens: off the event loop.
         layout_notes = await run_in_threadpool(options.layout_notes, profile, output == "panel")
         notes = [
@@ -692,6 +694,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
             *options.input_notes("packed" in files or "declipse" in files),
             *options.frame_notes(loaded),
             *([header_note] if header_note else []),
+            *([aspect_note] if aspect_note else []),
         ]
         if notes:  # what the CLI prints as `note:` lines, naming form fields, not flags
             headers["X-Lentimux-Notes"] = "; ".join(flags_as_fields(note) for note in notes)

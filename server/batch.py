@@ -49,7 +49,12 @@ from renderer.loading import LoadedFrame, load_frame, packed_from_image
 from renderer.pipeline import Renderer, RenderResult
 from renderer.profiles import FractionFloat, Profile, load_profile
 from renderer.views import PANEL_ONLY_METHODS
-from server.options import RenderOptions, background_in_front_note, depth_size_note
+from server.options import (
+    RenderOptions,
+    background_in_front_note,
+    depth_size_note,
+    panel_aspect_note,
+)
 from server.sequences import (
     canonical_pattern,
     format_frame,
@@ -1794,6 +1799,7 @@ def _run(
                         job.options.header_note(loaded, settings, profile),
                         background_in_front_note(loaded),
                         depth_size_note(loaded, named=False),
+                        panel_aspect_note(loaded.frame, profile) if job.panel else None,
                     )
                     for note in frame_notes:
                         if note is not None and note not in said:

@@ -341,7 +341,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     from renderer.atlas import panel_layout, parse_quilt_name, quilt_path
     from renderer.pipeline import Renderer
     from renderer.profiles import load_profile
-    from server.options import check_texture_limit
+    from server.options import check_texture_limit, panel_aspect_note
 
     if args.output is None and args.atlas is None and args.two_dz is None:
         raise InputError("output: give -o PANEL, --atlas QUILT and/or --2dz FRAME")
@@ -373,6 +373,8 @@ def cmd_render(args: argparse.Namespace) -> int:
             print(f"lentimux: note: {note}", file=sys.stderr)
     loaded, settings = _load_frame(args, options, profile)
     frame = loaded.frame
+    if args.output is not None and (aspect_note := panel_aspect_note(frame, profile)):
+        print(f"lentimux: note: {aspect_note}", file=sys.stderr)
     if args.output is None and args.atlas is None:  # only the 2D+Z image: nothing to render
         print(f"2D+Z: {io.write_image(args.two_dz, _two_dz(frame, profile, options, settings))}")
         return EXIT_OK

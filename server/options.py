@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from renderer.atlas import AtlasLayout, layout_for
-from renderer.depth import DepthSpec
+from renderer.depth import ASPECT_TOLERANCE, DepthSpec
 from renderer.errors import InputError, describe_validation
 from renderer.frame import Frame
 from renderer.io import PackedHalves
@@ -125,6 +125,21 @@ def depth_size_note(loaded: LoadedFrame, named: bool = True) -> str | None:
     )
     said = f"the depth map is {width}x{height}, resampled to the colour's {frame.width}x{frame.height}{scaled}"
     return f"{loaded.depth_source}: {said}" if named and loaded.depth_source else said
+
+
+def panel_aspect_note(frame: Frame, profile: Profile) -> str | None:
+    """A note when the frame's aspect is not the panel's (beyond ASPECT_TOLERANCE): the
+    weave fills the panel with every view, so the picture is stretched, else None."""
+    frame_aspect = frame.width / frame.height
+    panel_aspect = profile.panel.width / profile.panel.height
+    if abs(frame_aspect - panel_aspect) / panel_aspect <= ASPECT_TOLERANCE:
+        return None
+    return (
+        f"the frame's aspect, {frame.width}x{frame.height} ({frame_aspect:.2f}), is not the "
+        f"panel's, {profile.panel.width}x{profile.panel.height} ({panel_aspect:.2f}), of "
+        f"profile {profile.name}: the panel image stretches the picture to fill it (crop or "
+        "pad the frame to the panel's aspect to keep its shapes)"
+    )
 
 
 SCREEN_PLANE_KINDS = ("nearness", "farness")

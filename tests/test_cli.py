@@ -686,6 +686,51 @@ def test_a_depth_map_of_another_size_is_noted(tmp_path: Path, sample: Path) -> N
     assert "resampled" not in same.stderr
 
 
+def test_a_frame_of_another_aspect_than_the_panel_is_noted(tmp_path: Path, sample: Path) -> None:
+    """The weave fills the panel with every view: a square frame on a 16:9 panel is
+    stretched, and render, batch and the service say so for a panel (not for a quilt,
+    whose name carries the frame's aspect, nor for a frame of the panel's aspect)."""
+    from fastapi.testclient import TestClient
+
+    from server.app import create_app
+    from server.settings import ServerSettings
+
+    colour = io.read_color(sample / "color_0001.png")[:, :180].copy()
+    depth = io.read_depth(sample / "depth_0001.png").values[:, :180].copy()
+    shot = tmp_path / "shot"
+    shot.mkdir()
+    for number in (1, 2):
+        io.write_image(shot / f"color_{number:04d}.png", colour)
+        io.write_image(shot / f"depth_{number:04d}.png", depth, 16)
+    frame = ["--color", shot / "color_0001.png", "--depth", shot / "depth_0001.png"]
+    said = "the frame's aspect, 180x180 (1.00), is not the panel's, 1920x1080 (1.78)"
+    panel = lentimux("render", *frame, "-o", tmp_path / "p.png")
+    assert panel.returncode == 0 and f"note: {said}" in panel.stderr, panel.stderr
+    quilt = lentimux("render", *frame, "--atlas", tmp_path / "q.png")
+    assert quilt.returncode == 0 and "aspect" not in quilt.stderr, quilt.stderr
+    wide = lentimux(*_sample_render(sample, tmp_path / "w.png"))
+    assert wide.returncode == 0 and "aspect" not in wide.stderr, wide.stderr
+    out = tmp_path / "out"
+    out.mkdir()
+    batch = lentimux(
+        "batch", "--color", shot / "color_%04d.png", "--depth", shot / "depth_%04d.png",
+        "-o", out / "panel_%04d.png",
+    )  # fmt: skip
+    assert batch.returncode == 0, batch.stderr
+    assert (batch.stdout + batch.stderr).count(said) == 1, "once for the shot"
+    files = {
+        "color": ("c.png", (shot / "color_0001.png").read_bytes()),
+        "depth": ("d.png", (shot / "depth_0001.png").read_bytes()),
+    }
+    with TestClient(create_app(ServerSettings(profiles_dir=tmp_path / "profiles"))) as client:
+        answer = client.post("/v1/render", files=files)
+        assert answer.status_code == 200 and said in answer.headers["x-lentimux-notes"]
+        atlas = client.post("/v1/render", files=files, data={"output": "atlas"})
+        assert atlas.status_code == 200 and "aspect" not in atlas.headers.get(
+            "x-lentimux-notes", ""
+        )
+
+
 def test_notes_on_views_the_panel_never_shows_and_quilts_left_empty(
     sample: Path, tmp_path: Path
 ) -> None:
