@@ -484,6 +484,26 @@ def _two_dz(frame, profile, options, settings):  # noqa: ANN001, ANN202 - Frame,
     from renderer.metrics import to_float
     from renderer.wowvx import DEFAULT_HEADER, HEADER_PIXELS, MAX_FACTOR, pack_2dz
 
+    # The panel and the frame before the header: no note on a gain for a frame refused.
+    width, height = profile.panel.width, profile.panel.height
+    if width % 2:
+        raise InputError(
+            f"--2dz: panel {width}x{height} of profile {profile.name!r} has an odd width; a "
+            "2D+Z image is made at the panel's size, of two halves of equal width"
+        )
+    if width < 2 * HEADER_PIXELS:  # the header would run on into the depth half
+        raise InputError(
+            f"--2dz: panel {width}x{height} of profile {profile.name!r} is too narrow for a "
+            f"2D+Z image: its header needs a colour half of {HEADER_PIXELS} pixels, a panel "
+            f"{2 * HEADER_PIXELS} wide"
+        )
+    frame_aspect, panel_aspect = frame.width / frame.height, width / height
+    if abs(frame_aspect - panel_aspect) / panel_aspect > ASPECT_TOLERANCE:
+        raise InputError(
+            f"--2dz: the frame is {frame.width}x{frame.height} (aspect {frame_aspect:.4g}) and "
+            f"panel {width}x{height} of profile {profile.name!r} has aspect {panel_aspect:.4g}; "
+            "a 2D+Z image is made at the panel's size, from a frame of its aspect"
+        )
     header = DEFAULT_HEADER
     base = profile.depth.max_disparity
     written = settings.max_disparity * profile.panel.width / frame.width  # in the 2D+Z's pixels
@@ -527,25 +547,6 @@ def _two_dz(frame, profile, options, settings):  # noqa: ANN001, ANN202 - Frame,
     if options.convergence is not None or offset != round(255 * profile.depth.convergence):
         header = replace(header, offset_cc=offset, offset_select=True)
 
-    width, height = profile.panel.width, profile.panel.height
-    if width % 2:
-        raise InputError(
-            f"--2dz: panel {width}x{height} of profile {profile.name!r} has an odd width; a "
-            "2D+Z image is made at the panel's size, of two halves of equal width"
-        )
-    if width < 2 * HEADER_PIXELS:  # the header would run on into the depth half
-        raise InputError(
-            f"--2dz: panel {width}x{height} of profile {profile.name!r} is too narrow for a "
-            f"2D+Z image: its header needs a colour half of {HEADER_PIXELS} pixels, a panel "
-            f"{2 * HEADER_PIXELS} wide"
-        )
-    frame_aspect, panel_aspect = frame.width / frame.height, width / height
-    if abs(frame_aspect - panel_aspect) / panel_aspect > ASPECT_TOLERANCE:
-        raise InputError(
-            f"--2dz: the frame is {frame.width}x{frame.height} (aspect {frame_aspect:.4g}) and "
-            f"panel {width}x{height} of profile {profile.name!r} has aspect {panel_aspect:.4g}; "
-            "a 2D+Z image is made at the panel's size, from a frame of its aspect"
-        )
     color = to_float(frame.color)
     encoding = options.color_encoding if options is not None else "auto"
     if not is_srgb(encoding or "auto", frame.color.dtype):  # a display takes sRGB codes
