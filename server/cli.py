@@ -1299,9 +1299,13 @@ def _check_can_listen(host: str, port: int) -> None:
 
 
 class _Parser(argparse.ArgumentParser):
-    """Refuses arguments it does not know itself, with its own usage and the flag
-    closest to a misspelt one. (argparse leaves them to the top-level parser,
-    whose usage says nothing of the command's flags.)"""
+    """Refuses arguments it does not know itself, with the flag closest to a misspelt
+    one, or the commands a flag of another command belongs to. (argparse leaves them
+    to the top-level parser, whose usage says nothing of the command's flags.) Its
+    error is two lines, a short usage that says where the long one is, and the error:
+    a command's whole usage, 18 lines for render, hid the line that mattered."""
+
+    siblings: dict[str, argparse.ArgumentParser] = {}  # noqa: RUF012 - set per parser
 
     def parse_known_args(  # type: ignore[override]
         self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
@@ -1312,12 +1316,27 @@ class _Parser(argparse.ArgumentParser):
             flags = [flag for action in self._actions for flag in action.option_strings]
             message = f"unrecognized arguments: {' '.join(unknown)}"
             for word in unknown:
-                hint = did_you_mean(word.split("=")[0], flags) if word.startswith("--") else ""
-                if hint:
+                flag = word.split("=")[0]
+                hint = self._elsewhere(flag) or did_you_mean(flag, flags)
+                if word.startswith("--") and hint:
                     message += hint
                     break
             self.error(message)
         return parsed, unknown
+
+    def _elsewhere(self, flag: str) -> str:
+        """`` (a flag of render and batch, not of budget)`` for a flag other commands take."""
+        owners = [
+            name
+            for name, parser in self.siblings.items()
+            if parser is not self
+            and any(flag in action.option_strings for action in parser._actions)
+        ]
+        if not owners:
+            return ""
+        command = self.prog.split()[-1]
+        named = owners[0] if len(owners) == 1 else f"{', '.join(owners[:-1])} and {owners[-1]}"
+        return f" ({flag} is a flag of {named}, not of {command})"
 
     def error(self, message: str) -> NoReturn:
         # The top level's own words for a missing or misspelt command name no command
@@ -1338,7 +1357,12 @@ class _Parser(argparse.ArgumentParser):
             word = typed.group(2)
             hint = did_you_mean(word, commands) or f" (one of {', '.join(commands)})"
             message = f"unknown command {word!r}{hint}"
-        super().error(message)
+        what = "COMMAND" if commands else "[options]"
+        self.exit(
+            2,
+            f"usage: {self.prog} {what} (`{self.prog} --help` says more)\n"
+            f"{self.prog}: error: {message}\n",
+        )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -1678,6 +1702,9 @@ def build_parser() -> argparse.ArgumentParser:
     from server.eval_command import add_eval_command  # after this module: it uses its helpers
 
     add_eval_command(commands)
+    for command in commands.choices.values():  # a flag of one told when given to another
+        if isinstance(command, _Parser):
+            command.siblings = dict(commands.choices)
     return parser
 
 

@@ -506,8 +506,17 @@ def test_simulate_writes_float_exr(tmp_path: Path, sample: Path) -> None:
 def test_a_misspelt_flag_gets_its_commands_usage_and_a_suggestion(tmp_path: Path) -> None:
     done = lentimux("render", "--color", tmp_path / "c.png", "--veiws", 5)
     assert done.returncode == 2
-    assert done.stderr.startswith("usage: lentimux render ")
-    assert "unrecognized arguments: --veiws 5 (did you mean --views?)" in done.stderr
+    # Two lines: where the usage is, and the error (the whole usage hid it).
+    assert done.stderr.splitlines() == [
+        "usage: lentimux render [options] (`lentimux render --help` says more)",
+        "lentimux render: error: unrecognized arguments: --veiws 5 (did you mean --views?)",
+    ]
+    # A flag of other commands is told as theirs, not as the nearest of this one's.
+    other = lentimux("budget", "--color", tmp_path / "c.png", "--method", "mesh")
+    assert other.returncode == 2 and other.stderr.splitlines()[-1].endswith(
+        "unrecognized arguments: --method mesh (--method is a flag of render, batch and "
+        "eval, not of budget)"
+    ), other.stderr
     job = lentimux("batch", "--veiws", 3)  # its value would be taken for the job file
     assert job.returncode == 2 and "lentimux batch: error: unrecognized arguments: --veiws" in (
         job.stderr
