@@ -385,9 +385,14 @@ def is_shipped(name: str) -> bool:
 
 
 def load_profile(
-    name_or_path: str | Path = DEFAULT_PROFILE, user_dir: str | Path | None = None
+    name_or_path: str | Path = DEFAULT_PROFILE,
+    user_dir: str | Path | None = None,
+    *,
+    names_only: bool = False,
 ) -> Profile:
-    """Load a profile by name (shipped or in ``user_dir``) or from a ``.toml`` path."""
+    """Load a profile by name (shipped or in ``user_dir``) or from a ``.toml`` path;
+    ``names_only`` for a caller whose names are never paths (a server's client: no
+    folder of the server's is told of)."""
     if not isinstance(name_or_path, (str, Path)):
         raise ProfileError(
             f"profile: expected a name or a .toml path, got {type(name_or_path).__name__}"
@@ -408,6 +413,11 @@ def load_profile(
                 broken += 1
         names = ", ".join(usable) or "none"
         also = f"; {broken} more do not load (see `lentimux profiles`)" if broken else ""
+        if not names_only and candidate.is_dir():
+            raise UnknownProfileError(
+                f"{candidate}: is a directory, not a profile; give a profile's name or its "
+                f".toml file (a folder of profiles is --profiles-dir; available: {names})"
+            )
         raise UnknownProfileError(
             f"unknown profile {str(name_or_path)!r} (available: {names}{also})"
         )

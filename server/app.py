@@ -824,7 +824,7 @@ def _named_profile(settings: ServerSettings, name: str) -> Profile:
     if problem is not None:
         raise ProfileError(problem)
     try:
-        return load_profile(name, settings.profiles_dir)
+        return load_profile(name, settings.profiles_dir, names_only=True)
     except ProfileError as exc:
         kept = str(settings.profiles_dir / f"{name}.toml")
         told = str(exc).replace(kept, f"{name}.toml")

@@ -131,6 +131,12 @@ def test_unknown_profile_lists_the_known_ones(tmp_path: Path) -> None:
     message = str(refused.value)
     assert "mine" in message and "broken" not in message
     assert "1 more do not load (see `lentimux profiles`)" in message
+    # A folder given for a profile is told as a folder; a server's names never are.
+    with pytest.raises(ProfileError, match=r": is a directory, not a profile; .*--profiles-dir"):
+        load_profile(tmp_path, tmp_path)
+    with pytest.raises(ProfileError) as named:
+        load_profile(str(tmp_path), tmp_path, names_only=True)
+    assert "unknown profile" in str(named.value) and "directory" not in str(named.value)
 
 
 @pytest.mark.parametrize(
