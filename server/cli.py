@@ -843,16 +843,21 @@ def cmd_info(args: argparse.Namespace) -> int:
         info = gl_info(ctx)
     finally:
         ctx.release()
+    user_profiles = default_profiles_dir(creates=True)  # told, even where there is none yet
     info.update(
         lentimux=__version__,
         device=device_from_env(args.device),
         shaders=str(shaders_dir()),
         profiles=str(configs_dir()),
+        user_profiles=str(user_profiles.resolve()),
     )
     if args.json:
         print(json.dumps(info, indent=2))
         return EXIT_OK
-    for key, value in info.items():
+    shown = {**info, "device": "EGL's default" if info["device"] is None else info["device"]}
+    if not user_profiles.is_dir():
+        shown["user_profiles"] = f"{info['user_profiles']} (none yet)"
+    for key, value in shown.items():
         print(f"{key:>24}: {value}")
     if info["software"]:
         print(f"{'note':>24}: software rasteriser (no GPU driver in use)")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -143,12 +144,21 @@ def test_render_packed_frame_with_options(sample: Path, tmp_path: Path) -> None:
     assert not np.array_equal(io.read_color(next(tmp_path.glob("d_qs4x2a*.tif"))), quilt)
 
 
-def test_info_names_the_renderer() -> None:
+def test_info_names_the_renderer(tmp_path: Path) -> None:
     done = lentimux("info", "--json")
     assert done.returncode == 0, done.stderr
     info = json.loads(done.stdout)
     assert info["version_code"] >= 430 and info["renderer"]
     assert info["max_draw_buffers"] >= 1
+    # In words: the device as EGL picks it, and where your own profiles are looked for.
+    mine = tmp_path / "mine"
+    told = lentimux("info", env={"LENTIMUX_PROFILES_DIR": str(mine)})
+    assert told.returncode == 0, told.stderr
+    assert re.search(r"^ +device: EGL's default$", told.stdout, re.M), told.stdout
+    assert f"user_profiles: {mine} (none yet)" in told.stdout, told.stdout
+    mine.mkdir()
+    there = lentimux("info", "--json", env={"LENTIMUX_PROFILES_DIR": str(mine)})
+    assert json.loads(there.stdout)["user_profiles"] == str(mine.resolve())
 
 
 def test_profiles_list_and_show() -> None:
