@@ -1553,3 +1553,13 @@ def test_a_profile_linked_from_outside_the_folder_is_not_served(tmp_path: Path) 
         assert _error(refused, 422, "invalid_profile") == (
             "link.toml: a link to a file outside the profiles folder; not served"
         )
+
+
+def test_the_readme_tables_every_error_code_with_its_status() -> None:
+    """The README's table of error codes is STATUS's: a code added or moved shows here."""
+    from server.errors import STATUS
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    rows = re.findall(r"^\| (\d{3}) \| (`[a-z_]+`(?:, `[a-z_]+`)*) \|", readme, re.M)
+    tabled = {code.strip("`"): int(status) for status, codes in rows for code in codes.split(", ")}
+    assert tabled == STATUS
