@@ -3,7 +3,9 @@
 moderngl on EGL with an OpenGL 4.3 core profile. The EGL device is chosen by
 index (argument, else ``LENTIMUX_DEVICE``), so a host with several GPUs can
 run one render worker per device. Failures become :class:`GPUError` with the
-fix spelled out instead of a loader traceback.
+fix spelled out instead of a loader traceback. ``LENTIMUX_REQUIRE_GPU=1``
+refuses a software rasteriser: a container whose GPU driver is not reached
+falls back to llvmpipe silently otherwise, tens of times slower.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from .errors import GPUError, InputError
 REQUIRED_GL = 430
 DEVICE_ENV = "LENTIMUX_DEVICE"
 MESA_PACKAGES = "libegl1 libegl-mesa0 libgl1-mesa-dri libgl1"
+REQUIRE_GPU_ENV = "LENTIMUX_REQUIRE_GPU"
 DEVICE_INDEX_ENV = "GLCONTEXT_DEVICE_INDEX"
 """glcontext's own variable: where set, it overrides the index a program asks for."""
 _SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "lavapipe")
@@ -44,8 +47,21 @@ def device_from_env(device: int | None = None) -> int | None:
     return value
 
 
-def create_context(device: int | None = None) -> moderngl.Context:
-    """Create a standalone EGL context; raise :class:`GPUError` naming the fix when that fails."""
+def gpu_required_from_env() -> bool:
+    """Whether ``$LENTIMUX_REQUIRE_GPU`` asks for a GPU (1, true, yes; 0, false, no or unset: not)."""
+    raw = os.environ.get(REQUIRE_GPU_ENV, "").strip().lower()
+    if raw in ("", "0", "false", "no"):
+        return False
+    if raw in ("1", "true", "yes"):
+        return True
+    raise InputError(f"{REQUIRE_GPU_ENV}={raw!r}: give 1 (refuse a software renderer) or 0")
+
+
+def create_context(device: int | None = None, require_gpu: bool | None = None) -> moderngl.Context:
+    """Create a standalone EGL context; raise :class:`GPUError` naming the fix when that fails.
+
+    ``require_gpu`` (default ``$LENTIMUX_REQUIRE_GPU``) refuses a software rasteriser."""
+    required = gpu_required_from_env() if require_gpu is None else require_gpu
     # glcontext's EGL backend loads both: EGL for the context, libGL for the GL calls.
     for library, what in (("EGL", "libEGL.so.1"), ("GL", "libGL.so.1")):
         if ctypes.util.find_library(library) is None:
@@ -78,7 +94,22 @@ def create_context(device: int | None = None) -> moderngl.Context:
             f"{where}: {exc}. On Debian/Ubuntu install {MESA_PACKAGES} for the Mesa software "
             "renderer, or the NVIDIA driver's EGL libraries on a GPU host"
         ) from exc
+    renderer = str(ctx.info["GL_RENDERER"])
+    if required and is_software(renderer):
+        ctx.release()
+        where = f"EGL device {index}" if index is not None else "the default EGL device"
+        raise GPUError(
+            f"{where} renders with {renderer}, a software rasteriser, and "
+            f"{REQUIRE_GPU_ENV}=1 asks for a GPU: the GPU driver's EGL library is not reached "
+            "(on NVIDIA, its glvnd vendor file 10_nvidia.json and libEGL_nvidia.so.0; in a "
+            "container, the driver's libraries mounted in), or another --device is the GPU"
+        )
     return ctx
+
+
+def is_software(renderer: str) -> bool:
+    """Whether a GL_RENDERER string names a software rasteriser (llvmpipe and its kin)."""
+    return any(name in renderer.lower() for name in _SOFTWARE_RENDERERS)
 
 
 def gl_info(ctx: moderngl.Context) -> dict[str, Any]:
@@ -90,7 +121,7 @@ def gl_info(ctx: moderngl.Context) -> dict[str, Any]:
         "renderer": renderer,
         "version": str(info["GL_VERSION"]),
         "version_code": ctx.version_code,
-        "software": any(name in renderer.lower() for name in _SOFTWARE_RENDERERS),
+        "software": is_software(renderer),
         "max_texture_size": int(info["GL_MAX_TEXTURE_SIZE"]),
         "max_array_texture_layers": int(info["GL_MAX_ARRAY_TEXTURE_LAYERS"]),
         "max_draw_buffers": int(info["GL_MAX_DRAW_BUFFERS"]),

@@ -835,10 +835,17 @@ def cmd_sample(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    from renderer.context import create_context, device_from_env, gl_info
+    from renderer.context import (
+        REQUIRE_GPU_ENV,
+        create_context,
+        device_from_env,
+        gl_info,
+        gpu_required_from_env,
+    )
     from renderer.resources import configs_dir, shaders_dir
 
-    ctx = create_context(args.device)
+    refused = gpu_required_from_env()
+    ctx = create_context(args.device, require_gpu=False)  # told, whatever renders
     try:
         info = gl_info(ctx)
     finally:
@@ -861,6 +868,8 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(f"{key:>24}: {value}")
     if info["software"]:
         print(f"{'note':>24}: software rasteriser (no GPU driver in use)")
+        if refused:
+            print(f"{'note':>24}: {REQUIRE_GPU_ENV}=1: every other command refuses it")
     return EXIT_OK
 
 

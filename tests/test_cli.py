@@ -161,6 +161,29 @@ def test_info_names_the_renderer(tmp_path: Path) -> None:
     assert json.loads(there.stdout)["user_profiles"] == str(mine.resolve())
 
 
+def test_a_gpu_required_refuses_a_software_renderer(tmp_path: Path, sample: Path) -> None:
+    """LENTIMUX_REQUIRE_GPU=1: no silent fallback to llvmpipe. render and serve stop with
+    the GPU exit code and say why; info still tells what renders, and that it is refused."""
+    software = json.loads(lentimux("info", "--json").stdout)["software"]
+    required = {"LENTIMUX_REQUIRE_GPU": "1"}
+    done = lentimux(*_sample_render(sample, tmp_path / "p.png"), env=required)
+    served = lentimux("serve", "--port", "0", env=required, timeout=60) if software else None
+    told = lentimux("info", env=required)
+    assert told.returncode == 0, told.stderr
+    if not software:  # a GPU renders: nothing is refused
+        assert done.returncode == 0 and (tmp_path / "p.png").exists(), done.stderr
+        return
+    for refused in (done, served):
+        assert refused is not None and refused.returncode == 3, refused
+        assert "a software rasteriser, and LENTIMUX_REQUIRE_GPU=1 asks for a GPU" in (
+            refused.stderr
+        ), refused.stderr
+    assert not (tmp_path / "p.png").exists()
+    assert "LENTIMUX_REQUIRE_GPU=1: every other command refuses it" in told.stdout
+    wrong = lentimux(*_sample_render(sample, tmp_path / "p.png"), env={"LENTIMUX_REQUIRE_GPU": "2"})
+    assert wrong.returncode == 2 and "LENTIMUX_REQUIRE_GPU='2': give 1" in wrong.stderr
+
+
 def test_profiles_list_and_show() -> None:
     listed = lentimux("profiles")
     assert (
