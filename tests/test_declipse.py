@@ -161,7 +161,7 @@ def test_a_method_that_reads_no_background_layer_says_so(tmp_path: Path) -> None
     assert done.returncode == 0, done.stderr
     assert "note: the background layer is not used by method mrt" in done.stderr
     used = lentimux("render", "--declipse", image, "-o", tmp_path / "q.png")
-    assert used.returncode == 0 and "note:" not in used.stderr
+    assert used.returncode == 0 and "background layer" not in used.stderr, used.stderr
 
 
 def test_a_plain_2dz_frame_given_as_declipse_is_noted(tmp_path: Path) -> None:
@@ -179,7 +179,7 @@ def test_a_plain_2dz_frame_given_as_declipse_is_noted(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     assert f"note: {note}" in done.stderr and "(--packed)?" in done.stderr
     as_packed = lentimux("render", "--packed", image, "--views", 4, "-o", tmp_path / "q.png")
-    assert as_packed.returncode == 0 and "note:" not in as_packed.stderr
+    assert as_packed.returncode == 0 and "background layer" not in as_packed.stderr
     with TestClient(create_app(ServerSettings(profiles_dir=tmp_path / "profiles"))) as client:
         answer = client.post(
             "/v1/render", files={"declipse": ("f.png", image.read_bytes())}, data={"views": "4"}

@@ -34,10 +34,11 @@ SMALL = {"panel": {"width": 320, "height": 180}, "views": {"count": 4}}
 def frame_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]:
     directory = tmp_path_factory.mktemp("frame")
     color, nearness = make_scene("layers", 160, 90).frame()
+    # 2D+Z as WOWvx packs it: each half the picture at half its width (a 160x90 frame).
     packed = np.concatenate(
         [
-            np.round(color * 255).astype(np.uint8),
-            np.repeat(np.round(nearness * 255).astype(np.uint8)[..., None], 3, 2),
+            np.round(color[:, ::2] * 255).astype(np.uint8),
+            np.repeat(np.round(nearness[:, ::2] * 255).astype(np.uint8)[..., None], 3, 2),
         ],
         axis=1,
     )
@@ -201,14 +202,14 @@ def test_atlas_in_other_formats(
 
 
 def test_packed_halves_are_a_field(client: TestClient, frame_files: dict[str, bytes]) -> None:
-    """The packed upload holds two 160x90 halves: squeezed (the default) they are a picture
-    twice as wide; full, each half is the picture."""
+    """The packed upload holds two 80x90 halves: squeezed (the default) they are a picture
+    twice as wide, 160x90; full, each half is the picture."""
     upload = {"packed": frame_files["packed"]}
     squeezed = _render(client, upload, output="atlas")
     full = _render(client, upload, output="atlas", packed_halves="full")
     assert squeezed.status_code == full.status_code == 200, (squeezed.text, full.text)
-    assert squeezed.headers["x-lentimux-quilt-suffix"].endswith("a3.5556")
-    assert full.headers["x-lentimux-quilt-suffix"].endswith("a1.7778")
+    assert squeezed.headers["x-lentimux-quilt-suffix"].endswith("a1.7778")
+    assert full.headers["x-lentimux-quilt-suffix"].endswith("a0.8889")
     _error(_render(client, upload, packed_halves="half"), 422, "invalid_option")
 
 
