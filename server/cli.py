@@ -373,10 +373,12 @@ def cmd_render(args: argparse.Namespace) -> int:
             print(f"lentimux: note: {note}", file=sys.stderr)
     loaded, settings = _load_frame(args, options, profile)
     frame = loaded.frame
+    # Made first: a frame --2dz refuses is refused before any note on the panel.
+    two_dz = _two_dz(frame, profile, options, settings) if args.two_dz is not None else None
     if args.output is not None and (aspect_note := panel_aspect_note(frame, profile)):
         print(f"lentimux: note: {aspect_note}", file=sys.stderr)
-    if args.output is None and args.atlas is None:  # only the 2D+Z image: nothing to render
-        print(f"2D+Z: {io.write_image(args.two_dz, _two_dz(frame, profile, options, settings))}")
+    if two_dz is not None and args.output is None and args.atlas is None:
+        print(f"2D+Z: {io.write_image(args.two_dz, two_dz)}")  # only it: nothing to render
         return EXIT_OK
     layout = options.layout(profile, settings, frame) or panel_layout(
         profile, settings.views, frame.width / frame.height
@@ -414,7 +416,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     # its format's own, PNG sRGB, EXR linear; None for 2D+Z, coded as a display takes it)
     outputs: list[tuple[str, Path, Any, bool | None]] = []
     if args.two_dz is not None:
-        outputs.append(("2D+Z", args.two_dz, _two_dz(frame, profile, options, settings), None))
+        outputs.append(("2D+Z", args.two_dz, two_dz, None))
     if result.panel is not None:
         outputs.append(("panel", args.output, result.panel, result.srgb))
     if result.atlas is not None and atlas_path is not None:
@@ -617,6 +619,13 @@ def _weave_quilt(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     profile = profile.with_views(layout.views)
+    from server.options import stretched_note
+
+    stretched = stretched_note(
+        layout.aspect, f"the quilt's views' aspect, {layout.suffix}", profile
+    )
+    if stretched is not None:
+        print(f"lentimux: note: {stretched}", file=sys.stderr)
     from renderer.color import is_srgb
     from renderer.frame import bit_depth_of
 

@@ -130,15 +130,21 @@ def depth_size_note(loaded: LoadedFrame, named: bool = True) -> str | None:
 def panel_aspect_note(frame: Frame, profile: Profile) -> str | None:
     """A note when the frame's aspect is not the panel's (beyond ASPECT_TOLERANCE): the
     weave fills the panel with every view, so the picture is stretched, else None."""
-    frame_aspect = frame.width / frame.height
+    return stretched_note(
+        frame.width / frame.height, f"the frame's aspect, {frame.width}x{frame.height}", profile
+    )
+
+
+def stretched_note(aspect: float, whose: str, profile: Profile) -> str | None:
+    """:func:`panel_aspect_note` for any picture: ``whose`` names it and its size."""
     panel_aspect = profile.panel.width / profile.panel.height
-    if abs(frame_aspect - panel_aspect) / panel_aspect <= ASPECT_TOLERANCE:
+    if abs(aspect - panel_aspect) / panel_aspect <= ASPECT_TOLERANCE:
         return None
     return (
-        f"the frame's aspect, {frame.width}x{frame.height} ({frame_aspect:.2f}), is not the "
-        f"panel's, {profile.panel.width}x{profile.panel.height} ({panel_aspect:.2f}), of "
-        f"profile {profile.name}: the panel image stretches the picture to fill it (crop or "
-        "pad the frame to the panel's aspect to keep its shapes)"
+        f"{whose} ({aspect:.3f}), is not the panel's, {profile.panel.width}x"
+        f"{profile.panel.height} ({panel_aspect:.3f}), of profile {profile.name}: the panel "
+        "image stretches the picture to fill it (crop or pad the picture to the panel's "
+        "aspect to keep its shapes)"
     )
 
 

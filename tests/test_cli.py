@@ -745,11 +745,17 @@ def test_a_frame_of_another_aspect_than_the_panel_is_noted(tmp_path: Path, sampl
         io.write_image(shot / f"color_{number:04d}.png", colour)
         io.write_image(shot / f"depth_{number:04d}.png", depth, 16)
     frame = ["--color", shot / "color_0001.png", "--depth", shot / "depth_0001.png"]
-    said = "the frame's aspect, 180x180 (1.00), is not the panel's, 1920x1080 (1.78)"
+    said = "the frame's aspect, 180x180 (1.000), is not the panel's, 1920x1080 (1.778)"
     panel = lentimux("render", *frame, "-o", tmp_path / "p.png")
     assert panel.returncode == 0 and f"note: {said}" in panel.stderr, panel.stderr
     quilt = lentimux("render", *frame, "--atlas", tmp_path / "q.png")
     assert quilt.returncode == 0 and "aspect" not in quilt.stderr, quilt.stderr
+    (written,) = tmp_path.glob("q_qs*a1.png")  # the name carries the frame's aspect
+    woven = lentimux("render", "--from-quilt", written, "-o", tmp_path / "w9.png")
+    assert woven.returncode == 0, woven.stderr
+    assert re.search(
+        r"note: the quilt's views' aspect, _qs\w+ \(1\.000\), is not the panel's", woven.stderr
+    ), woven.stderr
     wide = lentimux(*_sample_render(sample, tmp_path / "w.png"))
     assert wide.returncode == 0 and "aspect" not in wide.stderr, wide.stderr
     out = tmp_path / "out"
