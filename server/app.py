@@ -109,8 +109,8 @@ class Metrics:
         )
         self.render_seconds = Histogram(
             "lentimux_render_seconds",
-            "Time in the render worker per job that ran (done, failed or interrupted; renders "
-            "and patterns)",
+            "Time in the render worker per job that ran (done, failed or interrupted; renders, "
+            "patterns and budgets)",
             registry=self.registry,
             buckets=(0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 30),
         )
@@ -449,6 +449,28 @@ PAIRS = {
 """The render options that are pairs of numbers, sent as text."""
 
 
+def _answer_fields(fields: dict[str, str]) -> tuple[str, str, int | None]:
+    """A render's ``output``, ``format`` and ``bit_depth``, taken out of ``fields`` and
+    checked (FORM_FIELDS: what the answer is)."""
+    output = fields.pop("output", "panel")
+    image_format = fields.pop("format", "png").lower()
+    bit_depth = _bit_depth(fields.pop("bit_depth", None))
+    if output not in OUTPUTS:
+        raise OptionsError(f"output: {output!r} is not one of panel, atlas")
+    if image_format in LOSSY_FORMATS:
+        raise ServiceError(
+            "lossy_format",
+            f"format: {image_format} is lossy; lossy coding destroys the subpixel "
+            "pattern of a panel image and the detail a weave needs from an atlas; "
+            "use png, tiff or exr",
+        )
+    if image_format not in FORMATS:
+        raise OptionsError(f"format: {image_format!r} is not one of png, tiff, exr")
+    if image_format == "exr" and bit_depth == 8:
+        raise OptionsError("bit_depth: EXR is written as 16-bit half or float, not 8")
+    return output, image_format, bit_depth
+
+
 def _form_options(fields: dict[str, str], known: Sequence[str]) -> RenderOptions:
     """The render options of a form's text fields, every one of them ``known`` to its
     route (a route's own fields, read already, are known too: told apart from a typo)."""
@@ -589,22 +611,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
         files, fields = await _read_form(request)
         received = time.perf_counter()
         timed_from = time.monotonic()  # LENTIMUX_REQUEST_TIMEOUT_S: decoding counts too
-        output = fields.pop("output", "panel")
-        image_format = fields.pop("format", "png").lower()
-        bit_depth = _bit_depth(fields.pop("bit_depth", None))
-        if output not in OUTPUTS:
-            raise OptionsError(f"output: {output!r} is not one of panel, atlas")
-        if image_format in LOSSY_FORMATS:
-            raise ServiceError(
-                "lossy_format",
-                f"format: {image_format} is lossy; lossy coding destroys the subpixel "
-                "pattern of a panel image and the detail a weave needs from an atlas; "
-                "use png, tiff or exr",
-            )
-        if image_format not in FORMATS:
-            raise OptionsError(f"format: {image_format!r} is not one of png, tiff, exr")
-        if image_format == "exr" and bit_depth == 8:
-            raise OptionsError("bit_depth: EXR is written as 16-bit half or float, not 8")
+        output, image_format, bit_depth = _answer_fields(fields)
         options = _form_options(fields, [*FORM_FIELDS, *RenderOptions.model_fields])
         # Over HTTP a profile is a name, never a path on the server.
         profile = await run_in_threadpool(_named_profile, settings, options.profile)
@@ -724,8 +731,9 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
         ``near``, ``far``, ``depth_unknown``, ``disparity_scale``, ``depth_channel``,
         ``depth_edges``, ``color_encoding``, ``packed_halves``); a render's other
         fields are checked and noted as without effect, so that one form serves both.
-        Nothing is rendered: the answer is measured on the depth map, off the render
-        queue."""
+        Nothing is drawn: the answer is measured on the depth map, a job of the render
+        worker's like a render (a place in its queue, its time limit), as aligning the
+        depth edges of a large frame takes seconds."""
         if settings.token_for_render:  # it decodes uploads, as a render does
             _require_token(settings, request)
         if request.query_params:
@@ -733,14 +741,28 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
                 f"unknown query parameter(s) {', '.join(sorted(request.query_params))}: "
                 "the budget's options are form fields",
             )
+        try:  # as for a render: a place held before the upload is read
+            place = worker.reserve()
+        except QueueFull:
+            await _discard_body(request)
+            raise ServiceError(
+                "queue_full",
+                "the render queue is full; retry shortly",
+                {"Connection": "close"},
+            ) from None
+        try:
+            return await _budget(request, response, place)
+        finally:
+            place.release()
+
+    async def _budget(request: Request, response: Response, place: Reservation) -> dict[str, Any]:
         files, fields = await _read_form(request)
         timed_from = time.monotonic()
         # A render's form is a budget's form too: the render options a budget does not
         # read are checked as for a render, and told as without effect (as are output,
         # format and bit_depth, which only a render's answer has).
         not_read = [name for name in fields if name not in BUDGET_OPTIONS]
-        for name in FORM_FIELDS:
-            fields.pop(name, None)
+        _answer_fields(fields)
         options = _form_options(fields, [*FORM_FIELDS, *RenderOptions.model_fields])
         profile = await run_in_threadpool(_named_profile, settings, options.profile)
         loaded = await run_in_threadpool(
@@ -754,7 +776,10 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
             timed_from + settings.request_timeout_s,
         )
         synthesis = options.synthesis(profile, loaded)
-        found = await run_in_threadpool(frame_budget, loaded.frame, synthesis, profile)
+        if time.monotonic() > timed_from + settings.request_timeout_s:  # spent decoding
+            raise _timed_out(settings.request_timeout_s, timed_from)
+        job = worker.submit(lambda _: frame_budget(loaded.frame, synthesis, profile), place)
+        found = await _await_job(request, worker, job, settings.request_timeout_s, timed_from)
         header_note = options.header_note(loaded, synthesis, profile)
         notes = [
             *(f"{name} has no effect on a depth budget" for name in not_read),

@@ -233,8 +233,8 @@ def test_the_service_answers_a_budget_as_the_command_does(sample: Path, tmp_path
         assert "method has no effect on a depth budget" in notes, notes
         assert "output has no effect on a depth budget" in notes, notes
         assert any(note.startswith("near has no effect with depth kind") for note in notes)
-        metrics = client.get("/metrics").text
-        assert 'lentimux_render_jobs_total{outcome="done"} 0.0' in metrics, "nothing rendered"
+        metrics = client.get("/metrics").text  # each a job of the render worker's
+        assert 'lentimux_render_jobs_total{outcome="done"} 2.0' in metrics, metrics
 
         def refused(data: dict[str, str], status: int, code: str, **kwargs: object) -> str:
             sent = kwargs.get("files", files)
@@ -244,6 +244,8 @@ def test_the_service_answers_a_budget_as_the_command_does(sample: Path, tmp_path
             return answer.json()["detail"]
 
         assert "grid" in refused({"grid": "40"}, 422, "invalid_option")
+        assert "output" in refused({"output": "bogus"}, 422, "invalid_option")
+        assert "lossy" in refused({"format": "jpeg"}, 400, "lossy_format")
         assert "did you mean method" in refused({"metod": "mesh"}, 422, "invalid_option")
         assert "convergence" in refused({"convergence": "2"}, 422, "invalid_option")
         assert "nope" in refused({"profile": "nope"}, 404, "profile_not_found")
@@ -283,3 +285,20 @@ def test_a_budget_needs_the_token_when_renders_do(sample: Path, tmp_path: Path) 
         assert allowed.status_code == 200 and allowed.json()["views"] == 9, allowed.text
     with TestClient(create_app(ServerSettings(profiles_dir=tmp_path, token="s3cret"))) as client:
         assert client.post("/v1/budget", files=files).status_code == 200  # writes only
+
+
+def test_a_budget_keeps_to_the_request_time_limit(sample: Path, tmp_path: Path) -> None:
+    from fastapi.testclient import TestClient
+
+    from server.app import create_app
+    from server.settings import ServerSettings
+
+    files = {
+        "color": ("c.png", (sample / "color_0001.png").read_bytes()),
+        "depth": ("d.png", (sample / "depth_0001.png").read_bytes()),
+    }
+    hasty = ServerSettings(profiles_dir=tmp_path, request_timeout_s=0.001)
+    with TestClient(create_app(hasty)) as client:
+        answer = client.post("/v1/budget", files=files)
+        assert answer.status_code == 503 and answer.json()["error"] == "timeout", answer.text
+        assert answer.headers["retry-after"] == "1"
