@@ -416,7 +416,7 @@ def load_profile(
         if not names_only and candidate.is_dir():
             raise UnknownProfileError(
                 f"{candidate}: is a directory, not a profile; give a profile's name or its "
-                f".toml file (a folder of profiles is --profiles-dir; available: {names})"
+                f".toml file (a folder of profiles is --profiles-dir; available: {names}{also})"
             )
         raise UnknownProfileError(
             f"unknown profile {str(name_or_path)!r} (available: {names}{also})"

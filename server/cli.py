@@ -20,7 +20,14 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from renderer import __version__
-from renderer.errors import GPUError, InputError, LentimuxError, describe_validation, did_you_mean
+from renderer.errors import (
+    GPUError,
+    InputError,
+    LentimuxError,
+    describe_validation,
+    did_you_mean,
+    nearest_name,
+)
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_INPUT, EXIT_GPU = 0, 1, 2, 3
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a command Ctrl-C stopped
@@ -859,26 +866,30 @@ def cmd_info(args: argparse.Namespace) -> int:
         info = gl_info(ctx)
     finally:
         ctx.release()
-    user_profiles = default_profiles_dir(creates=True)  # told, even where there is none yet
+    try:  # told, even where there is none yet; a folder that is no folder, as its problem
+        user_profiles: Path | None = default_profiles_dir(creates=True)
+    except InputError as exc:
+        user_profiles, problem = None, str(exc)
     info.update(
         lentimux=__version__,
         device=device_from_env(args.device),
         shaders=str(shaders_dir()),
         profiles=str(configs_dir()),
-        user_profiles=str(user_profiles.resolve()),
+        user_profiles=str(user_profiles.resolve()) if user_profiles is not None else problem,
+        gpu_required=refused,
     )
     if args.json:
         print(json.dumps(info, indent=2))
         return EXIT_OK
     shown = {**info, "device": "EGL's default" if info["device"] is None else info["device"]}
-    if not user_profiles.is_dir():
+    if user_profiles is not None and not user_profiles.is_dir():
         shown["user_profiles"] = f"{info['user_profiles']} (none yet)"
     for key, value in shown.items():
         print(f"{key:>24}: {value}")
     if info["software"]:
         print(f"{'note':>24}: software rasteriser (no GPU driver in use)")
         if refused:
-            print(f"{'note':>24}: {REQUIRE_GPU_ENV}=1: every other command refuses it")
+            print(f"{'note':>24}: {REQUIRE_GPU_ENV}=1: every command that renders refuses it")
     return EXIT_OK
 
 
@@ -1330,6 +1341,11 @@ class _Parser(argparse.ArgumentParser):
 
     siblings: dict[str, argparse.ArgumentParser] = {}  # noqa: RUF012 - set per parser
 
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        # No abbreviations: `budget --view 3` was taken for --views (simulate's --view).
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
     def parse_known_args(  # type: ignore[override]
         self, args: Sequence[str] | None = None, namespace: argparse.Namespace | None = None
     ) -> tuple[argparse.Namespace, list[str]]:
@@ -1340,26 +1356,40 @@ class _Parser(argparse.ArgumentParser):
             message = f"unrecognized arguments: {' '.join(unknown)}"
             for word in unknown:
                 flag = word.split("=")[0]
-                hint = self._elsewhere(flag) or did_you_mean(flag, flags)
-                if word.startswith("--") and hint:
+                hint = self._hint(flag, flags) if word.startswith("-") else ""
+                if hint:
                     message += hint
                     break
             self.error(message)
         return parsed, unknown
 
-    def _elsewhere(self, flag: str) -> str:
-        """`` (a flag of render and batch, not of budget)`` for a flag other commands take."""
-        owners = [
-            name
-            for name, parser in self.siblings.items()
-            if parser is not self
-            and any(flag in action.option_strings for action in parser._actions)
-        ]
-        if not owners:
-            return ""
-        command = self.prog.split()[-1]
+    def _hint(self, flag: str, flags: list[str]) -> str:
+        """The flag meant: one of this command's nearest a misspelt one, or the commands
+        whose flag it is (`` (--method is a flag of render, batch and eval, not of
+        budget)``), for it as given or as the nearest of theirs."""
+        import difflib
+
+        def likeness(name: str | None) -> float:
+            return 0.0 if name is None else difflib.SequenceMatcher(None, flag, name).ratio()
+
+        theirs: dict[str, list[str]] = {}
+        for name, parser in self.siblings.items():
+            if parser is not self:
+                for action in parser._actions:
+                    for option in action.option_strings:
+                        theirs.setdefault(option, []).append(name)
+        if flag not in flags and flag in theirs:
+            return f" ({flag} is {self._whose(theirs[flag])})"
+        own = nearest_name(flag, flags)
+        # Another command's flag only where it is close, and nearer than this one's nearest.
+        others = difflib.get_close_matches(flag, [f for f in theirs if f not in flags], 1, 0.75)
+        if others and likeness(others[0]) > likeness(own):
+            return f" (did you mean {others[0]}? it is {self._whose(theirs[others[0]])})"
+        return f" (did you mean {own}?)" if own else ""
+
+    def _whose(self, owners: list[str]) -> str:
         named = owners[0] if len(owners) == 1 else f"{', '.join(owners[:-1])} and {owners[-1]}"
-        return f" ({flag} is a flag of {named}, not of {command})"
+        return f"a flag of {named}, not of {self.prog.split()[-1]}"
 
     def error(self, message: str) -> NoReturn:
         # The top level's own words for a missing or misspelt command name no command
@@ -1380,7 +1410,14 @@ class _Parser(argparse.ArgumentParser):
             word = typed.group(2)
             hint = did_you_mean(word, commands) or f" (one of {', '.join(commands)})"
             message = f"unknown command {word!r}{hint}"
-        what = "COMMAND" if commands else "[options]"
+        positionals = [
+            f"[{action.metavar or action.dest}]"
+            if action.nargs in ("?", "*")
+            else str(action.metavar or action.dest)
+            for action in self._actions
+            if not action.option_strings and action.dest != "command"
+        ]
+        what = "COMMAND" if commands else " ".join(["[options]", *map(str, positionals)])
         self.exit(
             2,
             f"usage: {self.prog} {what} (`{self.prog} --help` says more)\n"

@@ -179,7 +179,7 @@ def test_a_gpu_required_refuses_a_software_renderer(tmp_path: Path, sample: Path
             refused.stderr
         ), refused.stderr
     assert not (tmp_path / "p.png").exists()
-    assert "LENTIMUX_REQUIRE_GPU=1: every other command refuses it" in told.stdout
+    assert "LENTIMUX_REQUIRE_GPU=1: every command that renders refuses it" in told.stdout
     wrong = lentimux(*_sample_render(sample, tmp_path / "p.png"), env={"LENTIMUX_REQUIRE_GPU": "2"})
     assert wrong.returncode == 2 and "LENTIMUX_REQUIRE_GPU='2': give 1" in wrong.stderr
 
@@ -550,6 +550,18 @@ def test_a_misspelt_flag_gets_its_commands_usage_and_a_suggestion(tmp_path: Path
         "unrecognized arguments: --method mesh (--method is a flag of render, batch and "
         "eval, not of budget)"
     ), other.stderr
+    short = lentimux("budget", "--color", tmp_path / "c.png", "-o", tmp_path / "p.png")
+    assert "(-o is a flag of render, pattern, simulate and batch, not of budget)" in short.stderr
+    misspelt = lentimux("budget", "--color", tmp_path / "c.png", "--meth", "mesh")
+    assert "(did you mean --method? it is a flag of render, batch and eval" in misspelt.stderr
+    # No abbreviations: --view (simulate's) is not taken for budget's --views.
+    view = lentimux("budget", "--color", tmp_path / "c.png", "--view", 3)
+    assert view.returncode == 2 and "--view is a flag of pattern, simulate and eval" in (
+        view.stderr
+    )
+    # A command's positionals are in its short usage.
+    bare = lentimux("pattern")
+    assert bare.stderr.startswith("usage: lentimux pattern [options] kind ("), bare.stderr
     job = lentimux("batch", "--veiws", 3)  # its value would be taken for the job file
     assert job.returncode == 2 and "lentimux batch: error: unrecognized arguments: --veiws" in (
         job.stderr
