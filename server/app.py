@@ -45,6 +45,7 @@ from renderer.budget import frame_budget
 from renderer.color import is_srgb
 from renderer.errors import InputError, ProfileError, did_you_mean
 from renderer.io import stores_srgb
+from renderer.loading import LoadedFrame
 from renderer.lookingglass import parse_visual_json, profile_from_calibration
 from renderer.patterns import PATTERNS, pattern_views
 from renderer.pipeline import Renderer
@@ -585,14 +586,23 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
         ``disparity_scale``, ``depth_channel``, ``quilt`` as ``CxR``, ``grid`` as ``WxH``,
         ``views_per_pass``, ``view_size`` as ``WxH``, ``mesh_draw``, ``holes``, ``depth_edges``, ``prefilter``,
         ``color_encoding``, ``packed_halves``)."""
-        if settings.token_for_render:
+        async with admitted(request, "render options") as place:
+            return await _render(request, place)
+
+    @asynccontextmanager
+    async def admitted(request: Request, options: str) -> AsyncIterator[Reservation]:
+        """A request for the render worker, let in: its token where renders need one, no
+        query parameter (``options`` are form fields), and a place in the queue held
+        before the upload is read and decoded, not after; given back on the way out
+        unless a job took it (refused, or gone, before)."""
+        if settings.token_for_render:  # a budget too: it decodes uploads, as a render does
             _require_token(settings, request)
         if request.query_params:
             raise OptionsError(
                 f"unknown query parameter(s) {', '.join(sorted(request.query_params))}: "
-                "render options are form fields",
+                f"{options} are form fields",
             )
-        try:  # a place held before the upload is read and decoded, not after
+        try:
             place = worker.reserve()
         except QueueFull:
             await _discard_body(request)
@@ -602,9 +612,24 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
                 {"Connection": "close"},
             ) from None
         try:
-            return await _render(request, place)
+            yield place
         finally:
-            place.release()  # refused, or gone, before its job took the place
+            place.release()
+
+    async def decode_upload(
+        files: dict[str, bytes], options: RenderOptions, profile: Profile, timed_from: float
+    ) -> LoadedFrame:
+        """The uploaded frame, decoded within the decode budget and the request's time."""
+        return await run_in_threadpool(
+            decode_frame,
+            files,
+            options.depth_spec(profile),
+            options.depth_channel,
+            settings.max_pixels,
+            decoding,
+            options.packed_halves,
+            timed_from + settings.request_timeout_s,
+        )
 
     async def _render(request: Request, place: Reservation) -> Response:
         started = time.perf_counter()
@@ -623,16 +648,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
             None if "view_size" in unused else options.view_size,
             options.views or profile.views.count,
         )
-        loaded = await run_in_threadpool(
-            decode_frame,
-            files,
-            options.depth_spec(profile),
-            options.depth_channel,
-            settings.max_pixels,
-            decoding,
-            options.packed_halves,
-            timed_from + settings.request_timeout_s,
-        )
+        loaded = await decode_upload(files, options, profile, timed_from)
         field = next(name for name in ("color", "packed", "declipse") if name in files)
         check_texture_limit(loaded.frame, worker.gl_info.get("max_texture_size"), field)
         synthesis = options.synthesis(profile, loaded)
@@ -734,26 +750,8 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
         Nothing is drawn: the answer is measured on the depth map, a job of the render
         worker's like a render (a place in its queue, its time limit), as aligning the
         depth edges of a large frame takes seconds."""
-        if settings.token_for_render:  # it decodes uploads, as a render does
-            _require_token(settings, request)
-        if request.query_params:
-            raise OptionsError(
-                f"unknown query parameter(s) {', '.join(sorted(request.query_params))}: "
-                "the budget's options are form fields",
-            )
-        try:  # as for a render: a place held before the upload is read
-            place = worker.reserve()
-        except QueueFull:
-            await _discard_body(request)
-            raise ServiceError(
-                "queue_full",
-                "the render queue is full; retry shortly",
-                {"Connection": "close"},
-            ) from None
-        try:
+        async with admitted(request, "the budget's options") as place:
             return await _budget(request, response, place)
-        finally:
-            place.release()
 
     async def _budget(request: Request, response: Response, place: Reservation) -> dict[str, Any]:
         files, fields = await _read_form(request)
@@ -765,16 +763,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
         _answer_fields(fields)
         options = _form_options(fields, [*FORM_FIELDS, *RenderOptions.model_fields])
         profile = await run_in_threadpool(_named_profile, settings, options.profile)
-        loaded = await run_in_threadpool(
-            decode_frame,
-            files,
-            options.depth_spec(profile),
-            options.depth_channel,
-            settings.max_pixels,
-            decoding,
-            options.packed_halves,
-            timed_from + settings.request_timeout_s,
-        )
+        loaded = await decode_upload(files, options, profile, timed_from)
         synthesis = options.synthesis(profile, loaded)
         if time.monotonic() > timed_from + settings.request_timeout_s:  # spent decoding
             raise _timed_out(settings.request_timeout_s, timed_from)
