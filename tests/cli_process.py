@@ -7,11 +7,19 @@ installed ``lentimux`` script, and it needs no install to run.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def ctrl_c_delivered() -> None:
+    """``preexec_fn`` for a child the test stops with SIGINT, as Ctrl-C would: a suite
+    started in the background (`make test &`) has SIGINT ignored, and a child would
+    inherit that and never see the signal."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def child_env(**extra: str) -> dict[str, str]:

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from cli_process import child_env, lentimux
+from cli_process import child_env, ctrl_c_delivered, lentimux
 
 from renderer import io
 from renderer.errors import InputError
@@ -489,6 +489,7 @@ def _signal_once_recorded(
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=ctrl_c_delivered,
     )
     deadline = time.monotonic() + 120
     try:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_process import REPO, child_env, lentimux
+from cli_process import REPO, child_env, ctrl_c_delivered, lentimux
 
 from renderer import io
 
@@ -602,7 +602,12 @@ def test_ctrl_c_stops_a_command_with_130_and_leaves_no_temporary(tmp_path: Path)
         "320x180",
     ]
     running = subprocess.Popen(
-        [*command, str(tmp_path / "s")], cwd=REPO, env=env, stderr=subprocess.PIPE, text=True
+        [*command, str(tmp_path / "s")],
+        cwd=REPO,
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=ctrl_c_delivered,
     )
     try:
         deadline = time.monotonic() + 60
