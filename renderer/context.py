@@ -48,11 +48,12 @@ def device_from_env(device: int | None = None) -> int | None:
 
 
 def gpu_required_from_env() -> bool:
-    """Whether ``$LENTIMUX_REQUIRE_GPU`` asks for a GPU (1, true, yes; 0, false, no or unset: not)."""
+    """Whether ``$LENTIMUX_REQUIRE_GPU`` asks for a GPU: the words ``lentimux serve``'s
+    settings read as true (1, true, yes, on) or false (0, false, no, off; unset)."""
     raw = os.environ.get(REQUIRE_GPU_ENV, "").strip().lower()
-    if raw in ("", "0", "false", "no"):
+    if raw in ("", "0", "false", "no", "off", "f", "n"):
         return False
-    if raw in ("1", "true", "yes"):
+    if raw in ("1", "true", "yes", "on", "t", "y"):
         return True
     raise InputError(f"{REQUIRE_GPU_ENV}={raw!r}: give 1 (refuse a software renderer) or 0")
 

@@ -132,9 +132,11 @@ class Renderer:
     warns (ResourceWarning) instead.
     """
 
-    def __init__(self, device: int | None = None) -> None:
+    def __init__(self, device: int | None = None, require_gpu: bool | None = None) -> None:
+        """On EGL ``device`` (default ``$LENTIMUX_DEVICE``, else EGL's own); ``require_gpu``
+        (default ``$LENTIMUX_REQUIRE_GPU``) refuses a software rasteriser (GPUError)."""
         self._thread = threading.get_ident()
-        self.ctx = create_context(device)
+        self.ctx = create_context(device, require_gpu)
         try:
             self.info = gl_info(self.ctx)
             self._finish = gil_free_finish(self.ctx)

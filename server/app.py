@@ -294,7 +294,7 @@ class BodyLimit:
 
 def create_app(settings: ServerSettings | None = None) -> FastAPI:
     settings = settings or ServerSettings()
-    worker = RenderWorker(settings.queue_size, settings.device)
+    worker = RenderWorker(settings.queue_size, settings.device, settings.require_gpu)
     metrics = Metrics(worker)
 
     @asynccontextmanager

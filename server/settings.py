@@ -23,6 +23,9 @@ class ServerSettings(BaseSettings):
     """Where user profiles live (created on the first PUT); shipped ones are read-only."""
     device: int | None = Field(None, ge=0)
     """EGL device index of the render worker."""
+    require_gpu: bool = False
+    """1: refuse to start on a software rasteriser (llvmpipe), so that a host whose GPU
+    driver is not reached fails at once instead of serving tens of times slower."""
     token: str | None = None
     """Bearer token; when set, every profile write needs it."""
     token_for_render: bool = False

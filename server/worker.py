@@ -50,7 +50,9 @@ class Reservation:
 
 
 class RenderWorker:
-    def __init__(self, queue_size: int, device: int | None = None) -> None:
+    def __init__(
+        self, queue_size: int, device: int | None = None, require_gpu: bool | None = None
+    ) -> None:
         # The queue holds futures; their jobs (and the frames those hold) are in
         # ``_waiting`` until they run. A job cancelled while queued is dropped from it at
         # once: its place is free for a new request and its frame's memory let go,
@@ -63,6 +65,7 @@ class RenderWorker:
         self._reserved = 0  # places held by requests still reading their uploads
         self.busy = False  # a job is running on the GL thread
         self._device = device
+        self._require_gpu = require_gpu  # None: as LENTIMUX_REQUIRE_GPU says
         self._started = threading.Event()
         self._startup_error: BaseException | None = None
         self.gl_renderer = ""
@@ -90,7 +93,7 @@ class RenderWorker:
 
     def _run(self) -> None:
         try:
-            renderer = Renderer(self._device)
+            renderer = Renderer(self._device, self._require_gpu)
         except BaseException as exc:  # reported to start(), which re-raises it
             self._startup_error = exc
             self._started.set()
