@@ -382,8 +382,6 @@ def cmd_render(args: argparse.Namespace) -> int:
     frame = loaded.frame
     # Made first: a frame --2dz refuses is refused before any note on the panel.
     two_dz = _two_dz(frame, profile, options, settings) if args.two_dz is not None else None
-    if args.output is not None and (aspect_note := panel_aspect_note(frame, profile)):
-        print(f"lentimux: note: {aspect_note}", file=sys.stderr)
     if two_dz is not None and args.output is None and args.atlas is None:
         print(f"2D+Z: {io.write_image(args.two_dz, two_dz)}")  # only it: nothing to render
         return EXIT_OK
@@ -428,6 +426,8 @@ def cmd_render(args: argparse.Namespace) -> int:
         outputs.append(("panel", args.output, result.panel, result.srgb))
     if result.atlas is not None and atlas_path is not None:
         outputs.append(("atlas", atlas_path, result.atlas, result.srgb))
+    if args.output is not None and (aspect_note := panel_aspect_note(frame, profile)):
+        print(f"lentimux: note: {aspect_note}", file=sys.stderr)  # of the panel rendered
     # All or none, once the render has succeeded: a failed run writes nothing.
     written = io.write_images([(path, image, None, srgb) for _, path, image, srgb in outputs])
     _print_header_note(args, options, loaded, settings, profile)
