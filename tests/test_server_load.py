@@ -317,8 +317,18 @@ def render_request(files: dict[str, tuple[str, bytes]], fields: dict[str, str]) 
     ).encode() + body
 
 
+def needs_seconds_long_renders(url: str) -> None:
+    """Skip where no render lasts long enough to queue behind, leave or time out: a GPU
+    draws the blocking meshes of these tests in a blink (they last seconds on llvmpipe,
+    which CI runs)."""
+    with httpx.Client(base_url=url, timeout=10.0) as client:
+        if "llvmpipe" not in client.get("/readyz").json()["gl_renderer"]:
+            pytest.skip("the blocking render lasts seconds on llvmpipe only")
+
+
 def test_a_client_that_gives_up_leaves_no_work_behind(server: Server, tmp_path: Path) -> None:
     """A request whose client leaves while it waits in the queue is dropped, not rendered."""
+    needs_seconds_long_renders(server.url)
     big, depth_big, small, depth_small = blocker_and_small_frames()
     # The blocker keeps the one render worker busy for seconds: 16 views, each a mesh of
     # 4 million triangles (the grid at twice the frame), ~5 s on llvmpipe.
@@ -470,11 +480,9 @@ def test_a_render_whose_client_left_or_whose_time_ran_out_stops_at_its_next_pass
 
     # The client leaves well within its 4 s (the server looks every 0.2 s).
     with running_server(tmp_path, request_timeout_s="4") as server:
+        needs_seconds_long_renders(server.url)
         port = int(server.url.rsplit(":", 1)[1])
         with httpx.Client(base_url=server.url, timeout=10.0) as client:
-            if "llvmpipe" not in client.get("/readyz").json()["gl_renderer"]:
-                # A GPU draws the 32 views within a blink: no render lasts long enough.
-                pytest.skip("the blocking render is seconds long on llvmpipe only")
             deadline = time.monotonic() + 30
             with socket.create_connection(("127.0.0.1", port), timeout=15) as connection:
                 connection.sendall(render_request(blocker_files, blocker_fields))
