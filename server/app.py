@@ -32,6 +32,7 @@ from prometheus_client import (
     Info,
     generate_latest,
 )
+from pydantic import TypeAdapter
 from starlette.datastructures import UploadFile
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.formparsers import MultiPartException, parse_options_header
@@ -41,7 +42,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from renderer import __version__, io
 from renderer.atlas import compose, panel_layout
-from renderer.budget import frame_budget
+from renderer.budget import DepthBudget, frame_budget
 from renderer.color import is_srgb
 from renderer.errors import InputError, ProfileError, did_you_mean
 from renderer.io import stores_srgb
@@ -518,6 +519,21 @@ def _render_form_schema() -> dict[str, Any]:
     return {"type": "object", "properties": properties}
 
 
+def _budget_answer_schema() -> dict[str, Any]:
+    """The budget's answer as JSON schema, for /docs and generated clients: the profile,
+    DepthBudget's fields (renderer/budget.py says what each is) and its cone motions."""
+    schema = TypeAdapter(DepthBudget).json_schema()
+    moves = "panel pixels the {} content moves from the first view to the last"
+    schema["properties"] = {
+        "profile": {"type": "string", "description": "the profile measured for"},
+        **schema["properties"],
+        "cone_front": {"type": "number", "description": moves.format("nearest")},
+        "cone_behind": {"type": "number", "description": moves.format("farthest")},
+    }
+    schema["required"] = list(schema["properties"])
+    return schema
+
+
 def _budget_form_schema() -> dict[str, Any]:
     """The budget form: the render form's input files and the options a budget reads."""
     render = _render_form_schema()["properties"]
@@ -730,6 +746,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
         responses={
             200: {
                 "description": "The figures of renderer.budget.DepthBudget, and the profile",
+                "content": {"application/json": {"schema": _budget_answer_schema()}},
                 "headers": {"X-Lentimux-Notes": RENDER_HEADERS["X-Lentimux-Notes"]},
             }
         },

@@ -225,6 +225,19 @@ def test_the_service_answers_a_budget_as_the_command_does(sample: Path, tmp_path
         assert answer.status_code == 200, answer.text
         assert answer.json() == expected
         assert "lens shows 9 of the 25 views" in answer.headers["x-lentimux-notes"]
+        # The OpenAPI document describes the answer as it comes: every key, of its type.
+        described = client.get("/openapi.json").json()["paths"]["/v1/budget"]["post"]
+        schema = described["responses"]["200"]["content"]["application/json"]["schema"]
+        assert set(schema["properties"]) == set(expected) == set(schema["required"])
+        kinds = {"integer": int, "number": (int, float), "string": str, "array": list}
+        for key, value in expected.items():
+            field = schema["properties"][key]
+            allowed = [kind["type"] for kind in field.get("anyOf", [field])]
+            assert any(
+                (kind == "null" and value is None)
+                or (kind != "null" and isinstance(value, kinds[kind]))
+                for kind in allowed
+            ), (key, value, field)
         form = {"method": "mesh", "grid": "40x20", "output": "atlas", "near": "1"}
         told = client.post("/v1/budget", files=files, data=form)
         assert told.status_code == 200, told.text
