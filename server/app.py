@@ -94,6 +94,8 @@ from server.worker import QueueFull, RenderWorker, Reservation
 OUTPUTS = ("panel", "atlas")
 FORM_FIELDS = ("output", "format", "bit_depth")
 """The render form's text fields that are not render options: what the answer is."""
+RENDER_FORM_FIELDS = (*FORM_FIELDS, *RenderOptions.model_fields)
+"""Every text field of the render form (the budget's form too)."""
 FORMATS = ("png", "tiff", "exr")
 LOSSY_FORMATS = ("jpeg", "jpg", "webp")
 
@@ -653,7 +655,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
         received = time.perf_counter()
         timed_from = time.monotonic()  # LENTIMUX_REQUEST_TIMEOUT_S: decoding counts too
         output, image_format, bit_depth = _answer_fields(fields)
-        options = _form_options(fields, [*FORM_FIELDS, *RenderOptions.model_fields])
+        options = _form_options(fields, RENDER_FORM_FIELDS)
         # Over HTTP a profile is a name, never a path on the server.
         profile = await run_in_threadpool(_named_profile, settings, options.profile)
         unused = options.without_effect(profile)  # what no method reads costs nothing
@@ -778,7 +780,7 @@ def _render_router(settings: ServerSettings, worker: RenderWorker) -> APIRouter:
         # format and bit_depth, which only a render's answer has).
         not_read = [name for name in fields if name not in BUDGET_OPTIONS]
         _answer_fields(fields)
-        options = _form_options(fields, [*FORM_FIELDS, *RenderOptions.model_fields])
+        options = _form_options(fields, RENDER_FORM_FIELDS)
         profile = await run_in_threadpool(_named_profile, settings, options.profile)
         loaded = await decode_upload(files, options, profile, timed_from)
         synthesis = options.synthesis(profile, loaded)
