@@ -454,7 +454,10 @@ def test_requests_open_when_the_shutdown_grace_ends_are_answered_503(tmp_path: P
     # uvicorn ends by raising the signal it was stopped with again: killed by SIGTERM.
     assert server.process.returncode in (0, -signal.SIGTERM), log[-3000:]
     assert "Traceback" not in log and "Application shutdown complete" in log, log[-3000:]
-    assert log.count(STOPPED) == 1, log[-3000:]  # the blocker, not run to its end
+    # The blocker, not run to its end; and the queued job too, where the worker took it
+    # up between the blocker's end and its own request's cancellation (it stops at its
+    # first stage, before anything is drawn).
+    assert log.count(STOPPED) in (1, 2), log[-3000:]
 
 
 STOPPED = "a render no one waited for any more was stopped before its end"
