@@ -27,11 +27,12 @@ import re
 import shlex
 import shutil
 import sys
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from pathlib import Path
 from stat import S_ISREG
@@ -48,6 +49,7 @@ from renderer.io import LOSSLESS_EXTENSIONS
 from renderer.loading import LoadedFrame, load_frame, packed_from_image
 from renderer.pipeline import Renderer, RenderResult
 from renderer.profiles import FractionFloat, Profile, load_profile
+from renderer.temporal import colour_histogram, scene_window, steady_frame
 from renderer.views import PANEL_ONLY_METHODS
 from server.options import (
     RenderOptions,
@@ -89,6 +91,7 @@ DEEP_COLOR_KINDS = {np.dtype(np.uint16): "16-bit", np.dtype(np.float32): "float"
 """Colour of more than 8 bits a channel, by name: a video output holds 16 bits for it."""
 MIN_FPS = 1 / 86400  # a frame a day: the slowest time-lapse a rate is given for
 MAX_FPS = 1000.0
+MAX_DEPTH_STEADY = 12  # frames either side: half a second of 24 frames/s
 FPS_DENOMINATOR = 100_000  # --fps as a fraction: 30000/1001 given as 29.97002997 comes back
 
 
@@ -115,6 +118,9 @@ class BatchJob:
     force: bool = False
     """Replace existing output files that this folder's manifest does not record as
     written (by a batch there) as they are now; otherwise such files refuse the job."""
+    depth_steady: int = 0
+    """Frames on either side of each frame whose depth steadies its own
+    (:mod:`renderer.temporal`); 0: none, each frame's depth as its file holds it."""
 
 
 class JobSettings(BaseModel):
@@ -136,6 +142,7 @@ class JobSettings(BaseModel):
     writers: int = Field(2, ge=1, le=64)
     fps: FractionFloat | None = None
     quiet: bool = False
+    depth_steady: int = Field(0, ge=0, le=MAX_DEPTH_STEADY)
 
     @field_validator("frames", mode="before")
     @classmethod
@@ -191,10 +198,18 @@ class StopBatch(Exception):
 class FrameInputs:
     frame: int
     paths: dict[str, Path]
+    neighbours: tuple[FrameInputs, ...] = ()
+    """With ``--depth-steady``: the frames of the shot whose depth steadies this one's."""
 
     def signature(self) -> dict[str, list[int] | None]:
-        """Size and mtime of each input: a changed file is rendered again."""
-        return {role: _file_signature(path) for role, path in self.paths.items()}
+        """Size and mtime of each input: a changed file is rendered again. A steadied
+        frame's neighbours are inputs too (``depth of frame 12``): a neighbour changed
+        is its depth changed."""
+        own = {role: _file_signature(path) for role, path in self.paths.items()}
+        for neighbour in self.neighbours:
+            for role, path in neighbour.paths.items():
+                own[f"{role} of frame {neighbour.frame}"] = _file_signature(path)
+        return own
 
 
 def _file_signature(path: Path) -> list[int] | None:
@@ -422,7 +437,8 @@ def gather_inputs(
         wanted = sorted(job.frames) if job.frames is not None else list(range(1, count + 1))
         present = [FrameInputs(n, {"packed": video}) for n in wanted if 1 <= n <= count]
         _check_range(job, [inputs.frame for inputs in present], len(wanted) - len(present))
-        return present, {
+        shot = {n: FrameInputs(n, {"packed": video}) for n in _near_frames(job, present, count)}
+        return _with_neighbours(job, present, shot), {
             n: f"{video} has no frame {n} (its frames are 1 to {count})"
             for n in wanted
             if not 1 <= n <= count
@@ -464,7 +480,45 @@ def gather_inputs(
             missing[number] = f"missing {' and '.join(lacking)}"
             continue
         frames.append(FrameInputs(number, paths))
+    if job.depth_steady and frames:
+        # A frame's neighbours are the shot's, whatever --frames takes: frames 1-100
+        # and then 101-200 are the frames of one run of 1-200.
+        whole = replace(job, frames=None, depth_steady=0)
+        shot_frames = frames if job.frames is None else gather_inputs(whole)[0]
+        shot = {inputs.frame: inputs for inputs in shot_frames}
+        frames = _with_neighbours(job, frames, shot)
     return frames, missing
+
+
+def _near_frames(job: BatchJob, frames: list[FrameInputs], count: int) -> set[int]:
+    """The numbers, from 1 to ``count``, within ``--depth-steady`` of one of ``frames``."""
+    reach = job.depth_steady
+    return {
+        number
+        for inputs in frames
+        for number in range(max(1, inputs.frame - reach), min(count, inputs.frame + reach) + 1)
+    }
+
+
+def _with_neighbours(
+    job: BatchJob, frames: list[FrameInputs], shot: dict[int, FrameInputs]
+) -> list[FrameInputs]:
+    """``frames``, each with the frames of ``shot`` within ``--depth-steady`` of it (frames
+    the shot lacks are left out: a gap is no neighbour)."""
+    reach = job.depth_steady
+    if not reach:
+        return frames
+    return [
+        replace(
+            inputs,
+            neighbours=tuple(
+                shot[number]
+                for number in range(inputs.frame - reach, inputs.frame + reach + 1)
+                if number != inputs.frame and number in shot
+            ),
+        )
+        for inputs in frames
+    ]
 
 
 def _expected(source: str, frame: int) -> str:
@@ -547,6 +601,8 @@ def _decided_by(job: BatchJob, profile: Profile, output_dir: Path) -> dict[str, 
         "outputs": {"panel": where(job.panel), "atlas": where(job.atlas)},
         "inputs": {role: where(path) for role, path in _inputs(job).items()},
     }
+    if job.depth_steady:  # only then: the jobs of before are the same jobs as they were
+        decided_by["depth_steady"] = job.depth_steady
     return decided_by
 
 
@@ -1527,21 +1583,84 @@ def _shot_size(frames: list[FrameInputs]) -> ShotSize | None:
 
 
 class _Reader:
-    """Decodes one frame: from image files, or in order from a 2D+Z video."""
+    """Decodes one frame: from image files, or in order from a 2D+Z video; with
+    ``--depth-steady``, its neighbours too, and steadies its depth by theirs."""
 
-    def __init__(self, job: BatchJob, profile: Profile, shot_size: ShotSize | None = None) -> None:
+    def __init__(
+        self,
+        job: BatchJob,
+        profile: Profile,
+        shot_size: ShotSize | None = None,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
         self.job, self.spec = job, job.options.depth_spec(profile)
         video = job.packed is not None and is_video(job.packed)
         self.video = PackedVideoReader(Path(str(job.packed))) if video else None
         self.video_size: tuple[int, int] | None = None  # of the first video frame read
         self.shot_size = shot_size
+        self.log = log or (lambda message: None)
         # Each frame's inputs as they were before it was read, for its record: a file
         # replaced while the run goes on (a re-export) then differs from its record,
         # and the next run renders the frame again instead of keeping the old render.
         self.signatures: dict[int, dict[str, list[int] | None]] = {}
+        # Steadying: every frame is read once for the 2R + 1 frames it is a neighbour
+        # of. Those a thread is reading or has read, the latest last: a window and
+        # the frames read ahead of it fit.
+        self._steady_lock = threading.Lock()
+        self._decoded: dict[int, Future[tuple[LoadedFrame, np.ndarray]]] = {}
+        self._kept = 2 * job.depth_steady + 1 + job.readers + job.queue
+        self._cuts_told: set[tuple[int, int]] = set()
 
     def __call__(self, inputs: FrameInputs) -> LoadedFrame:
         self.signatures[inputs.frame] = inputs.signature()
+        if not self.job.depth_steady:
+            return self._load(inputs)
+        window: list[tuple[int, LoadedFrame, np.ndarray]] = []
+        # In time order, as a video is read best.
+        for member in sorted((inputs, *inputs.neighbours), key=lambda member: member.frame):
+            try:
+                window.append((member.frame, *self._decode(member)))
+            except InputError:
+                if member is inputs:
+                    raise
+                # A bad neighbour fails as a frame of its own, and steadies none.
+        shape = next(loaded.frame.color.shape for n, loaded, _ in window if n == inputs.frame)
+        window = [member for member in window if member[1].frame.color.shape == shape]
+        centre = next(index for index, (frame, _, _) in enumerate(window) if frame == inputs.frame)
+        start, stop = scene_window([histogram for _, _, histogram in window], centre)
+        for before, after in ((start - 1, start), (stop - 1, stop)):
+            if before >= 0 and after < len(window):
+                self._tell_cut(window[before][0], window[after][0])
+        return steady_frame([loaded for _, loaded, _ in window[start:stop]], centre - start)
+
+    def _decode(self, inputs: FrameInputs) -> tuple[LoadedFrame, np.ndarray]:
+        """One frame as read, and its colour histogram, read once while it is kept."""
+        with self._steady_lock:
+            decoded = self._decoded.get(inputs.frame)
+            ours = decoded is None
+            if decoded is None:
+                decoded = self._decoded[inputs.frame] = Future()
+                while len(self._decoded) > self._kept:  # the earliest read go first
+                    del self._decoded[next(iter(self._decoded))]
+        if ours:
+            try:
+                loaded = self._load(inputs)
+                decoded.set_result((loaded, colour_histogram(loaded.frame.color)))
+            except BaseException as exc:
+                decoded.set_exception(exc)
+        return decoded.result()
+
+    def _tell_cut(self, before: int, after: int) -> None:
+        with self._steady_lock:
+            if (before, after) in self._cuts_told:
+                return
+            self._cuts_told.add((before, after))
+        self.log(
+            f"batch: note: a scene cut between frames {before} and {after}: depth is "
+            "steadied on either side of it, not across"
+        )
+
+    def _load(self, inputs: FrameInputs) -> LoadedFrame:
         if self.shot_size is not None:
             self.shot_size.check(inputs)
         if self.video is not None:
@@ -1664,7 +1783,7 @@ def _pipeline(
         if job.on_error == "stop":
             raise StopBatch(f"frame {frame}: {reason}")
 
-    read = _Reader(job, profile, shot_size)
+    read = _Reader(job, profile, shot_size, log)
     rate = read.video.rate if read.video is not None else None
     if job.fps is not None:  # as a rational, as containers keep rates: 30000/1001 exactly
         rate = Fraction(job.fps).limit_denominator(FPS_DENOMINATOR)

@@ -1098,6 +1098,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         readers=keys.readers,
         writers=keys.writers,
         fps=keys.fps,
+        depth_steady=keys.depth_steady,
         # A flag only: a job file that always replaced files would take, from every
         # later run, the refusal that keeps other files there.
         force=bool(args.force),
@@ -1661,6 +1662,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     batch.add_argument("--readers", type=int, help="decoding threads (default 2)")
     batch.add_argument("--writers", type=int, help="encoding threads (default 2)")
+    batch.add_argument(
+        "--depth-steady",
+        type=int,
+        metavar="N",
+        help="steady each frame's depth by the N frames on either side of it, where the "
+        "picture holds still (flickering estimated depth; a scene cut ends it; default 0: off)",
+    )
     for option in (
         "--profile",
         "--profiles-dir",
