@@ -142,7 +142,7 @@ class JobSettings(BaseModel):
     writers: int = Field(2, ge=1, le=64)
     fps: FractionFloat | None = None
     quiet: bool = False
-    depth_steady: int = Field(0, ge=0, le=MAX_DEPTH_STEADY)
+    depth_steady: int = 0
 
     @field_validator("frames", mode="before")
     @classmethod
@@ -155,6 +155,15 @@ class JobSettings(BaseModel):
                 "or a frame number"
             )
         return frames
+
+    @field_validator("depth_steady")
+    @classmethod
+    def _a_reach(cls, reach: int) -> int:
+        if not 0 <= reach <= MAX_DEPTH_STEADY:
+            raise ValueError(
+                f"{reach} is not a number of frames either side from 0 (off) to {MAX_DEPTH_STEADY}"
+            )
+        return reach
 
     @field_validator("fps")
     @classmethod
@@ -484,9 +493,17 @@ def gather_inputs(
         # A frame's neighbours are the shot's, whatever --frames takes: frames 1-100
         # and then 101-200 are the frames of one run of 1-200.
         whole = replace(job, frames=None, depth_steady=0)
-        shot_frames = frames if job.frames is None else gather_inputs(whole)[0]
+        shot_frames, shot_missing = (frames, {}) if job.frames is None else gather_inputs(whole)
         shot = {inputs.frame: inputs for inputs in shot_frames}
         frames = _with_neighbours(job, frames, shot)
+        run = {inputs.frame for inputs in frames} | missing.keys()
+        near = _near_frames(job, frames, max(shot_missing, default=0))
+        for number in sorted(near & shot_missing.keys() - run)[:MISSING_SHOWN]:
+            if log is not None:  # within the run, a frame missing fails as one
+                log(
+                    f"batch: note: frame {number}, outside this run, is {shot_missing[number]}: "
+                    "the frames near it are steadied without it"
+                )
     return frames, missing
 
 
@@ -1461,7 +1478,8 @@ def _run_locked(
     started = time.monotonic()
     try:
         shot_size = _shot_size(frames)
-        _pipeline(job, profile, todo, manifests, summary, progress, log, shot_size)
+        run_frames = {inputs.frame for inputs in frames} | missing.keys()
+        _pipeline(job, profile, todo, manifests, summary, progress, log, shot_size, run_frames)
     except StopBatch as stop:
         summary.stopped = str(stop)
     except KeyboardInterrupt:
@@ -1592,6 +1610,7 @@ class _Reader:
         profile: Profile,
         shot_size: ShotSize | None = None,
         log: Callable[[str], None] | None = None,
+        run_frames: set[int] | None = None,
     ) -> None:
         self.job, self.spec = job, job.options.depth_spec(profile)
         video = job.packed is not None and is_video(job.packed)
@@ -1609,7 +1628,10 @@ class _Reader:
         self._steady_lock = threading.Lock()
         self._decoded: dict[int, Future[tuple[LoadedFrame, np.ndarray]]] = {}
         self._kept = 2 * job.depth_steady + 1 + job.readers + job.queue
-        self._cuts_told: set[tuple[int, int]] = set()
+        self._told: set[object] = set()  # scene cuts and unread neighbours, told once each
+        # The frames of the run: a neighbour among them that cannot be read fails as a
+        # frame of its own; one outside it is told of here.
+        self.run_frames = run_frames or set()
 
     def __call__(self, inputs: FrameInputs) -> LoadedFrame:
         self.signatures[inputs.frame] = inputs.signature()
@@ -1620,17 +1642,30 @@ class _Reader:
         for member in sorted((inputs, *inputs.neighbours), key=lambda member: member.frame):
             try:
                 window.append((member.frame, *self._decode(member)))
-            except InputError:
+            except InputError as exc:
                 if member is inputs:
                     raise
-                # A bad neighbour fails as a frame of its own, and steadies none.
+                # A bad neighbour steadies none, and fails as a frame of its own (unless
+                # it is outside the run: then said here).
+                if member.frame not in self.run_frames:
+                    reason = str(exc).splitlines()[0]
+                    self._tell(
+                        member.frame,
+                        f"batch: note: frame {member.frame}, outside this run, cannot be read "
+                        f"({reason}): the frames near it are steadied without it",
+                    )
         shape = next(loaded.frame.color.shape for n, loaded, _ in window if n == inputs.frame)
         window = [member for member in window if member[1].frame.color.shape == shape]
         centre = next(index for index, (frame, _, _) in enumerate(window) if frame == inputs.frame)
         start, stop = scene_window([histogram for _, _, histogram in window], centre)
         for before, after in ((start - 1, start), (stop - 1, stop)):
             if before >= 0 and after < len(window):
-                self._tell_cut(window[before][0], window[after][0])
+                frames = window[before][0], window[after][0]
+                self._tell(
+                    frames,
+                    f"batch: note: a scene cut between frames {frames[0]} and {frames[1]}: "
+                    "depth is steadied on either side of it, not across",
+                )
         return steady_frame([loaded for _, loaded, _ in window[start:stop]], centre - start)
 
     def _decode(self, inputs: FrameInputs) -> tuple[LoadedFrame, np.ndarray]:
@@ -1650,15 +1685,13 @@ class _Reader:
                 decoded.set_exception(exc)
         return decoded.result()
 
-    def _tell_cut(self, before: int, after: int) -> None:
+    def _tell(self, what: object, note: str) -> None:
+        """Log ``note`` the first time it is about ``what`` (reader threads race to it)."""
         with self._steady_lock:
-            if (before, after) in self._cuts_told:
+            if what in self._told:
                 return
-            self._cuts_told.add((before, after))
-        self.log(
-            f"batch: note: a scene cut between frames {before} and {after}: depth is "
-            "steadied on either side of it, not across"
-        )
+            self._told.add(what)
+        self.log(note)
 
     def _load(self, inputs: FrameInputs) -> LoadedFrame:
         if self.shot_size is not None:
@@ -1765,6 +1798,7 @@ def _pipeline(
     progress: Progress,
     log: Callable[[str], None],
     shot_size: ShotSize | None = None,
+    run_frames: set[int] | None = None,
 ) -> None:
     def fail(frame: int, error: BaseException, wrote: bool = False) -> None:
         reason = str(error).splitlines()[0] if str(error) else type(error).__name__
@@ -1783,7 +1817,9 @@ def _pipeline(
         if job.on_error == "stop":
             raise StopBatch(f"frame {frame}: {reason}")
 
-    read = _Reader(job, profile, shot_size, log)
+    if run_frames is None:
+        run_frames = {inputs.frame for inputs in todo}
+    read = _Reader(job, profile, shot_size, log, run_frames)
     rate = read.video.rate if read.video is not None else None
     if job.fps is not None:  # as a rational, as containers keep rates: 30000/1001 exactly
         rate = Fraction(job.fps).limit_denominator(FPS_DENOMINATOR)
@@ -1967,9 +2003,10 @@ SAMPLE_CAMERA_REACH = 0.6  # the sample sequence's camera moves from s = -0.6 to
 
 
 def synthetic_frame_arrays(
-    count: int, width: int, height: int
+    count: int, width: int, height: int, scene_name: str | None = None
 ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """A generated V+D sequence with motion: the ``layers`` scene seen by a moving camera.
+    """A generated V+D sequence with motion: a scene (default ``layers``) seen by a
+    moving camera.
 
     Frame t of T is the exact view at camera position -SAMPLE_CAMERA_REACH cos(pi t / (T - 1)):
     its colour and nearness, so the sequence has true parallax motion. The camera
@@ -1978,7 +2015,7 @@ def synthetic_frame_arrays(
     """
     from renderer.scenes import DEFAULT_SCENE, check_shear, make_scene
 
-    scene = make_scene(DEFAULT_SCENE, width, height)
+    scene = make_scene(scene_name or DEFAULT_SCENE, width, height)
     for layer in scene.layers:  # the widest shear, at either end: refused now, not frames later
         # The sequence's disparity is fixed: only a larger frame makes its slopes whole.
         check_shear(layer.nearness, SAMPLE_CAMERA_REACH * 24.0, "make the frame larger (--size)")

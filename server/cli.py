@@ -742,7 +742,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_sample(args: argparse.Namespace) -> int:
     from renderer import io
     from renderer.profiles import load_profile
-    from renderer.scenes import DEFAULT_SCENE, camera_positions, make_scene
+    from renderer.scenes import camera_positions, make_scene
 
     profile = load_profile(args.profile, args.profiles_dir)
     width, height = args.size
@@ -789,11 +789,10 @@ def cmd_sample(args: argparse.Namespace) -> int:
             ("--views", args.views),
             ("--disparity", args.disparity),
             ("--convergence", args.convergence),
-            ("--scene", None if args.scene == DEFAULT_SCENE else args.scene),
         ):
-            if value is not None:  # a sequence is the layers scene, without exact views
+            if value is not None:  # a sequence has no exact views, and its own camera
                 print(f"lentimux: note: {flag} has no effect with --frames", file=sys.stderr)
-        sequence = synthetic_frame_arrays(args.frames, width, height)
+        sequence = synthetic_frame_arrays(args.frames, width, height, args.scene)
         first = next(sequence)  # a size the scene refuses is refused before anything goes
         make_room()
         progress = Progress(args.frames, quiet=False, label="sample")
@@ -1667,7 +1666,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         metavar="N",
         help="steady each frame's depth by the N frames on either side of it, where the "
-        "picture holds still (flickering estimated depth; a scene cut ends it; default 0: off)",
+        "picture holds still (flickering estimated depth; a scene cut ends it; 0 to 12, "
+        "default 0: off)",
     )
     for option in (
         "--profile",

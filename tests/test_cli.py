@@ -87,6 +87,18 @@ def test_sample_checks_everything_before_it_writes(tmp_path: Path) -> None:
     )
     noted = lentimux("sample", tmp_path / "seq", "--frames", 2, "--size", "64x36", "--views", 3)
     assert noted.returncode == 0 and "note: --views has no effect with --frames" in noted.stderr
+    # A sequence of another scene: that scene's frames, not the default's.
+    text = lentimux(
+        "sample", tmp_path / "text", "--frames", 2, "--size", "64x36", "--scene", "text"
+    )
+    assert text.returncode == 0 and "note" not in text.stderr, text.stderr
+    from renderer.scenes import make_scene
+
+    first = make_scene("text", 64, 36).view_sample(-0.6, 24.0, 0.5).color
+    written = io.read_color(tmp_path / "text" / "color_0001.png")
+    assert np.abs(written.astype(np.float32) / 255 - first).max() <= 0.5 / 255 + 1e-6
+    layers = io.read_color(tmp_path / "seq" / "color_0001.png")
+    assert not np.array_equal(written, layers)
 
 
 def test_render_writes_panel_and_named_quilt(sample: Path, tmp_path: Path) -> None:

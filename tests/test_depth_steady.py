@@ -310,6 +310,15 @@ def test_a_bad_neighbour_fails_alone_and_steadies_nothing(flicker: Path, tmp_pat
     for frame in (2, 4):  # steadied by their other neighbour alone, as with no frame 3
         name = f"panel_{frame:04d}.png"
         assert (shot / name).read_bytes() == (without / name).read_bytes(), frame
+    # Outside the run, a neighbour unread or missing is told of (it fails no frame).
+    (shot / "color_0005.png").unlink()
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    code, stderr = _steady_batch(shot, outside, "--depth-steady", 2, "--frames", "1-2,4")
+    assert code == 0, stderr
+    assert stderr.count("frame 3, outside this run, cannot be read") == 1, stderr
+    assert f"frame 5, outside this run, is missing color file {shot}/color_0005.png" in stderr
+    assert "the frames near it are steadied without it" in stderr
 
 
 def test_a_2dz_video_is_steadied_as_its_frames_are(flicker: Path, tmp_path: Path) -> None:
@@ -353,7 +362,8 @@ def test_a_2dz_video_is_steadied_as_its_frames_are(flicker: Path, tmp_path: Path
 def test_depth_steady_bounds_and_the_job_file(flicker: Path, tmp_path: Path) -> None:
     for reach in (-1, 13):
         code, stderr = _steady_batch(flicker, tmp_path, "--depth-steady", reach)
-        assert code == 2 and "--depth-steady" in stderr, stderr
+        told = f"--depth-steady: {reach} is not a number of frames either side from 0 (off) to 12"
+        assert code == 2 and told in stderr, stderr
     job = tmp_path / "job.toml"
     job.write_text(
         f'color = "{flicker}/color_%04d.png"\ndepth = "{flicker}/depth_%04d.png"\n'
