@@ -108,20 +108,23 @@ def steady_nearness(
                 f"of {own.shape[1]}x{own.shape[0]}"
             )
     # Channel by channel, each plane contiguous, and 8-bit colours in their own codes
-    # with the weights from a table: 3.5 times faster than float pixels on 1080p.
-    planes = [np.ascontiguousarray(np.moveaxis(colour, 2, 0)) for colour in colours]
+    # with the weights from a table: about twice as fast as float pixels on 1080p.
     eight_bit = all(colour.dtype == np.uint8 for colour in colours)
-    if eight_bit:
-        table = _weights(np.arange(256, dtype=np.float32) / np.float32(255.0), tolerance)
-    else:  # 16 bits, float, or frames of both: code values in [0, 1]
-        planes = [unit_colour(plane) for plane in planes]
+    table = _weights(np.arange(256, dtype=np.float32) / np.float32(255.0), tolerance)
+
+    def planes(colour: np.ndarray) -> np.ndarray:  # one frame's at a time: memory stays low
+        planar = np.ascontiguousarray(np.moveaxis(colour, 2, 0))
+        # 16 bits, float, or frames of both: code values in [0, 1].
+        return planar if eight_bit else unit_colour(planar)
+
+    here = planes(colours[centre])
     holes = np.isnan(own)
     total = np.where(holes, np.float32(0.0), own).astype(np.float32)
     weights = np.ones(own.shape, np.float32)
-    for index, nearness in enumerate(nearnesses):
+    for index, (colour, nearness) in enumerate(zip(colours, nearnesses, strict=True)):
         if index == centre:
             continue
-        difference = _largest_difference(planes[centre], planes[index])
+        difference = _largest_difference(here, planes(colour))
         weight = table[difference] if eight_bit else _weights(difference, tolerance)
         unknown = np.isnan(nearness)
         if unknown.any():

@@ -83,6 +83,7 @@ NS_PER_S = 1_000_000_000
 ENCODED = "encoded"
 """A frame's status once it is in a video being written, until the video is in place."""
 MISSING_SHOWN = 5  # missing frames named one per line; the rest as ranges
+INPUTS_SHOWN = 3  # changed inputs named in a note; the rest counted
 RANGE_TYPO_MISSING = 1000
 """Frames of a --frames range that may be missing before the range is taken for a typo
 (when, too, more are missing than found)."""
@@ -159,10 +160,8 @@ class JobSettings(BaseModel):
     @field_validator("depth_steady")
     @classmethod
     def _a_reach(cls, reach: int) -> int:
-        if not 0 <= reach <= MAX_DEPTH_STEADY:
-            raise ValueError(
-                f"{reach} is not a number of frames either side from 0 (off) to {MAX_DEPTH_STEADY}"
-            )
+        if (problem := _reach_problem(reach)) is not None:
+            raise ValueError(problem)
         return reach
 
     @field_validator("fps")
@@ -173,6 +172,13 @@ class JobSettings(BaseModel):
                 f"{fps:g} frames/s is not a rate from a frame a day (1/86400) to {MAX_FPS:g}"
             )
         return fps
+
+
+def _reach_problem(reach: int) -> str | None:
+    """Why ``reach`` is no ``--depth-steady``, if it is not."""
+    if 0 <= reach <= MAX_DEPTH_STEADY:
+        return None
+    return f"{reach} is not a number of frames either side from 0 (off) to {MAX_DEPTH_STEADY}"
 
 
 JOB_PATH_KEYS = ("color", "depth", "packed", "declipse", "output", "atlas", "profiles_dir")
@@ -214,11 +220,15 @@ class FrameInputs:
         """Size and mtime of each input: a changed file is rendered again. A steadied
         frame's neighbours are inputs too (``depth of frame 12``): a neighbour changed
         is its depth changed."""
-        own = {role: _file_signature(path) for role, path in self.paths.items()}
+        signature = self.own_signature()
         for neighbour in self.neighbours:
-            for role, path in neighbour.paths.items():
-                own[f"{role} of frame {neighbour.frame}"] = _file_signature(path)
-        return own
+            for role, file in neighbour.own_signature().items():
+                signature[f"{role} of frame {neighbour.frame}"] = file
+        return signature
+
+    def own_signature(self) -> dict[str, list[int] | None]:
+        """:meth:`signature` of the frame's own files alone."""
+        return {role: _file_signature(path) for role, path in self.paths.items()}
 
 
 def _file_signature(path: Path) -> list[int] | None:
@@ -251,9 +261,22 @@ def _same_inputs(recorded: object, now: dict[str, list[int] | None]) -> bool:
     return (
         isinstance(recorded, dict)
         and recorded.keys() == now.keys()
-        and all(
-            (recorded[role] is None and signature is None) or _same_file(recorded[role], signature)
-            for role, signature in now.items()
+        and not _inputs_changed(recorded, now)
+    )
+
+
+def _inputs_changed(recorded: object, now: dict[str, list[int] | None]) -> list[str]:
+    """The inputs (by role, ``depth of frame 12`` for a neighbour) that are not as
+    recorded: changed, gone, or new."""
+    if not isinstance(recorded, dict):
+        return sorted(now)
+    return sorted(
+        role
+        for role in recorded.keys() | now.keys()
+        if role not in recorded
+        or role not in now
+        or not (
+            (recorded[role] is None and now[role] is None) or _same_file(recorded[role], now[role])
         )
     )
 
@@ -282,6 +305,8 @@ def _check_job(job: BatchJob) -> None:
         )
     if job.panel is None and job.atlas is None:
         raise InputError("output: give -o PANEL_PATTERN and/or --atlas ATLAS_PATTERN")
+    if (problem := _reach_problem(job.depth_steady)) is not None:  # a job built in Python
+        raise InputError(f"depth_steady: {problem}")
     if job.atlas is not None and job.options.method in PANEL_ONLY_METHODS:
         raise InputError(
             f"--atlas {job.atlas}: method {job.options.method} makes the panel image only, no atlas"
@@ -641,16 +666,26 @@ def _note_other_settings(
     decided_by: dict[str, Any],
     log: Callable[[str], None],
 ) -> None:
-    """Say why frames to render were done before: by a job of other settings (which, from
-    what decided each frame's run, where the manifest kept it)."""
+    """Say why frames to render were done before: from inputs changed since (which), or
+    by a job of other settings (which, from what decided each frame's run, where the
+    manifest kept it)."""
     changes: set[str] = set()
     unknown = again = 0
+    reread: dict[str, None] = {}  # inputs changed since frames were done, in frame order
+    refreshed = 0
     for inputs in todo:
         record = manifest.done_record(inputs.frame)
         if record is None:
             continue
         if manifest.made_by_this_job(record, _outputs(manifest.job, inputs.frame)):
-            continue  # the same job: its outputs changed or went, said otherwise
+            # The same job: its inputs changed (told here), or its outputs (there to see).
+            if changed := _inputs_changed(record.get("inputs"), inputs.signature()):
+                refreshed += 1
+                reread.update(
+                    (f"{role} of frame {inputs.frame}" if " of " not in role else role, None)
+                    for role in changed
+                )
+            continue
         again += 1
         number = _run_number(record)
         made_by = manifest.runs.get(number, {}).get("decided_by") if number is not None else None
@@ -658,6 +693,16 @@ def _note_other_settings(
             changes.update(_changed(made_by, decided_by))
         else:
             unknown += 1
+    if refreshed:
+        names = list(reread)
+        shown = ", ".join(names[:INPUTS_SHOWN]) + (
+            f" and {len(names) - INPUTS_SHOWN} more" if len(names) > INPUTS_SHOWN else ""
+        )
+        were, they = ("was", "it is") if refreshed == 1 else ("were", "they are")
+        log(
+            f"batch: note: {_frames_count(refreshed)} of this run {were} done from inputs "
+            f"that changed since ({shown}): {they} rendered again"
+        )
     if not again:
         return
     told = [f"changed: {', '.join(sorted(changes))}"] if changes else []
@@ -1600,6 +1645,17 @@ def _shot_size(frames: list[FrameInputs]) -> ShotSize | None:
     return max(found, key=lambda size: sizes.count((size.width, size.height)))
 
 
+@dataclass(frozen=True)
+class _Decoded:
+    """A frame as a steadying reader read it: its files' signatures from before the read,
+    and its pixels and colour histogram, or why it could not be read."""
+
+    signature: dict[str, list[int] | None]
+    loaded: LoadedFrame | None = None
+    histogram: np.ndarray | None = None
+    error: InputError | None = None
+
+
 class _Reader:
     """Decodes one frame: from image files, or in order from a 2D+Z video; with
     ``--depth-steady``, its neighbours too, and steadies its depth by theirs."""
@@ -1626,7 +1682,7 @@ class _Reader:
         # of. Those a thread is reading or has read, the latest last: a window and
         # the frames read ahead of it fit.
         self._steady_lock = threading.Lock()
-        self._decoded: dict[int, Future[tuple[LoadedFrame, np.ndarray]]] = {}
+        self._decoded: dict[int, Future[_Decoded]] = {}
         self._kept = 2 * job.depth_steady + 1 + job.readers + job.queue
         self._told: set[object] = set()  # scene cuts and unread neighbours, told once each
         # The frames of the run: a neighbour among them that cannot be read fails as a
@@ -1634,26 +1690,35 @@ class _Reader:
         self.run_frames = run_frames or set()
 
     def __call__(self, inputs: FrameInputs) -> LoadedFrame:
-        self.signatures[inputs.frame] = inputs.signature()
         if not self.job.depth_steady:
+            self.signatures[inputs.frame] = inputs.signature()
             return self._load(inputs)
-        window: list[tuple[int, LoadedFrame, np.ndarray]] = []
         # In time order, as a video is read best.
-        for member in sorted((inputs, *inputs.neighbours), key=lambda member: member.frame):
-            try:
-                window.append((member.frame, *self._decode(member)))
-            except InputError as exc:
-                if member is inputs:
-                    raise
-                # A bad neighbour steadies none, and fails as a frame of its own (unless
-                # it is outside the run: then said here).
-                if member.frame not in self.run_frames:
-                    reason = str(exc).splitlines()[0]
-                    self._tell(
-                        member.frame,
-                        f"batch: note: frame {member.frame}, outside this run, cannot be read "
-                        f"({reason}): the frames near it are steadied without it",
-                    )
+        members = sorted((inputs, *inputs.neighbours), key=lambda member: member.frame)
+        decoded = [(member.frame, self._decode(member)) for member in members]
+        # Each file as it was before the read that gave its pixels (which may be an
+        # earlier frame's): a file replaced since is not taken for the one rendered. A
+        # neighbour unread counts as no file, so the next run steadies by it again.
+        signature: dict[str, list[int] | None] = {}
+        for frame, read in decoded:
+            for role, file in read.signature.items():
+                file = file if read.error is None else None
+                signature[role if frame == inputs.frame else f"{role} of frame {frame}"] = file
+        self.signatures[inputs.frame] = signature
+        window: list[tuple[int, LoadedFrame, np.ndarray]] = []
+        for frame, read in decoded:
+            if read.loaded is not None and read.histogram is not None:
+                window.append((frame, read.loaded, read.histogram))
+            elif frame == inputs.frame:
+                assert read.error is not None
+                raise read.error
+            elif frame not in self.run_frames:  # in the run, it fails as a frame of its own
+                reason = str(read.error).splitlines()[0]
+                self._tell(
+                    frame,
+                    f"batch: note: frame {frame}, outside this run, cannot be read "
+                    f"({reason}): the frames near it are steadied without it",
+                )
         shape = next(loaded.frame.color.shape for n, loaded, _ in window if n == inputs.frame)
         window = [member for member in window if member[1].frame.color.shape == shape]
         centre = next(index for index, (frame, _, _) in enumerate(window) if frame == inputs.frame)
@@ -1668,19 +1733,23 @@ class _Reader:
                 )
         return steady_frame([loaded for _, loaded, _ in window[start:stop]], centre - start)
 
-    def _decode(self, inputs: FrameInputs) -> tuple[LoadedFrame, np.ndarray]:
-        """One frame as read, and its colour histogram, read once while it is kept."""
+    def _decode(self, inputs: FrameInputs) -> _Decoded:
+        """One frame as read, read once while it is kept (by whichever thread asks first)."""
         with self._steady_lock:
             decoded = self._decoded.get(inputs.frame)
             ours = decoded is None
             if decoded is None:
                 decoded = self._decoded[inputs.frame] = Future()
-                while len(self._decoded) > self._kept:  # the earliest read go first
+                while len(self._decoded) > max(self._kept, 1):  # the earliest read go first
                     del self._decoded[next(iter(self._decoded))]
         if ours:
+            signature = inputs.own_signature()  # before the read: see __call__
             try:
                 loaded = self._load(inputs)
-                decoded.set_result((loaded, colour_histogram(loaded.frame.color)))
+                histogram = colour_histogram(loaded.frame.color)
+                decoded.set_result(_Decoded(signature, loaded, histogram))
+            except InputError as exc:  # a bad frame, told where it is the frame rendered
+                decoded.set_result(_Decoded(signature, error=exc))
             except BaseException as exc:
                 decoded.set_exception(exc)
         return decoded.result()

@@ -7,6 +7,7 @@ numpy filter's depth written as a float EXR and rendered by ``lentimux render``.
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -264,6 +265,8 @@ def test_neighbours_are_the_shots_and_a_changed_one_redoes_its_window(
     code, stderr = _steady_batch(shot, whole, "--depth-steady", 2)
     assert code == 0, stderr
     assert _summary(stderr).startswith("batch: 3 done, 3 skipped, 0 failed")
+    told = "3 frames of this run were done from inputs that changed since (depth of frame 6)"
+    assert told in stderr, stderr
     # Another reach is another job, said so.
     code, stderr = _steady_batch(shot, whole, "--depth-steady", 1)
     assert code == 0, stderr
@@ -271,6 +274,13 @@ def test_neighbours_are_the_shots_and_a_changed_one_redoes_its_window(
     code, stderr = _steady_batch(shot, whole)
     assert code == 0, stderr
     assert "changed: depth_steady" in stderr and "batch: 6 done" in _summary(stderr)
+    # Without steadying, a frame's own inputs: named as well.
+    for name in ("depth_0002.png", "color_0005.png"):
+        (shot / name).write_bytes((shot / name).read_bytes())
+    code, stderr = _steady_batch(shot, whole)
+    assert code == 0 and _summary(stderr).startswith("batch: 2 done, 4 skipped"), stderr
+    told = "2 frames of this run were done from inputs that changed since (depth of frame 2, "
+    assert told + "color of frame 5): they are rendered again" in stderr, stderr
 
 
 def test_no_depth_crosses_a_scene_cut(tmp_path: Path) -> None:
@@ -382,3 +392,79 @@ def test_depth_steady_bounds_and_the_job_file(flicker: Path, tmp_path: Path) -> 
         render.returncode == 2
         and "--depth-steady is a flag of batch, not of render" in render.stderr
     ), render.stderr
+
+
+def test_a_file_replaced_during_the_run_renders_every_frame_it_steadied_again(
+    flicker: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Frame 4 is read once, as frame 2's neighbour, and its pixels steady frames 2 to
+    # 6. Re-exported after frame 2's read, each of those is recorded with the file it
+    # was rendered from, not the one there when its own turn came: the next run
+    # renders all of them again, and the shot ends as a fresh run of it.
+    from server import batch
+
+    source = tmp_path / "source"
+    shutil.copytree(flicker, source)
+    real_read = batch._Reader.__call__
+
+    def read_then_replace(self: batch._Reader, inputs: batch.FrameInputs) -> object:
+        loaded = real_read(self, inputs)
+        if inputs.frame == 2:
+            replacement = source / "new.png"
+            shutil.copyfile(source / "color_0001.png", replacement)
+            os.replace(replacement, source / "color_0004.png")
+        return loaded
+
+    def job(out: Path) -> batch.BatchJob:
+        out.mkdir(exist_ok=True)
+        return batch.BatchJob(
+            color=str(source / "color_%04d.png"),
+            depth=str(source / "depth_%04d.png"),
+            panel=str(out / "p_%04d.png"),
+            options=batch.RenderOptions(profile=str(source / "small.toml")),
+            depth_steady=2,
+            readers=1,
+        )
+
+    monkeypatch.setattr(batch._Reader, "__call__", read_then_replace)
+    first = batch.run_batch(job(tmp_path / "out"), quiet=True, log=lambda message: None)
+    assert sorted(first.done) == [1, 2, 3, 4, 5, 6]
+    monkeypatch.setattr(batch._Reader, "__call__", real_read)
+    again = batch.run_batch(job(tmp_path / "out"), quiet=True, log=lambda message: None)
+    assert sorted(again.done) == [2, 3, 4, 5, 6] and again.skipped == [1]
+    fresh = batch.run_batch(job(tmp_path / "fresh"), quiet=True, log=lambda message: None)
+    assert sorted(fresh.done) == [1, 2, 3, 4, 5, 6]
+    for frame in range(1, 7):
+        name = f"p_{frame:04d}.png"
+        assert (tmp_path / "out" / name).read_bytes() == (tmp_path / "fresh" / name).read_bytes()
+
+
+def test_frames_steadied_without_a_neighbour_that_failed_to_read_are_rendered_again(
+    flicker: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Frame 3 fails to read once (storage hiccup), its file unchanged: frames 2 and 4,
+    # steadied without it, are not done for good; the next run steadies them by it.
+    from renderer.errors import InputError
+    from server import batch
+
+    real_load = batch._Reader._load
+
+    def load_but_frame_3(self: batch._Reader, inputs: batch.FrameInputs) -> object:
+        if inputs.frame == 3:
+            raise InputError("depth_0003.png: read failed")
+        return real_load(self, inputs)
+
+    job = batch.BatchJob(
+        color=str(flicker / "color_%04d.png"),
+        depth=str(flicker / "depth_%04d.png"),
+        panel=str(tmp_path / "p_%04d.png"),
+        options=batch.RenderOptions(profile=str(flicker / "small.toml")),
+        depth_steady=1,
+        on_error="skip",
+    )
+    monkeypatch.setattr(batch._Reader, "_load", load_but_frame_3)
+    first = batch.run_batch(job, quiet=True, log=lambda message: None)
+    assert sorted(first.done) == [1, 2, 4, 5, 6] and list(first.failed) == [3]
+    monkeypatch.setattr(batch._Reader, "_load", real_load)
+    again = batch.run_batch(job, quiet=True, log=lambda message: None)
+    assert sorted(again.done) == [2, 3, 4] and sorted(again.skipped) == [1, 5, 6]
