@@ -209,6 +209,10 @@ class StopBatch(Exception):
 # -- inputs and outputs ------------------------------------------------------------------------
 
 
+Signature = dict[str, list[int] | None]
+"""A frame's inputs by role, each as [size, mtime in ns] (None: no file there)."""
+
+
 @dataclass(frozen=True)
 class FrameInputs:
     frame: int
@@ -216,19 +220,25 @@ class FrameInputs:
     neighbours: tuple[FrameInputs, ...] = ()
     """With ``--depth-steady``: the frames of the shot whose depth steadies this one's."""
 
-    def signature(self) -> dict[str, list[int] | None]:
+    def signature(self, known: dict[Path, list[int] | None] | None = None) -> Signature:
         """Size and mtime of each input: a changed file is rendered again. A steadied
         frame's neighbours are inputs too (``depth of frame 12``): a neighbour changed
-        is its depth changed."""
-        signature = self.own_signature()
+        is its depth changed. ``known``: signatures already taken, by file, and where
+        this one's go (each file is a neighbour of 2N frames: looked at once a run)."""
+        signature = self.own_signature(known)
         for neighbour in self.neighbours:
-            for role, file in neighbour.own_signature().items():
+            for role, file in neighbour.own_signature(known).items():
                 signature[f"{role} of frame {neighbour.frame}"] = file
         return signature
 
-    def own_signature(self) -> dict[str, list[int] | None]:
+    def own_signature(self, known: dict[Path, list[int] | None] | None = None) -> Signature:
         """:meth:`signature` of the frame's own files alone."""
-        return {role: _file_signature(path) for role, path in self.paths.items()}
+        if known is None:
+            return {role: _file_signature(path) for role, path in self.paths.items()}
+        for path in self.paths.values():
+            if path not in known:
+                known[path] = _file_signature(path)
+        return {role: known[path] for role, path in self.paths.items()}
 
 
 def _file_signature(path: Path) -> list[int] | None:
@@ -256,7 +266,7 @@ def _same_file(recorded: object, now: list[int] | None) -> bool:
     return size == size_now and whole and mtime // NS_PER_S == mtime_now // NS_PER_S
 
 
-def _same_inputs(recorded: object, now: dict[str, list[int] | None]) -> bool:
+def _same_inputs(recorded: object, now: Signature) -> bool:
     """:func:`_same_file` for every input of a frame, by role."""
     return (
         isinstance(recorded, dict)
@@ -265,7 +275,7 @@ def _same_inputs(recorded: object, now: dict[str, list[int] | None]) -> bool:
     )
 
 
-def _inputs_changed(recorded: object, now: dict[str, list[int] | None]) -> list[str]:
+def _inputs_changed(recorded: object, now: Signature) -> list[str]:
     """The inputs (by role, ``depth of frame 12`` for a neighbour) that are not as
     recorded: changed, gone, or new."""
     if not isinstance(recorded, dict):
@@ -665,6 +675,7 @@ def _note_other_settings(
     todo: list[FrameInputs],
     decided_by: dict[str, Any],
     log: Callable[[str], None],
+    known: dict[Path, list[int] | None] | None = None,
 ) -> None:
     """Say why frames to render were done before: from inputs changed since (which), or
     by a job of other settings (which, from what decided each frame's run, where the
@@ -679,7 +690,7 @@ def _note_other_settings(
             continue
         if manifest.made_by_this_job(record, _outputs(manifest.job, inputs.frame)):
             # The same job: its inputs changed (told here), or its outputs (there to see).
-            if changed := _inputs_changed(record.get("inputs"), inputs.signature()):
+            if changed := _inputs_changed(record.get("inputs"), inputs.signature(known)):
                 refreshed += 1
                 reread.update(
                     (f"{role} of frame {inputs.frame}" if " of " not in role else role, None)
@@ -946,22 +957,27 @@ class Manifest:
             and all(roles.get(role) == self.role_hashes[role] for role in outputs)
         )
 
-    def is_done(self, inputs: FrameInputs, outputs: dict[str, Path]) -> bool:
-        """Done with this job's hash, from these inputs, its outputs (by role) as written:
-        one cut short or replaced since is made again."""
+    def is_done(
+        self, inputs: FrameInputs, outputs: dict[str, Path], inputs_now: Signature | None = None
+    ) -> bool:
+        """Done with this job's hash, from these inputs (``inputs_now``: their signature,
+        if taken), its outputs (by role) as written: one cut short or replaced since is
+        made again."""
         record = self.done_record(inputs.frame)
         if record is None:
             return False
+        if inputs_now is None:
+            inputs_now = inputs.signature()
         written = record.get("written", {})
-        now = {role: _file_signature(path) for role, path in outputs.items()}
+        outputs_now = {role: _file_signature(path) for role, path in outputs.items()}
         return (
             self.made_by_this_job(record, outputs)
-            and _same_inputs(record.get("inputs"), inputs.signature())
+            and _same_inputs(record.get("inputs"), inputs_now)
             and isinstance(written, dict)
             # Each output there (a signature at all), and as written where recorded.
             and all(
                 sig is not None and (role not in written or _same_file(written[role], sig))
-                for role, sig in now.items()
+                for role, sig in outputs_now.items()
             )
         )
 
@@ -1188,8 +1204,11 @@ class Manifests:
     def __init__(self, manifests: list[Manifest]) -> None:
         self.manifests = manifests
 
-    def is_done(self, inputs: FrameInputs, outputs: dict[str, Path]) -> bool:
-        return all(manifest.is_done(inputs, outputs) for manifest in self.manifests)
+    def is_done(
+        self, inputs: FrameInputs, outputs: dict[str, Path], inputs_now: Signature | None = None
+    ) -> bool:
+        inputs_now = inputs_now if inputs_now is not None else inputs.signature()
+        return all(manifest.is_done(inputs, outputs, inputs_now) for manifest in self.manifests)
 
     def record(self, frame: int, status: str, **details: Any) -> None:
         for manifest in self.manifests:
@@ -1473,8 +1492,11 @@ def _run_locked(
     )
     todo = []
     whole_video = bool(_video_outputs(job))  # a video is rewritten whole: nothing to skip
+    known: dict[Path, list[int] | None] = {}  # input files' signatures, each taken once
     for inputs in frames:
-        if not whole_video and manifests.is_done(inputs, _outputs(job, inputs.frame)):
+        if not whole_video and manifests.is_done(
+            inputs, _outputs(job, inputs.frame), inputs.signature(known)
+        ):
             continue
         todo.append(inputs)
     if unwritable:
@@ -1517,7 +1539,7 @@ def _run_locked(
     pending = {inputs.frame for inputs in todo}
     summary.skipped = [inputs.frame for inputs in frames if inputs.frame not in pending]
     if not whole_video:  # a video is rendered whole each run anyway
-        _note_other_settings(manifests.manifests[0], todo, decided_by, log)
+        _note_other_settings(manifests.manifests[0], todo, decided_by, log, known)
     progress = Progress(len(todo), quiet, missing=len(missing))
     log = progress.around(log)
     started = time.monotonic()
@@ -1650,7 +1672,7 @@ class _Decoded:
     """A frame as a steadying reader read it: its files' signatures from before the read,
     and its pixels and colour histogram, or why it could not be read."""
 
-    signature: dict[str, list[int] | None]
+    signature: Signature
     loaded: LoadedFrame | None = None
     histogram: np.ndarray | None = None
     error: InputError | None = None
@@ -1677,7 +1699,7 @@ class _Reader:
         # Each frame's inputs as they were before it was read, for its record: a file
         # replaced while the run goes on (a re-export) then differs from its record,
         # and the next run renders the frame again instead of keeping the old render.
-        self.signatures: dict[int, dict[str, list[int] | None]] = {}
+        self.signatures: dict[int, Signature] = {}
         # Steadying: every frame is read once for the 2R + 1 frames it is a neighbour
         # of. Those a thread is reading or has read, the latest last: a window and
         # the frames read ahead of it fit.
@@ -1699,7 +1721,7 @@ class _Reader:
         # Each file as it was before the read that gave its pixels (which may be an
         # earlier frame's): a file replaced since is not taken for the one rendered. A
         # neighbour unread counts as no file, so the next run steadies by it again.
-        signature: dict[str, list[int] | None] = {}
+        signature: Signature = {}
         for frame, read in decoded:
             for role, file in read.signature.items():
                 file = file if read.error is None else None

@@ -468,3 +468,34 @@ def test_frames_steadied_without_a_neighbour_that_failed_to_read_are_rendered_ag
     monkeypatch.setattr(batch._Reader, "_load", real_load)
     again = batch.run_batch(job, quiet=True, log=lambda message: None)
     assert sorted(again.done) == [2, 3, 4] and sorted(again.skipped) == [1, 5, 6]
+
+
+def test_a_rerun_looks_at_each_input_file_once(
+    flicker: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Each file is a neighbour of 2N frames: deciding what is done looks at it once,
+    # not once for each frame it steadies (a long shot on network storage).
+    from collections import Counter
+
+    from server import batch
+
+    job = batch.BatchJob(
+        color=str(flicker / "color_%04d.png"),
+        depth=str(flicker / "depth_%04d.png"),
+        panel=str(tmp_path / "p_%04d.png"),
+        options=batch.RenderOptions(profile=str(flicker / "small.toml")),
+        depth_steady=3,
+    )
+    assert sorted(batch.run_batch(job, quiet=True, log=lambda message: None).done) == [*range(1, 7)]
+    looked: Counter[Path] = Counter()
+    real_signature = batch._file_signature
+
+    def counted(path: Path) -> list[int] | None:
+        looked[Path(path)] += 1
+        return real_signature(path)
+
+    monkeypatch.setattr(batch, "_file_signature", counted)
+    again = batch.run_batch(job, quiet=True, log=lambda message: None)
+    assert sorted(again.skipped) == [*range(1, 7)] and not again.done, again
+    inputs = {path: count for path, count in looked.items() if path.parent == flicker}
+    assert len(inputs) == 12 and set(inputs.values()) == {1}, inputs
