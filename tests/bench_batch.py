@@ -1,6 +1,7 @@
 """Batch throughput against the codec floor, measured in one run.
 
-    python tests/bench_batch.py [--frames 24] [--size 1920x1080] [--repeat 1] [--method M] [--json]
+    python tests/bench_batch.py [--frames 24] [--size 1920x1080] [--repeat 1] [--method M]
+                                [--depth-steady N] [--json]
 
 The floor is what the same job costs with no rendering at all: decode every
 colour and depth PNG and encode one panel PNG per frame, with the same
@@ -14,6 +15,8 @@ panel out, default profile). ratio = batch fps / floor fps, with the batch
 timed from process start (``batch_fps``) and by its own summary, which leaves
 out interpreter start-up (``batch_fps_own``). ``--repeat`` measures floor and
 batch alternately that many times and reports every run and the spread.
+``--depth-steady N`` times the batch with steadied depth (and, in the same
+rounds, without it: ``plain_fps``), to give what steadying costs.
 """
 
 from __future__ import annotations
@@ -66,7 +69,7 @@ def _cpu(who: int) -> float:
 
 
 def run_batch(
-    cli: list[str], source: Path, out: Path, method: str = "raymarch"
+    cli: list[str], source: Path, out: Path, method: str = "raymarch", *extra: str
 ) -> tuple[float, float, float]:
     """Process seconds, the batch's own seconds (its summary) and CPU seconds of one batch."""
     cpu = _cpu(resource.RUSAGE_CHILDREN)
@@ -83,6 +86,7 @@ def run_batch(
             str(out / "panel_%04d.png"),
             "--method",
             method,
+            *extra,
         ],
         cwd=REPO,
         check=True,
@@ -101,6 +105,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=1)
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--method", default="raymarch", help="the batch's --method")
+    parser.add_argument("--depth-steady", type=int, default=0, help="the batch's --depth-steady")
     args = parser.parse_args()
     ctx = create_context()
     renderer = ctx.info["GL_RENDERER"]
@@ -137,11 +142,22 @@ def main() -> None:
             floor_cpu = _cpu(resource.RUSAGE_SELF)
             floor = codec_floor(source, args.frames, panel, floor_out)
             floor_cpu = _cpu(resource.RUSAGE_SELF) - floor_cpu
+            steady = ("--depth-steady", str(args.depth_steady)) if args.depth_steady else ()
+            plain: dict[str, float] = {}
+            if steady:  # the same job without it, in the same round
+                for leftover in out.iterdir():
+                    leftover.unlink()
+                seconds, _, cpu = run_batch(cli, source, out, args.method)
+                plain = {
+                    "plain_fps": round(args.frames / seconds, 2),
+                    "plain_cpu_ms": round(1000 * cpu / args.frames),
+                }
             for leftover in out.iterdir():  # a rerun over finished outputs would skip them all
                 leftover.unlink()
-            batch, own, batch_cpu = run_batch(cli, source, out, args.method)
+            batch, own, batch_cpu = run_batch(cli, source, out, args.method, *steady)
             runs.append(
                 {
+                    **plain,
                     "floor_fps": round(args.frames / floor, 2),
                     "batch_fps": round(args.frames / batch, 2),
                     "batch_fps_own": round(args.frames / own, 2),
@@ -165,13 +181,23 @@ def main() -> None:
         "ratio_range": [min(ratios), max(ratios)],
         "note": "batch_fps includes process start-up; batch_fps_own is the batch's own summary",
         "method": args.method,
+        "depth_steady": args.depth_steady,
     }
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         print(f"GL renderer: {renderer}")
-        print(f"{args.frames} frames {args.size} PNG in -> PNG panel out, --method {args.method}")
+        steadied = f", --depth-steady {args.depth_steady}" if args.depth_steady else ""
+        print(
+            f"{args.frames} frames {args.size} PNG in -> PNG panel out, --method {args.method}"
+            + steadied
+        )
         for run in runs:
+            if "plain_fps" in run:
+                print(
+                    f"without --depth-steady: {run['plain_fps']} frames/s, CPU per frame "
+                    f"{run['plain_cpu_ms']} ms"
+                )
             print(
                 f"codec floor: {run['floor_fps']} frames/s; lentimux batch: {run['batch_fps']} "
                 f"frames/s ({run['batch_fps_own']} by its own summary); ratio {run['ratio']:.0%} "
