@@ -176,7 +176,7 @@ class JobSettings(BaseModel):
 
 def _reach_problem(reach: int) -> str | None:
     """Why ``reach`` is no ``--depth-steady``, if it is not."""
-    if 0 <= reach <= MAX_DEPTH_STEADY:
+    if type(reach) is int and 0 <= reach <= MAX_DEPTH_STEADY:  # not True, not 2.5
         return None
     return f"{reach} is not a number of frames either side from 0 (off) to {MAX_DEPTH_STEADY}"
 
@@ -225,20 +225,30 @@ class FrameInputs:
         frame's neighbours are inputs too (``depth of frame 12``): a neighbour changed
         is its depth changed. ``known``: signatures already taken, by file, and where
         this one's go (each file is a neighbour of 2N frames: looked at once a run)."""
-        signature = self.own_signature(known)
-        for neighbour in self.neighbours:
-            for role, file in neighbour.own_signature(known).items():
-                signature[f"{role} of frame {neighbour.frame}"] = file
-        return signature
+        return _signatures(self.files(), known)
 
-    def own_signature(self, known: dict[Path, list[int] | None] | None = None) -> Signature:
+    def own_signature(self) -> Signature:
         """:meth:`signature` of the frame's own files alone."""
-        if known is None:
-            return {role: _file_signature(path) for role, path in self.paths.items()}
-        for path in self.paths.values():
-            if path not in known:
-                known[path] = _file_signature(path)
-        return {role: known[path] for role, path in self.paths.items()}
+        return _signatures(self.paths)
+
+    def files(self) -> dict[str, Path]:
+        """The files of :meth:`signature`, by its keys."""
+        files = dict(self.paths)
+        for neighbour in self.neighbours:
+            for role, path in neighbour.paths.items():
+                files[f"{role} of frame {neighbour.frame}"] = path
+        return files
+
+
+def _signatures(
+    files: dict[str, Path], known: dict[Path, list[int] | None] | None = None
+) -> Signature:
+    if known is None:
+        return {key: _file_signature(path) for key, path in files.items()}
+    for path in files.values():
+        if path not in known:
+            known[path] = _file_signature(path)
+    return {key: known[path] for key, path in files.items()}
 
 
 def _file_signature(path: Path) -> list[int] | None:
@@ -481,7 +491,8 @@ def gather_inputs(
         wanted = sorted(job.frames) if job.frames is not None else list(range(1, count + 1))
         present = [FrameInputs(n, {"packed": video}) for n in wanted if 1 <= n <= count]
         _check_range(job, [inputs.frame for inputs in present], len(wanted) - len(present))
-        shot = {n: FrameInputs(n, {"packed": video}) for n in _near_frames(job, present, count)}
+        near = _near_frames(job, present, count) if job.depth_steady else set()
+        shot = [FrameInputs(n, {"packed": video}) for n in sorted(near)]
         return _with_neighbours(job, present, shot), {
             n: f"{video} has no frame {n} (its frames are 1 to {count})"
             for n in wanted
@@ -528,17 +539,8 @@ def gather_inputs(
         # A frame's neighbours are the shot's, whatever --frames takes: frames 1-100
         # and then 101-200 are the frames of one run of 1-200.
         whole = replace(job, frames=None, depth_steady=0)
-        shot_frames, shot_missing = (frames, {}) if job.frames is None else gather_inputs(whole)
-        shot = {inputs.frame: inputs for inputs in shot_frames}
+        shot = frames if job.frames is None else gather_inputs(whole)[0]
         frames = _with_neighbours(job, frames, shot)
-        run = {inputs.frame for inputs in frames} | missing.keys()
-        near = _near_frames(job, frames, max(shot_missing, default=0))
-        for number in sorted(near & shot_missing.keys() - run)[:MISSING_SHOWN]:
-            if log is not None:  # within the run, a frame missing fails as one
-                log(
-                    f"batch: note: frame {number}, outside this run, is {shot_missing[number]}: "
-                    "the frames near it are steadied without it"
-                )
     return frames, missing
 
 
@@ -553,24 +555,24 @@ def _near_frames(job: BatchJob, frames: list[FrameInputs], count: int) -> set[in
 
 
 def _with_neighbours(
-    job: BatchJob, frames: list[FrameInputs], shot: dict[int, FrameInputs]
+    job: BatchJob, frames: list[FrameInputs], shot: list[FrameInputs]
 ) -> list[FrameInputs]:
-    """``frames``, each with the frames of ``shot`` within ``--depth-steady`` of it (frames
-    the shot lacks are left out: a gap is no neighbour)."""
+    """``frames``, each with the ``--depth-steady`` frames of ``shot`` (its frames in
+    order) on either side of it: by place, not by number, so that a shot numbered in
+    tens, or with a frame missing, still has its neighbours."""
     reach = job.depth_steady
     if not reach:
         return frames
-    return [
-        replace(
-            inputs,
-            neighbours=tuple(
-                shot[number]
-                for number in range(inputs.frame - reach, inputs.frame + reach + 1)
-                if number != inputs.frame and number in shot
-            ),
-        )
-        for inputs in frames
-    ]
+    place = {inputs.frame: index for index, inputs in enumerate(shot)}
+
+    def around(frame: int) -> tuple[FrameInputs, ...]:
+        if frame not in place:  # a file that came between two listings: none this run
+            return ()
+        index = place[frame]
+        window = shot[max(0, index - reach) : index + reach + 1]
+        return tuple(neighbour for neighbour in window if neighbour.frame != frame)
+
+    return [replace(inputs, neighbours=around(inputs.frame)) for inputs in frames]
 
 
 def _expected(source: str, frame: int) -> str:
@@ -682,7 +684,7 @@ def _note_other_settings(
     manifest kept it)."""
     changes: set[str] = set()
     unknown = again = 0
-    reread: dict[str, None] = {}  # inputs changed since frames were done, in frame order
+    reread: dict[str, None] = {}  # input files changed since frames were done, in order
     refreshed = 0
     for inputs in todo:
         record = manifest.done_record(inputs.frame)
@@ -692,10 +694,9 @@ def _note_other_settings(
             # The same job: its inputs changed (told here), or its outputs (there to see).
             if changed := _inputs_changed(record.get("inputs"), inputs.signature(known)):
                 refreshed += 1
-                reread.update(
-                    (f"{role} of frame {inputs.frame}" if " of " not in role else role, None)
-                    for role in changed
-                )
+                files = inputs.files()
+                # By file: one video holds every frame; a neighbour no more one, by role.
+                reread.update((str(files.get(role, role)), None) for role in changed)
             continue
         again += 1
         number = _run_number(record)
@@ -1719,12 +1720,10 @@ class _Reader:
         members = sorted((inputs, *inputs.neighbours), key=lambda member: member.frame)
         decoded = [(member.frame, self._decode(member)) for member in members]
         # Each file as it was before the read that gave its pixels (which may be an
-        # earlier frame's): a file replaced since is not taken for the one rendered. A
-        # neighbour unread counts as no file, so the next run steadies by it again.
+        # earlier frame's): a file replaced since is not taken for the one rendered.
         signature: Signature = {}
         for frame, read in decoded:
             for role, file in read.signature.items():
-                file = file if read.error is None else None
                 signature[role if frame == inputs.frame else f"{role} of frame {frame}"] = file
         self.signatures[inputs.frame] = signature
         window: list[tuple[int, LoadedFrame, np.ndarray]] = []

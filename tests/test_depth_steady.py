@@ -210,38 +210,66 @@ def _summary(stderr: str) -> str:
     return next(line for line in stderr.splitlines() if " done, " in line)
 
 
+def _rendered_steadied(shot: Path, window: list[int], frame: int, out: Path) -> bytes:
+    """The oracle: frame ``frame`` steadied by the numpy filter over the frames
+    ``window`` (numbers, in order), its depth written as a float EXR and rendered by
+    ``lentimux render``: the panel's bytes."""
+    loaded = [load_frame(shot / f"color_{n:04d}.png", shot / f"depth_{n:04d}.png") for n in window]
+    steadied = steady_frame(loaded, window.index(frame))
+    exr = out / f"steady_{frame}.exr"
+    io.write_image(exr, steadied.frame.nearness, 32)
+    alone = lentimux(
+        "render",
+        "--color",
+        shot / f"color_{frame:04d}.png",
+        "--depth",
+        exr,
+        "--profile",
+        shot / "small.toml",
+        "-o",
+        out / f"alone_{frame}.png",
+    )
+    assert alone.returncode == 0, alone.stderr
+    return (out / f"alone_{frame}.png").read_bytes()
+
+
 def test_batch_renders_the_filters_depth(flicker: Path, tmp_path: Path) -> None:
     code, stderr = _steady_batch(flicker, tmp_path, "--depth-steady", 2)
     assert code == 0, stderr
-    loaded = [
-        load_frame(flicker / f"color_{n:04d}.png", flicker / f"depth_{n:04d}.png")
-        for n in range(1, 7)
-    ]
-    for frame in (1, 4):
-        window = loaded[max(0, frame - 3) : frame + 2]
-        steadied = steady_frame(window, frame - 1 - max(0, frame - 3))
-        exr = tmp_path / f"steady_{frame}.exr"
-        io.write_image(exr, steadied.frame.nearness, 32)
-        alone = lentimux(
-            "render",
-            "--color",
-            flicker / f"color_{frame:04d}.png",
-            "--depth",
-            exr,
-            "--profile",
-            flicker / "small.toml",
-            "-o",
-            tmp_path / f"alone_{frame}.png",
-        )
-        assert alone.returncode == 0, alone.stderr
+    for frame, window in ((1, [1, 2, 3]), (4, [2, 3, 4, 5, 6])):
         batch_panel = (tmp_path / f"panel_{frame:04d}.png").read_bytes()
-        assert batch_panel == (tmp_path / f"alone_{frame}.png").read_bytes(), frame
+        assert batch_panel == _rendered_steadied(flicker, window, frame, tmp_path), frame
     # The depth was steadied: not the panel of the frame's own flickering depth.
     plain = tmp_path / "plain"
     plain.mkdir()
     code, stderr = _steady_batch(flicker, plain, "--frames", 4)
     assert code == 0, stderr
     assert (plain / "panel_0004.png").read_bytes() != (tmp_path / "panel_0004.png").read_bytes()
+
+
+def test_neighbours_are_the_frames_before_and_after_in_the_shot(
+    flicker: Path, tmp_path: Path
+) -> None:
+    # Numbered in tens, or with a frame missing: the frames next in the shot.
+    shot = tmp_path / "shot"
+    shot.mkdir()
+    for number in range(1, 7):
+        for kind in ("color", "depth"):
+            shutil.copyfile(
+                flicker / f"{kind}_{number:04d}.png", shot / f"{kind}_{10 * number:04d}.png"
+            )
+    (shot / "depth_0030.png").unlink()  # frame 30 lacks its depth: no neighbour
+    shutil.copyfile(flicker / "small.toml", shot / "small.toml")
+    code, stderr = _steady_batch(shot, shot, "--depth-steady", 1, "--frames", "20,40")
+    assert code == 0, stderr
+    assert (
+        _rendered_steadied(shot, [10, 20, 40], 20, tmp_path)
+        == (shot / "panel_0020.png").read_bytes()
+    )
+    assert (
+        _rendered_steadied(shot, [20, 40, 50], 40, tmp_path)
+        == (shot / "panel_0040.png").read_bytes()
+    )
 
 
 def test_neighbours_are_the_shots_and_a_changed_one_redoes_its_window(
@@ -265,7 +293,7 @@ def test_neighbours_are_the_shots_and_a_changed_one_redoes_its_window(
     code, stderr = _steady_batch(shot, whole, "--depth-steady", 2)
     assert code == 0, stderr
     assert _summary(stderr).startswith("batch: 3 done, 3 skipped, 0 failed")
-    told = "3 frames of this run were done from inputs that changed since (depth of frame 6)"
+    told = f"3 frames of this run were done from inputs that changed since ({depth})"
     assert told in stderr, stderr
     # Another reach is another job, said so.
     code, stderr = _steady_batch(shot, whole, "--depth-steady", 1)
@@ -279,8 +307,8 @@ def test_neighbours_are_the_shots_and_a_changed_one_redoes_its_window(
         (shot / name).write_bytes((shot / name).read_bytes())
     code, stderr = _steady_batch(shot, whole)
     assert code == 0 and _summary(stderr).startswith("batch: 2 done, 4 skipped"), stderr
-    told = "2 frames of this run were done from inputs that changed since (depth of frame 2, "
-    assert told + "color of frame 5): they are rendered again" in stderr, stderr
+    told = "2 frames of this run were done from inputs that changed since "
+    assert told + f"({shot}/depth_0002.png, {shot}/color_0005.png): they are rendered" in stderr
 
 
 def test_no_depth_crosses_a_scene_cut(tmp_path: Path) -> None:
@@ -307,28 +335,31 @@ def test_no_depth_crosses_a_scene_cut(tmp_path: Path) -> None:
 
 
 def test_a_bad_neighbour_fails_alone_and_steadies_nothing(flicker: Path, tmp_path: Path) -> None:
-    shot, without = tmp_path / "shot", tmp_path / "without"
+    shot = tmp_path / "shot"
     shutil.copytree(flicker, shot)
-    shutil.copytree(flicker, without)
+    good = (shot / "depth_0003.png").read_bytes()
     (shot / "depth_0003.png").write_bytes(b"not a png")
-    for name in ("color_0003.png", "depth_0003.png"):
-        (without / name).unlink()
-    code, stderr = _steady_batch(shot, shot, "--depth-steady", 1, "--on-error", "skip")
-    assert code != 0 and "failed frames: 3" in stderr, stderr
-    code, stderr = _steady_batch(without, without, "--depth-steady", 1)
-    assert code == 0, stderr
-    for frame in (2, 4):  # steadied by their other neighbour alone, as with no frame 3
-        name = f"panel_{frame:04d}.png"
-        assert (shot / name).read_bytes() == (without / name).read_bytes(), frame
-    # Outside the run, a neighbour unread or missing is told of (it fails no frame).
-    (shot / "color_0005.png").unlink()
+    for run in range(2):  # and a rerun: the same files, the same frames done
+        code, stderr = _steady_batch(shot, shot, "--depth-steady", 1, "--on-error", "skip")
+        assert code != 0 and "failed frames: 3" in stderr, stderr
+        assert "changed since" not in stderr, stderr
+        done = "batch: 5 done, 0 skipped, 1 failed" if run == 0 else "batch: 0 done, 5 skipped"
+        assert _summary(stderr).startswith(done), stderr
+    for frame, window in ((2, [1, 2]), (4, [4, 5])):  # steadied by their other neighbour
+        panel = (shot / f"panel_{frame:04d}.png").read_bytes()
+        assert panel == _rendered_steadied(shot, window, frame, tmp_path), frame
+    # Outside the run, a neighbour unread is told of (it fails no frame).
     outside = tmp_path / "outside"
     outside.mkdir()
     code, stderr = _steady_batch(shot, outside, "--depth-steady", 2, "--frames", "1-2,4")
     assert code == 0, stderr
-    assert stderr.count("frame 3, outside this run, cannot be read") == 1, stderr
-    assert f"frame 5, outside this run, is missing color file {shot}/color_0005.png" in stderr
-    assert "the frames near it are steadied without it" in stderr
+    told = f"frame 3, outside this run, cannot be read ({shot}/depth_0003.png: "
+    assert stderr.count(told) == 1 and "the frames near it are steadied without it" in stderr
+    # Mended, it steadies its neighbours: they are rendered again, and it named.
+    (shot / "depth_0003.png").write_bytes(good)
+    code, stderr = _steady_batch(shot, shot, "--depth-steady", 1)
+    assert code == 0 and _summary(stderr).startswith("batch: 3 done, 3 skipped"), stderr
+    assert f"were done from inputs that changed since ({shot}/depth_0003.png)" in stderr
 
 
 def test_a_2dz_video_is_steadied_as_its_frames_are(flicker: Path, tmp_path: Path) -> None:
@@ -387,6 +418,18 @@ def test_depth_steady_bounds_and_the_job_file(flicker: Path, tmp_path: Path) -> 
     job.write_text(job.read_text().replace("depth_steady = 1", 'depth_steady = "1"'))
     refused = lentimux("batch", job)
     assert refused.returncode == 2 and "depth_steady" in refused.stderr, refused.stderr
+    from renderer.errors import InputError
+    from server import batch
+
+    for reach in (2.5, True):  # a job built in Python is checked as a job file is
+        job = batch.BatchJob(
+            color=str(flicker / "color_%04d.png"),
+            depth=str(flicker / "depth_%04d.png"),
+            panel=str(tmp_path / "py_%04d.png"),
+            depth_steady=reach,  # type: ignore[arg-type]
+        )
+        with pytest.raises(InputError, match=f"depth_steady: {reach} is not a number of frames"):
+            batch.run_batch(job, quiet=True, log=lambda message: None)
     render = lentimux("render", "--depth-steady", 1)
     assert (
         render.returncode == 2
@@ -437,37 +480,6 @@ def test_a_file_replaced_during_the_run_renders_every_frame_it_steadied_again(
     for frame in range(1, 7):
         name = f"p_{frame:04d}.png"
         assert (tmp_path / "out" / name).read_bytes() == (tmp_path / "fresh" / name).read_bytes()
-
-
-def test_frames_steadied_without_a_neighbour_that_failed_to_read_are_rendered_again(
-    flicker: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    # Frame 3 fails to read once (storage hiccup), its file unchanged: frames 2 and 4,
-    # steadied without it, are not done for good; the next run steadies them by it.
-    from renderer.errors import InputError
-    from server import batch
-
-    real_load = batch._Reader._load
-
-    def load_but_frame_3(self: batch._Reader, inputs: batch.FrameInputs) -> object:
-        if inputs.frame == 3:
-            raise InputError("depth_0003.png: read failed")
-        return real_load(self, inputs)
-
-    job = batch.BatchJob(
-        color=str(flicker / "color_%04d.png"),
-        depth=str(flicker / "depth_%04d.png"),
-        panel=str(tmp_path / "p_%04d.png"),
-        options=batch.RenderOptions(profile=str(flicker / "small.toml")),
-        depth_steady=1,
-        on_error="skip",
-    )
-    monkeypatch.setattr(batch._Reader, "_load", load_but_frame_3)
-    first = batch.run_batch(job, quiet=True, log=lambda message: None)
-    assert sorted(first.done) == [1, 2, 4, 5, 6] and list(first.failed) == [3]
-    monkeypatch.setattr(batch._Reader, "_load", real_load)
-    again = batch.run_batch(job, quiet=True, log=lambda message: None)
-    assert sorted(again.done) == [2, 3, 4] and sorted(again.skipped) == [1, 5, 6]
 
 
 def test_a_rerun_looks_at_each_input_file_once(
