@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -53,12 +54,13 @@ def test_a_neighbour_counts_by_how_far_its_colour_is() -> None:
     )
     # Integer colours count as code values over their largest code.
     weight = np.exp(-((8 / 255) ** 2) / (2 * COLOUR_TOLERANCE**2))
-    for codes in (
+    pairs: list[list[np.ndarray]] = [
         [np.full((1, 1, 3), 9, np.uint8), np.full((1, 1, 3), 1, np.uint8)],
         [np.full((1, 1, 3), 1, np.uint8), np.full((1, 1, 3), 9, np.uint8)],  # unwrapped
         [np.zeros((1, 1, 3), np.uint16), np.full((1, 1, 3), 8 * 257, np.uint16)],
         [np.zeros((1, 1, 3), np.uint8), np.full((1, 1, 3), 8 * 257, np.uint16)],  # mixed
-    ):
+    ]
+    for codes in pairs:
         assert steady_nearness(codes, [own, other], 0)[0, 0] == pytest.approx(
             (0.2 + weight * 0.8) / (1 + weight), abs=1e-6
         ), codes
@@ -204,6 +206,20 @@ def _steady_batch(shot: Path, out: Path, *extra: object) -> tuple[int, str]:
         *extra,
     )
     return done.returncode, done.stderr
+
+
+def _job(shot: Path, out: Path, **fields: Any) -> Any:
+    """A batch job, in Python, of a shot (its small profile) into panels in ``out``."""
+    from server import batch
+
+    out.mkdir(exist_ok=True)
+    return batch.BatchJob(
+        color=str(shot / "color_%04d.png"),
+        depth=str(shot / "depth_%04d.png"),
+        panel=str(out / "p_%04d.png"),
+        options=batch.RenderOptions(profile=str(shot / "small.toml")),
+        **fields,
+    )
 
 
 def _summary(stderr: str) -> str:
@@ -421,15 +437,10 @@ def test_depth_steady_bounds_and_the_job_file(flicker: Path, tmp_path: Path) -> 
     from renderer.errors import InputError
     from server import batch
 
-    for reach in (2.5, True):  # a job built in Python is checked as a job file is
-        job = batch.BatchJob(
-            color=str(flicker / "color_%04d.png"),
-            depth=str(flicker / "depth_%04d.png"),
-            panel=str(tmp_path / "py_%04d.png"),
-            depth_steady=reach,  # type: ignore[arg-type]
-        )
-        with pytest.raises(InputError, match=f"depth_steady: {reach} is not a number of frames"):
-            batch.run_batch(job, quiet=True, log=lambda message: None)
+    for odd in (2.5, True):  # a job built in Python is checked as a job file is
+        unchecked = _job(flicker, tmp_path, depth_steady=odd)
+        with pytest.raises(InputError, match=f"depth_steady: {odd} is not a number of frames"):
+            batch.run_batch(unchecked, quiet=True, log=lambda message: None)
     render = lentimux("render", "--depth-steady", 1)
     assert (
         render.returncode == 2
@@ -460,14 +471,7 @@ def test_a_file_replaced_during_the_run_renders_every_frame_it_steadied_again(
 
     def job(out: Path) -> batch.BatchJob:
         out.mkdir(exist_ok=True)
-        return batch.BatchJob(
-            color=str(source / "color_%04d.png"),
-            depth=str(source / "depth_%04d.png"),
-            panel=str(out / "p_%04d.png"),
-            options=batch.RenderOptions(profile=str(source / "small.toml")),
-            depth_steady=2,
-            readers=1,
-        )
+        return _job(source, out, depth_steady=2, readers=1)
 
     monkeypatch.setattr(batch._Reader, "__call__", read_then_replace)
     first = batch.run_batch(job(tmp_path / "out"), quiet=True, log=lambda message: None)
@@ -491,13 +495,7 @@ def test_a_rerun_looks_at_each_input_file_once(
 
     from server import batch
 
-    job = batch.BatchJob(
-        color=str(flicker / "color_%04d.png"),
-        depth=str(flicker / "depth_%04d.png"),
-        panel=str(tmp_path / "p_%04d.png"),
-        options=batch.RenderOptions(profile=str(flicker / "small.toml")),
-        depth_steady=3,
-    )
+    job = _job(flicker, tmp_path, depth_steady=3)
     assert sorted(batch.run_batch(job, quiet=True, log=lambda message: None).done) == [*range(1, 7)]
     looked: Counter[Path] = Counter()
     real_signature = batch._file_signature
