@@ -1294,6 +1294,9 @@ class Progress:
         self.stream = stream or sys.stderr
         self.started = self.last_line = time.monotonic()
         self.bar = None
+        # Reader threads log notes too (--depth-steady): a line and the bar's redraws
+        # take turns, or one lands inside the other.
+        self._turn = threading.Lock()
         if not quiet and total and getattr(self.stream, "isatty", lambda: False)():
             from tqdm import tqdm
 
@@ -1304,7 +1307,8 @@ class Progress:
     def advance(self) -> None:
         self.count += 1
         if self.bar is not None:
-            self.bar.update(1)
+            with self._turn:
+                self.bar.update(1)
             return
         now = time.monotonic()
         if not self.quiet and (now - self.last_line >= 2.0 or self.count == self.total):
@@ -1327,9 +1331,10 @@ class Progress:
 
         def logged(message: str) -> None:
             assert self.bar is not None
-            self.bar.clear()
-            log(message)
-            self.bar.refresh()
+            with self._turn:
+                self.bar.clear()
+                log(message)
+                self.bar.refresh()
 
         return logged
 
