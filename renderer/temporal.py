@@ -92,8 +92,8 @@ def steady_nearness(
     ``colours`` and ``nearnesses`` are frames of one scene in time order, all of one
     size. A neighbour's depth at a pixel counts ``exp(-d^2 / (2 tolerance^2))``, ``d``
     the largest of the R, G and B differences of its colour there from the centre
-    frame's (code values in [0, 1]), and not at all
-    where its depth is a hole; the frame's own counts 1. A hole of the centre frame
+    frame's (code values in [0, 1]), and not at all where its depth is a hole; the
+    frame's own counts 1. A hole of the centre frame
     stays a hole: what is unknown in a frame is not made up from others.
     """
     if not 0 <= centre < len(colours) or len(colours) != len(nearnesses):

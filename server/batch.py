@@ -236,8 +236,13 @@ class FrameInputs:
         files = dict(self.paths)
         for neighbour in self.neighbours:
             for role, path in neighbour.paths.items():
-                files[f"{role} of frame {neighbour.frame}"] = path
+                files[neighbour_key(role, neighbour.frame)] = path
         return files
+
+
+def neighbour_key(role: str, frame: int) -> str:
+    """How a frame's signature names a neighbour's input: ``depth of frame 12``."""
+    return f"{role} of frame {frame}"
 
 
 def _signatures(
@@ -1729,7 +1734,7 @@ class _Reader:
         signature: Signature = {}
         for frame, read in decoded:
             for role, file in read.signature.items():
-                signature[role if frame == inputs.frame else f"{role} of frame {frame}"] = file
+                signature[role if frame == inputs.frame else neighbour_key(role, frame)] = file
         self.signatures[inputs.frame] = signature
         window: list[tuple[int, LoadedFrame, np.ndarray]] = []
         for frame, read in decoded:
